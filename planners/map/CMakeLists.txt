@@ -1,0 +1,3 @@
+aloft_library(map
+  SOURCES raw_points.cc forest.cc
+  DEPS aloft::common)

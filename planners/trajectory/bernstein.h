@@ -1,0 +1,44 @@
+// Bernstein basis tools: exact binomials, basis changes between monomial and
+// Bernstein form on s in [0, 1], de Casteljau subdivision, and certified
+// maxima of convex functions along a curve (the convex-hull property: a
+// Bézier curve lies in the hull of its control points, so a convex function
+// is bounded above by its largest value at a control point).
+#pragma once
+
+#include <functional>
+
+#include <Eigen/Core>
+
+namespace aloft {
+
+// Highest polynomial degree the Bernstein tools accept: binomials up to
+// C(50, 25) ~ 1.3e14 are exact in double (< 2^53).
+inline constexpr int kMaxBernsteinDegree = 50;
+
+// Binomial coefficient C(n, k), exact for n <= kMaxBernsteinDegree. Computed
+// by Pascal's rule in double, so nothing overflows the way int factorials do.
+double Binomial(int n, int k);
+
+// Control points (columns) of the curve sum_k a_k s^k, s in [0, 1].
+// `monomial` is dim x (n+1), lowest order first.
+Eigen::MatrixXd MonomialToBernstein(const Eigen::MatrixXd& monomial);
+// Inverse of MonomialToBernstein.
+Eigen::MatrixXd BernsteinToMonomial(const Eigen::MatrixXd& control_points);
+
+// Splits a Bézier curve at s = `at` into the control points of its two halves.
+void DeCasteljauSplit(const Eigen::MatrixXd& control_points, double at, Eigen::MatrixXd* left,
+                      Eigen::MatrixXd* right);
+
+// Certified maximum of a convex function f over the curve with the given
+// control points: lower is attained on the curve, upper bounds every value,
+// and upper - lower <= tolerance unless `max_splits` was reached first.
+struct CertifiedMax {
+  double lower = 0.0;
+  double upper = 0.0;
+  double s_at_lower = 0.0;  // curve parameter in [0, 1] where `lower` is attained
+};
+CertifiedMax MaxOfConvexOnCurve(const Eigen::MatrixXd& control_points,
+                                const std::function<double(const Eigen::VectorXd&)>& f,
+                                double tolerance, int max_splits = 4000);
+
+}  // namespace aloft

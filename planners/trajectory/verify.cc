@@ -1,0 +1,189 @@
+#include "planners/trajectory/verify.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "absl/strings/str_format.h"
+#include "planners/trajectory/bezier.h"
+
+namespace aloft {
+
+namespace {
+
+double Tol(double tolerance, double value) { return tolerance * std::max(1.0, std::abs(value)); }
+
+double NormOf(const Eigen::VectorXd& v) { return v.norm(); }
+
+// Certified max of |axis component| of the derivative, per axis.
+Vec3 MaxAbsPerAxis(const Eigen::MatrixXd& control_points, double tolerance) {
+  Vec3 out;
+  for (int axis = 0; axis < 3; ++axis) {
+    const Eigen::MatrixXd row = control_points.row(axis);
+    const double scale = row.cwiseAbs().maxCoeff();
+    out[axis] = MaxOfConvexOnCurve(row, [](const Eigen::VectorXd& c) { return std::abs(c[0]); },
+                                   Tol(tolerance, scale))
+                    .upper;
+  }
+  return out;
+}
+
+// Largest signed distance outside `region` along the piece (<= 0: inside).
+double RegionViolation(const PolynomialPiece& piece, const Region& region, double tolerance) {
+  const Eigen::MatrixXd points = DerivativeControlPoints(piece, 0);
+  if (const auto* sphere = std::get_if<Sphere>(&region)) {
+    const Vec3 c = sphere->center_m;
+    const double r = sphere->radius_m;
+    return MaxOfConvexOnCurve(
+               points, [&](const Eigen::VectorXd& p) { return (p - c).norm() - r; },
+               Tol(tolerance, r))
+        .upper;
+  }
+  const auto& poly = std::get<Polytope>(region);
+  const Eigen::VectorXd norms = poly.normals.rowwise().norm();
+  // Max over faces of the normalized signed distance: convex in p.
+  return MaxOfConvexOnCurve(
+             points,
+             [&](const Eigen::VectorXd& p) {
+               double worst = -std::numeric_limits<double>::infinity();
+               for (Eigen::Index i = 0; i < poly.normals.rows(); ++i) {
+                 const double n = norms[i] > 0 ? norms[i] : 1.0;
+                 worst = std::max(worst, (poly.normals.row(i).dot(p.head<3>()) - poly.offsets_m[i]) / n);
+               }
+               return worst;
+             },
+             Tol(tolerance, points.cwiseAbs().maxCoeff()))
+      .upper;
+}
+
+void Fail(VerificationReport* report, std::string message) {
+  report->passed = false;
+  report->violations.push_back(std::move(message));
+}
+
+}  // namespace
+
+double CertifiedMaxDerivativeNorm(const PiecewisePolynomial& trajectory, int order,
+                                  double tolerance) {
+  double best = 0.0;
+  for (const auto& piece : trajectory.pieces()) {
+    const Eigen::MatrixXd cp = DerivativeControlPoints(piece, order);
+    const double scale = cp.colwise().norm().maxCoeff();
+    best = std::max(best, MaxOfConvexOnCurve(cp, NormOf, Tol(tolerance, scale)).upper);
+  }
+  return best;
+}
+
+VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOptions& options) {
+  VerificationReport report;
+  if (const absl::Status valid = trajectory.Validate(); !valid.ok()) {
+    Fail(&report, std::string(valid.message()));
+    return report;
+  }
+  const double tol = options.tolerance;
+  report.duration_s = trajectory.Duration();
+  report.length_m = trajectory.ArcLength();
+  report.jerk_energy = trajectory.JerkEnergy();
+
+  // Certified maxima of the derivatives, piece by piece.
+  for (const auto& piece : trajectory.pieces()) {
+    const Eigen::MatrixXd vel = DerivativeControlPoints(piece, 1);
+    const Eigen::MatrixXd acc = DerivativeControlPoints(piece, 2);
+    const Eigen::MatrixXd jerk = DerivativeControlPoints(piece, 3);
+    report.max_speed_mps = std::max(
+        report.max_speed_mps,
+        MaxOfConvexOnCurve(vel, NormOf, Tol(tol, vel.colwise().norm().maxCoeff())).upper);
+    report.max_acceleration_mps2 = std::max(
+        report.max_acceleration_mps2,
+        MaxOfConvexOnCurve(acc, NormOf, Tol(tol, acc.colwise().norm().maxCoeff())).upper);
+    report.max_jerk_mps3 = std::max(
+        report.max_jerk_mps3,
+        MaxOfConvexOnCurve(jerk, NormOf, Tol(tol, jerk.colwise().norm().maxCoeff())).upper);
+    report.max_abs_velocity_mps = report.max_abs_velocity_mps.cwiseMax(MaxAbsPerAxis(vel, tol));
+    report.max_abs_acceleration_mps2 =
+        report.max_abs_acceleration_mps2.cwiseMax(MaxAbsPerAxis(acc, tol));
+  }
+
+  if (options.check_limits) {
+    const Limits& lim = options.limits;
+    if (report.max_speed_mps > lim.max_speed_mps * (1 + tol)) {
+      Fail(&report, absl::StrFormat("speed %.4f m/s exceeds limit %.4f m/s", report.max_speed_mps,
+                                    lim.max_speed_mps));
+    }
+    if (report.max_acceleration_mps2 > lim.max_acceleration_mps2 * (1 + tol)) {
+      Fail(&report, absl::StrFormat("acceleration %.4f m/s^2 exceeds limit %.4f m/s^2",
+                                    report.max_acceleration_mps2, lim.max_acceleration_mps2));
+    }
+    if (lim.max_jerk_mps3 > 0 && report.max_jerk_mps3 > lim.max_jerk_mps3 * (1 + tol)) {
+      Fail(&report, absl::StrFormat("jerk %.4f m/s^3 exceeds limit %.4f m/s^3",
+                                    report.max_jerk_mps3, lim.max_jerk_mps3));
+    }
+  }
+
+  // Continuity at joints.
+  report.continuity_error.assign(static_cast<std::size_t>(options.continuity_order) + 1, 0.0);
+  const auto& pieces = trajectory.pieces();
+  for (std::size_t i = 0; i + 1 < pieces.size(); ++i) {
+    for (int k = 0; k <= options.continuity_order; ++k) {
+      const Vec3 end = pieces[i].Evaluate(pieces[i].duration_s, k);
+      const Vec3 begin = pieces[i + 1].Evaluate(0.0, k);
+      double& err = report.continuity_error[static_cast<std::size_t>(k)];
+      err = std::max(err, (end - begin).norm());
+    }
+  }
+  for (int k = 0; k <= options.continuity_order; ++k) {
+    const double err = report.continuity_error[static_cast<std::size_t>(k)];
+    const double scale = k == 0 ? report.length_m : (k == 1 ? report.max_speed_mps
+                                                   : report.max_acceleration_mps2);
+    if (err > Tol(tol, scale)) {
+      Fail(&report, absl::StrFormat("derivative %d jumps by %.3g at a joint", k, err));
+    }
+  }
+
+  // Clearance: samples spaced so that the vehicle moves at most
+  // clearance_spacing_m between them; between samples t_k, t_k+1 a
+  // 1-Lipschitz distance d obeys d(p(t)) >= (d_k + d_k+1 - v_max dt) / 2.
+  if (options.clearance_m) {
+    report.clearance_checked = true;
+    double certified = std::numeric_limits<double>::infinity();
+    for (const auto& piece : pieces) {
+      const Eigen::MatrixXd vel = DerivativeControlPoints(piece, 1);
+      const double v_bound = vel.colwise().norm().maxCoeff();  // hull bound, no subdivision needed
+      const int steps = std::max(
+          1, static_cast<int>(std::ceil(v_bound * piece.duration_s / options.clearance_spacing_m)));
+      const double dt = piece.duration_s / steps;
+      double prev = options.clearance_m(piece.Evaluate(0.0));
+      for (int s = 1; s <= steps; ++s) {
+        const double next = options.clearance_m(piece.Evaluate(s * dt));
+        certified = std::min(certified, 0.5 * (prev + next - v_bound * dt));
+        prev = next;
+      }
+      certified = std::min(certified, prev);
+    }
+    report.min_clearance_m = certified;
+    if (certified < options.min_clearance_m) {
+      Fail(&report, absl::StrFormat("clearance falls to %.3f m (required %.3f m)", certified,
+                                    options.min_clearance_m));
+    }
+  }
+
+  if (!options.corridor.empty()) {
+    report.corridor_checked = true;
+    if (options.corridor.size() != pieces.size()) {
+      Fail(&report, absl::StrFormat("corridor has %d regions for %d pieces", options.corridor.size(),
+                                    pieces.size()));
+    } else {
+      double worst = -std::numeric_limits<double>::infinity();
+      for (std::size_t i = 0; i < pieces.size(); ++i) {
+        worst = std::max(worst, RegionViolation(pieces[i], options.corridor[i], tol));
+      }
+      report.max_corridor_violation_m = worst;
+      if (worst > Tol(tol, 1.0)) {
+        Fail(&report, absl::StrFormat("trajectory leaves its corridor by %.3g m", worst));
+      }
+    }
+  }
+  return report;
+}
+
+}  // namespace aloft

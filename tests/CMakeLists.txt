@@ -1,0 +1,3 @@
+add_subdirectory(planners)
+add_subdirectory(server)
+add_subdirectory(clients)

@@ -1,0 +1,148 @@
+#include "planners/trajectory/verify.h"
+
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "test_curves.h"
+
+namespace aloft {
+namespace {
+
+struct Sampled {
+  double speed = 0, accel = 0, jerk = 0;
+  Vec3 abs_v = Vec3::Zero();
+};
+
+// Slow obvious reference: evaluate on a very dense grid.
+Sampled DenseSample(const PiecewisePolynomial& traj, int per_piece = 20000) {
+  Sampled s;
+  for (const auto& piece : traj.pieces()) {
+    for (int i = 0; i <= per_piece; ++i) {
+      const double t = piece.duration_s * i / per_piece;
+      const Vec3 v = piece.Evaluate(t, 1);
+      s.speed = std::max(s.speed, v.norm());
+      s.accel = std::max(s.accel, piece.Evaluate(t, 2).norm());
+      s.jerk = std::max(s.jerk, piece.Evaluate(t, 3).norm());
+      s.abs_v = s.abs_v.cwiseMax(v.cwiseAbs());
+    }
+  }
+  return s;
+}
+
+TEST(VerifyTest, CertifiedMaximaBoundDenseSamplingTightly) {
+  Rng rng(21);
+  for (int trial = 0; trial < 40; ++trial) {
+    const PiecewisePolynomial traj =
+        testing::RandomTrajectory(rng, static_cast<int>(rng.UniformInt(1, 4)),
+                                  static_cast<int>(rng.UniformInt(3, 10)));
+    VerifyOptions options;
+    options.check_limits = false;
+    options.continuity_order = -1;  // random pieces do not join up
+    const VerificationReport r = Verify(traj, options);
+    const Sampled s = DenseSample(traj);
+    // Upper bounds: never below the sampled maximum...
+    EXPECT_GE(r.max_speed_mps, s.speed - 1e-12);
+    EXPECT_GE(r.max_acceleration_mps2, s.accel - 1e-12);
+    EXPECT_GE(r.max_jerk_mps3, s.jerk - 1e-12);
+    for (int a = 0; a < 3; ++a) EXPECT_GE(r.max_abs_velocity_mps[a], s.abs_v[a] - 1e-12);
+    // ...and within tolerance plus sampling error of it.
+    const auto close = [](double bound, double sampled) {
+      return bound - sampled <= 1e-6 * std::max(1.0, sampled) + 1e-4 * std::max(1.0, sampled);
+    };
+    EXPECT_TRUE(close(r.max_speed_mps, s.speed)) << r.max_speed_mps << " vs " << s.speed;
+    EXPECT_TRUE(close(r.max_acceleration_mps2, s.accel));
+    EXPECT_TRUE(close(r.max_jerk_mps3, s.jerk));
+    EXPECT_TRUE(r.passed);
+  }
+}
+
+TEST(VerifyTest, LimitsPassAndFailAtTheCertifiedValue) {
+  Rng rng(8);
+  const PiecewisePolynomial traj = testing::RandomTrajectory(rng, 3, 7);
+  VerifyOptions options;
+  options.check_limits = false;
+  options.continuity_order = -1;
+  const VerificationReport measured = Verify(traj, options);
+  options.check_limits = true;
+  options.limits = {measured.max_speed_mps * 1.001, measured.max_acceleration_mps2 * 1.001, 0.0};
+  EXPECT_TRUE(Verify(traj, options).passed);
+  options.limits.max_speed_mps = DenseSample(traj).speed * 0.999;
+  const VerificationReport fail = Verify(traj, options);
+  EXPECT_FALSE(fail.passed);
+  ASSERT_EQ(fail.violations.size(), 1u);
+  EXPECT_NE(fail.violations[0].find("speed"), std::string::npos);
+}
+
+TEST(VerifyTest, ContinuityErrorAtJoints) {
+  PolynomialPiece a{1.0, CoeffMatrix::Zero(3, 3)}, b{1.0, CoeffMatrix::Zero(3, 3)};
+  a.coeffs.col(1) = Vec3(1, 0, 0);  // ends at x = 1 with v = 1
+  b.coeffs.col(0) = Vec3(1, 0, 0);
+  b.coeffs.col(1) = Vec3(1, 0, 0);
+  VerifyOptions options;
+  options.check_limits = false;
+  VerificationReport r = Verify(PiecewisePolynomial({a, b}), options);
+  EXPECT_TRUE(r.passed);
+  EXPECT_LT(r.continuity_error[0], 1e-15);
+  b.coeffs.col(0) = Vec3(1.1, 0, 0);  // position jump
+  b.coeffs.col(1) = Vec3(0.5, 0, 0);  // velocity jump
+  r = Verify(PiecewisePolynomial({a, b}), options);
+  EXPECT_FALSE(r.passed);
+  EXPECT_NEAR(r.continuity_error[0], 0.1, 1e-12);
+  EXPECT_NEAR(r.continuity_error[1], 0.5, 1e-12);
+  EXPECT_EQ(r.violations.size(), 2u);
+}
+
+TEST(VerifyTest, ClearanceLowerBoundIsBelowDenseMinimumAndClose) {
+  Rng rng(17);
+  const Vec3 obstacle(0.3, -0.2, 0.1);
+  const auto clearance = [&](const Vec3& p) { return (p - obstacle).norm() - 0.25; };
+  for (int trial = 0; trial < 20; ++trial) {
+    const PiecewisePolynomial traj = testing::RandomTrajectory(rng, 2, 5);
+    VerifyOptions options;
+    options.check_limits = false;
+    options.clearance_m = clearance;
+    options.min_clearance_m = -1e9;
+    const VerificationReport r = Verify(traj, options);
+    double dense = 1e9;
+    for (double t = 0; t <= traj.Duration(); t += traj.Duration() / 200000) {
+      dense = std::min(dense, clearance(traj.Evaluate(t)));
+    }
+    EXPECT_TRUE(r.clearance_checked);
+    EXPECT_LE(r.min_clearance_m, dense + 1e-12);
+    EXPECT_GE(r.min_clearance_m, dense - 0.05);  // at most the sample spacing below
+  }
+}
+
+TEST(VerifyTest, CorridorContainmentForBoxesAndSpheres) {
+  // A straight line from (0,0,0) to (2,0,0) in 2 s, as one piece.
+  PolynomialPiece line{2.0, CoeffMatrix::Zero(3, 4)};
+  line.coeffs.col(1) = Vec3(1, 0, 0);
+  const PiecewisePolynomial traj({line});
+  VerifyOptions options;
+  options.check_limits = false;
+  options.corridor = {Polytope::FromBox({Vec3(-0.5, -1, -1), Vec3(2.5, 1, 1)})};
+  VerificationReport r = Verify(traj, options);
+  EXPECT_TRUE(r.passed);
+  EXPECT_TRUE(r.corridor_checked);
+  EXPECT_NEAR(r.max_corridor_violation_m, -0.5, 1e-6);
+  options.corridor = {Polytope::FromBox({Vec3(-0.5, -1, -1), Vec3(1.7, 1, 1)})};
+  r = Verify(traj, options);
+  EXPECT_FALSE(r.passed);
+  EXPECT_NEAR(r.max_corridor_violation_m, 0.3, 1e-6);
+  options.corridor = {Sphere{Vec3(1, 0, 0), 1.2}};
+  r = Verify(traj, options);
+  EXPECT_TRUE(r.passed);
+  EXPECT_NEAR(r.max_corridor_violation_m, -0.2, 1e-6);
+  options.corridor = {Sphere{Vec3(1, 0, 0), 1.0}, Sphere{Vec3(1, 0, 0), 1.0}};
+  EXPECT_FALSE(Verify(traj, options).passed);  // region count != piece count
+}
+
+TEST(VerifyTest, InvalidTrajectoryFailsWithAReason) {
+  const VerificationReport r = Verify(PiecewisePolynomial(), VerifyOptions{});
+  EXPECT_FALSE(r.passed);
+  ASSERT_EQ(r.violations.size(), 1u);
+  EXPECT_NE(r.violations[0].find("no pieces"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace aloft
