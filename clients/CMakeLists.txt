@@ -1,1 +1,8 @@
+# Clients depend on the generated API and the trajectory evaluator only.
+aloft_library(client
+  SOURCES cpp/client.cc cpp/cloud_io.cc
+  DEPS aloft::proto aloft::convert aloft::trajectory gRPC::grpc++)
 
+add_executable(aloft cli/main.cc cli/mission.cc cli/args.cc)
+target_link_libraries(aloft PRIVATE aloft::client aloft::map)
+aloft_warnings(aloft)

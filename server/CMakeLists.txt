@@ -1,1 +1,13 @@
+# Proto <-> planner conversion: the one place that knows both (clients use it too).
+aloft_library(convert
+  SOURCES convert.cc
+  DEPS aloft::proto aloft::trajectory aloft::pipeline)
 
+aloft_library(server_core
+  SOURCES config.cc worker_pool.cc session.cc service.cc server.cc
+  DEPS aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
+       gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads)
+
+add_executable(aloftd main.cc)
+target_link_libraries(aloftd PRIVATE aloft::server_core)
+aloft_warnings(aloftd)

@@ -150,4 +150,60 @@ absl::StatusOr<MinSnapSolution> SolveMinSnap(const MinSnapProblem& problem) {
   return solution;
 }
 
+absl::StatusOr<MinSnapSolution> RefineSegmentTimes(MinSnapProblem& problem,
+                                                   const TimeRefinementOptions& options) {
+  ALOFT_ASSIGN_OR_RETURN(MinSnapSolution best, SolveMinSnap(problem));
+  const std::size_t n = problem.durations_s.size();
+  if (n < 2) return best;
+  const std::vector<double> initial = problem.durations_s;
+  const auto energy = [&](const std::vector<double>& t) -> absl::StatusOr<double> {
+    MinSnapProblem trial = problem;
+    trial.durations_s = t;
+    ALOFT_ASSIGN_OR_RETURN(MinSnapSolution s, SolveMinSnap(trial));
+    return s.snap_energy;
+  };
+  double step = 0.1;  // fraction of the mean duration moved per iteration
+  double total = 0.0;
+  for (double t : initial) total += t;
+  for (int it = 0; it < options.max_iterations; ++it) {
+    // Central-difference gradient in log-duration (scale-free).
+    Eigen::VectorXd g(static_cast<Eigen::Index>(n));
+    for (std::size_t i = 0; i < n; ++i) {
+      const double h = 1e-4 * problem.durations_s[i];
+      std::vector<double> up = problem.durations_s, down = problem.durations_s;
+      up[i] += h;
+      down[i] -= h;
+      ALOFT_ASSIGN_OR_RETURN(double e_up, energy(up));
+      ALOFT_ASSIGN_OR_RETURN(double e_down, energy(down));
+      g[static_cast<Eigen::Index>(i)] = (e_up - e_down) / (2 * h) * problem.durations_s[i];
+    }
+    // Keep the total time: move along the gradient's projection on sum(dT) = 0.
+    Eigen::VectorXd dt(static_cast<Eigen::Index>(n));
+    for (std::size_t i = 0; i < n; ++i) dt[static_cast<Eigen::Index>(i)] = -g[static_cast<Eigen::Index>(i)] * problem.durations_s[i];
+    dt.array() -= dt.mean();
+    if (dt.norm() == 0.0) break;
+    dt *= step * total / static_cast<double>(n) / dt.cwiseAbs().maxCoeff();
+    bool improved = false;
+    for (int backtrack = 0; backtrack < 12 && !improved; ++backtrack, dt *= 0.5) {
+      std::vector<double> trial = problem.durations_s;
+      bool valid = true;
+      for (std::size_t i = 0; i < n; ++i) {
+        trial[i] += dt[static_cast<Eigen::Index>(i)];
+        valid = valid && trial[i] >= options.min_fraction * initial[i];
+      }
+      if (!valid) continue;
+      ALOFT_ASSIGN_OR_RETURN(double e, energy(trial));
+      if (e < best.snap_energy) {
+        const double gain = (best.snap_energy - e) / best.snap_energy;
+        problem.durations_s = trial;
+        ALOFT_ASSIGN_OR_RETURN(best, SolveMinSnap(problem));
+        improved = true;
+        if (gain < options.relative_tolerance) return best;
+      }
+    }
+    if (!improved) break;
+  }
+  return best;
+}
+
 }  // namespace aloft

@@ -58,4 +58,21 @@ PiecewisePolynomial TrajectoryFromJointDerivatives(
 // INVALID_ARGUMENT on size mismatch, non-finite input or non-positive durations.
 absl::StatusOr<MinSnapSolution> SolveMinSnap(const MinSnapProblem& problem);
 
+struct TimeRefinementOptions {
+  int max_iterations = 30;
+  // No piece gets less than this fraction of its initial duration.
+  double min_fraction = 0.2;
+  // Stop when an iteration lowers the snap energy by less than this fraction.
+  double relative_tolerance = 1e-4;
+};
+
+// Redistributes the piece durations at a fixed total time so as to lower
+// the snap energy (projected gradient descent with backtracking; the
+// gradient with respect to each duration by central differences). Poor
+// ratios make minimum-snap pieces ring: overshoot and swing back between
+// waypoints. Returns the refined problem's solution; `problem.durations_s`
+// is updated.
+absl::StatusOr<MinSnapSolution> RefineSegmentTimes(MinSnapProblem& problem,
+                                                   const TimeRefinementOptions& options = {});
+
 }  // namespace aloft

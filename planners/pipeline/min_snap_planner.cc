@@ -62,6 +62,11 @@ absl::StatusOr<PlanResult> PlanMinSnap(const MinSnapPlannerInput& input,
   problem.goal = input.goal;
   problem.waypoints_m = input.waypoints_m;
   problem.durations_s = TrapezoidalSegmentTimes(points, lim);
+  const auto t_refine = std::chrono::steady_clock::now();
+  if (options.refine_times) {
+    ALOFT_RETURN_IF_ERROR(RefineSegmentTimes(problem).status());
+  }
+  result.timings.push_back({"time_refinement", SecondsSince(t_refine)});
 
   VerifyOptions verify = options.verify;
   verify.check_limits = true;

@@ -24,6 +24,9 @@ struct MinSnapPlannerOptions {
   // Each stretch overshoots the factor the limits need by this much, so the
   // loop ends in few iterations when boundary states make scaling inexact.
   double stretch_margin = 1.02;
+  // Redistribute the heuristic segment times to lower the snap energy
+  // before stretching (see RefineSegmentTimes).
+  bool refine_times = true;
   // Verification (clearance function, tolerance); limits are taken from above.
   VerifyOptions verify;
 };

@@ -92,3 +92,37 @@ TEST(MinSnapTest, RejectsBadInput) {
 
 }  // namespace
 }  // namespace aloft
+
+namespace aloft {
+namespace {
+
+TEST(RefineSegmentTimesTest, LowersEnergyKeepsTotalAndStopsRinging) {
+  // A zig-zag whose proportional times make the septic pieces ring: x is
+  // spaced evenly, yet the unrefined optimum moves backwards in x.
+  MinSnapProblem problem;
+  problem.start.position_m = Vec3(2, 10, 1.5);
+  problem.goal.position_m = Vec3(38, 10, 1.5);
+  problem.waypoints_m = {Vec3(12, 5, 2.0), Vec3(22, 15, 2.5), Vec3(32, 6, 2.0)};
+  problem.durations_s = {12.55, 14.57, 13.86, 8.47};
+  const auto before = SolveMinSnap(problem);
+  ASSERT_TRUE(before.ok());
+  const auto monotone_in_x = [](const PiecewisePolynomial& t) {
+    for (double s = 0; s + 0.1 <= t.Duration(); s += 0.1) {
+      if (t.Evaluate(s + 0.1).x() < t.Evaluate(s).x() - 1e-9) return false;
+    }
+    return true;
+  };
+  EXPECT_FALSE(monotone_in_x(before->trajectory));
+
+  const double total = 12.55 + 14.57 + 13.86 + 8.47;
+  const auto after = RefineSegmentTimes(problem);
+  ASSERT_TRUE(after.ok());
+  double refined_total = 0;
+  for (double t : problem.durations_s) refined_total += t;
+  EXPECT_NEAR(refined_total, total, 1e-9);
+  EXPECT_LT(after->snap_energy, before->snap_energy);
+  EXPECT_TRUE(monotone_in_x(after->trajectory));
+}
+
+}  // namespace
+}  // namespace aloft

@@ -1,0 +1,236 @@
+// aloft: command-line client of aloftd.
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <google/protobuf/util/json_util.h>
+
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "clients/cli/commands.h"
+#include "planners/map/forest.h"
+
+namespace aloft::cli {
+
+namespace {
+
+constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S] COMMAND ...
+
+Sessions
+  session create [--vehicle NAME] [--bounds X0,Y0,Z0,X1,Y1,Z1] [--resolution M]
+                 [--radius M] [--max-speed MPS] [--max-accel MPS2] [--max-jerk MPS3]
+  session get ID | session list | session delete ID
+Maps
+  upload --session ID [--replace] FILE      (FILE: .pcd, .ply or "x y z" text)
+  map-info --session ID
+Planning
+  plan --session ID --start X,Y,Z --goal X,Y,Z [--via X,Y,Z ...]
+       [--max-speed MPS] [--max-accel MPS2] [--native]
+Scenarios and demo
+  forest --out FILE.ply [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
+  mission [--seed N] [--keep-session]       (create, upload a forest, plan, verify)
+
+Results are printed as JSON. --server defaults to 127.0.0.1:50051.
+)";
+
+int Fail(const absl::Status& status) {
+  std::cerr << "aloft: " << absl::StatusCodeToString(status.code()) << ": " << status.message() << "\n";
+  return 1;
+}
+
+int SessionCommand(client::Client& client, const Args& args) {
+  if (args.positional.size() < 2) return Fail(absl::InvalidArgumentError("session needs a subcommand"));
+  const std::string& sub = args.positional[1];
+  if (sub == "create") {
+    absl::Status status;
+    const v1::SessionParams params = SessionParamsFromArgs(args, &status);
+    if (!status.ok()) return Fail(status);
+    auto info = client.CreateSession(params);
+    if (!info.ok()) return Fail(info.status());
+    PrintJson(*info);
+    return 0;
+  }
+  if (sub == "list") {
+    auto list = client.ListSessions();
+    if (!list.ok()) return Fail(list.status());
+    v1::ListSessionsResponse resp;
+    for (const auto& s : *list) *resp.add_sessions() = s;
+    PrintJson(resp);
+    return 0;
+  }
+  if (args.positional.size() < 3) return Fail(absl::InvalidArgumentError("session " + sub + " needs an ID"));
+  const std::string& id = args.positional[2];
+  if (sub == "get") {
+    auto info = client.GetSession(id);
+    if (!info.ok()) return Fail(info.status());
+    PrintJson(*info);
+    return 0;
+  }
+  if (sub == "delete") {
+    if (absl::Status s = client.DeleteSession(id); !s.ok()) return Fail(s);
+    std::cout << "{\"deleted\": \"" << id << "\"}\n";
+    return 0;
+  }
+  return Fail(absl::InvalidArgumentError("unknown session subcommand '" + sub + "'"));
+}
+
+int PlanCommand(client::Client& client, const Args& args) {
+  v1::PlanTrajectoryRequest req;
+  req.set_session_id(args.Get("session"));
+  req.set_planner(v1::MIN_SNAP_WAYPOINTS);
+  req.set_include_native(args.Has("native"));
+  auto start = args.GetVec3("start");
+  auto goal = args.GetVec3("goal");
+  if (!start.ok()) return Fail(start.status());
+  if (!goal.ok()) return Fail(goal.status());
+  req.mutable_start()->mutable_position_m()->set_x(start->x());
+  req.mutable_start()->mutable_position_m()->set_y(start->y());
+  req.mutable_start()->mutable_position_m()->set_z(start->z());
+  req.mutable_goal()->mutable_position_m()->set_x(goal->x());
+  req.mutable_goal()->mutable_position_m()->set_y(goal->y());
+  req.mutable_goal()->mutable_position_m()->set_z(goal->z());
+  if (args.Has("via")) {
+    for (const auto& text : args.flags.at("via")) {
+      auto v = ParseVec3(text);
+      if (!v.ok()) return Fail(v.status());
+      auto* w = req.add_waypoints_m();
+      w->set_x(v->x());
+      w->set_y(v->y());
+      w->set_z(v->z());
+    }
+  }
+  if (args.Has("max-speed") || args.Has("max-accel")) {
+    auto v = args.GetDouble("max-speed", 2.0);
+    auto a = args.GetDouble("max-accel", 2.0);
+    if (!v.ok()) return Fail(v.status());
+    if (!a.ok()) return Fail(a.status());
+    req.mutable_limits()->set_max_speed_mps(*v);
+    req.mutable_limits()->set_max_acceleration_mps2(*a);
+  }
+  auto resp = client.PlanTrajectory(req);
+  if (!resp.ok()) return Fail(resp.status());
+  PrintJson(*resp);
+  return resp->envelope().outcome() == v1::SUCCESS ? 0 : 3;
+}
+
+int ForestCommand(const Args& args) {
+  ForestOptions options;
+  auto seed = args.GetInt("seed", 1);
+  auto pillars = args.GetInt("pillars", options.pillar_count);
+  if (!seed.ok()) return Fail(seed.status());
+  if (!pillars.ok()) return Fail(pillars.status());
+  options.pillar_count = static_cast<int>(*pillars);
+  if (args.Has("bounds")) {
+    auto b = ParseNumbers(args.Get("bounds"), 6);
+    if (!b.ok()) return Fail(b.status());
+    options.bounds = {Vec3((*b)[0], (*b)[1], (*b)[2]), Vec3((*b)[3], (*b)[4], (*b)[5])};
+  }
+  if (args.Has("lane")) {
+    for (const auto& part : absl::StrSplit(args.Get("lane"), ';')) {
+      auto v = ParseVec3(std::string(part));
+      if (!v.ok()) return Fail(v.status());
+      options.keep_clear_path_m.push_back(*v);
+    }
+  }
+  if (!args.Has("out")) return Fail(absl::InvalidArgumentError("forest needs --out FILE.ply"));
+  Rng rng(static_cast<std::uint64_t>(*seed));
+  const Forest forest = GenerateForest(options, rng);
+  if (absl::Status s = client::WritePly(args.Get("out"), forest.cloud); !s.ok()) return Fail(s);
+  std::cout << absl::StrFormat("{\"file\": \"%s\", \"pillars\": %d, \"points\": %d}\n", args.Get("out"),
+                               forest.pillars.size(), forest.cloud.size());
+  return 0;
+}
+
+}  // namespace
+
+void PrintJson(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.add_whitespace = true;
+  options.preserve_proto_field_names = true;
+  std::string json;
+  (void)google::protobuf::util::MessageToJsonString(message, &json, options);
+  std::cout << json;
+}
+
+v1::SessionParams SessionParamsFromArgs(const Args& args, absl::Status* status) {
+  v1::SessionParams p;
+  p.set_vehicle(args.Get("vehicle", "cli"));
+  std::vector<double> b = {0, 0, 0, 50, 50, 5};
+  if (args.Has("bounds")) {
+    auto parsed = ParseNumbers(args.Get("bounds"), 6);
+    if (!parsed.ok()) {
+      *status = parsed.status();
+      return p;
+    }
+    b = *parsed;
+  }
+  p.mutable_bounds()->mutable_min_m()->set_x(b[0]);
+  p.mutable_bounds()->mutable_min_m()->set_y(b[1]);
+  p.mutable_bounds()->mutable_min_m()->set_z(b[2]);
+  p.mutable_bounds()->mutable_max_m()->set_x(b[3]);
+  p.mutable_bounds()->mutable_max_m()->set_y(b[4]);
+  p.mutable_bounds()->mutable_max_m()->set_z(b[5]);
+  for (const auto& [flag, fallback, setter] :
+       std::vector<std::tuple<const char*, double, void (*)(v1::SessionParams&, double)>>{
+           {"resolution", 0.2, [](v1::SessionParams& q, double v) { q.set_resolution_m(v); }},
+           {"radius", 0.3, [](v1::SessionParams& q, double v) { q.set_robot_radius_m(v); }},
+           {"max-speed", 2.0, [](v1::SessionParams& q, double v) { q.mutable_limits()->set_max_speed_mps(v); }},
+           {"max-accel", 2.0, [](v1::SessionParams& q, double v) { q.mutable_limits()->set_max_acceleration_mps2(v); }},
+           {"max-jerk", 0.0, [](v1::SessionParams& q, double v) { q.mutable_limits()->set_max_jerk_mps3(v); }},
+       }) {
+    auto v = args.GetDouble(flag, fallback);
+    if (!v.ok()) {
+      *status = v.status();
+      return p;
+    }
+    setter(p, *v);
+  }
+  *status = absl::OkStatus();
+  return p;
+}
+
+int Main(int argc, char** argv) {
+  std::vector<std::string> tokens(argv + 1, argv + argc);
+  if (tokens.empty() || tokens[0] == "--help" || tokens[0] == "-h" || tokens[0] == "help") {
+    std::cout << kUsage;
+    return tokens.empty() ? 2 : 0;
+  }
+  auto args = ParseArgs(tokens, {"replace", "native", "keep-session"});
+  if (!args.ok()) return Fail(args.status());
+  if (args->positional.empty()) {
+    std::cerr << kUsage;
+    return 2;
+  }
+  auto timeout = args->GetDouble("timeout", 30.0);
+  if (!timeout.ok() || *timeout <= 0) return Fail(absl::InvalidArgumentError("--timeout must be > 0 seconds"));
+  client::ClientOptions options;
+  options.timeout = std::chrono::duration<double>(*timeout);
+  client::Client client = client::Client::Connect(args->Get("server", "127.0.0.1:50051"), options);
+
+  const std::string& command = args->positional[0];
+  if (command == "session") return SessionCommand(client, *args);
+  if (command == "upload") {
+    if (args->positional.size() < 2) return Fail(absl::InvalidArgumentError("upload needs a FILE"));
+    client::UploadOptions upload;
+    upload.replace = args->Has("replace");
+    auto resp = client.UploadFile(args->Get("session"), args->positional[1], upload);
+    if (!resp.ok()) return Fail(resp.status());
+    PrintJson(*resp);
+    return 0;
+  }
+  if (command == "map-info") {
+    auto resp = client.GetMapInfo(args->Get("session"));
+    if (!resp.ok()) return Fail(resp.status());
+    PrintJson(*resp);
+    return 0;
+  }
+  if (command == "plan") return PlanCommand(client, *args);
+  if (command == "forest") return ForestCommand(*args);
+  if (command == "mission") return RunMission(client, *args);
+  std::cerr << "aloft: unknown command '" << command << "'\n\n" << kUsage;
+  return 2;
+}
+
+}  // namespace aloft::cli
+
+int main(int argc, char** argv) { return aloft::cli::Main(argc, argv); }

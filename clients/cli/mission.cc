@@ -1,0 +1,116 @@
+// `aloft mission`: the end-to-end demo. Creates a session, generates a seeded
+// forest with a flyable lane, uploads it as a point cloud, plans a verified
+// minimum-snap trajectory along the lane, evaluates setpoints from the
+// returned polynomial and prints a readable summary.
+#include <iostream>
+
+#include "absl/strings/str_format.h"
+#include "clients/cli/commands.h"
+#include "planners/map/forest.h"
+
+namespace aloft::cli {
+
+namespace {
+
+void SetVec(v1::Vec3* out, const Vec3& v) {
+  out->set_x(v.x());
+  out->set_y(v.y());
+  out->set_z(v.z());
+}
+
+int Fail(const char* step, const absl::Status& s) {
+  std::cerr << "mission: " << step << " failed: " << absl::StatusCodeToString(s.code()) << ": "
+            << s.message() << "\n";
+  return 1;
+}
+
+}  // namespace
+
+int RunMission(client::Client& client, const Args& args) {
+  auto seed = args.GetInt("seed", 7);
+  if (!seed.ok()) return Fail("parsing --seed", seed.status());
+
+  // The scenario: a 40 x 20 x 5 m forest, a lane through it.
+  const Box bounds{Vec3(0, 0, 0), Vec3(40, 20, 5)};
+  const std::vector<Vec3> route = {Vec3(2, 10, 1.5), Vec3(12, 5, 2.0), Vec3(22, 15, 2.5),
+                                   Vec3(32, 6, 2.0), Vec3(38, 10, 1.5)};
+  Args session_args = args;
+  session_args.flags["bounds"] = {"0,0,0,40,20,5"};
+  session_args.flags["vehicle"] = {"demo-quadrotor"};
+  absl::Status status;
+  const v1::SessionParams params = SessionParamsFromArgs(session_args, &status);
+  if (!status.ok()) return Fail("reading session options", status);
+
+  auto session = client::Session::Create(client, params);
+  if (!session.ok()) return Fail("CreateSession", session.status());
+  std::cout << absl::StrFormat("session      %s (robot radius %.2f m, limits %.1f m/s, %.1f m/s^2)\n",
+                               session->id(), params.robot_radius_m(),
+                               params.limits().max_speed_mps(),
+                               params.limits().max_acceleration_mps2());
+
+  ForestOptions forest_options;
+  forest_options.bounds = bounds;
+  forest_options.pillar_count = 160;
+  forest_options.keep_clear_path_m = route;
+  forest_options.keep_clear_m = 1.5;
+  Rng rng(static_cast<std::uint64_t>(*seed));
+  const Forest forest = GenerateForest(forest_options, rng);
+  auto upload = session->Upload(forest.cloud);
+  if (!upload.ok()) return Fail("UploadPointCloud", upload.status());
+  std::cout << absl::StrFormat("map          %d pillars, %d points uploaded, %d stored (%.1f ms ingest)\n",
+                               forest.pillars.size(), upload->points_received(),
+                               upload->session_point_count(), upload->ingest_s() * 1e3);
+
+  v1::PlanTrajectoryRequest req;
+  req.set_planner(v1::MIN_SNAP_WAYPOINTS);
+  SetVec(req.mutable_start()->mutable_position_m(), route.front());
+  SetVec(req.mutable_goal()->mutable_position_m(), route.back());
+  for (std::size_t i = 1; i + 1 < route.size(); ++i) SetVec(req.add_waypoints_m(), route[i]);
+  auto plan = session->Plan(req);
+  if (!plan.ok()) return Fail("PlanTrajectory", plan.status());
+
+  const v1::PlanResponseEnvelope& env = plan->envelope();
+  const v1::VerificationReport& rep = env.verification();
+  std::cout << absl::StrFormat("plan         %s: %s\n", v1::Outcome_Name(env.outcome()), env.reason());
+  std::cout << absl::StrFormat("trajectory   %d pieces, %.2f s, %.2f m, jerk energy %.2f m^2/s^5\n",
+                               plan->trajectory().pieces_size(), rep.duration_s(), rep.length_m(),
+                               rep.jerk_energy());
+  std::cout << "verification (independent, certified bounds)\n";
+  std::cout << absl::StrFormat("  max speed         %.3f m/s    (limit %.3f)\n", rep.max_speed_mps(),
+                               params.limits().max_speed_mps());
+  std::cout << absl::StrFormat("  max acceleration  %.3f m/s^2  (limit %.3f)\n",
+                               rep.max_acceleration_mps2(), params.limits().max_acceleration_mps2());
+  std::cout << absl::StrFormat("  min clearance     %.3f m      (%s)\n", rep.min_clearance_m(),
+                               rep.clearance_checked() ? "checked against the cloud" : "no map");
+  std::string continuity;
+  for (int k = 0; k < rep.continuity_error_size(); ++k) {
+    continuity += absl::StrFormat("%sC%d %.1e", k ? ", " : "", k, rep.continuity_error(k));
+  }
+  std::cout << absl::StrFormat("  continuity        %s\n", continuity);
+  std::cout << absl::StrFormat("  passed            %s\n", rep.passed() ? "yes" : "NO");
+  for (const auto& v : rep.violations()) std::cout << "  violation: " << v << "\n";
+  std::string timings;
+  for (const auto& t : env.timings()) timings += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
+  std::cout << "timings     " << timings << "\n";
+
+  // Setpoints evaluated on the client from the universal form.
+  auto traj = client::ToTrajectory(plan->trajectory());
+  if (!traj.ok()) return Fail("decoding the trajectory", traj.status());
+  std::cout << "setpoints    t [s]      position [m]              velocity [m/s]\n";
+  const double duration = traj->Duration();
+  for (double t = 0.0;; t = std::min(duration, t + 4.0)) {
+    const Vec3 p = traj->Evaluate(t), v = traj->Evaluate(t, 1);
+    std::cout << absl::StrFormat("          %7.2f   (%6.2f, %6.2f, %5.2f)   (%5.2f, %5.2f, %5.2f)\n", t,
+                                 p.x(), p.y(), p.z(), v.x(), v.y(), v.z());
+    if (t >= duration) break;
+  }
+
+  if (!args.Has("keep-session")) {
+    if (absl::Status s = session->Delete(); !s.ok()) return Fail("DeleteSession", s);
+  }
+  const bool ok = env.outcome() == v1::SUCCESS && rep.passed();
+  std::cout << (ok ? "mission      OK: verified trajectory\n" : "mission      FAILED\n");
+  return ok ? 0 : 1;
+}
+
+}  // namespace aloft::cli

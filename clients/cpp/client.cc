@@ -1,0 +1,134 @@
+#include "clients/cpp/client.h"
+
+#include "server/convert.h"
+
+namespace aloft::client {
+
+absl::Status FromGrpc(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+Client::Client(std::shared_ptr<grpc::Channel> channel, ClientOptions options)
+    : channel_(std::move(channel)), stub_(v1::Planner::NewStub(channel_)), options_(options) {}
+
+Client Client::Connect(const std::string& address, ClientOptions options) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(256 << 20);
+  return Client(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args), options);
+}
+
+void Client::Prepare(grpc::ClientContext* ctx) const {
+  ctx->set_deadline(std::chrono::system_clock::now() +
+                    std::chrono::duration_cast<std::chrono::system_clock::duration>(options_.timeout));
+}
+
+absl::StatusOr<v1::SessionInfo> Client::CreateSession(const v1::SessionParams& params) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::CreateSessionRequest req;
+  *req.mutable_params() = params;
+  v1::CreateSessionResponse resp;
+  if (absl::Status s = FromGrpc(stub_->CreateSession(&ctx, req, &resp)); !s.ok()) return s;
+  return resp.session();
+}
+
+absl::StatusOr<v1::SessionInfo> Client::GetSession(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::GetSessionRequest req;
+  req.set_session_id(session_id);
+  v1::GetSessionResponse resp;
+  if (absl::Status s = FromGrpc(stub_->GetSession(&ctx, req, &resp)); !s.ok()) return s;
+  return resp.session();
+}
+
+absl::StatusOr<std::vector<v1::SessionInfo>> Client::ListSessions() {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::ListSessionsResponse resp;
+  if (absl::Status s = FromGrpc(stub_->ListSessions(&ctx, {}, &resp)); !s.ok()) return s;
+  return std::vector<v1::SessionInfo>(resp.sessions().begin(), resp.sessions().end());
+}
+
+absl::Status Client::DeleteSession(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::DeleteSessionRequest req;
+  req.set_session_id(session_id);
+  v1::DeleteSessionResponse resp;
+  return FromGrpc(stub_->DeleteSession(&ctx, req, &resp));
+}
+
+absl::StatusOr<v1::UploadPointCloudResponse> Client::UploadPoints(
+    const std::string& session_id, const std::vector<Point3f>& points, const UploadOptions& options) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::UploadPointCloudResponse resp;
+  auto writer = stub_->UploadPointCloud(&ctx, &resp);
+  const std::size_t per_chunk = std::max<std::size_t>(1, options_.upload_chunk_bytes / 12);
+  std::size_t sent = 0;
+  bool first = true;
+  // The header goes with the first chunk; an empty cloud still sends it.
+  while (first || sent < points.size()) {
+    v1::PointCloudChunk chunk;
+    if (first) {
+      auto* h = chunk.mutable_header();
+      h->set_session_id(session_id);
+      h->set_frame_id("world");
+      h->set_sequence(options.sequence);
+      h->set_expected_points(points.size());
+      h->set_replace(options.replace);
+      h->mutable_sensor_origin_m()->set_x(options.sensor_origin_m.x());
+      h->mutable_sensor_origin_m()->set_y(options.sensor_origin_m.y());
+      h->mutable_sensor_origin_m()->set_z(options.sensor_origin_m.z());
+      first = false;
+    }
+    const std::size_t n = std::min(per_chunk, points.size() - sent);
+    chunk.set_xyz_f32(PackXyzF32(points.data() + sent, n));
+    sent += n;
+    if (!writer->Write(chunk)) break;  // the server ended the call; Finish says why
+  }
+  writer->WritesDone();
+  if (absl::Status s = FromGrpc(writer->Finish()); !s.ok()) return s;
+  return resp;
+}
+
+absl::StatusOr<v1::UploadPointCloudResponse> Client::UploadFile(const std::string& session_id,
+                                                                const std::string& path,
+                                                                const UploadOptions& options) {
+  auto points = ReadPointCloudFile(path);
+  if (!points.ok()) return points.status();
+  return UploadPoints(session_id, *points, options);
+}
+
+absl::StatusOr<v1::GetMapInfoResponse> Client::GetMapInfo(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::GetMapInfoRequest req;
+  req.set_session_id(session_id);
+  v1::GetMapInfoResponse resp;
+  if (absl::Status s = FromGrpc(stub_->GetMapInfo(&ctx, req, &resp)); !s.ok()) return s;
+  return resp;
+}
+
+absl::StatusOr<v1::PlanTrajectoryResponse> Client::PlanTrajectory(
+    const v1::PlanTrajectoryRequest& request) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::PlanTrajectoryResponse resp;
+  if (absl::Status s = FromGrpc(stub_->PlanTrajectory(&ctx, request, &resp)); !s.ok()) return s;
+  return resp;
+}
+
+absl::StatusOr<Session> Session::Create(Client& client, const v1::SessionParams& params) {
+  auto info = client.CreateSession(params);
+  if (!info.ok()) return info.status();
+  return Session(&client, *std::move(info));
+}
+
+absl::StatusOr<PiecewisePolynomial> ToTrajectory(const v1::Trajectory& trajectory) {
+  return convert::FromProto(trajectory);
+}
+
+}  // namespace aloft::client

@@ -1,0 +1,96 @@
+// C++ client of aloft.v1.Planner: a connection, session handles, point
+// uploads (chunked), planning, and evaluation of returned trajectories.
+#pragma once
+
+#include <chrono>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <grpcpp/grpcpp.h>
+
+#include "absl/status/statusor.h"
+#include "aloft/v1/planner.grpc.pb.h"
+#include "clients/cpp/cloud_io.h"
+#include "planners/trajectory/polynomial.h"
+
+namespace aloft::client {
+
+struct ClientOptions {
+  // Deadline of each call.
+  std::chrono::duration<double> timeout{30.0};
+  // Bytes of point data per stream message (12 bytes a point).
+  std::size_t upload_chunk_bytes = 1 << 20;
+};
+
+struct UploadOptions {
+  bool replace = false;
+  std::uint64_t sequence = 0;
+  Eigen::Vector3d sensor_origin_m = Eigen::Vector3d::Zero();
+};
+
+// gRPC status as absl::Status (same codes), keeping the server's message.
+absl::Status FromGrpc(const grpc::Status& status);
+
+class Client {
+ public:
+  Client(std::shared_ptr<grpc::Channel> channel, ClientOptions options = {});
+  // Insecure channel to host:port.
+  static Client Connect(const std::string& address, ClientOptions options = {});
+
+  absl::StatusOr<v1::SessionInfo> CreateSession(const v1::SessionParams& params);
+  absl::StatusOr<v1::SessionInfo> GetSession(const std::string& session_id);
+  absl::StatusOr<std::vector<v1::SessionInfo>> ListSessions();
+  absl::Status DeleteSession(const std::string& session_id);
+
+  absl::StatusOr<v1::UploadPointCloudResponse> UploadPoints(const std::string& session_id,
+                                                            const std::vector<Point3f>& points,
+                                                            const UploadOptions& options = {});
+  absl::StatusOr<v1::UploadPointCloudResponse> UploadFile(const std::string& session_id,
+                                                          const std::string& path,
+                                                          const UploadOptions& options = {});
+  absl::StatusOr<v1::GetMapInfoResponse> GetMapInfo(const std::string& session_id);
+  absl::StatusOr<v1::PlanTrajectoryResponse> PlanTrajectory(const v1::PlanTrajectoryRequest& request);
+
+  v1::Planner::Stub& stub() { return *stub_; }
+
+ private:
+  void Prepare(grpc::ClientContext* ctx) const;
+
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Planner::Stub> stub_;
+  ClientOptions options_;
+};
+
+// A session on a server, deleted by the caller when done (Delete()).
+class Session {
+ public:
+  static absl::StatusOr<Session> Create(Client& client, const v1::SessionParams& params);
+  const std::string& id() const { return info_.session_id(); }
+  const v1::SessionInfo& info() const { return info_; }
+
+  absl::StatusOr<v1::UploadPointCloudResponse> Upload(const std::vector<Point3f>& points,
+                                                      const UploadOptions& options = {}) {
+    return client_->UploadPoints(id(), points, options);
+  }
+  absl::StatusOr<v1::UploadPointCloudResponse> UploadFile(const std::string& path) {
+    return client_->UploadFile(id(), path);
+  }
+  // Fills in the session id.
+  absl::StatusOr<v1::PlanTrajectoryResponse> Plan(v1::PlanTrajectoryRequest request) {
+    request.set_session_id(id());
+    return client_->PlanTrajectory(request);
+  }
+  absl::Status Delete() { return client_->DeleteSession(id()); }
+
+ private:
+  Session(Client* client, v1::SessionInfo info) : client_(client), info_(std::move(info)) {}
+  Client* client_;
+  v1::SessionInfo info_;
+};
+
+// The universal form of a returned trajectory, ready to evaluate
+// (PiecewisePolynomial::Evaluate(t, order)).
+absl::StatusOr<PiecewisePolynomial> ToTrajectory(const v1::Trajectory& trajectory);
+
+}  // namespace aloft::client

@@ -1,0 +1,48 @@
+// aloftd configuration: built-in defaults, then a YAML file, then
+// command-line overrides (--key=value, dotted keys as in the file). Every
+// value is validated at start-up; unknown keys are refused by name.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+
+namespace aloft::server {
+
+struct SessionConfig {
+  int max_sessions = 256;
+  double idle_ttl_s = 600.0;
+  // Raw points a session may hold.
+  std::int64_t max_points = 10'000'000;
+  // Pending requests one session may queue behind the one running.
+  int max_queued_requests = 16;
+};
+
+struct Config {
+  std::string listen_address = "127.0.0.1:50051";
+  int worker_threads = 2;
+  // Requests waiting for a worker across all sessions; beyond this a request
+  // is answered RESOURCE_EXHAUSTED.
+  int queue_capacity = 256;
+  std::int64_t max_receive_message_bytes = 64LL << 20;
+  double shutdown_grace_s = 10.0;
+  std::string log_level = "info";
+  // When set, the bound port is written here once the server listens (for
+  // scripts that start aloftd on port 0).
+  std::string port_file;
+  SessionConfig sessions;
+};
+
+// Documentation of every key: name, type, range, default (for --help).
+std::string ConfigHelp();
+
+// yaml_path may be empty (defaults only). overrides are "key=value" strings.
+absl::StatusOr<Config> LoadConfig(const std::string& yaml_path,
+                                  const std::vector<std::string>& overrides);
+// Same, from YAML text (tests).
+absl::StatusOr<Config> ParseConfig(const std::string& yaml_text,
+                                   const std::vector<std::string>& overrides);
+
+}  // namespace aloft::server

@@ -1,0 +1,58 @@
+#include "server/server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+
+#include "absl/strings/str_format.h"
+
+namespace aloft::server {
+
+AloftServer::AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log,
+                         std::uint64_t seed)
+    : config_(config),
+      log_(std::move(log)),
+      sessions_(config.sessions, seed),
+      pool_(config.worker_threads, static_cast<std::size_t>(config.queue_capacity)),
+      service_(config, sessions_, pool_, log_) {}
+
+absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& config,
+                                                                std::shared_ptr<spdlog::logger> log,
+                                                                std::uint64_t seed) {
+  std::unique_ptr<AloftServer> s(new AloftServer(config, std::move(log), seed));
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(config.listen_address, grpc::InsecureServerCredentials(), &s->port_);
+  builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_receive_message_bytes));
+  builder.RegisterService(&s->service_);
+  s->server_ = builder.BuildAndStart();
+  if (!s->server_ || s->port_ == 0) {
+    return absl::UnavailableError(
+        absl::StrFormat("cannot listen on '%s' (address in use or invalid)", config.listen_address));
+  }
+  s->server_->GetHealthCheckService()->SetServingStatus(true);
+  auto* raw_log = s->log_.get();
+  s->sessions_.StartReaper([raw_log](const std::string& id) {
+    raw_log->info("session {} expired after its idle TTL", id);
+  });
+  s->log_->info("aloftd listening on port {} ({} workers, queue {}, max message {} bytes)", s->port_,
+                config.worker_threads, config.queue_capacity, config.max_receive_message_bytes);
+  return s;
+}
+
+void AloftServer::Shutdown(std::chrono::duration<double> grace) {
+  if (stopped_) return;
+  stopped_ = true;
+  log_->info("draining: refusing new calls, {:.1f} s grace for in-flight ones", grace.count());
+  service_.SetDraining();
+  server_->GetHealthCheckService()->SetServingStatus(false);
+  server_->Shutdown(std::chrono::system_clock::now() +
+                    std::chrono::duration_cast<std::chrono::system_clock::duration>(grace));
+  pool_.Shutdown();
+  log_->info("aloftd stopped");
+}
+
+AloftServer::~AloftServer() { Shutdown(std::chrono::seconds(0)); }
+
+}  // namespace aloft::server

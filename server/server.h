@@ -1,0 +1,49 @@
+// aloftd as a library: the same object runs in the daemon and in-process in
+// the contract tests.
+#pragma once
+
+#include <chrono>
+#include <memory>
+
+#include <grpcpp/grpcpp.h>
+#include <spdlog/logger.h>
+
+#include "absl/status/statusor.h"
+#include "server/config.h"
+#include "server/service.h"
+#include "server/session.h"
+#include "server/worker_pool.h"
+
+namespace aloft::server {
+
+class AloftServer {
+ public:
+  // Binds, starts the workers and the session reaper. UNAVAILABLE when the
+  // address cannot be bound.
+  static absl::StatusOr<std::unique_ptr<AloftServer>> Start(const Config& config,
+                                                            std::shared_ptr<spdlog::logger> log,
+                                                            std::uint64_t seed = 1);
+  ~AloftServer();
+
+  int port() const { return port_; }
+  const Config& config() const { return config_; }
+
+  // Graceful stop: health NOT_SERVING, new calls refused, in-flight calls get
+  // `grace` to finish and are then cancelled (their planners see the cancel
+  // through their StopCondition); then the workers are joined. Idempotent.
+  void Shutdown(std::chrono::duration<double> grace);
+
+ private:
+  AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log, std::uint64_t seed);
+
+  const Config config_;
+  std::shared_ptr<spdlog::logger> log_;
+  SessionManager sessions_;
+  WorkerPool pool_;
+  PlannerService service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  bool stopped_ = false;
+};
+
+}  // namespace aloft::server

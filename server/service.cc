@@ -1,0 +1,546 @@
+#include "server/service.h"
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include <spdlog/spdlog.h>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+#include "planners/pipeline/min_snap_planner.h"
+#include "server/convert.h"
+
+namespace aloft::server {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// Little-endian float32 from 4 bytes, independent of the host's byte order.
+float ReadF32LE(const char* p) {
+  const auto* u = reinterpret_cast<const unsigned char*>(p);
+  const std::uint32_t bits = static_cast<std::uint32_t>(u[0]) | (static_cast<std::uint32_t>(u[1]) << 8) |
+                             (static_cast<std::uint32_t>(u[2]) << 16) |
+                             (static_cast<std::uint32_t>(u[3]) << 24);
+  float f;
+  std::memcpy(&f, &bits, sizeof f);
+  return f;
+}
+
+absl::Status Unimplemented(const char* capability) {
+  return absl::UnimplementedError(absl::StrFormat(
+      "%s is not available in this aloftd build yet; see docs/api.md for what each RPC needs",
+      capability));
+}
+
+absl::StatusOr<Layer> LayerFromProto(int layer) {
+  switch (layer) {
+    case v1::MAP_LAYER_RAW_POINTS: return Layer::kRawPoints;
+    case v1::MAP_LAYER_POINT_CLOUD: return Layer::kPointCloud;
+    case v1::MAP_LAYER_OCCUPANCY: return Layer::kOccupancy;
+    case v1::MAP_LAYER_ESDF: return Layer::kEsdf;
+    default:
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "unknown map layer %d; use RAW_POINTS, POINT_CLOUD, OCCUPANCY or ESDF", layer));
+  }
+}
+
+v1::MapLayer LayerToProto(Layer layer) {
+  switch (layer) {
+    case Layer::kRawPoints: return v1::MAP_LAYER_RAW_POINTS;
+    case Layer::kPointCloud: return v1::MAP_LAYER_POINT_CLOUD;
+    case Layer::kOccupancy: return v1::MAP_LAYER_OCCUPANCY;
+    case Layer::kEsdf: return v1::MAP_LAYER_ESDF;
+  }
+  return v1::MAP_LAYER_UNSPECIFIED;
+}
+
+absl::StatusOr<SessionParams> ParamsFromProto(const v1::SessionParams& p) {
+  SessionParams out;
+  out.vehicle = p.vehicle();
+  if (!p.has_bounds()) return absl::InvalidArgumentError("params.bounds is required");
+  out.bounds = convert::FromProto(p.bounds());
+  out.resolution_m = p.resolution_m();
+  out.robot_radius_m = p.robot_radius_m();
+  if (!p.has_limits()) return absl::InvalidArgumentError("params.limits is required");
+  out.limits = convert::FromProto(p.limits());
+  if (p.layers_size() > 0) out.layers.clear();
+  for (int layer : p.layers()) {
+    ALOFT_ASSIGN_OR_RETURN(Layer l, LayerFromProto(layer));
+    out.layers.push_back(l);
+  }
+  return out;
+}
+
+void InfoToProto(const Session& s, double idle_ttl_s, v1::SessionInfo* out) {
+  out->set_session_id(s.id());
+  v1::SessionParams* p = out->mutable_params();
+  p->set_vehicle(s.params().vehicle);
+  convert::ToProto(s.params().bounds, p->mutable_bounds());
+  p->set_resolution_m(s.params().resolution_m);
+  p->set_robot_radius_m(s.params().robot_radius_m);
+  convert::ToProto(s.params().limits, p->mutable_limits());
+  for (Layer l : s.params().layers) p->add_layers(LayerToProto(l));
+  out->set_created_unix_s(s.created_unix_s());
+  out->set_last_used_unix_s(s.last_used_unix_s());
+  out->set_idle_ttl_s(idle_ttl_s);
+  out->set_point_count(s.point_count());
+  out->set_requests_served(s.requests_served());
+}
+
+absl::Status CheckInBounds(const char* what, const Vec3& p, const Box& bounds) {
+  if (bounds.Contains(p)) return absl::OkStatus();
+  return absl::OutOfRangeError(absl::StrFormat(
+      "%s (%g, %g, %g) lies outside the session's map bounds [%g, %g] x [%g, %g] x [%g, %g]", what,
+      p.x(), p.y(), p.z(), bounds.min_m.x(), bounds.max_m.x(), bounds.min_m.y(), bounds.max_m.y(),
+      bounds.min_m.z(), bounds.max_m.z()));
+}
+
+absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Session& session,
+                                  const SessionMaps& maps, const StopCondition& stop,
+                                  v1::PlanTrajectoryResponse* resp) {
+  const SessionParams& params = session.params();
+  MinSnapPlannerInput input;
+  input.start = convert::FromProto(req.start());
+  input.goal = convert::FromProto(req.goal());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", input.start.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal", input.goal.position_m, params.bounds));
+  for (int i = 0; i < req.waypoints_m_size(); ++i) {
+    const Vec3 w = convert::FromProto(req.waypoints_m(i));
+    ALOFT_RETURN_IF_ERROR(CheckFinite(absl::StrFormat("waypoints_m[%d]", i), w));
+    ALOFT_RETURN_IF_ERROR(CheckInBounds(absl::StrFormat("waypoints_m[%d]", i).c_str(), w, params.bounds));
+    input.waypoints_m.push_back(w);
+  }
+
+  MinSnapPlannerOptions options;
+  options.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(options.limits));
+  if (!maps.raw.points().empty()) {
+    const double radius_m = params.robot_radius_m;
+    options.verify.clearance_m = [&maps, radius_m](const Vec3& p) {
+      return maps.raw.NearestDistanceBruteForce(p) - radius_m;
+    };
+    for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", input.start.position_m},
+                                  {"goal", input.goal.position_m}}) {
+      const double c = options.verify.clearance_m(p);
+      if (c < 0) {
+        return absl::FailedPreconditionError(absl::StrFormat(
+            "%s (%g, %g, %g) is in collision: nearest map point %.3f m away, robot radius %.3f m",
+            what, p.x(), p.y(), p.z(), c + radius_m, radius_m));
+      }
+    }
+  }
+
+  ALOFT_ASSIGN_OR_RETURN(PlanResult result, PlanMinSnap(input, options, stop));
+  convert::ToProto(result, resp->mutable_envelope());
+  if (!result.trajectory.empty()) {
+    convert::ToProto(result.trajectory, resp->mutable_trajectory());
+    if (req.include_native()) convert::ToProto(ToBezier(result.trajectory), resp->mutable_trajectory());
+  }
+  return absl::OkStatus();
+}
+
+// A streaming call that is answered at once (unimplemented capabilities).
+template <typename Base>
+class FinishNowReactor : public Base {
+ public:
+  explicit FinishNowReactor(const grpc::Status& status) { this->Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+grpc::Status ToGrpc(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  // absl and gRPC share their code numbering.
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+}
+
+StopCondition StopFromContext(grpc::CallbackServerContext* ctx) {
+  StopCondition stop = StopCondition::Cancelled([ctx] { return ctx->IsCancelled(); });
+  const auto deadline = ctx->deadline();
+  const auto now = std::chrono::system_clock::now();
+  // An unset deadline reads as the far future.
+  if (deadline < now + std::chrono::hours(24 * 365)) {
+    stop = stop | StopCondition::Deadline(Clock::now() + (deadline - now));
+  }
+  return stop;
+}
+
+PlannerService::PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool,
+                               std::shared_ptr<spdlog::logger> log)
+    : config_(config), sessions_(sessions), pool_(pool), log_(std::move(log)) {}
+
+PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* ctx, const char* rpc,
+                                                  std::string session_id) {
+  CallLog call{"", rpc, std::move(session_id), Clock::now()};
+  const auto& md = ctx->client_metadata();
+  if (const auto it = md.find("x-request-id"); it != md.end() && it->second.size() <= 64) {
+    call.request_id.assign(it->second.data(), it->second.size());
+  } else {
+    call.request_id = absl::StrFormat("r%06d", next_request_.fetch_add(1));
+  }
+  ctx->AddInitialMetadata("x-request-id", call.request_id);
+  log_->debug("[{}] {} session={} started", call.request_id, call.rpc, call.session_id);
+  return call;
+}
+
+void PlannerService::EndCall(const CallLog& call, const absl::Status& status,
+                             const std::string& detail) {
+  const double ms = MsSince(call.start);
+  if (status.ok()) {
+    log_->info("[{}] {} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, call.session_id,
+               ms, detail.empty() ? "" : " ", detail);
+  } else {
+    log_->warn("[{}] {} session={} {} {:.2f} ms: {}", call.request_id, call.rpc, call.session_id,
+               absl::StatusCodeToString(status.code()), ms, std::string(status.message()));
+  }
+}
+
+grpc::ServerUnaryReactor* PlannerService::FinishNow(grpc::CallbackServerContext* ctx,
+                                                    const CallLog& call,
+                                                    const absl::Status& status) {
+  EndCall(call, status);
+  auto* reactor = ctx->DefaultReactor();
+  reactor->Finish(ToGrpc(status));
+  return reactor;
+}
+
+template <typename Work>
+grpc::ServerUnaryReactor* PlannerService::OnSession(grpc::CallbackServerContext* ctx,
+                                                    const char* rpc, const std::string& session_id,
+                                                    Work work) {
+  CallLog call = BeginCall(ctx, rpc, session_id);
+  if (draining_) return FinishNow(ctx, call, absl::UnavailableError("aloftd is shutting down"));
+  auto session = sessions_.Get(session_id);
+  if (!session.ok()) return FinishNow(ctx, call, session.status());
+  auto* reactor = ctx->DefaultReactor();
+  const StopCondition stop = StopFromContext(ctx);
+  const absl::Status queued = (*session)->Schedule(
+      pool_, static_cast<std::size_t>(sessions_.config().max_queued_requests),
+      [this, ctx, reactor, call, stop, s = *session, work = std::move(work)](SessionMaps& maps,
+                                                                             Rng& rng) mutable {
+        absl::Status status;
+        if (ctx->IsCancelled()) {
+          status = absl::CancelledError("the client cancelled the call before it ran");
+        } else if (stop.Check() == StopCondition::Reason::kDeadline) {
+          status = absl::DeadlineExceededError(
+              "the deadline passed while the request waited in its session's queue");
+        } else {
+          status = work(*s, maps, rng, stop);
+        }
+        EndCall(call, status);
+        reactor->Finish(ToGrpc(status));
+      });
+  if (!queued.ok()) return FinishNow(ctx, call, queued);
+  return reactor;
+}
+
+// ---------------------------------------------------------------- sessions
+
+grpc::ServerUnaryReactor* PlannerService::CreateSession(grpc::CallbackServerContext* ctx,
+                                                        const v1::CreateSessionRequest* req,
+                                                        v1::CreateSessionResponse* resp) {
+  CallLog call = BeginCall(ctx, "CreateSession", "-");
+  if (draining_) return FinishNow(ctx, call, absl::UnavailableError("aloftd is shutting down"));
+  if (!req->has_params()) {
+    return FinishNow(ctx, call, absl::InvalidArgumentError("CreateSessionRequest.params is required"));
+  }
+  auto params = ParamsFromProto(req->params());
+  if (!params.ok()) return FinishNow(ctx, call, params.status());
+  auto session = sessions_.Create(*std::move(params));
+  if (!session.ok()) return FinishNow(ctx, call, session.status());
+  call.session_id = (*session)->id();
+  InfoToProto(**session, sessions_.config().idle_ttl_s, resp->mutable_session());
+  return FinishNow(ctx, call, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* PlannerService::GetSession(grpc::CallbackServerContext* ctx,
+                                                     const v1::GetSessionRequest* req,
+                                                     v1::GetSessionResponse* resp) {
+  CallLog call = BeginCall(ctx, "GetSession", req->session_id());
+  auto session = sessions_.Get(req->session_id());
+  if (!session.ok()) return FinishNow(ctx, call, session.status());
+  InfoToProto(**session, sessions_.config().idle_ttl_s, resp->mutable_session());
+  return FinishNow(ctx, call, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* PlannerService::ListSessions(grpc::CallbackServerContext* ctx,
+                                                       const v1::ListSessionsRequest*,
+                                                       v1::ListSessionsResponse* resp) {
+  CallLog call = BeginCall(ctx, "ListSessions", "-");
+  for (const auto& s : sessions_.List()) {
+    InfoToProto(*s, sessions_.config().idle_ttl_s, resp->add_sessions());
+  }
+  return FinishNow(ctx, call, absl::OkStatus());
+}
+
+grpc::ServerUnaryReactor* PlannerService::DeleteSession(grpc::CallbackServerContext* ctx,
+                                                        const v1::DeleteSessionRequest* req,
+                                                        v1::DeleteSessionResponse*) {
+  CallLog call = BeginCall(ctx, "DeleteSession", req->session_id());
+  return FinishNow(ctx, call, sessions_.Delete(req->session_id()));
+}
+
+// ---------------------------------------------------------------- maps
+
+namespace {
+
+// UploadPointCloud: decodes chunks as they arrive (cheap), keeps the points
+// aside, and commits them on the session's strand only once the whole stream
+// arrived intact, so a refused upload leaves the map as it was.
+class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> {
+ public:
+  UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx,
+                v1::UploadPointCloudResponse* resp)
+      : service_(service), ctx_(ctx), resp_(resp), call_(service->BeginCall(ctx, "UploadPointCloud", "-")) {
+    if (service_->draining()) {
+      Done(absl::UnavailableError("aloftd is shutting down"));
+      return;
+    }
+    StartRead(&chunk_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      EndOfStream();
+      return;
+    }
+    if (absl::Status s = Consume(); !s.ok()) {
+      Done(s);
+      return;
+    }
+    chunk_.Clear();
+    StartRead(&chunk_);
+  }
+
+  void OnDone() override { delete this; }
+
+ private:
+  std::uint64_t Quota() const { return static_cast<std::uint64_t>(service_->sessions().config().max_points); }
+
+  absl::Status CheckQuota(std::uint64_t already) const {
+    if (already + points_.size() <= Quota()) return absl::OkStatus();
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "upload would bring session %s to %d points; the quota is %d points per session "
+        "(sessions.max_points); the map is unchanged",
+        call_.session_id, already + points_.size(), Quota()));
+  }
+
+  absl::Status Consume() {
+    ++chunks_;
+    if (!session_) {
+      if (!chunk_.has_header()) {
+        return absl::InvalidArgumentError(
+            "the first PointCloudChunk must carry a header with the session_id");
+      }
+      header_ = chunk_.header();
+      call_.session_id = header_.session_id();
+      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(header_.session_id()));
+      if (!header_.frame_id().empty() && header_.frame_id() != "world") {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "frame_id '%s' is not supported; send points in the 'world' frame", header_.frame_id()));
+      }
+      session_->Touch();
+    } else if (chunk_.has_header()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("chunk %d carries a header; only the first chunk may", chunks_));
+    }
+    const std::string& bytes = chunk_.xyz_f32();
+    if (bytes.size() % 12 != 0) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "chunk %d holds %d bytes, not a multiple of 12 (x, y, z as float32 per point): the "
+          "upload is truncated or corrupt; the map is unchanged",
+          chunks_, bytes.size()));
+    }
+    const Box& bounds = session_->params().bounds;
+    for (std::size_t i = 0; i < bytes.size(); i += 12) {
+      const Point3f p(ReadF32LE(&bytes[i]), ReadF32LE(&bytes[i + 4]), ReadF32LE(&bytes[i + 8]));
+      ++resp_points_received_;
+      if (!p.allFinite()) {
+        ++dropped_non_finite_;
+      } else if (!bounds.Contains(p.cast<double>())) {
+        ++dropped_out_of_bounds_;
+      } else {
+        points_.push_back(p);
+      }
+    }
+    return CheckQuota(header_.replace() ? 0 : session_->point_count());
+  }
+
+  void EndOfStream() {
+    if (!session_) {
+      Done(absl::InvalidArgumentError("empty upload: the stream carried no header chunk"));
+      return;
+    }
+    if (resp_points_received_ == 0) {
+      Done(absl::InvalidArgumentError("empty upload: the stream carried no points"));
+      return;
+    }
+    if (header_.expected_points() != 0 && header_.expected_points() != resp_points_received_) {
+      Done(absl::InvalidArgumentError(absl::StrFormat(
+          "truncated upload: the header promised %d points but the stream carried %d; the map "
+          "is unchanged",
+          header_.expected_points(), resp_points_received_)));
+      return;
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    const absl::Status queued = session_->Schedule(
+        service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
+        [this, t0](SessionMaps& maps, Rng&) {
+          if (ctx_->IsCancelled()) {
+            Done(absl::CancelledError("the client cancelled the upload; the map is unchanged"));
+            return;
+          }
+          if (absl::Status s = CheckQuota(header_.replace() ? 0 : maps.raw.size()); !s.ok()) {
+            Done(s);
+            return;
+          }
+          if (header_.replace()) maps.raw.Clear();
+          maps.raw.Append(points_);
+          maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          resp_->set_points_received(resp_points_received_);
+          resp_->set_points_accepted(points_.size());
+          resp_->set_points_dropped_non_finite(dropped_non_finite_);
+          resp_->set_points_dropped_out_of_bounds(dropped_out_of_bounds_);
+          resp_->set_session_point_count(maps.raw.size());
+          resp_->set_ingest_s(maps.last_upload_s);
+          Done(absl::OkStatus(), absl::StrFormat("seq=%d points=%d accepted=%d", header_.sequence(),
+                                                 resp_points_received_, points_.size()));
+        });
+    if (!queued.ok()) Done(queued);
+  }
+
+  void Done(const absl::Status& status, const std::string& detail = "") {
+    service_->EndCall(call_, status, detail);
+    Finish(ToGrpc(status));
+  }
+
+  PlannerService* service_;
+  grpc::CallbackServerContext* ctx_;
+  v1::UploadPointCloudResponse* resp_;
+  PlannerService::CallLog call_;
+  v1::PointCloudChunk chunk_;
+  v1::PointCloudChunk::Header header_;
+  std::shared_ptr<Session> session_;
+  std::vector<Point3f> points_;
+  int chunks_ = 0;
+  std::uint64_t resp_points_received_ = 0;
+  std::uint64_t dropped_non_finite_ = 0;
+  std::uint64_t dropped_out_of_bounds_ = 0;
+};
+
+}  // namespace
+
+grpc::ServerReadReactor<v1::PointCloudChunk>* PlannerService::UploadPointCloud(
+    grpc::CallbackServerContext* ctx, v1::UploadPointCloudResponse* resp) {
+  return new UploadReactor(this, ctx, resp);
+}
+
+grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerContext* ctx,
+                                                        const v1::LoadOccupancyRequest* req,
+                                                        v1::LoadOccupancyResponse*) {
+  return FinishNow(ctx, BeginCall(ctx, "LoadOccupancy", req->session_id()),
+                   Unimplemented("the occupancy layer (OctoMap .bt loading)"));
+}
+
+grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerContext* ctx,
+                                                        const v1::QueryDistanceRequest* req,
+                                                        v1::QueryDistanceResponse*) {
+  return FinishNow(ctx, BeginCall(ctx, "QueryDistance", req->session_id()),
+                   Unimplemented("the ESDF layer (distance and gradient queries)"));
+}
+
+grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext* ctx,
+                                                     const v1::GetMapInfoRequest* req,
+                                                     v1::GetMapInfoResponse* resp) {
+  return OnSession(ctx, "GetMapInfo", req->session_id(),
+                   [resp](Session&, SessionMaps& maps, Rng&, const StopCondition&) {
+                     v1::LayerInfo* raw = resp->add_layers();
+                     raw->set_layer(v1::MAP_LAYER_RAW_POINTS);
+                     raw->set_element_count(maps.raw.size());
+                     raw->set_memory_bytes(maps.raw.MemoryBytes());
+                     raw->set_last_update_s(maps.last_upload_s);
+                     convert::ToProto(maps.raw.ContentBounds(), raw->mutable_bounds());
+                     return absl::OkStatus();
+                   });
+}
+
+// ---------------------------------------------------------------- planning
+
+grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerContext* ctx,
+                                                       const v1::FindCorridorRequest* req,
+                                                       v1::FindCorridorResponse*) {
+  return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
+                   Unimplemented("corridor generation (cubes, spheres, polytopes)"));
+}
+
+grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerContext* ctx,
+                                                         const v1::PlanTrajectoryRequest* req,
+                                                         v1::PlanTrajectoryResponse* resp) {
+  switch (req->planner()) {
+    case v1::MIN_SNAP_WAYPOINTS:
+      break;
+    case v1::GRADIENT:
+      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
+                       Unimplemented("planner GRADIENT (thesis ch. 3)"));
+    case v1::FMM_BEZIER:
+      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
+                       Unimplemented("planner FMM_BEZIER (thesis ch. 4)"));
+    case v1::POINT_CLOUD_RRT:
+      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
+                       Unimplemented("planner POINT_CLOUD_RRT (thesis ch. 5)"));
+    default:
+      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
+                       absl::InvalidArgumentError(absl::StrFormat(
+                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS", req->planner())));
+  }
+  return OnSession(ctx, "PlanTrajectory", req->session_id(),
+                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
+                     return PlanMinSnapWaypoints(*req, session, maps, stop, resp);
+                   });
+}
+
+grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerContext* ctx,
+                                                       const v1::OptimizeTimeRequest* req,
+                                                       v1::OptimizeTimeResponse*) {
+  return FinishNow(ctx, BeginCall(ctx, "OptimizeTime", req->session_id()),
+                   Unimplemented("time-optimal time allocation (thesis ch. 6)"));
+}
+
+grpc::ServerReadReactor<v1::TeachChunk>* PlannerService::Teach(grpc::CallbackServerContext* ctx,
+                                                               v1::TeachResponse*) {
+  const absl::Status s = Unimplemented("teach-and-repeat corridors (thesis ch. 7)");
+  EndCall(BeginCall(ctx, "Teach", "-"), s);
+  return new FinishNowReactor<grpc::ServerReadReactor<v1::TeachChunk>>(ToGrpc(s));
+}
+
+grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext* ctx,
+                                                     const v1::PlanRepeatRequest* req,
+                                                     v1::PlanRepeatResponse*) {
+  return FinishNow(ctx, BeginCall(ctx, "PlanRepeat", req->session_id()),
+                   Unimplemented("teach-and-repeat planning (thesis ch. 7)"));
+}
+
+grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx,
+                                                 const v1::ReplanRequest* req, v1::ReplanResponse*) {
+  return FinishNow(ctx, BeginCall(ctx, "Replan", req->session_id()),
+                   Unimplemented("local B-spline replanning (thesis ch. 7)"));
+}
+
+grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse>* PlannerService::Navigate(
+    grpc::CallbackServerContext* ctx) {
+  const absl::Status s = Unimplemented("the receding-horizon Navigate loop (thesis ch. 3-5, 7)");
+  EndCall(BeginCall(ctx, "Navigate", "-"), s);
+  return new FinishNowReactor<grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse>>(
+      ToGrpc(s));
+}
+
+}  // namespace aloft::server

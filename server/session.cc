@@ -1,0 +1,214 @@
+#include "server/session.h"
+
+#include <cmath>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+
+namespace aloft::server {
+
+namespace {
+
+constexpr double kMinResolution_m = 0.01;
+constexpr double kMaxResolution_m = 5.0;
+constexpr double kMaxRobotRadius_m = 10.0;
+constexpr std::size_t kMaxVehicleNameBytes = 128;
+
+std::int64_t NowSteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             Session::Clock::now().time_since_epoch())
+      .count();
+}
+
+std::int64_t NowUnixNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+}  // namespace
+
+absl::Status ValidateSessionParams(const SessionParams& p) {
+  if (p.vehicle.size() > kMaxVehicleNameBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("vehicle name is %d bytes; at most %d", p.vehicle.size(), kMaxVehicleNameBytes));
+  }
+  ALOFT_RETURN_IF_ERROR(CheckFinite("bounds.min_m", p.bounds.min_m));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("bounds.max_m", p.bounds.max_m));
+  if (p.bounds.IsEmpty()) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "bounds are empty: min_m (%g, %g, %g) must be below max_m (%g, %g, %g) on every axis",
+        p.bounds.min_m.x(), p.bounds.min_m.y(), p.bounds.min_m.z(), p.bounds.max_m.x(),
+        p.bounds.max_m.y(), p.bounds.max_m.z()));
+  }
+  if (!(std::isfinite(p.resolution_m) && p.resolution_m >= kMinResolution_m &&
+        p.resolution_m <= kMaxResolution_m)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "resolution_m must be in [%g, %g], got %g", kMinResolution_m, kMaxResolution_m, p.resolution_m));
+  }
+  if (!(std::isfinite(p.robot_radius_m) && p.robot_radius_m >= 0 &&
+        p.robot_radius_m <= kMaxRobotRadius_m)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "robot_radius_m must be in [0, %g], got %g", kMaxRobotRadius_m, p.robot_radius_m));
+  }
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(p.limits));
+  for (Layer layer : p.layers) {
+    if (layer != Layer::kRawPoints) {
+      return absl::UnimplementedError(
+          "map layers POINT_CLOUD, OCCUPANCY and ESDF are not available yet (they arrive with "
+          "the map layers); use RAW_POINTS");
+    }
+  }
+  return absl::OkStatus();
+}
+
+Session::Session(std::string id, SessionParams params, std::uint64_t seed)
+    : id_(std::move(id)),
+      params_(std::move(params)),
+      created_unix_s_(static_cast<double>(NowUnixNs()) * 1e-9),
+      last_used_ns_(NowSteadyNs()),
+      last_used_unix_ns_(NowUnixNs()),
+      rng_(seed) {}
+
+double Session::last_used_unix_s() const { return static_cast<double>(last_used_unix_ns_.load()) * 1e-9; }
+
+Session::Clock::time_point Session::last_used() const {
+  return Clock::time_point(std::chrono::nanoseconds(last_used_ns_.load()));
+}
+
+void Session::Touch() {
+  last_used_ns_ = NowSteadyNs();
+  last_used_unix_ns_ = NowUnixNs();
+}
+
+bool Session::busy() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return running_ || !pending_.empty();
+}
+
+absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
+                               std::function<void(SessionMaps&, Rng&)> task) {
+  Touch();
+  std::lock_guard<std::mutex> lock(mu_);
+  if (pending_.size() >= max_queued) {
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "session %s already has %d requests queued; wait for them to finish", id_, pending_.size()));
+  }
+  pending_.push_back(std::move(task));
+  if (running_) return absl::OkStatus();
+  // No task of this session is running: start a drainer on the pool. It
+  // holds the session alive even if the session is deleted meanwhile.
+  if (!pool.TrySubmit([self = shared_from_this()] { self->Drain(); })) {
+    pending_.pop_back();
+    return absl::ResourceExhaustedError(
+        "the server's work queue is full; retry with backoff");
+  }
+  running_ = true;
+  return absl::OkStatus();
+}
+
+void Session::Drain() {
+  for (;;) {
+    std::function<void(SessionMaps&, Rng&)> task;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (pending_.empty()) {
+        running_ = false;
+        return;
+      }
+      task = std::move(pending_.front());
+      pending_.pop_front();
+    }
+    task(maps_, rng_);
+    point_count_ = maps_.raw.size();
+    ++requests_served_;
+    Touch();
+  }
+}
+
+SessionManager::SessionManager(SessionConfig config, std::uint64_t seed)
+    : config_(config), id_rng_(seed) {}
+
+SessionManager::~SessionManager() {
+  {
+    std::lock_guard<std::mutex> lock(reaper_mu_);
+    reaper_stop_ = true;
+  }
+  reaper_cv_.notify_all();
+  if (reaper_.joinable()) reaper_.join();
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams params) {
+  ALOFT_RETURN_IF_ERROR(ValidateSessionParams(params));
+  std::lock_guard<std::mutex> lock(mu_);
+  if (static_cast<int>(sessions_.size()) >= config_.max_sessions) {
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "the server holds its maximum of %d sessions; delete one first", config_.max_sessions));
+  }
+  std::string id;
+  do {
+    id = absl::StrFormat("s-%016x", static_cast<std::uint64_t>(id_rng_.engine()()));
+  } while (sessions_.count(id) != 0);
+  auto session = std::make_shared<Session>(id, std::move(params), id_rng_.engine()());
+  sessions_.emplace(id, session);
+  return session;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Get(const std::string& id) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto it = sessions_.find(id);
+  if (it == sessions_.end()) {
+    return absl::NotFoundError(absl::StrFormat(
+        "no session '%s' (it may have expired after %g s idle); create one with CreateSession",
+        id, config_.idle_ttl_s));
+  }
+  return it->second;
+}
+
+std::vector<std::shared_ptr<Session>> SessionManager::List() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<std::shared_ptr<Session>> out;
+  for (const auto& [id, s] : sessions_) out.push_back(s);
+  return out;
+}
+
+absl::Status SessionManager::Delete(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (sessions_.erase(id) == 0) {
+    return absl::NotFoundError(absl::StrFormat("no session '%s' to delete", id));
+  }
+  return absl::OkStatus();  // queued tasks keep their shared_ptr and finish
+}
+
+std::vector<std::string> SessionManager::ExpireIdle(Session::Clock::time_point now) {
+  const auto ttl = std::chrono::duration_cast<Session::Clock::duration>(
+      std::chrono::duration<double>(config_.idle_ttl_s));
+  std::vector<std::string> expired;
+  std::lock_guard<std::mutex> lock(mu_);
+  for (auto it = sessions_.begin(); it != sessions_.end();) {
+    if (now - it->second->last_used() > ttl && !it->second->busy()) {
+      expired.push_back(it->first);
+      it = sessions_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  return expired;
+}
+
+void SessionManager::StartReaper(std::function<void(const std::string&)> on_expired) {
+  // Check a few times per TTL, at most once a second.
+  const auto period = std::chrono::duration<double>(std::min(1.0, config_.idle_ttl_s / 4));
+  reaper_ = std::thread([this, period, on_expired = std::move(on_expired)] {
+    std::unique_lock<std::mutex> lock(reaper_mu_);
+    while (!reaper_cv_.wait_for(lock, period, [this] { return reaper_stop_; })) {
+      lock.unlock();
+      for (const auto& id : ExpireIdle(Session::Clock::now())) {
+        if (on_expired) on_expired(id);
+      }
+      lock.lock();
+    }
+  });
+}
+
+}  // namespace aloft::server

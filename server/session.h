@@ -1,0 +1,121 @@
+// Sessions: one per vehicle or simulator. A session owns its maps and planner
+// state and runs its requests one at a time, in arrival order (a strand over
+// the shared worker pool); different sessions run in parallel.
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "planners/common/rng.h"
+#include "planners/common/types.h"
+#include "planners/map/raw_points.h"
+#include "server/config.h"
+#include "server/worker_pool.h"
+
+namespace aloft::server {
+
+enum class Layer { kRawPoints, kPointCloud, kOccupancy, kEsdf };
+
+struct SessionParams {
+  std::string vehicle;
+  Box bounds;
+  double resolution_m = 0.1;
+  double robot_radius_m = 0.3;
+  Limits limits;
+  std::vector<Layer> layers = {Layer::kRawPoints};
+};
+
+// INVALID_ARGUMENT naming the first bad field.
+absl::Status ValidateSessionParams(const SessionParams& params);
+
+// State only the session's strand touches (no lock needed inside a task).
+struct SessionMaps {
+  RawPointStore raw;
+  double last_upload_s = 0.0;
+};
+
+class Session : public std::enable_shared_from_this<Session> {
+ public:
+  using Clock = std::chrono::steady_clock;
+
+  Session(std::string id, SessionParams params, std::uint64_t seed);
+
+  const std::string& id() const { return id_; }
+  const SessionParams& params() const { return params_; }
+  double created_unix_s() const { return created_unix_s_; }
+  double last_used_unix_s() const;
+  Clock::time_point last_used() const;
+  void Touch();
+
+  std::uint64_t point_count() const { return point_count_.load(); }
+  std::uint64_t requests_served() const { return requests_served_.load(); }
+  bool busy() const;
+
+  // Queues `task` behind this session's earlier tasks. RESOURCE_EXHAUSTED when
+  // the session's queue or the pool is full. The task gets exclusive access
+  // to the session's maps and RNG.
+  absl::Status Schedule(WorkerPool& pool, std::size_t max_queued,
+                        std::function<void(SessionMaps&, Rng&)> task);
+
+ private:
+  void Drain();
+
+  const std::string id_;
+  const SessionParams params_;
+  const double created_unix_s_;
+  std::atomic<std::int64_t> last_used_ns_;  // steady clock
+  std::atomic<std::int64_t> last_used_unix_ns_;
+  std::atomic<std::uint64_t> point_count_{0};
+  std::atomic<std::uint64_t> requests_served_{0};
+
+  mutable std::mutex mu_;
+  std::deque<std::function<void(SessionMaps&, Rng&)>> pending_;
+  bool running_ = false;
+
+  // Touched only by the task that holds the strand.
+  SessionMaps maps_;
+  Rng rng_;
+};
+
+class SessionManager {
+ public:
+  SessionManager(SessionConfig config, std::uint64_t seed);
+  ~SessionManager();  // stops the reaper
+
+  absl::StatusOr<std::shared_ptr<Session>> Create(SessionParams params);
+  // NOT_FOUND naming the id when there is no such session.
+  absl::StatusOr<std::shared_ptr<Session>> Get(const std::string& id) const;
+  std::vector<std::shared_ptr<Session>> List() const;
+  absl::Status Delete(const std::string& id);
+  // Deletes sessions idle longer than the TTL and not busy; returns their ids.
+  std::vector<std::string> ExpireIdle(Session::Clock::time_point now);
+  // Runs ExpireIdle periodically until destruction; `on_expired` is called
+  // for each expired id (logging).
+  void StartReaper(std::function<void(const std::string&)> on_expired);
+
+  const SessionConfig& config() const { return config_; }
+
+ private:
+  const SessionConfig config_;
+  mutable std::mutex mu_;
+  std::map<std::string, std::shared_ptr<Session>> sessions_;
+  Rng id_rng_;  // guarded by mu_
+
+  std::mutex reaper_mu_;
+  std::condition_variable reaper_cv_;
+  bool reaper_stop_ = false;
+  std::thread reaper_;
+};
+
+}  // namespace aloft::server
