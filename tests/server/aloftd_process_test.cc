@@ -1,0 +1,91 @@
+// The aloftd binary itself: start-up on a free port, a call through a real
+// channel, graceful exit 0 on SIGTERM, and refusal of bad configuration.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <thread>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "clients/cpp/client.h"
+
+namespace aloft {
+namespace {
+
+using ::testing::HasSubstr;
+using namespace std::chrono_literals;
+
+std::string RunCommand(const std::string& command, int* exit_code) {
+  std::string out;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  char buf[512];
+  while (pipe && fgets(buf, sizeof buf, pipe)) out += buf;
+  const int status = pipe ? pclose(pipe) : -1;
+  *exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return out;
+}
+
+TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
+  const std::string port_file =
+      ::testing::TempDir() + "/aloftd_port_" + std::to_string(getpid());
+  std::remove(port_file.c_str());
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string port_arg = "--port_file=" + port_file;
+    execl(ALOFTD_PATH, ALOFTD_PATH, "--listen_address=127.0.0.1:0", port_arg.c_str(),
+          "--log_level=warn", "--shutdown_grace_s=1", static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  int port = 0;
+  for (int i = 0; i < 200 && port == 0; ++i) {
+    std::ifstream in(port_file);
+    if (!(in >> port)) std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_GT(port, 0) << "aloftd did not write its port";
+
+  client::Client client = client::Client::Connect("127.0.0.1:" + std::to_string(port));
+  v1::SessionParams params;
+  params.mutable_bounds()->mutable_max_m()->set_x(10);
+  params.mutable_bounds()->mutable_max_m()->set_y(10);
+  params.mutable_bounds()->mutable_max_m()->set_z(3);
+  params.set_resolution_m(0.1);
+  params.mutable_limits()->set_max_speed_mps(1);
+  params.mutable_limits()->set_max_acceleration_mps2(1);
+  EXPECT_TRUE(client.CreateSession(params).ok());
+
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  int status = 0;
+  for (int i = 0; i < 200; ++i) {
+    if (waitpid(pid, &status, WNOHANG) == pid) break;
+    std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_TRUE(WIFEXITED(status)) << "aloftd did not exit within 10 s of SIGTERM";
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  std::remove(port_file.c_str());
+}
+
+TEST(AloftdProcessTest, RefusesBadConfigurationByName) {
+  int code = 0;
+  std::string out = RunCommand(std::string(ALOFTD_PATH) + " --worker_treads=4", &code);
+  EXPECT_EQ(code, 2);
+  EXPECT_THAT(out, HasSubstr("unknown config key 'worker_treads'"));
+  out = RunCommand(std::string(ALOFTD_PATH) + " --sessions.idle_ttl_s=0", &code);
+  EXPECT_EQ(code, 2);
+  EXPECT_THAT(out, HasSubstr("'sessions.idle_ttl_s'"));
+  out = RunCommand(std::string(ALOFTD_PATH) + " --config /nonexistent.yaml", &code);
+  EXPECT_EQ(code, 2);
+  EXPECT_THAT(out, HasSubstr("/nonexistent.yaml"));
+  out = RunCommand(std::string(ALOFTD_PATH) + " --help", &code);
+  EXPECT_EQ(code, 0);
+  EXPECT_THAT(out, HasSubstr("--sessions.max_points=VALUE"));
+}
+
+}  // namespace
+}  // namespace aloft

@@ -1,0 +1,488 @@
+// The v1 contract through a real channel: aloftd's server object on a free
+// loopback port, driven by the generated stub and the C++ client.
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+#include <gmock/gmock.h>
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+#include <spdlog/sinks/null_sink.h>
+#include <spdlog/spdlog.h>
+
+#include "clients/cpp/client.h"
+#include "health.grpc.pb.h"
+#include "planners/map/forest.h"
+#include "server/server.h"
+
+namespace aloft {
+namespace {
+
+using ::testing::HasSubstr;
+using namespace std::chrono_literals;
+
+class ContractTest : public ::testing::Test {
+ protected:
+  void StartServer(std::vector<std::string> overrides = {}) {
+    overrides.push_back("listen_address=127.0.0.1:0");
+    auto config = server::ParseConfig("", overrides);
+    ASSERT_TRUE(config.ok()) << config.status();
+    auto log = std::make_shared<spdlog::logger>("test", std::make_shared<spdlog::sinks::null_sink_mt>());
+    auto s = server::AloftServer::Start(*config, log);
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = *std::move(s);
+    address_ = "127.0.0.1:" + std::to_string(server_->port());
+    channel_ = grpc::CreateChannel(address_, grpc::InsecureChannelCredentials());
+    stub_ = v1::Planner::NewStub(channel_);
+    client_ = std::make_unique<client::Client>(channel_);
+  }
+  void SetUp() override { StartServer(); }
+
+  static v1::SessionParams Params() {
+    v1::SessionParams p;
+    p.set_vehicle("test");
+    p.mutable_bounds()->mutable_max_m()->set_x(20);
+    p.mutable_bounds()->mutable_max_m()->set_y(20);
+    p.mutable_bounds()->mutable_max_m()->set_z(4);
+    p.set_resolution_m(0.2);
+    p.set_robot_radius_m(0.3);
+    p.mutable_limits()->set_max_speed_mps(2.0);
+    p.mutable_limits()->set_max_acceleration_mps2(2.0);
+    return p;
+  }
+
+  std::string NewSession() {
+    auto info = client_->CreateSession(Params());
+    EXPECT_TRUE(info.ok()) << info.status();
+    return info.ok() ? info->session_id() : "";
+  }
+
+  static void Set(v1::Vec3* v, double x, double y, double z) {
+    v->set_x(x);
+    v->set_y(y);
+    v->set_z(z);
+  }
+
+  v1::PlanTrajectoryRequest PlanRequest(const std::string& id) {
+    v1::PlanTrajectoryRequest req;
+    req.set_session_id(id);
+    req.set_planner(v1::MIN_SNAP_WAYPOINTS);
+    Set(req.mutable_start()->mutable_position_m(), 2, 10, 1.5);
+    Set(req.mutable_goal()->mutable_position_m(), 18, 10, 1.5);
+    Set(req.add_waypoints_m(), 10, 12, 2.0);
+    return req;
+  }
+
+  // A deadline-bounded context for stub calls.
+  static void Deadline(grpc::ClientContext* ctx, std::chrono::milliseconds in = 10s) {
+    ctx->set_deadline(std::chrono::system_clock::now() + in);
+  }
+
+  grpc::Status Upload(const std::vector<v1::PointCloudChunk>& chunks, v1::UploadPointCloudResponse* resp) {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    auto writer = stub_->UploadPointCloud(&ctx, resp);
+    for (const auto& c : chunks) {
+      if (!writer->Write(c)) break;
+    }
+    writer->WritesDone();
+    return writer->Finish();
+  }
+
+  static v1::PointCloudChunk Chunk(const std::string& id, const std::vector<Point3f>& points,
+                                   std::uint64_t expected = 0) {
+    v1::PointCloudChunk c;
+    if (!id.empty()) {
+      c.mutable_header()->set_session_id(id);
+      c.mutable_header()->set_expected_points(expected);
+    }
+    c.set_xyz_f32(client::PackXyzF32(points.data(), points.size()));
+    return c;
+  }
+
+  std::uint64_t PointCount(const std::string& id) {
+    auto info = client_->GetMapInfo(id);
+    EXPECT_TRUE(info.ok()) << info.status();
+    return info.ok() ? info->layers(0).element_count() : 0;
+  }
+
+  std::unique_ptr<server::AloftServer> server_;
+  std::string address_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Planner::Stub> stub_;
+  std::unique_ptr<client::Client> client_;
+};
+
+#define EXPECT_CODE(status, code_, substring)                                      \
+  do {                                                                            \
+    const auto& st_ = (status);                                                   \
+    EXPECT_EQ(st_.code(), absl::StatusCode::code_) << st_;                        \
+    EXPECT_THAT(std::string(st_.message()), HasSubstr(substring));                \
+  } while (false)
+
+TEST_F(ContractTest, HealthIsServing) {
+  auto health = grpc::health::v1::Health::NewStub(channel_);
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  grpc::health::v1::HealthCheckResponse resp;
+  ASSERT_TRUE(health->Check(&ctx, {}, &resp).ok());
+  EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+}
+
+TEST_F(ContractTest, SessionLifecycle) {
+  const std::string id = NewSession();
+  auto got = client_->GetSession(id);
+  ASSERT_TRUE(got.ok());
+  EXPECT_EQ(got->params().vehicle(), "test");
+  EXPECT_EQ(got->params().layers(0), v1::MAP_LAYER_RAW_POINTS);
+  EXPECT_GT(got->idle_ttl_s(), 0);
+  const std::string other = NewSession();
+  auto list = client_->ListSessions();
+  ASSERT_TRUE(list.ok());
+  EXPECT_EQ(list->size(), 2u);
+  EXPECT_TRUE(client_->DeleteSession(id).ok());
+  EXPECT_CODE(client_->GetSession(id).status(), kNotFound, id);
+  EXPECT_CODE(client_->DeleteSession(id), kNotFound, id);
+  EXPECT_EQ(client_->ListSessions()->size(), 1u);
+}
+
+TEST_F(ContractTest, RequestIdIsEchoed) {
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  ctx.AddMetadata("x-request-id", "mission-42");
+  v1::ListSessionsResponse resp;
+  ASSERT_TRUE(stub_->ListSessions(&ctx, {}, &resp).ok());
+  const auto& md = ctx.GetServerInitialMetadata();
+  const auto it = md.find("x-request-id");
+  ASSERT_NE(it, md.end());
+  EXPECT_EQ(std::string(it->second.data(), it->second.size()), "mission-42");
+}
+
+TEST_F(ContractTest, BadSessionParamsAreInvalidArgument) {
+  auto p = Params();
+  p.mutable_bounds()->mutable_min_m()->set_x(std::nan(""));
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "bounds.min_m");
+  p = Params();
+  p.mutable_limits()->set_max_speed_mps(0);
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "max_speed_mps");
+  p = Params();
+  p.set_resolution_m(10);
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "resolution_m");
+  p = Params();
+  p.clear_limits();
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "limits");
+  p = Params();
+  p.add_layers(static_cast<v1::MapLayer>(77));
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "unknown map layer");
+  p = Params();
+  p.add_layers(v1::MAP_LAYER_ESDF);
+  EXPECT_CODE(client_->CreateSession(p).status(), kUnimplemented, "ESDF");
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::CreateSessionResponse resp;
+  EXPECT_EQ(stub_->CreateSession(&ctx, {}, &resp).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(ContractTest, UploadCountsAndDropsBadPoints) {
+  const std::string id = NewSession();
+  const float nan = std::nanf("");
+  std::vector<Point3f> points = {{1, 1, 1}, {2, 2, 2}, {nan, 0, 0}, {1, 1, 1e9f}, {100, 1, 1}};
+  v1::UploadPointCloudResponse resp;
+  ASSERT_TRUE(Upload({Chunk(id, points, 5)}, &resp).ok());
+  EXPECT_EQ(resp.points_received(), 5u);
+  EXPECT_EQ(resp.points_accepted(), 2u);
+  EXPECT_EQ(resp.points_dropped_non_finite(), 1u);
+  EXPECT_EQ(resp.points_dropped_out_of_bounds(), 2u);
+  EXPECT_EQ(resp.session_point_count(), 2u);
+
+  // Several chunks, appended; then replaced.
+  auto more = client_->UploadPoints(id, std::vector<Point3f>(1000, Point3f(5, 5, 1)));
+  ASSERT_TRUE(more.ok()) << more.status();
+  EXPECT_EQ(more->session_point_count(), 1002u);
+  client::UploadOptions replace;
+  replace.replace = true;
+  more = client_->UploadPoints(id, {Point3f(3, 3, 3)}, replace);
+  ASSERT_TRUE(more.ok());
+  EXPECT_EQ(more->session_point_count(), 1u);
+  EXPECT_EQ(client_->GetSession(id)->point_count(), 1u);
+  auto info = client_->GetMapInfo(id);
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->layers(0).bounds().max_m().x(), 3.0);
+}
+
+TEST_F(ContractTest, RefusedUploadsLeaveTheMapIntact) {
+  const std::string id = NewSession();
+  ASSERT_TRUE(client_->UploadPoints(id, {Point3f(1, 1, 1), Point3f(2, 2, 2)}).ok());
+  v1::UploadPointCloudResponse resp;
+  // Empty stream: no header.
+  EXPECT_CODE(client::FromGrpc(Upload({}, &resp)), kInvalidArgument, "no header");
+  // Header, but no points.
+  EXPECT_CODE(client::FromGrpc(Upload({Chunk(id, {})}, &resp)), kInvalidArgument, "no points");
+  EXPECT_CODE(client_->UploadPoints(id, {}).status(), kInvalidArgument, "no points");
+  // A chunk whose length is not a multiple of 12 bytes.
+  auto chunk = Chunk(id, {Point3f(1, 2, 3), Point3f(4, 5, 6)});
+  chunk.mutable_xyz_f32()->resize(20);
+  EXPECT_CODE(client::FromGrpc(Upload({chunk}, &resp)), kInvalidArgument, "multiple of 12");
+  // Fewer points than the header promised.
+  EXPECT_CODE(client::FromGrpc(Upload({Chunk(id, {Point3f(1, 2, 3)}, 50)}, &resp)), kInvalidArgument,
+              "truncated upload");
+  // Header on a later chunk.
+  EXPECT_CODE(client::FromGrpc(Upload({Chunk(id, {Point3f(1, 2, 3)}), Chunk(id, {Point3f(1, 2, 3)})}, &resp)),
+              kInvalidArgument, "only the first chunk");
+  // Unknown session, unknown frame.
+  EXPECT_CODE(client::FromGrpc(Upload({Chunk("s-nope", {Point3f(1, 2, 3)})}, &resp)), kNotFound, "s-nope");
+  auto framed = Chunk(id, {Point3f(1, 2, 3)});
+  framed.mutable_header()->set_frame_id("body");
+  EXPECT_CODE(client::FromGrpc(Upload({framed}, &resp)), kInvalidArgument, "frame_id");
+  EXPECT_EQ(PointCount(id), 2u);
+}
+
+TEST_F(ContractTest, QuotaIsResourceExhaustedAndMapIntact) {
+  server_.reset();
+  StartServer({"sessions.max_points=100"});
+  const std::string id = NewSession();
+  ASSERT_TRUE(client_->UploadPoints(id, std::vector<Point3f>(60, Point3f(1, 1, 1))).ok());
+  EXPECT_CODE(client_->UploadPoints(id, std::vector<Point3f>(60, Point3f(2, 2, 2))).status(), kResourceExhausted,
+              "quota");
+  EXPECT_EQ(PointCount(id), 60u);
+  client::UploadOptions replace;
+  replace.replace = true;
+  EXPECT_TRUE(client_->UploadPoints(id, std::vector<Point3f>(90, Point3f(2, 2, 2)), replace).ok());
+  EXPECT_EQ(PointCount(id), 90u);
+}
+
+TEST_F(ContractTest, OversizeMessageIsRefused) {
+  server_.reset();
+  StartServer({"max_receive_message_bytes=65536"});
+  const std::string id = NewSession();
+  const std::vector<Point3f> big(10000, Point3f(1, 1, 1));  // 120 kB in one message
+  client::ClientOptions options;
+  options.upload_chunk_bytes = 1 << 20;
+  client::Client one_chunk(channel_, options);
+  EXPECT_CODE(one_chunk.UploadPoints(id, big).status(), kResourceExhausted, "larger than max");
+  options.upload_chunk_bytes = 32 << 10;  // the same cloud in chunks that fit
+  client::Client chunked(channel_, options);
+  EXPECT_TRUE(chunked.UploadPoints(id, big).ok());
+  EXPECT_EQ(PointCount(id), 10000u);
+}
+
+TEST_F(ContractTest, PlanTrajectoryReturnsAVerifiedTrajectory) {
+  const std::string id = NewSession();
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 4)};
+  fo.pillar_count = 60;
+  fo.keep_clear_path_m = {Vec3(2, 10, 1.5), Vec3(10, 12, 2.0), Vec3(18, 10, 1.5)};
+  fo.keep_clear_m = 1.2;
+  Rng rng(5);
+  ASSERT_TRUE(client_->UploadPoints(id, GenerateForest(fo, rng).cloud).ok());
+
+  auto req = PlanRequest(id);
+  req.set_include_native(true);
+  auto resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  const auto& env = resp->envelope();
+  EXPECT_EQ(env.outcome(), v1::SUCCESS) << env.reason();
+  const auto& rep = env.verification();
+  EXPECT_TRUE(rep.passed());
+  EXPECT_TRUE(rep.violations().empty());
+  EXPECT_LE(rep.max_speed_mps(), 2.0 * (1 + 1e-6));
+  EXPECT_LE(rep.max_acceleration_mps2(), 2.0 * (1 + 1e-6));
+  EXPECT_TRUE(rep.clearance_checked());
+  EXPECT_GE(rep.min_clearance_m(), 0.0);
+  ASSERT_GE(rep.continuity_error_size(), 3);
+  EXPECT_LT(rep.continuity_error(2), 1e-6);
+  EXPECT_FALSE(env.timings().empty());
+  ASSERT_EQ(env.solver_size(), 1);
+  EXPECT_EQ(env.solver(0).status(), "SOLVED");
+
+  // The universal form evaluates to the requested end points...
+  auto traj = client::ToTrajectory(resp->trajectory());
+  ASSERT_TRUE(traj.ok()) << traj.status();
+  EXPECT_LT((traj->Evaluate(0) - Vec3(2, 10, 1.5)).norm(), 1e-9);
+  EXPECT_LT((traj->Evaluate(traj->Duration()) - Vec3(18, 10, 1.5)).norm(), 1e-6);
+  EXPECT_NEAR(traj->Duration(), rep.duration_s(), 1e-9);
+  // ...and the native Bezier form is the same curve.
+  ASSERT_EQ(resp->trajectory().bezier_size(), resp->trajectory().pieces_size());
+  const auto& first = resp->trajectory().bezier(0);
+  const auto& c0 = first.control_points_m(0);
+  EXPECT_LT((Vec3(c0.x(), c0.y(), c0.z()) - Vec3(2, 10, 1.5)).norm(), 1e-9);
+
+  // A request's limits override the session's.
+  req.mutable_limits()->set_max_speed_mps(0.5);
+  req.mutable_limits()->set_max_acceleration_mps2(0.5);
+  resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok());
+  EXPECT_LE(resp->envelope().verification().max_speed_mps(), 0.5 * (1 + 1e-6));
+  EXPECT_GT(resp->envelope().verification().duration_s(), rep.duration_s());
+}
+
+TEST_F(ContractTest, PlanTrajectoryBadInput) {
+  const std::string id = NewSession();
+  auto req = PlanRequest(id);
+  req.mutable_start()->mutable_position_m()->set_y(std::nan(""));
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "start.position_m");
+  req = PlanRequest(id);
+  req.mutable_goal()->mutable_velocity_mps()->set_x(INFINITY);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "goal.velocity_mps");
+  req = PlanRequest(id);
+  req.mutable_goal()->mutable_position_m()->set_x(25);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kOutOfRange, "outside the session's map bounds");
+  req = PlanRequest(id);
+  Set(req.mutable_waypoints_m(0), 10, -3, 1);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kOutOfRange, "waypoints_m[0]");
+  req = PlanRequest(id);
+  req.mutable_limits()->set_max_speed_mps(-1);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "max_speed_mps");
+  req = PlanRequest(id);
+  Set(req.mutable_waypoints_m(0), 18, 10, 1.5);  // coincides with the goal
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "coincide");
+  req = PlanRequest(id);
+  req.set_planner(static_cast<v1::PlannerKind>(99));
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "unknown planner 99");
+  req.set_planner(v1::PLANNER_KIND_UNSPECIFIED);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "MIN_SNAP_WAYPOINTS");
+  req.set_planner(v1::FMM_BEZIER);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kUnimplemented, "FMM_BEZIER");
+  req = PlanRequest("s-does-not-exist");
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kNotFound, "s-does-not-exist");
+}
+
+TEST_F(ContractTest, StartInCollisionIsFailedPrecondition) {
+  const std::string id = NewSession();
+  ASSERT_TRUE(client_->UploadPoints(id, {Point3f(2.1f, 10.0f, 1.5f)}).ok());
+  EXPECT_CODE(client_->PlanTrajectory(PlanRequest(id)).status(), kFailedPrecondition,
+              "start (2, 10, 1.5) is in collision");
+}
+
+TEST_F(ContractTest, AnObstacleOnTheRouteIsReportedNotHidden) {
+  const std::string id = NewSession();
+  // A wall across the route between the waypoint and the goal.
+  std::vector<Point3f> wall;
+  for (float y = 5; y <= 15; y += 0.1f) {
+    for (float z = 0; z <= 4; z += 0.1f) wall.emplace_back(14.0f, y, z);
+  }
+  ASSERT_TRUE(client_->UploadPoints(id, wall).ok());
+  auto resp = client_->PlanTrajectory(PlanRequest(id));
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  EXPECT_EQ(resp->envelope().outcome(), v1::VERIFICATION_FAILED);
+  EXPECT_FALSE(resp->envelope().verification().passed());
+  EXPECT_LT(resp->envelope().verification().min_clearance_m(), 0.0);
+  EXPECT_THAT(resp->envelope().reason(), HasSubstr("clearance"));
+}
+
+TEST_F(ContractTest, ExpiredDeadlineIsDeadlineExceeded) {
+  const std::string id = NewSession();
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() - 1s);
+  v1::PlanTrajectoryResponse resp;
+  EXPECT_EQ(stub_->PlanTrajectory(&ctx, PlanRequest(id), &resp).error_code(),
+            grpc::StatusCode::DEADLINE_EXCEEDED);
+}
+
+TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
+  const std::string id = NewSession();
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::QueryDistanceRequest req;
+    req.set_session_id(id);
+    v1::QueryDistanceResponse resp;
+    EXPECT_CODE(client::FromGrpc(stub_->QueryDistance(&ctx, req, &resp)), kUnimplemented, "ESDF");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::LoadOccupancyResponse resp;
+    EXPECT_CODE(client::FromGrpc(stub_->LoadOccupancy(&ctx, {}, &resp)), kUnimplemented, "occupancy");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::FindCorridorResponse resp;
+    EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, {}, &resp)), kUnimplemented, "corridor");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::OptimizeTimeResponse resp;
+    EXPECT_CODE(client::FromGrpc(stub_->OptimizeTime(&ctx, {}, &resp)), kUnimplemented, "time-optimal");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::PlanRepeatResponse resp;
+    EXPECT_CODE(client::FromGrpc(stub_->PlanRepeat(&ctx, {}, &resp)), kUnimplemented, "repeat");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::ReplanResponse resp;
+    EXPECT_CODE(client::FromGrpc(stub_->Replan(&ctx, {}, &resp)), kUnimplemented, "replanning");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::TeachResponse resp;
+    auto writer = stub_->Teach(&ctx, &resp);
+    writer->WritesDone();
+    EXPECT_CODE(client::FromGrpc(writer->Finish()), kUnimplemented, "teach");
+  }
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    auto stream = stub_->Navigate(&ctx);
+    stream->WritesDone();
+    v1::NavigateResponse resp;
+    EXPECT_FALSE(stream->Read(&resp));
+    EXPECT_CODE(client::FromGrpc(stream->Finish()), kUnimplemented, "Navigate");
+  }
+}
+
+TEST_F(ContractTest, OneSessionsQueueIsBounded) {
+  server_.reset();
+  StartServer({"worker_threads=1", "sessions.max_queued_requests=1"});
+  const std::string id = NewSession();
+  // A cloud large enough that each plan's verification takes a while.
+  ASSERT_TRUE(client_->UploadPoints(id, std::vector<Point3f>(200000, Point3f(10, 1, 0.2f))).ok());
+  std::vector<std::thread> threads;
+  std::atomic<int> ok{0}, exhausted{0};
+  for (int i = 0; i < 6; ++i) {
+    threads.emplace_back([&] {
+      auto r = client_->PlanTrajectory(PlanRequest(id));
+      if (r.ok()) ++ok;
+      if (r.status().code() == absl::StatusCode::kResourceExhausted) {
+        EXPECT_THAT(std::string(r.status().message()), HasSubstr("queued"));
+        ++exhausted;
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  EXPECT_GE(ok.load(), 1);
+  EXPECT_GE(exhausted.load(), 1);
+  EXPECT_EQ(ok + exhausted, 6);
+}
+
+TEST_F(ContractTest, IdleSessionsExpire) {
+  server_.reset();
+  StartServer({"sessions.idle_ttl_s=1"});
+  const std::string id = NewSession();
+  EXPECT_TRUE(client_->GetSession(id).ok());
+  std::this_thread::sleep_for(2500ms);
+  EXPECT_CODE(client_->GetSession(id).status(), kNotFound, "expired");
+}
+
+TEST_F(ContractTest, DrainingRefusesNewCalls) {
+  const std::string id = NewSession();
+  server_->Shutdown(std::chrono::seconds(1));
+  grpc::ClientContext ctx;
+  Deadline(&ctx, 2s);
+  v1::CreateSessionRequest req;
+  *req.mutable_params() = Params();
+  v1::CreateSessionResponse resp;
+  const grpc::Status s = stub_->CreateSession(&ctx, req, &resp);
+  EXPECT_FALSE(s.ok());
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
+}
+
+}  // namespace
+}  // namespace aloft

@@ -1,0 +1,181 @@
+#include "server/session.h"
+
+#include <atomic>
+#include <chrono>
+#include <thread>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+namespace aloft::server {
+namespace {
+
+using ::testing::HasSubstr;
+using namespace std::chrono_literals;
+
+SessionParams ValidParams() {
+  SessionParams p;
+  p.bounds = {Vec3(0, 0, 0), Vec3(10, 10, 3)};
+  return p;
+}
+
+void WaitIdle(const Session& s) {
+  for (int i = 0; i < 2000 && s.busy(); ++i) std::this_thread::sleep_for(1ms);
+  ASSERT_FALSE(s.busy());
+}
+
+TEST(SessionParamsTest, ValidationNamesTheField) {
+  EXPECT_TRUE(ValidateSessionParams(ValidParams()).ok());
+  auto p = ValidParams();
+  p.bounds.max_m.x() = -1;
+  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("bounds are empty"));
+  p = ValidParams();
+  p.bounds.min_m.y() = std::nan("");
+  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("bounds.min_m"));
+  p = ValidParams();
+  p.resolution_m = 0.001;
+  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("resolution_m"));
+  p = ValidParams();
+  p.robot_radius_m = -0.1;
+  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("robot_radius_m"));
+  p = ValidParams();
+  p.limits.max_acceleration_mps2 = 0;
+  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("max_acceleration_mps2"));
+  p = ValidParams();
+  p.layers = {Layer::kEsdf};
+  EXPECT_EQ(ValidateSessionParams(p).code(), absl::StatusCode::kUnimplemented);
+}
+
+TEST(SessionTest, TasksOfOneSessionRunOneAtATimeInOrder) {
+  WorkerPool pool(4, 100);
+  SessionManager manager(SessionConfig{}, 1);
+  auto s = manager.Create(ValidParams());
+  ASSERT_TRUE(s.ok());
+  std::atomic<int> running{0}, max_running{0};
+  std::vector<int> order;
+  for (int i = 0; i < 12; ++i) {
+    ASSERT_TRUE((*s)->Schedule(pool, 100, [&, i](SessionMaps&, Rng&) {
+                   const int now = ++running;
+                   max_running = std::max(max_running.load(), now);
+                   std::this_thread::sleep_for(2ms);
+                   order.push_back(i);  // safe: the strand serializes
+                   --running;
+                 }).ok());
+  }
+  WaitIdle(**s);
+  EXPECT_EQ(max_running.load(), 1);
+  ASSERT_EQ(order.size(), 12u);
+  for (int i = 0; i < 12; ++i) EXPECT_EQ(order[static_cast<std::size_t>(i)], i);
+  EXPECT_EQ((*s)->requests_served(), 12u);
+}
+
+TEST(SessionTest, DifferentSessionsRunInParallel) {
+  WorkerPool pool(2, 100);
+  SessionManager manager(SessionConfig{}, 1);
+  auto a = manager.Create(ValidParams());
+  auto b = manager.Create(ValidParams());
+  ASSERT_TRUE(a.ok() && b.ok());
+  std::atomic<int> running{0}, max_running{0};
+  const auto task = [&](SessionMaps&, Rng&) {
+    const int now = ++running;
+    max_running = std::max(max_running.load(), now);
+    std::this_thread::sleep_for(50ms);
+    --running;
+  };
+  ASSERT_TRUE((*a)->Schedule(pool, 10, task).ok());
+  ASSERT_TRUE((*b)->Schedule(pool, 10, task).ok());
+  WaitIdle(**a);
+  WaitIdle(**b);
+  EXPECT_EQ(max_running.load(), 2);
+}
+
+TEST(SessionTest, FullQueuesAreRefused) {
+  WorkerPool pool(1, 100);
+  SessionManager manager(SessionConfig{}, 1);
+  auto s = manager.Create(ValidParams());
+  ASSERT_TRUE(s.ok());
+  std::atomic<bool> release{false};
+  std::atomic<int> started{0};
+  const auto blocker = [&](SessionMaps&, Rng&) {
+    ++started;
+    while (!release) std::this_thread::sleep_for(1ms);
+  };
+  const auto wait_started = [&](int n) {
+    for (int i = 0; i < 2000 && started < n; ++i) std::this_thread::sleep_for(1ms);
+    ASSERT_EQ(started.load(), n);
+  };
+  ASSERT_TRUE((*s)->Schedule(pool, 2, blocker).ok());  // running
+  wait_started(1);
+  ASSERT_TRUE((*s)->Schedule(pool, 2, blocker).ok());  // queued 1
+  ASSERT_TRUE((*s)->Schedule(pool, 2, blocker).ok());  // queued 2
+  const absl::Status full = (*s)->Schedule(pool, 2, blocker);
+  EXPECT_EQ(full.code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(full.message(), HasSubstr("queued"));
+  release = true;
+  WaitIdle(**s);
+
+  // A full pool refuses a new session's work too.
+  WorkerPool tiny(1, 1);
+  auto t1 = manager.Create(ValidParams());
+  auto t2 = manager.Create(ValidParams());
+  auto t3 = manager.Create(ValidParams());
+  release = false;
+  started = 0;
+  ASSERT_TRUE((*t1)->Schedule(tiny, 4, blocker).ok());
+  wait_started(1);
+  ASSERT_TRUE((*t2)->Schedule(tiny, 4, blocker).ok());  // waits in the pool's one slot
+  EXPECT_EQ((*t3)->Schedule(tiny, 4, blocker).code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_FALSE((*t3)->busy());
+  release = true;
+  WaitIdle(**t1);
+  WaitIdle(**t2);
+}
+
+TEST(SessionManagerTest, CreateGetListDeleteAndLimits) {
+  SessionConfig config;
+  config.max_sessions = 2;
+  SessionManager manager(config, 3);
+  auto a = manager.Create(ValidParams());
+  auto b = manager.Create(ValidParams());
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_NE((*a)->id(), (*b)->id());
+  EXPECT_EQ(manager.Create(ValidParams()).status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(manager.List().size(), 2u);
+  EXPECT_EQ(manager.Get((*a)->id()).value()->id(), (*a)->id());
+  EXPECT_TRUE(manager.Delete((*a)->id()).ok());
+  const auto gone = manager.Get((*a)->id());
+  EXPECT_EQ(gone.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(gone.status().message(), HasSubstr((*a)->id()));
+  EXPECT_EQ(manager.Delete((*a)->id()).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(manager.Create(ValidParams()).status().code(), absl::StatusCode::kOk);
+}
+
+TEST(SessionManagerTest, IdleSessionsExpireButBusyOnesDoNot) {
+  SessionConfig config;
+  config.idle_ttl_s = 10;
+  SessionManager manager(config, 3);
+  WorkerPool pool(1, 10);
+  auto idle = manager.Create(ValidParams());
+  auto busy = manager.Create(ValidParams());
+  std::atomic<bool> release{false};
+  ASSERT_TRUE((*busy)->Schedule(pool, 4, [&](SessionMaps&, Rng&) {
+                        while (!release) std::this_thread::sleep_for(1ms);
+                      }).ok());
+  const auto later = Session::Clock::now() + 11s;
+  EXPECT_TRUE(manager.ExpireIdle(Session::Clock::now()).empty());
+  const auto expired = manager.ExpireIdle(later);
+  ASSERT_EQ(expired.size(), 1u);
+  EXPECT_EQ(expired[0], (*idle)->id());
+  EXPECT_TRUE(manager.Get((*busy)->id()).ok());
+  release = true;
+  WaitIdle(**busy);
+  EXPECT_EQ(manager.ExpireIdle(later).size(), 1u);
+}
+
+TEST(SessionManagerTest, SameSeedSameIds) {
+  SessionManager a(SessionConfig{}, 42), b(SessionConfig{}, 42);
+  EXPECT_EQ(a.Create(ValidParams()).value()->id(), b.Create(ValidParams()).value()->id());
+}
+
+}  // namespace
+}  // namespace aloft::server
