@@ -19,3 +19,6 @@ aloft_add_test(contract_test contract_test.cc DEPS aloft::server_core aloft::cli
 aloft_add_test(aloftd_process_test aloftd_process_test.cc DEPS aloft::client)
 target_compile_definitions(aloftd_process_test PRIVATE ALOFTD_PATH="$<TARGET_FILE:aloftd>")
 add_dependencies(aloftd_process_test aloftd)
+
+aloft_add_test(api_doc_test api_doc_test.cc DEPS aloft::proto)
+target_compile_definitions(api_doc_test PRIVATE API_DOC_PATH="${PROJECT_SOURCE_DIR}/docs/api.md")
