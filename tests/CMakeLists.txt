@@ -1,3 +1,6 @@
 add_subdirectory(planners)
 add_subdirectory(server)
 add_subdirectory(clients)
+if(ALOFT_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

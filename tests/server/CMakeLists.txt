@@ -13,6 +13,7 @@ target_include_directories(aloft_test_health PUBLIC ${HEALTH_GEN})
 target_link_libraries(aloft_test_health PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 aloft_add_test(config_test config_test.cc DEPS aloft::server_core)
+target_compile_definitions(config_test PRIVATE ALOFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 aloft_add_test(session_test session_test.cc DEPS aloft::server_core)
 aloft_add_test(contract_test contract_test.cc DEPS aloft::server_core aloft::client aloft::map aloft_test_health
                TIMEOUT 300)

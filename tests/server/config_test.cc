@@ -77,3 +77,15 @@ TEST(ConfigTest, HelpListsEveryKey) {
 
 }  // namespace
 }  // namespace aloft::server
+
+namespace aloft::server {
+namespace {
+
+TEST(ConfigTest, ShippedContainerConfigIsValid) {
+  const auto c = LoadConfig(ALOFT_SOURCE_DIR "/deploy/aloftd.yaml", {});
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->listen_address, "0.0.0.0:50051");
+}
+
+}  // namespace
+}  // namespace aloft::server
