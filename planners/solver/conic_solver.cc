@@ -1,0 +1,694 @@
+#include "planners/solver/conic_solver.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "absl/strings/str_format.h"
+#include "planners/solver/sparse_ldl.h"
+
+namespace aloft::solver {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Vec = Eigen::VectorXd;
+
+double Seconds(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Machine epsilon squared, as the proportional part of the static
+// regularization (the choice of Clarabel).
+constexpr double kProportionalRegularization = 4.93e-32;
+// Iterations without halving the distance to "solved" before a stagnating
+// solve that is already accurate to the reduced tolerances ends.
+constexpr int kStagnationIterations = 8;
+
+double InfNorm(const Vec& v) { return v.size() ? v.cwiseAbs().maxCoeff() : 0.0; }
+
+// Symmetric product with a matrix stored as its upper triangle.
+Vec SymMul(const SparseMatrix& upper, const Vec& x) { return upper.selfadjointView<Eigen::Upper>() * x; }
+
+bool SamePattern(const SparseMatrix& a, const SparseMatrix& b) {
+  if (a.rows() != b.rows() || a.cols() != b.cols() || a.nonZeros() != b.nonZeros()) return false;
+  return std::equal(a.outerIndexPtr(), a.outerIndexPtr() + a.outerSize() + 1, b.outerIndexPtr()) &&
+         std::equal(a.innerIndexPtr(), a.innerIndexPtr() + a.nonZeros(), b.innerIndexPtr());
+}
+
+}  // namespace
+
+const char* ToString(ConicStatus status) {
+  switch (status) {
+    case ConicStatus::kSolved: return "SOLVED";
+    case ConicStatus::kSolvedInaccurate: return "SOLVED_INACCURATE";
+    case ConicStatus::kPrimalInfeasible: return "PRIMAL_INFEASIBLE";
+    case ConicStatus::kDualInfeasible: return "DUAL_INFEASIBLE";
+    case ConicStatus::kMaxIterations: return "MAX_ITERATIONS";
+    case ConicStatus::kStopped: return "STOPPED";
+    case ConicStatus::kNumericalError: return "NUMERICAL_ERROR";
+  }
+  return "UNKNOWN";
+}
+
+std::string ConicSummary::BriefReport() const {
+  return absl::StrFormat(
+      "%s after %d iterations: objective %.9g (dual %.9g), residuals primal %.2e dual %.2e, gap "
+      "%.2e, %.2f ms%s%s",
+      ToString(status), iterations, primal_objective, dual_objective, primal_residual,
+      dual_residual, gap, solve_seconds * 1e3, message.empty() ? "" : "; ", message);
+}
+
+struct ConicSolver::Impl {
+  // Problem as given (upper triangle of P) and its equilibrated copy.
+  ConicProblem original;
+  SparseMatrix P, A, At;  // scaled; At = A^T kept for the KKT columns
+  Vec q, b;
+  Vec D, E;               // column and row scaling
+  double c = 1.0;         // cost scaling
+  int n = 0, m = 0, degree = 0;
+  std::vector<int> cone_start;
+
+  // KKT matrix (upper triangle) and where each piece's values go.
+  SparseMatrix kkt;
+  std::vector<int> p_pos, at_pos, diag_pos;
+  std::vector<std::vector<int>> h_pos;  // per cone: upper triangle of its block, column-major
+  std::vector<int> signs;
+  SparseLdl ldl;
+  double static_base = 1e-8;
+  double eps_static = 1e-8;  // in effect for the current factorization
+
+  // Iterate (scaled space).
+  Vec x, s, z;
+  double tau = 1.0, kappa = 1.0;
+  std::vector<NtScaling> scaling;
+
+  absl::Status Validate(const ConicProblem& p) const;
+  void Equilibrate(const ConicOptions& o);
+  absl::Status BuildKkt();
+  void FillKkt(bool initial);
+  int Factor(const ConicOptions& o);
+  Vec SolveKkt(const Vec& rhs, const ConicOptions& o) const;
+  void Direction(const ConicOptions& o, const Vec& x1, const Vec& z1, const Vec& dx, const Vec& dz,
+                 double dtau, const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau,
+                 double* Dkappa) const;
+  double MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, double Dkappa, double cap) const;
+};
+
+absl::Status ConicSolver::Impl::Validate(const ConicProblem& p) const {
+  const Eigen::Index nn = p.q.size();
+  const Eigen::Index mm = p.b.size();
+  if (p.P.rows() != nn || p.P.cols() != nn) {
+    return absl::InvalidArgumentError(absl::StrFormat("P is %dx%d; q has %d entries", p.P.rows(), p.P.cols(), nn));
+  }
+  if (p.A.rows() != mm || p.A.cols() != nn) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("A is %dx%d; expected %dx%d from b and q", p.A.rows(), p.A.cols(), mm, nn));
+  }
+  Eigen::Index total = 0;
+  for (const Cone& cone : p.cones) {
+    if (cone.dim < 1) return absl::InvalidArgumentError("every cone needs dim >= 1");
+    total += cone.dim;
+  }
+  if (total != mm) {
+    return absl::InvalidArgumentError(absl::StrFormat("cone dims add up to %d, A has %d rows", total, mm));
+  }
+  const auto finite = [](const SparseMatrix& mat) {
+    for (Eigen::Index k = 0; k < mat.nonZeros(); ++k) {
+      if (!std::isfinite(mat.valuePtr()[k])) return false;
+    }
+    return true;
+  };
+  if (!finite(p.P) || !finite(p.A) || !p.q.allFinite() || !p.b.allFinite()) {
+    return absl::InvalidArgumentError("problem data must be finite");
+  }
+  return absl::OkStatus();
+}
+
+void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
+  P = original.P;
+  A = original.A;
+  D = Vec::Ones(n);
+  E = Vec::Ones(m);
+  c = 1.0;
+  const auto clamp_scale = [](double norm) {
+    if (norm < 1e-8) return 1.0;
+    return 1.0 / std::sqrt(std::clamp(norm, 1e-8, 1e8));
+  };
+  for (int it = 0; o.equilibrate && it < o.equilibrate_iterations; ++it) {
+    Vec col = Vec::Zero(n), row = Vec::Zero(m);
+    for (int j = 0; j < n; ++j) {
+      for (SparseMatrix::InnerIterator e(P, j); e; ++e) {
+        col[j] = std::max(col[j], std::abs(e.value()));
+        col[e.row()] = std::max(col[e.row()], std::abs(e.value()));
+      }
+      for (SparseMatrix::InnerIterator e(A, j); e; ++e) {
+        col[j] = std::max(col[j], std::abs(e.value()));
+        row[e.row()] = std::max(row[e.row()], std::abs(e.value()));
+      }
+    }
+    Vec dcol(n), erow(m);
+    for (int j = 0; j < n; ++j) dcol[j] = clamp_scale(col[j]);
+    for (int i = 0; i < m; ++i) erow[i] = clamp_scale(row[i]);
+    // A second-order cone must be scaled uniformly to stay a cone.
+    for (std::size_t k = 0; k < original.cones.size(); ++k) {
+      const Cone& cone = original.cones[k];
+      if (cone.type != ConeType::kSecondOrder) continue;
+      const double mean = row.segment(cone_start[k], cone.dim).mean();
+      erow.segment(cone_start[k], cone.dim).setConstant(clamp_scale(mean));
+    }
+    for (int j = 0; j < n; ++j) {
+      for (SparseMatrix::InnerIterator e(P, j); e; ++e) e.valueRef() *= dcol[e.row()] * dcol[j];
+      for (SparseMatrix::InnerIterator e(A, j); e; ++e) e.valueRef() *= erow[e.row()] * dcol[j];
+    }
+    D = D.cwiseProduct(dcol);
+    E = E.cwiseProduct(erow);
+  }
+  q = D.cwiseProduct(original.q);
+  b = E.cwiseProduct(original.b);
+  if (o.equilibrate) {
+    // Cost scaling: bring the objective's gradient and curvature to O(1).
+    Vec col = Vec::Zero(n);
+    for (int j = 0; j < n; ++j) {
+      for (SparseMatrix::InnerIterator e(P, j); e; ++e) {
+        col[j] = std::max(col[j], std::abs(e.value()));
+        col[e.row()] = std::max(col[e.row()], std::abs(e.value()));
+      }
+    }
+    const double scale = std::max(n > 0 ? col.mean() : 0.0, InfNorm(q));
+    c = scale < 1e-8 ? 1.0 : std::clamp(1.0 / scale, 1e-4, 1e4);
+    P *= c;
+    q *= c;
+  }
+  At = A.transpose();
+}
+
+absl::Status ConicSolver::Impl::BuildKkt() {
+  const int dim = n + m;
+  // Column layout, built explicitly so that every piece's positions are known.
+  std::vector<int> col_ptr(dim + 1, 0);
+  std::vector<std::vector<int>> rows(dim);
+  for (int j = 0; j < n; ++j) {
+    bool has_diag = false;
+    for (SparseMatrix::InnerIterator e(P, j); e; ++e) {
+      rows[j].push_back(static_cast<int>(e.row()));
+      has_diag = has_diag || e.row() == j;
+    }
+    if (!has_diag) rows[j].push_back(j);
+  }
+  for (int i = 0; i < m; ++i) {
+    for (SparseMatrix::InnerIterator e(At, i); e; ++e) rows[n + i].push_back(static_cast<int>(e.row()));
+  }
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    const int r0 = cone_start[k];
+    for (int a = 0; a < cone.dim; ++a) {
+      const int col = n + r0 + a;
+      if (cone.type == ConeType::kSecondOrder) {
+        for (int r = 0; r <= a; ++r) rows[col].push_back(n + r0 + r);
+      } else {
+        rows[col].push_back(col);
+      }
+    }
+  }
+  for (int j = 0; j < dim; ++j) {
+    std::sort(rows[j].begin(), rows[j].end());
+    col_ptr[j + 1] = col_ptr[j] + static_cast<int>(rows[j].size());
+  }
+  kkt.resize(dim, dim);
+  kkt.resizeNonZeros(col_ptr[dim]);
+  for (int j = 0; j <= dim; ++j) kkt.outerIndexPtr()[j] = col_ptr[j];
+  for (int j = 0; j < dim; ++j) {
+    for (std::size_t t = 0; t < rows[j].size(); ++t) {
+      kkt.innerIndexPtr()[col_ptr[j] + static_cast<int>(t)] = rows[j][t];
+    }
+  }
+  std::fill(kkt.valuePtr(), kkt.valuePtr() + kkt.nonZeros(), 0.0);
+  const auto position = [&](int row, int col) {
+    const int* begin = kkt.innerIndexPtr() + col_ptr[col];
+    const int* end = kkt.innerIndexPtr() + col_ptr[col + 1];
+    return static_cast<int>(std::lower_bound(begin, end, row) - kkt.innerIndexPtr());
+  };
+  p_pos.clear();
+  for (int j = 0; j < n; ++j) {
+    for (SparseMatrix::InnerIterator e(P, j); e; ++e) p_pos.push_back(position(static_cast<int>(e.row()), j));
+  }
+  at_pos.clear();
+  for (int i = 0; i < m; ++i) {
+    for (SparseMatrix::InnerIterator e(At, i); e; ++e) at_pos.push_back(position(static_cast<int>(e.row()), n + i));
+  }
+  diag_pos.assign(dim, 0);
+  for (int j = 0; j < dim; ++j) diag_pos[j] = position(j, j);
+  h_pos.assign(original.cones.size(), {});
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    const int r0 = cone_start[k];
+    for (int a = 0; a < cone.dim; ++a) {
+      if (cone.type == ConeType::kSecondOrder) {
+        for (int r = 0; r <= a; ++r) h_pos[k].push_back(position(n + r0 + r, n + r0 + a));
+      } else {
+        h_pos[k].push_back(position(n + r0 + a, n + r0 + a));
+      }
+    }
+  }
+  signs.assign(dim, 1);
+  for (int i = n; i < dim; ++i) signs[i] = -1;
+  return ldl.Analyze(kkt);
+}
+
+// KKT values: [P + eps I, A^T; A, -(W^2 + eps I)]; `initial` uses W = I
+// (zero cones: 0) for the starting point.
+void ConicSolver::Impl::FillKkt(bool initial) {
+  double* v = kkt.valuePtr();
+  std::fill(v, v + kkt.nonZeros(), 0.0);
+  for (std::size_t k = 0; k < p_pos.size(); ++k) v[p_pos[k]] += P.valuePtr()[k];
+  for (std::size_t k = 0; k < at_pos.size(); ++k) v[at_pos[k]] = At.valuePtr()[k];
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    if (cone.type == ConeType::kZero) continue;
+    if (initial) {
+      for (int a = 0; a < cone.dim; ++a) {
+        const int diag_index = cone.type == ConeType::kSecondOrder ? (a + 1) * (a + 2) / 2 - 1 : a;
+        v[h_pos[k][diag_index]] = -1.0;
+      }
+      continue;
+    }
+    const Eigen::MatrixXd w2 = cone::WSquared(cone, scaling[k]);
+    if (cone.type == ConeType::kSecondOrder) {
+      int t = 0;
+      for (int a = 0; a < cone.dim; ++a) {
+        for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -w2(r, a);
+      }
+    } else {
+      for (int a = 0; a < cone.dim; ++a) v[h_pos[k][a]] = -w2(a, a);
+    }
+  }
+  // Static regularization, proportional to the largest diagonal entry so
+  // that it keeps its effect as the scaling W^2 spreads over many orders.
+  double max_diag = 0.0;
+  for (int j = 0; j < n + m; ++j) max_diag = std::max(max_diag, std::abs(v[diag_pos[j]]));
+  eps_static = static_base + kProportionalRegularization * max_diag;
+  for (int j = 0; j < n; ++j) v[diag_pos[j]] += eps_static;
+  for (int i = n; i < n + m; ++i) v[diag_pos[i]] -= eps_static;
+}
+
+int ConicSolver::Impl::Factor(const ConicOptions& o) {
+  return ldl.Factor(kkt.valuePtr(), signs, o.dynamic_epsilon, o.dynamic_delta);
+}
+
+// Solves the unregularized system with the regularized factor, refining
+// against the true matrix.
+Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
+  const auto true_mul = [&](const Vec& v) {
+    Vec y = SymMul(kkt, v);
+    y.head(n) -= eps_static * v.head(n);
+    y.tail(m) += eps_static * v.tail(m);
+    return y;
+  };
+  Vec sol = rhs;
+  ldl.Solve(sol);
+  Vec r = rhs - true_mul(sol);
+  double r_norm = InfNorm(r);
+  const double target = 1e-13 * (1.0 + InfNorm(rhs));
+  for (int it = 0; it < o.refinement_steps && r_norm > target; ++it) {
+    Vec dx = r;
+    ldl.Solve(dx);
+    const Vec sol_new = sol + dx;
+    const Vec r_new = rhs - true_mul(sol_new);
+    const double new_norm = InfNorm(r_new);
+    if (!(new_norm < r_norm)) break;  // stalled
+    sol = sol_new;
+    r = r_new;
+    r_norm = new_norm;
+  }
+  return sol;
+}
+
+// Newton direction of the homogeneous embedding for right-hand sides
+// (dx, dz, dtau, ds, dkappa), given [x1; z1] = K^-1 [-q; b].
+void ConicSolver::Impl::Direction(const ConicOptions& o, const Vec& x1, const Vec& z1, const Vec& dx,
+                                  const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
+                                  Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const {
+  Vec rhs(n + m);
+  rhs.head(n) = -dx;
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    const int r0 = cone_start[k];
+    if (cone.type == ConeType::kZero) {
+      rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim);
+      continue;
+    }
+    // -dz + W (lambda \ ds)
+    Vec div(cone.dim), wdiv(cone.dim);
+    cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
+    cone::MulW(cone, scaling[k], div, wdiv);
+    rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim) + wdiv;
+  }
+  const Vec sol = SolveKkt(rhs, o);
+  const Vec x2 = sol.head(n), z2 = sol.tail(m);
+  const Vec xi = x / tau;
+  const Vec pxi = SymMul(P, xi);
+  // Denominator in the sign-definite form -( (x1-xi)'P(x1-xi) + |W z1|^2 + kappa/tau ).
+  // The tau row of the Newton system after eliminating the rest. Its value
+  // equals -((x1-xi)'P(x1-xi) + |W z1|^2 + kappa/tau) < 0 when [x1; z1] is
+  // exact; the direct form stays consistent with the computed [x1; z1] when
+  // the KKT solve is inexact (degenerate problems), which keeps the step's
+  // residual reduction intact.
+  const double denom = (q + 2.0 * pxi).dot(x1) + b.dot(z1) - kappa / tau - xi.dot(pxi);
+  const double num = -dtau + dkappa / tau - (q + 2.0 * pxi).dot(x2) - b.dot(z2);
+  *Dtau = num / denom;
+  *Dx = x2 + *Dtau * x1;
+  *Dz = z2 + *Dtau * z1;
+  Ds->setZero(m);
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    if (cone.type == ConeType::kZero) continue;
+    const int r0 = cone_start[k];
+    // Ds = -W (lambda \ ds + W Dz)
+    Vec div(cone.dim), wdz(cone.dim), out(cone.dim);
+    cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
+    cone::MulW(cone, scaling[k], Dz->segment(r0, cone.dim), wdz);
+    cone::MulW(cone, scaling[k], div + wdz, out);
+    Ds->segment(r0, cone.dim) = -out;
+  }
+  *Dkappa = -(dkappa + kappa * *Dtau) / tau;
+}
+
+double ConicSolver::Impl::MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, double Dkappa,
+                                  double cap) const {
+  double alpha = cap;
+  if (Dtau < 0) alpha = std::min(alpha, -tau / Dtau);
+  if (Dkappa < 0) alpha = std::min(alpha, -kappa / Dkappa);
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    if (cone.type == ConeType::kZero) continue;
+    const int r0 = cone_start[k];
+    alpha = cone::MaxStep(cone, s.segment(r0, cone.dim), Ds.segment(r0, cone.dim), alpha);
+    alpha = cone::MaxStep(cone, z.segment(r0, cone.dim), Dz.segment(r0, cone.dim), alpha);
+  }
+  return std::max(alpha, 0.0);
+}
+
+ConicSolver::ConicSolver(ConicOptions options) : options_(std::move(options)) {}
+ConicSolver::~ConicSolver() = default;
+ConicSolver::ConicSolver(ConicSolver&&) noexcept = default;
+ConicSolver& ConicSolver::operator=(ConicSolver&&) noexcept = default;
+
+absl::Status ConicSolver::Setup(const ConicProblem& problem) {
+  auto impl = std::make_unique<Impl>();
+  if (absl::Status s = impl->Validate(problem); !s.ok()) return s;
+  impl->original = problem;
+  impl->original.P = problem.P.triangularView<Eigen::Upper>();
+  impl->original.P.makeCompressed();
+  impl->original.A.makeCompressed();
+  impl->n = static_cast<int>(problem.q.size());
+  impl->m = static_cast<int>(problem.b.size());
+  int start = 0;
+  for (const Cone& cone : problem.cones) {
+    impl->cone_start.push_back(start);
+    start += cone.dim;
+    impl->degree += cone::Degree(cone);
+  }
+  impl->Equilibrate(options_);
+  if (absl::Status s = impl->BuildKkt(); !s.ok()) return s;
+  impl_ = std::move(impl);
+  return absl::OkStatus();
+}
+
+absl::Status ConicSolver::Update(const ConicProblem& problem) {
+  if (!impl_) return absl::FailedPreconditionError("Update before Setup");
+  if (absl::Status s = impl_->Validate(problem); !s.ok()) return s;
+  SparseMatrix p_upper = problem.P.triangularView<Eigen::Upper>();
+  p_upper.makeCompressed();
+  SparseMatrix a = problem.A;
+  a.makeCompressed();
+  if (!SamePattern(p_upper, impl_->original.P) || !SamePattern(a, impl_->original.A)) {
+    return absl::InvalidArgumentError("Update: P or A has a different sparsity pattern; call Setup");
+  }
+  if (problem.cones.size() != impl_->original.cones.size() ||
+      !std::equal(problem.cones.begin(), problem.cones.end(), impl_->original.cones.begin(),
+                  [](const Cone& x, const Cone& y) { return x.type == y.type && x.dim == y.dim; })) {
+    return absl::InvalidArgumentError("Update: the cones differ; call Setup");
+  }
+  impl_->original.P = std::move(p_upper);
+  impl_->original.A = std::move(a);
+  impl_->original.q = problem.q;
+  impl_->original.b = problem.b;
+  impl_->Equilibrate(options_);  // same pattern: the KKT positions stay valid
+  return absl::OkStatus();
+}
+
+ConicSolution ConicSolver::Solve() {
+  ConicSolution out;
+  ConicSummary& sum = out.summary;
+  const auto t_start = Clock::now();
+  if (!impl_) {
+    sum.status = ConicStatus::kNumericalError;
+    sum.message = "Solve before Setup";
+    return out;
+  }
+  Impl& I = *impl_;
+  const ConicOptions& o = options_;
+  const int n = I.n, m = I.m;
+  const auto& cones = I.original.cones;
+  I.static_base = o.static_regularization;
+  I.scaling.assign(cones.size(), {});
+  double factor_s = 0.0;
+
+  // Starting point: solve [P A^T; A -H] [x; z] = [-q; b] with H = I on the
+  // inequality cones, take s = -z there, and shift s and z into the cones.
+  I.FillKkt(true);
+  auto t_f = Clock::now();
+  sum.dynamic_regularizations += I.Factor(o);
+  factor_s += Seconds(t_f);
+  {
+    Vec rhs(n + m);
+    rhs << -I.q, I.b;
+    // The initial matrix is not the "true" one of SolveKkt (H = I): plain solve.
+    Vec sol = rhs;
+    I.ldl.Solve(sol);
+    I.x = sol.head(n);
+    I.z = sol.tail(m);
+    I.s = -I.z;
+    for (std::size_t k = 0; k < cones.size(); ++k) {
+      if (cones[k].type == ConeType::kZero) I.s.segment(I.cone_start[k], cones[k].dim).setZero();
+    }
+    const auto shift = [&](Vec& v) {
+      double min_eig = std::numeric_limits<double>::infinity();
+      for (std::size_t k = 0; k < cones.size(); ++k) {
+        min_eig = std::min(min_eig, cone::MinEigen(cones[k], v.segment(I.cone_start[k], cones[k].dim)));
+      }
+      if (min_eig < 1e-8 && std::isfinite(min_eig)) {
+        for (std::size_t k = 0; k < cones.size(); ++k) {
+          cone::AddIdentity(cones[k], v.segment(I.cone_start[k], cones[k].dim), 1.0 - min_eig);
+        }
+      }
+    };
+    shift(I.s);
+    shift(I.z);
+    I.tau = 1.0;
+    I.kappa = 1.0;
+  }
+
+  struct Best {
+    double merit = std::numeric_limits<double>::infinity();
+    Vec x, s, z;
+    ConicSummary summary;
+    int improved_at = 0;
+  } best;
+  const Vec& q0 = I.original.q;
+  const Vec& b0 = I.original.b;
+  const double q_norm = InfNorm(q0), b_norm = InfNorm(b0);
+  sum.status = ConicStatus::kMaxIterations;
+  int iter = 0;
+  for (;; ++iter) {
+    // Unscaled, normalized iterate for the termination tests.
+    const Vec xu = I.D.cwiseProduct(I.x);
+    const Vec su = I.s.cwiseQuotient(I.E);
+    const Vec zu = I.E.cwiseProduct(I.z) / I.c;
+    const Vec xb = xu / I.tau, sb = su / I.tau, zb = zu / I.tau;
+    const Vec pxb = SymMul(I.original.P, xb);
+    const Vec axb = I.original.A * xb;
+    const Vec atzb = I.original.A.transpose() * zb;
+    const double xpx = xb.dot(pxb);
+    sum.primal_objective = 0.5 * xpx + q0.dot(xb);
+    sum.dual_objective = -0.5 * xpx - b0.dot(zb);
+    sum.primal_residual = InfNorm(axb + sb - b0);
+    sum.dual_residual = InfNorm(pxb + atzb + q0);
+    sum.gap = std::abs(sum.primal_objective - sum.dual_objective);
+    sum.iterations = iter;
+    out.x = xb;
+    out.s = sb;
+    out.z = zb;
+
+    const bool primal_ok =
+        sum.primal_residual <= o.eps_abs + o.eps_rel * std::max({b_norm, InfNorm(axb), InfNorm(sb)});
+    const bool dual_ok =
+        sum.dual_residual <= o.eps_abs + o.eps_rel * std::max({q_norm, InfNorm(pxb), InfNorm(atzb)});
+    const bool gap_ok =
+        sum.gap <= o.eps_abs ||
+        sum.gap <= o.eps_rel * std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective));
+    if (primal_ok && dual_ok && gap_ok) {
+      sum.status = ConicStatus::kSolved;
+      break;
+    }
+    // How far, in multiples of the reduced tolerances, the iterate is from
+    // "solved"; the best iterate is kept for a reduced-accuracy answer.
+    const double merit = std::max(
+        {sum.primal_residual / (o.eps_abs_reduced + o.eps_rel_reduced * std::max({b_norm, InfNorm(axb), InfNorm(sb)})),
+         sum.dual_residual / (o.eps_abs_reduced + o.eps_rel_reduced * std::max({q_norm, InfNorm(pxb), InfNorm(atzb)})),
+         std::min(sum.gap / o.eps_abs_reduced,
+                  sum.gap / (o.eps_rel_reduced * std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective))))});
+    if (std::isfinite(merit) && merit < best.merit) {
+      if (merit < 0.5 * best.merit) best.improved_at = iter;
+      best = {merit, out.x, out.s, out.z, sum, best.improved_at};
+    }
+    // Stagnation: no halving of the merit for a while, and the best is
+    // already good to reduced accuracy.
+    if (best.merit <= 1.0 && iter - best.improved_at >= kStagnationIterations) {
+      sum.status = ConicStatus::kSolvedInaccurate;
+      sum.message = "stagnated at reduced accuracy";
+      break;
+    }
+    // Certificates (unnormalized iterate, scale-free tests).
+    const double btz = b0.dot(zu);
+    if (btz < 0) {
+      const Vec zn = zu / -btz;
+      if (InfNorm(I.original.A.transpose() * zn) <= o.eps_infeasible) {
+        sum.status = ConicStatus::kPrimalInfeasible;
+        out.x = Vec::Constant(n, std::numeric_limits<double>::quiet_NaN());
+        out.s = Vec::Constant(m, std::numeric_limits<double>::quiet_NaN());
+        out.z = zn;
+        break;
+      }
+    }
+    const double qtx = q0.dot(xu);
+    if (qtx < 0) {
+      const Vec xn = xu / -qtx, sn = su / -qtx;
+      if (InfNorm(SymMul(I.original.P, xn)) <= o.eps_infeasible &&
+          InfNorm(I.original.A * xn + sn) <= o.eps_infeasible) {
+        sum.status = ConicStatus::kDualInfeasible;
+        out.x = xn;
+        out.s = sn;
+        out.z = Vec::Constant(m, std::numeric_limits<double>::quiet_NaN());
+        break;
+      }
+    }
+    if (iter >= o.max_iterations) {
+      sum.status = ConicStatus::kMaxIterations;
+      break;
+    }
+    if (const auto why = o.stop.Check(static_cast<std::uint64_t>(iter)); why != StopCondition::Reason::kNone) {
+      sum.status = ConicStatus::kStopped;
+      sum.message = absl::StrFormat("stopped by %s", aloft::ToString(why));
+      break;
+    }
+
+    // Residuals of the embedding (scaled space).
+    const Vec px = SymMul(I.P, I.x);
+    const Vec rx = px + I.At * I.z + I.q * I.tau;
+    const Vec rz = I.A * I.x + I.s - I.b * I.tau;
+    const double rtau = I.q.dot(I.x) + I.b.dot(I.z) + I.kappa + I.x.dot(px) / I.tau;
+    const double mu = (I.s.dot(I.z) + I.tau * I.kappa) / (I.degree + 1);
+
+    // Scaling and factorization.
+    for (std::size_t k = 0; k < cones.size(); ++k) {
+      cone::ComputeScaling(cones[k], I.s.segment(I.cone_start[k], cones[k].dim),
+                           I.z.segment(I.cone_start[k], cones[k].dim), &I.scaling[k]);
+    }
+    I.FillKkt(false);
+    t_f = Clock::now();
+    sum.dynamic_regularizations += I.Factor(o);
+    factor_s += Seconds(t_f);
+    Vec rhs1(n + m);
+    rhs1 << -I.q, I.b;
+    const Vec sol1 = I.SolveKkt(rhs1, o);
+    const Vec x1 = sol1.head(n), z1 = sol1.tail(m);
+
+    // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
+    Vec ds(m);
+    ds.setZero();
+    for (std::size_t k = 0; k < cones.size(); ++k) {
+      if (cones[k].type == ConeType::kZero) continue;
+      cone::JordanProduct(cones[k], I.scaling[k].lambda, I.scaling[k].lambda,
+                          ds.segment(I.cone_start[k], cones[k].dim));
+    }
+    Vec dxa, dsa, dza;
+    double dtaua = 0, dkappaa = 0;
+    I.Direction(o, x1, z1, rx, rz, rtau, ds, I.tau * I.kappa, &dxa, &dsa, &dza, &dtaua, &dkappaa);
+    const double alpha_aff = I.MaxStep(dsa, dza, dtaua, dkappaa, 1.0);
+    const double sigma = std::pow(1.0 - alpha_aff, 3);
+
+    // Corrector: Mehrotra's second-order term (W^-1 Ds_a) o (W Dz_a).
+    for (std::size_t k = 0; k < cones.size(); ++k) {
+      const Cone& cone = cones[k];
+      if (cone.type == ConeType::kZero) continue;
+      const int r0 = I.cone_start[k];
+      Vec a(cone.dim), bw(cone.dim), corr(cone.dim);
+      cone::MulWInv(cone, I.scaling[k], dsa.segment(r0, cone.dim), a);
+      cone::MulW(cone, I.scaling[k], dza.segment(r0, cone.dim), bw);
+      cone::JordanProduct(cone, a, bw, corr);
+      ds.segment(r0, cone.dim) += corr;
+      Vec e = Vec::Zero(cone.dim);
+      cone::AddIdentity(cone, e, sigma * mu);
+      ds.segment(r0, cone.dim) -= e;
+    }
+    const double dkappa = I.tau * I.kappa + dtaua * dkappaa - sigma * mu;
+    Vec dx, dsv, dz;
+    double dtau = 0, dkap = 0;
+    I.Direction(o, x1, z1, (1 - sigma) * rx, (1 - sigma) * rz, (1 - sigma) * rtau, ds, dkappa, &dx,
+                &dsv, &dz, &dtau, &dkap);
+    const double alpha = std::min(1.0, o.step_fraction * I.MaxStep(dsv, dz, dtau, dkap, 1e300));
+    if (!(alpha > 0) || !dx.allFinite() || !std::isfinite(dtau)) {
+      sum.status = ConicStatus::kNumericalError;
+      sum.message = "no progress possible (zero or non-finite step)";
+      break;
+    }
+    I.x += alpha * dx;
+    I.s += alpha * dsv;
+    I.z += alpha * dz;
+    I.tau += alpha * dtau;
+    I.kappa += alpha * dkap;
+    if (o.verbose) {
+      std::fprintf(stderr, "%3d pobj %+.6e dobj %+.6e pres %.1e dres %.1e gap %.1e mu %.1e step %.3f sigma %.3f\n",
+                   iter, sum.primal_objective, sum.dual_objective, sum.primal_residual,
+                   sum.dual_residual, sum.gap, mu, alpha, sigma);
+    }
+  }
+  const bool unfinished = sum.status == ConicStatus::kMaxIterations ||
+                          sum.status == ConicStatus::kNumericalError ||
+                          sum.status == ConicStatus::kSolvedInaccurate;
+  if (unfinished && best.merit <= 1.0) {
+    // Answer with the best iterate seen, which meets the reduced tolerances.
+    const std::string why = sum.status == ConicStatus::kSolvedInaccurate ? sum.message
+                            : absl::StrFormat("%s at iteration %d; best iterate kept",
+                                              ToString(sum.status), iter);
+    const int iterations = iter;
+    const int regs = sum.dynamic_regularizations;
+    out.x = best.x;
+    out.s = best.s;
+    out.z = best.z;
+    sum = best.summary;
+    sum.status = ConicStatus::kSolvedInaccurate;
+    sum.message = why;
+    sum.iterations = iterations;
+    sum.dynamic_regularizations = regs;
+  }
+  sum.factor_seconds = factor_s;
+  sum.solve_seconds = Seconds(t_start);
+  return out;
+}
+
+absl::StatusOr<ConicSolution> SolveConic(const ConicProblem& problem, const ConicOptions& options) {
+  ConicSolver solver(options);
+  const auto t0 = Clock::now();
+  if (absl::Status s = solver.Setup(problem); !s.ok()) return s;
+  const double setup_s = Seconds(t0);
+  ConicSolution solution = solver.Solve();
+  solution.summary.setup_seconds = setup_s;
+  return solution;
+}
+
+}  // namespace aloft::solver

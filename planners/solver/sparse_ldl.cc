@@ -1,0 +1,155 @@
+#include "planners/solver/sparse_ldl.h"
+
+#include <Eigen/OrderingMethods>
+
+#include "absl/strings/str_format.h"
+
+namespace aloft::solver {
+
+absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
+  if (upper.rows() != upper.cols()) return absl::InvalidArgumentError("LDL: matrix is not square");
+  if (!upper.isCompressed()) return absl::InvalidArgumentError("LDL: matrix is not compressed");
+  n_ = static_cast<int>(upper.rows());
+
+  // Fill-reducing order on the pattern of the full symmetric matrix.
+  SparseMatrix full = upper.selfadjointView<Eigen::Upper>();
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_inv;
+  Eigen::AMDOrdering<int> amd;
+  amd(full, p_inv);
+  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p = p_inv.inverse();
+  new_index_.assign(p.indices().data(), p.indices().data() + n_);
+
+  // Permuted upper triangle, remembering where each value comes from.
+  std::vector<int> count(n_, 0);
+  bool diag_missing = false;
+  std::vector<char> has_diag(n_, 0);
+  for (int j = 0; j < n_; ++j) {
+    for (int k = upper.outerIndexPtr()[j]; k < upper.outerIndexPtr()[j + 1]; ++k) {
+      const int i = upper.innerIndexPtr()[k];
+      if (i > j) return absl::InvalidArgumentError("LDL: entry below the diagonal");
+      if (i == j) has_diag[i] = 1;
+      ++count[std::max(new_index_[i], new_index_[j])];
+    }
+  }
+  for (char c : has_diag) diag_missing = diag_missing || !c;
+  if (diag_missing) return absl::InvalidArgumentError("LDL: a diagonal entry is missing");
+  a_ptr_.assign(n_ + 1, 0);
+  for (int j = 0; j < n_; ++j) a_ptr_[j + 1] = a_ptr_[j] + count[j];
+  a_index_.assign(static_cast<std::size_t>(a_ptr_[n_]), 0);
+  a_source_.assign(a_index_.size(), 0);
+  std::vector<int> next(a_ptr_.begin(), a_ptr_.end() - 1);
+  for (int j = 0; j < n_; ++j) {
+    for (int k = upper.outerIndexPtr()[j]; k < upper.outerIndexPtr()[j + 1]; ++k) {
+      const int i = upper.innerIndexPtr()[k];
+      const int pi = new_index_[i], pj = new_index_[j];
+      const int col = std::max(pi, pj);
+      const int pos = next[col]++;
+      a_index_[pos] = std::min(pi, pj);
+      a_source_[pos] = k;
+    }
+  }
+
+  // Elimination tree and column counts of L.
+  parent_.assign(n_, -1);
+  l_count_.assign(n_, 0);
+  std::vector<int> visited(n_, -1);
+  for (int j = 0; j < n_; ++j) {
+    visited[j] = j;
+    for (int k = a_ptr_[j]; k < a_ptr_[j + 1]; ++k) {
+      int i = a_index_[k];
+      while (visited[i] != j) {
+        if (parent_[i] == -1) parent_[i] = j;
+        ++l_count_[i];
+        visited[i] = j;
+        i = parent_[i];
+      }
+    }
+  }
+  l_ptr_.assign(n_ + 1, 0);
+  for (int j = 0; j < n_; ++j) l_ptr_[j + 1] = l_ptr_[j] + l_count_[j];
+  l_index_.assign(static_cast<std::size_t>(l_ptr_[n_]), 0);
+  l_value_.assign(l_index_.size(), 0.0);
+  d_.assign(n_, 0.0);
+  d_inv_.assign(n_, 0.0);
+  a_value_.assign(a_index_.size(), 0.0);
+  y_.assign(n_, 0.0);
+  y_pattern_.assign(n_, 0);
+  elim_buffer_.assign(n_, 0);
+  next_in_col_.assign(n_, 0);
+  y_mark_.assign(n_, 0);
+  permuted_sign_.assign(n_, 1);
+  work_.resize(n_);
+  return absl::OkStatus();
+}
+
+int SparseLdl::Factor(const double* values, const std::vector<int>& signs, double epsilon,
+                      double delta) {
+  for (std::size_t k = 0; k < a_source_.size(); ++k) a_value_[k] = values[a_source_[k]];
+  for (int i = 0; i < n_; ++i) permuted_sign_[new_index_[i]] = signs[i] >= 0 ? 1 : -1;
+  int regularized = 0;
+  for (int j = 0; j < n_; ++j) next_in_col_[j] = l_ptr_[j];
+  for (int k = 0; k < n_; ++k) {
+    // Pattern of row k of L: the elimination-tree reach of column k's entries,
+    // collected so that every node comes after its descendants when read
+    // backwards.
+    int nnz_y = 0;
+    double diag = 0.0;
+    for (int p = a_ptr_[k]; p < a_ptr_[k + 1]; ++p) {
+      const int i = a_index_[p];
+      if (i == k) {
+        diag = a_value_[p];
+        continue;
+      }
+      y_[i] = a_value_[p];
+      if (y_mark_[i]) continue;
+      int chain = 0;
+      for (int node = i; node != -1 && node < k && !y_mark_[node];
+           node = parent_[node]) {
+        y_mark_[node] = 1;
+        elim_buffer_[chain++] = node;
+      }
+      while (chain > 0) y_pattern_[nnz_y++] = elim_buffer_[--chain];
+    }
+    for (int t = nnz_y - 1; t >= 0; --t) {
+      const int c = y_pattern_[t];
+      const double yc = y_[c];
+      const int end = next_in_col_[c];
+      for (int q = l_ptr_[c]; q < end; ++q) {
+        y_[l_index_[q]] -= l_value_[q] * yc;
+      }
+      const double l_kc = yc * d_inv_[c];
+      l_index_[end] = k;
+      l_value_[end] = l_kc;
+      diag -= yc * l_kc;
+      ++next_in_col_[c];
+      y_[c] = 0.0;
+      y_mark_[c] = 0;
+    }
+    // Dynamic regularization: a pivot of the wrong sign or too small.
+    const int sign = permuted_sign_[k];
+    if (sign * diag < epsilon) {
+      diag = sign * delta;
+      ++regularized;
+    }
+    d_[k] = diag;
+    d_inv_[k] = 1.0 / diag;
+  }
+  return regularized;
+}
+
+void SparseLdl::Solve(Eigen::VectorXd& b) const {
+  for (int i = 0; i < n_; ++i) work_[new_index_[i]] = b[i];
+  for (int i = 0; i < n_; ++i) {
+    const double xi = work_[i];
+    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) work_[l_index_[q]] -= l_value_[q] * xi;
+  }
+  for (int i = 0; i < n_; ++i) work_[i] *= d_inv_[i];
+  for (int i = n_ - 1; i >= 0; --i) {
+    double xi = work_[i];
+    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) xi -= l_value_[q] * work_[l_index_[q]];
+    work_[i] = xi;
+  }
+  for (int i = 0; i < n_; ++i) b[i] = work_[new_index_[i]];
+}
+
+}  // namespace aloft::solver

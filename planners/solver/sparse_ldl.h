@@ -1,0 +1,61 @@
+// Sparse LDL^T factorization of symmetric quasi-definite matrices (the KKT
+// systems of the interior-point solver), up-looking as in QDLDL: elimination
+// tree and column counts once per sparsity pattern (with an AMD fill-reducing
+// order), then numeric factorizations with new values as often as needed.
+//
+// Quasi-definite matrices [H A^T; A -G] (H, G positive definite) have an
+// LDL^T factorization for every symmetric permutation, so no pivoting is
+// needed. Dynamic regularization guards against pivots that rounding pushes
+// to the wrong sign: a pivot with sign[k] * d_k < epsilon is replaced by
+// sign[k] * delta.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include "absl/status/status.h"
+
+namespace aloft::solver {
+
+class SparseLdl {
+ public:
+  using SparseMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+
+  // Symbolic analysis of the upper triangle of `upper` (compressed, square,
+  // every diagonal entry present). Later calls to Factor must pass values in
+  // the same pattern.
+  absl::Status Analyze(const SparseMatrix& upper);
+
+  // Numeric factorization. `values` are in the storage order of the matrix
+  // given to Analyze; `signs` (+1 / -1 per row) the expected pivot signs.
+  // Returns the number of pivots that dynamic regularization replaced.
+  int Factor(const double* values, const std::vector<int>& signs, double epsilon, double delta);
+
+  // Solves (L D L^T) x = b in place, in the original (unpermuted) ordering.
+  void Solve(Eigen::VectorXd& b) const;
+
+  int size() const { return n_; }
+  int factor_nonzeros() const { return static_cast<int>(l_index_.size()); }
+
+ private:
+  int n_ = 0;
+  // Permutation: permuted index of original row i.
+  std::vector<int> new_index_;
+  // Permuted upper triangle: column pointers, row indices, and for each of
+  // its entries the position of its value in the original storage.
+  std::vector<int> a_ptr_, a_index_, a_source_;
+  // Elimination tree and factor structure.
+  std::vector<int> parent_, l_count_, l_ptr_;
+  std::vector<int> l_index_;
+  std::vector<double> l_value_, d_, d_inv_;
+  // Work space for Factor (mutable state of one factorization).
+  std::vector<double> a_value_, y_;
+  std::vector<int> y_pattern_, elim_buffer_, next_in_col_;
+  std::vector<char> y_mark_;
+  std::vector<int> permuted_sign_;
+  mutable Eigen::VectorXd work_;
+};
+
+}  // namespace aloft::solver

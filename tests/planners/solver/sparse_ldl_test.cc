@@ -1,0 +1,97 @@
+#include "planners/solver/sparse_ldl.h"
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+
+namespace aloft::solver {
+namespace {
+
+// Random quasi-definite [H A^T; A -G] with H, G positive definite, some
+// empty rows and columns in A, stored as its upper triangle.
+SparseLdl::SparseMatrix RandomQuasiDefinite(Rng& rng, int n, int m, double density,
+                                            Eigen::MatrixXd* dense) {
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(n, n), g = Eigen::MatrixXd::Zero(m, m);
+  for (int i = 0; i < n; ++i) h(i, i) = rng.Uniform(1e-3, 2);
+  for (int i = 0; i < m; ++i) g(i, i) = rng.Uniform(1e-3, 2);
+  for (int k = 0; k < n; ++k) {
+    const int i = static_cast<int>(rng.UniformInt(0, n - 1)), j = static_cast<int>(rng.UniformInt(0, n - 1));
+    if (i != j && rng.Uniform(0, 1) < density) {
+      const double v = 0.3 * rng.Normal();
+      h(i, j) += v; h(j, i) += v; h(i, i) += std::abs(v); h(j, j) += std::abs(v);
+    }
+  }
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(m, n);
+  for (int i = 0; i < m; ++i) {
+    for (int j = 0; j < n; ++j) {
+      if (rng.Uniform(0, 1) < density) a(i, j) = rng.Normal();
+    }
+  }
+  dense->resize(n + m, n + m);
+  *dense << h, a.transpose(), a, -g;
+  Eigen::MatrixXd upper = dense->triangularView<Eigen::Upper>();
+  for (int i = 0; i < n + m; ++i) upper(i, i) = (*dense)(i, i);  // keep every diagonal entry
+  SparseLdl::SparseMatrix s = upper.sparseView(1.0, 0.0);
+  // sparseView drops exact zeros; diagonal entries are never zero here.
+  s.makeCompressed();
+  return s;
+}
+
+TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
+  Rng rng(3);
+  for (int trial = 0; trial < 60; ++trial) {
+    const int n = static_cast<int>(rng.UniformInt(1, 30)), m = static_cast<int>(rng.UniformInt(0, 30));
+    Eigen::MatrixXd dense;
+    const auto upper = RandomQuasiDefinite(rng, n, m, rng.Uniform(0.05, 0.8), &dense);
+    SparseLdl ldl;
+    ASSERT_TRUE(ldl.Analyze(upper).ok());
+    std::vector<int> signs(n + m, 1);
+    for (int i = n; i < n + m; ++i) signs[i] = -1;
+    EXPECT_EQ(ldl.Factor(upper.valuePtr(), signs, 1e-13, 1e-7), 0) << "trial " << trial;
+    Eigen::VectorXd b(n + m);
+    for (int i = 0; i < n + m; ++i) b[i] = rng.Normal();
+    Eigen::VectorXd x = b;
+    ldl.Solve(x);
+    const Eigen::VectorXd reference = dense.fullPivLu().solve(b);
+    EXPECT_LT((x - reference).cwiseAbs().maxCoeff(), 1e-9 * (1 + reference.cwiseAbs().maxCoeff()))
+        << "trial " << trial;
+    // Same pattern, new values: refactor without new analysis.
+    Eigen::MatrixXd scaled = dense * 3.0;
+    scaled.bottomRightCorner(m, m) = dense.bottomRightCorner(m, m) * 3.0;
+    Eigen::VectorXd values(upper.nonZeros());
+    for (int k = 0; k < upper.nonZeros(); ++k) values[k] = 3.0 * upper.valuePtr()[k];
+    ldl.Factor(values.data(), signs, 1e-13, 1e-7);
+    Eigen::VectorXd y = b;
+    ldl.Solve(y);
+    EXPECT_LT((y - reference / 3.0).cwiseAbs().maxCoeff(), 1e-9 * (1 + reference.cwiseAbs().maxCoeff()));
+  }
+}
+
+TEST(SparseLdlTest, DynamicRegularizationReplacesBadPivots) {
+  // [1 1; 1 1] is singular: the second pivot is 0 and gets replaced.
+  Eigen::MatrixXd upper(2, 2);
+  upper << 1, 1, 0, 1;
+  SparseLdl::SparseMatrix s = upper.sparseView();
+  s.makeCompressed();
+  SparseLdl ldl;
+  ASSERT_TRUE(ldl.Analyze(s).ok());
+  EXPECT_EQ(ldl.Factor(s.valuePtr(), {1, -1}, 1e-13, 1e-7), 1);
+}
+
+TEST(SparseLdlTest, RejectsBadPatterns) {
+  SparseLdl ldl;
+  Eigen::MatrixXd lower(2, 2);
+  lower << 1, 0, 1, 1;
+  SparseLdl::SparseMatrix s = lower.sparseView();
+  s.makeCompressed();
+  EXPECT_FALSE(ldl.Analyze(s).ok());
+  Eigen::MatrixXd no_diag(2, 2);
+  no_diag << 1, 1, 0, 0;
+  s = no_diag.sparseView();
+  s.makeCompressed();
+  EXPECT_FALSE(ldl.Analyze(s).ok());
+}
+
+}  // namespace
+}  // namespace aloft::solver
