@@ -6,3 +6,11 @@ aloft_add_test(verify_test trajectory/verify_test.cc DEPS aloft::trajectory)
 aloft_add_test(min_snap_test optimize/min_snap_test.cc DEPS aloft::optimize)
 aloft_add_test(min_snap_planner_test pipeline/min_snap_planner_test.cc DEPS aloft::pipeline aloft::map)
 aloft_add_test(sparse_ldl_test solver/sparse_ldl_test.cc DEPS aloft::solver)
+
+# Ipopt: an independent oracle for the conic solver (tests only).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+add_library(aloft_test_ipopt STATIC solver/ipopt_oracle.cc)
+target_link_libraries(aloft_test_ipopt PUBLIC aloft::solver PkgConfig::IPOPT)
+aloft_add_test(conic_solver_test solver/conic_solver_test.cc DEPS aloft::solver aloft_test_ipopt TIMEOUT 300)
+aloft_add_test(solver_thesis_test solver/thesis_instances_test.cc DEPS aloft::solver aloft::trajectory aloft_test_ipopt TIMEOUT 300)

@@ -11,6 +11,13 @@
 
 namespace aloft::solver::testing {
 
+// The symmetric P of a problem (its upper triangle mirrored) as a dense matrix.
+inline Eigen::MatrixXd DenseP(const SparseMatrix& p) {
+  const SparseMatrix upper = p.triangularView<Eigen::Upper>();
+  const SparseMatrix full = upper.selfadjointView<Eigen::Upper>();
+  return Eigen::MatrixXd(full);
+}
+
 struct KnownProblem {
   ConicProblem problem;
   Eigen::VectorXd x, s, z;
