@@ -275,14 +275,15 @@ void ConicSolver::Impl::FillKkt(bool initial) {
       }
       continue;
     }
+    if (cone.type == ConeType::kNonnegative) {
+      // Diagonal W^2 = s / z, written directly (no dense block).
+      for (int a = 0; a < cone.dim; ++a) v[h_pos[k][a]] = -scaling[k].w[a] * scaling[k].w[a];
+      continue;
+    }
     const Eigen::MatrixXd w2 = cone::WSquared(cone, scaling[k]);
-    if (cone.type == ConeType::kSecondOrder) {
-      int t = 0;
-      for (int a = 0; a < cone.dim; ++a) {
-        for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -w2(r, a);
-      }
-    } else {
-      for (int a = 0; a < cone.dim; ++a) v[h_pos[k][a]] = -w2(a, a);
+    int t = 0;
+    for (int a = 0; a < cone.dim; ++a) {
+      for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -w2(r, a);
     }
   }
   // Static regularization, proportional to the largest diagonal entry so

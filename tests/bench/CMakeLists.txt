@@ -3,3 +3,7 @@ find_package(benchmark REQUIRED)
 add_executable(trajectory_bench trajectory_bench.cc)
 target_link_libraries(trajectory_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
 aloft_warnings(trajectory_bench)
+
+add_executable(solver_bench solver_bench.cc)
+target_link_libraries(solver_bench PRIVATE aloft::solver aloft::trajectory aloft_test_ipopt benchmark::benchmark_main)
+aloft_warnings(solver_bench)
