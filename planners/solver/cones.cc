@@ -130,6 +130,29 @@ Eigen::MatrixXd WSquared(const Cone& c, const NtScaling& w) {
   return {};
 }
 
+SocExpansion ExpandWSquared(const Cone& c, const NtScaling& w) {
+  SocExpansion e;
+  e.eta2 = w.eta * w.eta;
+  const double w0 = w.w[0];
+  const auto w1 = w.w.tail(c.dim - 1);
+  const double rho = w1.norm();
+  // 2 w w^T - J = D + u u^T - v v^T with t = 2 w0^2 - 1 = (0,0) entry.
+  const double t = 2.0 * w0 * w0 - 1.0;
+  e.d = 0.5 / t;  // d < 1 / t keeps v1^2 < 1, i.e. D - v v^T > 0
+  const double u0 = std::sqrt(t - e.d);
+  const double u1 = 2.0 * w0 * rho / u0;
+  // v1^2 = u1^2 - 2 rho^2, in a form free of cancellation.
+  const double v1 = std::sqrt(2.0 * rho * rho * (1.0 + e.d) / (t - e.d));
+  e.u = Eigen::VectorXd::Zero(c.dim);
+  e.v = Eigen::VectorXd::Zero(c.dim);
+  e.u[0] = u0;
+  if (rho > 0) {
+    e.u.tail(c.dim - 1) = (u1 / rho) * w1;
+    e.v.tail(c.dim - 1) = (v1 / rho) * w1;
+  }
+  return e;
+}
+
 void JordanProduct(const Cone& c, const Eigen::Ref<const Eigen::VectorXd>& u,
                    const Eigen::Ref<const Eigen::VectorXd>& v, Eigen::Ref<Eigen::VectorXd> out) {
   switch (c.type) {

@@ -53,8 +53,21 @@ void MulW(const Cone& c, const NtScaling& w, const Eigen::Ref<const Eigen::Vecto
           Eigen::Ref<Eigen::VectorXd> out);
 void MulWInv(const Cone& c, const NtScaling& w, const Eigen::Ref<const Eigen::VectorXd>& v,
              Eigen::Ref<Eigen::VectorXd> out);
-// W^2 as a dense block (diagonal for the orthant, returned as a matrix).
+// W^2 as a dense block (small second-order cones; the orthant's W^2 is the
+// diagonal w^2).
 Eigen::MatrixXd WSquared(const Cone& c, const NtScaling& w);
+
+// Sparse form of a second-order cone's W^2 for large cones:
+//   W^2 = eta^2 (D + u u^T - v v^T),  D = diag(d, 1, ..., 1),  v_0 = 0,
+// chosen so that D - v v^T is positive definite. In the KKT matrix the block
+// -W^2 becomes [-eta^2 D, eta u, eta v; eta u^T, +1, 0; eta v^T, 0, -1]
+// (two extra rows), which keeps it sparse and quasi-definite.
+struct SocExpansion {
+  double eta2 = 1.0;
+  double d = 1.0;
+  Eigen::VectorXd u, v;
+};
+SocExpansion ExpandWSquared(const Cone& c, const NtScaling& w);
 
 // Jordan product u o v, and the solution x of u o x = v.
 void JordanProduct(const Cone& c, const Eigen::Ref<const Eigen::VectorXd>& u,

@@ -26,6 +26,9 @@ constexpr double kProportionalRegularization = 4.93e-32;
 // Iterations without halving the distance to "solved" before a stagnating
 // solve that is already accurate to the reduced tolerances ends.
 constexpr int kStagnationIterations = 8;
+// Second-order cones above this dimension enter the KKT matrix through the
+// sparse expansion of W^2 (two extra rows) instead of a dense block.
+constexpr int kDenseSocMaxDim = 16;
 
 double InfNorm(const Vec& v) { return v.size() ? v.cwiseAbs().maxCoeff() : 0.0; }
 
@@ -70,6 +73,9 @@ struct ConicSolver::Impl {
   double c = 1.0;         // cost scaling
   int n = 0, m = 0, degree = 0;
   std::vector<int> cone_start;
+  // Per cone: index of its expansion pair, or -1 (dense or diagonal block).
+  std::vector<int> expansion;
+  int kkt_dim = 0;  // n + m + 2 * (number of expanded cones)
 
   // KKT matrix (upper triangle) and where each piece's values go.
   SparseMatrix kkt;
@@ -186,7 +192,15 @@ void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
 }
 
 absl::Status ConicSolver::Impl::BuildKkt() {
-  const int dim = n + m;
+  expansion.assign(original.cones.size(), -1);
+  int expanded = 0;
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    if (original.cones[k].type == ConeType::kSecondOrder && original.cones[k].dim > kDenseSocMaxDim) {
+      expansion[k] = expanded++;
+    }
+  }
+  kkt_dim = n + m + 2 * expanded;
+  const int dim = kkt_dim;
   // Column layout, built explicitly so that every piece's positions are known.
   std::vector<int> col_ptr(dim + 1, 0);
   std::vector<std::vector<int>> rows(dim);
@@ -206,9 +220,16 @@ absl::Status ConicSolver::Impl::BuildKkt() {
     const int r0 = cone_start[k];
     for (int a = 0; a < cone.dim; ++a) {
       const int col = n + r0 + a;
-      if (cone.type == ConeType::kSecondOrder) {
+      if (cone.type == ConeType::kSecondOrder && expansion[k] < 0) {
         for (int r = 0; r <= a; ++r) rows[col].push_back(n + r0 + r);
       } else {
+        rows[col].push_back(col);
+      }
+    }
+    if (expansion[k] >= 0) {
+      for (int e = 0; e < 2; ++e) {
+        const int col = n + m + 2 * expansion[k] + e;
+        for (int a = 0; a < cone.dim; ++a) rows[col].push_back(n + r0 + a);
         rows[col].push_back(col);
       }
     }
@@ -245,6 +266,16 @@ absl::Status ConicSolver::Impl::BuildKkt() {
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
     const int r0 = cone_start[k];
+    if (expansion[k] >= 0) {
+      // [diagonal (dim) | y1 column (dim) | y2 column (dim) | y1 diag | y2 diag]
+      const int y1 = n + m + 2 * expansion[k], y2 = y1 + 1;
+      for (int a = 0; a < cone.dim; ++a) h_pos[k].push_back(position(n + r0 + a, n + r0 + a));
+      for (int a = 0; a < cone.dim; ++a) h_pos[k].push_back(position(n + r0 + a, y1));
+      for (int a = 0; a < cone.dim; ++a) h_pos[k].push_back(position(n + r0 + a, y2));
+      h_pos[k].push_back(position(y1, y1));
+      h_pos[k].push_back(position(y2, y2));
+      continue;
+    }
     for (int a = 0; a < cone.dim; ++a) {
       if (cone.type == ConeType::kSecondOrder) {
         for (int r = 0; r <= a; ++r) h_pos[k].push_back(position(n + r0 + r, n + r0 + a));
@@ -253,8 +284,10 @@ absl::Status ConicSolver::Impl::BuildKkt() {
       }
     }
   }
-  signs.assign(dim, 1);
-  for (int i = n; i < dim; ++i) signs[i] = -1;
+  // Pivot signs: + for x and each expansion's first row, - for the rest.
+  signs.assign(dim, -1);
+  for (int j = 0; j < n; ++j) signs[j] = 1;
+  for (int j = n + m; j < dim; j += 2) signs[j] = 1;
   return ldl.Analyze(kkt);
 }
 
@@ -268,6 +301,23 @@ void ConicSolver::Impl::FillKkt(bool initial) {
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
     if (cone.type == ConeType::kZero) continue;
+    if (expansion[k] >= 0) {
+      const std::vector<int>& pos = h_pos[k];
+      const int dim = cone.dim;
+      if (initial) {  // W = I: D = I, u = v = 0
+        for (int a = 0; a < dim; ++a) v[pos[a]] = -1.0;
+      } else {
+        const cone::SocExpansion e = cone::ExpandWSquared(cone, scaling[k]);
+        const double eta = std::sqrt(e.eta2);
+        v[pos[0]] = -e.eta2 * e.d;
+        for (int a = 1; a < dim; ++a) v[pos[a]] = -e.eta2;
+        for (int a = 0; a < dim; ++a) v[pos[dim + a]] = eta * e.u[a];
+        for (int a = 0; a < dim; ++a) v[pos[2 * dim + a]] = eta * e.v[a];
+      }
+      v[pos[3 * dim]] = 1.0;
+      v[pos[3 * dim + 1]] = -1.0;
+      continue;
+    }
     if (initial) {
       for (int a = 0; a < cone.dim; ++a) {
         const int diag_index = cone.type == ConeType::kSecondOrder ? (a + 1) * (a + 2) / 2 - 1 : a;
@@ -289,10 +339,9 @@ void ConicSolver::Impl::FillKkt(bool initial) {
   // Static regularization, proportional to the largest diagonal entry so
   // that it keeps its effect as the scaling W^2 spreads over many orders.
   double max_diag = 0.0;
-  for (int j = 0; j < n + m; ++j) max_diag = std::max(max_diag, std::abs(v[diag_pos[j]]));
+  for (int j = 0; j < kkt_dim; ++j) max_diag = std::max(max_diag, std::abs(v[diag_pos[j]]));
   eps_static = static_base + kProportionalRegularization * max_diag;
-  for (int j = 0; j < n; ++j) v[diag_pos[j]] += eps_static;
-  for (int i = n; i < n + m; ++i) v[diag_pos[i]] -= eps_static;
+  for (int j = 0; j < kkt_dim; ++j) v[diag_pos[j]] += eps_static * signs[j];
 }
 
 int ConicSolver::Impl::Factor(const ConicOptions& o) {
@@ -304,8 +353,7 @@ int ConicSolver::Impl::Factor(const ConicOptions& o) {
 Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
   const auto true_mul = [&](const Vec& v) {
     Vec y = SymMul(kkt, v);
-    y.head(n) -= eps_static * v.head(n);
-    y.tail(m) += eps_static * v.tail(m);
+    for (int j = 0; j < kkt_dim; ++j) y[j] -= eps_static * signs[j] * v[j];
     return y;
   };
   Vec sol = rhs;
@@ -332,7 +380,7 @@ Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
 void ConicSolver::Impl::Direction(const ConicOptions& o, const Vec& x1, const Vec& z1, const Vec& dx,
                                   const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
                                   Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const {
-  Vec rhs(n + m);
+  Vec rhs = Vec::Zero(kkt_dim);
   rhs.head(n) = -dx;
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
@@ -348,7 +396,7 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, const Vec& x1, const Ve
     rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim) + wdiv;
   }
   const Vec sol = SolveKkt(rhs, o);
-  const Vec x2 = sol.head(n), z2 = sol.tail(m);
+  const Vec x2 = sol.head(n), z2 = sol.segment(n, m);
   const Vec xi = x / tau;
   const Vec pxi = SymMul(P, xi);
   // Denominator in the sign-definite form -( (x1-xi)'P(x1-xi) + |W z1|^2 + kappa/tau ).
@@ -465,13 +513,14 @@ ConicSolution ConicSolver::Solve() {
   sum.dynamic_regularizations += I.Factor(o);
   factor_s += Seconds(t_f);
   {
-    Vec rhs(n + m);
-    rhs << -I.q, I.b;
+    Vec rhs = Vec::Zero(I.kkt_dim);
+    rhs.head(n) = -I.q;
+    rhs.segment(n, m) = I.b;
     // The initial matrix is not the "true" one of SolveKkt (H = I): plain solve.
     Vec sol = rhs;
     I.ldl.Solve(sol);
     I.x = sol.head(n);
-    I.z = sol.tail(m);
+    I.z = sol.segment(n, m);
     I.s = -I.z;
     for (std::size_t k = 0; k < cones.size(); ++k) {
       if (cones[k].type == ConeType::kZero) I.s.segment(I.cone_start[k], cones[k].dim).setZero();
@@ -603,10 +652,11 @@ ConicSolution ConicSolver::Solve() {
     t_f = Clock::now();
     sum.dynamic_regularizations += I.Factor(o);
     factor_s += Seconds(t_f);
-    Vec rhs1(n + m);
-    rhs1 << -I.q, I.b;
+    Vec rhs1 = Vec::Zero(I.kkt_dim);
+    rhs1.head(n) = -I.q;
+    rhs1.segment(n, m) = I.b;
     const Vec sol1 = I.SolveKkt(rhs1, o);
-    const Vec x1 = sol1.head(n), z1 = sol1.tail(m);
+    const Vec x1 = sol1.head(n), z1 = sol1.segment(n, m);
 
     // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
     Vec ds(m);

@@ -1,5 +1,6 @@
 #include "planners/solver/conic_solver.h"
 
+#include <Eigen/Eigenvalues>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -285,6 +286,17 @@ TEST(ConesTest, NesterovToddScalingAndStepLengths) {
     EXPECT_LT((wz - winv_s).norm(), 1e-8 * (1 + wz.norm()));   // W z = W^-1 s = lambda
     EXPECT_LT((wz - w.lambda).norm(), 1e-8 * (1 + wz.norm()));
     w2z = cone::WSquared(c, w) * z;
+    if (c.type == ConeType::kSecondOrder) {
+      // The sparse expansion is W^2 exactly, and D - v v^T stays positive
+      // definite (the expanded KKT block is quasi-definite).
+      const cone::SocExpansion e = cone::ExpandWSquared(c, w);
+      Eigen::MatrixXd dm = Eigen::MatrixXd::Identity(dim, dim);
+      dm(0, 0) = e.d;
+      const Eigen::MatrixXd w2 = e.eta2 * (dm + e.u * e.u.transpose() - e.v * e.v.transpose());
+      EXPECT_LT((w2 - cone::WSquared(c, w)).norm(), 1e-9 * (1 + w2.norm()));
+      const Eigen::MatrixXd dv = dm - e.v * e.v.transpose();
+      EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(dv).eigenvalues().minCoeff(), 0.0);
+    }
     EXPECT_LT((w2z - s).norm(), 1e-7 * (1 + s.norm()));       // W^2 z = s
     // Jordan division inverts the product.
     Eigen::VectorXd prod(dim), back(dim);
