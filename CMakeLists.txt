@@ -25,6 +25,8 @@ find_package(gRPC REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
+find_package(NLopt REQUIRED)
+find_package(Ceres REQUIRED)
 
 include(cmake/aloft.cmake)
 

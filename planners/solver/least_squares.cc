@@ -1,0 +1,139 @@
+#include "planners/solver/least_squares.h"
+
+#include <chrono>
+#include <cmath>
+
+#include <ceres/ceres.h>
+
+#include "absl/strings/str_format.h"
+
+namespace aloft::solver {
+
+namespace {
+
+class FunctionCost final : public ceres::CostFunction {
+ public:
+  FunctionCost(const ResidualFunction& r, int m, int n, bool analytic, double step)
+      : r_(r), n_(n), analytic_(analytic), step_(step) {
+    set_num_residuals(m);
+    mutable_parameter_block_sizes()->push_back(n);
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    const Eigen::Map<const Eigen::VectorXd> x(parameters[0], n_);
+    Eigen::VectorXd res;
+    Eigen::MatrixXd jac;
+    const bool want_jacobian = jacobians != nullptr && jacobians[0] != nullptr;
+    if (!r_(x, &res, want_jacobian && analytic_ ? &jac : nullptr)) return false;
+    if (res.size() != num_residuals() || !res.allFinite()) return false;
+    Eigen::Map<Eigen::VectorXd>(residuals, num_residuals()) = res;
+    if (!want_jacobian) return true;
+    if (!analytic_) {
+      // Central differences, column by column.
+      jac.resize(num_residuals(), n_);
+      Eigen::VectorXd xp = x, rp, rm;
+      for (int j = 0; j < n_; ++j) {
+        const double h = step_ * std::max(1.0, std::abs(x[j]));
+        xp[j] = x[j] + h;
+        if (!r_(xp, &rp, nullptr)) return false;
+        xp[j] = x[j] - h;
+        if (!r_(xp, &rm, nullptr)) return false;
+        xp[j] = x[j];
+        jac.col(j) = (rp - rm) / (2 * h);
+      }
+    }
+    if (jac.rows() != num_residuals() || jac.cols() != n_ || !jac.allFinite()) return false;
+    // Ceres wants row-major Jacobians.
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+        jacobians[0], num_residuals(), n_) = jac;
+    return true;
+  }
+
+ private:
+  const ResidualFunction& r_;
+  int n_;
+  bool analytic_;
+  double step_;
+};
+
+class StopCallback final : public ceres::IterationCallback {
+ public:
+  explicit StopCallback(const StopCondition& stop) : stop_(stop) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (stop_.ShouldStop(static_cast<std::uint64_t>(s.iteration))) {
+      fired = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+  bool fired = false;
+
+ private:
+  const StopCondition& stop_;
+};
+
+}  // namespace
+
+const char* ToString(LeastSquaresStatus status) {
+  switch (status) {
+    case LeastSquaresStatus::kConverged: return "CONVERGED";
+    case LeastSquaresStatus::kMaxIterations: return "MAX_ITERATIONS";
+    case LeastSquaresStatus::kStopped: return "STOPPED";
+    case LeastSquaresStatus::kFailure: return "FAILURE";
+  }
+  return "UNKNOWN";
+}
+
+std::string LeastSquaresSummary::BriefReport() const {
+  return absl::StrFormat("%s after %d iterations: cost %.9g -> %.9g, %.2f ms%s%s", ToString(status),
+                         iterations, initial_cost, final_cost, seconds * 1e3,
+                         message.empty() ? "" : "; ", message);
+}
+
+absl::StatusOr<LeastSquaresSummary> SolveLeastSquares(const ResidualFunction& r, int num_residuals,
+                                                      bool analytic_jacobian, Eigen::VectorXd& x,
+                                                      const LeastSquaresOptions& options) {
+  const int n = static_cast<int>(x.size());
+  if (n == 0 || num_residuals <= 0) {
+    return absl::InvalidArgumentError("least squares: need at least one variable and one residual");
+  }
+  if (!x.allFinite()) return absl::InvalidArgumentError("least squares: the start must be finite");
+  const auto t0 = std::chrono::steady_clock::now();
+  ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  problem.AddResidualBlock(new FunctionCost(r, num_residuals, n, analytic_jacobian, options.numeric_step),
+                           nullptr, x.data());
+  ceres::Solver::Options o;
+  o.max_num_iterations = options.max_iterations;
+  o.function_tolerance = options.function_tolerance;
+  o.gradient_tolerance = options.gradient_tolerance;
+  o.parameter_tolerance = options.parameter_tolerance;
+  o.linear_solver_type = ceres::DENSE_QR;
+  o.logging_type = ceres::SILENT;
+  o.minimizer_progress_to_stdout = false;
+  o.num_threads = 1;  // the server runs many sessions; no nested thread pools
+  StopCallback callback(options.stop);
+  o.callbacks.push_back(&callback);
+  ceres::Solver::Summary s;
+  ceres::Solve(o, &problem, &s);
+
+  LeastSquaresSummary summary;
+  summary.iterations = static_cast<int>(s.iterations.size());
+  summary.initial_cost = s.initial_cost;
+  summary.final_cost = s.final_cost;
+  summary.message = s.message;
+  if (callback.fired) {
+    summary.status = LeastSquaresStatus::kStopped;
+  } else if (s.termination_type == ceres::CONVERGENCE) {
+    summary.status = LeastSquaresStatus::kConverged;
+  } else if (s.termination_type == ceres::NO_CONVERGENCE) {
+    summary.status = LeastSquaresStatus::kMaxIterations;
+  } else {
+    summary.status = LeastSquaresStatus::kFailure;
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return summary;
+}
+
+}  // namespace aloft::solver
