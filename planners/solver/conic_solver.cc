@@ -83,6 +83,7 @@ struct ConicSolver::Impl {
   std::vector<std::vector<int>> h_pos;  // per cone: upper triangle of its block, column-major
   std::vector<int> signs;
   SparseLdl ldl;
+  mutable int solves = 0;  // triangular solves in this Solve()
   double static_base = 1e-8;
   double eps_static = 1e-8;  // in effect for the current factorization
 
@@ -358,12 +359,14 @@ Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
   };
   Vec sol = rhs;
   ldl.Solve(sol);
+  ++solves;
   Vec r = rhs - true_mul(sol);
   double r_norm = InfNorm(r);
-  const double target = 1e-13 * (1.0 + InfNorm(rhs));
+  const double target = o.refinement_tolerance * (1.0 + InfNorm(rhs));
   for (int it = 0; it < o.refinement_steps && r_norm > target; ++it) {
     Vec dx = r;
     ldl.Solve(dx);
+    ++solves;
     const Vec sol_new = sol + dx;
     const Vec r_new = rhs - true_mul(sol_new);
     const double new_norm = InfNorm(r_new);
@@ -503,6 +506,7 @@ ConicSolution ConicSolver::Solve() {
   const int n = I.n, m = I.m;
   const auto& cones = I.original.cones;
   I.static_base = o.static_regularization;
+  I.solves = 0;
   I.scaling.assign(cones.size(), {});
   double factor_s = 0.0;
 
@@ -728,6 +732,9 @@ ConicSolution ConicSolver::Solve() {
     sum.dynamic_regularizations = regs;
   }
   sum.factor_seconds = factor_s;
+  sum.kkt_dimension = I.kkt_dim;
+  sum.factor_nonzeros = I.ldl.factor_nonzeros();
+  sum.triangular_solves = I.solves;
   sum.solve_seconds = Seconds(t_start);
   return out;
 }

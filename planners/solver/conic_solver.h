@@ -60,6 +60,9 @@ struct ConicOptions {
   double dynamic_epsilon = 1e-13;        // pivots below this...
   double dynamic_delta = 2e-7;           // ...are replaced by this
   int refinement_steps = 10;
+  // Refinement stops once the KKT residual is below this, relative to the
+  // right-hand side.
+  double refinement_tolerance = 1e-13;
   StopCondition stop;
   bool verbose = false;                  // one line per iteration on stderr
 };
@@ -85,6 +88,9 @@ struct ConicSummary {
   double dual_residual = 0.0;    // ||P x + A^T z + q||_inf, unscaled
   double gap = 0.0;              // |primal - dual objective|
   int dynamic_regularizations = 0;
+  int kkt_dimension = 0;          // rows of the KKT system
+  int factor_nonzeros = 0;        // strictly lower nonzeros of its LDL^T factor
+  int triangular_solves = 0;      // LDL^T solves, refinement included
   double setup_seconds = 0.0;    // equilibration, KKT assembly, symbolic analysis
   double factor_seconds = 0.0;   // numeric factorizations
   double solve_seconds = 0.0;    // whole Solve()
