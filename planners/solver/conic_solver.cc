@@ -97,10 +97,10 @@ struct ConicSolver::Impl {
   absl::Status BuildKkt();
   void FillKkt(bool initial);
   int Factor(const ConicOptions& o);
-  Vec SolveKkt(const Vec& rhs, const ConicOptions& o) const;
-  void Direction(const ConicOptions& o, const Vec& x1, const Vec& z1, const Vec& dx, const Vec& dz,
-                 double dtau, const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau,
-                 double* Dkappa) const;
+  Vec SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const;
+  void Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1, const Vec& z1,
+                 const Vec& dx, const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
+                 Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const;
   double MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, double Dkappa, double cap) const;
 };
 
@@ -351,7 +351,7 @@ int ConicSolver::Impl::Factor(const ConicOptions& o) {
 
 // Solves the unregularized system with the regularized factor, refining
 // against the true matrix.
-Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
+Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
   const auto true_mul = [&](const Vec& v) {
     Vec y = SymMul(kkt, v);
     for (int j = 0; j < kkt_dim; ++j) y[j] -= eps_static * signs[j] * v[j];
@@ -363,7 +363,7 @@ Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
   Vec r = rhs - true_mul(sol);
   double r_norm = InfNorm(r);
   const double target = o.refinement_tolerance * (1.0 + InfNorm(rhs));
-  for (int it = 0; it < o.refinement_steps && r_norm > target; ++it) {
+  for (int it = 0; it < max_rounds && r_norm > target; ++it) {
     Vec dx = r;
     ldl.Solve(dx);
     ++solves;
@@ -380,9 +380,10 @@ Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o) const {
 
 // Newton direction of the homogeneous embedding for right-hand sides
 // (dx, dz, dtau, ds, dkappa), given [x1; z1] = K^-1 [-q; b].
-void ConicSolver::Impl::Direction(const ConicOptions& o, const Vec& x1, const Vec& z1, const Vec& dx,
-                                  const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
-                                  Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const {
+void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1,
+                                  const Vec& z1, const Vec& dx, const Vec& dz, double dtau,
+                                  const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz,
+                                  double* Dtau, double* Dkappa) const {
   Vec rhs = Vec::Zero(kkt_dim);
   rhs.head(n) = -dx;
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
@@ -398,7 +399,7 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, const Vec& x1, const Ve
     cone::MulW(cone, scaling[k], div, wdiv);
     rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim) + wdiv;
   }
-  const Vec sol = SolveKkt(rhs, o);
+  const Vec sol = SolveKkt(rhs, o, refinement_rounds);
   const Vec x2 = sol.head(n), z2 = sol.segment(n, m);
   const Vec xi = x / tau;
   const Vec pxi = SymMul(P, xi);
@@ -659,7 +660,7 @@ ConicSolution ConicSolver::Solve() {
     Vec rhs1 = Vec::Zero(I.kkt_dim);
     rhs1.head(n) = -I.q;
     rhs1.segment(n, m) = I.b;
-    const Vec sol1 = I.SolveKkt(rhs1, o);
+    const Vec sol1 = I.SolveKkt(rhs1, o, o.refinement_steps);
     const Vec x1 = sol1.head(n), z1 = sol1.segment(n, m);
 
     // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
@@ -672,7 +673,10 @@ ConicSolution ConicSolver::Solve() {
     }
     Vec dxa, dsa, dza;
     double dtaua = 0, dkappaa = 0;
-    I.Direction(o, x1, z1, rx, rz, rtau, ds, I.tau * I.kappa, &dxa, &dsa, &dza, &dtaua, &dkappaa);
+    // The predictor only sets sigma and the corrector term: one refinement
+    // round is enough for it.
+    I.Direction(o, std::min(1, o.refinement_steps), x1, z1, rx, rz, rtau, ds, I.tau * I.kappa, &dxa,
+                &dsa, &dza, &dtaua, &dkappaa);
     const double alpha_aff = I.MaxStep(dsa, dza, dtaua, dkappaa, 1.0);
     const double sigma = std::pow(1.0 - alpha_aff, 3);
 
@@ -693,7 +697,7 @@ ConicSolution ConicSolver::Solve() {
     const double dkappa = I.tau * I.kappa + dtaua * dkappaa - sigma * mu;
     Vec dx, dsv, dz;
     double dtau = 0, dkap = 0;
-    I.Direction(o, x1, z1, (1 - sigma) * rx, (1 - sigma) * rz, (1 - sigma) * rtau, ds, dkappa, &dx,
+    I.Direction(o, o.refinement_steps, x1, z1, (1 - sigma) * rx, (1 - sigma) * rz, (1 - sigma) * rtau, ds, dkappa, &dx,
                 &dsv, &dz, &dtau, &dkap);
     const double alpha = std::min(1.0, o.step_fraction * I.MaxStep(dsv, dz, dtau, dkap, 1e300));
     if (!(alpha > 0) || !dx.allFinite() || !std::isfinite(dtau)) {
