@@ -1,3 +1,3 @@
 aloft_library(optimize
-  SOURCES min_snap.cc time_heuristic.cc
-  DEPS aloft::trajectory)
+  SOURCES min_snap.cc time_heuristic.cc time_optimal.cc
+  DEPS aloft::trajectory aloft::solver)

@@ -1,0 +1,78 @@
+// Time-optimal re-timing of a fixed spatial curve (thesis ch. 6).
+//
+// The curve's pieces are reparametrized on s in [0, 1] (f_i(s) = p_i(T_i s));
+// the unknown is the speed profile b(s) = sdot^2 with a(s) = sddot, on a
+// grid of K cells per piece. Minimizing total time plus rho * int sddot^2 is
+// the SOCP of eq. 6.25-6.51: c_k <= sqrt(b_k) (eq. 6.36), d_k >= 1 /
+// (c_k + c_k+1) (eq. 6.34), t >= |a|^2 / 2 (eq. 6.39), linear speed limits on
+// b (eq. 6.42) and acceleration limits f' a + f'' b (eq. 6.45), per axis or
+// as Euclidean norms (one cone each).
+//
+// The result is exact in the universal form: inside a cell s(t) is quadratic,
+// so p_i(T_i s(t)) is a polynomial of twice the degree.
+#pragma once
+
+#include <limits>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/types.h"
+#include "planners/solver/conic_solver.h"
+#include "planners/trajectory/polynomial.h"
+
+namespace aloft {
+
+struct TimeOptimalOptions {
+  enum class LimitKind {
+    kPerAxis,  // |v_x|, |v_y|, |v_z| <= max_speed (as the thesis writes them)
+    kNorm,     // |v| <= max_speed, |a| <= max_acceleration (exact, what "max speed" means)
+  };
+  LimitKind limit_kind = LimitKind::kNorm;
+  Limits limits;
+  // Grid cells per piece (K). When cell_ds > 0, K = ceil(1 / cell_ds) instead.
+  int cells_per_piece = 30;
+  double cell_ds = 0.0;
+  // Weight of int sddot^2 ds (eq. 6.11): trades time for smoothness.
+  double rho = 0.0;
+  // Bound on the change of acceleration between consecutive cells, within
+  // and across pieces (eq. 6.45-6.46), and between the boundary
+  // accelerations and the first / last cell (eq. 6.49-6.50). Infinity: none.
+  double lambda_a_mps2 = std::numeric_limits<double>::infinity();
+  // Boundary velocities (exact, eq. 6.47-6.48; they must lie along the
+  // curve's tangent) and accelerations (within lambda_a).
+  Vec3 start_velocity_mps = Vec3::Zero();
+  Vec3 goal_velocity_mps = Vec3::Zero();
+  Vec3 start_acceleration_mps2 = Vec3::Zero();
+  Vec3 goal_acceleration_mps2 = Vec3::Zero();
+  solver::ConicOptions solver;
+};
+
+// One grid cell of the profile.
+struct TimeOptimalCell {
+  int piece = 0;
+  double s0 = 0.0;        // cell start on the piece's [0, 1]
+  double sdot0 = 0.0;     // ds/dt at the start (1/s)
+  double sddot = 0.0;     // constant d2s/dt2 in the cell (1/s^2)
+  double duration_s = 0.0;
+};
+
+struct TimeOptimalResult {
+  bool solved = false;  // false: the solver did not reach an answer (see summary)
+  PiecewisePolynomial trajectory;
+  std::vector<TimeOptimalCell> profile;
+  double total_time_s = 0.0;
+  solver::ConicSummary solver;
+};
+
+// INVALID_ARGUMENT for an invalid curve or limits, boundary velocities that
+// do not lie along the curve's tangent or exceed the limits. A solver that
+// fails to converge is reported in the result (solved = false), not as an
+// error.
+absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
+                                               const TimeOptimalOptions& options);
+
+// Composition of a polynomial (lowest order first) with a quadratic
+// alpha + beta t + gamma t^2.
+Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, double beta, double gamma);
+
+}  // namespace aloft
