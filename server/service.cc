@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/optimize/time_optimal.h"
 #include "planners/pipeline/min_snap_planner.h"
 #include "server/convert.h"
 
@@ -144,6 +145,103 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
     convert::ToProto(result.trajectory, resp->mutable_trajectory());
     if (req.include_native()) convert::ToProto(ToBezier(result.trajectory), resp->mutable_trajectory());
   }
+  return absl::OkStatus();
+}
+
+// Largest re-timed trajectory OptimizeTime produces (pieces x cells).
+constexpr std::uint64_t kMaxTimeOptimalCells = 20000;
+
+absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session& session,
+                              const SessionMaps& maps, const StopCondition& stop,
+                              v1::OptimizeTimeResponse* resp) {
+  ALOFT_ASSIGN_OR_RETURN(const PiecewisePolynomial curve, convert::FromProto(req.trajectory()));
+  TimeOptimalOptions options;
+  options.limits = req.has_limits() ? convert::FromProto(req.limits()) : session.params().limits;
+  options.limits.max_jerk_mps3 = 0.0;
+  switch (req.limit_kind()) {
+    case v1::TIME_LIMIT_KIND_UNSPECIFIED:
+    case v1::NORM: options.limit_kind = TimeOptimalOptions::LimitKind::kNorm; break;
+    case v1::PER_AXIS: options.limit_kind = TimeOptimalOptions::LimitKind::kPerAxis; break;
+    default:
+      return absl::InvalidArgumentError(absl::StrFormat("unknown limit_kind %d; use NORM or PER_AXIS", req.limit_kind()));
+  }
+  ALOFT_RETURN_IF_ERROR(CheckFinite("rho", req.rho()));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("cell_ds", req.cell_ds()));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("lambda_a_mps2", req.lambda_a_mps2()));
+  if (req.cell_ds() < 0 || req.cell_ds() > 1) return absl::InvalidArgumentError("cell_ds must be in (0, 1], or 0 for grid_points");
+  if (req.lambda_a_mps2() < 0) return absl::InvalidArgumentError("lambda_a_mps2 must be >= 0 (0: no bound)");
+  options.rho = req.rho();
+  options.cell_ds = req.cell_ds();
+  options.cells_per_piece = req.grid_points() > 0 ? static_cast<int>(std::min<std::uint32_t>(req.grid_points(), 10000)) : 30;
+  if (req.lambda_a_mps2() > 0) options.lambda_a_mps2 = req.lambda_a_mps2();
+  const int cells = options.cell_ds > 0 ? static_cast<int>(std::ceil(1.0 / options.cell_ds)) : options.cells_per_piece;
+  if (static_cast<std::uint64_t>(cells) * curve.size() > kMaxTimeOptimalCells) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%d pieces x %d cells exceeds the limit of %d cells; use fewer grid points", curve.size(), cells,
+        kMaxTimeOptimalCells));
+  }
+  options.start_velocity_mps = convert::FromProto(req.start().velocity_mps());
+  options.start_acceleration_mps2 = convert::FromProto(req.start().acceleration_mps2());
+  options.goal_velocity_mps = convert::FromProto(req.goal().velocity_mps());
+  options.goal_acceleration_mps2 = convert::FromProto(req.goal().acceleration_mps2());
+  options.solver.stop = stop;
+
+  const auto t0 = std::chrono::steady_clock::now();
+  ALOFT_ASSIGN_OR_RETURN(const TimeOptimalResult r, aloft::OptimizeTime(curve, options));
+  PlanResult result;
+  result.timings.push_back({"time_optimal_socp", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+  result.solver.push_back({"aloft conic IPM", solver::ToString(r.solver.status), r.solver.iterations,
+                           r.solver.primal_objective, r.solver.solve_seconds});
+  if (!r.solved) {
+    result.outcome = r.solver.status == solver::ConicStatus::kPrimalInfeasible ? Outcome::kInfeasible
+                     : r.solver.status == solver::ConicStatus::kStopped      ? Outcome::kBestEffortTimeout
+                                                                             : Outcome::kInfeasible;
+    result.reason = absl::StrFormat("time-optimal SOCP not solved: %s", r.solver.BriefReport());
+    convert::ToProto(result, resp->mutable_envelope());
+    return absl::OkStatus();
+  }
+  // Independent check of the re-timed trajectory: limits (as norms or per
+  // axis), continuity, and clearance against the session's points.
+  VerifyOptions verify;
+  verify.check_limits = options.limit_kind == TimeOptimalOptions::LimitKind::kNorm;
+  verify.limits = options.limits;
+  verify.tolerance = 1e-5;  // the solver's accuracy
+  if (!maps.raw.points().empty()) {
+    const double radius_m = session.params().robot_radius_m;
+    verify.clearance_m = [&maps, radius_m](const Vec3& p) { return maps.raw.NearestDistanceBruteForce(p) - radius_m; };
+    verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's
+  }
+  // Velocity continuity is exact; acceleration may step between cells
+  // (bounded by lambda_a when set), so continuity is required to order 1.
+  verify.continuity_order = 1;
+  const auto t1 = std::chrono::steady_clock::now();
+  result.verification = Verify(r.trajectory, verify);
+  if (!verify.check_limits) {
+    const Vec3 v = result.verification.max_abs_velocity_mps, a = result.verification.max_abs_acceleration_mps2;
+    if (v.maxCoeff() > options.limits.max_speed_mps * (1 + verify.tolerance) ||
+        a.maxCoeff() > options.limits.max_acceleration_mps2 * (1 + verify.tolerance)) {
+      result.verification.passed = false;
+      result.verification.violations.push_back(absl::StrFormat(
+          "per-axis limits exceeded: |v| %.4f m/s, |a| %.4f m/s^2", v.maxCoeff(), a.maxCoeff()));
+    }
+  }
+  result.timings.push_back({"verify", std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count()});
+  result.outcome = result.verification.passed ? Outcome::kSuccess : Outcome::kVerificationFailed;
+  result.reason = result.verification.passed
+                      ? absl::StrFormat("re-timed to %.3f s (%s)", r.total_time_s, solver::ToString(r.solver.status))
+                      : result.verification.violations.front();
+  result.trajectory = r.trajectory;
+  convert::ToProto(result, resp->mutable_envelope());
+  convert::ToProto(r.trajectory, resp->mutable_trajectory());
+  for (const auto& c : r.profile) {
+    v1::TimeProfileCell* cell = resp->add_profile();
+    cell->set_piece(static_cast<std::uint32_t>(c.piece));
+    cell->set_s0(c.s0);
+    cell->set_sdot0_per_s(c.sdot0);
+    cell->set_sddot_per_s2(c.sddot);
+    cell->set_duration_s(c.duration_s);
+  }
+  resp->set_total_time_s(r.total_time_s);
   return absl::OkStatus();
 }
 
@@ -510,9 +608,11 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
 
 grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerContext* ctx,
                                                        const v1::OptimizeTimeRequest* req,
-                                                       v1::OptimizeTimeResponse*) {
-  return FinishNow(ctx, BeginCall(ctx, "OptimizeTime", req->session_id()),
-                   Unimplemented("time-optimal time allocation (thesis ch. 6)"));
+                                                       v1::OptimizeTimeResponse* resp) {
+  return OnSession(ctx, "OptimizeTime", req->session_id(),
+                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
+                     return OptimizeTimeTask(*req, session, maps, stop, resp);
+                   });
 }
 
 grpc::ServerReadReactor<v1::TeachChunk>* PlannerService::Teach(grpc::CallbackServerContext* ctx,

@@ -347,6 +347,50 @@ TEST_F(ContractTest, PlanTrajectoryBadInput) {
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kNotFound, "s-does-not-exist");
 }
 
+TEST_F(ContractTest, OptimizeTimeRetimesAPlannedTrajectory) {
+  const std::string id = NewSession();
+  auto plan = client_->PlanTrajectory(PlanRequest(id));
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  const double planned_s = plan->envelope().verification().duration_s();
+
+  v1::OptimizeTimeRequest req;
+  req.set_session_id(id);
+  *req.mutable_trajectory() = plan->trajectory();
+  req.set_grid_points(20);
+  grpc::ClientContext ctx;
+  Deadline(&ctx, 30s);
+  v1::OptimizeTimeResponse resp;
+  ASSERT_TRUE(stub_->OptimizeTime(&ctx, req, &resp).ok());
+  const auto& env = resp.envelope();
+  EXPECT_EQ(env.outcome(), v1::SUCCESS) << env.reason();
+  const auto& rep = env.verification();
+  EXPECT_TRUE(rep.passed());
+  // Within the session's limits everywhere, continuous in position and
+  // velocity at every joint, faster than the heuristic timing it came with.
+  EXPECT_LE(rep.max_speed_mps(), 2.0 * (1 + 1e-5));
+  EXPECT_LE(rep.max_acceleration_mps2(), 2.0 * (1 + 1e-5));
+  EXPECT_LT(rep.continuity_error(0), 1e-6);
+  EXPECT_LT(rep.continuity_error(1), 1e-4);
+  EXPECT_LT(resp.total_time_s(), planned_s);
+  EXPECT_EQ(resp.profile_size(), resp.trajectory().pieces_size());
+  EXPECT_EQ(resp.trajectory().pieces_size(), 20 * plan->trajectory().pieces_size());
+  auto traj = client::ToTrajectory(resp.trajectory());
+  ASSERT_TRUE(traj.ok());
+  EXPECT_NEAR(traj->Duration(), resp.total_time_s(), 1e-9);
+  EXPECT_LT((traj->Evaluate(traj->Duration()) - Vec3(18, 10, 1.5)).norm(), 1e-6);
+
+  // Bad input: a start velocity the curve cannot have, a malformed trajectory.
+  req.mutable_start()->mutable_velocity_mps()->set_y(1.0);
+  grpc::ClientContext ctx2;
+  Deadline(&ctx2);
+  EXPECT_CODE(client::FromGrpc(stub_->OptimizeTime(&ctx2, req, &resp)), kInvalidArgument, "tangent");
+  req.clear_start();
+  req.mutable_trajectory()->mutable_pieces(0)->add_x(1.0);
+  grpc::ClientContext ctx3;
+  Deadline(&ctx3);
+  EXPECT_CODE(client::FromGrpc(stub_->OptimizeTime(&ctx3, req, &resp)), kInvalidArgument, "coefficients");
+}
+
 TEST_F(ContractTest, StartInCollisionIsFailedPrecondition) {
   const std::string id = NewSession();
   ASSERT_TRUE(client_->UploadPoints(id, {Point3f(2.1f, 10.0f, 1.5f)}).ok());
@@ -400,12 +444,6 @@ TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
     Deadline(&ctx);
     v1::FindCorridorResponse resp;
     EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, {}, &resp)), kUnimplemented, "corridor");
-  }
-  {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
-    v1::OptimizeTimeResponse resp;
-    EXPECT_CODE(client::FromGrpc(stub_->OptimizeTime(&ctx, {}, &resp)), kUnimplemented, "time-optimal");
   }
   {
     grpc::ClientContext ctx;
