@@ -64,7 +64,8 @@ TEST(ThesisInstancesTest, RestToRestTimeOptimalIsSolvedToReducedAccuracy) {
   EXPECT_TRUE(sol->summary.status == ConicStatus::kSolved ||
               sol->summary.status == ConicStatus::kSolvedInaccurate)
       << sol->summary.BriefReport();
-  EXPECT_LT(builder.MaxViolation(sol->x), 1e-5);
+  // Feasible to the accuracy the status claims (reduced: 5e-5 relative).
+  EXPECT_LT(builder.MaxViolation(sol->x), sol->summary.status == ConicStatus::kSolved ? 1e-6 : 2e-4);
   EXPECT_NEAR(time.Evaluate(sol->x), 7.0, 0.35);  // L/v + v/a
 }
 
