@@ -50,12 +50,22 @@ Eigen::VectorXd Multiply(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
 }
 
 // Rows of monomial coefficients (padded to a common degree) to Bernstein.
+// Coefficients below 1e-12 of their row's largest are rounding residue (near
+// a rest end f' ~ s^3) and would only add near-empty constraint rows: they
+// are set to zero.
 Eigen::MatrixXd Bernstein(const std::vector<Eigen::VectorXd>& rows) {
   Eigen::Index n = 1;
   for (const auto& r : rows) n = std::max(n, r.size());
   Eigen::MatrixXd m = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rows.size()), n);
   for (std::size_t i = 0; i < rows.size(); ++i) m.row(static_cast<Eigen::Index>(i)).head(rows[i].size()) = rows[i].transpose();
-  return MonomialToBernstein(m);
+  Eigen::MatrixXd b = MonomialToBernstein(m);
+  for (Eigen::Index i = 0; i < b.rows(); ++i) {
+    const double scale = b.row(i).cwiseAbs().maxCoeff();
+    for (Eigen::Index j = 0; j < b.cols(); ++j) {
+      if (std::abs(b(i, j)) < 1e-12 * scale) b(i, j) = 0.0;
+    }
+  }
+  return b;
 }
 
 CellBasis CellBernstein(const PolynomialPiece& p, double s0, double ds) {

@@ -58,18 +58,16 @@ void ComputeScaling(const Cone& c, const Eigen::Ref<const Eigen::VectorXd>& s,
       return;
     case ConeType::kSecondOrder: {
       // Nesterov-Todd point of the Lorentz cone (Vandenberghe's notes on
-      // CVXOPT; the same construction as ECOS).
+      // CVXOPT; the same construction as ECOS), without temporaries:
+      // s_bar = s / |s|_J, z_bar = z / |z|_J, w = (s_bar + J z_bar) / (2 gamma).
       const double s_norm = std::sqrt(std::max(JNorm2(s), 1e-300));
       const double z_norm = std::sqrt(std::max(JNorm2(z), 1e-300));
-      const Eigen::VectorXd s_bar = s / s_norm;
-      const Eigen::VectorXd z_bar = z / z_norm;
-      const double gamma = std::sqrt(std::max(0.5 * (1.0 + s_bar.dot(z_bar)), 1e-300));
-      Eigen::VectorXd w_bar(c.dim);
-      w_bar[0] = (s_bar[0] + z_bar[0]) / (2 * gamma);
-      w_bar.tail(c.dim - 1) = (s_bar.tail(c.dim - 1) - z_bar.tail(c.dim - 1)) / (2 * gamma);
-      // Restore w0^2 - |w1|^2 = 1 against rounding.
-      w_bar[0] = std::sqrt(1.0 + w_bar.tail(c.dim - 1).squaredNorm());
-      w->w = w_bar;
+      const double sz = s.dot(z) / (s_norm * z_norm);
+      const double gamma = std::sqrt(std::max(0.5 * (1.0 + sz), 1e-300));
+      w->w.resize(c.dim);
+      w->w.tail(c.dim - 1) = (s.tail(c.dim - 1) / s_norm - z.tail(c.dim - 1) / z_norm) / (2 * gamma);
+      // w0 from w0^2 - |w1|^2 = 1 (exact in theory, robust against rounding).
+      w->w[0] = std::sqrt(1.0 + w->w.tail(c.dim - 1).squaredNorm());
       w->eta = std::sqrt(s_norm / z_norm);
       w->lambda.resize(c.dim);
       MulW(c, *w, z, w->lambda);

@@ -87,6 +87,10 @@ struct ConicSolver::Impl {
   double static_base = 1e-8;
   double eps_static = 1e-8;  // in effect for the current factorization
 
+  // Scratch for per-cone work (sized to the largest cone), so that the
+  // iteration allocates nothing per cone.
+  mutable Vec work1, work2, work3;
+
   // Iterate (scaled space).
   Vec x, s, z;
   double tau = 1.0, kappa = 1.0;
@@ -394,7 +398,8 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, 
       continue;
     }
     // -dz + W (lambda \ ds)
-    Vec div(cone.dim), wdiv(cone.dim);
+    auto div = work1.head(cone.dim);
+    auto wdiv = work2.head(cone.dim);
     cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
     cone::MulW(cone, scaling[k], div, wdiv);
     rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim) + wdiv;
@@ -420,11 +425,13 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, 
     if (cone.type == ConeType::kZero) continue;
     const int r0 = cone_start[k];
     // Ds = -W (lambda \ ds + W Dz)
-    Vec div(cone.dim), wdz(cone.dim), out(cone.dim);
+    auto div = work1.head(cone.dim);
+    auto wdz = work2.head(cone.dim);
     cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
     cone::MulW(cone, scaling[k], Dz->segment(r0, cone.dim), wdz);
-    cone::MulW(cone, scaling[k], div + wdz, out);
-    Ds->segment(r0, cone.dim) = -out;
+    div += wdz;
+    cone::MulW(cone, scaling[k], div, Ds->segment(r0, cone.dim));
+    Ds->segment(r0, cone.dim) *= -1.0;
   }
   *Dkappa = -(dkappa + kappa * *Dtau) / tau;
 }
@@ -464,6 +471,11 @@ absl::Status ConicSolver::Setup(const ConicProblem& problem) {
     start += cone.dim;
     impl->degree += cone::Degree(cone);
   }
+  int max_dim = 1;
+  for (const Cone& cone : problem.cones) max_dim = std::max(max_dim, cone.dim);
+  impl->work1.resize(max_dim);
+  impl->work2.resize(max_dim);
+  impl->work3.resize(max_dim);
   impl->Equilibrate(options_);
   if (absl::Status s = impl->BuildKkt(); !s.ok()) return s;
   impl_ = std::move(impl);
@@ -685,14 +697,14 @@ ConicSolution ConicSolver::Solve() {
       const Cone& cone = cones[k];
       if (cone.type == ConeType::kZero) continue;
       const int r0 = I.cone_start[k];
-      Vec a(cone.dim), bw(cone.dim), corr(cone.dim);
+      auto a = I.work1.head(cone.dim);
+      auto bw = I.work2.head(cone.dim);
+      auto corr = I.work3.head(cone.dim);
       cone::MulWInv(cone, I.scaling[k], dsa.segment(r0, cone.dim), a);
       cone::MulW(cone, I.scaling[k], dza.segment(r0, cone.dim), bw);
       cone::JordanProduct(cone, a, bw, corr);
       ds.segment(r0, cone.dim) += corr;
-      Vec e = Vec::Zero(cone.dim);
-      cone::AddIdentity(cone, e, sigma * mu);
-      ds.segment(r0, cone.dim) -= e;
+      cone::AddIdentity(cone, ds.segment(r0, cone.dim), -sigma * mu);
     }
     const double dkappa = I.tau * I.kappa + dtaua * dkappaa - sigma * mu;
     Vec dx, dsv, dz;

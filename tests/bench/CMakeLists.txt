@@ -7,3 +7,7 @@ aloft_warnings(trajectory_bench)
 add_executable(solver_bench solver_bench.cc)
 target_link_libraries(solver_bench PRIVATE aloft::solver aloft::trajectory aloft_test_ipopt benchmark::benchmark_main)
 aloft_warnings(solver_bench)
+
+add_executable(time_optimal_bench time_optimal_bench.cc)
+target_link_libraries(time_optimal_bench PRIVATE aloft::pipeline aloft::optimize benchmark::benchmark_main)
+aloft_warnings(time_optimal_bench)
