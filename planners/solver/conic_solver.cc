@@ -26,6 +26,9 @@ constexpr double kProportionalRegularization = 4.93e-32;
 // Iterations without halving the distance to "solved" before a stagnating
 // solve that is already accurate to the reduced tolerances ends.
 constexpr int kStagnationIterations = 8;
+// Bounds of the accumulated Ruiz scaling of each row and column.
+constexpr double kMinScaling = 1e-4;
+constexpr double kMaxScaling = 1e4;
 // Second-order cones above this dimension enter the KKT matrix through the
 // sparse expansion of W^2 (two extra rows) instead of a dense block.
 constexpr int kDenseSocMaxDim = 16;
@@ -170,6 +173,10 @@ void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
       const double mean = row.segment(cone_start[k], cone.dim).mean();
       erow.segment(cone_start[k], cone.dim).setConstant(clamp_scale(mean));
     }
+    // Keep the accumulated scaling within [kMinScaling, kMaxScaling] (a row
+    // or column of tiny entries is not scaled up without bound).
+    for (int j = 0; j < n; ++j) dcol[j] = std::clamp(D[j] * dcol[j], kMinScaling, kMaxScaling) / D[j];
+    for (int i = 0; i < m; ++i) erow[i] = std::clamp(E[i] * erow[i], kMinScaling, kMaxScaling) / E[i];
     for (int j = 0; j < n; ++j) {
       for (SparseMatrix::InnerIterator e(P, j); e; ++e) e.valueRef() *= dcol[e.row()] * dcol[j];
       for (SparseMatrix::InnerIterator e(A, j); e; ++e) e.valueRef() *= erow[e.row()] * dcol[j];
