@@ -1,7 +1,8 @@
 // `aloft mission`: the end-to-end demo. Creates a session, generates a seeded
 // forest with a flyable lane, uploads it as a point cloud, plans a verified
 // minimum-snap trajectory along the lane, evaluates setpoints from the
-// returned polynomial and prints a readable summary.
+// returned polynomial, re-times the path time-optimally, and prints a
+// readable summary.
 #include <iostream>
 
 #include "absl/strings/str_format.h"
@@ -105,10 +106,29 @@ int RunMission(client::Client& client, const Args& args) {
     if (t >= duration) break;
   }
 
+  // Re-time the same path time-optimally (thesis ch. 6) and compare.
+  v1::OptimizeTimeRequest retime;
+  *retime.mutable_trajectory() = plan->trajectory();
+  retime.set_grid_points(20);
+  auto fast = session->OptimizeTime(retime);
+  if (!fast.ok()) return Fail("OptimizeTime", fast.status());
+  const v1::VerificationReport& frep = fast->envelope().verification();
+  std::cout << absl::StrFormat("re-timed     %s: %s\n", v1::Outcome_Name(fast->envelope().outcome()),
+                               fast->envelope().reason());
+  std::cout << absl::StrFormat("  duration          %.2f s (%.0f%% of the heuristic timing's %.2f s)\n",
+                               fast->total_time_s(), 100.0 * fast->total_time_s() / rep.duration_s(),
+                               rep.duration_s());
+  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2 (certified)\n",
+                               frep.max_speed_mps(), frep.max_acceleration_mps2());
+  std::cout << absl::StrFormat("  min clearance     %.3f m, continuity C0 %.1e C1 %.1e, passed %s\n",
+                               frep.min_clearance_m(), frep.continuity_error(0), frep.continuity_error(1),
+                               frep.passed() ? "yes" : "NO");
+
   if (!args.Has("keep-session")) {
     if (absl::Status s = session->Delete(); !s.ok()) return Fail("DeleteSession", s);
   }
-  const bool ok = env.outcome() == v1::SUCCESS && rep.passed();
+  const bool ok = env.outcome() == v1::SUCCESS && rep.passed() &&
+                  fast->envelope().outcome() == v1::SUCCESS && frep.passed();
   std::cout << (ok ? "mission      OK: verified trajectory\n" : "mission      FAILED\n");
   return ok ? 0 : 1;
 }

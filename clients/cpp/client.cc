@@ -121,6 +121,14 @@ absl::StatusOr<v1::PlanTrajectoryResponse> Client::PlanTrajectory(
   return resp;
 }
 
+absl::StatusOr<v1::OptimizeTimeResponse> Client::OptimizeTime(const v1::OptimizeTimeRequest& request) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::OptimizeTimeResponse resp;
+  if (absl::Status s = FromGrpc(stub_->OptimizeTime(&ctx, request, &resp)); !s.ok()) return s;
+  return resp;
+}
+
 absl::StatusOr<Session> Session::Create(Client& client, const v1::SessionParams& params) {
   auto info = client.CreateSession(params);
   if (!info.ok()) return info.status();

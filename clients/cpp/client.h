@@ -51,6 +51,7 @@ class Client {
                                                           const UploadOptions& options = {});
   absl::StatusOr<v1::GetMapInfoResponse> GetMapInfo(const std::string& session_id);
   absl::StatusOr<v1::PlanTrajectoryResponse> PlanTrajectory(const v1::PlanTrajectoryRequest& request);
+  absl::StatusOr<v1::OptimizeTimeResponse> OptimizeTime(const v1::OptimizeTimeRequest& request);
 
   v1::Planner::Stub& stub() { return *stub_; }
 
@@ -80,6 +81,11 @@ class Session {
   absl::StatusOr<v1::PlanTrajectoryResponse> Plan(v1::PlanTrajectoryRequest request) {
     request.set_session_id(id());
     return client_->PlanTrajectory(request);
+  }
+  // Fills in the session id.
+  absl::StatusOr<v1::OptimizeTimeResponse> OptimizeTime(v1::OptimizeTimeRequest request) {
+    request.set_session_id(id());
+    return client_->OptimizeTime(request);
   }
   absl::Status Delete() { return client_->DeleteSession(id()); }
 
