@@ -126,7 +126,7 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   if (!maps.raw.points().empty()) {
     const double radius_m = params.robot_radius_m;
     options.verify.clearance_m = [&maps, radius_m](const Vec3& p) {
-      return maps.raw.NearestDistanceBruteForce(p) - radius_m;
+      return maps.tree.NearestDistance(p) - radius_m;
     };
     for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", input.start.position_m},
                                   {"goal", input.goal.position_m}}) {
@@ -208,7 +208,7 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   verify.tolerance = 1e-5;  // the solver's accuracy
   if (!maps.raw.points().empty()) {
     const double radius_m = session.params().robot_radius_m;
-    verify.clearance_m = [&maps, radius_m](const Vec3& p) { return maps.raw.NearestDistanceBruteForce(p) - radius_m; };
+    verify.clearance_m = [&maps, radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - radius_m; };
     verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's
   }
   // Velocity continuity is exact; acceleration may step between cells
@@ -503,6 +503,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           }
           if (header_.replace()) maps.raw.Clear();
           maps.raw.Append(points_);
+          maps.tree.Build(maps.raw.points());
           maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           resp_->set_points_received(resp_points_received_);
           resp_->set_points_accepted(points_.size());

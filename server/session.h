@@ -19,6 +19,7 @@
 #include "absl/status/statusor.h"
 #include "planners/common/rng.h"
 #include "planners/common/types.h"
+#include "planners/map/kd_tree.h"
 #include "planners/map/raw_points.h"
 #include "server/config.h"
 #include "server/worker_pool.h"
@@ -42,6 +43,7 @@ absl::Status ValidateSessionParams(const SessionParams& params);
 // State only the session's strand touches (no lock needed inside a task).
 struct SessionMaps {
   RawPointStore raw;
+  KdTree tree;  // over raw, rebuilt after each committed upload
   double last_upload_s = 0.0;
 };
 

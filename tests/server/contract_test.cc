@@ -480,11 +480,24 @@ TEST_F(ContractTest, OneSessionsQueueIsBounded) {
   server_.reset();
   StartServer({"worker_threads=1", "sessions.max_queued_requests=1"});
   const std::string id = NewSession();
-  // A cloud large enough that each plan's verification takes a while.
-  ASSERT_TRUE(client_->UploadPoints(id, std::vector<Point3f>(200000, Point3f(10, 1, 0.2f))).ok());
+  auto plan = client_->PlanTrajectory(PlanRequest(id));
+  ASSERT_TRUE(plan.ok());
+  // A long job: re-timing with a fine grid keeps the session's strand busy.
+  std::thread long_job([&] {
+    v1::OptimizeTimeRequest req;
+    req.set_session_id(id);
+    *req.mutable_trajectory() = plan->trajectory();
+    req.set_grid_points(800);
+    grpc::ClientContext ctx;
+    Deadline(&ctx, 120s);
+    v1::OptimizeTimeResponse resp;
+    EXPECT_TRUE(stub_->OptimizeTime(&ctx, req, &resp).ok());
+  });
+  // Give it time to start (it runs for about two seconds), then queue behind it.
+  std::this_thread::sleep_for(300ms);
   std::vector<std::thread> threads;
   std::atomic<int> ok{0}, exhausted{0};
-  for (int i = 0; i < 6; ++i) {
+  for (int i = 0; i < 5; ++i) {
     threads.emplace_back([&] {
       auto r = client_->PlanTrajectory(PlanRequest(id));
       if (r.ok()) ++ok;
@@ -495,9 +508,10 @@ TEST_F(ContractTest, OneSessionsQueueIsBounded) {
     });
   }
   for (auto& t : threads) t.join();
-  EXPECT_GE(ok.load(), 1);
-  EXPECT_GE(exhausted.load(), 1);
-  EXPECT_EQ(ok + exhausted, 6);
+  long_job.join();
+  // One request fits in the queue behind the running one; the rest are refused.
+  EXPECT_EQ(ok.load(), 1);
+  EXPECT_EQ(exhausted.load(), 4);
 }
 
 TEST_F(ContractTest, IdleSessionsExpire) {

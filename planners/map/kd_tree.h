@@ -1,0 +1,54 @@
+// Static 3-d tree over a point set: nearest neighbour, k nearest and radius
+// search (thesis §3.2.3, §5.2.3 query the map this way). Built in
+// O(n log n) by median splits on the widest axis; rebuilt when the points
+// change. Tested against linear scans.
+#pragma once
+
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include "planners/common/types.h"
+#include "planners/map/raw_points.h"
+
+namespace aloft {
+
+class KdTree {
+ public:
+  KdTree() = default;
+  explicit KdTree(std::vector<Point3f> points) { Build(std::move(points)); }
+
+  void Build(std::vector<Point3f> points);
+  std::size_t size() const { return points_.size(); }
+  bool empty() const { return points_.empty(); }
+  const std::vector<Point3f>& points() const { return points_; }  // in tree order
+
+  // Distance to, and index (into points()) of, the nearest point;
+  // {+infinity, -1} when empty.
+  std::pair<double, std::int64_t> Nearest(const Vec3& q) const;
+  double NearestDistance(const Vec3& q) const { return Nearest(q).first; }
+  // Indices of the k nearest points, nearest first.
+  std::vector<std::int64_t> KNearest(const Vec3& q, std::size_t k) const;
+  // Indices of the points within radius_m (inclusive), unordered.
+  std::vector<std::int64_t> Radius(const Vec3& q, double radius_m) const;
+
+ private:
+  struct Node {
+    std::uint32_t begin = 0, end = 0;  // point range [begin, end)
+    std::int32_t left = -1, right = -1;
+    std::uint8_t axis = 0;
+    float split = 0.0f;
+    Eigen::Vector3f lo = Eigen::Vector3f::Zero();  // bounding box of the range
+    Eigen::Vector3f hi = Eigen::Vector3f::Zero();
+  };
+  static constexpr std::uint32_t kLeafSize = 8;
+
+  std::int32_t BuildNode(std::uint32_t begin, std::uint32_t end);
+  template <typename Visit>
+  void Search(const Eigen::Vector3f& q, float& bound2, Visit&& visit) const;
+
+  std::vector<Point3f> points_;
+  std::vector<Node> nodes_;
+};
+
+}  // namespace aloft

@@ -1,0 +1,88 @@
+#include "planners/map/kd_tree.h"
+
+#include <algorithm>
+
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "planners/map/forest.h"
+
+namespace aloft {
+namespace {
+
+std::vector<Point3f> RandomPoints(Rng& rng, std::size_t n) {
+  std::vector<Point3f> p;
+  for (std::size_t i = 0; i < n; ++i) {
+    p.emplace_back(static_cast<float>(rng.Uniform(-10, 10)), static_cast<float>(rng.Uniform(-10, 10)),
+                   static_cast<float>(rng.Uniform(0, 5)));
+  }
+  return p;
+}
+
+TEST(KdTreeTest, NearestMatchesLinearScan) {
+  Rng rng(1);
+  for (std::size_t n : {1u, 7u, 9u, 100u, 5000u}) {
+    const std::vector<Point3f> points = RandomPoints(rng, n);
+    RawPointStore brute;
+    brute.Append(points);
+    const KdTree tree(points);
+    for (int q = 0; q < 300; ++q) {
+      const Vec3 query(rng.Uniform(-12, 12), rng.Uniform(-12, 12), rng.Uniform(-1, 6));
+      const auto [d, index] = tree.Nearest(query);
+      // The linear scan works in float: agree to its rounding.
+      EXPECT_NEAR(d, brute.NearestDistanceBruteForce(query), 1e-5 * (1 + d));
+      ASSERT_GE(index, 0);
+      EXPECT_NEAR((tree.points()[index].cast<double>() - query).norm(), d, 1e-12);
+    }
+  }
+  EXPECT_TRUE(std::isinf(KdTree().NearestDistance(Vec3::Zero())));
+}
+
+TEST(KdTreeTest, KNearestAndRadiusMatchLinearScan) {
+  Rng rng(2);
+  const KdTree tree(RandomPoints(rng, 3000));
+  const auto& pts = tree.points();
+  for (int q = 0; q < 100; ++q) {
+    const Vec3 query(rng.Uniform(-10, 10), rng.Uniform(-10, 10), rng.Uniform(0, 5));
+    std::vector<std::pair<double, std::int64_t>> all;
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      all.emplace_back((pts[i].cast<double>() - query).norm(), static_cast<std::int64_t>(i));
+    }
+    std::sort(all.begin(), all.end());
+    const auto knn = tree.KNearest(query, 10);
+    ASSERT_EQ(knn.size(), 10u);
+    for (std::size_t j = 0; j < 10; ++j) {
+      EXPECT_NEAR((pts[knn[j]].cast<double>() - query).norm(), all[j].first, 1e-5) << j;
+    }
+    const double r = rng.Uniform(0.2, 2.0);
+    auto within = tree.Radius(query, r);
+    std::sort(within.begin(), within.end());
+    std::vector<std::int64_t> expected;
+    for (const auto& [d, i] : all) {
+      if (d <= r - 1e-5) expected.push_back(i);
+    }
+    std::sort(expected.begin(), expected.end());
+    // Every point clearly inside is found, nothing clearly outside is.
+    EXPECT_TRUE(std::includes(within.begin(), within.end(), expected.begin(), expected.end()));
+    for (std::int64_t i : within) EXPECT_LE((pts[i].cast<double>() - query).norm(), r + 1e-5);
+  }
+  EXPECT_EQ(tree.KNearest(Vec3::Zero(), 5000).size(), 3000u);
+}
+
+TEST(KdTreeTest, ForestCloud) {
+  ForestOptions fo;
+  fo.pillar_count = 100;
+  Rng rng(3);
+  const Forest forest = GenerateForest(fo, rng);
+  RawPointStore brute;
+  brute.Append(forest.cloud);
+  const KdTree tree(forest.cloud);
+  for (int q = 0; q < 200; ++q) {
+    const Vec3 query = rng.UniformInBox(fo.bounds);
+    const double d = tree.NearestDistance(query);
+    EXPECT_NEAR(d, brute.NearestDistanceBruteForce(query), 1e-5 * (1 + d));  // float scan
+  }
+}
+
+}  // namespace
+}  // namespace aloft
