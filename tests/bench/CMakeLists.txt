@@ -11,3 +11,7 @@ aloft_warnings(solver_bench)
 add_executable(time_optimal_bench time_optimal_bench.cc)
 target_link_libraries(time_optimal_bench PRIVATE aloft::pipeline aloft::optimize benchmark::benchmark_main)
 aloft_warnings(time_optimal_bench)
+
+add_executable(map_bench map_bench.cc)
+target_link_libraries(map_bench PRIVATE aloft::map benchmark::benchmark_main)
+aloft_warnings(map_bench)
