@@ -102,6 +102,11 @@ absl::Status CheckInBounds(const char* what, const Vec3& p, const Box& bounds) {
       bounds.min_m.z(), bounds.max_m.z()));
 }
 
+// Clearance from the robot's surface to the session's points (the kd-tree).
+std::function<double(const Vec3&)> ClearanceFunction(const SessionMaps& maps, double robot_radius_m) {
+  return [&maps, robot_radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - robot_radius_m; };
+}
+
 absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Session& session,
                                   const SessionMaps& maps, const StopCondition& stop,
                                   v1::PlanTrajectoryResponse* resp) {
@@ -125,9 +130,7 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   ALOFT_RETURN_IF_ERROR(ValidateLimits(options.limits));
   if (!maps.raw.points().empty()) {
     const double radius_m = params.robot_radius_m;
-    options.verify.clearance_m = [&maps, radius_m](const Vec3& p) {
-      return maps.tree.NearestDistance(p) - radius_m;
-    };
+    options.verify.clearance_m = ClearanceFunction(maps, radius_m);
     for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", input.start.position_m},
                                   {"goal", input.goal.position_m}}) {
       const double c = options.verify.clearance_m(p);
@@ -203,12 +206,11 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   // Independent check of the re-timed trajectory: limits (as norms or per
   // axis), continuity, and clearance against the session's points.
   VerifyOptions verify;
-  verify.check_limits = options.limit_kind == TimeOptimalOptions::LimitKind::kNorm;
+  verify.per_axis_limits = options.limit_kind == TimeOptimalOptions::LimitKind::kPerAxis;
   verify.limits = options.limits;
   verify.tolerance = 1e-5;  // the solver's accuracy
   if (!maps.raw.points().empty()) {
-    const double radius_m = session.params().robot_radius_m;
-    verify.clearance_m = [&maps, radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - radius_m; };
+    verify.clearance_m = ClearanceFunction(maps, session.params().robot_radius_m);
     verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's
   }
   // Velocity continuity is exact; acceleration may step between cells
@@ -216,15 +218,6 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   verify.continuity_order = 1;
   const auto t1 = std::chrono::steady_clock::now();
   result.verification = Verify(r.trajectory, verify);
-  if (!verify.check_limits) {
-    const Vec3 v = result.verification.max_abs_velocity_mps, a = result.verification.max_abs_acceleration_mps2;
-    if (v.maxCoeff() > options.limits.max_speed_mps * (1 + verify.tolerance) ||
-        a.maxCoeff() > options.limits.max_acceleration_mps2 * (1 + verify.tolerance)) {
-      result.verification.passed = false;
-      result.verification.violations.push_back(absl::StrFormat(
-          "per-axis limits exceeded: |v| %.4f m/s, |a| %.4f m/s^2", v.maxCoeff(), a.maxCoeff()));
-    }
-  }
   result.timings.push_back({"verify", std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count()});
   result.outcome = result.verification.passed ? Outcome::kSuccess : Outcome::kVerificationFailed;
   result.reason = result.verification.passed

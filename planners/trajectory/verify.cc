@@ -15,6 +15,12 @@ double Tol(double tolerance, double value) { return tolerance * std::max(1.0, st
 
 double NormOf(const Eigen::VectorXd& v) { return v.norm(); }
 
+// Certified max of the Euclidean norm along a curve given by control points.
+double MaxNorm(const Eigen::MatrixXd& control_points, double tolerance) {
+  const double scale = control_points.colwise().norm().maxCoeff();
+  return MaxOfConvexOnCurve(control_points, NormOf, Tol(tolerance, scale)).upper;
+}
+
 // Certified max of |axis component| of the derivative, per axis.
 Vec3 MaxAbsPerAxis(const Eigen::MatrixXd& control_points, double tolerance) {
   Vec3 out;
@@ -67,9 +73,7 @@ double CertifiedMaxDerivativeNorm(const PiecewisePolynomial& trajectory, int ord
                                   double tolerance) {
   double best = 0.0;
   for (const auto& piece : trajectory.pieces()) {
-    const Eigen::MatrixXd cp = DerivativeControlPoints(piece, order);
-    const double scale = cp.colwise().norm().maxCoeff();
-    best = std::max(best, MaxOfConvexOnCurve(cp, NormOf, Tol(tolerance, scale)).upper);
+    best = std::max(best, MaxNorm(DerivativeControlPoints(piece, order), tolerance));
   }
   return best;
 }
@@ -90,15 +94,9 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
     const Eigen::MatrixXd vel = DerivativeControlPoints(piece, 1);
     const Eigen::MatrixXd acc = DerivativeControlPoints(piece, 2);
     const Eigen::MatrixXd jerk = DerivativeControlPoints(piece, 3);
-    report.max_speed_mps = std::max(
-        report.max_speed_mps,
-        MaxOfConvexOnCurve(vel, NormOf, Tol(tol, vel.colwise().norm().maxCoeff())).upper);
-    report.max_acceleration_mps2 = std::max(
-        report.max_acceleration_mps2,
-        MaxOfConvexOnCurve(acc, NormOf, Tol(tol, acc.colwise().norm().maxCoeff())).upper);
-    report.max_jerk_mps3 = std::max(
-        report.max_jerk_mps3,
-        MaxOfConvexOnCurve(jerk, NormOf, Tol(tol, jerk.colwise().norm().maxCoeff())).upper);
+    report.max_speed_mps = std::max(report.max_speed_mps, MaxNorm(vel, tol));
+    report.max_acceleration_mps2 = std::max(report.max_acceleration_mps2, MaxNorm(acc, tol));
+    report.max_jerk_mps3 = std::max(report.max_jerk_mps3, MaxNorm(jerk, tol));
     report.max_abs_velocity_mps = report.max_abs_velocity_mps.cwiseMax(MaxAbsPerAxis(vel, tol));
     report.max_abs_acceleration_mps2 =
         report.max_abs_acceleration_mps2.cwiseMax(MaxAbsPerAxis(acc, tol));
@@ -106,13 +104,16 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
 
   if (options.check_limits) {
     const Limits& lim = options.limits;
-    if (report.max_speed_mps > lim.max_speed_mps * (1 + tol)) {
-      Fail(&report, absl::StrFormat("speed %.4f m/s exceeds limit %.4f m/s", report.max_speed_mps,
-                                    lim.max_speed_mps));
+    const char* kind = options.per_axis_limits ? "per-axis " : "";
+    const double speed = options.per_axis_limits ? report.max_abs_velocity_mps.maxCoeff() : report.max_speed_mps;
+    const double accel = options.per_axis_limits ? report.max_abs_acceleration_mps2.maxCoeff()
+                                                 : report.max_acceleration_mps2;
+    if (speed > lim.max_speed_mps * (1 + tol)) {
+      Fail(&report, absl::StrFormat("%sspeed %.4f m/s exceeds limit %.4f m/s", kind, speed, lim.max_speed_mps));
     }
-    if (report.max_acceleration_mps2 > lim.max_acceleration_mps2 * (1 + tol)) {
-      Fail(&report, absl::StrFormat("acceleration %.4f m/s^2 exceeds limit %.4f m/s^2",
-                                    report.max_acceleration_mps2, lim.max_acceleration_mps2));
+    if (accel > lim.max_acceleration_mps2 * (1 + tol)) {
+      Fail(&report, absl::StrFormat("%sacceleration %.4f m/s^2 exceeds limit %.4f m/s^2", kind, accel,
+                                    lim.max_acceleration_mps2));
     }
     if (lim.max_jerk_mps3 > 0 && report.max_jerk_mps3 > lim.max_jerk_mps3 * (1 + tol)) {
       Fail(&report, absl::StrFormat("jerk %.4f m/s^3 exceeds limit %.4f m/s^3",

@@ -18,6 +18,9 @@ struct VerifyOptions {
   // Limits to check; unset means only measure.
   bool check_limits = true;
   Limits limits;
+  // Speed and acceleration limits apply to each axis (|v_x| <= max_speed, ...)
+  // instead of the vectors' norms. The jerk limit is always a norm.
+  bool per_axis_limits = false;
   // Relative tolerance: a value v passes limit L when v <= L (1 + tolerance),
   // and maxima are certified to within tolerance * max(1, |value|).
   double tolerance = 1e-6;

@@ -137,6 +137,24 @@ TEST(VerifyTest, CorridorContainmentForBoxesAndSpheres) {
   EXPECT_FALSE(Verify(traj, options).passed);  // region count != piece count
 }
 
+TEST(VerifyTest, PerAxisLimitsCheckEachAxis) {
+  // A diagonal line at 1 m/s per axis: sqrt(2) m/s in norm.
+  PolynomialPiece line{2.0, CoeffMatrix::Zero(3, 2)};
+  line.coeffs.col(1) = Vec3(1, 1, 0);
+  VerifyOptions options;
+  options.limits = {1.2, 1.0, 0.0};
+  const VerificationReport norm = Verify(PiecewisePolynomial({line}), options);
+  EXPECT_FALSE(norm.passed);
+  EXPECT_NEAR(norm.max_speed_mps, std::sqrt(2.0), 1e-6);
+  options.per_axis_limits = true;
+  EXPECT_TRUE(Verify(PiecewisePolynomial({line}), options).passed);
+  options.limits.max_speed_mps = 0.9;
+  const VerificationReport axis = Verify(PiecewisePolynomial({line}), options);
+  EXPECT_FALSE(axis.passed);
+  ASSERT_EQ(axis.violations.size(), 1u);
+  EXPECT_NE(axis.violations[0].find("per-axis speed"), std::string::npos);
+}
+
 TEST(VerifyTest, InvalidTrajectoryFailsWithAReason) {
   const VerificationReport r = Verify(PiecewisePolynomial(), VerifyOptions{});
   EXPECT_FALSE(r.passed);
