@@ -1,0 +1,170 @@
+// A dense voxel window with occupancy and its Euclidean signed distance field
+// (thesis §3.3.3, §4.4.2, §7.4.3).
+//
+// * Occupancy per voxel is a clamped log-odds value fed by ray-cast scans
+//   (hit/miss increments, OctoMap's model) or set directly; a voxel never
+//   observed is unknown. Whether unknown voxels count as obstacles is the
+//   map's `unknown_as` option (§3.3.3: free for global search, occupied for
+//   local safety).
+// * The distance field is exact: squared distances between voxel centres in
+//   integer voxel units, computed by the separable lower-envelope transform of
+//   Felzenszwalb and Huttenlocher (one pass per axis, linear time). Free
+//   voxels hold +distance to the nearest occupied centre, occupied voxels
+//   -distance to the nearest free centre.
+// * The update after occupancy changes is incremental and exact: each pass
+//   stores its output, and only the lines whose input changed are recomputed
+//   by the same line routine as the batch transform, so Update() gives
+//   bit-for-bit the field Rebuild() would. (Breadth-first propagation of
+//   nearest-obstacle references, as in FIESTA, is cheaper per changed voxel
+//   but not exact on a grid: a discrete Voronoi cell need not be connected.)
+// * The window is a ring buffer over global voxel indices: a voxel's storage
+//   slot depends only on its global index, so sliding the window with the
+//   vehicle (§7.5.4) never copies the volume; voxels that leave are forgotten
+//   and those that enter start unknown.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "planners/common/types.h"
+#include "planners/map/raw_points.h"
+
+namespace aloft {
+
+using Index3 = Eigen::Vector3i;
+
+enum class VoxelState : std::uint8_t { kUnknown = 0, kFree = 1, kOccupied = 2 };
+
+// How unknown voxels count when the distance field is computed.
+enum class UnknownAs : std::uint8_t { kFree = 0, kOccupied = 1 };
+
+// Log-odds occupancy model. The defaults are OctoMap's: P(hit) 0.7,
+// P(miss) 0.4, clamping at 0.12 and 0.97, occupied above 0.5.
+struct OccupancyModel {
+  float hit_log_odds = 0.847f;
+  float miss_log_odds = -0.405f;
+  float min_log_odds = -1.992f;
+  float max_log_odds = 3.476f;
+  float occupied_above_log_odds = 0.0f;
+};
+
+struct EsdfOptions {
+  double resolution_m = 0.1;
+  Index3 dims{100, 100, 40};  // voxels per axis, each in [1, 4096]
+  // World position of the lower corner of global voxel (0, 0, 0): the lattice
+  // the window slides on.
+  Vec3 anchor_m = Vec3::Zero();
+  UnknownAs unknown_as = UnknownAs::kFree;
+  OccupancyModel occupancy;
+};
+
+struct DistanceSample {
+  double distance_m = 0.0;        // signed; trilinear between voxel centres
+  Vec3 gradient = Vec3::Zero();   // of the trilinear interpolant, per metre
+};
+
+// What one Update() recomputed.
+struct EsdfUpdateStats {
+  std::size_t changed_voxels = 0;  // occupancy changes consumed
+  std::size_t lines_recomputed = 0;  // over the three passes
+  std::size_t distances_changed = 0;  // voxels whose signed distance changed
+  double seconds = 0.0;
+};
+
+class EsdfMap {
+ public:
+  // INVALID_ARGUMENT for a non-positive or non-finite resolution, dims out of
+  // range or a non-finite anchor. The window starts with its lower corner at
+  // the voxel containing window_min_m, every voxel unknown.
+  static absl::StatusOr<EsdfMap> Create(const EsdfOptions& options, const Vec3& window_min_m);
+
+  // ---- geometry
+  double resolution_m() const { return options_.resolution_m; }
+  const Index3& dims() const { return options_.dims; }
+  const EsdfOptions& options() const { return options_; }
+  std::size_t voxel_count() const { return state_.size(); }
+  const Index3& window_min() const { return window_min_; }  // global index
+  Box WindowBounds() const;
+  Index3 IndexOf(const Vec3& p) const;  // global voxel containing p
+  Vec3 CenterOf(const Index3& g) const;
+  bool InWindow(const Index3& g) const {
+    return ((g - window_min_).array() >= 0).all() && ((g - window_min_).array() < options_.dims.array()).all();
+  }
+
+  // ---- occupancy
+  VoxelState State(const Index3& g) const;  // kUnknown outside the window
+  bool IsObstacle(const Index3& g) const;   // with unknown_as applied; false outside
+  // Sets a voxel (ignored outside the window). Distances follow at Update().
+  void SetState(const Index3& g, VoxelState state);
+  // Ray-casts each point from origin_m: the voxels a ray crosses get a miss,
+  // the voxel holding the point a hit (a voxel hit and crossed in one scan
+  // counts as hit). Points beyond max_range_m (> 0) cast a ray of that
+  // length and no hit. Non-finite points are skipped. Returns how many were.
+  std::size_t InsertScan(const Vec3& origin_m, const std::vector<Point3f>& points, double max_range_m);
+  // Records a hit in the voxel of each point, without rays (clouds uploaded
+  // without a sensor origin). Returns how many points fell in the window.
+  std::size_t InsertHits(const std::vector<Point3f>& points);
+  // Moves the window's lower corner to the voxel containing new_min_m.
+  void SlideTo(const Vec3& new_min_m);
+  void SlideToIndex(const Index3& new_min);
+
+  // ---- distance field
+  // Recomputes every line of every pass.
+  EsdfUpdateStats Rebuild();
+  // Recomputes only what the occupancy changes since the last Rebuild or
+  // Update touch; the result equals Rebuild()'s exactly.
+  EsdfUpdateStats Update();
+  bool HasPendingChanges() const { return !changed_.empty() || slid_any_ || never_built_; }
+
+  // Signed squared distance in voxel units at a voxel of the window:
+  // +d² for a free voxel, -d² for an obstacle; kNoSite (or -kNoSite) when the
+  // window holds no obstacle (no free voxel). Requires InWindow(g).
+  std::int32_t SignedSquaredDistanceVoxels(const Index3& g) const;
+  // The same in metres, |value| capped at the window diagonal.
+  double DistanceAt(const Index3& g) const;
+  // Trilinear distance and gradient at p; nullopt outside WindowBounds().
+  // Between the window face and the outermost centres the coordinate is
+  // clamped to the centres (gradient 0 across that axis).
+  std::optional<DistanceSample> Query(const Vec3& p) const;
+
+  std::size_t ObstacleCount() const;
+  std::size_t MemoryBytes() const;
+
+  static constexpr std::int32_t kNoSite = 1 << 30;
+
+ private:
+  struct Transform {  // one squared-distance transform, three stored passes
+    std::vector<std::int32_t> pass1, pass2, pass3;
+  };
+
+  EsdfMap() = default;
+  std::size_t Slot(const Index3& g) const;  // storage index of a global voxel
+  bool SiteFor(std::size_t slot, bool negative) const;
+  void NoteChange(std::size_t slot);
+  void Integrate(std::size_t slot, float delta_log_odds);
+  EsdfUpdateStats Run(bool everything);
+
+  EsdfOptions options_;
+  Index3 window_min_ = Index3::Zero();
+  Index3 ring_offset_ = Index3::Zero();  // window_min_ modulo dims
+  std::vector<VoxelState> state_;
+  std::vector<float> log_odds_;
+  Transform positive_;  // sites: obstacles
+  Transform negative_;  // sites: free voxels
+  std::vector<std::uint32_t> changed_;  // slots whose obstacle status changed
+  std::vector<std::uint8_t> changed_mark_;
+  bool slid_[3] = {false, false, false};  // an axis whose lines rotated
+  bool slid_any_ = false;
+  bool never_built_ = true;
+  double diagonal_m_ = 0.0;
+  // Per-scan scratch: slots touched by the current scan and how.
+  std::vector<std::uint8_t> scan_mark_;
+  std::vector<std::uint32_t> scan_touched_;
+};
+
+}  // namespace aloft
