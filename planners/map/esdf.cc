@@ -21,61 +21,70 @@ int PositiveModulo(int a, int n) {
   return r < 0 ? r + n : r;
 }
 
-// 1-d squared distance to the nearest site along a line, by one sweep each
-// way. out[i] = min_j (i - j)² over sites j, kNoSite if there are none.
-void LineDistanceToSites(const std::uint8_t* site, int n, std::int32_t* out) {
+// 1-d squared distances along a line, by one sweep each way: out_pos[i] to
+// the nearest obstacle, out_neg[i] to the nearest non-obstacle, at most cap
+// (cap where the line has none).
+void LineDistanceToSites(const std::uint8_t* obstacle, int n, std::int32_t cap, std::int32_t* out_pos,
+                         std::int32_t* out_neg) {
   constexpr std::int32_t kFar = std::numeric_limits<std::int32_t>::max() / 4;
-  std::int32_t last = -kFar;
+  std::int32_t last_pos = -kFar, last_neg = -kFar;
   for (int i = 0; i < n; ++i) {
-    if (site[i]) last = i;
-    out[i] = i - last;  // distance to the nearest site at or before i
+    if (obstacle[i]) {
+      last_pos = i;
+    } else {
+      last_neg = i;
+    }
+    out_pos[i] = i - last_pos;  // to the nearest site at or before i
+    out_neg[i] = i - last_neg;
   }
-  last = kFar;
+  last_pos = last_neg = kFar;
   for (int i = n - 1; i >= 0; --i) {
-    if (site[i]) last = i;
-    const std::int32_t d = std::min(out[i], last - i);
-    out[i] = d >= kFar / 2 ? EsdfMap::kNoSite : d * d;
+    if (obstacle[i]) {
+      last_pos = i;
+    } else {
+      last_neg = i;
+    }
+    const std::int32_t dp = std::min(out_pos[i], last_pos - i);
+    const std::int32_t dn = std::min(out_neg[i], last_neg - i);
+    out_pos[i] = dp >= kFar / 2 ? cap : std::min(dp * dp, cap);
+    out_neg[i] = dn >= kFar / 2 ? cap : std::min(dn * dn, cap);
   }
 }
 
 // The lower envelope of the parabolas (q - p)² + f(p) (Felzenszwalb and
 // Huttenlocher, "Distance transforms of sampled functions", Alg. 1):
-// out[q] = min_p (q - p)² + f[p]. Entries of f at kNoSite are absent.
-// v and z are scratch of n and n + 1 entries.
-void LowerEnvelope(const std::int32_t* f, int n, std::int32_t* out, int* v, double* z) {
+// out[q] = min(cap, min_p (q - p)² + f[p]). Entries of f at or above cap
+// cannot lower the result and are left out. The
+// intersection abscissae are compared as fractions in exact integer
+// arithmetic (no division), with F(p) = f(p) + p² below 2^27 and the cross
+// products below 2^40. v is scratch of n entries.
+void LowerEnvelope(const std::int32_t* f, int n, std::int32_t cap, std::int32_t* out, int* v, std::int64_t* F) {
   int k = -1;
   for (int q = 0; q < n; ++q) {
-    if (f[q] >= EsdfMap::kNoSite) continue;
-    if (k < 0) {
-      k = 0;
-      v[0] = q;
-      z[0] = -std::numeric_limits<double>::infinity();
-      continue;
-    }
-    // Abscissa where parabola q overtakes the envelope's last one. Exact in
-    // double: every operand is an integer below 2^40.
-    const double fq = static_cast<double>(f[q]) + static_cast<double>(q) * q;
-    double s;
-    while (true) {  // z[0] = -inf ends the loop at k = 0 at the latest
-      const int p = v[k];
-      s = (fq - (static_cast<double>(f[p]) + static_cast<double>(p) * p)) / (2.0 * (q - p));
-      if (s > z[k]) break;
+    if (f[q] >= cap) continue;
+    const std::int64_t Fq = static_cast<std::int64_t>(f[q]) + static_cast<std::int64_t>(q) * q;
+    // Pop while the envelope's last parabola v[k] is hidden: its
+    // intersection with q lies at or before its intersection with v[k-1].
+    while (k > 0) {
+      const int p = v[k], r = v[k - 1];
+      if ((Fq - F[k]) * (p - r) > (F[k] - F[k - 1]) * (q - p)) break;
       --k;
     }
     ++k;
     v[k] = q;
-    z[k] = s;
+    F[k] = Fq;
   }
   if (k < 0) {
-    std::fill(out, out + n, EsdfMap::kNoSite);
+    std::fill(out, out + n, cap);
     return;
   }
-  z[k + 1] = std::numeric_limits<double>::infinity();
   int j = 0;
   for (int q = 0; q < n; ++q) {
-    while (z[j + 1] < q) ++j;
+    // Advance while the next parabola's intersection lies before q.
+    while (j < k && F[j + 1] - F[j] < 2 * static_cast<std::int64_t>(q) * (v[j + 1] - v[j])) ++j;
     const std::int32_t dq = q - v[j];
-    out[q] = dq * dq + f[v[j]];
+    const std::int64_t value = static_cast<std::int64_t>(dq) * dq + F[j] - static_cast<std::int64_t>(v[j]) * v[j];
+    out[q] = static_cast<std::int32_t>(std::min<std::int64_t>(value, cap));
   }
 }
 
@@ -100,21 +109,33 @@ absl::StatusOr<EsdfMap> EsdfMap::Create(const EsdfOptions& options, const Vec3& 
     return absl::InvalidArgumentError(
         "occupancy model needs hit > 0 > miss and min < occupied threshold < max log-odds");
   }
+  if (!std::isfinite(options.max_distance_m) || options.max_distance_m < 0.0) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("max_distance_m must be finite and >= 0, got %g", options.max_distance_m));
+  }
   EsdfMap map;
   map.options_ = options;
+  map.diagonal_m_ = options.dims.cast<double>().norm() * options.resolution_m;
+  map.cap_ = kNoSite;
+  map.max_reported_m_ = map.diagonal_m_;
+  if (options.max_distance_m > 0.0 && options.max_distance_m < map.diagonal_m_) {
+    const double cap_voxels = options.max_distance_m / options.resolution_m;
+    map.cap_ = static_cast<std::int32_t>(std::ceil(cap_voxels * cap_voxels));
+    map.max_reported_m_ = options.max_distance_m;
+  }
   const std::size_t n = static_cast<std::size_t>(options.dims.x()) * options.dims.y() * options.dims.z();
   map.state_.assign(n, VoxelState::kUnknown);
   map.log_odds_.assign(n, 0.0f);
   for (Transform* t : {&map.positive_, &map.negative_}) {
-    t->pass1.assign(n, kNoSite);
-    t->pass2.assign(n, kNoSite);
-    t->pass3.assign(n, kNoSite);
+    t->pass1.assign(n, map.cap_);
+    t->pass2.assign(n, map.cap_);
+    t->pass3.assign(n, map.cap_);
   }
+  map.obstacle_.assign(n, options.unknown_as == UnknownAs::kOccupied ? 1 : 0);
   map.changed_mark_.assign(n, 0);
   map.scan_mark_.assign(n, 0);
   map.window_min_ = map.IndexOf(window_min_m);
   for (int a = 0; a < 3; ++a) map.ring_offset_[a] = PositiveModulo(map.window_min_[a], options.dims[a]);
-  map.diagonal_m_ = options.dims.cast<double>().norm() * options.resolution_m;
   return map;
 }
 
@@ -135,62 +156,57 @@ Vec3 EsdfMap::CenterOf(const Index3& g) const {
 }
 
 std::size_t EsdfMap::Slot(const Index3& g) const {
+  // g is inside the window, so each ring coordinate wraps at most once.
   const Index3& n = options_.dims;
-  const int x = PositiveModulo(g.x(), n.x());
-  const int y = PositiveModulo(g.y(), n.y());
-  const int z = PositiveModulo(g.z(), n.z());
-  return static_cast<std::size_t>(x) + static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(y) + static_cast<std::size_t>(n.y()) * z);
+  Index3 p = g - window_min_ + ring_offset_;
+  for (int a = 0; a < 3; ++a) {
+    if (p[a] >= n[a]) p[a] -= n[a];
+  }
+  return static_cast<std::size_t>(p.x()) +
+         static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(p.y()) + static_cast<std::size_t>(n.y()) * p.z());
 }
 
-bool EsdfMap::SiteFor(std::size_t slot, bool negative) const {
-  const VoxelState s = state_[slot];
-  const bool obstacle =
-      s == VoxelState::kOccupied || (s == VoxelState::kUnknown && options_.unknown_as == UnknownAs::kOccupied);
-  return obstacle != negative;
-}
-
-VoxelState EsdfMap::State(const Index3& g) const { return InWindow(g) ? state_[Slot(g)] : VoxelState::kUnknown; }
-
-bool EsdfMap::IsObstacle(const Index3& g) const { return InWindow(g) && SiteFor(Slot(g), false); }
-
-void EsdfMap::NoteChange(std::size_t slot) {
+void EsdfMap::Assign(std::size_t slot, VoxelState state, float log_odds) {
+  state_[slot] = state;
+  log_odds_[slot] = log_odds;
+  const std::uint8_t obstacle =
+      state == VoxelState::kOccupied || (state == VoxelState::kUnknown && options_.unknown_as == UnknownAs::kOccupied);
+  if (obstacle == obstacle_[slot]) return;
+  obstacle_[slot] = obstacle;
   if (changed_mark_[slot]) return;
   changed_mark_[slot] = 1;
   changed_.push_back(static_cast<std::uint32_t>(slot));
 }
 
+VoxelState EsdfMap::State(const Index3& g) const { return InWindow(g) ? state_[Slot(g)] : VoxelState::kUnknown; }
+
+bool EsdfMap::IsObstacle(const Index3& g) const { return InWindow(g) && obstacle_[Slot(g)] != 0; }
+
 void EsdfMap::SetState(const Index3& g, VoxelState state) {
   if (!InWindow(g)) return;
-  const std::size_t slot = Slot(g);
-  const bool was = SiteFor(slot, false);
-  state_[slot] = state;
   const OccupancyModel& m = options_.occupancy;
-  log_odds_[slot] = state == VoxelState::kOccupied ? m.max_log_odds
-                    : state == VoxelState::kFree   ? m.min_log_odds
-                                                   : 0.0f;
-  if (SiteFor(slot, false) != was) NoteChange(slot);
+  Assign(Slot(g), state,
+         state == VoxelState::kOccupied ? m.max_log_odds : state == VoxelState::kFree ? m.min_log_odds : 0.0f);
 }
 
 void EsdfMap::Integrate(std::size_t slot, float delta_log_odds) {
   const OccupancyModel& m = options_.occupancy;
-  const bool was = SiteFor(slot, false);
   const float prior = state_[slot] == VoxelState::kUnknown ? 0.0f : log_odds_[slot];
   const float l = std::clamp(prior + delta_log_odds, m.min_log_odds, m.max_log_odds);
-  log_odds_[slot] = l;
-  state_[slot] = l > m.occupied_above_log_odds ? VoxelState::kOccupied : VoxelState::kFree;
-  if (SiteFor(slot, false) != was) NoteChange(slot);
+  Assign(slot, l > m.occupied_above_log_odds ? VoxelState::kOccupied : VoxelState::kFree, l);
 }
 
 std::size_t EsdfMap::InsertScan(const Vec3& origin_m, const std::vector<Point3f>& points, double max_range_m) {
-  std::size_t skipped = 0;
   if (!origin_m.allFinite() || !(max_range_m > 0.0)) return points.size();
+  std::size_t skipped = 0;
   const double res = options_.resolution_m;
-  auto touch = [this](const Index3& g, std::uint8_t how) {
-    if (!InWindow(g)) return;
-    const std::size_t slot = Slot(g);
+  const Index3& n = options_.dims;
+  const std::int64_t stride[3] = {1, n.x(), static_cast<std::int64_t>(n.x()) * n.y()};
+  auto mark = [this](std::size_t slot, std::uint8_t how) {
     if (scan_mark_[slot] == 0) scan_touched_.push_back(static_cast<std::uint32_t>(slot));
     scan_mark_[slot] |= how;
   };
+  const Index3 start = IndexOf(origin_m);
   for (const Point3f& pf : points) {
     if (!pf.allFinite()) {
       ++skipped;
@@ -203,12 +219,15 @@ std::size_t EsdfMap::InsertScan(const Vec3& origin_m, const std::vector<Point3f>
     const Vec3 end_m = hit ? p : Vec3(origin_m + dir * (max_range_m / range));
     dir = end_m - origin_m;
     // Voxel traversal (Amanatides and Woo): step into the neighbour whose
-    // boundary the ray crosses first.
-    Index3 cur = IndexOf(origin_m);
+    // boundary the ray crosses first. The walk tracks the window coordinate
+    // and the storage slot incrementally; the window is convex, so a ray
+    // that leaves it is done.
+    Index3 cur = start;
     const Index3 end = IndexOf(end_m);
-    Index3 step;
+    Index3 step, local = cur - window_min_, ring = local + ring_offset_;
     Vec3 t_max, t_delta;
     for (int a = 0; a < 3; ++a) {
+      if (ring[a] >= n[a]) ring[a] -= n[a];
       if (dir[a] > 0.0) {
         step[a] = 1;
         t_max[a] = (options_.anchor_m[a] + (cur[a] + 1) * res - origin_m[a]) / dir[a];
@@ -223,21 +242,41 @@ std::size_t EsdfMap::InsertScan(const Vec3& origin_m, const std::vector<Point3f>
         t_delta[a] = std::numeric_limits<double>::infinity();
       }
     }
+    auto inside = [&]() { return (local.array() >= 0).all() && (local.array() < n.array()).all(); };
+    bool in = inside();
+    bool was_in = in;
+    std::int64_t slot = in ? static_cast<std::int64_t>(Slot(cur)) : 0;
     // Rounding can make the walk miss `end` by one voxel; bound it by the
     // Manhattan length and stop there.
     int budget = (end - cur).cwiseAbs().sum();
     while (cur != end && budget-- > 0) {
-      touch(cur, kScanMiss);
-      Eigen::Index axis;
-      t_max.minCoeff(&axis);
+      if (in) mark(static_cast<std::size_t>(slot), kScanMiss);
+      const int axis = t_max.x() < t_max.y() ? (t_max.x() < t_max.z() ? 0 : 2) : (t_max.y() < t_max.z() ? 1 : 2);
       cur[axis] += step[axis];
+      local[axis] += step[axis];
       t_max[axis] += t_delta[axis];
+      ring[axis] += step[axis];
+      slot += step[axis] * stride[axis];
+      if (ring[axis] == n[axis]) {
+        ring[axis] = 0;
+        slot -= static_cast<std::int64_t>(n[axis]) * stride[axis];
+      } else if (ring[axis] < 0) {
+        ring[axis] = n[axis] - 1;
+        slot += static_cast<std::int64_t>(n[axis]) * stride[axis];
+      }
+      in = inside();
+      if (in && !was_in) {  // entering from outside: re-derive the ring state
+        ring = local + ring_offset_;
+        for (int a = 0; a < 3; ++a) {
+          if (ring[a] >= n[a]) ring[a] -= n[a];
+        }
+        slot = static_cast<std::int64_t>(Slot(cur));
+        was_in = true;
+      } else if (!in && was_in) {
+        break;
+      }
     }
-    if (hit) {
-      touch(end, kScanHit);
-    } else {
-      touch(end, kScanMiss);
-    }
+    if (cur == end && in) mark(static_cast<std::size_t>(slot), hit ? kScanHit : kScanMiss);
   }
   const OccupancyModel& m = options_.occupancy;
   for (const std::uint32_t slot : scan_touched_) {
@@ -271,6 +310,17 @@ void EsdfMap::SlideTo(const Vec3& new_min_m) {
   if (new_min_m.allFinite()) SlideToIndex(IndexOf(new_min_m));
 }
 
+bool EsdfMap::Recentre(const Vec3& centre_m, double hysteresis_m) {
+  if (!centre_m.allFinite()) return false;
+  const Box b = WindowBounds();
+  const Vec3 offset = centre_m - 0.5 * (b.min_m + b.max_m);
+  if (offset.cwiseAbs().maxCoeff() <= hysteresis_m) return false;
+  const Index3 new_min = IndexOf(centre_m) - options_.dims / 2;
+  if (new_min == window_min_) return false;
+  SlideToIndex(new_min);
+  return true;
+}
+
 void EsdfMap::SlideToIndex(const Index3& new_min) {
   const Index3 shift = new_min - window_min_;
   if (shift.isZero()) return;
@@ -283,6 +333,7 @@ void EsdfMap::SlideToIndex(const Index3& new_min) {
     // Nothing survives: start over.
     std::fill(state_.begin(), state_.end(), VoxelState::kUnknown);
     std::fill(log_odds_.begin(), log_odds_.end(), 0.0f);
+    std::fill(obstacle_.begin(), obstacle_.end(), options_.unknown_as == UnknownAs::kOccupied ? 1 : 0);
     for (const std::uint32_t slot : changed_) changed_mark_[slot] = 0;
     changed_.clear();
     never_built_ = true;
@@ -301,11 +352,7 @@ void EsdfMap::SlideToIndex(const Index3& new_min) {
     for (g[a] = lo; g[a] < hi; ++g[a]) {
       for (g[b] = new_min[b]; g[b] < new_min[b] + n[b]; ++g[b]) {
         for (g[c] = new_min[c]; g[c] < new_min[c] + n[c]; ++g[c]) {
-          const std::size_t slot = Slot(g);
-          const bool was = SiteFor(slot, false);
-          state_[slot] = VoxelState::kUnknown;
-          log_odds_[slot] = 0.0f;
-          if (SiteFor(slot, false) != was) NoteChange(slot);
+          Assign(Slot(g), VoxelState::kUnknown, 0.0f);
         }
       }
     }
@@ -321,80 +368,82 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
   EsdfUpdateStats stats;
   stats.changed_voxels = changed_.size();
   const int nx = options_.dims.x(), ny = options_.dims.y(), nz = options_.dims.z();
-  const std::size_t sx = 1, sy = static_cast<std::size_t>(nx), sz = static_cast<std::size_t>(nx) * ny;
-  // Dirty lines per pass: pass 1 runs along x (lines keyed by y, z), pass 2
-  // along y (x, z), pass 3 along z (x, y); keys are storage coordinates.
+  const std::size_t sy = static_cast<std::size_t>(nx), sz = static_cast<std::size_t>(nx) * ny;
+  // Dirty lines per pass: pass 1 runs along x (lines keyed by y + ny z),
+  // pass 2 along y (x + nx z), pass 3 along z (x + nx y); keys are storage
+  // coordinates. A pass whose axis slid has every line rotated: all dirty.
   std::vector<std::uint8_t> dirty1(static_cast<std::size_t>(ny) * nz, (everything || slid_[0]) ? 1 : 0);
   std::vector<std::uint8_t> dirty2(static_cast<std::size_t>(nx) * nz, (everything || slid_[1]) ? 1 : 0);
   std::vector<std::uint8_t> dirty3(static_cast<std::size_t>(nx) * ny, (everything || slid_[2]) ? 1 : 0);
   for (const std::uint32_t slot : changed_) {
-    const std::size_t y = (slot / sy) % ny, z = slot / sz;
-    dirty1[y + static_cast<std::size_t>(ny) * z] = 1;
+    dirty1[slot / sy] = 1;  // = y + ny z
     changed_mark_[slot] = 0;
   }
   changed_.clear();
 
-  const int max_n = std::max({nx, ny, nz});
-  std::vector<std::uint8_t> site(static_cast<std::size_t>(max_n));
-  std::vector<std::int32_t> in(static_cast<std::size_t>(max_n)), out(static_cast<std::size_t>(max_n));
-  std::vector<int> v(static_cast<std::size_t>(max_n));
-  std::vector<double> z_scratch(static_cast<std::size_t>(max_n) + 1);
-  std::vector<std::size_t> slots(static_cast<std::size_t>(max_n));
+  const auto max_n = static_cast<std::size_t>(std::max({nx, ny, nz}));
+  std::vector<std::uint8_t> site(max_n);
+  std::vector<std::int32_t> in_pos(max_n), in_neg(max_n), out_pos(max_n), out_neg(max_n);
+  std::vector<int> v(max_n);
+  std::vector<std::int64_t> F(max_n);
+  std::vector<std::size_t> slots(max_n);
 
-  // Storage slots of one line in window (logical) order.
-  auto line_slots = [&](int axis, std::size_t base) {
+  // Storage slots of one line in window order: the ring wraps once.
+  auto line_slots = [&](int axis, std::size_t base, std::size_t stride) {
     const int n = options_.dims[axis];
-    const std::size_t stride = axis == 0 ? sx : axis == 1 ? sy : sz;
-    for (int l = 0; l < n; ++l) {
-      slots[static_cast<std::size_t>(l)] = base + static_cast<std::size_t>((l + ring_offset_[axis]) % n) * stride;
-    }
+    const int r = ring_offset_[axis];
+    std::size_t l = 0;
+    for (int p = r; p < n; ++p) slots[l++] = base + static_cast<std::size_t>(p) * stride;
+    for (int p = 0; p < r; ++p) slots[l++] = base + static_cast<std::size_t>(p) * stride;
   };
 
-  // Pass 1 along x.
-  for (int z = 0; z < nz; ++z) {
-    for (int y = 0; y < ny; ++y) {
-      if (!dirty1[static_cast<std::size_t>(y) + static_cast<std::size_t>(ny) * z]) continue;
-      ++stats.lines_recomputed;
-      line_slots(0, static_cast<std::size_t>(y) * sy + static_cast<std::size_t>(z) * sz);
-      for (const bool negative : {false, true}) {
-        std::vector<std::int32_t>& pass1 = negative ? negative_.pass1 : positive_.pass1;
-        for (int l = 0; l < nx; ++l) site[static_cast<std::size_t>(l)] = SiteFor(slots[static_cast<std::size_t>(l)], negative);
-        LineDistanceToSites(site.data(), nx, out.data());
-        for (int l = 0; l < nx; ++l) {
-          const std::size_t slot = slots[static_cast<std::size_t>(l)];
-          if (pass1[slot] == out[static_cast<std::size_t>(l)]) continue;
-          pass1[slot] = out[static_cast<std::size_t>(l)];
-          dirty2[slot % sy + static_cast<std::size_t>(nx) * z] = 1;
-        }
-      }
+  // Pass 1 along x: distance to the nearest site on the line.
+  for (std::size_t key = 0; key < dirty1.size(); ++key) {
+    if (!dirty1[key]) continue;
+    ++stats.lines_recomputed;
+    const std::size_t z = key / ny;
+    line_slots(0, key * sy, 1);
+    for (int l = 0; l < nx; ++l) site[l] = obstacle_[slots[l]];
+    LineDistanceToSites(site.data(), nx, cap_, out_pos.data(), out_neg.data());
+    for (int l = 0; l < nx; ++l) {
+      const std::size_t slot = slots[l];
+      if (positive_.pass1[slot] == out_pos[l] && negative_.pass1[slot] == out_neg[l]) continue;
+      positive_.pass1[slot] = out_pos[l];
+      negative_.pass1[slot] = out_neg[l];
+      dirty2[(slot - key * sy) + static_cast<std::size_t>(nx) * z] = 1;
     }
   }
-  // Passes 2 (along y, from pass 1) and 3 (along z, from pass 2).
-  auto envelope_pass = [&](int axis, std::vector<std::uint8_t>& dirty, std::vector<std::uint8_t>* next_dirty) {
+  // Pass 2 along y from pass 1, and pass 3 along z from pass 2.
+  auto envelope_pass = [&](int axis, const std::vector<std::uint8_t>& dirty, std::vector<std::uint8_t>* next_dirty) {
     const int n = options_.dims[axis];
-    const int outer_n = axis == 1 ? nz : ny;  // the key is (x, outer)
-    for (int o = 0; o < outer_n; ++o) {
-      for (int x = 0; x < nx; ++x) {
-        if (!dirty[static_cast<std::size_t>(x) + static_cast<std::size_t>(nx) * o]) continue;
-        ++stats.lines_recomputed;
-        line_slots(axis, static_cast<std::size_t>(x) + static_cast<std::size_t>(o) * (axis == 1 ? sz : sy));
-        for (const bool negative : {false, true}) {
-          Transform& t = negative ? negative_ : positive_;
-          const std::vector<std::int32_t>& src = axis == 1 ? t.pass1 : t.pass2;
-          std::vector<std::int32_t>& dst = axis == 1 ? t.pass2 : t.pass3;
-          for (int l = 0; l < n; ++l) in[static_cast<std::size_t>(l)] = src[slots[static_cast<std::size_t>(l)]];
-          LowerEnvelope(in.data(), n, out.data(), v.data(), z_scratch.data());
-          for (int l = 0; l < n; ++l) {
-            const std::size_t slot = slots[static_cast<std::size_t>(l)];
-            if (dst[slot] == out[static_cast<std::size_t>(l)]) continue;
-            dst[slot] = out[static_cast<std::size_t>(l)];
-            if (next_dirty != nullptr) {
-              const std::size_t y = (slot / sy) % ny;
-              (*next_dirty)[slot % sy + static_cast<std::size_t>(nx) * y] = 1;
-            } else {
-              ++stats.distances_changed;
-            }
-          }
+    const std::size_t stride = axis == 1 ? sy : sz;
+    const std::size_t outer_stride = axis == 1 ? sz : sy;
+    Transform::Pass src = axis == 1 ? &Transform::pass1 : &Transform::pass2;
+    Transform::Pass dst = axis == 1 ? &Transform::pass2 : &Transform::pass3;
+    const std::vector<std::int32_t>& src_pos = positive_.*src;
+    const std::vector<std::int32_t>& src_neg = negative_.*src;
+    std::vector<std::int32_t>& dst_pos = positive_.*dst;
+    std::vector<std::int32_t>& dst_neg = negative_.*dst;
+    for (std::size_t key = 0; key < dirty.size(); ++key) {
+      if (!dirty[key]) continue;
+      ++stats.lines_recomputed;
+      const std::size_t x = key % static_cast<std::size_t>(nx), outer = key / static_cast<std::size_t>(nx);
+      line_slots(axis, x + outer * outer_stride, stride);
+      for (int l = 0; l < n; ++l) {
+        in_pos[l] = src_pos[slots[l]];
+        in_neg[l] = src_neg[slots[l]];
+      }
+      LowerEnvelope(in_pos.data(), n, cap_, out_pos.data(), v.data(), F.data());
+      LowerEnvelope(in_neg.data(), n, cap_, out_neg.data(), v.data(), F.data());
+      for (int l = 0; l < n; ++l) {
+        const std::size_t slot = slots[l];
+        if (dst_pos[slot] == out_pos[l] && dst_neg[slot] == out_neg[l]) continue;
+        dst_pos[slot] = out_pos[l];
+        dst_neg[slot] = out_neg[l];
+        if (next_dirty != nullptr) {
+          (*next_dirty)[slot % sz] = 1;  // = x + nx y
+        } else {
+          ++stats.distances_changed;
         }
       }
     }
@@ -411,14 +460,14 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
 
 std::int32_t EsdfMap::SignedSquaredDistanceVoxels(const Index3& g) const {
   const std::size_t slot = Slot(g);
-  return SiteFor(slot, false) ? -negative_.pass3[slot] : positive_.pass3[slot];
+  return obstacle_[slot] ? -negative_.pass3[slot] : positive_.pass3[slot];
 }
 
 double EsdfMap::DistanceAt(const Index3& g) const {
   const std::int32_t s = SignedSquaredDistanceVoxels(g);
-  const double magnitude = std::abs(s) >= kNoSite
-                               ? diagonal_m_
-                               : std::min(diagonal_m_, std::sqrt(static_cast<double>(std::abs(s))) * options_.resolution_m);
+  const double magnitude =
+      std::abs(s) >= cap_ ? max_reported_m_
+                          : std::min(max_reported_m_, std::sqrt(static_cast<double>(std::abs(s))) * options_.resolution_m);
   return s < 0 ? -magnitude : magnitude;
 }
 
@@ -470,12 +519,12 @@ std::optional<DistanceSample> EsdfMap::Query(const Vec3& p) const {
 
 std::size_t EsdfMap::ObstacleCount() const {
   std::size_t count = 0;
-  for (std::size_t slot = 0; slot < state_.size(); ++slot) count += SiteFor(slot, false) ? 1 : 0;
+  for (const std::uint8_t o : obstacle_) count += o;
   return count;
 }
 
 std::size_t EsdfMap::MemoryBytes() const {
-  const std::size_t per_voxel = sizeof(VoxelState) + sizeof(float) + 6 * sizeof(std::int32_t) + 2;
+  const std::size_t per_voxel = sizeof(VoxelState) + sizeof(float) + 6 * sizeof(std::int32_t) + 3;
   return state_.size() * per_voxel + changed_.capacity() * sizeof(std::uint32_t) +
          scan_touched_.capacity() * sizeof(std::uint32_t);
 }

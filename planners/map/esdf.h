@@ -60,6 +60,11 @@ struct EsdfOptions {
   // the window slides on.
   Vec3 anchor_m = Vec3::Zero();
   UnknownAs unknown_as = UnknownAs::kFree;
+  // Distances are exact up to this value and report it beyond (0: no
+  // truncation). Planners read distances only near obstacles (the collision
+  // cost of eq. 3.7 vanishes beyond d0; corridor spheres are capped), and a
+  // truncated field stops an update from spreading past that range.
+  double max_distance_m = 0.0;
   OccupancyModel occupancy;
 };
 
@@ -112,6 +117,12 @@ class EsdfMap {
   // Moves the window's lower corner to the voxel containing new_min_m.
   void SlideTo(const Vec3& new_min_m);
   void SlideToIndex(const Index3& new_min);
+  // Keeps the window around a moving vehicle: when centre_m is more than
+  // hysteresis_m (per axis) from the window's centre, slides the window to be
+  // centred on it. Sliding in steps rather than every frame keeps the lines
+  // of the moved axes from being recomputed at every update. Returns whether
+  // it slid.
+  bool Recentre(const Vec3& centre_m, double hysteresis_m);
 
   // ---- distance field
   // Recomputes every line of every pass.
@@ -122,10 +133,14 @@ class EsdfMap {
   bool HasPendingChanges() const { return !changed_.empty() || slid_any_ || never_built_; }
 
   // Signed squared distance in voxel units at a voxel of the window:
-  // +d² for a free voxel, -d² for an obstacle; kNoSite (or -kNoSite) when the
-  // window holds no obstacle (no free voxel). Requires InWindow(g).
+  // +d² for a free voxel, -d² for an obstacle, |value| at most
+  // squared_cap_voxels() (ceil((max_distance_m / resolution)²), or kNoSite
+  // untruncated, which is also the value when the window holds no obstacle,
+  // or no free voxel). Requires InWindow(g).
   std::int32_t SignedSquaredDistanceVoxels(const Index3& g) const;
-  // The same in metres, |value| capped at the window diagonal.
+  std::int32_t squared_cap_voxels() const { return cap_; }
+  // The same in metres, |value| capped at max_distance_m (untruncated: at
+  // the window diagonal).
   double DistanceAt(const Index3& g) const;
   // Trilinear distance and gradient at p; nullopt outside WindowBounds().
   // Between the window face and the outermost centres the coordinate is
@@ -139,13 +154,14 @@ class EsdfMap {
 
  private:
   struct Transform {  // one squared-distance transform, three stored passes
+    using Pass = std::vector<std::int32_t> Transform::*;
     std::vector<std::int32_t> pass1, pass2, pass3;
   };
 
   EsdfMap() = default;
-  std::size_t Slot(const Index3& g) const;  // storage index of a global voxel
-  bool SiteFor(std::size_t slot, bool negative) const;
-  void NoteChange(std::size_t slot);
+  std::size_t Slot(const Index3& g) const;  // storage index of a voxel in the window
+  // Sets a slot's state and log-odds, tracking obstacle-status changes.
+  void Assign(std::size_t slot, VoxelState state, float log_odds);
   void Integrate(std::size_t slot, float delta_log_odds);
   EsdfUpdateStats Run(bool everything);
 
@@ -154,6 +170,7 @@ class EsdfMap {
   Index3 ring_offset_ = Index3::Zero();  // window_min_ modulo dims
   std::vector<VoxelState> state_;
   std::vector<float> log_odds_;
+  std::vector<std::uint8_t> obstacle_;  // state with unknown_as applied
   Transform positive_;  // sites: obstacles
   Transform negative_;  // sites: free voxels
   std::vector<std::uint32_t> changed_;  // slots whose obstacle status changed
@@ -162,6 +179,8 @@ class EsdfMap {
   bool slid_any_ = false;
   bool never_built_ = true;
   double diagonal_m_ = 0.0;
+  std::int32_t cap_ = kNoSite;   // squared voxel distances saturate here
+  double max_reported_m_ = 0.0;  // |DistanceAt| saturates here
   // Per-scan scratch: slots touched by the current scan and how.
   std::vector<std::uint8_t> scan_mark_;
   std::vector<std::uint32_t> scan_touched_;

@@ -1,7 +1,14 @@
-// kd-tree build and queries on forest clouds.
+// Map layers on forest scenes: kd-tree build and queries, batch ESDF, and
+// the sliding local map fed by depth frames along a flight.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/map_bench
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "planners/map/esdf.h"
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
 
@@ -36,6 +43,123 @@ void BM_KdTreeNearest(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(tree.size());
 }
 BENCHMARK(BM_KdTreeNearest)->Unit(benchmark::kMicrosecond);
+
+// Percentile of a sample (nearest rank), for p50/p90 counters.
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
+  return v[std::min(i, v.size() - 1)];
+}
+
+// Batch ESDF of a 250 x 250 x 25 voxel grid: a 50 x 50 x 5 m forest at 0.2 m.
+void BM_EsdfBatch(benchmark::State& state) {
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(50, 50, 5)};
+  fo.pillar_count = 500;
+  fo.surface_spacing_m = 0.1;
+  Rng rng(1);
+  const Forest forest = GenerateForest(fo, rng);
+  EsdfOptions eo;
+  eo.resolution_m = 0.2;
+  eo.dims = Index3(250, 250, 25);
+  EsdfMap map = *EsdfMap::Create(eo, Vec3::Zero());
+  map.InsertHits(forest.cloud);
+  for (auto _ : state) benchmark::DoNotOptimize(map.Rebuild());
+  state.counters["voxels"] = static_cast<double>(map.voxel_count());
+  state.counters["obstacles"] = static_cast<double>(map.ObstacleCount());
+}
+BENCHMARK(BM_EsdfBatch)->Unit(benchmark::kMillisecond);
+
+// Distance along a ray to the first pillar or the ground; +inf if none.
+double CastRay(const Forest& forest, const Vec3& o, const Vec3& d) {
+  double best = d.z() < 0.0 ? -o.z() / d.z() : std::numeric_limits<double>::infinity();
+  for (const Pillar& p : forest.pillars) {
+    const Vec3 lo(p.center_m.x() - p.width_m / 2, p.center_m.y() - p.width_m / 2, 0.0);
+    const Vec3 hi(p.center_m.x() + p.width_m / 2, p.center_m.y() + p.width_m / 2, p.height_m);
+    double t0 = 0.0, t1 = best;
+    for (int a = 0; a < 3 && t0 <= t1; ++a) {
+      if (d[a] == 0.0) {
+        if (o[a] < lo[a] || o[a] > hi[a]) t0 = t1 + 1.0;
+        continue;
+      }
+      double ta = (lo[a] - o[a]) / d[a], tb = (hi[a] - o[a]) / d[a];
+      if (ta > tb) std::swap(ta, tb);
+      t0 = std::max(t0, ta);
+      t1 = std::min(t1, tb);
+    }
+    if (t0 <= t1) best = t0;
+  }
+  return best;
+}
+
+// A 10 x 10 x 4 m local map at 0.1 m that slides with a vehicle flying at
+// 2 m/s through a forest (recentred when 1 m off centre); each 30 Hz depth frame (86 x 58 degree field of
+// view, 160 x 120 rays, 5 m range) is ray-cast in and the ESDF updated
+// incrementally. Counters: per-frame p50/p90 of the ESDF update alone and of
+// slide + insertion + update.
+void BM_LocalMapDepthFrame(benchmark::State& state) {
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(60, 20, 5)};
+  fo.pillar_count = 150;
+  fo.keep_clear_path_m = {Vec3(0, 10, 1.5), Vec3(60, 10, 1.5)};
+  fo.keep_clear_m = 1.0;
+  Rng rng(3);
+  const Forest forest = GenerateForest(fo, rng);
+  constexpr double kSpeed_mps = 2.0, kRate_hz = 30.0, kRange_m = 5.0;
+  const int frames = 600;  // 40 m of flight
+  // Precompute the frames so only map work is timed.
+  std::vector<Vec3> origins;
+  std::vector<std::vector<Point3f>> scans;
+  const double hfov = 86.0 * M_PI / 180.0, vfov = 58.0 * M_PI / 180.0;
+  for (int f = 0; f < frames; ++f) {
+    const Vec3 o(5.0 + kSpeed_mps * f / kRate_hz, 10.0, 1.5);
+    std::vector<Point3f> scan;
+    for (int r = 0; r < 120; ++r) {
+      for (int c = 0; c < 160; ++c) {
+        const double yaw = -hfov / 2 + hfov * (c + 0.5) / 160, pitch = -vfov / 2 + vfov * (r + 0.5) / 120;
+        const Vec3 d(std::cos(pitch) * std::cos(yaw), std::cos(pitch) * std::sin(yaw), std::sin(pitch));
+        const double t = std::min(CastRay(forest, o, d), kRange_m + 1.0);  // no return: a point beyond range
+        scan.push_back((o + t * d).cast<float>());
+      }
+    }
+    origins.push_back(o);
+    scans.push_back(std::move(scan));
+  }
+  std::vector<double> update_s, frame_s, changed, lines, dchanged;
+  for (auto _ : state) {
+    EsdfOptions eo;
+    eo.resolution_m = 0.1;
+    eo.dims = Index3(100, 100, 40);
+    eo.unknown_as = UnknownAs::kOccupied;  // local safety (thesis §3.3.3)
+    eo.max_distance_m = static_cast<double>(state.range(0)) / 10.0;
+    EsdfMap map = *EsdfMap::Create(eo, origins[0] - Vec3(5, 5, 1.5));
+    map.Rebuild();
+    for (int f = 0; f < frames; ++f) {
+      const auto t0 = std::chrono::steady_clock::now();
+      map.Recentre(origins[f], 1.0);
+      map.InsertScan(origins[f], scans[f], kRange_m);
+      const EsdfUpdateStats stats = map.Update();
+      const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (f >= 30) {  // after the first second the map is in steady state
+        update_s.push_back(stats.seconds);
+        frame_s.push_back(total);
+        changed.push_back(static_cast<double>(stats.changed_voxels));
+        lines.push_back(static_cast<double>(stats.lines_recomputed));
+        dchanged.push_back(static_cast<double>(stats.distances_changed));
+      }
+    }
+  }
+  state.counters["update_p50_ms"] = 1e3 * Percentile(update_s, 0.5);
+  state.counters["update_p90_ms"] = 1e3 * Percentile(update_s, 0.9);
+  state.counters["frame_p50_ms"] = 1e3 * Percentile(frame_s, 0.5);
+  state.counters["frame_p90_ms"] = 1e3 * Percentile(frame_s, 0.9);
+  state.counters["changed_voxels_p50"] = Percentile(changed, 0.5);
+  state.counters["lines_p50"] = Percentile(lines, 0.5);
+  state.counters["distances_changed_p50"] = Percentile(dchanged, 0.5);
+  state.counters["frames"] = static_cast<double>(update_s.size());
+}
+BENCHMARK(BM_LocalMapDepthFrame)->Arg(0)->Arg(20)->Arg(10)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 }  // namespace aloft
