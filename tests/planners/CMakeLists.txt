@@ -2,6 +2,7 @@ aloft_add_test(stop_condition_test common/stop_condition_test.cc DEPS aloft::com
 aloft_add_test(forest_test map/forest_test.cc DEPS aloft::map)
 aloft_add_test(kd_tree_test map/kd_tree_test.cc DEPS aloft::map)
 aloft_add_test(esdf_test map/esdf_test.cc DEPS aloft::map)
+aloft_add_test(point_map_test map/point_map_test.cc DEPS aloft::map)
 aloft_add_test(bezier_test trajectory/bezier_test.cc DEPS aloft::trajectory)
 aloft_add_test(polynomial_test trajectory/polynomial_test.cc DEPS aloft::trajectory)
 aloft_add_test(verify_test trajectory/verify_test.cc DEPS aloft::trajectory)
