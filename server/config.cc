@@ -111,6 +111,8 @@ std::vector<Key> Keys() {
                 [](Config& c) -> double& { return c.sessions.idle_ttl_s; }),
       IntKey<std::int64_t>("sessions.max_points", "raw points one session may hold", 1, 2'000'000'000,
                            [](Config& c) -> std::int64_t& { return c.sessions.max_points; }),
+      IntKey<std::int64_t>("sessions.max_esdf_voxels", "voxels of one session's ESDF layer", 1,
+                           2'000'000'000, [](Config& c) -> std::int64_t& { return c.sessions.max_esdf_voxels; }),
       IntKey<int>("sessions.max_queued_requests", "requests one session may queue", 1, 10000,
                   [](Config& c) -> int& { return c.sessions.max_queued_requests; }),
   };

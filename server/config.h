@@ -16,6 +16,9 @@ struct SessionConfig {
   double idle_ttl_s = 600.0;
   // Raw points a session may hold.
   std::int64_t max_points = 10'000'000;
+  // Voxels of a session's ESDF layer (about 31 bytes each): bounds and
+  // resolution that need more are refused at CreateSession.
+  std::int64_t max_esdf_voxels = 20'000'000;
   // Pending requests one session may queue behind the one running.
   int max_queued_requests = 16;
 };

@@ -387,6 +387,35 @@ namespace {
 // UploadPointCloud: decodes chunks as they arrive (cheap), keeps the points
 // aside, and commits them on the session's strand only once the whole stream
 // arrived intact, so a refused upload leaves the map as it was.
+// Feeds a committed upload to the session's derived layers. An upload with a
+// sensor origin is a scan: the point map weighs it by eq. 5.1 and the ESDF's
+// occupancy ray-casts it; without one the points are a prior map, permanent
+// in the point map and hits in the occupancy.
+void UpdateDerivedLayers(const SessionParams& params, const v1::PointCloudChunk::Header& header,
+                         const std::vector<Point3f>& points, SessionMaps& maps) {
+  const bool scan = header.has_sensor_origin_m();
+  const Vec3 origin_m = scan ? convert::FromProto(header.sensor_origin_m()) : Vec3::Zero();
+  if (maps.point_map) {
+    if (header.replace()) maps.point_map->Clear();
+    maps.last_point_map_s =
+        (scan ? maps.point_map->InsertScan(origin_m, points) : maps.point_map->InsertPermanent(points)).seconds;
+  }
+  if (maps.esdf) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (header.replace()) {
+      // Same options and window as at CreateSession, so this cannot fail.
+      *maps.esdf = *EsdfMap::Create(maps.esdf->options(), params.bounds.min_m);
+    }
+    if (scan) {
+      maps.esdf->InsertScan(origin_m, points, (params.bounds.max_m - params.bounds.min_m).norm());
+    } else {
+      maps.esdf->InsertHits(points);
+    }
+    maps.esdf->Update();
+    maps.last_esdf_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+}
+
 class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> {
  public:
   UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx,
@@ -438,6 +467,9 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
       if (!header_.frame_id().empty() && header_.frame_id() != "world") {
         return absl::InvalidArgumentError(absl::StrFormat(
             "frame_id '%s' is not supported; send points in the 'world' frame", header_.frame_id()));
+      }
+      if (header_.has_sensor_origin_m()) {
+        ALOFT_RETURN_IF_ERROR(CheckFinite("header.sensor_origin_m", convert::FromProto(header_.sensor_origin_m())));
       }
       session_->Touch();
     } else if (chunk_.has_header()) {
@@ -498,6 +530,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           maps.raw.Append(points_);
           maps.tree.Build(maps.raw.points());
           maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          UpdateDerivedLayers(session_->params(), header_, points_, maps);
           resp_->set_points_received(resp_points_received_);
           resp_->set_points_accepted(points_.size());
           resp_->set_points_dropped_non_finite(dropped_non_finite_);
@@ -545,9 +578,28 @@ grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerCont
 
 grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerContext* ctx,
                                                         const v1::QueryDistanceRequest* req,
-                                                        v1::QueryDistanceResponse*) {
-  return FinishNow(ctx, BeginCall(ctx, "QueryDistance", req->session_id()),
-                   Unimplemented("the ESDF layer (distance and gradient queries)"));
+                                                        v1::QueryDistanceResponse* resp) {
+  return OnSession(ctx, "QueryDistance", req->session_id(),
+                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition&) -> absl::Status {
+                     if (!maps.esdf) {
+                       return absl::FailedPreconditionError(
+                           "session has no ESDF layer; create it with params.layers including ESDF");
+                     }
+                     const double radius_m = session.params().robot_radius_m;
+                     for (int i = 0; i < req->points_m_size(); ++i) {
+                       const Vec3 p = convert::FromProto(req->points_m(i));
+                       ALOFT_RETURN_IF_ERROR(CheckFinite(absl::StrFormat("points_m[%d]", i), p));
+                       const std::optional<DistanceSample> d = maps.esdf->Query(p);
+                       if (!d) {
+                         return CheckInBounds(absl::StrFormat("points_m[%d]", i).c_str(), p,
+                                              maps.esdf->WindowBounds());
+                       }
+                       // Robot-radius inflation is an offset on the one field.
+                       resp->add_distance_m(d->distance_m - radius_m);
+                       convert::ToProto(d->gradient, resp->add_gradient());
+                     }
+                     return absl::OkStatus();
+                   });
 }
 
 grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext* ctx,
@@ -561,6 +613,22 @@ grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext
                      raw->set_memory_bytes(maps.raw.MemoryBytes());
                      raw->set_last_update_s(maps.last_upload_s);
                      convert::ToProto(maps.raw.ContentBounds(), raw->mutable_bounds());
+                     if (maps.point_map) {
+                       v1::LayerInfo* layer = resp->add_layers();
+                       layer->set_layer(v1::MAP_LAYER_POINT_CLOUD);
+                       layer->set_element_count(maps.point_map->size());
+                       layer->set_memory_bytes(maps.point_map->MemoryBytes());
+                       layer->set_last_update_s(maps.last_point_map_s);
+                       convert::ToProto(maps.point_map->ContentBounds(), layer->mutable_bounds());
+                     }
+                     if (maps.esdf) {
+                       v1::LayerInfo* layer = resp->add_layers();
+                       layer->set_layer(v1::MAP_LAYER_ESDF);
+                       layer->set_element_count(maps.esdf->ObstacleCount());
+                       layer->set_memory_bytes(maps.esdf->MemoryBytes());
+                       layer->set_last_update_s(maps.last_esdf_s);
+                       convert::ToProto(maps.esdf->WindowBounds(), layer->mutable_bounds());
+                     }
                      return absl::OkStatus();
                    });
 }

@@ -28,7 +28,7 @@ std::int64_t NowUnixNs() {
 
 }  // namespace
 
-absl::Status ValidateSessionParams(const SessionParams& p) {
+absl::Status ValidateSessionParams(const SessionParams& p, const SessionConfig& config) {
   if (p.vehicle.size() > kMaxVehicleNameBytes) {
     return absl::InvalidArgumentError(
         absl::StrFormat("vehicle name is %d bytes; at most %d", p.vehicle.size(), kMaxVehicleNameBytes));
@@ -53,21 +53,64 @@ absl::Status ValidateSessionParams(const SessionParams& p) {
   }
   ALOFT_RETURN_IF_ERROR(ValidateLimits(p.limits));
   for (Layer layer : p.layers) {
-    if (layer != Layer::kRawPoints) {
+    if (layer == Layer::kOccupancy) {
       return absl::UnimplementedError(
-          "map layers POINT_CLOUD, OCCUPANCY and ESDF are not available yet (they arrive with "
-          "the map layers); use RAW_POINTS");
+          "map layer OCCUPANCY (OctoMap) is not available in this build yet; use RAW_POINTS, "
+          "POINT_CLOUD or ESDF");
+    }
+    if (layer == Layer::kEsdf) {
+      const Index3 dims = GridDims(p);
+      const double voxels = static_cast<double>(dims.x()) * dims.y() * dims.z();
+      if ((dims.array() > 4096).any() || voxels > static_cast<double>(config.max_esdf_voxels)) {
+        return absl::ResourceExhaustedError(absl::StrFormat(
+            "an ESDF over these bounds at %g m needs %d x %d x %d = %.0f voxels; the server allows %d "
+            "(sessions.max_esdf_voxels) and at most 4096 per axis: use a coarser resolution or smaller bounds",
+            p.resolution_m, dims.x(), dims.y(), dims.z(), voxels, config.max_esdf_voxels));
+      }
     }
   }
   return absl::OkStatus();
 }
 
-Session::Session(std::string id, SessionParams params, std::uint64_t seed)
+Index3 GridDims(const SessionParams& params) {
+  const Vec3 extent = (params.bounds.max_m - params.bounds.min_m) / params.resolution_m;
+  // A hair below an integer count is that count (0.3 / 0.1 = 2.9999999999999996).
+  const Vec3 cells = (extent.array() - 1e-9).ceil().max(1.0).min(1e9);
+  return cells.cast<int>();
+}
+
+absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params) {
+  SessionMaps maps;
+  for (Layer layer : params.layers) {
+    if (layer == Layer::kPointCloud && !maps.point_map) {
+      PointMapOptions o;
+      o.density_resolution_m = params.resolution_m;
+      o.delta_m = 1.5 * params.resolution_m;
+      ALOFT_ASSIGN_OR_RETURN(PointMap m, PointMap::Create(o));
+      maps.point_map = std::move(m);
+    }
+    if (layer == Layer::kEsdf && !maps.esdf) {
+      EsdfOptions o;
+      o.resolution_m = params.resolution_m;
+      o.dims = GridDims(params);
+      o.anchor_m = params.bounds.min_m;
+      // A session's ESDF covers the whole mapped volume for planning; space
+      // nobody observed counts as free there (thesis §3.3.3, global search).
+      o.unknown_as = UnknownAs::kFree;
+      ALOFT_ASSIGN_OR_RETURN(EsdfMap m, EsdfMap::Create(o, params.bounds.min_m));
+      maps.esdf = std::move(m);
+    }
+  }
+  return maps;
+}
+
+Session::Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed)
     : id_(std::move(id)),
       params_(std::move(params)),
       created_unix_s_(static_cast<double>(NowUnixNs()) * 1e-9),
       last_used_ns_(NowSteadyNs()),
       last_used_unix_ns_(NowUnixNs()),
+      maps_(std::move(maps)),
       rng_(seed) {}
 
 double Session::last_used_unix_s() const { return static_cast<double>(last_used_unix_ns_.load()) * 1e-9; }
@@ -139,7 +182,9 @@ SessionManager::~SessionManager() {
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams params) {
-  ALOFT_RETURN_IF_ERROR(ValidateSessionParams(params));
+  ALOFT_RETURN_IF_ERROR(ValidateSessionParams(params, config_));
+  // Allocated before the lock: a large ESDF takes a moment to zero.
+  ALOFT_ASSIGN_OR_RETURN(SessionMaps maps, MakeSessionMaps(params));
   std::lock_guard<std::mutex> lock(mu_);
   if (static_cast<int>(sessions_.size()) >= config_.max_sessions) {
     return absl::ResourceExhaustedError(absl::StrFormat(
@@ -149,7 +194,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams pa
   do {
     id = absl::StrFormat("s-%016x", static_cast<std::uint64_t>(id_rng_.engine()()));
   } while (sessions_.count(id) != 0);
-  auto session = std::make_shared<Session>(id, std::move(params), id_rng_.engine()());
+  auto session = std::make_shared<Session>(id, std::move(params), std::move(maps), id_rng_.engine()());
   sessions_.emplace(id, session);
   return session;
 }

@@ -11,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -19,7 +20,9 @@
 #include "absl/status/statusor.h"
 #include "planners/common/rng.h"
 #include "planners/common/types.h"
+#include "planners/map/esdf.h"
 #include "planners/map/kd_tree.h"
+#include "planners/map/point_map.h"
 #include "planners/map/raw_points.h"
 #include "server/config.h"
 #include "server/worker_pool.h"
@@ -37,21 +40,33 @@ struct SessionParams {
   std::vector<Layer> layers = {Layer::kRawPoints};
 };
 
-// INVALID_ARGUMENT naming the first bad field.
-absl::Status ValidateSessionParams(const SessionParams& params);
+// INVALID_ARGUMENT naming the first bad field; RESOURCE_EXHAUSTED when the
+// grid layers would exceed the configured voxel limit; UNIMPLEMENTED for a
+// layer this build does not have.
+absl::Status ValidateSessionParams(const SessionParams& params, const SessionConfig& config);
 
 // State only the session's strand touches (no lock needed inside a task).
+// The optional layers exist when the session's params ask for them.
 struct SessionMaps {
   RawPointStore raw;
   KdTree tree;  // over raw, rebuilt after each committed upload
   double last_upload_s = 0.0;
+  std::optional<PointMap> point_map;  // POINT_CLOUD
+  double last_point_map_s = 0.0;
+  std::optional<EsdfMap> esdf;        // ESDF, over the session bounds
+  double last_esdf_s = 0.0;
 };
+
+// Voxels per axis of the session's grid layers: ceil(extent / resolution).
+Index3 GridDims(const SessionParams& params);
+// The empty layers the params ask for. Requires valid params.
+absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params);
 
 class Session : public std::enable_shared_from_this<Session> {
  public:
   using Clock = std::chrono::steady_clock;
 
-  Session(std::string id, SessionParams params, std::uint64_t seed);
+  Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed);
 
   const std::string& id() const { return id_; }
   const SessionParams& params() const { return params_; }

@@ -2,6 +2,7 @@
 // loopback port, driven by the generated stub and the C++ client.
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <thread>
 
 #include <gmock/gmock.h>
@@ -13,6 +14,7 @@
 #include "clients/cpp/client.h"
 #include "health.grpc.pb.h"
 #include "planners/map/forest.h"
+#include "server/convert.h"
 #include "server/server.h"
 
 namespace aloft {
@@ -174,9 +176,6 @@ TEST_F(ContractTest, BadSessionParamsAreInvalidArgument) {
   p = Params();
   p.add_layers(static_cast<v1::MapLayer>(77));
   EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "unknown map layer");
-  p = Params();
-  p.add_layers(v1::MAP_LAYER_ESDF);
-  EXPECT_CODE(client_->CreateSession(p).status(), kUnimplemented, "ESDF");
   grpc::ClientContext ctx;
   Deadline(&ctx);
   v1::CreateSessionResponse resp;
@@ -424,14 +423,10 @@ TEST_F(ContractTest, ExpiredDeadlineIsDeadlineExceeded) {
 }
 
 TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
-  const std::string id = NewSession();
   {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
-    v1::QueryDistanceRequest req;
-    req.set_session_id(id);
-    v1::QueryDistanceResponse resp;
-    EXPECT_CODE(client::FromGrpc(stub_->QueryDistance(&ctx, req, &resp)), kUnimplemented, "ESDF");
+    v1::SessionParams p = Params();
+    p.add_layers(v1::MAP_LAYER_OCCUPANCY);
+    EXPECT_CODE(client_->CreateSession(p).status(), kUnimplemented, "OCCUPANCY");
   }
   {
     grpc::ClientContext ctx;
@@ -474,6 +469,122 @@ TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
     EXPECT_FALSE(stream->Read(&resp));
     EXPECT_CODE(client::FromGrpc(stream->Finish()), kUnimplemented, "Navigate");
   }
+}
+
+grpc::Status QueryDistance(v1::Planner::Stub& stub, const std::string& id, const std::vector<Vec3>& points,
+                           v1::QueryDistanceResponse* resp) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  v1::QueryDistanceRequest req;
+  req.set_session_id(id);
+  for (const Vec3& p : points) convert::ToProto(p, req.add_points_m());
+  return stub.QueryDistance(&ctx, req, resp);
+}
+
+TEST_F(ContractTest, EsdfLayerAnswersDistanceQueriesAfterUploads) {
+  v1::SessionParams params = Params();  // 20 x 20 x 4 m at 0.2 m, radius 0.3 m
+  params.add_layers(v1::MAP_LAYER_RAW_POINTS);
+  params.add_layers(v1::MAP_LAYER_POINT_CLOUD);
+  params.add_layers(v1::MAP_LAYER_ESDF);
+  auto info = client_->CreateSession(params);
+  ASSERT_TRUE(info.ok()) << info.status();
+  const std::string id = info->session_id();
+  // A wall x = 10.1 m, y in [5, 15], sampled every 0.1 m.
+  std::vector<Point3f> wall;
+  for (int i = 0; i <= 100; ++i) {
+    for (int j = 0; j <= 39; ++j) {
+      wall.emplace_back(10.1f, 5.0f + 0.1f * static_cast<float>(i), 0.05f + 0.1f * static_cast<float>(j));
+    }
+  }
+  v1::UploadPointCloudResponse up;
+  ASSERT_TRUE(Upload({Chunk(id, wall)}, &up).ok());
+
+  v1::QueryDistanceResponse resp;
+  ASSERT_TRUE(QueryDistance(*stub_, id, {Vec3(5.1, 10.1, 2.1)}, &resp).ok());
+  ASSERT_EQ(resp.distance_m_size(), 1);
+  // 25 voxels between centres, minus the robot radius.
+  EXPECT_NEAR(resp.distance_m(0), 5.0 - 0.3, 1e-9);
+  EXPECT_NEAR(resp.gradient(0).x(), -1.0, 1e-9);
+  EXPECT_NEAR(resp.gradient(0).y(), 0.0, 1e-9);
+
+  // Against the exact distance to the points: the field is measured between
+  // voxel centres, so it overstates the clearance by at most half a voxel
+  // diagonal (plus interpolation error), and understates it by at most a
+  // voxel diagonal (a voxel counts as occupied wherever its point lies).
+  Rng rng(4);
+  std::vector<Vec3> queries;
+  for (int i = 0; i < 200; ++i) queries.push_back(rng.UniformInBox({Vec3(1, 1, 0.5), Vec3(19, 19, 3.5)}));
+  v1::QueryDistanceResponse batch;
+  ASSERT_TRUE(QueryDistance(*stub_, id, queries, &batch).ok());
+  ASSERT_EQ(batch.distance_m_size(), 200);
+  ASSERT_EQ(batch.gradient_size(), 200);
+  for (int i = 0; i < 200; ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (const Point3f& p : wall) best = std::min(best, (p.cast<double>() - queries[i]).norm());
+    const double error_m = batch.distance_m(i) - (best - 0.3);
+    EXPECT_LE(error_m, 0.2 * std::sqrt(3.0) / 2 + 0.05) << queries[i].transpose();
+    EXPECT_GE(error_m, -0.2 * std::sqrt(3.0) - 0.05) << queries[i].transpose();
+  }
+
+  auto map_info = client_->GetMapInfo(id);
+  ASSERT_TRUE(map_info.ok()) << map_info.status();
+  ASSERT_EQ(map_info->layers_size(), 3);
+  EXPECT_EQ(map_info->layers(0).layer(), v1::MAP_LAYER_RAW_POINTS);
+  EXPECT_EQ(map_info->layers(0).element_count(), wall.size());
+  EXPECT_EQ(map_info->layers(1).layer(), v1::MAP_LAYER_POINT_CLOUD);
+  // The density limit keeps one point per 0.2 m voxel: 51 x 20 of the 101 x 40.
+  EXPECT_EQ(map_info->layers(1).element_count(), 51u * 20u);
+  EXPECT_EQ(map_info->layers(2).layer(), v1::MAP_LAYER_ESDF);
+  EXPECT_EQ(map_info->layers(2).element_count(), 51u * 20u);  // occupied voxels
+  EXPECT_GT(map_info->layers(2).memory_bytes(), 100u * 100u * 20u * 30u);
+  EXPECT_GT(map_info->layers(2).last_update_s(), 0.0);
+
+  // Replacing the map moves the wall: the distance follows.
+  std::vector<Point3f> moved = wall;
+  for (Point3f& p : moved) p.x() = 7.1f;
+  v1::PointCloudChunk replace = Chunk(id, moved);
+  replace.mutable_header()->set_replace(true);
+  ASSERT_TRUE(Upload({replace}, &up).ok());
+  ASSERT_TRUE(QueryDistance(*stub_, id, {Vec3(5.1, 10.1, 2.1)}, &resp).ok());
+  EXPECT_NEAR(resp.distance_m(0), 2.0 - 0.3, 1e-9);
+
+  // Scans with a sensor origin clear what their rays cross: a ray through
+  // the wall frees its voxel after three misses outweigh the upload's hit
+  // (OctoMap's log-odds model), and the distance there turns from one voxel
+  // inside (-0.2 m) to one voxel outside (+0.2 m), minus the radius.
+  const Vec3 in_wall(7.1, 10.1, 2.1);
+  ASSERT_TRUE(QueryDistance(*stub_, id, {in_wall}, &resp).ok());
+  EXPECT_NEAR(resp.distance_m(0), -0.2 - 0.3, 1e-9);
+  for (int k = 1; k <= 3; ++k) {
+    v1::PointCloudChunk scan = Chunk(id, {Point3f(12.1f, 10.1f, 2.1f)});
+    convert::ToProto(Vec3(5.1, 10.1, 2.1), scan.mutable_header()->mutable_sensor_origin_m());
+    ASSERT_TRUE(Upload({scan}, &up).ok());
+    v1::QueryDistanceResponse after;
+    ASSERT_TRUE(QueryDistance(*stub_, id, {in_wall}, &after).ok());
+    EXPECT_NEAR(after.distance_m(0), (k < 3 ? -0.2 : 0.2) - 0.3, 1e-9) << "after scan " << k;
+  }
+}
+
+TEST_F(ContractTest, DistanceQueryBadInput) {
+  v1::SessionParams params = Params();
+  params.add_layers(v1::MAP_LAYER_ESDF);
+  auto info = client_->CreateSession(params);
+  ASSERT_TRUE(info.ok()) << info.status();
+  const std::string id = info->session_id();
+  v1::QueryDistanceResponse resp;
+  EXPECT_CODE(client::FromGrpc(QueryDistance(*stub_, id, {Vec3(1, 1, 1), Vec3(1, std::nan(""), 1)}, &resp)),
+              kInvalidArgument, "points_m[1]");
+  EXPECT_CODE(client::FromGrpc(QueryDistance(*stub_, id, {Vec3(25, 1, 1)}, &resp)), kOutOfRange, "points_m[0]");
+  EXPECT_CODE(client::FromGrpc(QueryDistance(*stub_, "s-nope", {Vec3(1, 1, 1)}, &resp)), kNotFound, "s-nope");
+  EXPECT_CODE(client::FromGrpc(QueryDistance(*stub_, NewSession(), {Vec3(1, 1, 1)}, &resp)), kFailedPrecondition,
+              "no ESDF layer");
+  v1::PointCloudChunk bad_origin = Chunk(id, {Point3f(1, 1, 1)});
+  convert::ToProto(Vec3(std::nan(""), 0, 0), bad_origin.mutable_header()->mutable_sensor_origin_m());
+  v1::UploadPointCloudResponse up;
+  EXPECT_CODE(client::FromGrpc(Upload({bad_origin}, &up)), kInvalidArgument, "sensor_origin_m");
+  // An ESDF too large for the server is refused when the session is created.
+  params.set_resolution_m(0.01);
+  EXPECT_CODE(client_->CreateSession(params).status(), kResourceExhausted, "max_esdf_voxels");
 }
 
 TEST_F(ContractTest, OneSessionsQueueIsBounded) {

@@ -25,25 +25,45 @@ void WaitIdle(const Session& s) {
 }
 
 TEST(SessionParamsTest, ValidationNamesTheField) {
-  EXPECT_TRUE(ValidateSessionParams(ValidParams()).ok());
+  EXPECT_TRUE(ValidateSessionParams(ValidParams(), SessionConfig{}).ok());
   auto p = ValidParams();
   p.bounds.max_m.x() = -1;
-  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("bounds are empty"));
+  EXPECT_THAT(ValidateSessionParams(p, SessionConfig{}).message(), HasSubstr("bounds are empty"));
   p = ValidParams();
   p.bounds.min_m.y() = std::nan("");
-  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("bounds.min_m"));
+  EXPECT_THAT(ValidateSessionParams(p, SessionConfig{}).message(), HasSubstr("bounds.min_m"));
   p = ValidParams();
   p.resolution_m = 0.001;
-  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("resolution_m"));
+  EXPECT_THAT(ValidateSessionParams(p, SessionConfig{}).message(), HasSubstr("resolution_m"));
   p = ValidParams();
   p.robot_radius_m = -0.1;
-  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("robot_radius_m"));
+  EXPECT_THAT(ValidateSessionParams(p, SessionConfig{}).message(), HasSubstr("robot_radius_m"));
   p = ValidParams();
   p.limits.max_acceleration_mps2 = 0;
-  EXPECT_THAT(ValidateSessionParams(p).message(), HasSubstr("max_acceleration_mps2"));
+  EXPECT_THAT(ValidateSessionParams(p, SessionConfig{}).message(), HasSubstr("max_acceleration_mps2"));
   p = ValidParams();
-  p.layers = {Layer::kEsdf};
-  EXPECT_EQ(ValidateSessionParams(p).code(), absl::StatusCode::kUnimplemented);
+  p.layers = {Layer::kOccupancy};
+  EXPECT_EQ(ValidateSessionParams(p, SessionConfig{}).code(), absl::StatusCode::kUnimplemented);
+}
+
+TEST(SessionParamsTest, EsdfLayerIsSizedFromBoundsAndResolutionAndLimited) {
+  auto p = ValidParams();  // 10 x 10 x 3 m
+  p.layers = {Layer::kRawPoints, Layer::kPointCloud, Layer::kEsdf};
+  p.resolution_m = 0.1;
+  EXPECT_EQ(GridDims(p), Index3(100, 100, 30));
+  EXPECT_TRUE(ValidateSessionParams(p, SessionConfig{}).ok());
+  SessionConfig small;
+  small.max_esdf_voxels = 299'999;
+  const absl::Status refused = ValidateSessionParams(p, small);
+  EXPECT_EQ(refused.code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(refused.message(), HasSubstr("300000 voxels"));
+  auto maps = MakeSessionMaps(p);
+  ASSERT_TRUE(maps.ok()) << maps.status();
+  ASSERT_TRUE(maps->esdf.has_value());
+  ASSERT_TRUE(maps->point_map.has_value());
+  EXPECT_EQ(maps->esdf->voxel_count(), 300'000u);
+  EXPECT_TRUE(maps->esdf->WindowBounds().min_m.isApprox(p.bounds.min_m));
+  EXPECT_FALSE(MakeSessionMaps(ValidParams())->esdf.has_value());
 }
 
 TEST(SessionTest, TasksOfOneSessionRunOneAtATimeInOrder) {
