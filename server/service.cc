@@ -6,6 +6,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "planners/optimize/time_optimal.h"
@@ -400,6 +401,17 @@ void UpdateDerivedLayers(const SessionParams& params, const v1::PointCloudChunk:
     maps.last_point_map_s =
         (scan ? maps.point_map->InsertScan(origin_m, points) : maps.point_map->InsertPermanent(points)).seconds;
   }
+  const double ray_length_m = (params.bounds.max_m - params.bounds.min_m).norm();
+  if (maps.occupancy) {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (header.replace()) *maps.occupancy = *OccupancyMap::Create(maps.occupancy->resolution_m());
+    if (scan) {
+      maps.occupancy->InsertScan(origin_m, points, ray_length_m);
+    } else {
+      maps.occupancy->InsertHits(points);
+    }
+    maps.last_occupancy_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
   if (maps.esdf) {
     const auto t0 = std::chrono::steady_clock::now();
     if (header.replace()) {
@@ -407,7 +419,7 @@ void UpdateDerivedLayers(const SessionParams& params, const v1::PointCloudChunk:
       *maps.esdf = *EsdfMap::Create(maps.esdf->options(), params.bounds.min_m);
     }
     if (scan) {
-      maps.esdf->InsertScan(origin_m, points, (params.bounds.max_m - params.bounds.min_m).norm());
+      maps.esdf->InsertScan(origin_m, points, ray_length_m);
     } else {
       maps.esdf->InsertHits(points);
     }
@@ -571,9 +583,35 @@ grpc::ServerReadReactor<v1::PointCloudChunk>* PlannerService::UploadPointCloud(
 
 grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerContext* ctx,
                                                         const v1::LoadOccupancyRequest* req,
-                                                        v1::LoadOccupancyResponse*) {
-  return FinishNow(ctx, BeginCall(ctx, "LoadOccupancy", req->session_id()),
-                   Unimplemented("the occupancy layer (OctoMap .bt loading)"));
+                                                        v1::LoadOccupancyResponse* resp) {
+  return OnSession(
+      ctx, "LoadOccupancy", req->session_id(),
+      [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition&) -> absl::Status {
+        if (!maps.occupancy) {
+          return absl::FailedPreconditionError(
+              "session has no OCCUPANCY layer; create it with params.layers including OCCUPANCY");
+        }
+        const auto t0 = std::chrono::steady_clock::now();
+        // Parsed in full before anything is replaced: a refused file leaves
+        // the session's maps as they were.
+        absl::StatusOr<OccupancyMap> loaded = OccupancyMap::FromBinary(req->octomap_bt());
+        if (!loaded.ok()) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
+        }
+        maps.occupancy = *std::move(loaded);
+        maps.last_occupancy_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (maps.esdf) {
+          // The ESDF follows the loaded map over the session bounds.
+          const auto t1 = std::chrono::steady_clock::now();
+          *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
+          maps.occupancy->ExportTo(*maps.esdf);
+          maps.esdf->Update();
+          maps.last_esdf_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+        }
+        resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerContext* ctx,
@@ -620,6 +658,14 @@ grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext
                        layer->set_memory_bytes(maps.point_map->MemoryBytes());
                        layer->set_last_update_s(maps.last_point_map_s);
                        convert::ToProto(maps.point_map->ContentBounds(), layer->mutable_bounds());
+                     }
+                     if (maps.occupancy) {
+                       v1::LayerInfo* layer = resp->add_layers();
+                       layer->set_layer(v1::MAP_LAYER_OCCUPANCY);
+                       layer->set_element_count(maps.occupancy->LeafCount());
+                       layer->set_memory_bytes(maps.occupancy->MemoryBytes());
+                       layer->set_last_update_s(maps.last_occupancy_s);
+                       convert::ToProto(maps.occupancy->ContentBounds(), layer->mutable_bounds());
                      }
                      if (maps.esdf) {
                        v1::LayerInfo* layer = resp->add_layers();

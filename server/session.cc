@@ -53,11 +53,6 @@ absl::Status ValidateSessionParams(const SessionParams& p, const SessionConfig& 
   }
   ALOFT_RETURN_IF_ERROR(ValidateLimits(p.limits));
   for (Layer layer : p.layers) {
-    if (layer == Layer::kOccupancy) {
-      return absl::UnimplementedError(
-          "map layer OCCUPANCY (OctoMap) is not available in this build yet; use RAW_POINTS, "
-          "POINT_CLOUD or ESDF");
-    }
     if (layer == Layer::kEsdf) {
       const Index3 dims = GridDims(p);
       const double voxels = static_cast<double>(dims.x()) * dims.y() * dims.z();
@@ -88,6 +83,10 @@ absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params) {
       o.delta_m = 1.5 * params.resolution_m;
       ALOFT_ASSIGN_OR_RETURN(PointMap m, PointMap::Create(o));
       maps.point_map = std::move(m);
+    }
+    if (layer == Layer::kOccupancy && !maps.occupancy) {
+      ALOFT_ASSIGN_OR_RETURN(OccupancyMap m, OccupancyMap::Create(params.resolution_m));
+      maps.occupancy = std::move(m);
     }
     if (layer == Layer::kEsdf && !maps.esdf) {
       EsdfOptions o;

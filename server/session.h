@@ -22,6 +22,7 @@
 #include "planners/common/types.h"
 #include "planners/map/esdf.h"
 #include "planners/map/kd_tree.h"
+#include "planners/map/occupancy.h"
 #include "planners/map/point_map.h"
 #include "planners/map/raw_points.h"
 #include "server/config.h"
@@ -41,8 +42,7 @@ struct SessionParams {
 };
 
 // INVALID_ARGUMENT naming the first bad field; RESOURCE_EXHAUSTED when the
-// grid layers would exceed the configured voxel limit; UNIMPLEMENTED for a
-// layer this build does not have.
+// grid layers would exceed the configured voxel limit.
 absl::Status ValidateSessionParams(const SessionParams& params, const SessionConfig& config);
 
 // State only the session's strand touches (no lock needed inside a task).
@@ -53,6 +53,8 @@ struct SessionMaps {
   double last_upload_s = 0.0;
   std::optional<PointMap> point_map;  // POINT_CLOUD
   double last_point_map_s = 0.0;
+  std::optional<OccupancyMap> occupancy;  // OCCUPANCY (OctoMap)
+  double last_occupancy_s = 0.0;
   std::optional<EsdfMap> esdf;        // ESDF, over the session bounds
   double last_esdf_s = 0.0;
 };

@@ -14,6 +14,7 @@
 #include "clients/cpp/client.h"
 #include "health.grpc.pb.h"
 #include "planners/map/forest.h"
+#include "planners/map/occupancy.h"
 #include "server/convert.h"
 #include "server/server.h"
 
@@ -424,17 +425,6 @@ TEST_F(ContractTest, ExpiredDeadlineIsDeadlineExceeded) {
 
 TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
   {
-    v1::SessionParams p = Params();
-    p.add_layers(v1::MAP_LAYER_OCCUPANCY);
-    EXPECT_CODE(client_->CreateSession(p).status(), kUnimplemented, "OCCUPANCY");
-  }
-  {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
-    v1::LoadOccupancyResponse resp;
-    EXPECT_CODE(client::FromGrpc(stub_->LoadOccupancy(&ctx, {}, &resp)), kUnimplemented, "occupancy");
-  }
-  {
     grpc::ClientContext ctx;
     Deadline(&ctx);
     v1::FindCorridorResponse resp;
@@ -585,6 +575,52 @@ TEST_F(ContractTest, DistanceQueryBadInput) {
   // An ESDF too large for the server is refused when the session is created.
   params.set_resolution_m(0.01);
   EXPECT_CODE(client_->CreateSession(params).status(), kResourceExhausted, "max_esdf_voxels");
+}
+
+grpc::Status LoadOccupancy(v1::Planner::Stub& stub, const std::string& id, const std::string& bt,
+                           v1::LoadOccupancyResponse* resp) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  v1::LoadOccupancyRequest req;
+  req.set_session_id(id);
+  req.set_octomap_bt(bt);
+  return stub.LoadOccupancy(&ctx, req, resp);
+}
+
+TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
+  v1::SessionParams params = Params();  // 20 x 20 x 4 m at 0.2 m
+  params.add_layers(v1::MAP_LAYER_OCCUPANCY);
+  params.add_layers(v1::MAP_LAYER_ESDF);
+  auto info = client_->CreateSession(params);
+  ASSERT_TRUE(info.ok()) << info.status();
+  const std::string id = info->session_id();
+  // A .bt made elsewhere: one occupied 0.2 m cell at (10.1, 10.1, 2.1).
+  OccupancyMap octree = *OccupancyMap::Create(0.2);
+  octree.InsertHits({Point3f(10.1f, 10.1f, 2.1f)});
+  const std::string bt = octree.ToBinary();
+  v1::LoadOccupancyResponse loaded;
+  ASSERT_TRUE(LoadOccupancy(*stub_, id, bt, &loaded).ok());
+  EXPECT_EQ(loaded.occupied_leaf_count(), 1u);
+  v1::QueryDistanceResponse d;
+  ASSERT_TRUE(QueryDistance(*stub_, id, {Vec3(13.1, 10.1, 2.1)}, &d).ok());
+  EXPECT_NEAR(d.distance_m(0), 3.0 - 0.3, 1e-9);
+  auto map_info = client_->GetMapInfo(id);
+  ASSERT_TRUE(map_info.ok());
+  ASSERT_EQ(map_info->layers_size(), 3);
+  EXPECT_EQ(map_info->layers(1).layer(), v1::MAP_LAYER_OCCUPANCY);
+  const std::uint64_t leaves = map_info->layers(1).element_count();
+  EXPECT_GE(leaves, 1u);
+
+  // Corrupt files are refused and change nothing.
+  EXPECT_CODE(client::FromGrpc(LoadOccupancy(*stub_, id, "garbage", &loaded)), kInvalidArgument, "unchanged");
+  EXPECT_CODE(client::FromGrpc(LoadOccupancy(*stub_, id, bt.substr(0, bt.size() - 3), &loaded)), kInvalidArgument,
+              "corrupt");
+  ASSERT_TRUE(QueryDistance(*stub_, id, {Vec3(13.1, 10.1, 2.1)}, &d).ok());
+  EXPECT_NEAR(d.distance_m(0), 3.0 - 0.3, 1e-9);
+  EXPECT_EQ(client_->GetMapInfo(id)->layers(1).element_count(), leaves);
+  // A session without the layer says so.
+  EXPECT_CODE(client::FromGrpc(LoadOccupancy(*stub_, NewSession(), bt, &loaded)), kFailedPrecondition,
+              "no OCCUPANCY layer");
 }
 
 TEST_F(ContractTest, OneSessionsQueueIsBounded) {

@@ -41,14 +41,11 @@ TEST(SessionParamsTest, ValidationNamesTheField) {
   p = ValidParams();
   p.limits.max_acceleration_mps2 = 0;
   EXPECT_THAT(ValidateSessionParams(p, SessionConfig{}).message(), HasSubstr("max_acceleration_mps2"));
-  p = ValidParams();
-  p.layers = {Layer::kOccupancy};
-  EXPECT_EQ(ValidateSessionParams(p, SessionConfig{}).code(), absl::StatusCode::kUnimplemented);
 }
 
 TEST(SessionParamsTest, EsdfLayerIsSizedFromBoundsAndResolutionAndLimited) {
   auto p = ValidParams();  // 10 x 10 x 3 m
-  p.layers = {Layer::kRawPoints, Layer::kPointCloud, Layer::kEsdf};
+  p.layers = {Layer::kRawPoints, Layer::kPointCloud, Layer::kOccupancy, Layer::kEsdf};
   p.resolution_m = 0.1;
   EXPECT_EQ(GridDims(p), Index3(100, 100, 30));
   EXPECT_TRUE(ValidateSessionParams(p, SessionConfig{}).ok());
@@ -61,6 +58,8 @@ TEST(SessionParamsTest, EsdfLayerIsSizedFromBoundsAndResolutionAndLimited) {
   ASSERT_TRUE(maps.ok()) << maps.status();
   ASSERT_TRUE(maps->esdf.has_value());
   ASSERT_TRUE(maps->point_map.has_value());
+  ASSERT_TRUE(maps->occupancy.has_value());
+  EXPECT_DOUBLE_EQ(maps->occupancy->resolution_m(), 0.1);
   EXPECT_EQ(maps->esdf->voxel_count(), 300'000u);
   EXPECT_TRUE(maps->esdf->WindowBounds().min_m.isApprox(p.bounds.min_m));
   EXPECT_FALSE(MakeSessionMaps(ValidParams())->esdf.has_value());
