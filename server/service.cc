@@ -3,7 +3,9 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <optional>
 
+#include <Eigen/Geometry>
 #include <spdlog/spdlog.h>
 
 #include "absl/strings/str_cat.h"
@@ -428,6 +430,35 @@ void UpdateDerivedLayers(const SessionParams& params, const v1::PointCloudChunk:
   }
 }
 
+// The transform of an upload's points to the world frame: none for "world"
+// (or empty), the sensor pose for "sensor". INVALID_ARGUMENT otherwise.
+absl::StatusOr<std::optional<Eigen::Isometry3d>> SensorToWorld(const v1::PointCloudChunk::Header& h) {
+  if (h.frame_id().empty() || h.frame_id() == "world") {
+    if (h.has_sensor_orientation()) {
+      return absl::InvalidArgumentError("sensor_orientation is set but frame_id is not 'sensor'");
+    }
+    return std::optional<Eigen::Isometry3d>();
+  }
+  if (h.frame_id() != "sensor") {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("frame_id '%s' is not supported; use 'world' or 'sensor'", h.frame_id()));
+  }
+  if (!h.has_sensor_origin_m() || !h.has_sensor_orientation()) {
+    return absl::InvalidArgumentError("frame_id 'sensor' needs sensor_origin_m and sensor_orientation");
+  }
+  const v1::Quaternion& q = h.sensor_orientation();
+  const Eigen::Quaterniond rotation(q.w(), q.x(), q.y(), q.z());
+  const double norm = rotation.norm();
+  if (!std::isfinite(norm) || std::abs(norm - 1.0) > 1e-3) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("sensor_orientation must be a unit quaternion (norm within 1e-3 of 1), got norm %g", norm));
+  }
+  Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
+  t.linear() = rotation.normalized().toRotationMatrix();
+  t.translation() = convert::FromProto(h.sensor_origin_m());
+  return std::optional<Eigen::Isometry3d>(t);
+}
+
 class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> {
  public:
   UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx,
@@ -476,13 +507,10 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
       header_ = chunk_.header();
       call_.session_id = header_.session_id();
       ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(header_.session_id()));
-      if (!header_.frame_id().empty() && header_.frame_id() != "world") {
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "frame_id '%s' is not supported; send points in the 'world' frame", header_.frame_id()));
-      }
       if (header_.has_sensor_origin_m()) {
         ALOFT_RETURN_IF_ERROR(CheckFinite("header.sensor_origin_m", convert::FromProto(header_.sensor_origin_m())));
       }
+      ALOFT_ASSIGN_OR_RETURN(to_world_, SensorToWorld(header_));
       session_->Touch();
     } else if (chunk_.has_header()) {
       return absl::InvalidArgumentError(
@@ -497,7 +525,8 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
     }
     const Box& bounds = session_->params().bounds;
     for (std::size_t i = 0; i < bytes.size(); i += 12) {
-      const Point3f p(ReadF32LE(&bytes[i]), ReadF32LE(&bytes[i + 4]), ReadF32LE(&bytes[i + 8]));
+      Point3f p(ReadF32LE(&bytes[i]), ReadF32LE(&bytes[i + 4]), ReadF32LE(&bytes[i + 8]));
+      if (to_world_) p = (*to_world_ * p.cast<double>()).cast<float>();
       ++resp_points_received_;
       if (!p.allFinite()) {
         ++dropped_non_finite_;
@@ -566,6 +595,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
   PlannerService::CallLog call_;
   v1::PointCloudChunk chunk_;
   v1::PointCloudChunk::Header header_;
+  std::optional<Eigen::Isometry3d> to_world_;  // sensor frame -> world, when the points are in it
   std::shared_ptr<Session> session_;
   std::vector<Point3f> points_;
   int chunks_ = 0;
@@ -622,6 +652,11 @@ grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerCont
                      if (!maps.esdf) {
                        return absl::FailedPreconditionError(
                            "session has no ESDF layer; create it with params.layers including ESDF");
+                     }
+                     constexpr int kMaxPoints = 1'000'000;
+                     if (req->points_m_size() > kMaxPoints) {
+                       return absl::InvalidArgumentError(absl::StrFormat(
+                           "%d points in one QueryDistance; at most %d", req->points_m_size(), kMaxPoints));
                      }
                      const double radius_m = session.params().robot_radius_m;
                      for (int i = 0; i < req->points_m_size(); ++i) {

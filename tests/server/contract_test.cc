@@ -555,6 +555,34 @@ TEST_F(ContractTest, EsdfLayerAnswersDistanceQueriesAfterUploads) {
   }
 }
 
+TEST_F(ContractTest, SensorFramePointsAreTransformedByTheSensorPose) {
+  const std::string id = NewSession();
+  v1::PointCloudChunk c = Chunk(id, {Point3f(1, 0, 0), Point3f(2, 0, 0.5f)});
+  c.mutable_header()->set_frame_id("sensor");
+  convert::ToProto(Vec3(5, 5, 1), c.mutable_header()->mutable_sensor_origin_m());
+  // 90 degrees about z: sensor x is world y.
+  v1::Quaternion* q = c.mutable_header()->mutable_sensor_orientation();
+  q->set_w(std::sqrt(0.5));
+  q->set_z(std::sqrt(0.5));
+  v1::UploadPointCloudResponse up;
+  ASSERT_TRUE(Upload({c}, &up).ok());
+  EXPECT_EQ(up.points_accepted(), 2u);
+  auto info = client_->GetMapInfo(id);
+  ASSERT_TRUE(info.ok());
+  const v1::Box& b = info->layers(0).bounds();
+  EXPECT_NEAR(b.min_m().x(), 5.0, 1e-5);
+  EXPECT_NEAR(b.max_m().x(), 5.0, 1e-5);
+  EXPECT_NEAR(b.min_m().y(), 6.0, 1e-5);
+  EXPECT_NEAR(b.max_m().y(), 7.0, 1e-5);
+  EXPECT_NEAR(b.max_m().z(), 1.5, 1e-5);
+  // A quaternion that is not a rotation, or a sensor frame without a pose.
+  q->set_w(2.0);
+  EXPECT_CODE(client::FromGrpc(Upload({c}, &up)), kInvalidArgument, "unit quaternion");
+  c.mutable_header()->clear_sensor_orientation();
+  EXPECT_CODE(client::FromGrpc(Upload({c}, &up)), kInvalidArgument, "sensor_orientation");
+  EXPECT_EQ(client_->GetMapInfo(id)->layers(0).element_count(), 2u);
+}
+
 TEST_F(ContractTest, DistanceQueryBadInput) {
   v1::SessionParams params = Params();
   params.add_layers(v1::MAP_LAYER_ESDF);
