@@ -22,10 +22,10 @@ int PositiveModulo(int a, int n) {
 }
 
 // 1-d squared distances along a line, by one sweep each way: out_pos[i] to
-// the nearest obstacle, out_neg[i] to the nearest non-obstacle, at most cap
-// (cap where the line has none).
-void LineDistanceToSites(const std::uint8_t* obstacle, int n, std::int32_t cap, std::int32_t* out_pos,
-                         std::int32_t* out_neg) {
+// the nearest obstacle, out_neg[i] to the nearest non-obstacle, at most
+// cap_pos and cap_neg (the cap where the line has none).
+void LineDistanceToSites(const std::uint8_t* obstacle, int n, std::int32_t cap_pos, std::int32_t cap_neg,
+                         std::int32_t* out_pos, std::int32_t* out_neg) {
   constexpr std::int32_t kFar = std::numeric_limits<std::int32_t>::max() / 4;
   std::int32_t last_pos = -kFar, last_neg = -kFar;
   for (int i = 0; i < n; ++i) {
@@ -46,8 +46,8 @@ void LineDistanceToSites(const std::uint8_t* obstacle, int n, std::int32_t cap, 
     }
     const std::int32_t dp = std::min(out_pos[i], last_pos - i);
     const std::int32_t dn = std::min(out_neg[i], last_neg - i);
-    out_pos[i] = dp >= kFar / 2 ? cap : std::min(dp * dp, cap);
-    out_neg[i] = dn >= kFar / 2 ? cap : std::min(dn * dn, cap);
+    out_pos[i] = dp >= kFar / 2 ? cap_pos : std::min(dp * dp, cap_pos);
+    out_neg[i] = dn >= kFar / 2 ? cap_neg : std::min(dn * dn, cap_neg);
   }
 }
 
@@ -59,6 +59,14 @@ void LineDistanceToSites(const std::uint8_t* obstacle, int n, std::int32_t cap, 
 // arithmetic (no division), with F(p) = f(p) + p² below 2^27 and the cross
 // products below 2^40. v is scratch of n entries.
 void LowerEnvelope(const std::int32_t* f, int n, std::int32_t cap, std::int32_t* out, int* v, std::int64_t* F) {
+  // Lines of sites only (0 everywhere) are their own transform; they are
+  // common (free space in the interior transform).
+  bool all_zero = true;
+  for (int q = 0; q < n && all_zero; ++q) all_zero = f[q] == 0;
+  if (all_zero) {
+    std::fill(out, out + n, 0);
+    return;
+  }
   int k = -1;
   for (int q = 0; q < n; ++q) {
     if (f[q] >= cap) continue;
@@ -88,6 +96,30 @@ void LowerEnvelope(const std::int32_t* f, int n, std::int32_t cap, std::int32_t*
   }
 }
 
+// The same transform for a small cap by direct minimization over the window
+// |q - p| <= r, r = floor(sqrt(cap - 1)): no farther parabola can come
+// below the cap. Branch-free and vectorizable; for a cap of a few voxels it
+// is several times faster than the envelope (whose branches follow the data).
+void WindowedTransform(const std::int32_t* f, int n, std::int32_t cap, std::int32_t* out) {
+  const int r = static_cast<int>(std::sqrt(static_cast<double>(cap - 1)));
+  for (int q = 0; q < n; ++q) out[q] = std::min(f[q], cap);
+  for (int d = 1; d <= r && d < n; ++d) {
+    const std::int32_t d2 = d * d;
+    for (int q = 0; q + d < n; ++q) out[q] = std::min(out[q], f[q + d] + d2);
+    for (int q = d; q < n; ++q) out[q] = std::min(out[q], f[q - d] + d2);
+  }
+}
+
+// Caps up to 17² use the window (at most 33 taps), larger ones the envelope.
+void CappedTransform(const std::int32_t* f, int n, std::int32_t cap, std::int32_t* out, int* v, std::int64_t* F) {
+  constexpr std::int32_t kWindowedCapMax = 17 * 17;
+  if (cap <= kWindowedCapMax) {
+    WindowedTransform(f, n, cap, out);
+  } else {
+    LowerEnvelope(f, n, cap, out, v, F);
+  }
+}
+
 }  // namespace
 
 absl::StatusOr<EsdfMap> EsdfMap::Create(const EsdfOptions& options, const Vec3& window_min_m) {
@@ -109,28 +141,36 @@ absl::StatusOr<EsdfMap> EsdfMap::Create(const EsdfOptions& options, const Vec3& 
     return absl::InvalidArgumentError(
         "occupancy model needs hit > 0 > miss and min < occupied threshold < max log-odds");
   }
-  if (!std::isfinite(options.max_distance_m) || options.max_distance_m < 0.0) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("max_distance_m must be finite and >= 0, got %g", options.max_distance_m));
+  for (const auto& [name, value] : {std::pair<const char*, double>{"max_distance_m", options.max_distance_m},
+                                    {"max_inside_distance_m", options.max_inside_distance_m}}) {
+    if (!std::isfinite(value) || value < 0.0) {
+      return absl::InvalidArgumentError(absl::StrFormat("%s must be finite and >= 0, got %g", name, value));
+    }
   }
   EsdfMap map;
   map.options_ = options;
   map.diagonal_m_ = options.dims.cast<double>().norm() * options.resolution_m;
-  map.cap_ = kNoSite;
-  map.max_reported_m_ = map.diagonal_m_;
-  if (options.max_distance_m > 0.0 && options.max_distance_m < map.diagonal_m_) {
-    const double cap_voxels = options.max_distance_m / options.resolution_m;
-    map.cap_ = static_cast<std::int32_t>(std::ceil(cap_voxels * cap_voxels));
-    map.max_reported_m_ = options.max_distance_m;
-  }
+  // A truncation distance in metres as a squared voxel count, and the value
+  // DistanceAt reports at it.
+  auto cap_of = [&](double max_m, std::int32_t* cap, double* reported_m) {
+    *cap = kNoSite;
+    *reported_m = map.diagonal_m_;
+    if (max_m > 0.0 && max_m < map.diagonal_m_) {
+      const double cap_voxels = max_m / options.resolution_m;
+      *cap = static_cast<std::int32_t>(std::ceil(cap_voxels * cap_voxels));
+      *reported_m = max_m;
+    }
+  };
+  cap_of(options.max_distance_m, &map.cap_, &map.max_reported_m_);
+  cap_of(options.max_inside_distance_m > 0.0 ? options.max_inside_distance_m : options.max_distance_m,
+         &map.cap_inside_, &map.max_inside_reported_m_);
   const std::size_t n = static_cast<std::size_t>(options.dims.x()) * options.dims.y() * options.dims.z();
   map.state_.assign(n, VoxelState::kUnknown);
   map.log_odds_.assign(n, 0.0f);
-  for (Transform* t : {&map.positive_, &map.negative_}) {
-    t->pass1.assign(n, map.cap_);
-    t->pass2.assign(n, map.cap_);
-    t->pass3.assign(n, map.cap_);
-  }
+  const PassValue far{map.cap_, map.cap_inside_};
+  map.pass1_.assign(n, far);
+  map.pass2_.assign(n, far);
+  map.pass3_.assign(n, far);
   map.obstacle_.assign(n, options.unknown_as == UnknownAs::kOccupied ? 1 : 0);
   map.changed_mark_.assign(n, 0);
   map.scan_mark_.assign(n, 0);
@@ -383,7 +423,7 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
 
   const auto max_n = static_cast<std::size_t>(std::max({nx, ny, nz}));
   std::vector<std::uint8_t> site(max_n);
-  std::vector<std::int32_t> in_pos(max_n), in_neg(max_n), out_pos(max_n), out_neg(max_n);
+  std::vector<std::int32_t> out_pos(max_n), out_neg(max_n);
   std::vector<int> v(max_n);
   std::vector<std::int64_t> F(max_n);
   std::vector<std::size_t> slots(max_n);
@@ -400,50 +440,90 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
   // Pass 1 along x: distance to the nearest site on the line.
   for (std::size_t key = 0; key < dirty1.size(); ++key) {
     if (!dirty1[key]) continue;
-    ++stats.lines_recomputed;
+    ++stats.lines_per_pass[0];
     const std::size_t z = key / ny;
     line_slots(0, key * sy, 1);
     for (int l = 0; l < nx; ++l) site[l] = obstacle_[slots[l]];
-    LineDistanceToSites(site.data(), nx, cap_, out_pos.data(), out_neg.data());
+    LineDistanceToSites(site.data(), nx, cap_, cap_inside_, out_pos.data(), out_neg.data());
     for (int l = 0; l < nx; ++l) {
       const std::size_t slot = slots[l];
-      if (positive_.pass1[slot] == out_pos[l] && negative_.pass1[slot] == out_neg[l]) continue;
-      positive_.pass1[slot] = out_pos[l];
-      negative_.pass1[slot] = out_neg[l];
+      const PassValue value{out_pos[l], out_neg[l]};
+      if (pass1_[slot] == value) continue;
+      pass1_[slot] = value;
       dirty2[(slot - key * sy) + static_cast<std::size_t>(nx) * z] = 1;
     }
   }
-  // Pass 2 along y from pass 1, and pass 3 along z from pass 2.
+  // Pass 2 along y from pass 1, and pass 3 along z from pass 2. Lines are
+  // taken in blocks of kBlock neighbours in x, so that gathering and
+  // scattering read and write whole cache lines instead of one word per
+  // line per cache line.
+  constexpr int kBlock = 16;
+  std::vector<std::int32_t> block_pos(static_cast<std::size_t>(kBlock) * max_n);
+  std::vector<std::int32_t> block_neg(static_cast<std::size_t>(kBlock) * max_n);
+  std::vector<std::size_t> rows(max_n);
   auto envelope_pass = [&](int axis, const std::vector<std::uint8_t>& dirty, std::vector<std::uint8_t>* next_dirty) {
     const int n = options_.dims[axis];
     const std::size_t stride = axis == 1 ? sy : sz;
     const std::size_t outer_stride = axis == 1 ? sz : sy;
-    Transform::Pass src = axis == 1 ? &Transform::pass1 : &Transform::pass2;
-    Transform::Pass dst = axis == 1 ? &Transform::pass2 : &Transform::pass3;
-    const std::vector<std::int32_t>& src_pos = positive_.*src;
-    const std::vector<std::int32_t>& src_neg = negative_.*src;
-    std::vector<std::int32_t>& dst_pos = positive_.*dst;
-    std::vector<std::int32_t>& dst_neg = negative_.*dst;
-    for (std::size_t key = 0; key < dirty.size(); ++key) {
-      if (!dirty[key]) continue;
-      ++stats.lines_recomputed;
-      const std::size_t x = key % static_cast<std::size_t>(nx), outer = key / static_cast<std::size_t>(nx);
-      line_slots(axis, x + outer * outer_stride, stride);
+    const int outer_n = axis == 1 ? nz : ny;
+    const PassValue* src = (axis == 1 ? pass1_ : pass2_).data();
+    PassValue* dst = (axis == 1 ? pass2_ : pass3_).data();
+    const int r = ring_offset_[axis];
+    for (int o = 0; o < outer_n; ++o) {
+      // Offsets of the line's elements in window order (the ring wraps once).
       for (int l = 0; l < n; ++l) {
-        in_pos[l] = src_pos[slots[l]];
-        in_neg[l] = src_neg[slots[l]];
+        const int p = l + r < n ? l + r : l + r - n;
+        rows[l] = static_cast<std::size_t>(o) * outer_stride + static_cast<std::size_t>(p) * stride;
       }
-      LowerEnvelope(in_pos.data(), n, cap_, out_pos.data(), v.data(), F.data());
-      LowerEnvelope(in_neg.data(), n, cap_, out_neg.data(), v.data(), F.data());
-      for (int l = 0; l < n; ++l) {
-        const std::size_t slot = slots[l];
-        if (dst_pos[slot] == out_pos[l] && dst_neg[slot] == out_neg[l]) continue;
-        dst_pos[slot] = out_pos[l];
-        dst_neg[slot] = out_neg[l];
-        if (next_dirty != nullptr) {
-          (*next_dirty)[slot % sz] = 1;  // = x + nx y
-        } else {
-          ++stats.distances_changed;
+      const std::uint8_t* dirty_row = dirty.data() + static_cast<std::size_t>(o) * nx;
+      for (int x0 = 0; x0 < nx; x0 += kBlock) {
+        const int width = std::min(kBlock, nx - x0);
+        int count = 0;
+        for (int b = 0; b < width; ++b) count += dirty_row[x0 + b] != 0 ? 1 : 0;
+        if (count == 0) continue;
+        if (count * 4 >= width) {  // dense: gather the whole block
+          for (int l = 0; l < n; ++l) {
+            const std::size_t row = rows[l] + static_cast<std::size_t>(x0);
+            for (int b = 0; b < width; ++b) {
+              block_pos[static_cast<std::size_t>(b) * n + l] = src[row + b].pos;
+              block_neg[static_cast<std::size_t>(b) * n + l] = src[row + b].neg;
+            }
+          }
+        } else {  // sparse (incremental updates): only the dirty lines
+          for (int b = 0; b < width; ++b) {
+            if (!dirty_row[x0 + b]) continue;
+            for (int l = 0; l < n; ++l) {
+              const std::size_t slot = rows[l] + static_cast<std::size_t>(x0 + b);
+              block_pos[static_cast<std::size_t>(b) * n + l] = src[slot].pos;
+              block_neg[static_cast<std::size_t>(b) * n + l] = src[slot].neg;
+            }
+          }
+        }
+        for (int b = 0; b < width; ++b) {
+          if (!dirty_row[x0 + b]) continue;
+          ++stats.lines_per_pass[axis];
+          std::int32_t* line_pos = block_pos.data() + static_cast<std::size_t>(b) * n;
+          std::int32_t* line_neg = block_neg.data() + static_cast<std::size_t>(b) * n;
+          CappedTransform(line_pos, n, cap_, out_pos.data(), v.data(), F.data());
+          CappedTransform(line_neg, n, cap_inside_, out_neg.data(), v.data(), F.data());
+          std::copy(out_pos.begin(), out_pos.begin() + n, line_pos);
+          std::copy(out_neg.begin(), out_neg.begin() + n, line_neg);
+        }
+        for (int l = 0; l < n; ++l) {
+          const std::size_t row = rows[l] + static_cast<std::size_t>(x0);
+          for (int b = 0; b < width; ++b) {
+            if (!dirty_row[x0 + b]) continue;
+            const std::size_t slot = row + b;
+            const PassValue value{block_pos[static_cast<std::size_t>(b) * n + l],
+                                  block_neg[static_cast<std::size_t>(b) * n + l]};
+            if (dst[slot] == value) continue;
+            dst[slot] = value;
+            if (next_dirty != nullptr) {
+              (*next_dirty)[slot % sz] = 1;  // = x + nx y
+            } else {
+              ++stats.distances_changed;
+            }
+          }
         }
       }
     }
@@ -451,6 +531,7 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
   envelope_pass(1, dirty2, &dirty3);
   envelope_pass(2, dirty3, nullptr);
 
+  stats.lines_recomputed = stats.lines_per_pass[0] + stats.lines_per_pass[1] + stats.lines_per_pass[2];
   slid_[0] = slid_[1] = slid_[2] = false;
   slid_any_ = false;
   never_built_ = false;
@@ -460,15 +541,17 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
 
 std::int32_t EsdfMap::SignedSquaredDistanceVoxels(const Index3& g) const {
   const std::size_t slot = Slot(g);
-  return obstacle_[slot] ? -negative_.pass3[slot] : positive_.pass3[slot];
+  return obstacle_[slot] ? -pass3_[slot].neg : pass3_[slot].pos;
 }
 
 double EsdfMap::DistanceAt(const Index3& g) const {
   const std::int32_t s = SignedSquaredDistanceVoxels(g);
+  const bool inside = s < 0;
+  const std::int32_t cap = inside ? cap_inside_ : cap_;
+  const double max_m = inside ? max_inside_reported_m_ : max_reported_m_;
   const double magnitude =
-      std::abs(s) >= cap_ ? max_reported_m_
-                          : std::min(max_reported_m_, std::sqrt(static_cast<double>(std::abs(s))) * options_.resolution_m);
-  return s < 0 ? -magnitude : magnitude;
+      std::abs(s) >= cap ? max_m : std::min(max_m, std::sqrt(static_cast<double>(std::abs(s))) * options_.resolution_m);
+  return inside ? -magnitude : magnitude;
 }
 
 std::optional<DistanceSample> EsdfMap::Query(const Vec3& p) const {

@@ -65,6 +65,11 @@ struct EsdfOptions {
   // cost of eq. 3.7 vanishes beyond d0; corridor spheres are capped), and a
   // truncated field stops an update from spreading past that range.
   double max_distance_m = 0.0;
+  // The same inside obstacles (0: as max_distance_m). Planners need the depth
+  // of a collision only to push out of it; a shallow cap (a few voxels)
+  // keeps the interior transform cheap in a local map whose unknown space
+  // counts as obstacle.
+  double max_inside_distance_m = 0.0;
   OccupancyModel occupancy;
 };
 
@@ -77,6 +82,7 @@ struct DistanceSample {
 struct EsdfUpdateStats {
   std::size_t changed_voxels = 0;  // occupancy changes consumed
   std::size_t lines_recomputed = 0;  // over the three passes
+  std::size_t lines_per_pass[3] = {0, 0, 0};  // along x, y, z
   std::size_t distances_changed = 0;  // voxels whose signed distance changed
   double seconds = 0.0;
 };
@@ -134,13 +140,13 @@ class EsdfMap {
 
   // Signed squared distance in voxel units at a voxel of the window:
   // +d² for a free voxel, -d² for an obstacle, |value| at most
-  // squared_cap_voxels() (ceil((max_distance_m / resolution)²), or kNoSite
-  // untruncated, which is also the value when the window holds no obstacle,
-  // or no free voxel). Requires InWindow(g).
+  // squared_cap_voxels(inside) (ceil((max distance / resolution)²), or
+  // kNoSite untruncated, which is also the value when the window holds no
+  // obstacle, or no free voxel). Requires InWindow(g).
   std::int32_t SignedSquaredDistanceVoxels(const Index3& g) const;
-  std::int32_t squared_cap_voxels() const { return cap_; }
-  // The same in metres, |value| capped at max_distance_m (untruncated: at
-  // the window diagonal).
+  std::int32_t squared_cap_voxels(bool inside) const { return inside ? cap_inside_ : cap_; }
+  // The same in metres, |value| capped at the truncation distance
+  // (untruncated: at the window diagonal).
   double DistanceAt(const Index3& g) const;
   // Trilinear distance and gradient at p; nullopt outside WindowBounds().
   // Between the window face and the outermost centres the coordinate is
@@ -153,9 +159,12 @@ class EsdfMap {
   static constexpr std::int32_t kNoSite = 1 << 30;
 
  private:
-  struct Transform {  // one squared-distance transform, three stored passes
-    using Pass = std::vector<std::int32_t> Transform::*;
-    std::vector<std::int32_t> pass1, pass2, pass3;
+  // Both transforms' values of one voxel after one pass, side by side so a
+  // line touches one cache line per voxel, not two. pos: sites are the
+  // obstacles; neg: sites are the free voxels (depth inside obstacles).
+  struct PassValue {
+    std::int32_t pos, neg;
+    bool operator==(const PassValue& o) const { return pos == o.pos && neg == o.neg; }
   };
 
   EsdfMap() = default;
@@ -171,8 +180,7 @@ class EsdfMap {
   std::vector<VoxelState> state_;
   std::vector<float> log_odds_;
   std::vector<std::uint8_t> obstacle_;  // state with unknown_as applied
-  Transform positive_;  // sites: obstacles
-  Transform negative_;  // sites: free voxels
+  std::vector<PassValue> pass1_, pass2_, pass3_;  // after the x, y and z passes
   std::vector<std::uint32_t> changed_;  // slots whose obstacle status changed
   std::vector<std::uint8_t> changed_mark_;
   bool slid_[3] = {false, false, false};  // an axis whose lines rotated
@@ -180,7 +188,9 @@ class EsdfMap {
   bool never_built_ = true;
   double diagonal_m_ = 0.0;
   std::int32_t cap_ = kNoSite;   // squared voxel distances saturate here
+  std::int32_t cap_inside_ = kNoSite;
   double max_reported_m_ = 0.0;  // |DistanceAt| saturates here
+  double max_inside_reported_m_ = 0.0;
   // Per-scan scratch: slots touched by the current scan and how.
   std::vector<std::uint8_t> scan_mark_;
   std::vector<std::uint32_t> scan_touched_;

@@ -11,6 +11,8 @@
 #include "planners/map/esdf.h"
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
+#include "planners/map/occupancy.h"
+#include "planners/map/point_map.h"
 
 namespace aloft {
 namespace {
@@ -43,6 +45,18 @@ void BM_KdTreeNearest(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(tree.size());
 }
 BENCHMARK(BM_KdTreeNearest)->Unit(benchmark::kMicrosecond);
+
+// The kd-tree rebuild the point map does after each scan, for the
+// 100 x 100 x 5 m forest held at a density limit of range(0) cm.
+void BM_PointMapTreeRebuild(benchmark::State& state) {
+  PointMapOptions o;
+  o.density_resolution_m = static_cast<double>(state.range(0)) / 100.0;
+  PointMap map = *PointMap::Create(o);
+  map.InsertPermanent(Cloud(0.1));
+  for (auto _ : state) benchmark::DoNotOptimize(KdTree(map.points()));
+  state.counters["points"] = static_cast<double>(map.size());
+}
+BENCHMARK(BM_PointMapTreeRebuild)->Arg(10)->Arg(20)->Arg(30)->Unit(benchmark::kMillisecond);
 
 // Percentile of a sample (nearest rank), for p50/p90 counters.
 double Percentile(std::vector<double> v, double q) {
@@ -96,8 +110,9 @@ double CastRay(const Forest& forest, const Vec3& o, const Vec3& d) {
 // A 10 x 10 x 4 m local map at 0.1 m that slides with a vehicle flying at
 // 2 m/s through a forest (recentred when 1 m off centre); each 30 Hz depth frame (86 x 58 degree field of
 // view, 160 x 120 rays, 5 m range) is ray-cast in and the ESDF updated
-// incrementally. Counters: per-frame p50/p90 of the ESDF update alone and of
-// slide + insertion + update.
+// incrementally. range(0) / range(1): truncation outside / inside obstacles
+// in decimetres (0: none / as outside). Counters: per-frame p50/p90 of the
+// ESDF update alone and of slide + insertion + update.
 void BM_LocalMapDepthFrame(benchmark::State& state) {
   ForestOptions fo;
   fo.bounds = {Vec3(0, 0, 0), Vec3(60, 20, 5)};
@@ -126,13 +141,14 @@ void BM_LocalMapDepthFrame(benchmark::State& state) {
     origins.push_back(o);
     scans.push_back(std::move(scan));
   }
-  std::vector<double> update_s, frame_s, changed, lines, dchanged;
+  std::vector<double> update_s, frame_s, changed, lines, dchanged, per_pass[3];
   for (auto _ : state) {
     EsdfOptions eo;
     eo.resolution_m = 0.1;
     eo.dims = Index3(100, 100, 40);
     eo.unknown_as = UnknownAs::kOccupied;  // local safety (thesis §3.3.3)
     eo.max_distance_m = static_cast<double>(state.range(0)) / 10.0;
+    eo.max_inside_distance_m = static_cast<double>(state.range(1)) / 10.0;
     EsdfMap map = *EsdfMap::Create(eo, origins[0] - Vec3(5, 5, 1.5));
     map.Rebuild();
     for (int f = 0; f < frames; ++f) {
@@ -146,6 +162,7 @@ void BM_LocalMapDepthFrame(benchmark::State& state) {
         frame_s.push_back(total);
         changed.push_back(static_cast<double>(stats.changed_voxels));
         lines.push_back(static_cast<double>(stats.lines_recomputed));
+        for (int a = 0; a < 3; ++a) per_pass[a].push_back(static_cast<double>(stats.lines_per_pass[a]));
         dchanged.push_back(static_cast<double>(stats.distances_changed));
       }
     }
@@ -156,10 +173,99 @@ void BM_LocalMapDepthFrame(benchmark::State& state) {
   state.counters["frame_p90_ms"] = 1e3 * Percentile(frame_s, 0.9);
   state.counters["changed_voxels_p50"] = Percentile(changed, 0.5);
   state.counters["lines_p50"] = Percentile(lines, 0.5);
+  state.counters["lines_x_p50"] = Percentile(per_pass[0], 0.5);
+  state.counters["lines_y_p50"] = Percentile(per_pass[1], 0.5);
+  state.counters["lines_z_p50"] = Percentile(per_pass[2], 0.5);
   state.counters["distances_changed_p50"] = Percentile(dchanged, 0.5);
   state.counters["frames"] = static_cast<double>(update_s.size());
 }
-BENCHMARK(BM_LocalMapDepthFrame)->Arg(0)->Arg(20)->Arg(10)->Unit(benchmark::kMillisecond)->Iterations(1);
+// A VLP-16-like scan: 16 beams from -15 to +15 degrees, 0.4 degree azimuth
+// steps (900 per turn), 14 400 rays, 30 m range, in the 100 x 100 x 5 m forest.
+struct LidarScan {
+  Forest forest;
+  Vec3 origin;
+  std::vector<Point3f> points;
+};
+LidarScan MakeLidarScan() {
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 5)};
+  fo.pillar_count = 2000;
+  fo.max_height_m = 5.0;
+  fo.surface_spacing_m = 0.1;
+  fo.keep_clear_path_m = {Vec3(50, 0, 1.5), Vec3(50, 100, 1.5)};
+  Rng rng(1);
+  LidarScan scan{GenerateForest(fo, rng), Vec3(50, 50, 1.5), {}};
+  for (int beam = 0; beam < 16; ++beam) {
+    const double pitch = (-15.0 + 2.0 * beam) * M_PI / 180.0;
+    for (int a = 0; a < 900; ++a) {
+      const double yaw = a * 0.4 * M_PI / 180.0;
+      const Vec3 d(std::cos(pitch) * std::cos(yaw), std::cos(pitch) * std::sin(yaw), std::sin(pitch));
+      const double t = std::min(CastRay(scan.forest, scan.origin, d), 31.0);
+      scan.points.push_back((scan.origin + t * d).cast<float>());
+    }
+  }
+  return scan;
+}
+
+// range(0): resolution in cm; range(1): 0 = into an empty tree, 1 = into a
+// tree that already holds this scan (steady state: no new nodes).
+void BM_OccupancyLidarScan(benchmark::State& state) {
+  const LidarScan scan = MakeLidarScan();
+  const double res = static_cast<double>(state.range(0)) / 100.0;
+  OccupancyMap warm = *OccupancyMap::Create(res);
+  warm.InsertScan(scan.origin, scan.points, 30.0);
+  for (auto _ : state) {
+    if (state.range(1) == 0) {
+      state.PauseTiming();
+      OccupancyMap map = *OccupancyMap::Create(res);
+      state.ResumeTiming();
+      map.InsertScan(scan.origin, scan.points, 30.0);
+      benchmark::DoNotOptimize(map.LeafCount());
+    } else {
+      warm.InsertScan(scan.origin, scan.points, 30.0);
+    }
+  }
+  state.counters["rays"] = static_cast<double>(scan.points.size());
+}
+BENCHMARK(BM_OccupancyLidarScan)->Args({20, 0})->Args({20, 1})->Args({10, 1})->Unit(benchmark::kMillisecond);
+
+// The same scan into the dense grid (60 x 60 x 5 m window at 0.2 / 0.1 m).
+void BM_DenseGridLidarScan(benchmark::State& state) {
+  const LidarScan scan = MakeLidarScan();
+  EsdfOptions eo;
+  eo.resolution_m = static_cast<double>(state.range(0)) / 100.0;
+  eo.dims = (Vec3(60, 60, 5) / eo.resolution_m).cast<int>();
+  for (auto _ : state) {
+    state.PauseTiming();
+    EsdfMap map = *EsdfMap::Create(eo, Vec3(20, 20, 0));
+    state.ResumeTiming();
+    map.InsertScan(scan.origin, scan.points, 30.0);
+    benchmark::DoNotOptimize(map.HasPendingChanges());
+  }
+  state.counters["rays"] = static_cast<double>(scan.points.size());
+}
+BENCHMARK(BM_DenseGridLidarScan)->Arg(20)->Arg(10)->Unit(benchmark::kMillisecond);
+
+// The point map's per-scan update (eq. 5.1 weights, density limit, kd-tree
+// rebuild) with the forest already mapped at 0.2 m.
+void BM_PointMapLidarScan(benchmark::State& state) {
+  const LidarScan scan = MakeLidarScan();
+  PointMapOptions o;
+  o.density_resolution_m = 0.2;
+  PointMap map = *PointMap::Create(o);
+  map.InsertScan(scan.origin, scan.forest.cloud);
+  for (auto _ : state) benchmark::DoNotOptimize(map.InsertScan(scan.origin, scan.points));
+  state.counters["map_points"] = static_cast<double>(map.size());
+}
+BENCHMARK(BM_PointMapLidarScan)->Unit(benchmark::kMillisecond);
+
+BENCHMARK(BM_LocalMapDepthFrame)
+    ->Args({0, 0})
+    ->Args({20, 0})
+    ->Args({10, 0})
+    ->Args({10, 3})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 }  // namespace aloft

@@ -12,9 +12,10 @@ namespace aloft {
 namespace {
 
 EsdfMap MakeMap(const Index3& dims, UnknownAs unknown_as, const Index3& window_min = Index3::Zero(),
-                double resolution_m = 0.1, double max_distance_m = 0.0) {
+                double resolution_m = 0.1, double max_distance_m = 0.0, double max_inside_distance_m = 0.0) {
   EsdfOptions options;
   options.max_distance_m = max_distance_m;
+  options.max_inside_distance_m = max_inside_distance_m;
   options.dims = dims;
   options.resolution_m = resolution_m;
   options.unknown_as = unknown_as;
@@ -59,7 +60,7 @@ std::vector<std::int64_t> BruteForceSigned(const EsdfMap& map) {
       if (map.IsObstacle(h) == obstacle) continue;
       best = std::min<std::int64_t>(best, (g - h).cast<std::int64_t>().squaredNorm());
     }
-    best = std::min<std::int64_t>(best, map.squared_cap_voxels());
+    best = std::min<std::int64_t>(best, map.squared_cap_voxels(obstacle));
     out.push_back(obstacle ? -best : best);
   }
   return out;
@@ -74,7 +75,7 @@ std::vector<std::int64_t> Field(const EsdfMap& map) {
 // The same window and states in a fresh map, computed by the batch transform.
 std::vector<std::int64_t> BatchReference(const EsdfMap& map) {
   EsdfMap fresh = MakeMap(map.dims(), map.options().unknown_as, map.window_min(), map.resolution_m(),
-                          map.options().max_distance_m);
+                          map.options().max_distance_m, map.options().max_inside_distance_m);
   ForEachVoxel(map, [&](const Index3& g) { fresh.SetState(g, map.State(g)); });
   fresh.Rebuild();
   return Field(fresh);
@@ -87,9 +88,11 @@ TEST(EsdfTest, BatchTransformEqualsBruteForceOnRandomGrids) {
   for (const Index3& dims : shapes) {
     for (const UnknownAs unknown_as : {UnknownAs::kFree, UnknownAs::kOccupied}) {
       for (const double density : {0.002, 0.05, 0.3, 0.9}) {
-        // Truncated at 0.35 m = 3.5 voxels half of the time.
-        const double max_distance_m = checked % 2 ? 0.35 : 0.0;
-        EsdfMap map = MakeMap(dims, unknown_as, Index3(-3, 5, 2), 0.1, max_distance_m);
+        // Untruncated; truncated at 0.35 m = 3.5 voxels; and with a shallower
+        // cap of 0.2 m inside obstacles.
+        const double max_distance_m = checked % 3 ? 0.35 : 0.0;
+        const double max_inside_distance_m = checked % 3 == 2 ? 0.2 : 0.0;
+        EsdfMap map = MakeMap(dims, unknown_as, Index3(-3, 5, 2), 0.1, max_distance_m, max_inside_distance_m);
         RandomStates(map, density, 0.1, rng);
         map.Rebuild();
         ASSERT_EQ(Field(map), BruteForceSigned(map))
@@ -115,9 +118,13 @@ TEST(EsdfTest, EmptyAndFullWindowsReportNoSite) {
 
 TEST(EsdfTest, IncrementalUpdateEqualsBatchAfterRandomFlips) {
   std::mt19937 rng(11);
-  for (const UnknownAs unknown_as : {UnknownAs::kFree, UnknownAs::kOccupied}) {
-   for (const double max_distance_m : {0.0, 0.45}) {
-    EsdfMap map = MakeMap({24, 20, 12}, unknown_as, Index3(4, -7, 0), 0.1, max_distance_m);
+  struct Case {
+    UnknownAs unknown_as;
+    double max_distance_m, max_inside_distance_m;
+  };
+  for (const Case& c : {Case{UnknownAs::kFree, 0.0, 0.0}, Case{UnknownAs::kOccupied, 0.0, 0.0},
+                        Case{UnknownAs::kFree, 0.45, 0.0}, Case{UnknownAs::kOccupied, 0.45, 0.25}}) {
+    EsdfMap map = MakeMap({24, 20, 12}, c.unknown_as, Index3(4, -7, 0), 0.1, c.max_distance_m, c.max_inside_distance_m);
     RandomStates(map, 0.02, 0.2, rng);
     map.Update();  // first update is a full build
     std::uniform_int_distribution<int> ix(0, 23), iy(0, 19), iz(0, 11), kind(0, 2), count(1, 40);
@@ -132,7 +139,6 @@ TEST(EsdfTest, IncrementalUpdateEqualsBatchAfterRandomFlips) {
       EXPECT_FALSE(map.HasPendingChanges());
       EXPECT_LE(stats.changed_voxels, static_cast<std::size_t>(flips));
     }
-   }
   }
 }
 
@@ -157,7 +163,7 @@ TEST(EsdfTest, IncrementalUpdateTouchesOnlyAffectedLines) {
 
 TEST(EsdfTest, SlidingWindowKeepsOverlapAndEqualsBatch) {
   std::mt19937 rng(5);
-  EsdfMap map = MakeMap({20, 16, 10}, UnknownAs::kOccupied, Index3(0, 0, 0), 0.1, 0.5);
+  EsdfMap map = MakeMap({20, 16, 10}, UnknownAs::kOccupied, Index3(0, 0, 0), 0.1, 0.5, 0.2);
   RandomStates(map, 0.03, 0.0, rng);
   map.Update();
   std::uniform_int_distribution<int> shift(-6, 6), ix(0, 19), iy(0, 15), iz(0, 9);
