@@ -1,5 +1,6 @@
 // aloft: command-line client of aloftd.
 #include <iostream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -19,10 +20,13 @@ constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S
 Sessions
   session create [--vehicle NAME] [--bounds X0,Y0,Z0,X1,Y1,Z1] [--resolution M]
                  [--radius M] [--max-speed MPS] [--max-accel MPS2] [--max-jerk MPS3]
+                 [--layers raw,points,occupancy,esdf]
   session get ID | session list | session delete ID
 Maps
   upload --session ID [--replace] FILE      (FILE: .pcd, .ply or "x y z" text)
   map-info --session ID
+  distance --session ID X,Y,Z ...          (ESDF distance minus radius, gradient)
+  load-octomap --session ID FILE.bt
 Planning
   plan --session ID --start X,Y,Z --goal X,Y,Z [--via X,Y,Z ...]
        [--max-speed MPS] [--max-accel MPS2] [--native]
@@ -185,6 +189,21 @@ v1::SessionParams SessionParamsFromArgs(const Args& args, absl::Status* status) 
     }
     setter(p, *v);
   }
+  if (args.Has("layers")) {
+    const std::vector<std::string> names = absl::StrSplit(args.Get("layers"), ',');
+    for (const std::string& name : names) {
+      const std::map<std::string, v1::MapLayer> kLayers = {{"raw", v1::MAP_LAYER_RAW_POINTS},
+                                                           {"points", v1::MAP_LAYER_POINT_CLOUD},
+                                                           {"occupancy", v1::MAP_LAYER_OCCUPANCY},
+                                                           {"esdf", v1::MAP_LAYER_ESDF}};
+      const auto it = kLayers.find(name);
+      if (it == kLayers.end()) {
+        *status = absl::InvalidArgumentError("--layers: unknown layer '" + name + "'; use raw, points, occupancy, esdf");
+        return p;
+      }
+      p.add_layers(it->second);
+    }
+  }
   *status = absl::OkStatus();
   return p;
 }
@@ -220,6 +239,26 @@ int Main(int argc, char** argv) {
   }
   if (command == "map-info") {
     auto resp = client.GetMapInfo(args->Get("session"));
+    if (!resp.ok()) return Fail(resp.status());
+    PrintJson(*resp);
+    return 0;
+  }
+  if (command == "distance") {
+    std::vector<Vec3> points;
+    for (std::size_t i = 1; i < args->positional.size(); ++i) {
+      auto v = ParseVec3(args->positional[i]);
+      if (!v.ok()) return Fail(v.status());
+      points.push_back(*v);
+    }
+    if (points.empty()) return Fail(absl::InvalidArgumentError("distance needs at least one X,Y,Z"));
+    auto resp = client.QueryDistance(args->Get("session"), points);
+    if (!resp.ok()) return Fail(resp.status());
+    PrintJson(*resp);
+    return 0;
+  }
+  if (command == "load-octomap") {
+    if (args->positional.size() < 2) return Fail(absl::InvalidArgumentError("load-octomap needs a FILE.bt"));
+    auto resp = client.LoadOccupancyFile(args->Get("session"), args->positional[1]);
     if (!resp.ok()) return Fail(resp.status());
     PrintJson(*resp);
     return 0;

@@ -38,6 +38,7 @@ int RunMission(client::Client& client, const Args& args) {
   Args session_args = args;
   session_args.flags["bounds"] = {"0,0,0,40,20,5"};
   session_args.flags["vehicle"] = {"demo-quadrotor"};
+  if (!args.Has("layers")) session_args.flags["layers"] = {"raw,points,esdf"};
   absl::Status status;
   const v1::SessionParams params = SessionParamsFromArgs(session_args, &status);
   if (!status.ok()) return Fail("reading session options", status);
@@ -61,6 +62,17 @@ int RunMission(client::Client& client, const Args& args) {
   std::cout << absl::StrFormat("map          %d pillars, %d points uploaded, %d stored (%.1f ms ingest)\n",
                                forest.pillars.size(), upload->points_received(),
                                upload->session_point_count(), upload->ingest_s() * 1e3);
+  if (auto info = client.GetMapInfo(session->id()); info.ok()) {
+    for (const v1::LayerInfo& layer : info->layers()) {
+      std::cout << absl::StrFormat("  layer %-22s %9d elements %8.1f MiB  %6.1f ms\n", v1::MapLayer_Name(layer.layer()),
+                                   layer.element_count(), static_cast<double>(layer.memory_bytes()) / (1 << 20),
+                                   layer.last_update_s() * 1e3);
+    }
+  }
+  if (auto d = client.QueryDistance(session->id(), {route.front(), route.back()}); d.ok()) {
+    std::cout << absl::StrFormat("clearance    start %.2f m, goal %.2f m (ESDF, from the robot's surface)\n",
+                                 d->distance_m(0), d->distance_m(1));
+  }
 
   v1::PlanTrajectoryRequest req;
   req.set_planner(v1::MIN_SNAP_WAYPOINTS);

@@ -1,5 +1,8 @@
 #include "clients/cpp/client.h"
 
+#include <fstream>
+#include <sstream>
+
 #include "server/convert.h"
 
 namespace aloft::client {
@@ -109,6 +112,39 @@ absl::StatusOr<v1::GetMapInfoResponse> Client::GetMapInfo(const std::string& ses
   req.set_session_id(session_id);
   v1::GetMapInfoResponse resp;
   if (absl::Status s = FromGrpc(stub_->GetMapInfo(&ctx, req, &resp)); !s.ok()) return s;
+  return resp;
+}
+
+absl::StatusOr<v1::QueryDistanceResponse> Client::QueryDistance(const std::string& session_id,
+                                                                const std::vector<Vec3>& points_m) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::QueryDistanceRequest req;
+  req.set_session_id(session_id);
+  for (const Vec3& p : points_m) {
+    v1::Vec3* out = req.add_points_m();
+    out->set_x(p.x());
+    out->set_y(p.y());
+    out->set_z(p.z());
+  }
+  v1::QueryDistanceResponse resp;
+  if (absl::Status s = FromGrpc(stub_->QueryDistance(&ctx, req, &resp)); !s.ok()) return s;
+  return resp;
+}
+
+absl::StatusOr<v1::LoadOccupancyResponse> Client::LoadOccupancyFile(const std::string& session_id,
+                                                                    const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError("cannot open " + path);
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::LoadOccupancyRequest req;
+  req.set_session_id(session_id);
+  req.set_octomap_bt(bytes.str());
+  v1::LoadOccupancyResponse resp;
+  if (absl::Status s = FromGrpc(stub_->LoadOccupancy(&ctx, req, &resp)); !s.ok()) return s;
   return resp;
 }
 

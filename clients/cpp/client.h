@@ -50,6 +50,12 @@ class Client {
                                                           const std::string& path,
                                                           const UploadOptions& options = {});
   absl::StatusOr<v1::GetMapInfoResponse> GetMapInfo(const std::string& session_id);
+  // ESDF distance (minus the robot radius) and gradient at each point.
+  absl::StatusOr<v1::QueryDistanceResponse> QueryDistance(const std::string& session_id,
+                                                          const std::vector<Vec3>& points_m);
+  // Replaces the session's occupancy with the OctoMap .bt at path.
+  absl::StatusOr<v1::LoadOccupancyResponse> LoadOccupancyFile(const std::string& session_id,
+                                                              const std::string& path);
   absl::StatusOr<v1::PlanTrajectoryResponse> PlanTrajectory(const v1::PlanTrajectoryRequest& request);
   absl::StatusOr<v1::OptimizeTimeResponse> OptimizeTime(const v1::OptimizeTimeRequest& request);
 

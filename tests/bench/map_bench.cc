@@ -46,17 +46,28 @@ void BM_KdTreeNearest(benchmark::State& state) {
 }
 BENCHMARK(BM_KdTreeNearest)->Unit(benchmark::kMicrosecond);
 
-// The kd-tree rebuild the point map does after each scan, for the
-// 100 x 100 x 5 m forest held at a density limit of range(0) cm.
+// The kd-tree rebuild the point map does after each scan (thesis §5.3.1:
+// 8-10 ms for a 100 x 100 x 5 m map on an i7-5500U). The map: the
+// forest-pointcloud family of DESIGN §7 (600 pillars 0.6-3.2 m wide), 5 m
+// tall as in the thesis' figure, held at a density limit of range(0) cm.
 void BM_PointMapTreeRebuild(benchmark::State& state) {
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 5)};
+  fo.pillar_count = 600;
+  fo.min_width_m = 0.6;
+  fo.max_width_m = 3.2;
+  fo.max_height_m = 10.0;
+  fo.surface_spacing_m = 0.1;
+  Rng rng(1);
+  const Forest forest = GenerateForest(fo, rng);
   PointMapOptions o;
   o.density_resolution_m = static_cast<double>(state.range(0)) / 100.0;
   PointMap map = *PointMap::Create(o);
-  map.InsertPermanent(Cloud(0.1));
+  map.InsertPermanent(forest.cloud);
   for (auto _ : state) benchmark::DoNotOptimize(KdTree(map.points()));
   state.counters["points"] = static_cast<double>(map.size());
 }
-BENCHMARK(BM_PointMapTreeRebuild)->Arg(10)->Arg(20)->Arg(30)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PointMapTreeRebuild)->Arg(20)->Arg(30)->Arg(50)->Unit(benchmark::kMillisecond);
 
 // Percentile of a sample (nearest rank), for p50/p90 counters.
 double Percentile(std::vector<double> v, double q) {
