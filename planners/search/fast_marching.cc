@@ -1,0 +1,304 @@
+#include "planners/search/fast_marching.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <queue>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+
+namespace aloft {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// The window as a dense grid: speeds, traversability and index arithmetic.
+// Speeds are computed on first use: a heuristic-driven search touches a
+// small part of the window.
+struct Grid {
+  const EsdfMap& esdf;
+  const GridSearchOptions& options;
+  Index3 n;
+  double h;
+  double margin_m;
+  mutable std::vector<float> speed;  // < 0: not computed yet; 0: not traversable
+
+  std::size_t Linear(const Index3& l) const {
+    return static_cast<std::size_t>(l.x()) +
+           static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(l.y()) + static_cast<std::size_t>(n.y()) * l.z());
+  }
+  Index3 Local(std::size_t i) const {
+    const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y());
+    return Index3(static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny)));
+  }
+  bool Inside(const Index3& l) const { return (l.array() >= 0).all() && (l.array() < n.array()).all(); }
+  Vec3 Center(const Index3& l) const { return esdf.CenterOf(esdf.window_min() + l); }
+  double Speed(std::size_t i, const Index3& l) const {
+    if (speed[i] < 0.0f) {
+      const double clearance_m = esdf.DistanceAt(esdf.window_min() + l) - options.robot_radius_m;
+      speed[i] = clearance_m >= margin_m ? static_cast<float>(GridSpeed(options, clearance_m)) : 0.0f;
+    }
+    return speed[i];
+  }
+};
+
+struct Endpoints {
+  Index3 start, goal;  // window coordinates
+};
+
+absl::StatusOr<Grid> MakeGrid(const EsdfMap& esdf, const GridSearchOptions& o) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("max_speed_mps", o.max_speed_mps));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("robot_radius_m", o.robot_radius_m));
+  if (!(o.max_speed_mps > 0.0)) return absl::InvalidArgumentError("max_speed_mps must be > 0");
+  const double h = esdf.resolution_m();
+  Grid g{esdf, o, esdf.dims(), h, o.margin_m >= 0.0 ? o.margin_m : std::sqrt(3.0) * h, {}};
+  g.speed.assign(esdf.voxel_count(), -1.0f);
+  return g;
+}
+
+absl::StatusOr<Endpoints> Locate(const Grid& g, const Vec3& start_m, const Vec3& goal_m, const GridSearchOptions& o) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start_m));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal_m));
+  Endpoints e;
+  for (const auto& [what, p, out] : {std::tuple<const char*, Vec3, Index3*>{"start", start_m, &e.start},
+                                     {"goal", goal_m, &e.goal}}) {
+    const Index3 global = g.esdf.IndexOf(p);
+    if (!g.esdf.InWindow(global)) {
+      const Box b = g.esdf.WindowBounds();
+      return absl::OutOfRangeError(absl::StrFormat(
+          "%s (%g, %g, %g) lies outside the ESDF [%g, %g] x [%g, %g] x [%g, %g]", what, p.x(), p.y(), p.z(),
+          b.min_m.x(), b.max_m.x(), b.min_m.y(), b.max_m.y(), b.min_m.z(), b.max_m.z()));
+    }
+    *out = global - g.esdf.window_min();
+    if (g.Speed(g.Linear(*out), *out) <= 0.0) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "%s (%g, %g, %g) is in collision or too close to an obstacle: ESDF %.3f m at its voxel, robot radius "
+          "%.3f m, margin %.3f m",
+          what, p.x(), p.y(), p.z(), g.esdf.DistanceAt(global), o.robot_radius_m,
+          g.margin_m));
+    }
+  }
+  return e;
+}
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// First-order upwind solution of |grad T| = 1 / f at a voxel from the
+// accepted values of its face neighbours (the Eikonal equation 4.1).
+double SolveEikonal(const Grid& g, const std::vector<double>& T, const std::vector<std::uint8_t>& accepted,
+                    const Index3& l, double f) {
+  double a[3];
+  int k = 0;
+  for (int axis = 0; axis < 3; ++axis) {
+    double best = kInf;
+    for (const int step : {-1, 1}) {
+      Index3 m = l;
+      m[axis] += step;
+      if (!g.Inside(m)) continue;
+      const std::size_t j = g.Linear(m);
+      if (accepted[j]) best = std::min(best, T[j]);
+    }
+    if (best < kInf) a[k++] = best;
+  }
+  for (int i = 1; i < k; ++i) {  // sort the (at most three) values
+    for (int j = i; j > 0 && a[j] < a[j - 1]; --j) std::swap(a[j], a[j - 1]);
+  }
+  const double tau = g.h / f;  // time to cross one voxel
+  double t = a[0] + tau;
+  // Use more axes while the solution lies above the next neighbour value.
+  for (int used = 2; used <= k && t > a[used - 1]; ++used) {
+    double sum = 0.0, sum2 = 0.0;
+    for (int i = 0; i < used; ++i) {
+      sum += a[i];
+      sum2 += a[i] * a[i];
+    }
+    const double disc = sum * sum - used * (sum2 - tau * tau);
+    if (disc < 0.0) break;
+    t = (sum + std::sqrt(disc)) / used;
+  }
+  return t;
+}
+
+struct QueueEntry {
+  double key;
+  double t;
+  std::size_t index;
+  bool operator>(const QueueEntry& o) const { return key > o.key; }
+};
+using MinQueue = std::priority_queue<QueueEntry, std::vector<QueueEntry>, std::greater<QueueEntry>>;
+
+}  // namespace
+
+const char* ToString(GridSearchStatus status) {
+  switch (status) {
+    case GridSearchStatus::kReached: return "REACHED";
+    case GridSearchStatus::kUnreachable: return "UNREACHABLE";
+    case GridSearchStatus::kStopped: return "STOPPED";
+  }
+  return "UNKNOWN";
+}
+
+double GridSpeed(const GridSearchOptions& o, double clearance_m) {
+  if (clearance_m < 0.0) return 0.0;
+  if (o.speed_of_clearance) return o.speed_of_clearance(clearance_m);
+  // Eq. 4.2.
+  return o.max_speed_mps * (std::tanh(clearance_m - o.tanh_shift_m) + 1.0) / 2.0;
+}
+
+absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                           const GridSearchOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
+  ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
+  GridSearchResult result;
+  std::vector<double>& T = result.arrival_s;
+  T.assign(g.speed.size(), kInf);
+  std::vector<std::uint8_t>& accepted = result.accepted_mask;
+  accepted.assign(g.speed.size(), 0);
+  const Vec3 goal_c = g.Center(e.goal);
+  auto heuristic = [&](const Index3& l) {
+    return options.use_heuristic ? (g.Center(l) - goal_c).norm() / options.max_speed_mps : 0.0;
+  };
+  MinQueue queue;
+  const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
+  T[start_i] = 0.0;
+  queue.push({heuristic(e.start), 0.0, start_i});
+  std::uint64_t pops = 0;
+  result.status = GridSearchStatus::kUnreachable;
+  while (!queue.empty()) {
+    const QueueEntry top = queue.top();
+    queue.pop();
+    if (accepted[top.index] || top.t != T[top.index]) continue;  // stale entry
+    if ((++pops & 1023) == 0 && options.stop.ShouldStop(pops)) {
+      result.status = GridSearchStatus::kStopped;
+      break;
+    }
+    accepted[top.index] = 1;
+    ++result.expanded;
+    if (top.index == goal_i) {
+      result.status = GridSearchStatus::kReached;
+      break;
+    }
+    const Index3 l = g.Local(top.index);
+    for (int axis = 0; axis < 3; ++axis) {
+      for (const int step : {-1, 1}) {
+        Index3 m = l;
+        m[axis] += step;
+        if (!g.Inside(m)) continue;
+        const std::size_t j = g.Linear(m);
+        if (accepted[j]) continue;
+        const double f = g.Speed(j, m);
+        if (f <= 0.0) continue;
+        const double t = SolveEikonal(g, T, accepted, m, f);
+        if (t < T[j]) {
+          T[j] = t;
+          queue.push({t + heuristic(m), t, j});
+        }
+      }
+    }
+  }
+  if (result.status == GridSearchStatus::kReached) {
+    // Backtracking: discrete gradient descent on the arrival time. Each
+    // accepted voxel's time was solved from an accepted face neighbour with
+    // a smaller time, so the descent to the smallest face neighbour always
+    // goes down and ends at the start.
+    std::vector<GridPathNode> reversed;
+    std::size_t i = goal_i;
+    while (true) {
+      const Index3 l = g.Local(i);
+      reversed.push_back({esdf.window_min() + l, g.Center(l), T[i]});
+      if (i == start_i) break;
+      std::size_t next = i;
+      for (int axis = 0; axis < 3; ++axis) {
+        for (const int step : {-1, 1}) {
+          Index3 m = l;
+          m[axis] += step;
+          if (!g.Inside(m)) continue;
+          const std::size_t j = g.Linear(m);
+          if (accepted[j] && T[j] < T[next]) next = j;
+        }
+      }
+      if (next == i) break;  // cannot happen (see above); never loop
+      i = next;
+    }
+    result.path.assign(reversed.rbegin(), reversed.rend());
+  }
+  result.seconds = Seconds(t0);
+  return result;
+}
+
+absl::StatusOr<GridSearchResult> AStar(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                       const GridSearchOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
+  ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
+  GridSearchResult result;
+  std::vector<double> cost(g.speed.size(), kInf);
+  std::vector<std::uint32_t> parent(g.speed.size(), 0);
+  result.accepted_mask.assign(g.speed.size(), 0);
+  const Vec3 goal_c = g.Center(e.goal);
+  auto heuristic = [&](const Index3& l) {
+    return options.use_heuristic ? (g.Center(l) - goal_c).norm() / options.max_speed_mps : 0.0;
+  };
+  const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
+  MinQueue queue;
+  cost[start_i] = 0.0;
+  queue.push({heuristic(e.start), 0.0, start_i});
+  std::uint64_t pops = 0;
+  result.status = GridSearchStatus::kUnreachable;
+  while (!queue.empty()) {
+    const QueueEntry top = queue.top();
+    queue.pop();
+    if (result.accepted_mask[top.index] || top.t != cost[top.index]) continue;
+    if ((++pops & 1023) == 0 && options.stop.ShouldStop(pops)) {
+      result.status = GridSearchStatus::kStopped;
+      break;
+    }
+    result.accepted_mask[top.index] = 1;
+    ++result.expanded;
+    if (top.index == goal_i) {
+      result.status = GridSearchStatus::kReached;
+      break;
+    }
+    const Index3 l = g.Local(top.index);
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (dx == 0 && dy == 0 && dz == 0) continue;
+          const Index3 m = l + Index3(dx, dy, dz);
+          if (!g.Inside(m)) continue;
+          const std::size_t j = g.Linear(m);
+          if (result.accepted_mask[j]) continue;
+          const double f = g.Speed(j, m);
+          if (f <= 0.0) continue;
+          const double length_m = g.h * std::sqrt(static_cast<double>(dx * dx + dy * dy + dz * dz));
+          const double c = top.t + length_m / (0.5 * (g.Speed(top.index, l) + f));
+          if (c < cost[j]) {
+            cost[j] = c;
+            parent[j] = static_cast<std::uint32_t>(top.index);
+            queue.push({c + heuristic(m), c, j});
+          }
+        }
+      }
+    }
+  }
+  if (result.status == GridSearchStatus::kReached) {
+    std::vector<GridPathNode> reversed;
+    for (std::size_t i = goal_i;; i = parent[i]) {
+      const Index3 l = g.Local(i);
+      reversed.push_back({esdf.window_min() + l, g.Center(l), cost[i]});
+      if (i == start_i) break;
+    }
+    result.path.assign(reversed.rbegin(), reversed.rend());
+  }
+  result.arrival_s = std::move(cost);
+  result.seconds = Seconds(t0);
+  return result;
+}
+
+}  // namespace aloft
