@@ -4,6 +4,7 @@
 add_subdirectory(common)
 add_subdirectory(map)
 add_subdirectory(search)
+add_subdirectory(corridor)
 add_subdirectory(trajectory)
 add_subdirectory(solver)
 add_subdirectory(optimize)

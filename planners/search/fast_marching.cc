@@ -54,7 +54,7 @@ absl::StatusOr<Grid> MakeGrid(const EsdfMap& esdf, const GridSearchOptions& o) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("robot_radius_m", o.robot_radius_m));
   if (!(o.max_speed_mps > 0.0)) return absl::InvalidArgumentError("max_speed_mps must be > 0");
   const double h = esdf.resolution_m();
-  Grid g{esdf, o, esdf.dims(), h, o.margin_m >= 0.0 ? o.margin_m : std::sqrt(3.0) * h, {}};
+  Grid g{esdf, o, esdf.dims(), h, EffectiveMargin(esdf, o.margin_m), {}};
   g.speed.assign(esdf.voxel_count(), -1.0f);
   return g;
 }
@@ -141,6 +141,14 @@ const char* ToString(GridSearchStatus status) {
     case GridSearchStatus::kStopped: return "STOPPED";
   }
   return "UNKNOWN";
+}
+
+double EffectiveMargin(const EsdfMap& esdf, double margin_m) {
+  return margin_m >= 0.0 ? margin_m : std::sqrt(3.0) * esdf.resolution_m();
+}
+
+bool Traversable(const EsdfMap& esdf, const Index3& voxel, double robot_radius_m, double margin_m) {
+  return esdf.InWindow(voxel) && esdf.DistanceAt(voxel) - robot_radius_m >= EffectiveMargin(esdf, margin_m);
 }
 
 double GridSpeed(const GridSearchOptions& o, double clearance_m) {

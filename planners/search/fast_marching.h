@@ -73,4 +73,10 @@ absl::StatusOr<GridSearchResult> AStar(const EsdfMap& esdf, const Vec3& start_m,
 // The speed of eq. 4.2 (or the override) at a clearance; 0 below zero.
 double GridSpeed(const GridSearchOptions& options, double clearance_m);
 
+// The traversability rule shared by the searches and the corridor builders:
+// a window voxel whose ESDF value is at least robot_radius_m + margin_m
+// (margin_m < 0: one voxel diagonal, see above).
+double EffectiveMargin(const EsdfMap& esdf, double margin_m);
+bool Traversable(const EsdfMap& esdf, const Index3& voxel, double robot_radius_m, double margin_m);
+
 }  // namespace aloft

@@ -1,0 +1,3 @@
+aloft_library(corridor
+  SOURCES cubes.cc
+  DEPS aloft::search aloft::map aloft::common)
