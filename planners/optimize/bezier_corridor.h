@@ -1,0 +1,74 @@
+// Piecewise Bézier trajectories in a corridor, solved by the conic solver:
+// the minimum-jerk QP of thesis §4.3 (boxes, eq. 4.3-4.13) and, with spheres,
+// the SOCP of §5.4 (eq. 5.11-5.19). One region per segment; every control
+// point of a segment lies in its region, which by the convex hull property
+// keeps the whole segment there.
+//
+// Variables are the control points in metres. The thesis scales each
+// segment's control points by its duration (eq. 4.5) to condition the
+// problem; that is a diagonal change of variables, which the solver's Ruiz
+// equilibration applies anyway, so the unscaled form is kept.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/regions.h"
+#include "planners/common/types.h"
+#include "planners/solver/conic_solver.h"
+#include "planners/solver/problem_builder.h"
+#include "planners/trajectory/bezier.h"
+
+namespace aloft {
+
+struct BezierCorridorProblem {
+  std::vector<Region> regions;      // one per segment (Polytope or Sphere)
+  std::vector<double> durations_s;  // one per segment, > 0
+  State start;                      // position, velocity, acceleration
+  State goal;
+};
+
+struct BezierCorridorOptions {
+  int order = 6;                   // 3..15
+  int minimize_derivative = 3;     // k of eq. 4.6: 3 jerk, 4 snap; <= order
+  // Derivatives 0..continuity_order are continuous at joints (eq. 4.10);
+  // -1: k - 1 (position to acceleration for minimum jerk), capped at order - 1.
+  int continuity_order = -1;
+  Limits limits;
+  // Eq. 4.12: each axis of every velocity / acceleration (/ jerk, when
+  // limited) control point within +-limit.
+  bool per_axis_limits = true;
+  // Beyond the thesis: ||v_i|| <= max_speed, ||a_i|| <= max_acceleration on
+  // every hodograph control point, a second-order cone each (what a user
+  // means by "max speed"; exact for the curve by the convex hull property).
+  bool norm_limits = false;
+  solver::ConicOptions solver;
+};
+
+enum class BezierCorridorStatus { kSolved, kInfeasible, kSolverFailed };
+
+struct BezierCorridorResult {
+  BezierCorridorStatus status = BezierCorridorStatus::kSolverFailed;
+  std::string reason;
+  std::vector<BezierPiece> pieces;
+  double objective = 0.0;  // sum over axes and segments of int (d^k p)^2 dt
+  solver::ConicSummary summary;
+};
+
+// The conic program, for inspection (tests check its KKT conditions).
+// INVALID_ARGUMENT for mismatched sizes, non-positive durations, an order
+// outside 3..15, k outside [1, order], or non-finite input. Boundary states
+// fix position, velocity and acceleration (orders 3 and 4: position and
+// velocity, which is all one segment of them can take at both ends).
+absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCorridorProblem& problem,
+                                                                  const BezierCorridorOptions& options);
+
+absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorProblem& problem,
+                                                         const BezierCorridorOptions& options);
+
+// Index of control point i of axis `axis` of segment `segment` in the
+// program's variables.
+inline int BezierVariable(int order, int segment, int axis, int i) { return (segment * 3 + axis) * (order + 1) + i; }
+
+}  // namespace aloft
