@@ -1,0 +1,141 @@
+#include "planners/pipeline/fmm_bezier_planner.h"
+
+#include <chrono>
+#include <cmath>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+
+namespace aloft {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+GridSearchOptions SearchOptions(const FmmBezierPlannerOptions& o) {
+  GridSearchOptions s = o.search;
+  s.max_speed_mps = o.limits.max_speed_mps;
+  s.robot_radius_m = o.robot_radius_m;
+  s.stop = o.stop;
+  return s;
+}
+
+}  // namespace
+
+absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                               const FmmBezierPlannerOptions& o) {
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  FmmBezierPlan plan;
+  PlanResult& r = plan.result;
+  auto t0 = Clock::now();
+  ALOFT_ASSIGN_OR_RETURN(GridSearchResult search, FastMarch(esdf, start_m, goal_m, SearchOptions(o)));
+  r.timings.push_back({"fast_marching", Since(t0)});
+  if (search.status == GridSearchStatus::kUnreachable) {
+    r.outcome = Outcome::kNoPath;
+    r.reason = absl::StrFormat(
+        "no traversable path from start to goal in the ESDF (robot radius %.2f m plus a %.2f m margin); the wave "
+        "expanded %d voxels",
+        o.robot_radius_m, EffectiveMargin(esdf, o.search.margin_m), search.expanded);
+    return plan;
+  }
+  if (search.status == GridSearchStatus::kStopped) {
+    r.outcome = Outcome::kBestEffortTimeout;
+    r.reason = absl::StrFormat("stopped during fast marching after %d voxels", search.expanded);
+    return plan;
+  }
+  plan.path = std::move(search.path);
+  t0 = Clock::now();
+  CubeCorridorOptions co = o.corridor;
+  co.robot_radius_m = o.robot_radius_m;
+  co.margin_m = o.search.margin_m;
+  ALOFT_ASSIGN_OR_RETURN(plan.corridor, BuildCubeCorridor(esdf, plan.path, co));
+  r.timings.push_back({"corridor", Since(t0)});
+  r.outcome = Outcome::kSuccess;
+  r.reason = absl::StrFormat("%d boxes along a %d-voxel path", plan.corridor.boxes.size(), plan.path.size());
+  return plan;
+}
+
+absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& start, const State& goal,
+                                            const FmmBezierPlannerOptions& o) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
+  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlan plan, FindCubeCorridor(esdf, start.position_m, goal.position_m, o));
+  PlanResult& r = plan.result;
+  if (r.outcome != Outcome::kSuccess) return plan;
+  const CubeCorridor& c = plan.corridor;
+
+  // Time allocation from the arrival times (§4.2.3), scaled to the average
+  // speed over the path through the box entries.
+  BezierCorridorProblem problem;
+  problem.start = start;
+  problem.goal = goal;
+  double arrival_total_s = 0.0;
+  for (std::size_t j = 0; j < c.boxes.size(); ++j) {
+    problem.regions.push_back(Polytope::FromBox(c.boxes[j]));
+    problem.durations_s.push_back(c.durations_s[j]);
+    arrival_total_s += c.durations_s[j];
+  }
+  if (o.average_speed_mps > 0.0) {
+    double length_m = 0.0;
+    Vec3 previous = start.position_m;
+    for (std::size_t j = 1; j < c.first_node.size(); ++j) {
+      const Vec3 entry = plan.path[static_cast<std::size_t>(c.first_node[j])].position_m;
+      length_m += (entry - previous).norm();
+      previous = entry;
+    }
+    length_m += (goal.position_m - previous).norm();
+    const double scale = (length_m / o.average_speed_mps) / arrival_total_s;
+    for (double& d : problem.durations_s) d *= scale;
+  }
+
+  BezierCorridorOptions bo = o.bezier;
+  bo.limits = o.limits;
+  BezierCorridorResult curve;
+  for (int attempt = 0;; ++attempt) {
+    const auto t0 = Clock::now();
+    ALOFT_ASSIGN_OR_RETURN(curve, SolveBezierCorridor(problem, bo));
+    r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), Since(t0)});
+    r.solver.push_back({"conic", solver::ToString(curve.summary.status), curve.summary.iterations,
+                        curve.summary.primal_objective, curve.summary.solve_seconds});
+    if (curve.status != BezierCorridorStatus::kInfeasible || attempt >= o.max_time_stretches) break;
+    if (o.stop.ShouldStop()) break;
+    for (double& d : problem.durations_s) d *= o.stretch_factor;
+  }
+  if (curve.status == BezierCorridorStatus::kInfeasible) {
+    r.outcome = Outcome::kInfeasible;
+    r.reason = absl::StrFormat("%s; %d time stretches of x%.2f did not help", curve.reason, o.max_time_stretches,
+                               o.stretch_factor);
+    return plan;
+  }
+  if (curve.status != BezierCorridorStatus::kSolved) {
+    r.outcome = Outcome::kInfeasible;
+    r.reason = curve.reason;
+    return plan;
+  }
+  plan.bezier = curve.pieces;
+  r.trajectory = ToPolynomial(curve.pieces);
+
+  const auto t0 = Clock::now();
+  VerifyOptions v;
+  v.limits = o.limits;
+  v.per_axis_limits = bo.per_axis_limits && !bo.norm_limits;
+  v.continuity_order = std::min(bo.continuity_order < 0 ? bo.minimize_derivative - 1 : bo.continuity_order,
+                                bo.order - 1);
+  v.corridor = problem.regions;
+  v.clearance_m = o.clearance_m;
+  r.verification = Verify(r.trajectory, v);
+  r.timings.push_back({"verify", Since(t0)});
+  if (r.verification.passed) {
+    r.outcome = Outcome::kSuccess;
+    r.reason = absl::StrFormat("verified: %d boxes, %.2f s, %.2f m", c.boxes.size(), r.verification.duration_s,
+                               r.verification.length_m);
+  } else {
+    r.outcome = Outcome::kVerificationFailed;
+    r.reason = r.verification.violations.empty() ? "verification failed" : r.verification.violations.front();
+  }
+  return plan;
+}
+
+}  // namespace aloft

@@ -1,0 +1,59 @@
+// The planner of thesis ch. 4: fast marching on the ESDF velocity field for
+// a time-indexed path, a cube corridor along it, and a minimum-jerk Bézier
+// curve in the cubes; the result is checked by the independent verifier.
+#pragma once
+
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/stop_condition.h"
+#include "planners/common/types.h"
+#include "planners/corridor/cubes.h"
+#include "planners/map/esdf.h"
+#include "planners/optimize/bezier_corridor.h"
+#include "planners/pipeline/planner.h"
+#include "planners/search/fast_marching.h"
+
+namespace aloft {
+
+struct FmmBezierPlannerOptions {
+  Limits limits;
+  double robot_radius_m = 0.0;
+  // Fast marching (eq. 4.2). max_speed_mps defaults to limits.max_speed_mps.
+  GridSearchOptions search;
+  CubeCorridorOptions corridor;
+  // Order and objective of the curve; its limits and radius come from above.
+  BezierCorridorOptions bezier;
+  // Time allocation: the boxes' arrival times, scaled so that the whole
+  // corridor takes (length of the path through the box entries) /
+  // average_speed_mps. <= 0 keeps the raw arrival times.
+  double average_speed_mps = 1.0;
+  // When the curve is infeasible for the allocated times, stretch them by
+  // stretch_factor and retry, at most this many times.
+  int max_time_stretches = 3;
+  double stretch_factor = 1.5;
+  // Clearance for the verifier (distance to the map's points minus the
+  // robot radius); unset: clearance is not verified.
+  std::function<double(const Vec3&)> clearance_m;
+  StopCondition stop;
+};
+
+struct FmmBezierPlan {
+  PlanResult result;
+  std::vector<GridPathNode> path;  // fast-marching path (empty without one)
+  CubeCorridor corridor;           // empty without a path
+  std::vector<BezierPiece> bezier;  // the native form of result.trajectory
+};
+
+// Bad input (non-finite states, invalid limits) and start or goal outside
+// the ESDF (OUT_OF_RANGE) or not traversable (FAILED_PRECONDITION) are
+// errors; no path, an infeasible curve or a failed verification are
+// outcomes.
+absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& start, const State& goal,
+                                            const FmmBezierPlannerOptions& options);
+
+// Only the first two stages: path and corridor (FindCorridor(CUBES)).
+absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                               const FmmBezierPlannerOptions& options);
+
+}  // namespace aloft

@@ -1,0 +1,133 @@
+#include "planners/pipeline/fmm_bezier_planner.h"
+
+#include <cmath>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "planners/map/forest.h"
+#include "planners/map/kd_tree.h"
+
+namespace aloft {
+namespace {
+
+struct Scene {
+  Forest forest;
+  EsdfMap esdf;
+  KdTree tree;
+};
+
+// A 30 x 12 x 4 m forest at 0.2 m with a lane kept clear along y = 6.
+Scene MakeScene(std::uint64_t seed, int pillars = 90) {
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
+  fo.pillar_count = pillars;
+  fo.max_height_m = 4.0;
+  fo.surface_spacing_m = 0.1;
+  fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(29, 6, 1.5)};
+  fo.keep_clear_m = 0.9;
+  Rng rng(seed);
+  Forest forest = GenerateForest(fo, rng);
+  EsdfOptions o;
+  o.dims = Index3(150, 60, 20);
+  o.resolution_m = 0.2;
+  EsdfMap esdf = *EsdfMap::Create(o, Vec3::Zero());
+  esdf.InsertHits(forest.cloud);
+  esdf.Rebuild();
+  KdTree tree(forest.cloud);
+  return {std::move(forest), std::move(esdf), std::move(tree)};
+}
+
+FmmBezierPlannerOptions Options(const Scene& s, double radius_m) {
+  FmmBezierPlannerOptions o;
+  o.limits.max_speed_mps = 2.0;
+  o.limits.max_acceleration_mps2 = 2.0;
+  o.robot_radius_m = radius_m;
+  o.average_speed_mps = 1.0;
+  o.clearance_m = [&s, radius_m](const Vec3& p) { return s.tree.NearestDistance(p) - radius_m; };
+  return o;
+}
+
+State At(const Vec3& p) {
+  State s;
+  s.position_m = p;
+  return s;
+}
+
+TEST(FmmBezierPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
+  int planned = 0;
+  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+    const Scene s = MakeScene(seed);
+    for (const bool norm : {false, true}) {
+      FmmBezierPlannerOptions o = Options(s, 0.25);
+      o.bezier.norm_limits = norm;
+      o.bezier.per_axis_limits = !norm;
+      auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+      ASSERT_TRUE(plan.ok()) << plan.status();
+      const PlanResult& r = plan->result;
+      ASSERT_EQ(r.outcome, Outcome::kSuccess) << "seed " << seed << ": " << r.reason;
+      EXPECT_TRUE(r.verification.passed);
+      EXPECT_TRUE(r.verification.violations.empty());
+      EXPECT_TRUE(r.verification.corridor_checked);
+      EXPECT_LE(r.verification.max_corridor_violation_m, 1e-6);
+      EXPECT_TRUE(r.verification.clearance_checked);
+      EXPECT_GE(r.verification.min_clearance_m, 0.0);
+      if (norm) {
+        EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
+      } else {
+        EXPECT_LE(r.verification.max_abs_velocity_mps.maxCoeff(), 2.0 * (1 + 1e-6));
+      }
+      for (int d = 0; d <= 2; ++d) EXPECT_LE(r.verification.continuity_error[static_cast<std::size_t>(d)], 1e-6);
+      EXPECT_EQ(plan->bezier.size(), plan->corridor.boxes.size());
+      // The time allocation follows the average speed (1 m/s over the
+      // box entries, stretched by 1.5 at most three times when infeasible).
+      EXPECT_GT(r.verification.length_m / r.verification.duration_s, 1.0 / (1.5 * 1.5 * 1.5));
+      ++planned;
+    }
+  }
+  EXPECT_EQ(planned, 8);
+}
+
+TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
+  const Scene s = MakeScene(2);
+  FmmBezierPlannerOptions o = Options(s, 0.25);
+  o.average_speed_mps = 3.0;  // above the 2 m/s limit: the first QP must fail
+  auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->result.outcome, Outcome::kSuccess) << plan->result.reason;
+  bool stretched = false;
+  for (const StageTiming& t : plan->result.timings) stretched |= t.stage.rfind("bezier_qp_stretch_", 0) == 0;
+  EXPECT_TRUE(stretched);
+  EXPECT_GE(plan->result.solver.size(), 2u);
+  EXPECT_EQ(plan->result.solver.front().status, "PRIMAL_INFEASIBLE");
+  // Without stretching it is an outcome that says why.
+  o.max_time_stretches = 0;
+  auto strict = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  ASSERT_TRUE(strict.ok());
+  EXPECT_EQ(strict->result.outcome, Outcome::kInfeasible);
+  EXPECT_NE(strict->result.reason.find("allocated times"), std::string::npos);
+  EXPECT_TRUE(strict->result.trajectory.pieces().empty());
+}
+
+TEST(FmmBezierPlannerTest, UnreachableGoalIsNoPathAndBadEndpointsAreErrors) {
+  Scene s = MakeScene(1, 0);
+  // Wall off x in [20, 20.4] completely.
+  for (int x = 100; x <= 101; ++x) {
+    for (int y = 0; y < 60; ++y) {
+      for (int z = 0; z < 20; ++z) s.esdf.SetState(Index3(x, y, z), VoxelState::kOccupied);
+    }
+  }
+  s.esdf.Update();
+  FmmBezierPlannerOptions o = Options(s, 0.25);
+  auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->result.outcome, Outcome::kNoPath);
+  EXPECT_TRUE(plan->result.trajectory.pieces().empty());
+  EXPECT_EQ(PlanFmmBezier(s.esdf, At(Vec3(20.1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(31, 6, 1.5)), o).status().code(),
+            absl::StatusCode::kOutOfRange);
+}
+
+}  // namespace
+}  // namespace aloft
