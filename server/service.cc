@@ -12,6 +12,7 @@
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "planners/optimize/time_optimal.h"
+#include "planners/pipeline/fmm_bezier_planner.h"
 #include "planners/pipeline/min_snap_planner.h"
 #include "server/convert.h"
 
@@ -151,6 +152,84 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
     convert::ToProto(result.trajectory, resp->mutable_trajectory());
     if (req.include_native()) convert::ToProto(ToBezier(result.trajectory), resp->mutable_trajectory());
   }
+  return absl::OkStatus();
+}
+
+// Options of the ch. 4 planner from a request and the session.
+absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezierOptions& req, const Limits& limits,
+                                                            const SessionParams& params, const SessionMaps& maps) {
+  FmmBezierPlannerOptions o;
+  o.limits = limits;
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  o.robot_radius_m = params.robot_radius_m;
+  o.bezier.order = req.order() == 0 ? 6 : req.order();
+  if (o.bezier.order < 3 || o.bezier.order > 15) {
+    return absl::InvalidArgumentError(absl::StrFormat("fmm_bezier.order must be in [3, 15], got %d", req.order()));
+  }
+  ALOFT_RETURN_IF_ERROR(CheckFinite("fmm_bezier.average_speed_mps", req.average_speed_mps()));
+  if (req.average_speed_mps() < 0) return absl::InvalidArgumentError("fmm_bezier.average_speed_mps must be >= 0");
+  o.average_speed_mps = req.average_speed_mps() == 0 ? 1.0 : req.average_speed_mps();
+  o.bezier.per_axis_limits = req.per_axis_limits();
+  o.bezier.norm_limits = !req.per_axis_limits();
+  if (req.has_max_time_stretches()) {
+    if (req.max_time_stretches() < 0 || req.max_time_stretches() > 20) {
+      return absl::InvalidArgumentError("fmm_bezier.max_time_stretches must be in [0, 20]");
+    }
+    o.max_time_stretches = req.max_time_stretches();
+  }
+  if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  return o;
+}
+
+absl::Status NeedEsdf(const SessionMaps& maps, const char* what) {
+  if (maps.esdf) return absl::OkStatus();
+  return absl::FailedPreconditionError(
+      absl::StrFormat("%s needs the session's ESDF layer; create the session with params.layers including ESDF", what));
+}
+
+absl::Status PlanFmmBezierTask(const v1::PlanTrajectoryRequest& req, const Session& session, const SessionMaps& maps,
+                               const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
+  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "planner FMM_BEZIER"));
+  const SessionParams& params = session.params();
+  const State start = convert::FromProto(req.start());
+  const State goal = convert::FromProto(req.goal());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", start.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal", goal.position_m, params.bounds));
+  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
+                         FmmBezierOptionsFrom(req.fmm_bezier(), req.has_limits() ? convert::FromProto(req.limits())
+                                                                                 : params.limits,
+                                              params, maps));
+  options.stop = stop;
+  ALOFT_ASSIGN_OR_RETURN(const FmmBezierPlan plan, PlanFmmBezier(*maps.esdf, start, goal, options));
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  if (!plan.result.trajectory.empty()) {
+    convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
+    if (req.include_native()) convert::ToProto(plan.bezier, resp->mutable_trajectory());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Session& session, const SessionMaps& maps,
+                                  v1::FindCorridorResponse* resp, const StopCondition& stop) {
+  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(CUBES)"));
+  const SessionParams& params = session.params();
+  const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start_m", start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("start_m", start, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal_m", goal, params.bounds));
+  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
+                         FmmBezierOptionsFrom(v1::FmmBezierOptions{}, params.limits, params, maps));
+  options.stop = stop;
+  ALOFT_ASSIGN_OR_RETURN(const FmmBezierPlan plan, FindCubeCorridor(*maps.esdf, start, goal, options));
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  for (std::size_t j = 0; j < plan.corridor.boxes.size(); ++j) {
+    convert::ToProto(plan.corridor.boxes[j], resp->mutable_corridor()->add_boxes());
+    resp->mutable_corridor()->add_region_time_s(plan.corridor.durations_s[j]);
+  }
+  for (const GridPathNode& node : plan.path) convert::ToProto(node.position_m, resp->add_path_m());
   return absl::OkStatus();
 }
 
@@ -718,9 +797,24 @@ grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext
 
 grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerContext* ctx,
                                                        const v1::FindCorridorRequest* req,
-                                                       v1::FindCorridorResponse*) {
-  return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
-                   Unimplemented("corridor generation (cubes, spheres, polytopes)"));
+                                                       v1::FindCorridorResponse* resp) {
+  switch (req->method()) {
+    case v1::CUBES:
+      return OnSession(ctx, "FindCorridor", req->session_id(),
+                       [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
+                         return FindCubeCorridorTask(*req, session, maps, resp, stop);
+                       });
+    case v1::SPHERES:
+      return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
+                       Unimplemented("corridor method SPHERES (thesis ch. 5)"));
+    case v1::POLYTOPES:
+      return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
+                       Unimplemented("corridor method POLYTOPES (thesis ch. 7)"));
+    default:
+      return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
+                       absl::InvalidArgumentError(
+                           absl::StrFormat("unknown corridor method %d; available: CUBES", req->method())));
+  }
 }
 
 grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerContext* ctx,
@@ -729,19 +823,21 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
   switch (req->planner()) {
     case v1::MIN_SNAP_WAYPOINTS:
       break;
+    case v1::FMM_BEZIER:
+      return OnSession(ctx, "PlanTrajectory", req->session_id(),
+                       [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
+                         return PlanFmmBezierTask(*req, session, maps, stop, resp);
+                       });
     case v1::GRADIENT:
       return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
                        Unimplemented("planner GRADIENT (thesis ch. 3)"));
-    case v1::FMM_BEZIER:
-      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
-                       Unimplemented("planner FMM_BEZIER (thesis ch. 4)"));
     case v1::POINT_CLOUD_RRT:
       return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
                        Unimplemented("planner POINT_CLOUD_RRT (thesis ch. 5)"));
     default:
       return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
                        absl::InvalidArgumentError(absl::StrFormat(
-                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS", req->planner())));
+                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS, FMM_BEZIER", req->planner())));
   }
   return OnSession(ctx, "PlanTrajectory", req->session_id(),
                    [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {

@@ -136,11 +136,31 @@ int RunMission(client::Client& client, const Args& args) {
                                frep.min_clearance_m(), frep.continuity_error(0), frep.continuity_error(1),
                                frep.passed() ? "yes" : "NO");
 
+  // The same start and goal with the ch. 4 planner: it finds its own way
+  // through the forest on the ESDF, no waypoints given.
+  v1::PlanTrajectoryRequest fmm;
+  fmm.set_planner(v1::FMM_BEZIER);
+  SetVec(fmm.mutable_start()->mutable_position_m(), route.front());
+  SetVec(fmm.mutable_goal()->mutable_position_m(), route.back());
+  auto avoid = session->Plan(fmm);
+  if (!avoid.ok()) return Fail("PlanTrajectory(FMM_BEZIER)", avoid.status());
+  const v1::PlanResponseEnvelope& aenv = avoid->envelope();
+  const v1::VerificationReport& arep = aenv.verification();
+  std::cout << absl::StrFormat("fmm+bezier   %s: %s\n", v1::Outcome_Name(aenv.outcome()), aenv.reason());
+  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2 (certified, norms)\n",
+                               arep.max_speed_mps(), arep.max_acceleration_mps2());
+  std::cout << absl::StrFormat("  min clearance     %.3f m, inside its %d boxes (worst %.1e m), passed %s\n",
+                               arep.min_clearance_m(), avoid->trajectory().pieces_size(),
+                               arep.max_corridor_violation_m(), arep.passed() ? "yes" : "NO");
+  std::string fmm_timings;
+  for (const auto& t : aenv.timings()) fmm_timings += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
+  std::cout << "  timings    " << fmm_timings << "\n";
+
   if (!args.Has("keep-session")) {
     if (absl::Status s = session->Delete(); !s.ok()) return Fail("DeleteSession", s);
   }
-  const bool ok = env.outcome() == v1::SUCCESS && rep.passed() &&
-                  fast->envelope().outcome() == v1::SUCCESS && frep.passed();
+  const bool ok = env.outcome() == v1::SUCCESS && rep.passed() && fast->envelope().outcome() == v1::SUCCESS &&
+                  frep.passed() && aenv.outcome() == v1::SUCCESS && arep.passed();
   std::cout << (ok ? "mission      OK: verified trajectory\n" : "mission      FAILED\n");
   return ok ? 0 : 1;
 }

@@ -124,12 +124,31 @@ double SolveEikonal(const Grid& g, const std::vector<double>& T, const std::vect
   return t;
 }
 
+// Queue entries are (key, voxel); an entry is stale when its key is no
+// longer the voxel's current key (the voxel improved, or was accepted).
 struct QueueEntry {
   double key;
-  double t;
-  std::size_t index;
+  std::uint32_t index;
   bool operator>(const QueueEntry& o) const { return key > o.key; }
 };
+
+// The admissible heuristic of §4.2.2, h(x) = |x - goal| / v, with v the
+// fastest speed anywhere in the window rather than v_m: no path is faster,
+// and in clutter (where eq. 4.2 stays well below v_m) it prunes far more.
+// Needs the speed to be non-decreasing in clearance (eq. 4.2 is).
+double HeuristicSpeed(const Grid& g) {
+  double max_clearance_m = -std::numeric_limits<double>::infinity();
+  Index3 l;
+  for (l.z() = 0; l.z() < g.n.z(); ++l.z()) {
+    for (l.y() = 0; l.y() < g.n.y(); ++l.y()) {
+      for (l.x() = 0; l.x() < g.n.x(); ++l.x()) {
+        max_clearance_m = std::max(max_clearance_m, g.esdf.DistanceAt(g.esdf.window_min() + l));
+      }
+    }
+  }
+  const double v = GridSpeed(g.options, max_clearance_m - g.options.robot_radius_m);
+  return v > 0.0 ? std::min(v, g.options.max_speed_mps) : g.options.max_speed_mps;
+}
 using MinQueue = std::priority_queue<QueueEntry, std::vector<QueueEntry>, std::greater<QueueEntry>>;
 
 }  // namespace
@@ -169,19 +188,20 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
   std::vector<std::uint8_t>& accepted = result.accepted_mask;
   accepted.assign(g.speed.size(), 0);
   const Vec3 goal_c = g.Center(e.goal);
-  auto heuristic = [&](const Index3& l) {
-    return options.use_heuristic ? (g.Center(l) - goal_c).norm() / options.max_speed_mps : 0.0;
-  };
+  const double inv_speed = options.use_heuristic ? 1.0 / HeuristicSpeed(g) : 0.0;
+  auto heuristic = [&](const Index3& l) { return (g.Center(l) - goal_c).norm() * inv_speed; };
+  std::vector<double> key(g.speed.size(), kInf);
   MinQueue queue;
   const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
   T[start_i] = 0.0;
-  queue.push({heuristic(e.start), 0.0, start_i});
+  key[start_i] = heuristic(e.start);
+  queue.push({key[start_i], static_cast<std::uint32_t>(start_i)});
   std::uint64_t pops = 0;
   result.status = GridSearchStatus::kUnreachable;
   while (!queue.empty()) {
     const QueueEntry top = queue.top();
     queue.pop();
-    if (accepted[top.index] || top.t != T[top.index]) continue;  // stale entry
+    if (accepted[top.index] || top.key != key[top.index]) continue;  // stale entry
     if ((++pops & 1023) == 0 && options.stop.ShouldStop(pops)) {
       result.status = GridSearchStatus::kStopped;
       break;
@@ -205,7 +225,8 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
         const double t = SolveEikonal(g, T, accepted, m, f);
         if (t < T[j]) {
           T[j] = t;
-          queue.push({t + heuristic(m), t, j});
+          key[j] = t + heuristic(m);
+          queue.push({key[j], static_cast<std::uint32_t>(j)});
         }
       }
     }
@@ -250,19 +271,20 @@ absl::StatusOr<GridSearchResult> AStar(const EsdfMap& esdf, const Vec3& start_m,
   std::vector<std::uint32_t> parent(g.speed.size(), 0);
   result.accepted_mask.assign(g.speed.size(), 0);
   const Vec3 goal_c = g.Center(e.goal);
-  auto heuristic = [&](const Index3& l) {
-    return options.use_heuristic ? (g.Center(l) - goal_c).norm() / options.max_speed_mps : 0.0;
-  };
+  const double inv_speed = options.use_heuristic ? 1.0 / HeuristicSpeed(g) : 0.0;
+  auto heuristic = [&](const Index3& l) { return (g.Center(l) - goal_c).norm() * inv_speed; };
   const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
+  std::vector<double> key(g.speed.size(), kInf);
   MinQueue queue;
   cost[start_i] = 0.0;
-  queue.push({heuristic(e.start), 0.0, start_i});
+  key[start_i] = heuristic(e.start);
+  queue.push({key[start_i], static_cast<std::uint32_t>(start_i)});
   std::uint64_t pops = 0;
   result.status = GridSearchStatus::kUnreachable;
   while (!queue.empty()) {
     const QueueEntry top = queue.top();
     queue.pop();
-    if (result.accepted_mask[top.index] || top.t != cost[top.index]) continue;
+    if (result.accepted_mask[top.index] || top.key != key[top.index]) continue;
     if ((++pops & 1023) == 0 && options.stop.ShouldStop(pops)) {
       result.status = GridSearchStatus::kStopped;
       break;
@@ -285,11 +307,12 @@ absl::StatusOr<GridSearchResult> AStar(const EsdfMap& esdf, const Vec3& start_m,
           const double f = g.Speed(j, m);
           if (f <= 0.0) continue;
           const double length_m = g.h * std::sqrt(static_cast<double>(dx * dx + dy * dy + dz * dz));
-          const double c = top.t + length_m / (0.5 * (g.Speed(top.index, l) + f));
+          const double c = cost[top.index] + length_m / (0.5 * (g.Speed(top.index, l) + f));
           if (c < cost[j]) {
             cost[j] = c;
             parent[j] = static_cast<std::uint32_t>(top.index);
-            queue.push({c + heuristic(m), c, j});
+            key[j] = c + heuristic(m);
+            queue.push({key[j], static_cast<std::uint32_t>(j)});
           }
         }
       }

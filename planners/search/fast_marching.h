@@ -28,10 +28,11 @@ struct GridSearchOptions {
   double tanh_shift_m = 2.718281828459045;
   double robot_radius_m = 0.0;
   double margin_m = -1.0;  // < 0: one voxel diagonal
-  // Drive the expansion by h(x) = |x - goal| / v_m (§4.2.2).
+  // Drive the expansion by h(x) = |x - goal| / v (§4.2.2), v the fastest
+  // speed in the window (at most v_m).
   bool use_heuristic = true;
   // Replaces eq. 4.2 (tests: a uniform field). Takes the clearance in m,
-  // returns a speed in (0, max_speed_mps].
+  // returns a speed in (0, max_speed_mps], non-decreasing in clearance.
   std::function<double(double clearance_m)> speed_of_clearance;
   StopCondition stop;
 };

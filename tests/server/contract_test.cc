@@ -341,8 +341,8 @@ TEST_F(ContractTest, PlanTrajectoryBadInput) {
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "unknown planner 99");
   req.set_planner(v1::PLANNER_KIND_UNSPECIFIED);
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "MIN_SNAP_WAYPOINTS");
-  req.set_planner(v1::FMM_BEZIER);
-  EXPECT_CODE(client_->PlanTrajectory(req).status(), kUnimplemented, "FMM_BEZIER");
+  req.set_planner(v1::FMM_BEZIER);  // this session has no ESDF layer
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kFailedPrecondition, "ESDF layer");
   req = PlanRequest("s-does-not-exist");
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kNotFound, "s-does-not-exist");
 }
@@ -428,7 +428,9 @@ TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
     grpc::ClientContext ctx;
     Deadline(&ctx);
     v1::FindCorridorResponse resp;
-    EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, {}, &resp)), kUnimplemented, "corridor");
+    v1::FindCorridorRequest req;
+    req.set_method(v1::SPHERES);
+    EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, req, &resp)), kUnimplemented, "SPHERES");
   }
   {
     grpc::ClientContext ctx;
@@ -649,6 +651,107 @@ TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
   // A session without the layer says so.
   EXPECT_CODE(client::FromGrpc(LoadOccupancy(*stub_, NewSession(), bt, &loaded)), kFailedPrecondition,
               "no OCCUPANCY layer");
+}
+
+// A session with raw points and an ESDF over a 20 x 20 x 4 m forest with a
+// lane kept clear along y = 10.
+std::string ForestSession(client::Client& client, std::uint64_t seed, Forest* forest_out = nullptr) {
+  v1::SessionParams params;
+  params.set_vehicle("fmm");
+  params.mutable_bounds()->mutable_max_m()->set_x(20);
+  params.mutable_bounds()->mutable_max_m()->set_y(20);
+  params.mutable_bounds()->mutable_max_m()->set_z(4);
+  params.set_resolution_m(0.2);
+  params.set_robot_radius_m(0.25);
+  params.mutable_limits()->set_max_speed_mps(2.0);
+  params.mutable_limits()->set_max_acceleration_mps2(2.0);
+  params.add_layers(v1::MAP_LAYER_RAW_POINTS);
+  params.add_layers(v1::MAP_LAYER_ESDF);
+  auto info = client.CreateSession(params);
+  EXPECT_TRUE(info.ok()) << info.status();
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 4)};
+  fo.pillar_count = 60;
+  fo.max_height_m = 4.0;
+  fo.keep_clear_path_m = {Vec3(1, 10, 1.5), Vec3(19, 10, 1.5)};
+  fo.keep_clear_m = 1.0;
+  Rng rng(seed);
+  Forest forest = GenerateForest(fo, rng);
+  auto up = client.UploadPoints(info->session_id(), forest.cloud);
+  EXPECT_TRUE(up.ok()) << up.status();
+  if (forest_out != nullptr) *forest_out = std::move(forest);
+  return info->session_id();
+}
+
+TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
+  const std::string id = ForestSession(*client_, 11);
+  v1::PlanTrajectoryRequest req;
+  req.set_session_id(id);
+  req.set_planner(v1::FMM_BEZIER);
+  req.set_include_native(true);
+  Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
+  Set(req.mutable_goal()->mutable_position_m(), 19, 10, 1.5);
+  auto resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  const v1::PlanResponseEnvelope& env = resp->envelope();
+  ASSERT_EQ(env.outcome(), v1::SUCCESS) << env.reason();
+  const v1::VerificationReport& rep = env.verification();
+  EXPECT_TRUE(rep.passed());
+  EXPECT_EQ(rep.violations_size(), 0);
+  EXPECT_TRUE(rep.clearance_checked());
+  EXPECT_GE(rep.min_clearance_m(), 0.0);
+  EXPECT_LE(rep.max_speed_mps(), 2.0 * (1 + 1e-6));  // norms by default
+  EXPECT_LE(rep.max_acceleration_mps2(), 2.0 * (1 + 1e-6));
+  EXPECT_GT(resp->trajectory().pieces_size(), 1);
+  EXPECT_EQ(resp->trajectory().bezier_size(), resp->trajectory().pieces_size());
+  std::vector<std::string> stages;
+  for (const auto& t : env.timings()) stages.push_back(t.stage());
+  EXPECT_THAT(stages, ::testing::IsSupersetOf({"fast_marching", "corridor", "bezier_qp", "verify"}));
+
+  // The corridor alone, with a time per box.
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::FindCorridorRequest creq;
+  creq.set_session_id(id);
+  creq.set_method(v1::CUBES);
+  Set(creq.mutable_start_m(), 1, 10, 1.5);
+  Set(creq.mutable_goal_m(), 19, 10, 1.5);
+  v1::FindCorridorResponse cresp;
+  ASSERT_TRUE(stub_->FindCorridor(&ctx, creq, &cresp).ok());
+  EXPECT_EQ(cresp.envelope().outcome(), v1::SUCCESS);
+  EXPECT_EQ(cresp.corridor().boxes_size(), resp->trajectory().pieces_size());
+  EXPECT_EQ(cresp.corridor().region_time_s_size(), cresp.corridor().boxes_size());
+  EXPECT_GT(cresp.path_m_size(), 50);
+}
+
+TEST_F(ContractTest, FmmBezierBadInputAndNoPath) {
+  Forest forest;
+  const std::string id = ForestSession(*client_, 12, &forest);
+  v1::PlanTrajectoryRequest req;
+  req.set_session_id(id);
+  req.set_planner(v1::FMM_BEZIER);
+  Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
+  Set(req.mutable_goal()->mutable_position_m(), 25, 10, 1.5);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kOutOfRange, "goal");
+  // Start inside a pillar.
+  const Pillar& p = forest.pillars.front();
+  Set(req.mutable_start()->mutable_position_m(), p.center_m.x(), p.center_m.y(), 0.5);
+  Set(req.mutable_goal()->mutable_position_m(), 19, 10, 1.5);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kFailedPrecondition, "start");
+  Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
+  req.mutable_fmm_bezier()->set_order(20);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "order");
+  req.clear_fmm_bezier();
+  // A wall across the map: no path.
+  std::vector<Point3f> wall;
+  for (float y = 0.05f; y < 20.0f; y += 0.1f) {
+    for (float z = 0.05f; z < 4.0f; z += 0.1f) wall.emplace_back(10.05f, y, z);
+  }
+  ASSERT_TRUE(client_->UploadPoints(id, wall).ok());
+  auto resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  EXPECT_EQ(resp->envelope().outcome(), v1::NO_PATH) << resp->envelope().reason();
+  EXPECT_EQ(resp->trajectory().pieces_size(), 0);
 }
 
 TEST_F(ContractTest, OneSessionsQueueIsBounded) {
