@@ -544,14 +544,24 @@ std::int32_t EsdfMap::SignedSquaredDistanceVoxels(const Index3& g) const {
   return obstacle_[slot] ? -pass3_[slot].neg : pass3_[slot].pos;
 }
 
-double EsdfMap::DistanceAt(const Index3& g) const {
-  const std::int32_t s = SignedSquaredDistanceVoxels(g);
-  const bool inside = s < 0;
+double EsdfMap::DistanceAt(const Index3& g) const { return Metres(SignedSquaredDistanceVoxels(g)); }
+
+double EsdfMap::Metres(std::int32_t signed_squared) const {
+  const bool inside = signed_squared < 0;
+  const std::int32_t a = inside ? -signed_squared : signed_squared;
   const std::int32_t cap = inside ? cap_inside_ : cap_;
   const double max_m = inside ? max_inside_reported_m_ : max_reported_m_;
-  const double magnitude =
-      std::abs(s) >= cap ? max_m : std::min(max_m, std::sqrt(static_cast<double>(std::abs(s))) * options_.resolution_m);
+  const double magnitude = a >= cap ? max_m : std::min(max_m, std::sqrt(static_cast<double>(a)) * options_.resolution_m);
   return inside ? -magnitude : magnitude;
+}
+
+double EsdfMap::MaxDistance() const {
+  // Over squared values; one square root at the end.
+  std::int32_t best = std::numeric_limits<std::int32_t>::min();
+  for (std::size_t slot = 0; slot < state_.size(); ++slot) {
+    best = std::max(best, obstacle_[slot] ? -pass3_[slot].neg : pass3_[slot].pos);
+  }
+  return Metres(best);
 }
 
 std::optional<DistanceSample> EsdfMap::Query(const Vec3& p) const {

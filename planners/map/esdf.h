@@ -148,6 +148,8 @@ class EsdfMap {
   // The same in metres, |value| capped at the truncation distance
   // (untruncated: at the window diagonal).
   double DistanceAt(const Index3& g) const;
+  // The largest DistanceAt over the window (a scan of the window).
+  double MaxDistance() const;
   // Trilinear distance and gradient at p; nullopt outside WindowBounds().
   // Between the window face and the outermost centres the coordinate is
   // clamped to the centres (gradient 0 across that axis).
@@ -169,6 +171,8 @@ class EsdfMap {
 
   EsdfMap() = default;
   std::size_t Slot(const Index3& g) const;  // storage index of a voxel in the window
+  // A signed squared voxel distance in metres, saturated at the caps.
+  double Metres(std::int32_t signed_squared) const;
   // Sets a slot's state and log-odds, tracking obstacle-status changes.
   void Assign(std::size_t slot, VoxelState state, float log_odds);
   void Integrate(std::size_t slot, float delta_log_odds);

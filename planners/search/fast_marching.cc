@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <queue>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -25,6 +24,10 @@ struct Grid {
   double h;
   double margin_m;
   mutable std::vector<float> speed;  // < 0: not computed yet; 0: not traversable
+  std::size_t stride[3];             // of the linear index along x, y, z
+  // Speed by the ESDF's squared voxel distance (the only thing it depends
+  // on), filled on first use: eq. 4.2 costs a tanh, a table lookup does not.
+  mutable std::vector<float> speed_by_squared;
 
   std::size_t Linear(const Index3& l) const {
     return static_cast<std::size_t>(l.x()) +
@@ -38,8 +41,18 @@ struct Grid {
   Vec3 Center(const Index3& l) const { return esdf.CenterOf(esdf.window_min() + l); }
   double Speed(std::size_t i, const Index3& l) const {
     if (speed[i] < 0.0f) {
-      const double clearance_m = esdf.DistanceAt(esdf.window_min() + l) - options.robot_radius_m;
-      speed[i] = clearance_m >= margin_m ? static_cast<float>(GridSpeed(options, clearance_m)) : 0.0f;
+      const std::int32_t sq = esdf.SignedSquaredDistanceVoxels(esdf.window_min() + l);
+      if (sq <= 0) {
+        speed[i] = 0.0f;  // an obstacle
+      } else {
+        const std::size_t key = std::min<std::size_t>(static_cast<std::size_t>(sq), speed_by_squared.size() - 1);
+        if (speed_by_squared[key] < 0.0f) {
+          const double clearance_m = esdf.DistanceAt(esdf.window_min() + l) - options.robot_radius_m;
+          speed_by_squared[key] =
+              clearance_m >= margin_m ? static_cast<float>(GridSpeed(options, clearance_m)) : 0.0f;
+        }
+        speed[i] = speed_by_squared[key];
+      }
     }
     return speed[i];
   }
@@ -54,7 +67,16 @@ absl::StatusOr<Grid> MakeGrid(const EsdfMap& esdf, const GridSearchOptions& o) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("robot_radius_m", o.robot_radius_m));
   if (!(o.max_speed_mps > 0.0)) return absl::InvalidArgumentError("max_speed_mps must be > 0");
   const double h = esdf.resolution_m();
-  Grid g{esdf, o, esdf.dims(), h, EffectiveMargin(esdf, o.margin_m), {}};
+  Grid g{esdf, o, esdf.dims(), h, EffectiveMargin(esdf, o.margin_m), {}, {}, {}};
+  g.stride[0] = 1;
+  g.stride[1] = static_cast<std::size_t>(g.n.x());
+  g.stride[2] = static_cast<std::size_t>(g.n.x()) * static_cast<std::size_t>(g.n.y());
+  // Squared distances beyond the window's diagonal (or the cap) all mean
+  // "as far as the field reports": one shared last entry.
+  const std::int64_t diag2 = static_cast<std::int64_t>(g.n.x()) * g.n.x() +
+                             static_cast<std::int64_t>(g.n.y()) * g.n.y() + static_cast<std::int64_t>(g.n.z()) * g.n.z();
+  const std::int64_t entries = std::min<std::int64_t>(diag2, esdf.squared_cap_voxels(false)) + 1;
+  g.speed_by_squared.assign(static_cast<std::size_t>(entries), -1.0f);
   g.speed.assign(esdf.voxel_count(), -1.0f);
   return g;
 }
@@ -91,18 +113,14 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 // First-order upwind solution of |grad T| = 1 / f at a voxel from the
 // accepted values of its face neighbours (the Eikonal equation 4.1).
 double SolveEikonal(const Grid& g, const std::vector<double>& T, const std::vector<std::uint8_t>& accepted,
-                    const Index3& l, double f) {
+                    const Index3& l, std::size_t index, double f) {
   double a[3];
   int k = 0;
   for (int axis = 0; axis < 3; ++axis) {
+    const std::size_t stride = g.stride[axis];
     double best = kInf;
-    for (const int step : {-1, 1}) {
-      Index3 m = l;
-      m[axis] += step;
-      if (!g.Inside(m)) continue;
-      const std::size_t j = g.Linear(m);
-      if (accepted[j]) best = std::min(best, T[j]);
-    }
+    if (l[axis] > 0 && accepted[index - stride]) best = T[index - stride];
+    if (l[axis] + 1 < g.n[axis] && accepted[index + stride]) best = std::min(best, T[index + stride]);
     if (best < kInf) a[k++] = best;
   }
   for (int i = 1; i < k; ++i) {  // sort the (at most three) values
@@ -137,19 +155,52 @@ struct QueueEntry {
 // and in clutter (where eq. 4.2 stays well below v_m) it prunes far more.
 // Needs the speed to be non-decreasing in clearance (eq. 4.2 is).
 double HeuristicSpeed(const Grid& g) {
-  double max_clearance_m = -std::numeric_limits<double>::infinity();
-  Index3 l;
-  for (l.z() = 0; l.z() < g.n.z(); ++l.z()) {
-    for (l.y() = 0; l.y() < g.n.y(); ++l.y()) {
-      for (l.x() = 0; l.x() < g.n.x(); ++l.x()) {
-        max_clearance_m = std::max(max_clearance_m, g.esdf.DistanceAt(g.esdf.window_min() + l));
-      }
-    }
-  }
-  const double v = GridSpeed(g.options, max_clearance_m - g.options.robot_radius_m);
+  const double max_clearance_m = g.esdf.MaxDistance() - g.options.robot_radius_m;
+  const double v = GridSpeed(g.options, max_clearance_m);
   return v > 0.0 ? std::min(v, g.options.max_speed_mps) : g.options.max_speed_mps;
 }
-using MinQueue = std::priority_queue<QueueEntry, std::vector<QueueEntry>, std::greater<QueueEntry>>;
+
+// A 4-ary min-heap of entries: shallower than a binary heap, and a node's
+// children share a cache line.
+class MinQueue {
+ public:
+  bool empty() const { return heap_.empty(); }
+  const QueueEntry& top() const { return heap_.front(); }
+  void push(const QueueEntry& e) {
+    std::size_t i = heap_.size();
+    heap_.push_back(e);
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 4;
+      if (!(heap_[parent].key > e.key)) break;
+      heap_[i] = heap_[parent];
+      i = parent;
+    }
+    heap_[i] = e;
+  }
+  void pop() {
+    const QueueEntry last = heap_.back();
+    heap_.pop_back();
+    if (heap_.empty()) return;
+    std::size_t i = 0;
+    const std::size_t n = heap_.size();
+    while (true) {
+      const std::size_t first = 4 * i + 1;
+      if (first >= n) break;
+      std::size_t best = first;
+      const std::size_t end = std::min(first + 4, n);
+      for (std::size_t c = first + 1; c < end; ++c) {
+        if (heap_[c].key < heap_[best].key) best = c;
+      }
+      if (!(heap_[best].key < last.key)) break;
+      heap_[i] = heap_[best];
+      i = best;
+    }
+    heap_[i] = last;
+  }
+
+ private:
+  std::vector<QueueEntry> heap_;
+};
 
 }  // namespace
 
@@ -215,14 +266,14 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
     const Index3 l = g.Local(top.index);
     for (int axis = 0; axis < 3; ++axis) {
       for (const int step : {-1, 1}) {
+        if ((step < 0 && l[axis] == 0) || (step > 0 && l[axis] + 1 == g.n[axis])) continue;
         Index3 m = l;
         m[axis] += step;
-        if (!g.Inside(m)) continue;
-        const std::size_t j = g.Linear(m);
+        const std::size_t j = step < 0 ? top.index - g.stride[axis] : top.index + g.stride[axis];
         if (accepted[j]) continue;
         const double f = g.Speed(j, m);
         if (f <= 0.0) continue;
-        const double t = SolveEikonal(g, T, accepted, m, f);
+        const double t = SolveEikonal(g, T, accepted, m, j, f);
         if (t < T[j]) {
           T[j] = t;
           key[j] = t + heuristic(m);

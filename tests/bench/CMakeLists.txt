@@ -15,3 +15,7 @@ aloft_warnings(time_optimal_bench)
 add_executable(map_bench map_bench.cc)
 target_link_libraries(map_bench PRIVATE aloft::map benchmark::benchmark_main)
 aloft_warnings(map_bench)
+
+add_executable(fmm_bezier_bench fmm_bezier_bench.cc)
+target_link_libraries(fmm_bezier_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
+aloft_warnings(fmm_bezier_bench)

@@ -98,6 +98,9 @@ TEST(EsdfTest, BatchTransformEqualsBruteForceOnRandomGrids) {
         ASSERT_EQ(Field(map), BruteForceSigned(map))
             << "dims " << dims.transpose() << " density " << density << " unknown_as "
             << static_cast<int>(unknown_as);
+        double max_m = -std::numeric_limits<double>::infinity();
+        ForEachVoxel(map, [&](const Index3& g) { max_m = std::max(max_m, map.DistanceAt(g)); });
+        EXPECT_EQ(map.MaxDistance(), max_m);
         ++checked;
       }
     }
