@@ -77,17 +77,26 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
     problem.durations_s.push_back(c.durations_s[j]);
     arrival_total_s += c.durations_s[j];
   }
+  // Straight length of each segment: between consecutive box entries.
+  std::vector<double> segment_m;
+  Vec3 previous = start.position_m;
+  for (std::size_t j = 1; j < c.first_node.size(); ++j) {
+    const Vec3 entry = plan.path[static_cast<std::size_t>(c.first_node[j])].position_m;
+    segment_m.push_back((entry - previous).norm());
+    previous = entry;
+  }
+  segment_m.push_back((goal.position_m - previous).norm());
   if (o.average_speed_mps > 0.0) {
     double length_m = 0.0;
-    Vec3 previous = start.position_m;
-    for (std::size_t j = 1; j < c.first_node.size(); ++j) {
-      const Vec3 entry = plan.path[static_cast<std::size_t>(c.first_node[j])].position_m;
-      length_m += (entry - previous).norm();
-      previous = entry;
-    }
-    length_m += (goal.position_m - previous).norm();
+    for (const double l : segment_m) length_m += l;
     const double scale = (length_m / o.average_speed_mps) / arrival_total_s;
     for (double& d : problem.durations_s) d *= scale;
+  }
+  if (o.max_segment_speed_fraction > 0.0) {
+    for (std::size_t j = 0; j < problem.durations_s.size(); ++j) {
+      problem.durations_s[j] =
+          std::max(problem.durations_s[j], segment_m[j] / (o.max_segment_speed_fraction * o.limits.max_speed_mps));
+    }
   }
 
   BezierCorridorOptions bo = o.bezier;

@@ -28,6 +28,12 @@ struct FmmBezierPlannerOptions {
   // corridor takes (length of the path through the box entries) /
   // average_speed_mps. <= 0 keeps the raw arrival times.
   double average_speed_mps = 1.0;
+  // No segment gets less time than its straight length over this fraction
+  // of the speed limit: arrival times are short where eq. 4.2 is fast, and
+  // scaled to the average speed they can ask more than the limit of open
+  // stretches (which a uniform stretch of all times then over-corrects).
+  // <= 0: no floor.
+  double max_segment_speed_fraction = 0.6;
   // When the curve is infeasible for the allocated times, stretch them by
   // stretch_factor and retry, at most this many times.
   int max_time_stretches = 3;

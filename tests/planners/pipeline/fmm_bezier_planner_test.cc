@@ -92,6 +92,7 @@ TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
   const Scene s = MakeScene(2);
   FmmBezierPlannerOptions o = Options(s, 0.25);
   o.average_speed_mps = 3.0;  // above the 2 m/s limit: the first QP must fail
+  o.max_segment_speed_fraction = 0.0;  // no per-segment floor on the times
   auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
   ASSERT_TRUE(plan.ok()) << plan.status();
   EXPECT_EQ(plan->result.outcome, Outcome::kSuccess) << plan->result.reason;
@@ -107,6 +108,23 @@ TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
   EXPECT_EQ(strict->result.outcome, Outcome::kInfeasible);
   EXPECT_NE(strict->result.reason.find("allocated times"), std::string::npos);
   EXPECT_TRUE(strict->result.trajectory.pieces().empty());
+}
+
+TEST(FmmBezierPlannerTest, SegmentTimeFloorSavesStretches) {
+  // An average speed above the limit: the per-segment floor (length over
+  // 0.6 v_max) takes the segments that the scaled arrival times make too
+  // fast down to a feasible speed, so fewer uniform stretches are needed.
+  const Scene s = MakeScene(2);
+  FmmBezierPlannerOptions o = Options(s, 0.25);
+  o.average_speed_mps = 3.0;
+  FmmBezierPlannerOptions no_floor = o;
+  no_floor.max_segment_speed_fraction = 0.0;
+  auto with = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  auto without = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), no_floor);
+  ASSERT_TRUE(with.ok() && without.ok());
+  ASSERT_EQ(with->result.outcome, Outcome::kSuccess) << with->result.reason;
+  ASSERT_EQ(without->result.outcome, Outcome::kSuccess) << without->result.reason;
+  EXPECT_LT(with->result.solver.size(), without->result.solver.size());
 }
 
 TEST(FmmBezierPlannerTest, UnreachableGoalIsNoPathAndBadEndpointsAreErrors) {
