@@ -29,7 +29,9 @@ Maps
   load-octomap --session ID FILE.bt
 Planning
   plan --session ID --start X,Y,Z --goal X,Y,Z [--via X,Y,Z ...]
+       [--planner min-snap|fmm] [--average-speed MPS] [--per-axis]
        [--max-speed MPS] [--max-accel MPS2] [--native]
+       (fmm: fast marching + cubes + Bezier, needs a session with the esdf layer)
 Scenarios and demo
   forest --out FILE.ply [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
   mission [--seed N] [--keep-session]       (create, upload a forest, plan, verify)
@@ -81,7 +83,18 @@ int SessionCommand(client::Client& client, const Args& args) {
 int PlanCommand(client::Client& client, const Args& args) {
   v1::PlanTrajectoryRequest req;
   req.set_session_id(args.Get("session"));
-  req.set_planner(v1::MIN_SNAP_WAYPOINTS);
+  const std::string planner = args.Get("planner", "min-snap");
+  if (planner == "min-snap") {
+    req.set_planner(v1::MIN_SNAP_WAYPOINTS);
+  } else if (planner == "fmm") {
+    req.set_planner(v1::FMM_BEZIER);
+    auto average = args.GetDouble("average-speed", 0.0);
+    if (!average.ok()) return Fail(average.status());
+    req.mutable_fmm_bezier()->set_average_speed_mps(*average);
+    req.mutable_fmm_bezier()->set_per_axis_limits(args.Has("per-axis"));
+  } else {
+    return Fail(absl::InvalidArgumentError("--planner must be min-snap or fmm, got '" + planner + "'"));
+  }
   req.set_include_native(args.Has("native"));
   auto start = args.GetVec3("start");
   auto goal = args.GetVec3("goal");
@@ -214,7 +227,7 @@ int Main(int argc, char** argv) {
     std::cout << kUsage;
     return tokens.empty() ? 2 : 0;
   }
-  auto args = ParseArgs(tokens, {"replace", "native", "keep-session"});
+  auto args = ParseArgs(tokens, {"replace", "native", "keep-session", "per-axis"});
   if (!args.ok()) return Fail(args.status());
   if (args->positional.empty()) {
     std::cerr << kUsage;

@@ -101,6 +101,7 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
 
   BezierCorridorOptions bo = o.bezier;
   bo.limits = o.limits;
+  bo.solver.stop = o.stop;  // the deadline reaches the solver's iterations
   BezierCorridorResult curve;
   for (int attempt = 0;; ++attempt) {
     const auto t0 = Clock::now();
@@ -119,7 +120,8 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
     return plan;
   }
   if (curve.status != BezierCorridorStatus::kSolved) {
-    r.outcome = Outcome::kInfeasible;
+    r.outcome = curve.summary.status == solver::ConicStatus::kStopped ? Outcome::kBestEffortTimeout
+                                                                       : Outcome::kInfeasible;
     r.reason = curve.reason;
     return plan;
   }
