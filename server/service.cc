@@ -171,6 +171,11 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
   o.average_speed_mps = req.average_speed_mps() == 0 ? 1.0 : req.average_speed_mps();
   o.bezier.per_axis_limits = req.per_axis_limits();
   o.bezier.norm_limits = !req.per_axis_limits();
+  ALOFT_RETURN_IF_ERROR(CheckFinite("fmm_bezier.heuristic_weight", req.heuristic_weight()));
+  if (req.heuristic_weight() != 0 && req.heuristic_weight() < 1) {
+    return absl::InvalidArgumentError("fmm_bezier.heuristic_weight must be >= 1 (0: 1)");
+  }
+  o.search.heuristic_weight = req.heuristic_weight() == 0 ? 1.0 : req.heuristic_weight();
   if (req.has_max_time_stretches()) {
     if (req.max_time_stretches() < 0 || req.max_time_stretches() > 20) {
       return absl::InvalidArgumentError("fmm_bezier.max_time_stretches must be in [0, 20]");

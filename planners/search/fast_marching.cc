@@ -66,6 +66,9 @@ absl::StatusOr<Grid> MakeGrid(const EsdfMap& esdf, const GridSearchOptions& o) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("max_speed_mps", o.max_speed_mps));
   ALOFT_RETURN_IF_ERROR(CheckFinite("robot_radius_m", o.robot_radius_m));
   if (!(o.max_speed_mps > 0.0)) return absl::InvalidArgumentError("max_speed_mps must be > 0");
+  if (!(std::isfinite(o.heuristic_weight) && o.heuristic_weight >= 1.0)) {
+    return absl::InvalidArgumentError(absl::StrFormat("heuristic_weight must be >= 1, got %g", o.heuristic_weight));
+  }
   const double h = esdf.resolution_m();
   Grid g{esdf, o, esdf.dims(), h, EffectiveMargin(esdf, o.margin_m), {}, {}, {}};
   g.stride[0] = 1;
@@ -239,7 +242,7 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
   std::vector<std::uint8_t>& accepted = result.accepted_mask;
   accepted.assign(g.speed.size(), 0);
   const Vec3 goal_c = g.Center(e.goal);
-  const double inv_speed = options.use_heuristic ? 1.0 / HeuristicSpeed(g) : 0.0;
+  const double inv_speed = options.use_heuristic ? options.heuristic_weight / HeuristicSpeed(g) : 0.0;
   auto heuristic = [&](const Index3& l) { return (g.Center(l) - goal_c).norm() * inv_speed; };
   std::vector<double> key(g.speed.size(), kInf);
   MinQueue queue;
@@ -322,7 +325,7 @@ absl::StatusOr<GridSearchResult> AStar(const EsdfMap& esdf, const Vec3& start_m,
   std::vector<std::uint32_t> parent(g.speed.size(), 0);
   result.accepted_mask.assign(g.speed.size(), 0);
   const Vec3 goal_c = g.Center(e.goal);
-  const double inv_speed = options.use_heuristic ? 1.0 / HeuristicSpeed(g) : 0.0;
+  const double inv_speed = options.use_heuristic ? options.heuristic_weight / HeuristicSpeed(g) : 0.0;
   auto heuristic = [&](const Index3& l) { return (g.Center(l) - goal_c).norm() * inv_speed; };
   const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
   std::vector<double> key(g.speed.size(), kInf);

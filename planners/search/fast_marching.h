@@ -31,6 +31,11 @@ struct GridSearchOptions {
   // Drive the expansion by h(x) = |x - goal| / v (§4.2.2), v the fastest
   // speed in the window (at most v_m).
   bool use_heuristic = true;
+  // Weight w >= 1 on the heuristic (key T + w h). 1 keeps it admissible and
+  // the path's arrival time optimal; w > 1 expands far fewer voxels where
+  // eq. 4.2 keeps speeds well below v (clutter), for an arrival time at most
+  // w times the optimum (weighted A*'s bound).
+  double heuristic_weight = 1.0;
   // Replaces eq. 4.2 (tests: a uniform field). Takes the clearance in m,
   // returns a speed in (0, max_speed_mps], non-decreasing in clearance.
   std::function<double(double clearance_m)> speed_of_clearance;

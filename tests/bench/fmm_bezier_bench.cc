@@ -3,7 +3,8 @@
 // grid; random start / goal pairs at least 40 m apart; v_max 2 m/s, a_max
 // 2 m/s^2; average-speed settings 0.65, 1.0 and 1.5 m/s.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/fmm_bezier_bench
-// One benchmark per average speed (range(0) in cm/s); counters give the
+// One benchmark per average speed (range(0) in cm/s) and heuristic weight
+// (range(1)); counters give the
 // success rate, verified violations, the curve's jerk energy, length,
 // average speed and per-stage time p50/p90 in ms.
 #include <benchmark/benchmark.h>
@@ -79,6 +80,7 @@ Scenario MakeScenario(std::uint64_t seed) {
 
 void BM_Table41(benchmark::State& state) {
   const double average_speed_mps = static_cast<double>(state.range(0)) / 100.0;
+  const double heuristic_weight = static_cast<double>(state.range(1));
   std::vector<Scenario> scenarios;
   for (int m = 0; m < kMaps; ++m) scenarios.push_back(MakeScenario(static_cast<std::uint64_t>(100 + m)));
   std::map<std::string, std::vector<double>> stage_ms;
@@ -94,6 +96,7 @@ void BM_Table41(benchmark::State& state) {
         o.robot_radius_m = kRadius_m;
         o.average_speed_mps = average_speed_mps;
         o.bezier.per_axis_limits = true;  // as the thesis
+        o.search.heuristic_weight = heuristic_weight;
         o.clearance_m = [&s](const Vec3& p) { return s.tree.NearestDistance(p) - kRadius_m; };
         State start, goal;
         start.position_m = a;
@@ -140,7 +143,14 @@ void BM_Table41(benchmark::State& state) {
   }
   state.counters["esdf_build_ms_p50"] = Percentile(esdf_ms, 0.5);
 }
-BENCHMARK(BM_Table41)->Arg(65)->Arg(100)->Arg(150)->Unit(benchmark::kSecond)->Iterations(1);
+// range(1): the fast-marching heuristic weight (1: the optimal wave).
+BENCHMARK(BM_Table41)
+    ->Args({65, 1})
+    ->Args({100, 1})
+    ->Args({150, 1})
+    ->Args({100, 10})
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
 
 }  // namespace
 }  // namespace aloft

@@ -155,6 +155,26 @@ TEST(FastMarchingTest, HeuristicExpandsLessAndAgreesWithThePlainWave) {
               compared, worst, b->path.back().arrival_s, a->path.back().arrival_s);
 }
 
+TEST(FastMarchingTest, WeightedHeuristicTradesOptimalityForExpansions) {
+  EsdfMap map = ForestMap(5);
+  GridSearchOptions exact;
+  GridSearchOptions weighted;
+  weighted.heuristic_weight = 10.0;
+  const Vec3 start(1, 5, 1.5), goal(19, 5, 1.5);
+  auto a = FastMarch(map, start, goal, exact);
+  auto b = FastMarch(map, start, goal, weighted);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_EQ(b->status, GridSearchStatus::kReached);
+  EXPECT_LT(b->expanded, a->expanded / 3);
+  EXPECT_GE(b->path.back().arrival_s, a->path.back().arrival_s - 1e-9);
+  EXPECT_LE(b->path.back().arrival_s, 10.0 * a->path.back().arrival_s);
+  for (std::size_t k = 1; k < b->path.size(); ++k) EXPECT_GT(b->path[k].arrival_s, b->path[k - 1].arrival_s);
+  std::printf("weight 10: %zu vs %zu voxels, arrival %.2f vs %.2f s\n", b->expanded, a->expanded,
+              b->path.back().arrival_s, a->path.back().arrival_s);
+  weighted.heuristic_weight = 0.5;
+  EXPECT_EQ(FastMarch(map, start, goal, weighted).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(FastMarchingTest, AStarBaselineFindsAValidPath) {
   EsdfMap map = ForestMap(3);
   GridSearchOptions o;
