@@ -113,25 +113,15 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// First-order upwind solution of |grad T| = 1 / f at a voxel from the
-// accepted values of its face neighbours (the Eikonal equation 4.1).
-double SolveEikonal(const Grid& g, const std::vector<double>& T, const std::vector<std::uint8_t>& accepted,
-                    const Index3& l, std::size_t index, double f) {
-  double a[3];
-  int k = 0;
-  for (int axis = 0; axis < 3; ++axis) {
-    const std::size_t stride = g.stride[axis];
-    double best = kInf;
-    if (l[axis] > 0 && accepted[index - stride]) best = T[index - stride];
-    if (l[axis] + 1 < g.n[axis] && accepted[index + stride]) best = std::min(best, T[index + stride]);
-    if (best < kInf) a[k++] = best;
-  }
+// The first-order upwind update of the Eikonal equation 4.1 at a voxel,
+// from the accepted values a[0..k) of its face neighbours (one per axis) and
+// tau = h / f, the time to cross the voxel: the largest T with
+// sum_i max(0, T - a_i)^2 = tau^2, using more axes while T exceeds them.
+double EikonalFromSorted(double* a, int k, double tau) {
   for (int i = 1; i < k; ++i) {  // sort the (at most three) values
     for (int j = i; j > 0 && a[j] < a[j - 1]; --j) std::swap(a[j], a[j - 1]);
   }
-  const double tau = g.h / f;  // time to cross one voxel
   double t = a[0] + tau;
-  // Use more axes while the solution lies above the next neighbour value.
   for (int used = 2; used <= k && t > a[used - 1]; ++used) {
     double sum = 0.0, sum2 = 0.0;
     for (int i = 0; i < used; ++i) {
@@ -237,30 +227,35 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
   ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
   ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
   GridSearchResult result;
-  std::vector<double>& T = result.arrival_s;
-  T.assign(g.speed.size(), kInf);
-  std::vector<std::uint8_t>& accepted = result.accepted_mask;
-  accepted.assign(g.speed.size(), 0);
-  const Vec3 goal_c = g.Center(e.goal);
-  const double inv_speed = options.use_heuristic ? options.heuristic_weight / HeuristicSpeed(g) : 0.0;
-  auto heuristic = [&](const Index3& l) { return (g.Center(l) - goal_c).norm() * inv_speed; };
-  std::vector<double> key(g.speed.size(), kInf);
+  // One record per voxel, so that a neighbour's time and state share a
+  // cache line: key < 0 marks an accepted voxel.
+  constexpr double kAccepted = -1.0;
+  struct Cell {
+    double t = kInf;
+    double key = kInf;
+  };
+  std::vector<Cell> cells(g.speed.size());
+  // The heuristic in window units: |l - goal| h w / v.
+  const Eigen::Vector3d goal_l = e.goal.cast<double>();
+  const double scale = options.use_heuristic ? g.h * options.heuristic_weight / HeuristicSpeed(g) : 0.0;
+  auto heuristic = [&](const Index3& l) { return (l.cast<double>() - goal_l).norm() * scale; };
   MinQueue queue;
   const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
-  T[start_i] = 0.0;
-  key[start_i] = heuristic(e.start);
-  queue.push({key[start_i], static_cast<std::uint32_t>(start_i)});
+  cells[start_i] = {0.0, heuristic(e.start)};
+  queue.push({cells[start_i].key, static_cast<std::uint32_t>(start_i)});
   std::uint64_t pops = 0;
   result.status = GridSearchStatus::kUnreachable;
+  const double tau_h = g.h;
   while (!queue.empty()) {
     const QueueEntry top = queue.top();
     queue.pop();
-    if (accepted[top.index] || top.key != key[top.index]) continue;  // stale entry
+    Cell& c = cells[top.index];
+    if (top.key != c.key) continue;  // stale, or accepted already
     if ((++pops & 1023) == 0 && options.stop.ShouldStop(pops)) {
       result.status = GridSearchStatus::kStopped;
       break;
     }
-    accepted[top.index] = 1;
+    c.key = kAccepted;
     ++result.expanded;
     if (top.index == goal_i) {
       result.status = GridSearchStatus::kReached;
@@ -273,18 +268,31 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
         Index3 m = l;
         m[axis] += step;
         const std::size_t j = step < 0 ? top.index - g.stride[axis] : top.index + g.stride[axis];
-        if (accepted[j]) continue;
+        Cell& nj = cells[j];
+        if (nj.key == kAccepted) continue;
         const double f = g.Speed(j, m);
         if (f <= 0.0) continue;
-        const double t = SolveEikonal(g, T, accepted, m, j, f);
-        if (t < T[j]) {
-          T[j] = t;
-          key[j] = t + heuristic(m);
-          queue.push({key[j], static_cast<std::uint32_t>(j)});
+        // First-order upwind solution of |grad T| = 1 / f (eq. 4.1) from the
+        // accepted face neighbours of j, fewest axes first.
+        double a[3];
+        int k = 0;
+        for (int b = 0; b < 3; ++b) {
+          const std::size_t sb = g.stride[b];
+          double best = kInf;
+          if (m[b] > 0 && cells[j - sb].key == kAccepted) best = cells[j - sb].t;
+          if (m[b] + 1 < g.n[b] && cells[j + sb].key == kAccepted) best = std::min(best, cells[j + sb].t);
+          if (best < kInf) a[k++] = best;
+        }
+        const double t = EikonalFromSorted(a, k, tau_h / f);
+        if (t < nj.t) {
+          nj.t = t;
+          nj.key = t + heuristic(m);
+          queue.push({nj.key, static_cast<std::uint32_t>(j)});
         }
       }
     }
   }
+  auto accepted = [&](std::size_t i) { return cells[i].key == kAccepted; };
   if (result.status == GridSearchStatus::kReached) {
     // Backtracking: discrete gradient descent on the arrival time. Each
     // accepted voxel's time was solved from an accepted face neighbour with
@@ -294,7 +302,7 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
     std::size_t i = goal_i;
     while (true) {
       const Index3 l = g.Local(i);
-      reversed.push_back({esdf.window_min() + l, g.Center(l), T[i]});
+      reversed.push_back({esdf.window_min() + l, g.Center(l), cells[i].t});
       if (i == start_i) break;
       std::size_t next = i;
       for (int axis = 0; axis < 3; ++axis) {
@@ -303,13 +311,21 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
           m[axis] += step;
           if (!g.Inside(m)) continue;
           const std::size_t j = g.Linear(m);
-          if (accepted[j] && T[j] < T[next]) next = j;
+          if (accepted(j) && cells[j].t < cells[next].t) next = j;
         }
       }
       if (next == i) break;  // cannot happen (see above); never loop
       i = next;
     }
     result.path.assign(reversed.rbegin(), reversed.rend());
+  }
+  if (options.keep_arrival_field) {
+    result.arrival_s.resize(cells.size());
+    result.accepted_mask.resize(cells.size());
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      result.arrival_s[i] = accepted(i) ? cells[i].t : kInf;
+      result.accepted_mask[i] = accepted(i) ? 1 : 0;
+    }
   }
   result.seconds = Seconds(t0);
   return result;

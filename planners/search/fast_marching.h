@@ -39,6 +39,9 @@ struct GridSearchOptions {
   // Replaces eq. 4.2 (tests: a uniform field). Takes the clearance in m,
   // returns a speed in (0, max_speed_mps], non-decreasing in clearance.
   std::function<double(double clearance_m)> speed_of_clearance;
+  // Fill GridSearchResult::arrival_s and accepted_mask (a copy of the whole
+  // window's field; tests and diagnostics).
+  bool keep_arrival_field = false;
   StopCondition stop;
 };
 
@@ -58,8 +61,8 @@ struct GridSearchResult {
   std::vector<GridPathNode> path;
   std::size_t expanded = 0;  // voxels accepted
   double seconds = 0.0;
-  // Per window voxel, x fastest (window coordinates): the arrival time, or
-  // +infinity where the wave did not reach (fast marching only).
+  // With keep_arrival_field (fast marching) or always (A*): per window
+  // voxel, x fastest, the arrival time or cost, +infinity where not reached.
   std::vector<double> arrival_s;
   bool accepted(std::size_t index) const { return index < accepted_mask.size() && accepted_mask[index] != 0; }
   std::vector<std::uint8_t> accepted_mask;
