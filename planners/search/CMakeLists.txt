@@ -1,3 +1,3 @@
 aloft_library(search
-  SOURCES fast_marching.cc
+  SOURCES fast_marching.cc safe_region_rrt.cc
   DEPS aloft::map aloft::common)
