@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/pipeline/corridor_trajectory.h"
 
 namespace aloft {
 
@@ -92,60 +93,17 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
     const double scale = (length_m / o.average_speed_mps) / arrival_total_s;
     for (double& d : problem.durations_s) d *= scale;
   }
-  if (o.max_segment_speed_fraction > 0.0) {
-    for (std::size_t j = 0; j < problem.durations_s.size(); ++j) {
-      problem.durations_s[j] =
-          std::max(problem.durations_s[j], segment_m[j] / (o.max_segment_speed_fraction * o.limits.max_speed_mps));
-    }
-  }
+  FloorSegmentTimes(segment_m, o.max_segment_speed_fraction, o.limits.max_speed_mps, &problem.durations_s);
 
-  BezierCorridorOptions bo = o.bezier;
-  bo.limits = o.limits;
-  bo.solver.stop = o.stop;  // the deadline reaches the solver's iterations
-  BezierCorridorResult curve;
-  for (int attempt = 0;; ++attempt) {
-    const auto t0 = Clock::now();
-    ALOFT_ASSIGN_OR_RETURN(curve, SolveBezierCorridor(problem, bo));
-    r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), Since(t0)});
-    r.solver.push_back({"conic", solver::ToString(curve.summary.status), curve.summary.iterations,
-                        curve.summary.primal_objective, curve.summary.solve_seconds});
-    if (curve.status != BezierCorridorStatus::kInfeasible || attempt >= o.max_time_stretches) break;
-    if (o.stop.ShouldStop()) break;
-    for (double& d : problem.durations_s) d *= o.stretch_factor;
-  }
-  if (curve.status == BezierCorridorStatus::kInfeasible) {
-    r.outcome = Outcome::kInfeasible;
-    r.reason = absl::StrFormat("%s; %d time stretches of x%.2f did not help", curve.reason, o.max_time_stretches,
-                               o.stretch_factor);
-    return plan;
-  }
-  if (curve.status != BezierCorridorStatus::kSolved) {
-    r.outcome = curve.summary.status == solver::ConicStatus::kStopped ? Outcome::kBestEffortTimeout
-                                                                       : Outcome::kInfeasible;
-    r.reason = curve.reason;
-    return plan;
-  }
-  plan.bezier = curve.pieces;
-  r.trajectory = ToPolynomial(curve.pieces);
-
-  const auto t0 = Clock::now();
-  VerifyOptions v;
-  v.limits = o.limits;
-  v.per_axis_limits = bo.per_axis_limits && !bo.norm_limits;
-  v.continuity_order = std::min(bo.continuity_order < 0 ? bo.minimize_derivative - 1 : bo.continuity_order,
-                                bo.order - 1);
-  v.corridor = problem.regions;
-  v.clearance_m = o.clearance_m;
-  r.verification = Verify(r.trajectory, v);
-  r.timings.push_back({"verify", Since(t0)});
-  if (r.verification.passed) {
-    r.outcome = Outcome::kSuccess;
-    r.reason = absl::StrFormat("verified: %d boxes, %.2f s, %.2f m", c.boxes.size(), r.verification.duration_s,
-                               r.verification.length_m);
-  } else {
-    r.outcome = Outcome::kVerificationFailed;
-    r.reason = r.verification.violations.empty() ? "verification failed" : r.verification.violations.front();
-  }
+  CorridorTrajectoryOptions to;
+  to.limits = o.limits;
+  to.bezier = o.bezier;
+  to.max_time_stretches = o.max_time_stretches;
+  to.stretch_factor = o.stretch_factor;
+  to.clearance_m = o.clearance_m;
+  to.stop = o.stop;
+  ALOFT_ASSIGN_OR_RETURN(plan.bezier,
+                         SolveAndVerifyCorridor(std::move(problem), to, absl::StrFormat("%d boxes", c.boxes.size()), &r));
   return plan;
 }
 

@@ -1,0 +1,79 @@
+#include "planners/pipeline/corridor_trajectory.h"
+
+#include <algorithm>
+#include <chrono>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+
+namespace aloft {
+
+namespace {
+
+double Since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+void FloorSegmentTimes(const std::vector<double>& lengths_m, double fraction, double max_speed_mps,
+                       std::vector<double>* durations_s) {
+  if (!(fraction > 0.0)) return;
+  for (std::size_t j = 0; j < durations_s->size() && j < lengths_m.size(); ++j) {
+    (*durations_s)[j] = std::max((*durations_s)[j], lengths_m[j] / (fraction * max_speed_mps));
+  }
+}
+
+absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorProblem problem,
+                                                                const CorridorTrajectoryOptions& o,
+                                                                const std::string& what, PlanResult* result) {
+  PlanResult& r = *result;
+  BezierCorridorOptions bo = o.bezier;
+  bo.limits = o.limits;
+  bo.solver.stop = o.stop;  // the deadline reaches the solver's iterations
+  BezierCorridorResult curve;
+  for (int attempt = 0;; ++attempt) {
+    const auto t0 = std::chrono::steady_clock::now();
+    ALOFT_ASSIGN_OR_RETURN(curve, SolveBezierCorridor(problem, bo));
+    r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), Since(t0)});
+    r.solver.push_back({"conic", solver::ToString(curve.summary.status), curve.summary.iterations,
+                        curve.summary.primal_objective, curve.summary.solve_seconds});
+    if (curve.status != BezierCorridorStatus::kInfeasible || attempt >= o.max_time_stretches) break;
+    if (o.stop.ShouldStop()) break;
+    for (double& d : problem.durations_s) d *= o.stretch_factor;
+  }
+  if (curve.status == BezierCorridorStatus::kInfeasible) {
+    r.outcome = Outcome::kInfeasible;
+    r.reason = absl::StrFormat("%s; %d time stretches of x%.2f did not help", curve.reason, o.max_time_stretches,
+                               o.stretch_factor);
+    return std::vector<BezierPiece>{};
+  }
+  if (curve.status != BezierCorridorStatus::kSolved) {
+    r.outcome = curve.summary.status == solver::ConicStatus::kStopped ? Outcome::kBestEffortTimeout
+                                                                       : Outcome::kInfeasible;
+    r.reason = curve.reason;
+    return std::vector<BezierPiece>{};
+  }
+  r.trajectory = ToPolynomial(curve.pieces);
+  const auto t0 = std::chrono::steady_clock::now();
+  VerifyOptions v;
+  v.limits = o.limits;
+  v.per_axis_limits = bo.per_axis_limits && !bo.norm_limits;
+  v.continuity_order =
+      std::min(bo.continuity_order < 0 ? bo.minimize_derivative - 1 : bo.continuity_order, bo.order - 1);
+  v.corridor = problem.regions;
+  v.clearance_m = o.clearance_m;
+  r.verification = Verify(r.trajectory, v);
+  r.timings.push_back({"verify", Since(t0)});
+  if (r.verification.passed) {
+    r.outcome = Outcome::kSuccess;
+    r.reason = absl::StrFormat("verified: %s, %.2f s, %.2f m", what, r.verification.duration_s,
+                               r.verification.length_m);
+  } else {
+    r.outcome = Outcome::kVerificationFailed;
+    r.reason = r.verification.violations.empty() ? "verification failed" : r.verification.violations.front();
+  }
+  return curve.pieces;
+}
+
+}  // namespace aloft

@@ -1,0 +1,40 @@
+// The back end shared by the corridor planners (ch. 4 cubes, ch. 5 spheres):
+// time allocation floors, the Bézier program with uniform time stretches
+// when it is infeasible, and the independent verification.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/stop_condition.h"
+#include "planners/optimize/bezier_corridor.h"
+#include "planners/pipeline/planner.h"
+
+namespace aloft {
+
+struct CorridorTrajectoryOptions {
+  Limits limits;
+  BezierCorridorOptions bezier;  // its limits are replaced by `limits`
+  int max_time_stretches = 3;
+  double stretch_factor = 1.5;
+  std::function<double(const Vec3&)> clearance_m;  // unset: not verified
+  StopCondition stop;
+};
+
+// Raises each duration to at least length / (fraction * max_speed): no
+// segment is asked to go faster than that on its straight length.
+void FloorSegmentTimes(const std::vector<double>& lengths_m, double fraction, double max_speed_mps,
+                       std::vector<double>* durations_s);
+
+// Solves `problem`, stretching all times when it is infeasible, verifies the
+// curve against the corridor, limits, continuity and clearance, and fills
+// the outcome, reason (prefixed by `what` on success), trajectory, timings,
+// solver reports and verification of `result`. Returns the Bézier pieces
+// (empty when there is no trajectory).
+absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorProblem problem,
+                                                                const CorridorTrajectoryOptions& options,
+                                                                const std::string& what, PlanResult* result);
+
+}  // namespace aloft

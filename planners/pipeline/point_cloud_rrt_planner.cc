@@ -1,0 +1,67 @@
+#include "planners/pipeline/point_cloud_rrt_planner.h"
+
+#include <chrono>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+#include "planners/pipeline/corridor_trajectory.h"
+
+namespace aloft {
+
+absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const State& start, const State& goal,
+                                                    const PointCloudRrtPlannerOptions& o, Rng& rng) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  PointCloudRrtPlan plan;
+  PlanResult& r = plan.result;
+  SafeRegionRrtOptions ro = o.rrt;
+  ro.margin_m = o.robot_radius_m + o.safety_margin_m;
+  ro.stop = o.stop;
+  const auto t0 = std::chrono::steady_clock::now();
+  ALOFT_ASSIGN_OR_RETURN(plan.tree, PlanSafeRegionRrt(map, start.position_m, goal.position_m, ro, rng));
+  r.timings.push_back({"safe_region_rrt",
+                       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+  if (!plan.tree.reached) {
+    r.outcome = o.stop.ShouldStop() ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
+    r.reason = absl::StrFormat("no sphere corridor to the goal after %d iterations (%d spheres)",
+                               plan.tree.iterations, plan.tree.tree.size());
+    return plan;
+  }
+  const std::vector<Sphere>& spheres = plan.tree.corridor;
+  // Waypoints: the start, the middle of each overlap (on the centre line,
+  // at the plane where the two sphere surfaces meet), the goal.
+  std::vector<Vec3> way = {start.position_m};
+  for (std::size_t j = 0; j + 1 < spheres.size(); ++j) {
+    const Vec3 a = spheres[j].center_m, b = spheres[j + 1].center_m;
+    const double d = (b - a).norm();
+    const double x = (d * d + spheres[j].radius_m * spheres[j].radius_m -
+                      spheres[j + 1].radius_m * spheres[j + 1].radius_m) / (2.0 * d);
+    way.push_back(a + (b - a) * (x / d));
+  }
+  way.push_back(goal.position_m);
+  BezierCorridorProblem problem;
+  problem.start = start;
+  problem.goal = goal;
+  std::vector<double> lengths;
+  for (std::size_t j = 0; j < spheres.size(); ++j) {
+    problem.regions.push_back(spheres[j]);
+    lengths.push_back((way[j + 1] - way[j]).norm());
+    // Average-speed allocation (§5.5.2), with a floor for very short legs.
+    problem.durations_s.push_back(std::max(lengths.back() / o.average_speed_mps, 0.1));
+  }
+  FloorSegmentTimes(lengths, o.max_segment_speed_fraction, o.limits.max_speed_mps, &problem.durations_s);
+  CorridorTrajectoryOptions to;
+  to.limits = o.limits;
+  to.bezier = o.bezier;
+  to.max_time_stretches = o.max_time_stretches;
+  to.stretch_factor = o.stretch_factor;
+  const double radius_m = o.robot_radius_m;
+  to.clearance_m = [&map, radius_m](const Vec3& p) { return map.NearestDistance(p) - radius_m; };
+  to.stop = o.stop;
+  ALOFT_ASSIGN_OR_RETURN(plan.bezier, SolveAndVerifyCorridor(std::move(problem), to,
+                                                             absl::StrFormat("%d spheres", spheres.size()), &r));
+  return plan;
+}
+
+}  // namespace aloft

@@ -1,0 +1,46 @@
+// The planner of thesis ch. 5 on a point cloud: a safe-region RRT* sphere
+// corridor on the kd-tree, then a minimum-jerk Bézier curve with every
+// control point in its sphere (the SOCP of eq. 5.19), timed by the average
+// speed over the corridor (§5.5.2), and the independent verifier.
+#pragma once
+
+#include <functional>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/rng.h"
+#include "planners/map/kd_tree.h"
+#include "planners/optimize/bezier_corridor.h"
+#include "planners/pipeline/planner.h"
+#include "planners/search/safe_region_rrt.h"
+
+namespace aloft {
+
+struct PointCloudRrtPlannerOptions {
+  Limits limits;
+  double robot_radius_m = 0.3;
+  // Extra distance kept from the points beyond the robot radius (the sphere
+  // radii are the nearest distance minus both).
+  double safety_margin_m = 0.05;
+  SafeRegionRrtOptions rrt;  // its margin is replaced by the two above
+  BezierCorridorOptions bezier;
+  double average_speed_mps = 1.0;
+  double max_segment_speed_fraction = 0.6;  // as in FmmBezierPlannerOptions
+  int max_time_stretches = 3;
+  double stretch_factor = 1.5;
+  StopCondition stop;
+};
+
+struct PointCloudRrtPlan {
+  PlanResult result;
+  SafeRegionRrtResult tree;
+  std::vector<BezierPiece> bezier;
+};
+
+// Errors as PlanSafeRegionRrt's; no corridor within the budget is outcome
+// NO_PATH, an infeasible curve INFEASIBLE. Clearance is verified against
+// the same kd-tree.
+absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const State& start, const State& goal,
+                                                    const PointCloudRrtPlannerOptions& options, Rng& rng);
+
+}  // namespace aloft

@@ -1,0 +1,84 @@
+#include "planners/pipeline/point_cloud_rrt_planner.h"
+
+#include <gtest/gtest.h>
+
+#include "planners/map/forest.h"
+
+namespace aloft {
+namespace {
+
+State At(const Vec3& p) {
+  State s;
+  s.position_m = p;
+  return s;
+}
+
+PointCloudRrtPlannerOptions Options() {
+  PointCloudRrtPlannerOptions o;
+  o.limits.max_speed_mps = 2.0;
+  o.limits.max_acceleration_mps2 = 2.0;
+  o.robot_radius_m = 0.25;
+  o.rrt.bounds = {Vec3(0, 0, 0.3), Vec3(30, 12, 3.7)};
+  o.bezier.norm_limits = true;
+  o.bezier.per_axis_limits = false;
+  return o;
+}
+
+TEST(PointCloudRrtPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
+  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+    ForestOptions fo;
+    fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
+    fo.pillar_count = 80;
+    fo.max_height_m = 4.0;
+    fo.surface_spacing_m = 0.15;
+    fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(1.5, 6, 1.5)};
+    fo.keep_clear_m = 0.8;
+    Rng forest_rng(seed);
+    const Forest forest = GenerateForest(fo, forest_rng);
+    const KdTree map(forest.cloud);
+    // A free goal near the far end.
+    Vec3 goal(29, 6, 1.5);
+    for (double y = 6; y < 12 && map.NearestDistance(goal) < 0.8; y += 0.25) goal.y() = y;
+    Rng rng(seed + 100);
+    auto plan = PlanPointCloudRrt(map, At(Vec3(1, 6, 1.5)), At(goal), Options(), rng);
+    ASSERT_TRUE(plan.ok()) << plan.status();
+    const PlanResult& r = plan->result;
+    ASSERT_EQ(r.outcome, Outcome::kSuccess) << "seed " << seed << ": " << r.reason;
+    EXPECT_TRUE(r.verification.passed);
+    EXPECT_TRUE(r.verification.violations.empty());
+    EXPECT_TRUE(r.verification.corridor_checked);
+    EXPECT_LE(r.verification.max_corridor_violation_m, 1e-6);
+    EXPECT_TRUE(r.verification.clearance_checked);
+    EXPECT_GE(r.verification.min_clearance_m, 0.0);
+    EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
+    EXPECT_LE(r.verification.max_acceleration_mps2, 2.0 * (1 + 1e-6));
+    EXPECT_EQ(plan->bezier.size(), plan->tree.corridor.size());
+  }
+}
+
+TEST(PointCloudRrtPlannerTest, EnclosedGoalIsNoPath) {
+  // A closed box of points around the goal.
+  std::vector<Point3f> cloud;
+  for (float a = 0.0f; a <= 2.0f; a += 0.1f) {
+    for (float b = 0.0f; b <= 2.0f; b += 0.1f) {
+      for (const float face : {0.0f, 2.0f}) {
+        cloud.emplace_back(10 + face, 5 + a, 1 + b);
+        cloud.emplace_back(10 + a, 5 + face, 1 + b);
+        cloud.emplace_back(10 + a, 5 + b, 1 + face);
+      }
+    }
+  }
+  const KdTree map(cloud);
+  PointCloudRrtPlannerOptions o = Options();
+  o.rrt.max_iterations = 3000;
+  Rng rng(1);
+  auto plan = PlanPointCloudRrt(map, At(Vec3(2, 2, 2)), At(Vec3(11, 6, 2)), o, rng);
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->result.outcome, Outcome::kNoPath);
+  EXPECT_EQ(plan->tree.iterations, 3000);
+  EXPECT_GT(plan->tree.tree.size(), 20u);
+  EXPECT_TRUE(plan->result.trajectory.pieces().empty());
+}
+
+}  // namespace
+}  // namespace aloft
