@@ -14,6 +14,7 @@
 #include "planners/optimize/time_optimal.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
 #include "planners/pipeline/min_snap_planner.h"
+#include "planners/pipeline/point_cloud_rrt_planner.h"
 #include "server/convert.h"
 
 namespace aloft::server {
@@ -208,6 +209,51 @@ absl::Status PlanFmmBezierTask(const v1::PlanTrajectoryRequest& req, const Sessi
                                               params, maps));
   options.stop = stop;
   ALOFT_ASSIGN_OR_RETURN(const FmmBezierPlan plan, PlanFmmBezier(*maps.esdf, start, goal, options));
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  if (!plan.result.trajectory.empty()) {
+    convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
+    if (req.include_native()) convert::ToProto(plan.bezier, resp->mutable_trajectory());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
+                                  Rng& rng, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
+  const SessionParams& params = session.params();
+  const KdTree* map = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
+  if (map->empty()) {
+    return absl::FailedPreconditionError("planner POINT_CLOUD_RRT needs points: upload a cloud first");
+  }
+  const State start = convert::FromProto(req.start());
+  const State goal = convert::FromProto(req.goal());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", start.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal", goal.position_m, params.bounds));
+  const v1::PointCloudRrtOptions& ro = req.point_cloud_rrt();
+  PointCloudRrtPlannerOptions o;
+  o.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  o.robot_radius_m = params.robot_radius_m;
+  o.bezier.order = ro.order() == 0 ? 6 : ro.order();
+  if (o.bezier.order < 3 || o.bezier.order > 15) {
+    return absl::InvalidArgumentError(absl::StrFormat("point_cloud_rrt.order must be in [3, 15], got %d", ro.order()));
+  }
+  ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.average_speed_mps", ro.average_speed_mps()));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.safety_margin_m", ro.safety_margin_m()));
+  if (ro.average_speed_mps() < 0 || ro.safety_margin_m() < 0 || ro.max_iterations() < 0 ||
+      ro.max_iterations() > 1'000'000) {
+    return absl::InvalidArgumentError(
+        "point_cloud_rrt: average_speed_mps and safety_margin_m must be >= 0, max_iterations in [0, 1000000]");
+  }
+  if (ro.average_speed_mps() > 0) o.average_speed_mps = ro.average_speed_mps();
+  if (ro.safety_margin_m() > 0) o.safety_margin_m = ro.safety_margin_m();
+  if (ro.max_iterations() > 0) o.rrt.max_iterations = ro.max_iterations();
+  o.bezier.per_axis_limits = ro.per_axis_limits();
+  o.bezier.norm_limits = !ro.per_axis_limits();
+  o.rrt.bounds = params.bounds;
+  o.stop = stop;
+  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, start, goal, o, rng));
   convert::ToProto(plan.result, resp->mutable_envelope());
   if (!plan.result.trajectory.empty()) {
     convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
@@ -837,12 +883,14 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
       return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
                        Unimplemented("planner GRADIENT (thesis ch. 3)"));
     case v1::POINT_CLOUD_RRT:
-      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
-                       Unimplemented("planner POINT_CLOUD_RRT (thesis ch. 5)"));
+      return OnSession(ctx, "PlanTrajectory", req->session_id(),
+                       [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
+                         return PlanPointCloudRrtTask(*req, session, maps, rng, stop, resp);
+                       });
     default:
       return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
                        absl::InvalidArgumentError(absl::StrFormat(
-                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS, FMM_BEZIER", req->planner())));
+                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS, FMM_BEZIER, POINT_CLOUD_RRT", req->planner())));
   }
   return OnSession(ctx, "PlanTrajectory", req->session_id(),
                    [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {

@@ -724,6 +724,29 @@ TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
   EXPECT_GT(cresp.path_m_size(), 50);
 }
 
+TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
+  const std::string id = ForestSession(*client_, 13);
+  v1::PlanTrajectoryRequest req;
+  req.set_session_id(id);
+  req.set_planner(v1::POINT_CLOUD_RRT);
+  req.set_include_native(true);
+  Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
+  Set(req.mutable_goal()->mutable_position_m(), 19, 10, 1.5);
+  auto resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  const v1::PlanResponseEnvelope& env = resp->envelope();
+  ASSERT_EQ(env.outcome(), v1::SUCCESS) << env.reason();
+  EXPECT_TRUE(env.verification().passed());
+  EXPECT_EQ(env.verification().violations_size(), 0);
+  EXPECT_TRUE(env.verification().clearance_checked());
+  EXPECT_GE(env.verification().min_clearance_m(), 0.0);
+  EXPECT_LE(env.verification().max_speed_mps(), 2.0 * (1 + 1e-6));
+  EXPECT_EQ(resp->trajectory().bezier_size(), resp->trajectory().pieces_size());
+  // A session without points says so.
+  req.set_session_id(NewSession());
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kFailedPrecondition, "points");
+}
+
 TEST_F(ContractTest, FmmBezierBadInputAndNoPath) {
   Forest forest;
   const std::string id = ForestSession(*client_, 12, &forest);
