@@ -156,11 +156,28 @@ int RunMission(client::Client& client, const Args& args) {
   for (const auto& t : aenv.timings()) fmm_timings += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
   std::cout << "  timings    " << fmm_timings << "\n";
 
+  // And with the ch. 5 planner, directly on the point cloud.
+  v1::PlanTrajectoryRequest rrt = fmm;
+  rrt.set_planner(v1::POINT_CLOUD_RRT);
+  auto spheres = session->Plan(rrt);
+  if (!spheres.ok()) return Fail("PlanTrajectory(POINT_CLOUD_RRT)", spheres.status());
+  const v1::PlanResponseEnvelope& renv = spheres->envelope();
+  const v1::VerificationReport& rrep = renv.verification();
+  std::cout << absl::StrFormat("rrt+bezier   %s: %s\n", v1::Outcome_Name(renv.outcome()), renv.reason());
+  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2, min clearance %.3f m, "
+                               "passed %s\n",
+                               rrep.max_speed_mps(), rrep.max_acceleration_mps2(), rrep.min_clearance_m(),
+                               rrep.passed() ? "yes" : "NO");
+  std::string rrt_timings;
+  for (const auto& t : renv.timings()) rrt_timings += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
+  std::cout << "  timings    " << rrt_timings << "\n";
+
   if (!args.Has("keep-session")) {
     if (absl::Status s = session->Delete(); !s.ok()) return Fail("DeleteSession", s);
   }
   const bool ok = env.outcome() == v1::SUCCESS && rep.passed() && fast->envelope().outcome() == v1::SUCCESS &&
-                  frep.passed() && aenv.outcome() == v1::SUCCESS && arep.passed();
+                  frep.passed() && aenv.outcome() == v1::SUCCESS && arep.passed() && renv.outcome() == v1::SUCCESS &&
+                  rrep.passed();
   std::cout << (ok ? "mission      OK: verified trajectory\n" : "mission      FAILED\n");
   return ok ? 0 : 1;
 }
