@@ -19,3 +19,7 @@ aloft_warnings(map_bench)
 add_executable(fmm_bezier_bench fmm_bezier_bench.cc)
 target_link_libraries(fmm_bezier_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
 aloft_warnings(fmm_bezier_bench)
+
+add_executable(point_cloud_rrt_bench point_cloud_rrt_bench.cc)
+target_link_libraries(point_cloud_rrt_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
+aloft_warnings(point_cloud_rrt_bench)

@@ -1,0 +1,100 @@
+// The setup of thesis tables 5.1-5.2, reduced: the forest-pointcloud family
+// (DESIGN §7: 100 x 100 x 10 m, 600 pillars 0.6-3.2 m wide, 1-10 m tall),
+// 10 seeded maps x 10 random goals at least 40 m from the start, one tree
+// per plan (the thesis grew 500 per map), v 2 m/s and a 2 m/s^2 per axis,
+// average speed 1 m/s for the allocation. Counters: success rates (path,
+// trajectory), verified violations, path and trajectory time p50/p90,
+// length, spheres per corridor.
+//   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/point_cloud_rrt_bench
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <vector>
+
+#include "planners/map/forest.h"
+#include "planners/map/kd_tree.h"
+#include "planners/pipeline/point_cloud_rrt_planner.h"
+
+namespace aloft {
+namespace {
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
+  return v[std::min(i, v.size() - 1)];
+}
+
+void BM_Tables51to52(benchmark::State& state) {
+  std::vector<double> path_ms, traj_ms, length, spheres;
+  int plans = 0, paths = 0, trajectories = 0, violations = 0;
+  for (auto _ : state) {
+    for (int m = 0; m < 10; ++m) {
+      ForestOptions fo;
+      fo.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 10)};
+      fo.pillar_count = 600;
+      fo.min_width_m = 0.6;
+      fo.max_width_m = 3.2;
+      fo.min_height_m = 1.0;
+      fo.max_height_m = 10.0;
+      fo.surface_spacing_m = 0.2;
+      Rng forest_rng(static_cast<std::uint64_t>(200 + m));
+      const Forest forest = GenerateForest(fo, forest_rng);
+      const KdTree map(forest.cloud);
+      Rng rng(static_cast<std::uint64_t>(300 + m));
+      auto free_point = [&]() {
+        while (true) {
+          const Vec3 p = rng.UniformInBox({Vec3(2, 2, 1), Vec3(98, 98, 4)});
+          if (map.NearestDistance(p) >= 0.8) return p;
+        }
+      };
+      const Vec3 start = free_point();
+      for (int k = 0; k < 10; ++k) {
+        Vec3 goal = free_point();
+        while ((goal - start).norm() < 40.0) goal = free_point();
+        PointCloudRrtPlannerOptions o;
+        o.limits.max_speed_mps = 2.0;
+        o.limits.max_acceleration_mps2 = 2.0;
+        o.robot_radius_m = 0.3;
+        o.average_speed_mps = 1.0;
+        o.bezier.per_axis_limits = true;  // as the thesis
+        o.rrt.bounds = {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};
+        o.stop = StopCondition::Timeout(std::chrono::milliseconds(500));
+        State s, g;
+        s.position_m = start;
+        g.position_m = goal;
+        ++plans;
+        auto plan = PlanPointCloudRrt(map, s, g, o, rng);
+        if (!plan.ok()) continue;
+        const PlanResult& r = plan->result;
+        for (const StageTiming& t : r.timings) {
+          if (t.stage == "safe_region_rrt") path_ms.push_back(1e3 * t.seconds);
+          if (t.stage.rfind("bezier_qp", 0) == 0) traj_ms.push_back(1e3 * t.seconds);
+        }
+        if (!plan->tree.reached) continue;
+        ++paths;
+        spheres.push_back(static_cast<double>(plan->tree.corridor.size()));
+        if (!r.trajectory.empty() && !r.verification.passed) ++violations;
+        if (r.outcome != Outcome::kSuccess) continue;
+        ++trajectories;
+        length.push_back(r.verification.length_m);
+      }
+    }
+  }
+  state.counters["plans"] = plans;
+  state.counters["path_success_pct"] = 100.0 * paths / std::max(1, plans);
+  state.counters["trajectory_success_pct"] = 100.0 * trajectories / std::max(1, plans);
+  state.counters["verified_violations"] = violations;
+  state.counters["path_ms_p50"] = Percentile(path_ms, 0.5);
+  state.counters["path_ms_p90"] = Percentile(path_ms, 0.9);
+  state.counters["trajectory_ms_p50"] = Percentile(traj_ms, 0.5);
+  state.counters["trajectory_ms_p90"] = Percentile(traj_ms, 0.9);
+  state.counters["length_m_p50"] = Percentile(length, 0.5);
+  state.counters["spheres_p50"] = Percentile(spheres, 0.5);
+}
+BENCHMARK(BM_Tables51to52)->Unit(benchmark::kSecond)->Iterations(1);
+
+}  // namespace
+}  // namespace aloft
