@@ -28,7 +28,27 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
                                plan.tree.iterations, plan.tree.tree.size());
     return plan;
   }
-  const std::vector<Sphere>& spheres = plan.tree.corridor;
+  // Shortcut the chain: from each sphere, jump to the farthest later one it
+  // overlaps by at least min_overlap_m (the chain stays connected, holds
+  // the start and the goal, and has fewer, larger joints for the curve).
+  std::vector<Sphere> spheres;
+  {
+    const std::vector<Sphere>& chain = plan.tree.corridor;
+    std::size_t i = 0;
+    spheres.push_back(chain[0]);
+    while (i + 1 < chain.size()) {
+      std::size_t next = i + 1;
+      for (std::size_t k = chain.size() - 1; k > i + 1; --k) {
+        const double depth = chain[i].radius_m + chain[k].radius_m - (chain[k].center_m - chain[i].center_m).norm();
+        if (depth >= o.min_overlap_m) {
+          next = k;
+          break;
+        }
+      }
+      spheres.push_back(chain[next]);
+      i = next;
+    }
+  }
   // Waypoints: the start, the middle of each overlap (on the centre line,
   // at the plane where the two sphere surfaces meet), the goal.
   std::vector<Vec3> way = {start.position_m};
@@ -59,6 +79,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   const double radius_m = o.robot_radius_m;
   to.clearance_m = [&map, radius_m](const Vec3& p) { return map.NearestDistance(p) - radius_m; };
   to.stop = o.stop;
+  plan.corridor = spheres;
   ALOFT_ASSIGN_OR_RETURN(plan.bezier, SolveAndVerifyCorridor(std::move(problem), to,
                                                              absl::StrFormat("%d spheres", spheres.size()), &r));
   return plan;

@@ -23,6 +23,9 @@ struct PointCloudRrtPlannerOptions {
   // radii are the nearest distance minus both).
   double safety_margin_m = 0.05;
   SafeRegionRrtOptions rrt;  // its margin is replaced by the two above
+  // The tree's sphere chain is shortcut to spheres that overlap by at least
+  // this much (fewer segments and roomier joints for the curve).
+  double min_overlap_m = 0.2;
   BezierCorridorOptions bezier;
   double average_speed_mps = 1.0;
   double max_segment_speed_fraction = 0.6;  // as in FmmBezierPlannerOptions
@@ -33,7 +36,8 @@ struct PointCloudRrtPlannerOptions {
 
 struct PointCloudRrtPlan {
   PlanResult result;
-  SafeRegionRrtResult tree;
+  SafeRegionRrtResult tree;        // tree.corridor: the chain before shortcutting
+  std::vector<Sphere> corridor;    // the spheres the curve was fitted in
   std::vector<BezierPiece> bezier;
 };
 

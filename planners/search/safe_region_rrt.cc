@@ -35,9 +35,11 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
   ALOFT_RETURN_IF_ERROR(CheckFinite("bounds.max_m", o.bounds.max_m));
   if (o.bounds.IsEmpty()) return absl::InvalidArgumentError("the sampling bounds are empty");
   if (!(o.margin_m >= 0.0 && o.min_radius_m > 0.0 && o.max_radius_m >= o.min_radius_m && o.goal_bias >= 0.0 &&
-        o.goal_bias <= 1.0 && o.max_nodes > 0 && o.max_iterations > 0 && o.refine_iterations >= 0)) {
+        o.goal_bias <= 1.0 && o.max_nodes > 0 && o.max_iterations > 0 && o.refine_iterations >= 0 &&
+        o.min_overlap_m >= 0.0 && o.min_overlap_m <= o.min_radius_m)) {
     return absl::InvalidArgumentError(
-        "need margin >= 0, 0 < min_radius <= max_radius, goal_bias in [0, 1] and positive node and iteration caps");
+        "need margin >= 0, 0 < min_radius <= max_radius, 0 <= min_overlap <= min_radius, goal_bias in [0, 1] and "
+        "positive node and iteration caps");
   }
   auto radius_at = [&](const Vec3& p) { return std::min(map.NearestDistance(p) - o.margin_m, o.max_radius_m); };
   for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", start_m}, {"goal", goal_m}}) {
@@ -97,7 +99,7 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
     for (std::size_t i = 0; i < tree.size(); ++i) {
       const double d = (tree[i].sphere.center_m - center).norm();
       if (d + radius <= tree[i].sphere.radius_m) redundant = true;  // inside an existing sphere
-      if (d >= tree[i].sphere.radius_m + radius) continue;
+      if (d >= tree[i].sphere.radius_m + radius - o.min_overlap_m) continue;
       near.push_back(static_cast<int>(i));
       if (tree[i].cost_m + d < parent_cost) {
         parent_cost = tree[i].cost_m + d;

@@ -29,6 +29,12 @@ struct SafeRegionRrtOptions {
   double margin_m = 0.3;        // robot radius plus safety margin
   double min_radius_m = 0.1;    // smaller spheres are not added
   double max_radius_m = 3.0;    // radii are capped here
+  // Two spheres connect only when they overlap at least this deep (sum of
+  // radii minus centre distance; 0: any overlap). At most min_radius_m (a
+  // new sphere on its nearest's surface overlaps it by its own radius).
+  // Demanding 0.1 m lengthened the chains and lowered the curve's success on
+  // the forest benchmark (59 % -> 30 %), so it is off by default.
+  double min_overlap_m = 0.0;
   double goal_bias = 0.1;       // probability of sampling the goal
   int max_nodes = 3000;
   int max_iterations = 20000;

@@ -52,7 +52,13 @@ TEST(PointCloudRrtPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
     EXPECT_GE(r.verification.min_clearance_m, 0.0);
     EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
     EXPECT_LE(r.verification.max_acceleration_mps2, 2.0 * (1 + 1e-6));
-    EXPECT_EQ(plan->bezier.size(), plan->tree.corridor.size());
+    EXPECT_EQ(plan->bezier.size(), plan->corridor.size());
+    EXPECT_LE(plan->corridor.size(), plan->tree.corridor.size());
+    for (std::size_t j = 0; j + 1 < plan->corridor.size(); ++j) {
+      const Sphere& a = plan->corridor[j];
+      const Sphere& b = plan->corridor[j + 1];
+      EXPECT_LT((a.center_m - b.center_m).norm(), a.radius_m + b.radius_m) << j;
+    }
   }
 }
 

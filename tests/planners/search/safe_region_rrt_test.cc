@@ -91,6 +91,17 @@ TEST(SafeRegionRrtTest, SeededRunsRepeatAndBadInputIsRefused) {
   const Vec3 on_point = forest.cloud.front().cast<double>();
   EXPECT_EQ(PlanSafeRegionRrt(tree, on_point, goal, Options(), c).status().code(),
             absl::StatusCode::kFailedPrecondition);
+  // A required overlap makes every edge at least that deep.
+  SafeRegionRrtOptions deep = Options();
+  deep.min_overlap_m = 0.1;
+  Rng d(3);
+  auto rd = PlanSafeRegionRrt(tree, start, goal, deep, d);
+  ASSERT_TRUE(rd.ok());
+  for (const SafeRegionNode& n : rd->tree) {
+    if (n.parent < 0) continue;
+    const SafeRegionNode& p = rd->tree[static_cast<std::size_t>(n.parent)];
+    EXPECT_LE((n.sphere.center_m - p.sphere.center_m).norm(), n.sphere.radius_m + p.sphere.radius_m - 0.1 + 1e-9);
+  }
   SafeRegionRrtOptions bad = Options();
   bad.min_radius_m = 0.0;
   EXPECT_EQ(PlanSafeRegionRrt(tree, start, goal, bad, c).status().code(),
