@@ -1,6 +1,8 @@
 #include "planners/pipeline/point_cloud_rrt_planner.h"
 
+#include <algorithm>
 #include <chrono>
+#include <limits>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -24,8 +26,14 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
   if (!plan.tree.reached) {
     r.outcome = o.stop.ShouldStop() ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
-    r.reason = absl::StrFormat("no sphere corridor to the goal after %d iterations (%d spheres)",
-                               plan.tree.iterations, plan.tree.tree.size());
+    // The best partial progress: how close the tree's spheres came.
+    double closest_m = std::numeric_limits<double>::infinity();
+    for (const SafeRegionNode& n : plan.tree.tree) {
+      closest_m = std::min(closest_m, (goal.position_m - n.sphere.center_m).norm() - n.sphere.radius_m);
+    }
+    r.reason = absl::StrFormat(
+        "no sphere corridor to the goal after %d iterations (%d spheres); the closest sphere ends %.2f m from it",
+        plan.tree.iterations, plan.tree.tree.size(), closest_m);
     return plan;
   }
   // Shortcut the chain: from each sphere, jump to the farthest later one it

@@ -1,5 +1,7 @@
 #include "planners/pipeline/point_cloud_rrt_planner.h"
 
+#include <string>
+
 #include <gtest/gtest.h>
 
 #include "planners/map/forest.h"
@@ -82,6 +84,7 @@ TEST(PointCloudRrtPlannerTest, EnclosedGoalIsNoPath) {
   ASSERT_TRUE(plan.ok()) << plan.status();
   EXPECT_EQ(plan->result.outcome, Outcome::kNoPath);
   EXPECT_EQ(plan->tree.iterations, 3000);
+  EXPECT_NE(plan->result.reason.find("closest sphere ends"), std::string::npos) << plan->result.reason;
   EXPECT_GT(plan->tree.tree.size(), 20u);
   EXPECT_TRUE(plan->result.trajectory.pieces().empty());
 }
