@@ -29,6 +29,9 @@ struct PointCloudRrtPlannerOptions {
   BezierCorridorOptions bezier;
   double average_speed_mps = 1.0;
   double max_segment_speed_fraction = 0.6;  // as in FmmBezierPlannerOptions
+  // Each leg also gets at least 2 sqrt(length / (fraction a_max)): the time
+  // to cover it from rest to rest at that acceleration. <= 0: no floor.
+  double segment_acceleration_fraction = 0.5;
   int max_time_stretches = 3;
   double stretch_factor = 1.5;
   StopCondition stop;

@@ -36,8 +36,8 @@ struct SafeRegionRrtOptions {
   // the forest benchmark (59 % -> 30 %), so it is off by default.
   double min_overlap_m = 0.0;
   double goal_bias = 0.1;       // probability of sampling the goal
-  int max_nodes = 3000;
-  int max_iterations = 20000;
+  int max_nodes = 10000;
+  int max_iterations = 60000;
   // After the goal is reached, keep refining (rewiring) for this many more
   // iterations; 0 stops at the first solution.
   int refine_iterations = 500;
