@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Geometry>
+
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 
@@ -23,6 +25,22 @@ void PropagateCost(std::vector<SafeRegionNode>& tree, const std::vector<std::vec
       stack.push_back(c);
     }
   }
+}
+
+// Uniform sample of the prolate ellipsoid |x - a| + |x - b| <= c (c > |b - a|).
+Vec3 SampleEllipsoid(const Vec3& a, const Vec3& b, double c, Rng& rng) {
+  const double d = (b - a).norm();
+  Vec3 u;
+  do {
+    u = Vec3(rng.Uniform(-1, 1), rng.Uniform(-1, 1), rng.Uniform(-1, 1));
+  } while (u.squaredNorm() > 1.0);
+  const double minor = 0.5 * std::sqrt(std::max(c * c - d * d, 0.0));
+  // An orthonormal frame with its first axis along b - a.
+  const Vec3 e1 = d > 0.0 ? Vec3((b - a) / d) : Vec3::UnitX();
+  const Vec3 helper = std::abs(e1.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
+  const Vec3 e2 = e1.cross(helper).normalized();
+  const Vec3 e3 = e1.cross(e2);
+  return 0.5 * (a + b) + e1 * (0.5 * c * u.x()) + e2 * (minor * u.y()) + e3 * (minor * u.z());
 }
 
 }  // namespace
@@ -62,6 +80,7 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
     const double d = (goal_m - node.sphere.center_m).norm();
     if (d > node.sphere.radius_m) return;
     if (node.cost_m + d < best_cost) {
+      if (best_goal < 0) result.first_path_cost_m = node.cost_m + d;
       best_cost = node.cost_m + d;
       best_goal = n;
     }
@@ -72,7 +91,15 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
     result.iterations = it + 1;
     if (best_goal >= 0 && after_reach++ >= o.refine_iterations) break;
     if (o.stop.ShouldStop(static_cast<std::uint64_t>(it))) break;
-    const Vec3 sample = rng.Uniform(0.0, 1.0) < o.goal_bias ? goal_m : rng.UniformInBox(o.bounds);
+    Vec3 sample;
+    if (rng.Uniform(0.0, 1.0) < o.goal_bias) {
+      sample = goal_m;
+    } else if (o.informed_sampling && best_goal >= 0) {
+      sample = SampleEllipsoid(start_m, goal_m, best_cost, rng);
+      if (!o.bounds.Contains(sample)) continue;
+    } else {
+      sample = rng.UniformInBox(o.bounds);
+    }
     // The nearest node by centre distance.
     int nearest = 0;
     double nearest_d = std::numeric_limits<double>::infinity();

@@ -8,8 +8,9 @@
 //
 // This is the core of Alg. 1-2 (sampling with goal bias, steering onto the
 // nearest sphere, parent choice and rewiring by path length through the
-// centres, goal containment). Informed sampling, pruning, commitment and the
-// anytime refinement across calls (Alg. 3-4) are not implemented yet.
+// centres, goal containment) and informed sampling once a solution exists.
+// Pruning, commitment and the anytime refinement across calls (Alg. 3-4)
+// are not implemented yet.
 #pragma once
 
 #include <cstddef>
@@ -41,6 +42,10 @@ struct SafeRegionRrtOptions {
   // After the goal is reached, keep refining (rewiring) for this many more
   // iterations; 0 stops at the first solution.
   int refine_iterations = 500;
+  // Once a solution of cost c exists, sample only in the prolate ellipsoid
+  // |x - start| + |x - goal| <= c (informed sampling): no point outside it
+  // can lie on a shorter path.
+  bool informed_sampling = true;
   StopCondition stop;
 };
 
@@ -55,6 +60,7 @@ struct SafeRegionRrtResult {
   std::vector<SafeRegionNode> tree;
   std::vector<Sphere> corridor;  // root to goal; empty when not reached
   double path_cost_m = 0.0;      // through the centres, plus the goal leg
+  double first_path_cost_m = 0.0;  // of the first solution found
   int iterations = 0;
 };
 

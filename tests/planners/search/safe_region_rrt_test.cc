@@ -72,7 +72,28 @@ TEST(SafeRegionRrtTest, TreeOfOverlappingFreeSpheresReachesTheGoal) {
                 r->corridor[j].radius_m + r->corridor[j + 1].radius_m);
     }
     EXPECT_GE(r->path_cost_m, (goal - start).norm() - 1e-9);
+    // Refinement (rewiring, informed samples) never makes the path longer.
+    EXPECT_LE(r->path_cost_m, r->first_path_cost_m + 1e-9);
   }
+}
+
+TEST(SafeRegionRrtTest, LongerRefinementShortensThePath) {
+  const Forest forest = MakeForest(5);
+  const KdTree tree(forest.cloud);
+  const Vec3 start = FreeNear(forest, 0.5), goal = FreeNear(forest, 19.5);
+  double previous = std::numeric_limits<double>::infinity();
+  int improved = 0;
+  for (const int refine : {0, 300, 3000}) {
+    SafeRegionRrtOptions o = Options();
+    o.refine_iterations = refine;
+    Rng rng(21);  // the same tree up to the first solution
+    auto r = PlanSafeRegionRrt(tree, start, goal, o, rng);
+    ASSERT_TRUE(r.ok() && r->reached);
+    EXPECT_LE(r->path_cost_m, previous + 1e-9) << refine;
+    improved += r->path_cost_m < previous - 1e-6 ? 1 : 0;
+    previous = r->path_cost_m;
+  }
+  EXPECT_GE(improved, 2);  // the first run counts as an improvement on infinity
 }
 
 TEST(SafeRegionRrtTest, SeededRunsRepeatAndBadInputIsRefused) {
