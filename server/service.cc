@@ -263,7 +263,7 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
 }
 
 absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Session& session, const SessionMaps& maps,
-                                  v1::FindCorridorResponse* resp, const StopCondition& stop) {
+                                  const StopCondition& stop, v1::FindCorridorResponse* resp) {
   ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(CUBES)"));
   const SessionParams& params = session.params();
   const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
@@ -853,7 +853,7 @@ grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerConte
     case v1::CUBES:
       return OnSession(ctx, "FindCorridor", req->session_id(),
                        [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                         return FindCubeCorridorTask(*req, session, maps, resp, stop);
+                         return FindCubeCorridorTask(*req, session, maps, stop, resp);
                        });
     case v1::SPHERES:
       return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
