@@ -217,13 +217,55 @@ absl::Status PlanFmmBezierTask(const v1::PlanTrajectoryRequest& req, const Sessi
   return absl::OkStatus();
 }
 
+// The kd-tree the point-cloud planners search: the POINT_CLOUD layer's when
+// it holds points, else the raw points'. FAILED_PRECONDITION when empty.
+absl::StatusOr<const KdTree*> SessionPointTree(const SessionMaps& maps, const char* what) {
+  const KdTree* map = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
+  if (map->empty()) return absl::FailedPreconditionError(absl::StrFormat("%s needs points: upload a cloud first", what));
+  return map;
+}
+
+absl::Status FindSphereCorridorTask(const v1::FindCorridorRequest& req, const Session& session, const SessionMaps& maps,
+                                    Rng& rng, const StopCondition& stop, v1::FindCorridorResponse* resp) {
+  ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "FindCorridor(SPHERES)"));
+  const SessionParams& params = session.params();
+  const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start_m", start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("start_m", start, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal_m", goal, params.bounds));
+  SafeRegionRrtOptions o;
+  o.bounds = params.bounds;
+  o.margin_m = params.robot_radius_m + PointCloudRrtPlannerOptions{}.safety_margin_m;
+  o.stop = stop;
+  const auto t0 = std::chrono::steady_clock::now();
+  ALOFT_ASSIGN_OR_RETURN(const SafeRegionRrtResult tree, PlanSafeRegionRrt(*map, start, goal, o, rng));
+  PlanResult r;
+  r.timings.push_back({"safe_region_rrt", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+  if (tree.reached) {
+    r.outcome = Outcome::kSuccess;
+    r.reason = absl::StrFormat("%d spheres, %.2f m through their centres", tree.corridor.size(), tree.path_cost_m);
+  } else {
+    r.outcome = stop.ShouldStop() ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
+    r.reason = absl::StrFormat("no sphere corridor to the goal after %d iterations", tree.iterations);
+  }
+  convert::ToProto(r, resp->mutable_envelope());
+  if (!tree.reached) return absl::OkStatus();
+  convert::ToProto(start, resp->add_path_m());
+  for (const Sphere& sphere : tree.corridor) {
+    v1::Sphere* out = resp->mutable_corridor()->add_spheres();
+    convert::ToProto(sphere.center_m, out->mutable_center_m());
+    out->set_radius_m(sphere.radius_m);
+    convert::ToProto(sphere.center_m, resp->add_path_m());
+  }
+  convert::ToProto(goal, resp->add_path_m());
+  return absl::OkStatus();
+}
+
 absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
                                   Rng& rng, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
-  const KdTree* map = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
-  if (map->empty()) {
-    return absl::FailedPreconditionError("planner POINT_CLOUD_RRT needs points: upload a cloud first");
-  }
+  ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
   const State start = convert::FromProto(req.start());
   const State goal = convert::FromProto(req.goal());
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
@@ -856,15 +898,17 @@ grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerConte
                          return FindCubeCorridorTask(*req, session, maps, stop, resp);
                        });
     case v1::SPHERES:
-      return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
-                       Unimplemented("corridor method SPHERES (thesis ch. 5)"));
+      return OnSession(ctx, "FindCorridor", req->session_id(),
+                       [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
+                         return FindSphereCorridorTask(*req, session, maps, rng, stop, resp);
+                       });
     case v1::POLYTOPES:
       return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
                        Unimplemented("corridor method POLYTOPES (thesis ch. 7)"));
     default:
       return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
                        absl::InvalidArgumentError(
-                           absl::StrFormat("unknown corridor method %d; available: CUBES", req->method())));
+                           absl::StrFormat("unknown corridor method %d; available: CUBES, SPHERES", req->method())));
   }
 }
 

@@ -429,8 +429,8 @@ TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
     Deadline(&ctx);
     v1::FindCorridorResponse resp;
     v1::FindCorridorRequest req;
-    req.set_method(v1::SPHERES);
-    EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, req, &resp)), kUnimplemented, "SPHERES");
+    req.set_method(v1::POLYTOPES);
+    EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, req, &resp)), kUnimplemented, "POLYTOPES");
   }
   {
     grpc::ClientContext ctx;
@@ -742,6 +742,24 @@ TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   EXPECT_GE(env.verification().min_clearance_m(), 0.0);
   EXPECT_LE(env.verification().max_speed_mps(), 2.0 * (1 + 1e-6));
   EXPECT_EQ(resp->trajectory().bezier_size(), resp->trajectory().pieces_size());
+  // The sphere corridor alone: overlapping spheres from start to goal.
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::FindCorridorRequest creq;
+  creq.set_session_id(id);
+  creq.set_method(v1::SPHERES);
+  Set(creq.mutable_start_m(), 1, 10, 1.5);
+  Set(creq.mutable_goal_m(), 19, 10, 1.5);
+  v1::FindCorridorResponse cresp;
+  ASSERT_TRUE(stub_->FindCorridor(&ctx, creq, &cresp).ok());
+  ASSERT_EQ(cresp.envelope().outcome(), v1::SUCCESS) << cresp.envelope().reason();
+  ASSERT_GE(cresp.corridor().spheres_size(), 2);
+  EXPECT_EQ(cresp.path_m_size(), cresp.corridor().spheres_size() + 2);
+  for (int j = 0; j + 1 < cresp.corridor().spheres_size(); ++j) {
+    const v1::Sphere& a = cresp.corridor().spheres(j);
+    const v1::Sphere& b = cresp.corridor().spheres(j + 1);
+    EXPECT_LT((convert::FromProto(a.center_m()) - convert::FromProto(b.center_m())).norm(), a.radius_m() + b.radius_m());
+  }
   // A session without points says so.
   req.set_session_id(NewSession());
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kFailedPrecondition, "points");
