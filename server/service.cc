@@ -107,6 +107,34 @@ absl::Status CheckInBounds(const char* what, const Vec3& p, const Box& bounds) {
       bounds.min_m.z(), bounds.max_m.z()));
 }
 
+// Finite and inside the session bounds, each named as the request names it.
+absl::Status CheckEndpoints(const char* start_name, const Vec3& start, const char* goal_name, const Vec3& goal,
+                            const Box& bounds) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite(start_name, start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite(goal_name, goal));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds(start_name, start, bounds));
+  return CheckInBounds(goal_name, goal, bounds);
+}
+
+// The order of a Bezier planner's pieces: 0 means 6, else 3..15.
+absl::StatusOr<int> BezierOrder(int requested, const char* field) {
+  const int order = requested == 0 ? 6 : requested;
+  if (order < 3 || order > 15) {
+    return absl::InvalidArgumentError(absl::StrFormat("%s must be in [3, 15], got %d", field, requested));
+  }
+  return order;
+}
+
+void AddLayerInfo(v1::MapLayer layer, std::uint64_t elements, std::uint64_t memory_bytes, double last_update_s,
+                  const Box& bounds, v1::GetMapInfoResponse* resp) {
+  v1::LayerInfo* info = resp->add_layers();
+  info->set_layer(layer);
+  info->set_element_count(elements);
+  info->set_memory_bytes(memory_bytes);
+  info->set_last_update_s(last_update_s);
+  convert::ToProto(bounds, info->mutable_bounds());
+}
+
 // Clearance from the robot's surface to the session's points (the kd-tree).
 std::function<double(const Vec3&)> ClearanceFunction(const SessionMaps& maps, double robot_radius_m) {
   return [&maps, robot_radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - robot_radius_m; };
@@ -121,8 +149,7 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   input.goal = convert::FromProto(req.goal());
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", input.start.position_m, params.bounds));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal", input.goal.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", input.start.position_m, "goal", input.goal.position_m, params.bounds));
   for (int i = 0; i < req.waypoints_m_size(); ++i) {
     const Vec3 w = convert::FromProto(req.waypoints_m(i));
     ALOFT_RETURN_IF_ERROR(CheckFinite(absl::StrFormat("waypoints_m[%d]", i), w));
@@ -163,10 +190,7 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
   o.limits = limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   o.robot_radius_m = params.robot_radius_m;
-  o.bezier.order = req.order() == 0 ? 6 : req.order();
-  if (o.bezier.order < 3 || o.bezier.order > 15) {
-    return absl::InvalidArgumentError(absl::StrFormat("fmm_bezier.order must be in [3, 15], got %d", req.order()));
-  }
+  ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(req.order(), "fmm_bezier.order"));
   ALOFT_RETURN_IF_ERROR(CheckFinite("fmm_bezier.average_speed_mps", req.average_speed_mps()));
   if (req.average_speed_mps() < 0) return absl::InvalidArgumentError("fmm_bezier.average_speed_mps must be >= 0");
   o.average_speed_mps = req.average_speed_mps() == 0 ? 1.0 : req.average_speed_mps();
@@ -201,8 +225,7 @@ absl::Status PlanFmmBezierTask(const v1::PlanTrajectoryRequest& req, const Sessi
   const State goal = convert::FromProto(req.goal());
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", start.position_m, params.bounds));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal", goal.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", start.position_m, "goal", goal.position_m, params.bounds));
   ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
                          FmmBezierOptionsFrom(req.fmm_bezier(), req.has_limits() ? convert::FromProto(req.limits())
                                                                                  : params.limits,
@@ -230,10 +253,7 @@ absl::Status FindSphereCorridorTask(const v1::FindCorridorRequest& req, const Se
   ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "FindCorridor(SPHERES)"));
   const SessionParams& params = session.params();
   const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start_m", start));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("start_m", start, params.bounds));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal_m", goal, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start_m", start, "goal_m", goal, params.bounds));
   SafeRegionRrtOptions o;
   o.bounds = params.bounds;
   o.margin_m = params.robot_radius_m + PointCloudRrtPlannerOptions{}.safety_margin_m;
@@ -270,17 +290,13 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   const State goal = convert::FromProto(req.goal());
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", start.position_m, params.bounds));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal", goal.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", start.position_m, "goal", goal.position_m, params.bounds));
   const v1::PointCloudRrtOptions& ro = req.point_cloud_rrt();
   PointCloudRrtPlannerOptions o;
   o.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   o.robot_radius_m = params.robot_radius_m;
-  o.bezier.order = ro.order() == 0 ? 6 : ro.order();
-  if (o.bezier.order < 3 || o.bezier.order > 15) {
-    return absl::InvalidArgumentError(absl::StrFormat("point_cloud_rrt.order must be in [3, 15], got %d", ro.order()));
-  }
+  ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(ro.order(), "point_cloud_rrt.order"));
   ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.average_speed_mps", ro.average_speed_mps()));
   ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.safety_margin_m", ro.safety_margin_m()));
   if (ro.average_speed_mps() < 0 || ro.safety_margin_m() < 0 || ro.max_iterations() < 0 ||
@@ -309,10 +325,7 @@ absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Sess
   ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(CUBES)"));
   const SessionParams& params = session.params();
   const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start_m", start));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("start_m", start, params.bounds));
-  ALOFT_RETURN_IF_ERROR(CheckInBounds("goal_m", goal, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start_m", start, "goal_m", goal, params.bounds));
   ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
                          FmmBezierOptionsFrom(v1::FmmBezierOptions{}, params.limits, params, maps));
   options.stop = stop;
@@ -852,35 +865,19 @@ grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext
                                                      v1::GetMapInfoResponse* resp) {
   return OnSession(ctx, "GetMapInfo", req->session_id(),
                    [resp](Session&, SessionMaps& maps, Rng&, const StopCondition&) {
-                     v1::LayerInfo* raw = resp->add_layers();
-                     raw->set_layer(v1::MAP_LAYER_RAW_POINTS);
-                     raw->set_element_count(maps.raw.size());
-                     raw->set_memory_bytes(maps.raw.MemoryBytes());
-                     raw->set_last_update_s(maps.last_upload_s);
-                     convert::ToProto(maps.raw.ContentBounds(), raw->mutable_bounds());
+                     AddLayerInfo(v1::MAP_LAYER_RAW_POINTS, maps.raw.size(), maps.raw.MemoryBytes(),
+                                  maps.last_upload_s, maps.raw.ContentBounds(), resp);
                      if (maps.point_map) {
-                       v1::LayerInfo* layer = resp->add_layers();
-                       layer->set_layer(v1::MAP_LAYER_POINT_CLOUD);
-                       layer->set_element_count(maps.point_map->size());
-                       layer->set_memory_bytes(maps.point_map->MemoryBytes());
-                       layer->set_last_update_s(maps.last_point_map_s);
-                       convert::ToProto(maps.point_map->ContentBounds(), layer->mutable_bounds());
+                       AddLayerInfo(v1::MAP_LAYER_POINT_CLOUD, maps.point_map->size(), maps.point_map->MemoryBytes(),
+                                    maps.last_point_map_s, maps.point_map->ContentBounds(), resp);
                      }
                      if (maps.occupancy) {
-                       v1::LayerInfo* layer = resp->add_layers();
-                       layer->set_layer(v1::MAP_LAYER_OCCUPANCY);
-                       layer->set_element_count(maps.occupancy->LeafCount());
-                       layer->set_memory_bytes(maps.occupancy->MemoryBytes());
-                       layer->set_last_update_s(maps.last_occupancy_s);
-                       convert::ToProto(maps.occupancy->ContentBounds(), layer->mutable_bounds());
+                       AddLayerInfo(v1::MAP_LAYER_OCCUPANCY, maps.occupancy->LeafCount(), maps.occupancy->MemoryBytes(),
+                                    maps.last_occupancy_s, maps.occupancy->ContentBounds(), resp);
                      }
                      if (maps.esdf) {
-                       v1::LayerInfo* layer = resp->add_layers();
-                       layer->set_layer(v1::MAP_LAYER_ESDF);
-                       layer->set_element_count(maps.esdf->ObstacleCount());
-                       layer->set_memory_bytes(maps.esdf->MemoryBytes());
-                       layer->set_last_update_s(maps.last_esdf_s);
-                       convert::ToProto(maps.esdf->WindowBounds(), layer->mutable_bounds());
+                       AddLayerInfo(v1::MAP_LAYER_ESDF, maps.esdf->ObstacleCount(), maps.esdf->MemoryBytes(),
+                                    maps.last_esdf_s, maps.esdf->WindowBounds(), resp);
                      }
                      return absl::OkStatus();
                    });

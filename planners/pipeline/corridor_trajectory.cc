@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -16,11 +17,14 @@ double Since(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-void FloorSegmentTimes(const std::vector<double>& lengths_m, double fraction, double max_speed_mps,
-                       std::vector<double>* durations_s) {
-  if (!(fraction > 0.0)) return;
+void FloorSegmentTimes(const std::vector<double>& lengths_m, const Limits& limits, double speed_fraction,
+                       double accel_fraction, std::vector<double>* durations_s) {
   for (std::size_t j = 0; j < durations_s->size() && j < lengths_m.size(); ++j) {
-    (*durations_s)[j] = std::max((*durations_s)[j], lengths_m[j] / (fraction * max_speed_mps));
+    double& d = (*durations_s)[j];
+    if (speed_fraction > 0.0) d = std::max(d, lengths_m[j] / (speed_fraction * limits.max_speed_mps));
+    if (accel_fraction > 0.0) {
+      d = std::max(d, 2.0 * std::sqrt(lengths_m[j] / (accel_fraction * limits.max_acceleration_mps2)));
+    }
   }
 }
 

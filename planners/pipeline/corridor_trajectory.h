@@ -23,10 +23,12 @@ struct CorridorTrajectoryOptions {
   StopCondition stop;
 };
 
-// Raises each duration to at least length / (fraction * max_speed): no
-// segment is asked to go faster than that on its straight length.
-void FloorSegmentTimes(const std::vector<double>& lengths_m, double fraction, double max_speed_mps,
-                       std::vector<double>* durations_s);
+// Raises each duration to at least length / (speed_fraction * v_max) (no
+// segment is asked to go faster than that on its straight length) and to
+// 2 sqrt(length / (accel_fraction * a_max)) (the time to cover it from rest
+// to rest at that acceleration). A fraction <= 0 skips its floor.
+void FloorSegmentTimes(const std::vector<double>& lengths_m, const Limits& limits, double speed_fraction,
+                       double accel_fraction, std::vector<double>* durations_s);
 
 // Solves `problem`, stretching all times when it is infeasible, verifies the
 // curve against the corridor, limits, continuity and clearance, and fills

@@ -93,7 +93,7 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
     const double scale = (length_m / o.average_speed_mps) / arrival_total_s;
     for (double& d : problem.durations_s) d *= scale;
   }
-  FloorSegmentTimes(segment_m, o.max_segment_speed_fraction, o.limits.max_speed_mps, &problem.durations_s);
+  FloorSegmentTimes(segment_m, o.limits, o.max_segment_speed_fraction, 0.0, &problem.durations_s);
 
   CorridorTrajectoryOptions to;
   to.limits = o.limits;

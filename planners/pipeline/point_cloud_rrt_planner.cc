@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <limits>
 
 #include "absl/strings/str_format.h"
@@ -79,16 +78,9 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
     // Average-speed allocation (§5.5.2), with a floor for very short legs.
     problem.durations_s.push_back(std::max(lengths.back() / o.average_speed_mps, 0.1));
   }
-  FloorSegmentTimes(lengths, o.max_segment_speed_fraction, o.limits.max_speed_mps, &problem.durations_s);
-  // Sphere chains zig-zag: give each leg at least the time to cover it from
-  // rest and stop again at a fraction of the acceleration limit.
-  if (o.segment_acceleration_fraction > 0.0) {
-    for (std::size_t j = 0; j < lengths.size(); ++j) {
-      problem.durations_s[j] = std::max(
-          problem.durations_s[j],
-          2.0 * std::sqrt(lengths[j] / (o.segment_acceleration_fraction * o.limits.max_acceleration_mps2)));
-    }
-  }
+  // Sphere chains zig-zag: each leg also gets its rest-to-rest time.
+  FloorSegmentTimes(lengths, o.limits, o.max_segment_speed_fraction, o.segment_acceleration_fraction,
+                    &problem.durations_s);
   CorridorTrajectoryOptions to;
   to.limits = o.limits;
   to.bezier = o.bezier;

@@ -19,20 +19,16 @@
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
+#include "tests/bench/percentile.h"
 
 namespace aloft {
 namespace {
 
+using bench::Percentile;
+
 constexpr int kMaps = 10;
 constexpr int kPairsPerMap = 10;
 constexpr double kRadius_m = 0.2;
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
-  return v[std::min(i, v.size() - 1)];
-}
 
 struct Scenario {
   Forest forest;

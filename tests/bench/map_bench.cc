@@ -13,9 +13,12 @@
 #include "planners/map/kd_tree.h"
 #include "planners/map/occupancy.h"
 #include "planners/map/point_map.h"
+#include "tests/bench/percentile.h"
 
 namespace aloft {
 namespace {
+
+using bench::Percentile;
 
 // 100 x 100 x 5 m, pillars 0.3-1.6 m wide sampled every `spacing` m.
 std::vector<Point3f> Cloud(double spacing) {
@@ -68,14 +71,6 @@ void BM_PointMapTreeRebuild(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(map.size());
 }
 BENCHMARK(BM_PointMapTreeRebuild)->Arg(20)->Arg(30)->Arg(50)->Unit(benchmark::kMillisecond);
-
-// Percentile of a sample (nearest rank), for p50/p90 counters.
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
-  return v[std::min(i, v.size() - 1)];
-}
 
 // Batch ESDF of a 250 x 250 x 25 voxel grid: a 50 x 50 x 5 m forest at 0.2 m.
 void BM_EsdfBatch(benchmark::State& state) {

@@ -16,16 +16,12 @@
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
 #include "planners/pipeline/point_cloud_rrt_planner.h"
+#include "tests/bench/percentile.h"
 
 namespace aloft {
 namespace {
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
-  return v[std::min(i, v.size() - 1)];
-}
+using bench::Percentile;
 
 void BM_Tables51to52(benchmark::State& state) {
   std::vector<double> path_ms, traj_ms, length, spheres;

@@ -683,27 +683,39 @@ std::string ForestSession(client::Client& client, std::uint64_t seed, Forest* fo
   return info->session_id();
 }
 
-TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
-  const std::string id = ForestSession(*client_, 11);
+// A start-to-goal request along the forest session's lane, native form on.
+v1::PlanTrajectoryRequest LaneRequest(const std::string& id, v1::PlannerKind planner) {
   v1::PlanTrajectoryRequest req;
   req.set_session_id(id);
-  req.set_planner(v1::FMM_BEZIER);
+  req.set_planner(planner);
   req.set_include_native(true);
-  Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
-  Set(req.mutable_goal()->mutable_position_m(), 19, 10, 1.5);
-  auto resp = client_->PlanTrajectory(req);
-  ASSERT_TRUE(resp.ok()) << resp.status();
-  const v1::PlanResponseEnvelope& env = resp->envelope();
+  convert::ToProto(Vec3(1, 10, 1.5), req.mutable_start()->mutable_position_m());
+  convert::ToProto(Vec3(19, 10, 1.5), req.mutable_goal()->mutable_position_m());
+  return req;
+}
+
+// A successful corridor plan: verified, clear of the points, within the
+// session's 2 m/s and 2 m/s^2 (norms, the default), native form included.
+void ExpectVerifiedPlan(const v1::PlanTrajectoryResponse& resp) {
+  const v1::PlanResponseEnvelope& env = resp.envelope();
   ASSERT_EQ(env.outcome(), v1::SUCCESS) << env.reason();
   const v1::VerificationReport& rep = env.verification();
   EXPECT_TRUE(rep.passed());
   EXPECT_EQ(rep.violations_size(), 0);
   EXPECT_TRUE(rep.clearance_checked());
   EXPECT_GE(rep.min_clearance_m(), 0.0);
-  EXPECT_LE(rep.max_speed_mps(), 2.0 * (1 + 1e-6));  // norms by default
+  EXPECT_LE(rep.max_speed_mps(), 2.0 * (1 + 1e-6));
   EXPECT_LE(rep.max_acceleration_mps2(), 2.0 * (1 + 1e-6));
-  EXPECT_GT(resp->trajectory().pieces_size(), 1);
-  EXPECT_EQ(resp->trajectory().bezier_size(), resp->trajectory().pieces_size());
+  EXPECT_GT(resp.trajectory().pieces_size(), 1);
+  EXPECT_EQ(resp.trajectory().bezier_size(), resp.trajectory().pieces_size());
+}
+
+TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
+  const std::string id = ForestSession(*client_, 11);
+  auto resp = client_->PlanTrajectory(LaneRequest(id, v1::FMM_BEZIER));
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  ExpectVerifiedPlan(*resp);
+  const v1::PlanResponseEnvelope& env = resp->envelope();
   std::vector<std::string> stages;
   for (const auto& t : env.timings()) stages.push_back(t.stage());
   EXPECT_THAT(stages, ::testing::IsSupersetOf({"fast_marching", "corridor", "bezier_qp", "verify"}));
@@ -726,22 +738,10 @@ TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
 
 TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   const std::string id = ForestSession(*client_, 13);
-  v1::PlanTrajectoryRequest req;
-  req.set_session_id(id);
-  req.set_planner(v1::POINT_CLOUD_RRT);
-  req.set_include_native(true);
-  Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
-  Set(req.mutable_goal()->mutable_position_m(), 19, 10, 1.5);
+  v1::PlanTrajectoryRequest req = LaneRequest(id, v1::POINT_CLOUD_RRT);
   auto resp = client_->PlanTrajectory(req);
   ASSERT_TRUE(resp.ok()) << resp.status();
-  const v1::PlanResponseEnvelope& env = resp->envelope();
-  ASSERT_EQ(env.outcome(), v1::SUCCESS) << env.reason();
-  EXPECT_TRUE(env.verification().passed());
-  EXPECT_EQ(env.verification().violations_size(), 0);
-  EXPECT_TRUE(env.verification().clearance_checked());
-  EXPECT_GE(env.verification().min_clearance_m(), 0.0);
-  EXPECT_LE(env.verification().max_speed_mps(), 2.0 * (1 + 1e-6));
-  EXPECT_EQ(resp->trajectory().bezier_size(), resp->trajectory().pieces_size());
+  ExpectVerifiedPlan(*resp);
   // The sphere corridor alone: overlapping spheres from start to goal.
   grpc::ClientContext ctx;
   Deadline(&ctx);

@@ -6,34 +6,15 @@
 
 #include <gtest/gtest.h>
 
-#include "planners/map/forest.h"
+#include "tests/planners/forest_scene.h"
 
 namespace aloft {
 namespace {
 
-struct Scene {
-  Forest forest;
-  EsdfMap esdf;
-};
+using Scene = testing::ForestScene;
 
-Scene MakeScene(std::uint64_t seed) {
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 10, 4)};
-  fo.pillar_count = 70;
-  fo.max_height_m = 4.0;
-  fo.surface_spacing_m = 0.1;
-  fo.keep_clear_path_m = {Vec3(1, 5, 1.5), Vec3(19, 5, 1.5)};
-  fo.keep_clear_m = 0.8;
-  Rng rng(seed);
-  Forest forest = GenerateForest(fo, rng);
-  EsdfOptions o;
-  o.dims = Index3(100, 50, 20);
-  o.resolution_m = 0.2;
-  EsdfMap esdf = *EsdfMap::Create(o, Vec3::Zero());
-  esdf.InsertHits(forest.cloud);
-  esdf.Rebuild();
-  return {std::move(forest), std::move(esdf)};
-}
+// A 20 x 10 x 4 m forest, 70 pillars, a lane 0.8 m clear along y = 5.
+Scene MakeScene(std::uint64_t seed) { return testing::MakeForestScene(Vec3(20, 10, 4), 70, 0.8, seed); }
 
 double BoxPointDistance(const Box& b, const Vec3& p) {
   return (b.min_m - p).cwiseMax(p - b.max_m).cwiseMax(0.0).norm();

@@ -5,37 +5,24 @@
 
 #include <gtest/gtest.h>
 
-#include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
+#include "tests/planners/forest_scene.h"
+#include "tests/planners/pipeline/verified_plan.h"
 
 namespace aloft {
 namespace {
 
 struct Scene {
-  Forest forest;
-  EsdfMap esdf;
+  testing::ForestScene scene;
   KdTree tree;
+  const EsdfMap& esdf() const { return scene.esdf; }
 };
 
-// A 30 x 12 x 4 m forest at 0.2 m with a lane kept clear along y = 6.
+// A 30 x 12 x 4 m forest at 0.2 m with a lane 0.9 m clear along y = 6.
 Scene MakeScene(std::uint64_t seed, int pillars = 90) {
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
-  fo.pillar_count = pillars;
-  fo.max_height_m = 4.0;
-  fo.surface_spacing_m = 0.1;
-  fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(29, 6, 1.5)};
-  fo.keep_clear_m = 0.9;
-  Rng rng(seed);
-  Forest forest = GenerateForest(fo, rng);
-  EsdfOptions o;
-  o.dims = Index3(150, 60, 20);
-  o.resolution_m = 0.2;
-  EsdfMap esdf = *EsdfMap::Create(o, Vec3::Zero());
-  esdf.InsertHits(forest.cloud);
-  esdf.Rebuild();
-  KdTree tree(forest.cloud);
-  return {std::move(forest), std::move(esdf), std::move(tree)};
+  testing::ForestScene scene = testing::MakeForestScene(Vec3(30, 12, 4), pillars, 0.9, seed);
+  KdTree tree(scene.forest.cloud);
+  return {std::move(scene), std::move(tree)};
 }
 
 FmmBezierPlannerOptions Options(const Scene& s, double radius_m) {
@@ -62,16 +49,11 @@ TEST(FmmBezierPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
       FmmBezierPlannerOptions o = Options(s, 0.25);
       o.bezier.norm_limits = norm;
       o.bezier.per_axis_limits = !norm;
-      auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+      auto plan = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
       ASSERT_TRUE(plan.ok()) << plan.status();
       const PlanResult& r = plan->result;
       ASSERT_EQ(r.outcome, Outcome::kSuccess) << "seed " << seed << ": " << r.reason;
-      EXPECT_TRUE(r.verification.passed);
-      EXPECT_TRUE(r.verification.violations.empty());
-      EXPECT_TRUE(r.verification.corridor_checked);
-      EXPECT_LE(r.verification.max_corridor_violation_m, 1e-6);
-      EXPECT_TRUE(r.verification.clearance_checked);
-      EXPECT_GE(r.verification.min_clearance_m, 0.0);
+      testing::ExpectVerifiedCorridorPlan(r);
       if (norm) {
         EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
       } else {
@@ -93,7 +75,7 @@ TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
   FmmBezierPlannerOptions o = Options(s, 0.25);
   o.average_speed_mps = 3.0;  // above the 2 m/s limit: the first QP must fail
   o.max_segment_speed_fraction = 0.0;  // no per-segment floor on the times
-  auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  auto plan = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
   ASSERT_TRUE(plan.ok()) << plan.status();
   EXPECT_EQ(plan->result.outcome, Outcome::kSuccess) << plan->result.reason;
   bool stretched = false;
@@ -103,7 +85,7 @@ TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
   EXPECT_EQ(plan->result.solver.front().status, "PRIMAL_INFEASIBLE");
   // Without stretching it is an outcome that says why.
   o.max_time_stretches = 0;
-  auto strict = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  auto strict = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
   ASSERT_TRUE(strict.ok());
   EXPECT_EQ(strict->result.outcome, Outcome::kInfeasible);
   EXPECT_NE(strict->result.reason.find("allocated times"), std::string::npos);
@@ -119,8 +101,8 @@ TEST(FmmBezierPlannerTest, SegmentTimeFloorSavesStretches) {
   o.average_speed_mps = 3.0;
   FmmBezierPlannerOptions no_floor = o;
   no_floor.max_segment_speed_fraction = 0.0;
-  auto with = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
-  auto without = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), no_floor);
+  auto with = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  auto without = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), no_floor);
   ASSERT_TRUE(with.ok() && without.ok());
   ASSERT_EQ(with->result.outcome, Outcome::kSuccess) << with->result.reason;
   ASSERT_EQ(without->result.outcome, Outcome::kSuccess) << without->result.reason;
@@ -132,18 +114,18 @@ TEST(FmmBezierPlannerTest, UnreachableGoalIsNoPathAndBadEndpointsAreErrors) {
   // Wall off x in [20, 20.4] completely.
   for (int x = 100; x <= 101; ++x) {
     for (int y = 0; y < 60; ++y) {
-      for (int z = 0; z < 20; ++z) s.esdf.SetState(Index3(x, y, z), VoxelState::kOccupied);
+      for (int z = 0; z < 20; ++z) s.scene.esdf.SetState(Index3(x, y, z), VoxelState::kOccupied);
     }
   }
-  s.esdf.Update();
+  s.scene.esdf.Update();
   FmmBezierPlannerOptions o = Options(s, 0.25);
-  auto plan = PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  auto plan = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
   ASSERT_TRUE(plan.ok()) << plan.status();
   EXPECT_EQ(plan->result.outcome, Outcome::kNoPath);
   EXPECT_TRUE(plan->result.trajectory.pieces().empty());
-  EXPECT_EQ(PlanFmmBezier(s.esdf, At(Vec3(20.1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o).status().code(),
+  EXPECT_EQ(PlanFmmBezier(s.esdf(), At(Vec3(20.1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o).status().code(),
             absl::StatusCode::kFailedPrecondition);
-  EXPECT_EQ(PlanFmmBezier(s.esdf, At(Vec3(1, 6, 1.5)), At(Vec3(31, 6, 1.5)), o).status().code(),
+  EXPECT_EQ(PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(31, 6, 1.5)), o).status().code(),
             absl::StatusCode::kOutOfRange);
 }
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "planners/map/forest.h"
+#include "tests/planners/pipeline/verified_plan.h"
 
 namespace aloft {
 namespace {
@@ -46,12 +47,7 @@ TEST(PointCloudRrtPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
     ASSERT_TRUE(plan.ok()) << plan.status();
     const PlanResult& r = plan->result;
     ASSERT_EQ(r.outcome, Outcome::kSuccess) << "seed " << seed << ": " << r.reason;
-    EXPECT_TRUE(r.verification.passed);
-    EXPECT_TRUE(r.verification.violations.empty());
-    EXPECT_TRUE(r.verification.corridor_checked);
-    EXPECT_LE(r.verification.max_corridor_violation_m, 1e-6);
-    EXPECT_TRUE(r.verification.clearance_checked);
-    EXPECT_GE(r.verification.min_clearance_m, 0.0);
+    testing::ExpectVerifiedCorridorPlan(r);
     EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
     EXPECT_LE(r.verification.max_acceleration_mps2, 2.0 * (1 + 1e-6));
     EXPECT_EQ(plan->bezier.size(), plan->corridor.size());

@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "planners/map/forest.h"
+#include "tests/planners/forest_scene.h"
 
 namespace aloft {
 namespace {
@@ -29,22 +29,7 @@ EsdfMap EmptyMap(const Index3& dims, double res) {
 
 // A 20 x 10 x 4 m forest at 0.2 m (the forest-btraj pillars, fewer of them).
 EsdfMap ForestMap(std::uint64_t seed, int pillars = 60) {
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 10, 4)};
-  fo.pillar_count = pillars;
-  fo.max_height_m = 4.0;
-  fo.surface_spacing_m = 0.1;
-  fo.keep_clear_path_m = {Vec3(1, 5, 1.5), Vec3(19, 5, 1.5)};
-  fo.keep_clear_m = 1.0;
-  Rng rng(seed);
-  const Forest forest = GenerateForest(fo, rng);
-  EsdfOptions o;
-  o.dims = Index3(100, 50, 20);
-  o.resolution_m = 0.2;
-  EsdfMap map = *EsdfMap::Create(o, Vec3::Zero());
-  map.InsertHits(forest.cloud);
-  map.Rebuild();
-  return map;
+  return testing::MakeForestScene(Vec3(20, 10, 4), pillars, 1.0, seed).esdf;
 }
 
 GridSearchOptions Uniform(double speed_mps) {

@@ -1,0 +1,41 @@
+// Test scenes shared by the grid planners' tests: a seeded forest with a
+// lane kept clear along its middle, and the forest's ESDF.
+#pragma once
+
+#include <cstdint>
+#include <utility>
+
+#include "planners/map/esdf.h"
+#include "planners/map/forest.h"
+
+namespace aloft::testing {
+
+struct ForestScene {
+  Forest forest;
+  EsdfMap esdf;
+};
+
+// Pillars in [0, size_m] up to its height, surfaces sampled every 0.1 m; no
+// pillar within keep_clear_m of the lane y = size_m.y / 2, z = 1.5 from
+// x = 1 to x = size_m.x - 1; the ESDF covers the box at resolution_m.
+inline ForestScene MakeForestScene(const Vec3& size_m, int pillars, double keep_clear_m, std::uint64_t seed,
+                                   double resolution_m = 0.2) {
+  ForestOptions fo;
+  fo.bounds = {Vec3::Zero(), size_m};
+  fo.pillar_count = pillars;
+  fo.max_height_m = size_m.z();
+  fo.surface_spacing_m = 0.1;
+  fo.keep_clear_path_m = {Vec3(1, size_m.y() / 2, 1.5), Vec3(size_m.x() - 1, size_m.y() / 2, 1.5)};
+  fo.keep_clear_m = keep_clear_m;
+  Rng rng(seed);
+  Forest forest = GenerateForest(fo, rng);
+  EsdfOptions o;
+  o.dims = (size_m / resolution_m).array().round().cast<int>();
+  o.resolution_m = resolution_m;
+  EsdfMap esdf = *EsdfMap::Create(o, Vec3::Zero());
+  esdf.InsertHits(forest.cloud);
+  esdf.Rebuild();
+  return {std::move(forest), std::move(esdf)};
+}
+
+}  // namespace aloft::testing
