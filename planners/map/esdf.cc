@@ -600,13 +600,24 @@ std::optional<DistanceSample> EsdfMap::Query(const Vec3& p) const {
         sample.gradient.x() += dwx * wy * wz * c;
         sample.gradient.y() += wx * dwy * wz * c;
         sample.gradient.z() += wx * wy * dwz * c;
+        sample.hessian(0, 1) += dwx * dwy * wz * c;
+        sample.hessian(0, 2) += dwx * wy * dwz * c;
+        sample.hessian(1, 2) += wx * dwy * dwz * c;
       }
     }
   }
+  sample.hessian(1, 0) = sample.hessian(0, 1);
+  sample.hessian(2, 0) = sample.hessian(0, 2);
+  sample.hessian(2, 1) = sample.hessian(1, 2);
   for (int a = 0; a < 3; ++a) {
-    if (clamped[a] || options_.dims[a] == 1) sample.gradient[a] = 0.0;
+    if (clamped[a] || options_.dims[a] == 1) {
+      sample.gradient[a] = 0.0;
+      sample.hessian.row(a).setZero();
+      sample.hessian.col(a).setZero();
+    }
   }
   sample.gradient /= options_.resolution_m;
+  sample.hessian /= options_.resolution_m * options_.resolution_m;
   return sample;
 }
 

@@ -76,6 +76,11 @@ struct EsdfOptions {
 struct DistanceSample {
   double distance_m = 0.0;        // signed; trilinear between voxel centres
   Vec3 gradient = Vec3::Zero();   // of the trilinear interpolant, per metre
+  // Its Hessian, per square metre: trilinear interpolation is linear along
+  // each axis, so only the mixed partials are non-zero (and those vanish
+  // across a clamped axis). Exact inside a cell; the interpolant is only C0
+  // across cell faces.
+  Eigen::Matrix3d hessian = Eigen::Matrix3d::Zero();
 };
 
 // What one Update() recomputed.

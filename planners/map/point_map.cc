@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/voxel_key.h"
 
 namespace aloft {
 
@@ -40,14 +41,7 @@ absl::StatusOr<PointMap> PointMap::Create(const PointMapOptions& o) {
 }
 
 std::uint64_t PointMap::VoxelKey(const Point3f& p) const {
-  // 21 bits per axis, offset so that +-1e6 voxels fit.
-  constexpr std::int64_t kOffset = 1 << 20;
-  const double r = options_.density_resolution_m;
-  auto axis = [&](float v) {
-    const auto i = static_cast<std::int64_t>(std::floor(static_cast<double>(v) / r)) + kOffset;
-    return static_cast<std::uint64_t>(std::clamp<std::int64_t>(i, 0, (1 << 21) - 1));
-  };
-  return axis(p.x()) | (axis(p.y()) << 21) | (axis(p.z()) << 42);
+  return aloft::VoxelKey(p.cast<double>(), options_.density_resolution_m);
 }
 
 bool PointMap::TryAdd(const Point3f& p, double weight) {

@@ -25,8 +25,9 @@ double Falling(int k, int r) {
 
 }  // namespace
 
-Eigen::MatrixXd SnapCostMatrix(double duration_s) {
-  constexpr int r = 4;  // snap
+Eigen::MatrixXd SnapCostMatrix(double duration_s) { return DerivativeCostMatrix(duration_s, 4); }
+
+Eigen::MatrixXd DerivativeCostMatrix(double duration_s, int r) {
   Eigen::MatrixXd q = Eigen::MatrixXd::Zero(kN, kN);
   for (int a = r; a < kN; ++a) {
     for (int b = r; b < kN; ++b) {

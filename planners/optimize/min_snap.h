@@ -46,6 +46,8 @@ struct MinSnapSolution {
 // Cost matrix of one piece in coefficients: Q with eta^T Q eta = int_0^T
 // (d^4 p / dt^4)^2 dt (one axis).
 Eigen::MatrixXd SnapCostMatrix(double duration_s);
+// The same for the r-th derivative (r = 3: jerk) of a degree-7 piece.
+Eigen::MatrixXd DerivativeCostMatrix(double duration_s, int r);
 // Mapping matrix of one piece: d = M eta, d = [p v a j at 0; p v a j at T].
 Eigen::MatrixXd EndpointMapping(double duration_s);
 

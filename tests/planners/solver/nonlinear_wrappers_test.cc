@@ -4,6 +4,7 @@
 
 #include "planners/common/rng.h"
 #include "planners/solver/least_squares.h"
+#include "planners/solver/newton_trust_region.h"
 #include "planners/solver/nlopt_minimizer.h"
 
 namespace aloft::solver {
@@ -134,6 +135,75 @@ TEST(LeastSquaresTest, RecoversExponentialParametersWithAnalyticAndNumericJacobi
   EXPECT_EQ(stopped->status, LeastSquaresStatus::kStopped);
   Eigen::VectorXd empty;
   EXPECT_FALSE(SolveLeastSquares(fit, 40, true, empty, LeastSquaresOptions{}).ok());
+}
+
+// Rosenbrock's exact Hessian (indefinite away from the valley).
+double RosenbrockWithHessian(const Eigen::VectorXd& x, Eigen::VectorXd* g, Eigen::MatrixXd* h) {
+  if (h) {
+    h->setZero(x.size(), x.size());
+    for (Eigen::Index i = 0; i + 1 < x.size(); ++i) {
+      (*h)(i, i) += 1200 * x[i] * x[i] - 400 * x[i + 1] + 2;
+      (*h)(i, i + 1) += -400 * x[i];
+      (*h)(i + 1, i) += -400 * x[i];
+      (*h)(i + 1, i + 1) += 200;
+    }
+  }
+  return Rosenbrock(x, g);
+}
+
+TEST(NewtonTrustRegionTest, SolvesRosenbrockWithMonotoneCostsAndAdaptsTheDamping) {
+  Rng rng(9);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::Index n = 2 + trial % 5;
+    Eigen::VectorXd x(n);
+    for (Eigen::Index i = 0; i < n; ++i) x[i] = rng.Uniform(-2, 2);
+    NewtonTrustRegionOptions options;
+    options.max_iterations = 500;
+    const auto summary = MinimizeNewtonTrustRegion(RosenbrockWithHessian, x, options);
+    ASSERT_TRUE(summary.ok());
+    EXPECT_EQ(summary->status, NewtonStatus::kConverged) << summary->BriefReport();
+    Eigen::VectorXd g;
+    Rosenbrock(x, &g);
+    EXPECT_LT(g.norm(), 1e-4) << summary->BriefReport() << " " << x.transpose();
+    // Rosenbrock in 4+ dimensions has a second local minimum near x_0 = -1.
+    if (n <= 3) {
+      EXPECT_LT(summary->final_cost, 1e-10) << summary->BriefReport() << " " << x.transpose();
+    }
+    double previous = summary->initial_cost;
+    for (std::size_t k = 0; k < summary->history.size(); ++k) {
+      const NewtonIteration& it = summary->history[k];
+      EXPECT_LE(it.cost, previous);
+      EXPECT_EQ(it.accepted, it.trial_cost < previous);
+      if (k + 1 < summary->history.size()) {
+        const double next = summary->history[k + 1].lambda;
+        // A rejected step or a poor model grows the damping (shorter step);
+        // a good one shrinks it. Between those it is kept (or grown further
+        // when H + lambda D is indefinite).
+        if (!it.accepted || it.ratio < options.poor_ratio) {
+          EXPECT_GE(next, it.lambda * options.grow * (1 - 1e-12));
+        } else if (it.ratio > options.good_ratio) {
+          EXPECT_LE(next, std::max(it.lambda / options.shrink, options.min_lambda) * options.grow);
+        } else {
+          EXPECT_GE(next, it.lambda);
+        }
+      }
+      previous = it.cost;
+    }
+  }
+}
+
+TEST(NewtonTrustRegionTest, StopsOnTheStopConditionAndRejectsBadStarts) {
+  Eigen::VectorXd x = Eigen::VectorXd::Constant(3, -1.2);
+  NewtonTrustRegionOptions options;
+  options.stop = StopCondition::IterationCap(3);
+  const auto stopped = MinimizeNewtonTrustRegion(RosenbrockWithHessian, x, options);
+  ASSERT_TRUE(stopped.ok());
+  EXPECT_EQ(stopped->status, NewtonStatus::kStopped);
+  EXPECT_EQ(stopped->iterations, 3);
+  Eigen::VectorXd empty;
+  EXPECT_FALSE(MinimizeNewtonTrustRegion(RosenbrockWithHessian, empty, {}).ok());
+  Eigen::VectorXd nan = Eigen::VectorXd::Constant(2, std::nan(""));
+  EXPECT_FALSE(MinimizeNewtonTrustRegion(RosenbrockWithHessian, nan, {}).ok());
 }
 
 }  // namespace

@@ -1,0 +1,93 @@
+// Distance to the nearest obstacle, with its first and second derivatives,
+// for the collision cost of the gradient planner (thesis eq. 3.7-3.10).
+//
+// Two sources:
+// - PointCloudDistance: the exact Euclidean distance to the nearest point of
+//   a kd-tree, through a voxel-hashed cache reused across iterations
+//   (§3.2.3). The thesis caches a distance and a direction per voxel, which
+//   makes the cost piecewise constant and inconsistent with its own
+//   gradient. Here a voxel caches the candidate points that can be nearest
+//   to any point inside it: every point within d(c) + 2h of the voxel centre
+//   c (h the half diagonal), since the nearest point q* of any p in the voxel
+//   has |q* - c| <= |q* - p| + |p - c| <= d(p) + h <= d(c) + 2h. The result
+//   is the true distance, smooth wherever the nearest point is unique, so
+//   gradient and Hessian agree with finite differences.
+//   Far from every point (d(c) beyond exact_range_m) a voxel keeps only the
+//   nearest point of its centre: the distance is then approximate (within 2h)
+//   where the exponential cost is negligible.
+// - EsdfDistance: the ESDF's trilinear interpolant (exact Hessian inside a
+//   cell; the interpolant is only C0 across cell faces).
+//
+// Both report clearance = distance - robot radius.
+#pragma once
+
+#include <cstdint>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "planners/common/types.h"
+#include "planners/map/esdf.h"
+#include "planners/map/kd_tree.h"
+
+namespace aloft {
+
+struct ObstacleProbe {
+  double clearance_m = 0.0;
+  Vec3 gradient = Vec3::Zero();                     // d clearance / d p
+  Eigen::Matrix3d hessian = Eigen::Matrix3d::Zero();  // d² clearance / d p²
+};
+
+// Not thread-safe (sources may cache); one per optimization.
+class ObstacleDistance {
+ public:
+  virtual ~ObstacleDistance() = default;
+  virtual ObstacleProbe Probe(const Vec3& p_m) = 0;
+};
+
+struct PointCloudDistanceOptions {
+  double robot_radius_m = 0.0;
+  double cache_voxel_m = 0.15;  // the thesis' 0.15 m
+  // Voxels whose centre is farther than this from every point keep one
+  // candidate (approximate distance there). Set it where the collision cost
+  // is negligible: a few decay lengths beyond its threshold.
+  double exact_range_m = 1.5;
+};
+
+class PointCloudDistance : public ObstacleDistance {
+ public:
+  // The tree must outlive this object and not change while it is used.
+  // An empty tree gives clearance +infinity with zero derivatives.
+  PointCloudDistance(const KdTree& tree, const PointCloudDistanceOptions& options);
+
+  ObstacleProbe Probe(const Vec3& p_m) override;
+
+  std::size_t cached_voxels() const { return cache_.size(); }
+  std::uint64_t probes() const { return probes_; }
+  std::uint64_t candidate_checks() const { return candidate_checks_; }
+
+ private:
+  const std::vector<std::int64_t>& Candidates(const Vec3& p_m);
+
+  const KdTree& tree_;
+  PointCloudDistanceOptions options_;
+  double half_diagonal_m_ = 0.0;
+  std::unordered_map<std::uint64_t, std::vector<std::int64_t>> cache_;
+  std::uint64_t probes_ = 0;
+  std::uint64_t candidate_checks_ = 0;
+};
+
+class EsdfDistance : public ObstacleDistance {
+ public:
+  // Outside the ESDF window the clearance is -robot_radius_m (as if at an
+  // obstacle: the window is the known local map) with zero derivatives.
+  EsdfDistance(const EsdfMap& esdf, double robot_radius_m) : esdf_(esdf), robot_radius_m_(robot_radius_m) {}
+  ObstacleProbe Probe(const Vec3& p_m) override;
+
+ private:
+  const EsdfMap& esdf_;
+  double robot_radius_m_;
+};
+
+}  // namespace aloft
