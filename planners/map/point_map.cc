@@ -6,17 +6,10 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/timing.h"
 #include "planners/common/voxel_key.h"
 
 namespace aloft {
-
-namespace {
-
-double SecondsSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-}  // namespace
 
 absl::StatusOr<PointMap> PointMap::Create(const PointMapOptions& o) {
   for (const auto& [name, value] : {std::pair<const char*, double>{"density_resolution_m", o.density_resolution_m},

@@ -6,16 +6,9 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/timing.h"
 
 namespace aloft {
-
-namespace {
-
-double Since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-}  // namespace
 
 void FloorSegmentTimes(const std::vector<double>& lengths_m, const Limits& limits, double speed_fraction,
                        double accel_fraction, std::vector<double>* durations_s) {
@@ -39,7 +32,7 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
   for (int attempt = 0;; ++attempt) {
     const auto t0 = std::chrono::steady_clock::now();
     ALOFT_ASSIGN_OR_RETURN(curve, SolveBezierCorridor(problem, bo));
-    r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), Since(t0)});
+    r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), SecondsSince(t0)});
     r.solver.push_back({"conic", solver::ToString(curve.summary.status), curve.summary.iterations,
                         curve.summary.primal_objective, curve.summary.solve_seconds});
     if (curve.status != BezierCorridorStatus::kInfeasible || attempt >= o.max_time_stretches) break;
@@ -68,7 +61,7 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
   v.corridor = problem.regions;
   v.clearance_m = o.clearance_m;
   r.verification = Verify(r.trajectory, v);
-  r.timings.push_back({"verify", Since(t0)});
+  r.timings.push_back({"verify", SecondsSince(t0)});
   if (r.verification.passed) {
     r.outcome = Outcome::kSuccess;
     r.reason = absl::StrFormat("verified: %s, %.2f s, %.2f m", what, r.verification.duration_s,

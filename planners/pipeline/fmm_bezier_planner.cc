@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/timing.h"
 #include "planners/pipeline/corridor_trajectory.h"
 
 namespace aloft {
@@ -12,8 +13,6 @@ namespace aloft {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 GridSearchOptions SearchOptions(const FmmBezierPlannerOptions& o) {
   GridSearchOptions s = o.search;
@@ -32,7 +31,7 @@ absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& 
   PlanResult& r = plan.result;
   auto t0 = Clock::now();
   ALOFT_ASSIGN_OR_RETURN(GridSearchResult search, FastMarch(esdf, start_m, goal_m, SearchOptions(o)));
-  r.timings.push_back({"fast_marching", Since(t0)});
+  r.timings.push_back({"fast_marching", SecondsSince(t0)});
   if (search.status == GridSearchStatus::kUnreachable) {
     r.outcome = Outcome::kNoPath;
     r.reason = absl::StrFormat(
@@ -52,7 +51,7 @@ absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& 
   co.robot_radius_m = o.robot_radius_m;
   co.margin_m = o.search.margin_m;
   ALOFT_ASSIGN_OR_RETURN(plan.corridor, BuildCubeCorridor(esdf, plan.path, co));
-  r.timings.push_back({"corridor", Since(t0)});
+  r.timings.push_back({"corridor", SecondsSince(t0)});
   r.outcome = Outcome::kSuccess;
   r.reason = absl::StrFormat("%d boxes along a %d-voxel path", plan.corridor.boxes.size(), plan.path.size());
   return plan;

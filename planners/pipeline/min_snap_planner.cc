@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/timing.h"
 #include "planners/optimize/min_snap.h"
 #include "planners/optimize/time_heuristic.h"
 
@@ -14,10 +15,6 @@ namespace aloft {
 namespace {
 
 constexpr double kMinSegmentLength_m = 1e-3;
-
-double SecondsSince(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
 
 }  // namespace
 

@@ -1,0 +1,232 @@
+#include "planners/pipeline/gradient_planner.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+#include "planners/common/timing.h"
+#include "planners/trajectory/verify.h"
+
+namespace aloft {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+bool AtRest(const State& s) {
+  return s.velocity_mps.isZero(0.0) && s.acceleration_mps2.isZero(0.0) && s.jerk_mps3.isZero(0.0);
+}
+
+// Splits every leg longer than max_length_m into equal parts.
+std::vector<Vec3> SplitLongLegs(const std::vector<Vec3>& points, double max_length_m) {
+  std::vector<Vec3> out{points.front()};
+  for (std::size_t i = 1; i < points.size(); ++i) {
+    const double length = (points[i] - points[i - 1]).norm();
+    const int parts = max_length_m > 0.0 ? std::max(1, static_cast<int>(std::ceil(length / max_length_m))) : 1;
+    for (int k = 1; k <= parts; ++k) out.push_back(points[i - 1] + (points[i] - points[i - 1]) * k / parts);
+  }
+  return out;
+}
+
+// Joints at rest at every interior point, the boundary states as given, and
+// conservative rest-to-rest times (§3.2.4).
+void RestToRestStart(const std::vector<Vec3>& points, const State& start, const State& goal, const Limits& limits,
+                     JointDerivatives* joints, std::vector<double>* durations_s) {
+  *joints = RestToRestJoints(points);
+  const Eigen::Index last = joints->rows() - kMinSnapJointDerivatives;
+  const State* ends[2] = {&start, &goal};
+  const Eigen::Index rows[2] = {0, last};
+  for (int e = 0; e < 2; ++e) {
+    joints->row(rows[e] + 1) = ends[e]->velocity_mps.transpose();
+    joints->row(rows[e] + 2) = ends[e]->acceleration_mps2.transpose();
+    joints->row(rows[e] + 3) = ends[e]->jerk_mps3.transpose();
+  }
+  durations_s->clear();
+  for (std::size_t i = 1; i < points.size(); ++i) {
+    durations_s->push_back(RestToRestDuration((points[i] - points[i - 1]).norm(), limits));
+  }
+}
+
+SolverReport Report(const char* stage, const GradientOptimization& o, GradientBackend backend) {
+  return {absl::StrFormat("gradient %s (%s)", stage, ToString(backend)), o.status, o.iterations, o.final.total,
+          o.seconds};
+}
+
+}  // namespace
+
+std::vector<Vec3> ShortcutGridPath(const EsdfMap& esdf, const std::vector<GridPathNode>& path,
+                                   double robot_radius_m, double margin_m) {
+  std::vector<Vec3> out;
+  if (path.empty()) return out;
+  const double step_m = 0.5 * esdf.resolution_m();
+  auto clear = [&](const Vec3& a, const Vec3& b) {
+    const int n = std::max(1, static_cast<int>(std::ceil((b - a).norm() / step_m)));
+    for (int k = 0; k <= n; ++k) {
+      const Index3 g = esdf.IndexOf(a + (b - a) * k / n);
+      if (!esdf.InWindow(g) || !Traversable(esdf, g, robot_radius_m, margin_m)) return false;
+    }
+    return true;
+  };
+  std::size_t i = 0;
+  out.push_back(path.front().position_m);
+  while (i + 1 < path.size()) {
+    // The farthest node in sight; the next one always is (neighbours).
+    std::size_t j = path.size() - 1;
+    while (j > i + 1 && !clear(path[i].position_m, path[j].position_m)) --j;
+    out.push_back(path[j].position_m);
+    i = j;
+  }
+  return out;
+}
+
+absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const EsdfMap* esdf,
+                                          ObstacleDistance& distance, const GradientPlannerOptions& o) {
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
+  for (const Vec3& p : input.path_m) ALOFT_RETURN_IF_ERROR(CheckFinite("path point", p));
+  if (o.first_stage_iterations < 0 || o.max_iterations < 0) {
+    return absl::InvalidArgumentError("gradient: iteration counts must be >= 0");
+  }
+  for (const auto& [what, p] : {std::pair{"start", input.start.position_m}, {"goal", input.goal.position_m}}) {
+    const double clearance = distance.Probe(p).clearance_m;
+    if (clearance < 0.0) {
+      return absl::FailedPreconditionError(
+          absl::StrFormat("gradient: the %s (%.2f, %.2f, %.2f) is inside an obstacle (clearance %.3f m)", what,
+                          p.x(), p.y(), p.z(), clearance));
+    }
+  }
+
+  GradientPlan plan;
+  PlanResult& r = plan.result;
+  auto t0 = Clock::now();
+  std::vector<Vec3> corners;
+  if (!input.path_m.empty()) {
+    corners.push_back(input.start.position_m);
+    corners.insert(corners.end(), input.path_m.begin(), input.path_m.end());
+    corners.push_back(input.goal.position_m);
+  } else {
+    if (esdf == nullptr) {
+      return absl::FailedPreconditionError(
+          "gradient: no initial path given and no ESDF to search one in (give waypoints_m or keep the ESDF layer)");
+    }
+    GridSearchOptions so = o.search;
+    so.max_speed_mps = o.limits.max_speed_mps;
+    so.stop = o.stop;
+    // A shortest traversable path by default (the thesis' front end): the
+    // optimization, not the search, buys the clearance. With one speed the
+    // A* heuristic is tight; eq. 4.2's field would make it loose and slow.
+    if (!so.speed_of_clearance) {
+      const double v = so.max_speed_mps;
+      so.speed_of_clearance = [v](double) { return v; };
+    }
+    ALOFT_ASSIGN_OR_RETURN(GridSearchResult search,
+                           AStar(*esdf, input.start.position_m, input.goal.position_m, so));
+    r.timings.push_back({"a_star", SecondsSince(t0)});
+    if (search.status != GridSearchStatus::kReached) {
+      r.outcome = search.status == GridSearchStatus::kStopped ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
+      r.reason = absl::StrFormat("A* %s after expanding %d voxels (robot radius %.2f m plus a %.2f m margin)",
+                                 ToString(search.status), search.expanded, so.robot_radius_m,
+                                 EffectiveMargin(*esdf, so.margin_m));
+      return plan;
+    }
+    corners = ShortcutGridPath(*esdf, search.path, so.robot_radius_m, so.margin_m);
+    // The grid path runs between voxel centres; the curve runs between the
+    // true endpoints.
+    corners.front() = input.start.position_m;
+    corners.back() = input.goal.position_m;
+  }
+  plan.initial_path_m = corners;
+  std::vector<Vec3> points = SplitLongLegs(corners, o.max_segment_length_m);
+  // Drop repeated points: a zero-length leg has no time to allocate.
+  points.erase(std::unique(points.begin(), points.end(),
+                           [](const Vec3& a, const Vec3& b) { return (a - b).norm() < 1e-6; }),
+               points.end());
+  if (points.size() < 2) return absl::InvalidArgumentError("gradient: start and goal coincide");
+
+  GradientCostOptions cost = o.cost;
+  cost.limits = o.limits;
+  cost.per_axis_limits = o.per_axis_limits;
+  GradientOptimizerOptions opt;
+  opt.backend = o.backend;
+  opt.stop = o.stop;
+
+  // Stage 1 (§3.2.4): the collision cost, on the polyline's joint positions.
+  t0 = Clock::now();
+  JointDerivatives joints;
+  std::vector<double> durations;
+  RestToRestStart(points, input.start, input.goal, o.limits, &joints, &durations);
+  ALOFT_ASSIGN_OR_RETURN(cost.smoothness_reference, MinimumSmoothness(joints, durations, cost.smoothness_order));
+  opt.cost = cost;
+  opt.cost.smoothness_weight = o.cost.smoothness_weight * o.first_stage_smoothness_share;
+  opt.cost.feasibility_weight = 0.0;
+  opt.max_iterations = o.first_stage_iterations;
+  ALOFT_ASSIGN_OR_RETURN(plan.first_stage,
+                         OptimizeGradientTrajectory(joints, durations, kFreePositions, opt, &distance));
+  r.solver.push_back(Report("stage 1", plan.first_stage, o.backend));
+  r.timings.push_back({"gradient_stage_1", SecondsSince(t0)});
+
+  // Stage 2: re-allocated times, pieces at rest, the full cost.
+  t0 = Clock::now();
+  for (std::size_t j = 0; j < points.size(); ++j) {
+    points[j] = plan.first_stage.joints.row(static_cast<Eigen::Index>(kMinSnapJointDerivatives * j)).transpose();
+  }
+  RestToRestStart(points, input.start, input.goal, o.limits, &joints, &durations);
+  ALOFT_ASSIGN_OR_RETURN(cost.smoothness_reference, MinimumSmoothness(joints, durations, cost.smoothness_order));
+  opt.cost = cost;
+  opt.max_iterations = o.max_iterations;
+  ALOFT_ASSIGN_OR_RETURN(plan.second_stage,
+                         OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, opt, &distance));
+  r.solver.push_back(Report("stage 2", plan.second_stage, o.backend));
+  r.timings.push_back({"gradient_stage_2", SecondsSince(t0)});
+
+  // Uniform re-timing to the limits (exact when both ends are at rest:
+  // derivative k of every joint scales by 1 / ratio^k).
+  t0 = Clock::now();
+  JointDerivatives final_joints = plan.second_stage.joints;
+  std::vector<double> final_durations = durations;
+  if (o.fit_time_to_limits && AtRest(input.start) && AtRest(input.goal)) {
+    VerifyOptions measure;
+    measure.check_limits = false;
+    measure.continuity_order = 0;
+    const VerificationReport m = Verify(plan.second_stage.trajectory, measure);
+    const double v = o.per_axis_limits ? m.max_abs_velocity_mps.maxCoeff() : m.max_speed_mps;
+    const double a = o.per_axis_limits ? m.max_abs_acceleration_mps2.maxCoeff() : m.max_acceleration_mps2;
+    double ratio = std::max(v / o.limits.max_speed_mps, std::sqrt(a / o.limits.max_acceleration_mps2));
+    if (o.limits.max_jerk_mps3 > 0.0) ratio = std::max(ratio, std::cbrt(m.max_jerk_mps3 / o.limits.max_jerk_mps3));
+    ratio *= 1.001;  // keep clear of the verifier's tolerance
+    if (ratio > 0.0 && std::isfinite(ratio)) {
+      for (double& t : final_durations) t *= ratio;
+      for (Eigen::Index row = 0; row < final_joints.rows(); ++row) {
+        final_joints.row(row) /= std::pow(ratio, static_cast<double>(row % kMinSnapJointDerivatives));
+      }
+    }
+  }
+  r.trajectory = TrajectoryFromJointDerivatives(final_joints, final_durations);
+  r.timings.push_back({"retime", SecondsSince(t0)});
+
+  t0 = Clock::now();
+  VerifyOptions vo;
+  vo.limits = o.limits;
+  vo.per_axis_limits = o.per_axis_limits;
+  vo.continuity_order = 3;
+  vo.clearance_m = o.clearance_m;
+  vo.min_clearance_m = o.safety_margin_m;
+  r.verification = Verify(r.trajectory, vo);
+  r.timings.push_back({"verify", SecondsSince(t0)});
+  const bool stopped = o.stop.ShouldStop();
+  if (r.verification.passed) {
+    r.outcome = Outcome::kSuccess;
+    r.reason = absl::StrFormat("%d pieces from a %d-corner path; cost %.4g -> %.4g", final_durations.size(),
+                               corners.size(), plan.first_stage.initial.total, plan.second_stage.final.total);
+  } else {
+    r.outcome = stopped ? Outcome::kBestEffortTimeout : Outcome::kVerificationFailed;
+    r.reason = absl::StrFormat("the optimized curve fails verification%s: %s",
+                               stopped ? " (stopped early)" : "", r.verification.violations.front());
+  }
+  return plan;
+}
+
+}  // namespace aloft

@@ -1,0 +1,89 @@
+// GRADIENT: the planner of thesis ch. 3. A collision-free initial path
+// (given by the caller, or A* on the ESDF), then the two-step schedule of
+// §3.2.4 on the piecewise polynomial of optimize/gradient_trajectory:
+//   1. collision cost only, on the joint positions of the rest-to-rest
+//      polyline (waypoints pushed away from the obstacles); a small share of
+//      the smoothness term keeps that problem well posed where the collision
+//      cost is flat;
+//   2. times re-allocated to the moved waypoints (conservative rest-to-rest
+//      times, as the thesis), every piece re-initialized at rest, then the
+//      full cost of eq. 3.2 over all free joint derivatives.
+// When both ends are at rest, the result is finally re-timed uniformly so
+// that the tightest limit is met with equality (a uniform time scaling
+// keeps the geometry, so the clearance is unchanged): the rest-to-rest
+// allocation is slow by design. The independent verifier decides the
+// outcome; a trajectory that comes too close or breaks a limit is returned
+// as VERIFICATION_FAILED, never as SUCCESS.
+#pragma once
+
+#include <functional>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/stop_condition.h"
+#include "planners/common/types.h"
+#include "planners/map/esdf.h"
+#include "planners/optimize/gradient_trajectory.h"
+#include "planners/optimize/obstacle_distance.h"
+#include "planners/pipeline/planner.h"
+#include "planners/search/fast_marching.h"
+
+namespace aloft {
+
+struct GradientPlannerOptions {
+  Limits limits;
+  bool per_axis_limits = false;
+  // Verified clearance: distance to the obstacles minus the robot radius
+  // must stay >= safety_margin_m. The robot radius itself lives in the
+  // distance source and the clearance function.
+  double safety_margin_m = 0.1;
+  // Weights and shapes of eq. 3.2; limits, per-axis flag and smoothness
+  // reference are set from above.
+  GradientCostOptions cost;
+  GradientBackend backend = GradientBackend::kNewtonTrustRegion;
+  int first_stage_iterations = 15;
+  double first_stage_smoothness_share = 0.01;  // of cost.smoothness_weight
+  int max_iterations = 50;                     // second stage
+  // Initial path pieces longer than this are split, so that every stretch
+  // of the curve has joints to bend with.
+  double max_segment_length_m = 1.5;
+  // A* (when no path is given): robot radius and margin as the other grid
+  // planners; max_speed_mps is taken from the limits. Without a
+  // speed_of_clearance the speed is uniform: a shortest traversable path.
+  GridSearchOptions search;
+  bool fit_time_to_limits = true;
+  // Clearance for the verifier (1-Lipschitz: distance to the map minus the
+  // robot radius); unset: clearance is not verified.
+  std::function<double(const Vec3&)> clearance_m;
+  StopCondition stop;
+};
+
+struct GradientPlanInput {
+  State start;
+  State goal;
+  // Intermediate points of a collision-free initial path; empty: A* on the
+  // ESDF finds one.
+  std::vector<Vec3> path_m;
+};
+
+struct GradientPlan {
+  PlanResult result;
+  std::vector<Vec3> initial_path_m;  // start, the path's corners, goal
+  GradientOptimization first_stage;
+  GradientOptimization second_stage;
+};
+
+// INVALID_ARGUMENT for non-finite input or invalid limits;
+// FAILED_PRECONDITION when the start or goal has negative clearance, or
+// when no path is given and there is no ESDF; A*'s errors (OUT_OF_RANGE,
+// FAILED_PRECONDITION) as they are. No path is outcome NO_PATH.
+absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const EsdfMap* esdf,
+                                          ObstacleDistance& distance, const GradientPlannerOptions& options);
+
+// Greedy line-of-sight shortcut of a grid path: from each kept corner, the
+// farthest later node whose straight segment stays on traversable voxels
+// (the search's rule), sampled every half voxel. Keeps both ends.
+std::vector<Vec3> ShortcutGridPath(const EsdfMap& esdf, const std::vector<GridPathNode>& path,
+                                   double robot_radius_m, double margin_m);
+
+}  // namespace aloft

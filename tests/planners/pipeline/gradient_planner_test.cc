@@ -1,0 +1,161 @@
+#include "planners/pipeline/gradient_planner.h"
+
+#include <cmath>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "planners/map/kd_tree.h"
+#include "tests/planners/forest_scene.h"
+
+namespace aloft {
+namespace {
+
+constexpr double kRadius = 0.2;
+constexpr double kMargin = 0.1;
+
+// The clutter-gtop family (DESIGN §7): 20 x 20 x 5 m, 50 pillars, 0.1 m.
+struct Scene {
+  testing::ForestScene scene;
+  KdTree tree;
+  const EsdfMap& esdf() const { return scene.esdf; }
+  double Clearance(const Vec3& p) const { return tree.NearestDistance(p) - kRadius; }
+};
+
+Scene MakeClutter(std::uint64_t seed) {
+  testing::ForestScene scene = testing::MakeForestScene(Vec3(20, 20, 5), 50, 0.0, seed, 0.1);
+  KdTree tree(scene.forest.cloud);
+  return {std::move(scene), std::move(tree)};
+}
+
+GradientPlannerOptions Options(const Scene& s) {
+  GradientPlannerOptions o;
+  o.limits = {2.0, 2.0, 0.0};
+  o.safety_margin_m = kMargin;
+  o.search.robot_radius_m = kRadius;
+  o.clearance_m = [&s](const Vec3& p) { return s.Clearance(p); };
+  return o;
+}
+
+PointCloudDistance Distance(const Scene& s) {
+  PointCloudDistanceOptions po;
+  po.robot_radius_m = kRadius;
+  return PointCloudDistance(s.tree, po);
+}
+
+State At(const Vec3& p) {
+  State st;
+  st.position_m = p;
+  return st;
+}
+
+// A random free point at least `clear_m` from the pillars.
+Vec3 FreePoint(const Scene& s, Rng& rng, double clear_m) {
+  for (;;) {
+    const Vec3 p = rng.UniformInBox({Vec3(1, 1, 1), Vec3(19, 19, 4)});
+    if (s.Clearance(p) >= clear_m) return p;
+  }
+}
+
+TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcomes) {
+  int cases = 0, successes = 0;
+  double worst_clearance = 1e9;
+  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+    const Scene s = MakeClutter(seed);
+    Rng rng(100 + seed);
+    for (int k = 0; k < 10; ++k) {
+      const Vec3 a = FreePoint(s, rng, 0.4);
+      Vec3 b = FreePoint(s, rng, 0.4);
+      while ((b - a).norm() < 8.0) b = FreePoint(s, rng, 0.4);
+      PointCloudDistance distance = Distance(s);
+      const auto plan = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, Options(s));
+      ASSERT_TRUE(plan.ok()) << plan.status();
+      const PlanResult& r = plan->result;
+      if (r.outcome == Outcome::kNoPath) continue;  // the map, not the optimizer
+      ++cases;
+      SCOPED_TRACE("seed " + std::to_string(seed) + " case " + std::to_string(k) + ": " + r.reason);
+      ASSERT_FALSE(r.trajectory.empty());
+      // The outcome is exactly the verifier's verdict.
+      EXPECT_EQ(r.outcome == Outcome::kSuccess, r.verification.passed);
+      if (r.outcome != Outcome::kSuccess) {
+        EXPECT_EQ(r.outcome, Outcome::kVerificationFailed);
+        EXPECT_FALSE(r.verification.violations.empty());
+        continue;
+      }
+      ++successes;
+      if (getenv("ALOFT_GRADIENT_TIMINGS")) {
+        for (const auto& t : r.timings) std::printf("%s %.1f ms  ", t.stage.c_str(), 1e3 * t.seconds);
+        for (const auto& so : r.solver) std::printf("[%s %s %d it] ", so.solver.c_str(), so.status.c_str(), so.iterations);
+        std::printf("\n");
+      }
+      EXPECT_TRUE(r.verification.clearance_checked);
+      EXPECT_GE(r.verification.min_clearance_m, kMargin);
+      EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
+      EXPECT_LE(r.verification.max_acceleration_mps2, 2.0 * (1 + 1e-6));
+      for (int d = 0; d <= 3; ++d) EXPECT_LE(r.verification.continuity_error[static_cast<std::size_t>(d)], 1e-6);
+      EXPECT_LT((r.trajectory.Evaluate(0.0) - a).norm(), 1e-9);
+      EXPECT_LT((r.trajectory.Evaluate(r.trajectory.Duration()) - b).norm(), 1e-6);
+      worst_clearance = std::min(worst_clearance, r.verification.min_clearance_m);
+      // The second stage lowered its cost and the re-timing made the
+      // tightest limit (nearly) active.
+      EXPECT_LE(plan->second_stage.final.total, plan->second_stage.initial.total);
+      EXPECT_GT(std::max(r.verification.max_speed_mps / 2.0, r.verification.max_acceleration_mps2 / 2.0), 0.99);
+    }
+  }
+  ASSERT_GE(cases, 36);
+  // At least 99 % (every one of these cases).
+  EXPECT_GE(successes, static_cast<int>(std::ceil(0.99 * cases))) << successes << " of " << cases;
+  std::printf("gradient planner: %d of %d verified, worst clearance %.3f m\n", successes, cases, worst_clearance);
+}
+
+TEST(GradientPlannerTest, TheOptimizationImprovesClearanceAndSmoothnessOverTheInitialPath) {
+  const Scene s = MakeClutter(7);
+  Rng rng(7);
+  const Vec3 a = FreePoint(s, rng, 0.5);
+  Vec3 b = FreePoint(s, rng, 0.5);
+  while ((b - a).norm() < 10.0) b = FreePoint(s, rng, 0.5);
+  PointCloudDistance distance = Distance(s);
+  const auto plan = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, Options(s));
+  ASSERT_TRUE(plan.ok());
+  ASSERT_EQ(plan->result.outcome, Outcome::kSuccess) << plan->result.reason;
+  const GradientOptimization& s1 = plan->first_stage;
+  const GradientOptimization& s2 = plan->second_stage;
+  EXPECT_LE(s1.final.collision, s1.initial.collision);
+  EXPECT_LT(s2.final.total, s2.initial.total);
+  EXPECT_LT(s2.final.smoothness, s2.initial.smoothness);
+  EXPECT_GE(plan->initial_path_m.size(), 2u);
+}
+
+TEST(GradientPlannerTest, UsesAGivenPathAndReportsBadInput) {
+  const Scene s = MakeClutter(3);
+  GradientPlannerOptions o = Options(s);
+  PointCloudDistance distance = Distance(s);
+  // A path in the open above the pillars' reach is not needed: a given path
+  // is used as it is (here a straight line at z = 4.8 above 5 m-clipped
+  // pillars would be inside some; take a free two-corner path instead).
+  Rng rng(3);
+  const Vec3 a = FreePoint(s, rng, 0.6);
+  const Vec3 b = a + Vec3(0.5, 0.3, 0.0);
+  const auto plan = PlanGradient({At(a), At(b), {}}, nullptr, distance, o);
+  EXPECT_EQ(plan.status().code(), absl::StatusCode::kFailedPrecondition);  // no path and no ESDF
+  const auto given = PlanGradient({At(a), At(b), {0.5 * (a + b)}}, nullptr, distance, o);
+  ASSERT_TRUE(given.ok()) << given.status();
+  EXPECT_EQ(given->initial_path_m.size(), 3u);
+
+  // Start inside an obstacle: closer to a map point than the robot radius.
+  const Vec3 inside = s.scene.forest.cloud.front().cast<double>() + Vec3(0.05, 0.0, 0.0);
+  const auto blocked = PlanGradient({At(inside), At(b), {}}, &s.esdf(), distance, o);
+  EXPECT_EQ(blocked.status().code(), absl::StatusCode::kFailedPrecondition);
+  State nan = At(a);
+  nan.velocity_mps.x() = std::nan("");
+  EXPECT_EQ(PlanGradient({nan, At(b), {}}, &s.esdf(), distance, o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  GradientPlannerOptions bad = o;
+  bad.limits.max_speed_mps = 0.0;
+  EXPECT_EQ(PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, bad).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace aloft
