@@ -13,6 +13,7 @@
 #include "planners/common/status.h"
 #include "planners/optimize/time_optimal.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
+#include "planners/pipeline/gradient_planner.h"
 #include "planners/pipeline/min_snap_planner.h"
 #include "planners/pipeline/point_cloud_rrt_planner.h"
 #include "server/convert.h"
@@ -140,6 +141,18 @@ std::function<double(const Vec3&)> ClearanceFunction(const SessionMaps& maps, do
   return [&maps, robot_radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - robot_radius_m; };
 }
 
+// The request's waypoints_m, each finite and inside the session bounds.
+absl::StatusOr<std::vector<Vec3>> WaypointsFrom(const v1::PlanTrajectoryRequest& req, const Box& bounds) {
+  std::vector<Vec3> out;
+  for (int i = 0; i < req.waypoints_m_size(); ++i) {
+    const Vec3 w = convert::FromProto(req.waypoints_m(i));
+    ALOFT_RETURN_IF_ERROR(CheckFinite(absl::StrFormat("waypoints_m[%d]", i), w));
+    ALOFT_RETURN_IF_ERROR(CheckInBounds(absl::StrFormat("waypoints_m[%d]", i).c_str(), w, bounds));
+    out.push_back(w);
+  }
+  return out;
+}
+
 absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Session& session,
                                   const SessionMaps& maps, const StopCondition& stop,
                                   v1::PlanTrajectoryResponse* resp) {
@@ -150,12 +163,7 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
   ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", input.start.position_m, "goal", input.goal.position_m, params.bounds));
-  for (int i = 0; i < req.waypoints_m_size(); ++i) {
-    const Vec3 w = convert::FromProto(req.waypoints_m(i));
-    ALOFT_RETURN_IF_ERROR(CheckFinite(absl::StrFormat("waypoints_m[%d]", i), w));
-    ALOFT_RETURN_IF_ERROR(CheckInBounds(absl::StrFormat("waypoints_m[%d]", i).c_str(), w, params.bounds));
-    input.waypoints_m.push_back(w);
-  }
+  ALOFT_ASSIGN_OR_RETURN(input.waypoints_m, WaypointsFrom(req, params.bounds));
 
   MinSnapPlannerOptions options;
   options.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
@@ -316,6 +324,75 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   if (!plan.result.trajectory.empty()) {
     convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
     if (req.include_native()) convert::ToProto(plan.bezier, resp->mutable_trajectory());
+  }
+  return absl::OkStatus();
+}
+
+// GRADIENT (ch. 3): distances from the session's points when it has any
+// (the kd-tree the thesis queries), else from the ESDF; the initial path
+// from waypoints_m, else A* on the ESDF.
+absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Session& session, const SessionMaps& maps,
+                              const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
+  const SessionParams& params = session.params();
+  GradientPlanInput input;
+  input.start = convert::FromProto(req.start());
+  input.goal = convert::FromProto(req.goal());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", input.start.position_m, "goal", input.goal.position_m, params.bounds));
+  ALOFT_ASSIGN_OR_RETURN(input.path_m, WaypointsFrom(req, params.bounds));
+
+  const v1::GradientOptions& go = req.gradient();
+  GradientPlannerOptions o;
+  o.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  o.per_axis_limits = go.per_axis_limits();
+  for (const auto& [name, value] : {std::pair<const char*, double>{"gradient.safety_margin_m", go.safety_margin_m()},
+                                    {"gradient.smoothness_weight", go.smoothness_weight()},
+                                    {"gradient.collision_weight", go.collision_weight()},
+                                    {"gradient.feasibility_weight", go.feasibility_weight()}}) {
+    ALOFT_RETURN_IF_ERROR(CheckFinite(name, value));
+    if (value < 0) return absl::InvalidArgumentError(absl::StrFormat("%s must be >= 0, got %g", name, value));
+  }
+  if (go.max_iterations() < 0 || go.max_iterations() > 10000) {
+    return absl::InvalidArgumentError("gradient.max_iterations must be in [0, 10000]");
+  }
+  if (go.max_iterations() > 0) o.max_iterations = go.max_iterations();
+  if (go.safety_margin_m() > 0) o.safety_margin_m = go.safety_margin_m();
+  if (go.smoothness_weight() > 0) o.cost.smoothness_weight = go.smoothness_weight();
+  if (go.collision_weight() > 0) o.cost.collision_weight = go.collision_weight();
+  if (go.feasibility_weight() > 0) o.cost.feasibility_weight = go.feasibility_weight();
+  switch (go.backend()) {
+    case v1::GRADIENT_BACKEND_UNSPECIFIED:
+    case v1::NEWTON_TRUST_REGION: o.backend = GradientBackend::kNewtonTrustRegion; break;
+    case v1::LBFGS: o.backend = GradientBackend::kLbfgs; break;
+    case v1::MMA: o.backend = GradientBackend::kMma; break;
+    default:
+      return absl::InvalidArgumentError(absl::StrFormat("unknown gradient.backend %d", go.backend()));
+  }
+  o.search.robot_radius_m = params.robot_radius_m;
+  if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  o.stop = stop;
+
+  std::optional<PointCloudDistance> cloud_distance;
+  std::optional<EsdfDistance> esdf_distance;
+  ObstacleDistance* distance = nullptr;
+  const KdTree* tree = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
+  if (!tree->empty()) {
+    PointCloudDistanceOptions po;
+    po.robot_radius_m = params.robot_radius_m;
+    distance = &cloud_distance.emplace(*tree, po);
+  } else if (maps.esdf) {
+    distance = &esdf_distance.emplace(*maps.esdf, params.robot_radius_m);
+  } else {
+    return absl::FailedPreconditionError("planner GRADIENT needs a map: upload points or keep the ESDF layer");
+  }
+  ALOFT_ASSIGN_OR_RETURN(const GradientPlan plan,
+                         PlanGradient(input, maps.esdf ? &*maps.esdf : nullptr, *distance, o));
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  if (!plan.result.trajectory.empty()) {
+    convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
+    if (req.include_native()) convert::ToProto(ToBezier(plan.result.trajectory), resp->mutable_trajectory());
   }
   return absl::OkStatus();
 }
@@ -921,8 +998,10 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
                          return PlanFmmBezierTask(*req, session, maps, stop, resp);
                        });
     case v1::GRADIENT:
-      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
-                       Unimplemented("planner GRADIENT (thesis ch. 3)"));
+      return OnSession(ctx, "PlanTrajectory", req->session_id(),
+                       [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
+                         return PlanGradientTask(*req, session, maps, stop, resp);
+                       });
     case v1::POINT_CLOUD_RRT:
       return OnSession(ctx, "PlanTrajectory", req->session_id(),
                        [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
@@ -931,7 +1010,7 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
     default:
       return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
                        absl::InvalidArgumentError(absl::StrFormat(
-                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS, FMM_BEZIER, POINT_CLOUD_RRT", req->planner())));
+                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS, GRADIENT, FMM_BEZIER, POINT_CLOUD_RRT", req->planner())));
   }
   return OnSession(ctx, "PlanTrajectory", req->session_id(),
                    [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {

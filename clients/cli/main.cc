@@ -29,9 +29,10 @@ Maps
   load-octomap --session ID FILE.bt
 Planning
   plan --session ID --start X,Y,Z --goal X,Y,Z [--via X,Y,Z ...]
-       [--planner min-snap|fmm|rrt] [--average-speed MPS] [--per-axis]
+       [--planner min-snap|gradient|fmm|rrt] [--average-speed MPS] [--per-axis]
        [--max-speed MPS] [--max-accel MPS2] [--native]
-       (fmm: fast marching + cubes + Bezier, needs the esdf layer;
+       (gradient: A* (or the --via path) + gradient-based optimization;
+        fmm: fast marching + cubes + Bezier, needs the esdf layer;
         rrt: safe-region RRT* spheres + Bezier on the point cloud)
 Scenarios and demo
   forest --out FILE.ply [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
@@ -99,8 +100,13 @@ int PlanCommand(client::Client& client, const Args& args) {
     if (!average.ok()) return Fail(average.status());
     req.mutable_point_cloud_rrt()->set_average_speed_mps(*average);
     req.mutable_point_cloud_rrt()->set_per_axis_limits(args.Has("per-axis"));
+  } else if (planner == "gradient") {
+    // --via points, when given, are the corners of the initial path.
+    req.set_planner(v1::GRADIENT);
+    req.mutable_gradient()->set_per_axis_limits(args.Has("per-axis"));
   } else {
-    return Fail(absl::InvalidArgumentError("--planner must be min-snap, fmm or rrt, got '" + planner + "'"));
+    return Fail(
+        absl::InvalidArgumentError("--planner must be min-snap, gradient, fmm or rrt, got '" + planner + "'"));
   }
   req.set_include_native(args.Has("native"));
   auto start = args.GetVec3("start");

@@ -19,6 +19,13 @@ void SetVec(v1::Vec3* out, const Vec3& v) {
   out->set_z(v.z());
 }
 
+// "stage 1.23 ms ..." for one response's timings.
+std::string Timings(const v1::PlanResponseEnvelope& env) {
+  std::string out;
+  for (const auto& t : env.timings()) out += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
+  return out;
+}
+
 int Fail(const char* step, const absl::Status& s) {
   std::cerr << "mission: " << step << " failed: " << absl::StatusCodeToString(s.code()) << ": "
             << s.message() << "\n";
@@ -152,9 +159,7 @@ int RunMission(client::Client& client, const Args& args) {
   std::cout << absl::StrFormat("  min clearance     %.3f m, inside its %d boxes (worst %.1e m), passed %s\n",
                                arep.min_clearance_m(), avoid->trajectory().pieces_size(),
                                arep.max_corridor_violation_m(), arep.passed() ? "yes" : "NO");
-  std::string fmm_timings;
-  for (const auto& t : aenv.timings()) fmm_timings += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
-  std::cout << "  timings    " << fmm_timings << "\n";
+  std::cout << "  timings    " << Timings(aenv) << "\n";
 
   // And with the ch. 5 planner, directly on the point cloud.
   v1::PlanTrajectoryRequest rrt = fmm;
@@ -168,16 +173,29 @@ int RunMission(client::Client& client, const Args& args) {
                                "passed %s\n",
                                rrep.max_speed_mps(), rrep.max_acceleration_mps2(), rrep.min_clearance_m(),
                                rrep.passed() ? "yes" : "NO");
-  std::string rrt_timings;
-  for (const auto& t : renv.timings()) rrt_timings += absl::StrFormat(" %s %.2f ms", t.stage(), t.seconds() * 1e3);
-  std::cout << "  timings    " << rrt_timings << "\n";
+  std::cout << "  timings    " << Timings(renv) << "\n";
+
+  // And with the ch. 3 planner: A* on the ESDF, then gradient-based
+  // optimization against the point cloud's distances.
+  v1::PlanTrajectoryRequest gradient = fmm;
+  gradient.set_planner(v1::GRADIENT);
+  auto smooth = session->Plan(gradient);
+  if (!smooth.ok()) return Fail("PlanTrajectory(GRADIENT)", smooth.status());
+  const v1::PlanResponseEnvelope& genv = smooth->envelope();
+  const v1::VerificationReport& grep = genv.verification();
+  std::cout << absl::StrFormat("gradient     %s: %s\n", v1::Outcome_Name(genv.outcome()), genv.reason());
+  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2, min clearance %.3f m, "
+                               "passed %s\n",
+                               grep.max_speed_mps(), grep.max_acceleration_mps2(), grep.min_clearance_m(),
+                               grep.passed() ? "yes" : "NO");
+  std::cout << "  timings    " << Timings(genv) << "\n";
 
   if (!args.Has("keep-session")) {
     if (absl::Status s = session->Delete(); !s.ok()) return Fail("DeleteSession", s);
   }
   const bool ok = env.outcome() == v1::SUCCESS && rep.passed() && fast->envelope().outcome() == v1::SUCCESS &&
                   frep.passed() && aenv.outcome() == v1::SUCCESS && arep.passed() && renv.outcome() == v1::SUCCESS &&
-                  rrep.passed();
+                  rrep.passed() && genv.outcome() == v1::SUCCESS && grep.passed();
   std::cout << (ok ? "mission      OK: verified trajectory\n" : "mission      FAILED\n");
   return ok ? 0 : 1;
 }

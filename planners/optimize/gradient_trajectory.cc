@@ -374,6 +374,8 @@ absl::StatusOr<GradientOptimization> OptimizeGradientTrajectory(const JointDeriv
       solver::NewtonTrustRegionOptions newton = options.newton;
       newton.max_iterations = options.max_iterations;
       newton.stop = options.stop;
+      // Piece i couples joints i and i + 1 only: a band of two joints' variables.
+      newton.bandwidth = cost->bandwidth();
       auto summary = solver::MinimizeNewtonTrustRegion(
           [&](const Eigen::VectorXd& y, Eigen::VectorXd* g, Eigen::MatrixXd* h) {
             return cost->Evaluate(y, g, h).total;

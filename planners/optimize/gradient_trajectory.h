@@ -96,6 +96,8 @@ class GradientTrajectoryCost {
                                                        ObstacleDistance* distance);
 
   int num_variables() const { return num_variables_; }
+  // The Hessian's half bandwidth (variables of neighbouring joints couple).
+  int bandwidth() const { return 2 * 3 * free_count_ - 1; }
   std::size_t num_samples() const { return samples_.size(); }
   Eigen::VectorXd InitialVariables() const;
   JointDerivatives Joints(const Eigen::VectorXd& x) const;

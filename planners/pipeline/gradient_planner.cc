@@ -219,8 +219,10 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
   const bool stopped = o.stop.ShouldStop();
   if (r.verification.passed) {
     r.outcome = Outcome::kSuccess;
-    r.reason = absl::StrFormat("%d pieces from a %d-corner path; cost %.4g -> %.4g", final_durations.size(),
-                               corners.size(), plan.first_stage.initial.total, plan.second_stage.final.total);
+    r.reason = absl::StrFormat(
+        "%d pieces from a %d-corner path; collision cost %.3g -> %.3g (stage 1), total %.3g -> %.3g (stage 2)",
+        final_durations.size(), corners.size(), plan.first_stage.initial.collision, plan.first_stage.final.collision,
+        plan.second_stage.initial.total, plan.second_stage.final.total);
   } else {
     r.outcome = stopped ? Outcome::kBestEffortTimeout : Outcome::kVerificationFailed;
     r.reason = absl::StrFormat("the optimized curve fails verification%s: %s",

@@ -26,6 +26,54 @@ std::string NewtonSummary::BriefReport() const {
                          iterations, evaluations, initial_cost, final_cost, 1e3 * seconds);
 }
 
+namespace {
+
+// Cholesky factor of a symmetric positive definite matrix with half
+// bandwidth w, and solves with it. Only the band of `l` is used.
+class BandedCholesky {
+ public:
+  // False when the matrix is not (numerically) positive definite.
+  bool Compute(const Eigen::MatrixXd& a, Eigen::Index w) {
+    const Eigen::Index n = a.rows();
+    w_ = w;
+    l_.resize(n, n);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const Eigen::Index k0 = std::max<Eigen::Index>(0, j - w);
+      double d = a(j, j);
+      for (Eigen::Index k = k0; k < j; ++k) d -= l_(j, k) * l_(j, k);
+      if (!(d > 0.0) || !std::isfinite(d)) return false;
+      const double ljj = std::sqrt(d);
+      l_(j, j) = ljj;
+      const Eigen::Index i_end = std::min(n, j + w + 1);
+      for (Eigen::Index i = j + 1; i < i_end; ++i) {
+        double v = a(i, j);
+        for (Eigen::Index k = std::max<Eigen::Index>(0, i - w); k < j; ++k) v -= l_(i, k) * l_(j, k);
+        l_(i, j) = v / ljj;
+      }
+    }
+    return true;
+  }
+  Eigen::VectorXd Solve(const Eigen::VectorXd& b) const {
+    const Eigen::Index n = b.size();
+    Eigen::VectorXd y = b;
+    for (Eigen::Index i = 0; i < n; ++i) {  // L y = b
+      for (Eigen::Index k = std::max<Eigen::Index>(0, i - w_); k < i; ++k) y(i) -= l_(i, k) * y(k);
+      y(i) /= l_(i, i);
+    }
+    for (Eigen::Index i = n - 1; i >= 0; --i) {  // L^T x = y
+      for (Eigen::Index k = i + 1; k < std::min(n, i + w_ + 1); ++k) y(i) -= l_(k, i) * y(k);
+      y(i) /= l_(i, i);
+    }
+    return y;
+  }
+
+ private:
+  Eigen::MatrixXd l_;
+  Eigen::Index w_ = 0;
+};
+
+}  // namespace
+
 absl::StatusOr<NewtonSummary> MinimizeNewtonTrustRegion(const TwiceDifferentiableObjective& f, Eigen::VectorXd& x,
                                                         const NewtonTrustRegionOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -46,6 +94,8 @@ absl::StatusOr<NewtonSummary> MinimizeNewtonTrustRegion(const TwiceDifferentiabl
   Eigen::VectorXd trial(n), dx(n);
   Eigen::MatrixXd damped(n, n);
   Eigen::LLT<Eigen::MatrixXd> llt(n);
+  BandedCholesky banded;
+  const bool use_band = options.bandwidth >= 0 && options.bandwidth < n - 1;
   bool have_derivatives = true;  // g and h belong to x
   summary.status = NewtonStatus::kMaxIterations;
 
@@ -73,8 +123,7 @@ absl::StatusOr<NewtonSummary> MinimizeNewtonTrustRegion(const TwiceDifferentiabl
     while (lambda <= options.max_lambda) {
       damped = h;
       damped.diagonal() += lambda * scale;
-      llt.compute(damped);
-      if (llt.info() == Eigen::Success) {
+      if (use_band ? banded.Compute(damped, options.bandwidth) : (llt.compute(damped), llt.info() == Eigen::Success)) {
         solved = true;
         break;
       }
@@ -84,7 +133,7 @@ absl::StatusOr<NewtonSummary> MinimizeNewtonTrustRegion(const TwiceDifferentiabl
       summary.status = NewtonStatus::kStalled;
       break;
     }
-    dx = llt.solve(-g);
+    dx = use_band ? banded.Solve(-g) : Eigen::VectorXd(llt.solve(-g));
     record.lambda = lambda;
     record.step_norm = dx.norm();
     // Decrease the quadratic model predicts: -(g.dx + dx.H.dx / 2).

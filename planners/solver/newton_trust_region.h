@@ -36,6 +36,11 @@ struct NewtonTrustRegionOptions {
   double gradient_tolerance = 1e-9;
   double relative_cost_tolerance = 1e-10;
   StopCondition stop;  // checked before every step; the best point is kept
+  // H is banded: H(i, j) = 0 whenever |i - j| > bandwidth (< 0: dense).
+  // The damped system is then factored by banded Cholesky in
+  // O(n bandwidth^2) instead of O(n^3): piecewise polynomials couple only
+  // the variables of neighbouring joints.
+  int bandwidth = -1;
 };
 
 enum class NewtonStatus { kConverged, kMaxIterations, kStopped, kStalled, kNonFinite };

@@ -765,6 +765,58 @@ TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kFailedPrecondition, "points");
 }
 
+TEST_F(ContractTest, GradientPlansAVerifiedTrajectoryAndReportsBadInput) {
+  Forest forest;
+  const std::string id = ForestSession(*client_, 14, &forest);
+  v1::PlanTrajectoryRequest req = LaneRequest(id, v1::GRADIENT);
+  // Off the lane, so that A* has pillars to go around.
+  Set(req.mutable_goal()->mutable_position_m(), 19, 10, 3.5);
+  auto resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  ExpectVerifiedPlan(*resp);
+  EXPECT_GE(resp->envelope().verification().min_clearance_m(), 0.1);  // the default safety margin
+  std::vector<std::string> stages;
+  for (const auto& t : resp->envelope().timings()) stages.push_back(t.stage());
+  EXPECT_THAT(stages, ::testing::IsSupersetOf({"a_star", "gradient_stage_1", "gradient_stage_2", "verify"}));
+  ASSERT_EQ(resp->envelope().solver_size(), 2);
+
+  // A given initial path replaces A*; L-BFGS behind the same request.
+  req.mutable_gradient()->set_backend(v1::LBFGS);
+  req.mutable_gradient()->set_max_iterations(300);
+  Set(req.add_waypoints_m(), 10, 10, 2.5);
+  resp = client_->PlanTrajectory(req);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  ExpectVerifiedPlan(*resp);
+  stages.clear();
+  for (const auto& t : resp->envelope().timings()) stages.push_back(t.stage());
+  EXPECT_THAT(stages, ::testing::Not(::testing::Contains("a_star")));
+
+  v1::PlanTrajectoryRequest bad = req;
+  bad.mutable_gradient()->set_collision_weight(-1);
+  EXPECT_CODE(client_->PlanTrajectory(bad).status(), kInvalidArgument, "collision_weight");
+  bad = req;
+  bad.mutable_gradient()->set_backend(static_cast<v1::GradientBackend>(77));
+  EXPECT_CODE(client_->PlanTrajectory(bad).status(), kInvalidArgument, "backend");
+  bad = req;
+  Set(bad.mutable_waypoints_m(0), 10, 10, std::nan(""));
+  EXPECT_CODE(client_->PlanTrajectory(bad).status(), kInvalidArgument, "waypoints_m[0]");
+  // Start inside a pillar (A* refuses it by name).
+  bad = LaneRequest(id, v1::GRADIENT);
+  const Pillar& p = forest.pillars.front();
+  Set(bad.mutable_start()->mutable_position_m(), p.center_m.x(), p.center_m.y(), 0.5);
+  EXPECT_CODE(client_->PlanTrajectory(bad).status(), kFailedPrecondition, "start");
+  // A wall across the map: no path, and no trajectory.
+  std::vector<Point3f> wall;
+  for (float y = 0.05f; y < 20.0f; y += 0.1f) {
+    for (float z = 0.05f; z < 4.0f; z += 0.1f) wall.emplace_back(10.05f, y, z);
+  }
+  ASSERT_TRUE(client_->UploadPoints(id, wall).ok());
+  resp = client_->PlanTrajectory(LaneRequest(id, v1::GRADIENT));
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  EXPECT_EQ(resp->envelope().outcome(), v1::NO_PATH) << resp->envelope().reason();
+  EXPECT_EQ(resp->trajectory().pieces_size(), 0);
+}
+
 TEST_F(ContractTest, FmmBezierBadInputAndNoPath) {
   Forest forest;
   const std::string id = ForestSession(*client_, 12, &forest);

@@ -87,6 +87,14 @@ FdErrors CompareWithFiniteDifferences(const GradientTrajectoryCost& cost, const 
   e.gradient = (g - g_fd).lpNorm<Eigen::Infinity>() / std::max(1.0, g.lpNorm<Eigen::Infinity>());
   e.hessian = (h - h_fd).lpNorm<Eigen::Infinity>() / std::max(1.0, h.lpNorm<Eigen::Infinity>());
   EXPECT_LT((h - h.transpose()).lpNorm<Eigen::Infinity>(), 1e-9 * std::max(1.0, h.lpNorm<Eigen::Infinity>()));
+  // Banded as announced (the Newton solver factors only the band).
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (Eigen::Index j = 0; j < n; ++j) {
+      if (std::abs(i - j) > cost.bandwidth()) {
+        EXPECT_EQ(h(i, j), 0.0) << i << "," << j;
+      }
+    }
+  }
   return e;
 }
 

@@ -159,8 +159,17 @@ TEST(NewtonTrustRegionTest, SolvesRosenbrockWithMonotoneCostsAndAdaptsTheDamping
     for (Eigen::Index i = 0; i < n; ++i) x[i] = rng.Uniform(-2, 2);
     NewtonTrustRegionOptions options;
     options.max_iterations = 500;
+    Eigen::VectorXd x_banded = x;
     const auto summary = MinimizeNewtonTrustRegion(RosenbrockWithHessian, x, options);
     ASSERT_TRUE(summary.ok());
+    // The banded factorization (Rosenbrock's Hessian is tridiagonal) takes
+    // the same steps as the dense one.
+    NewtonTrustRegionOptions banded = options;
+    banded.bandwidth = 1;
+    const auto banded_summary = MinimizeNewtonTrustRegion(RosenbrockWithHessian, x_banded, banded);
+    ASSERT_TRUE(banded_summary.ok());
+    EXPECT_EQ(banded_summary->iterations, summary->iterations);
+    EXPECT_LT((x_banded - x).norm(), 1e-8);
     EXPECT_EQ(summary->status, NewtonStatus::kConverged) << summary->BriefReport();
     Eigen::VectorXd g;
     Rosenbrock(x, &g);
