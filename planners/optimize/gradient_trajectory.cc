@@ -41,17 +41,26 @@ Exp2 CappedExp(double z) {
   return {e * (1.0 + dz + 0.5 * dz * dz), e * (1.0 + dz), e};
 }
 
-// Derivatives of phi with respect to (p, v, a) (9 = 3 orders x 3 axes,
-// index order * 3 + axis) at one sample.
+// Derivatives of phi with respect to (p, v, a) at one sample: the gradient
+// (index order * 3 + axis) and the Hessian's non-zero 3 x 3 blocks (no
+// term couples acceleration with position or velocity). Small on purpose:
+// it is cleared once per sample.
 struct SampleDerivatives {
   Eigen::Matrix<double, 9, 1> g = Eigen::Matrix<double, 9, 1>::Zero();
-  Eigen::Matrix<double, 9, 9> h = Eigen::Matrix<double, 9, 9>::Zero();
+  Eigen::Matrix3d pp = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d pv = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d vv = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d aa = Eigen::Matrix3d::Zero();
+  Eigen::Matrix3d& block(int order) { return order == 1 ? vv : aa; }
 };
 
 // beta exp((u - 1) / rho) on u = |w|^2 / w_max^2 (norm) or per axis; adds to
 // the value, and to the derivative blocks of `order` when wanted.
+// scale beta exp((u - 1) / rho) on u = |w|^2 / w_max^2 (norm) or per axis,
+// for w the derivative `order` (1 velocity, 2 acceleration); adds `weight`
+// times its derivatives when d is not null. Returns the unweighted value.
 double LimitPenalty(const Vec3& w, double w_max, const GradientCostOptions& o, int order, double weight_s,
-                    SampleDerivatives* d) {
+                    double weight, SampleDerivatives* d) {
   const double inv2 = 1.0 / (w_max * w_max);
   const double rho = o.feasibility_decay;
   const double scale = o.feasibility_magnitude * weight_s;
@@ -61,9 +70,9 @@ double LimitPenalty(const Vec3& w, double w_max, const GradientCostOptions& o, i
     value = scale * e.value;
     if (d) {
       const Vec3 dz = 2.0 * inv2 / rho * w;  // d z / d w
-      d->g.segment<3>(3 * order) += scale * e.first * dz;
-      d->h.block<3, 3>(3 * order, 3 * order) +=
-          scale * (e.first * 2.0 * inv2 / rho * Eigen::Matrix3d::Identity() + e.second * dz * dz.transpose());
+      const double ws = weight * scale;
+      d->g.segment<3>(3 * order) += ws * e.first * dz;
+      d->block(order) += ws * (e.first * 2.0 * inv2 / rho * Eigen::Matrix3d::Identity() + e.second * dz * dz.transpose());
     }
   } else {
     for (int a = 0; a < 3; ++a) {
@@ -71,8 +80,9 @@ double LimitPenalty(const Vec3& w, double w_max, const GradientCostOptions& o, i
       value += scale * e.value;
       if (d) {
         const double dz = 2.0 * inv2 / rho * w[a];
-        d->g(3 * order + a) += scale * e.first * dz;
-        d->h(3 * order + a, 3 * order + a) += scale * (e.first * 2.0 * inv2 / rho + e.second * dz * dz);
+        const double ws = weight * scale;
+        d->g(3 * order + a) += ws * e.first * dz;
+        d->block(order)(a, a) += ws * (e.first * 2.0 * inv2 / rho + e.second * dz * dz);
       }
     }
   }
@@ -286,25 +296,17 @@ GradientCostTerms GradientTrajectoryCost::Evaluate(const Eigen::VectorXd& x, Eig
             const Vec3 u = v / sv;  // d |v|_eps / d v
             sd.g.segment<3>(0) += wc * sv * c1 * n;
             sd.g.segment<3>(3) += wc * c * u;
-            sd.h.block<3, 3>(0, 0) += wc * sv * (c2 * n * n.transpose() + c1 * probe.hessian);
-            const Eigen::Matrix3d pv = wc * c1 * n * u.transpose();
-            sd.h.block<3, 3>(0, 3) += pv;
-            sd.h.block<3, 3>(3, 0) += pv.transpose();
-            sd.h.block<3, 3>(3, 3) += wc * c * (Eigen::Matrix3d::Identity() - u * u.transpose()) / sv;
+            sd.pp += wc * sv * (c2 * n * n.transpose() + c1 * probe.hessian);
+            sd.pv += wc * c1 * n * u.transpose();
+            sd.vv += wc * c * (Eigen::Matrix3d::Identity() - u * u.transpose()) / sv;
           }
         }
       }
       if (w_f > 0.0) {
         // Feasibility, after eq. 3.11 (see the header for the time integral).
         SampleDerivatives* fd = derivatives ? &sd : nullptr;
-        SampleDerivatives scaled;
-        SampleDerivatives* target = fd ? &scaled : nullptr;
-        terms.velocity += LimitPenalty(v, o.limits.max_speed_mps, o, 1, s.weight_s, target);
-        terms.acceleration += LimitPenalty(acc, o.limits.max_acceleration_mps2, o, 2, s.weight_s, target);
-        if (fd) {
-          sd.g += w_f * scaled.g;
-          sd.h += w_f * scaled.h;
-        }
+        terms.velocity += LimitPenalty(v, o.limits.max_speed_mps, o, 1, s.weight_s, w_f, fd);
+        terms.acceleration += LimitPenalty(acc, o.limits.max_acceleration_mps2, o, 2, s.weight_s, w_f, fd);
       }
       if (!derivatives) continue;
       // Chain rule through (p, v, a)_axis = basis.row(order) d.col(axis).
@@ -312,14 +314,22 @@ GradientCostTerms GradientTrajectoryCost::Evaluate(const Eigen::VectorXd& x, Eig
         for (int ord = 0; ord < 3; ++ord) g_local.col(a) += sd.g(3 * ord + a) * s.basis.row(ord).transpose();
       }
       if (!hessian) continue;
+      // Upper blocks only (b >= a); the lower ones are mirrored per piece.
       for (int a = 0; a < 3; ++a) {
-        for (int b = 0; b < 3; ++b) {
-          Eigen::Matrix3d w_ab;
-          for (int r1 = 0; r1 < 3; ++r1) {
-            for (int r2 = 0; r2 < 3; ++r2) w_ab(r1, r2) = sd.h(3 * r1 + a, 3 * r2 + b);
-          }
+        for (int b = a; b < 3; ++b) {
+          Eigen::Matrix3d w_ab;  // rows: p, v, a of axis a; columns: those of axis b
+          w_ab << sd.pp(a, b), sd.pv(a, b), 0.0,  //
+              sd.pv(b, a), sd.vv(a, b), 0.0,      //
+              0.0, 0.0, sd.aa(a, b);
           if (w_ab.isZero(0.0)) continue;
           h_local.block<kL, kL>(a * kL, b * kL) += s.basis.transpose() * w_ab * s.basis;
+        }
+      }
+    }
+    if (hessian) {
+      for (int a = 0; a < 3; ++a) {
+        for (int b = a + 1; b < 3; ++b) {
+          h_local.block<kL, kL>(b * kL, a * kL) = h_local.block<kL, kL>(a * kL, b * kL).transpose();
         }
       }
     }

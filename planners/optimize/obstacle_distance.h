@@ -12,6 +12,12 @@
 //   has |q* - c| <= |q* - p| + |p - c| <= d(p) + h <= d(c) + 2h. The result
 //   is the true distance, smooth wherever the nearest point is unique, so
 //   gradient and Hessian agree with finite differences.
+//   The list is then pruned to the points whose distance to the voxel's box
+//   is at most the smallest farthest-corner distance of any candidate (an
+//   upper bound of d over the box), and stored as coordinates sorted by
+//   their distance r to the centre: a query at p stops at the first
+//   candidate with r - |p - c| >= the best distance so far (no later one
+//   can be nearer), usually after a few.
 //   Far from every point (d(c) beyond exact_range_m) a voxel keeps only the
 //   nearest point of its centre: the distance is then approximate (within 2h)
 //   where the exponential cost is negligible.
@@ -68,12 +74,17 @@ class PointCloudDistance : public ObstacleDistance {
   std::uint64_t candidate_checks() const { return candidate_checks_; }
 
  private:
-  const std::vector<std::int64_t>& Candidates(const Vec3& p_m);
+  struct Voxel {
+    Vec3 centre_m = Vec3::Zero();
+    Eigen::Matrix3Xd points;   // columns, by increasing distance to the centre
+    std::vector<double> radius_m;  // those distances
+  };
+  const Voxel& Candidates(const Vec3& p_m);
 
   const KdTree& tree_;
   PointCloudDistanceOptions options_;
   double half_diagonal_m_ = 0.0;
-  std::unordered_map<std::uint64_t, std::vector<std::int64_t>> cache_;
+  std::unordered_map<std::uint64_t, Voxel> cache_;
   std::uint64_t probes_ = 0;
   std::uint64_t candidate_checks_ = 0;
 };

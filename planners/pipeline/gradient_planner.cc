@@ -177,6 +177,8 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
   ALOFT_ASSIGN_OR_RETURN(cost.smoothness_reference, MinimumSmoothness(joints, durations, cost.smoothness_order));
   opt.cost = cost;
   opt.max_iterations = o.max_iterations;
+  plan.second_stage_start = joints;
+  plan.second_stage_durations_s = durations;
   ALOFT_ASSIGN_OR_RETURN(plan.second_stage,
                          OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, opt, &distance));
   r.solver.push_back(Report("stage 2", plan.second_stage, o.backend));

@@ -71,6 +71,9 @@ struct GradientPlan {
   std::vector<Vec3> initial_path_m;  // start, the path's corners, goal
   GradientOptimization first_stage;
   GradientOptimization second_stage;
+  // Where the second stage started: rest-to-rest joints and their times.
+  JointDerivatives second_stage_start;
+  std::vector<double> second_stage_durations_s;
 };
 
 // INVALID_ARGUMENT for non-finite input or invalid limits;

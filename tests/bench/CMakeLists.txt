@@ -23,3 +23,7 @@ aloft_warnings(fmm_bezier_bench)
 add_executable(point_cloud_rrt_bench point_cloud_rrt_bench.cc)
 target_link_libraries(point_cloud_rrt_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
 aloft_warnings(point_cloud_rrt_bench)
+
+add_executable(gradient_bench gradient_bench.cc)
+target_link_libraries(gradient_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
+aloft_warnings(gradient_bench)

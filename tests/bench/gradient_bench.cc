@@ -1,0 +1,204 @@
+// The gradient planner of thesis ch. 3.
+// - BM_Horizon5m: the speed target of the issue: 50 Newton iterations of the
+//   full-cost stage for a 5 m horizon with the 0.15 m voxel cache (the
+//   thesis' indoor setting: 5 m planning horizon, 0.15 m voxels, 25 ms
+//   optimization budget), one core.
+// - BM_Fig37_38: success rate against obstacle density on random maps,
+//   20 x 20 x 10 m ("3-D": pillars of random height) and the same with
+//   pillars through the whole height (a "2-D" map: obstacles are vertical
+//   prisms, start and goal at one height), compared with CHOMP from a
+//   straight line (100 points, 200 iterations, as in the thesis).
+//   Success: collision-free (clearance >= 0 beyond the robot radius,
+//   sampled every 2 cm on the curve or the CHOMP polyline); ours also
+//   counts verified plans (margin 0.1 m and the limits certified).
+//   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/gradient_bench
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "planners/common/timing.h"
+#include "planners/map/esdf.h"
+#include "planners/map/forest.h"
+#include "planners/map/kd_tree.h"
+#include "planners/pipeline/gradient_planner.h"
+#include "tests/bench/chomp_baseline.h"
+#include "tests/bench/percentile.h"
+
+namespace aloft {
+namespace {
+
+using bench::Percentile;
+
+constexpr double kRadius = 0.2;
+
+struct Map {
+  Forest forest;
+  KdTree tree;
+  EsdfMap esdf;
+};
+
+Map MakeMap(const Vec3& size_m, int pillars, bool full_height, double resolution_m, std::uint64_t seed) {
+  ForestOptions fo;
+  fo.bounds = {Vec3::Zero(), size_m};
+  fo.pillar_count = pillars;
+  fo.min_width_m = 0.3;
+  fo.max_width_m = 1.0;
+  fo.min_height_m = full_height ? size_m.z() : 1.0;
+  fo.max_height_m = size_m.z();
+  fo.surface_spacing_m = 0.1;
+  fo.keep_clear_path_m.clear();
+  Rng rng(seed);
+  Forest forest = GenerateForest(fo, rng);
+  KdTree tree(forest.cloud);
+  EsdfOptions eo;
+  eo.dims = (size_m / resolution_m).array().round().cast<int>();
+  eo.resolution_m = resolution_m;
+  EsdfMap esdf = *EsdfMap::Create(eo, Vec3::Zero());
+  esdf.InsertHits(forest.cloud);
+  esdf.Rebuild();
+  return {std::move(forest), std::move(tree), std::move(esdf)};
+}
+
+State At(const Vec3& p) {
+  State s;
+  s.position_m = p;
+  return s;
+}
+
+double TrajectoryClearance(const KdTree& tree, const PiecewisePolynomial& traj) {
+  std::vector<Vec3> samples;
+  const double duration = traj.Duration();
+  const int n = std::max(2, static_cast<int>(std::ceil(traj.ArcLength() / 0.02)));
+  for (int k = 0; k <= n; ++k) samples.push_back(traj.Evaluate(duration * k / n));
+  return bench::PolylineClearance(tree, samples, kRadius);
+}
+
+void BM_Horizon5m(benchmark::State& state) {
+  // A 6 x 6 x 3 m local map, 12 pillars, the path 5 m across it.
+  const Map map = MakeMap(Vec3(6, 6, 3), 12, false, 0.15, 5);
+  Rng rng(17);
+  std::vector<double> ms;
+  std::vector<double> pieces, candidates;
+  int runs = 0;
+  for (auto _ : state) {
+    for (int k = 0; k < 20; ++k) {
+      Vec3 a, b;
+      do {
+        a = rng.UniformInBox({Vec3(0.4, 0.4, 0.8), Vec3(1.0, 5.6, 2.2)});
+        b = a + Vec3(5.0, rng.Uniform(-1.0, 1.0), rng.Uniform(-0.3, 0.3));
+      } while (map.tree.NearestDistance(a) < 0.6 || map.tree.NearestDistance(b) < 0.6 || b.x() > 5.8 ||
+               b.y() < 0.3 || b.y() > 5.7);
+      GradientPlannerOptions o;
+      o.limits = {2.0, 2.0, 0.0};
+      o.search.robot_radius_m = kRadius;
+      o.first_stage_iterations = 15;
+      o.max_iterations = 50;
+      PointCloudDistanceOptions po;
+      po.robot_radius_m = kRadius;
+      po.cache_voxel_m = 0.15;
+      PointCloudDistance distance(map.tree, po);
+      auto plan = PlanGradient({At(a), At(b), {}}, &map.esdf, distance, o);
+      if (!plan.ok() || plan->result.outcome == Outcome::kNoPath) continue;
+      // Re-run the second stage alone, from where it started, with the
+      // convergence tests off.
+      GradientOptimizerOptions opt;
+      opt.cost = o.cost;
+      opt.cost.limits = o.limits;
+      const JointDerivatives& joints = plan->second_stage_start;
+      const std::vector<double>& durations = plan->second_stage_durations_s;
+      opt.cost.smoothness_reference = *MinimumSmoothness(joints, durations, opt.cost.smoothness_order);
+      opt.max_iterations = 50;
+      opt.newton.gradient_tolerance = 0.0;
+      opt.newton.relative_cost_tolerance = -1.0;
+      PointCloudDistance fresh(map.tree, po);  // a cold cache, as a new plan
+      const auto t0 = std::chrono::steady_clock::now();
+      auto s2b = OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, opt, &fresh);
+      const double elapsed_ms = 1e3 * SecondsSince(t0);
+      if (!s2b.ok() || s2b->iterations != 50) continue;
+      ms.push_back(elapsed_ms);
+      candidates.push_back(static_cast<double>(fresh.candidate_checks()) / static_cast<double>(fresh.probes()));
+      pieces.push_back(static_cast<double>(durations.size()));
+      ++runs;
+    }
+  }
+  state.counters["runs"] = runs;
+  state.counters["pieces_p50"] = Percentile(pieces, 0.5);
+  state.counters["candidates_per_probe_p50"] = Percentile(candidates, 0.5);
+  state.counters["ms_50_iterations_p50"] = Percentile(ms, 0.5);
+  state.counters["ms_50_iterations_p90"] = Percentile(ms, 0.9);
+}
+BENCHMARK(BM_Horizon5m)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+void BM_Fig37_38(benchmark::State& state) {
+  const bool full_height = state.range(0) != 0;  // 1: the "2-D" maps
+  const int pillars = static_cast<int>(state.range(1));
+  int cases = 0, ours_free = 0, ours_verified = 0, chomp_free = 0, no_path = 0;
+  std::vector<double> opt_ms, path_ms, chomp_ms;
+  for (auto _ : state) {
+    for (int m = 0; m < 3; ++m) {
+      const Map map = MakeMap(Vec3(20, 20, 10), pillars, full_height, 0.1, static_cast<std::uint64_t>(40 + m));
+      Rng rng(static_cast<std::uint64_t>(90 + m));
+      auto free_point = [&](double z_lo, double z_hi) {
+        for (;;) {
+          const Vec3 p = rng.UniformInBox({Vec3(1, 1, z_lo), Vec3(19, 19, z_hi)});
+          if (map.tree.NearestDistance(p) - kRadius >= 0.5) return p;
+        }
+      };
+      for (int k = 0; k < 10; ++k) {
+        Vec3 a = free_point(1.0, full_height ? 1.0 : 6.0), b = free_point(1.0, full_height ? 1.0 : 6.0);
+        while ((b - a).norm() < 10.0) b = free_point(1.0, full_height ? 1.0 : 6.0);
+        if (full_height) b.z() = a.z();
+        GradientPlannerOptions o;
+        o.limits = {2.0, 2.0, 0.0};
+        o.search.robot_radius_m = kRadius;
+        o.clearance_m = [&map](const Vec3& p) { return map.tree.NearestDistance(p) - kRadius; };
+        PointCloudDistanceOptions po;
+        po.robot_radius_m = kRadius;
+        PointCloudDistance distance(map.tree, po);
+        auto plan = PlanGradient({At(a), At(b), {}}, &map.esdf, distance, o);
+        if (!plan.ok()) continue;
+        const PlanResult& r = plan->result;
+        if (r.outcome == Outcome::kNoPath) {
+          ++no_path;
+          continue;
+        }
+        ++cases;
+        double opt_s = 0.0;
+        for (const StageTiming& t : r.timings) {
+          if (t.stage == "a_star") path_ms.push_back(1e3 * t.seconds);
+          if (t.stage.rfind("gradient_stage", 0) == 0) opt_s += t.seconds;
+        }
+        opt_ms.push_back(1e3 * opt_s);
+        if (!r.trajectory.empty() && TrajectoryClearance(map.tree, r.trajectory) >= 0.0) ++ours_free;
+        if (r.outcome == Outcome::kSuccess) ++ours_verified;
+
+        bench::ChompOptions co;
+        co.robot_radius_m = kRadius;
+        const auto t0 = std::chrono::steady_clock::now();
+        const std::vector<Vec3> chomp = bench::RunChomp(map.tree, a, b, co);
+        chomp_ms.push_back(1e3 * SecondsSince(t0));
+        if (bench::PolylineClearance(map.tree, chomp, kRadius) >= 0.0) ++chomp_free;
+      }
+    }
+  }
+  state.counters["cases"] = cases;
+  state.counters["no_path"] = no_path;
+  state.counters["ours_free_pct"] = 100.0 * ours_free / std::max(1, cases);
+  state.counters["ours_verified_pct"] = 100.0 * ours_verified / std::max(1, cases);
+  state.counters["chomp_free_pct"] = 100.0 * chomp_free / std::max(1, cases);
+  state.counters["astar_ms_p50"] = Percentile(path_ms, 0.5);
+  state.counters["opt_ms_p50"] = Percentile(opt_ms, 0.5);
+  state.counters["opt_ms_p90"] = Percentile(opt_ms, 0.9);
+  state.counters["chomp_ms_p50"] = Percentile(chomp_ms, 0.5);
+}
+BENCHMARK(BM_Fig37_38)
+    ->ArgNames({"two_d", "pillars"})
+    ->ArgsProduct({{1, 0}, {25, 50, 100, 200}})
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
+
+}  // namespace
+}  // namespace aloft
