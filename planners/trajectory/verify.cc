@@ -134,8 +134,11 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
   }
   for (int k = 0; k <= options.continuity_order; ++k) {
     const double err = report.continuity_error[static_cast<std::size_t>(k)];
-    const double scale = k == 0 ? report.length_m : (k == 1 ? report.max_speed_mps
-                                                   : report.max_acceleration_mps2);
+    // Each derivative's jump is judged against that derivative's own size.
+    const double scale = k == 0   ? report.length_m
+                         : k == 1 ? report.max_speed_mps
+                         : k == 2 ? report.max_acceleration_mps2
+                                  : report.max_jerk_mps3;
     if (err > Tol(tol, scale)) {
       Fail(&report, absl::StrFormat("derivative %d jumps by %.3g at a joint", k, err));
     }

@@ -79,6 +79,7 @@ TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcome
       // The outcome is exactly the verifier's verdict.
       EXPECT_EQ(r.outcome == Outcome::kSuccess, r.verification.passed);
       if (r.outcome != Outcome::kSuccess) {
+        std::printf("not verified: seed %d case %d: %s\n", static_cast<int>(seed), k, r.reason.c_str());
         EXPECT_EQ(r.outcome, Outcome::kVerificationFailed);
         EXPECT_FALSE(r.verification.violations.empty());
         continue;
@@ -93,7 +94,9 @@ TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcome
       EXPECT_GE(r.verification.min_clearance_m, kMargin);
       EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
       EXPECT_LE(r.verification.max_acceleration_mps2, 2.0 * (1 + 1e-6));
-      for (int d = 0; d <= 3; ++d) EXPECT_LE(r.verification.continuity_error[static_cast<std::size_t>(d)], 1e-6);
+      // C3: position to acceleration to 1e-6, jerk to 1e-6 of its maximum.
+      for (int d = 0; d <= 2; ++d) EXPECT_LE(r.verification.continuity_error[static_cast<std::size_t>(d)], 1e-6);
+      EXPECT_LE(r.verification.continuity_error[3], 1e-6 * std::max(1.0, r.verification.max_jerk_mps3));
       EXPECT_LT((r.trajectory.Evaluate(0.0) - a).norm(), 1e-9);
       EXPECT_LT((r.trajectory.Evaluate(r.trajectory.Duration()) - b).norm(), 1e-6);
       worst_clearance = std::min(worst_clearance, r.verification.min_clearance_m);

@@ -92,6 +92,26 @@ TEST(VerifyTest, ContinuityErrorAtJoints) {
   EXPECT_EQ(r.violations.size(), 2u);
 }
 
+TEST(VerifyTest, JerkJumpsAreJudgedAgainstTheJerk) {
+  // Cubic pieces with jerk 60 m/s^3: a jerk jump of 3e-6 is 5e-8 of it
+  // (passes at the default 1e-6), one of 0.6 is 1 % (fails).
+  PolynomialPiece a{1.0, CoeffMatrix::Zero(3, 4)}, b{1.0, CoeffMatrix::Zero(3, 4)};
+  a.coeffs.col(3) = Vec3(10, 0, 0);  // p = 10 t^3: at t = 1, p 10, v 30, a 60, j 60
+  b.coeffs.col(0) = Vec3(10, 0, 0);
+  b.coeffs.col(1) = Vec3(30, 0, 0);
+  b.coeffs.col(2) = Vec3(30, 0, 0);
+  b.coeffs.col(3) = Vec3(10 + 5e-7, 0, 0);
+  VerifyOptions options;
+  options.check_limits = false;
+  options.continuity_order = 3;
+  VerificationReport r = Verify(PiecewisePolynomial({a, b}), options);
+  EXPECT_NEAR(r.continuity_error[3], 3e-6, 1e-9);
+  EXPECT_TRUE(r.passed) << (r.violations.empty() ? "" : r.violations.front());
+  b.coeffs.col(3) = Vec3(10.1, 0, 0);
+  r = Verify(PiecewisePolynomial({a, b}), options);
+  EXPECT_FALSE(r.passed);
+}
+
 TEST(VerifyTest, ClearanceLowerBoundIsBelowDenseMinimumAndClose) {
   Rng rng(17);
   const Vec3 obstacle(0.3, -0.2, 0.1);
