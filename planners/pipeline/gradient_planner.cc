@@ -122,8 +122,16 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
       const double v = so.max_speed_mps;
       so.speed_of_clearance = [v](double) { return v; };
     }
-    ALOFT_ASSIGN_OR_RETURN(GridSearchResult search,
-                           AStar(*esdf, input.start.position_m, input.goal.position_m, so));
+    auto searched = AStar(*esdf, input.start.position_m, input.goal.position_m, so);
+    if (searched.status().code() == absl::StatusCode::kFailedPrecondition && EffectiveMargin(*esdf, so.margin_m) > 0) {
+      // A start (or goal) within the margin (a vehicle replanning in
+      // flight near an obstacle) is searched from with the robot radius
+      // alone; the optimization then pushes the curve out.
+      so.margin_m = 0.0;
+      searched = AStar(*esdf, input.start.position_m, input.goal.position_m, so);
+    }
+    if (!searched.ok()) return searched.status();
+    GridSearchResult search = *std::move(searched);
     r.timings.push_back({"a_star", SecondsSince(t0)});
     if (search.status != GridSearchStatus::kReached) {
       r.outcome = search.status == GridSearchStatus::kStopped ? Outcome::kBestEffortTimeout : Outcome::kNoPath;

@@ -50,6 +50,8 @@ struct GradientPlannerOptions {
   // A* (when no path is given): robot radius and margin as the other grid
   // planners; max_speed_mps is taken from the limits. Without a
   // speed_of_clearance the speed is uniform: a shortest traversable path.
+  // A start or goal that is clear of the radius but within the margin is
+  // searched again with margin 0.
   GridSearchOptions search;
   bool fit_time_to_limits = true;
   // Clearance for the verifier (1-Lipschitz: distance to the map minus the

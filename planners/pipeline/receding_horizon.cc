@@ -1,0 +1,200 @@
+#include "planners/pipeline/receding_horizon.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+
+namespace aloft {
+
+namespace {
+
+constexpr double kArcStep_s = 0.02;
+
+// The point at arc length s along a polyline (clamped to its ends).
+Vec3 PointAlong(const std::vector<Vec3>& path, double s_m) {
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+    const double length = (path[i + 1] - path[i]).norm();
+    if (s_m <= length) return path[i] + (path[i + 1] - path[i]) * (length > 0.0 ? s_m / length : 0.0);
+    s_m -= length;
+  }
+  return path.back();
+}
+
+// Arc length of the point of the polyline nearest to p.
+double ProjectOnto(const std::vector<Vec3>& path, const Vec3& p) {
+  double best_d2 = std::numeric_limits<double>::infinity(), best_s = 0.0, s0 = 0.0;
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+    const Vec3 d = path[i + 1] - path[i];
+    const double length2 = d.squaredNorm();
+    const double u = length2 > 0.0 ? std::clamp((p - path[i]).dot(d) / length2, 0.0, 1.0) : 0.0;
+    const double d2 = (path[i] + u * d - p).squaredNorm();
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_s = s0 + u * std::sqrt(length2);
+    }
+    s0 += std::sqrt(length2);
+  }
+  return best_s;
+}
+
+}  // namespace
+
+const char* ToString(HorizonDecision decision) {
+  switch (decision) {
+    case HorizonDecision::kFirstPlan: return "FIRST_PLAN";
+    case HorizonDecision::kKeep: return "KEEP";
+    case HorizonDecision::kExecutionHorizon: return "EXECUTION_HORIZON";
+    case HorizonDecision::kCollision: return "COLLISION";
+    case HorizonDecision::kGoalReached: return "GOAL_REACHED";
+  }
+  return "UNKNOWN";
+}
+
+absl::StatusOr<RecedingHorizonPlanner> RecedingHorizonPlanner::Create(std::vector<Vec3> global_path_m,
+                                                                      const RecedingHorizonOptions& options) {
+  if (global_path_m.empty()) return absl::InvalidArgumentError("receding horizon: empty global path");
+  for (const Vec3& p : global_path_m) ALOFT_RETURN_IF_ERROR(CheckFinite("global path point", p));
+  if (!(options.planning_horizon_m > 0.0) || !(options.execution_horizon_m > 0.0) ||
+      options.execution_horizon_m > options.planning_horizon_m) {
+    return absl::InvalidArgumentError("receding horizon: need 0 < execution horizon <= planning horizon");
+  }
+  if (!(options.target_search_step_m > 0.0) || !(options.collision_check_spacing_m > 0.0)) {
+    return absl::InvalidArgumentError("receding horizon: search step and check spacing must be > 0");
+  }
+  RecedingHorizonPlanner planner;
+  planner.global_path_m_ = std::move(global_path_m);
+  planner.options_ = options;
+  return planner;
+}
+
+std::optional<Vec3> RecedingHorizonPlanner::LocalTarget(const Vec3& p_m,
+                                                        const std::function<double(const Vec3&)>& clearance_m) const {
+  const double s = ProjectOnto(global_path_m_, p_m) + options_.planning_horizon_m;
+  const Vec3 target = PointAlong(global_path_m_, s);
+  const double need = options_.target_clearance_m;
+  if (clearance_m(target) >= need) return target;
+  // Nearest free point on spheres of growing radius (26 directions each);
+  // among one sphere's, the one nearest to the goal.
+  const Vec3& goal = global_path_m_.back();
+  for (double r = options_.target_search_step_m; r <= options_.target_search_radius_m + 1e-9;
+       r += options_.target_search_step_m) {
+    std::optional<Vec3> best;
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          if (dx == 0 && dy == 0 && dz == 0) continue;
+          const Vec3 q = target + r * Vec3(dx, dy, dz).normalized();
+          if (clearance_m(q) < need) continue;
+          if (!best || (q - goal).norm() < (*best - goal).norm()) best = q;
+        }
+      }
+    }
+    if (best) return best;
+  }
+  return std::nullopt;
+}
+
+double RecedingHorizonPlanner::ArcLengthAt(double tau_s) const {
+  if (arc_table_m_.empty()) return 0.0;
+  const double k = std::clamp(tau_s / kArcStep_s, 0.0, static_cast<double>(arc_table_m_.size() - 1));
+  const auto i = static_cast<std::size_t>(std::floor(k));
+  if (i + 1 >= arc_table_m_.size()) return arc_table_m_.back();
+  return arc_table_m_[i] + (k - static_cast<double>(i)) * (arc_table_m_[i + 1] - arc_table_m_[i]);
+}
+
+absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const State& current, const EsdfMap& esdf,
+                                                           ObstacleDistance& distance,
+                                                           const std::function<double(const Vec3&)>& clearance_m,
+                                                           const StopCondition& stop) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current state", current));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("time", t_s));
+  HorizonStep step;
+  const Vec3& goal = global_path_m_.back();
+  if ((current.position_m - goal).norm() <= options_.goal_tolerance_m) {
+    step.decision = HorizonDecision::kGoalReached;
+    step.reason = "at the goal";
+    return step;
+  }
+  if (!has_trajectory()) {
+    step.decision = HorizonDecision::kFirstPlan;
+    step.reason = "no trajectory yet";
+  } else {
+    const double tau = t_s - start_s_;
+    const double flown = ArcLengthAt(tau);
+    const double duration = trajectory_.Duration();
+    // The rest of the execution horizon: up to where Psi_e is flown.
+    double tau_end = duration;
+    for (std::size_t i = 0; i < arc_table_m_.size(); ++i) {
+      if (arc_table_m_[i] >= options_.execution_horizon_m) {
+        tau_end = std::min(duration, static_cast<double>(i) * kArcStep_s);
+        break;
+      }
+    }
+    const bool ends_at_goal = (trajectory_.Evaluate(duration) - goal).norm() <= options_.goal_tolerance_m;
+    if (flown >= options_.execution_horizon_m || (tau >= duration && !ends_at_goal)) {
+      step.decision = HorizonDecision::kExecutionHorizon;
+      step.reason = absl::StrFormat("%.2f m of the execution horizon flown", flown);
+    } else {
+      // The part still to be executed against the updated map.
+      const double ahead_m = ArcLengthAt(tau_end) - flown;
+      const int n = std::max(1, static_cast<int>(std::ceil(ahead_m / options_.collision_check_spacing_m)));
+      const double margin = options_.local.safety_margin_m;
+      for (int k = 0; k <= n && tau < tau_end; ++k) {
+        const double tk = tau + (tau_end - tau) * k / n;
+        const Vec3 p = trajectory_.Evaluate(tk);
+        const double c = clearance_m(p);
+        if (c < margin) {
+          step.decision = HorizonDecision::kCollision;
+          step.reason = absl::StrFormat("clearance %.3f m at (%.2f, %.2f, %.2f), %.2f s ahead", c, p.x(), p.y(),
+                                        p.z(), tk - tau);
+          break;
+        }
+      }
+      if (step.decision != HorizonDecision::kCollision) {
+        step.decision = HorizonDecision::kKeep;
+        return step;
+      }
+    }
+  }
+
+  const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m);
+  if (!target) {
+    step.reason += "; no free local target near the global path";
+    return step;
+  }
+  step.local_target_m = *target;
+  GradientPlannerOptions local = options_.local;
+  local.stop = stop;
+  local.clearance_m = clearance_m;
+  State goal_state;
+  goal_state.position_m = *target;
+  auto plan = PlanGradient({current, goal_state, {}}, &esdf, distance, local);
+  if (!plan.ok()) {
+    step.reason += "; local planner: " + std::string(plan.status().message());
+    return step;
+  }
+  ++plans_;
+  if (plan->result.outcome == Outcome::kSuccess) {
+    trajectory_ = plan->result.trajectory;
+    start_s_ = t_s;
+    arc_table_m_.clear();
+    const double duration = trajectory_.Duration();
+    const int n = static_cast<int>(std::ceil(duration / kArcStep_s));
+    double s = 0.0;
+    Vec3 prev = trajectory_.Evaluate(0.0);
+    arc_table_m_.push_back(0.0);
+    for (int k = 1; k <= n; ++k) {
+      const Vec3 p = trajectory_.Evaluate(std::min(duration, k * kArcStep_s));
+      s += (p - prev).norm();
+      prev = p;
+      arc_table_m_.push_back(s);
+    }
+  }
+  step.plan = std::move(*plan);
+  return step;
+}
+
+}  // namespace aloft

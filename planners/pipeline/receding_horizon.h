@@ -1,0 +1,99 @@
+// Receding-horizon planning with the gradient planner (thesis §3.3.3,
+// fig. 3.6). A global path leads to the goal (planned with unknown space
+// free, or simply the straight line when nothing is known); the local
+// planner plans from the vehicle's current state to a local target on the
+// global path at the planning horizon Psi_p, and the vehicle flies only the
+// first Psi_e (execution horizon) of each local trajectory before the next
+// plan. The local planner runs early when the updated map shows a collision
+// on the part still to be executed, and moves the local target to a nearby
+// free point when the global path's point there is occupied.
+//
+// The object keeps one mission's state (global path, current trajectory,
+// its start time). Not thread-safe; one per vehicle.
+#pragma once
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/map/esdf.h"
+#include "planners/optimize/obstacle_distance.h"
+#include "planners/pipeline/gradient_planner.h"
+
+namespace aloft {
+
+struct RecedingHorizonOptions {
+  double planning_horizon_m = 5.0;   // Psi_p (the thesis flew 5 m)
+  double execution_horizon_m = 2.0;  // Psi_e (the thesis flew 2 m)
+  double goal_tolerance_m = 0.1;
+  // A local target needs this clearance (beyond the robot radius) or it is
+  // moved: to the nearest free point within target_search_radius_m, found
+  // on spheres every target_search_step_m.
+  double target_clearance_m = 0.4;
+  double target_search_radius_m = 2.0;
+  double target_search_step_m = 0.2;
+  // The part still to be executed is checked against the map this densely.
+  double collision_check_spacing_m = 0.05;
+  // The local planner; its stop condition is replaced per update.
+  GradientPlannerOptions local;
+};
+
+enum class HorizonDecision {
+  kFirstPlan,         // no trajectory yet
+  kKeep,              // the current trajectory stays
+  kExecutionHorizon,  // Psi_e flown (or the trajectory ended short of the goal)
+  kCollision,         // the map shows a collision ahead within Psi_e
+  kGoalReached,
+};
+const char* ToString(HorizonDecision decision);
+
+struct HorizonStep {
+  HorizonDecision decision = HorizonDecision::kKeep;
+  std::string reason;
+  Vec3 local_target_m = Vec3::Zero();  // when a plan was made
+  std::optional<GradientPlan> plan;    // when a plan was made (any outcome)
+};
+
+class RecedingHorizonPlanner {
+ public:
+  // INVALID_ARGUMENT for an empty or non-finite path or non-positive horizons.
+  static absl::StatusOr<RecedingHorizonPlanner> Create(std::vector<Vec3> global_path_m,
+                                                       const RecedingHorizonOptions& options);
+
+  // One control step at vehicle time t_s. `clearance_m` is the map's
+  // clearance (distance minus robot radius) as now known, used for the
+  // collision check and the local target; `esdf` and `distance` feed the
+  // local planner. A successful plan replaces the current trajectory, which
+  // then starts at t_s; a failed one leaves the current trajectory (if any)
+  // in place and is reported.
+  absl::StatusOr<HorizonStep> Update(double t_s, const State& current, const EsdfMap& esdf,
+                                     ObstacleDistance& distance, const std::function<double(const Vec3&)>& clearance_m,
+                                     const StopCondition& stop);
+
+  bool has_trajectory() const { return !trajectory_.empty(); }
+  const PiecewisePolynomial& trajectory() const { return trajectory_; }
+  double trajectory_start_s() const { return start_s_; }
+  const std::vector<Vec3>& global_path_m() const { return global_path_m_; }
+  int plans() const { return plans_; }
+
+  // The local target for a vehicle at p: the global path's point Psi_p
+  // ahead of p's projection onto it, moved to free space if needed; nullopt
+  // when no free point is near.
+  std::optional<Vec3> LocalTarget(const Vec3& p_m, const std::function<double(const Vec3&)>& clearance_m) const;
+
+ private:
+  RecedingHorizonPlanner() = default;
+  // Arc length flown along the current trajectory by local time tau.
+  double ArcLengthAt(double tau_s) const;
+
+  std::vector<Vec3> global_path_m_;
+  RecedingHorizonOptions options_;
+  PiecewisePolynomial trajectory_;
+  double start_s_ = 0.0;
+  std::vector<double> arc_table_m_;  // arc length every kArcStep_s of the trajectory
+  int plans_ = 0;
+};
+
+}  // namespace aloft

@@ -1,0 +1,210 @@
+#include "planners/pipeline/receding_horizon.h"
+
+#include <cmath>
+#include <memory>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "planners/map/kd_tree.h"
+#include "tests/planners/forest_scene.h"
+
+namespace aloft {
+namespace {
+
+constexpr double kRadius = 0.2;
+constexpr double kSensorRange = 5.0;
+
+// What the vehicle has seen so far: points revealed within sensor range,
+// their kd-tree and an ESDF fed with them incrementally.
+class KnownMap {
+ public:
+  KnownMap(const std::vector<Point3f>& world, const EsdfOptions& esdf_options)
+      : world_(world), revealed_(world.size(), 0), esdf_(*EsdfMap::Create(esdf_options, Vec3::Zero())) {
+    esdf_.Rebuild();
+  }
+  // Reveals the world's points within range of p; true when any was new.
+  bool Sense(const Vec3& p) {
+    std::vector<Point3f> fresh;
+    for (std::size_t i = 0; i < world_.size(); ++i) {
+      if (!revealed_[i] && (world_[i].cast<double>() - p).norm() <= kSensorRange) {
+        revealed_[i] = 1;
+        fresh.push_back(world_[i]);
+      }
+    }
+    if (fresh.empty()) return false;
+    known_.insert(known_.end(), fresh.begin(), fresh.end());
+    tree_.Build(known_);
+    esdf_.InsertHits(fresh);
+    esdf_.Update();
+    return true;
+  }
+  void Add(const std::vector<Point3f>& points) {
+    known_.insert(known_.end(), points.begin(), points.end());
+    tree_.Build(known_);
+    esdf_.InsertHits(points);
+    esdf_.Update();
+  }
+  double Clearance(const Vec3& p) const { return tree_.NearestDistance(p) - kRadius; }
+  std::function<double(const Vec3&)> ClearanceFunction() const {
+    return [this](const Vec3& p) { return Clearance(p); };
+  }
+  std::unique_ptr<PointCloudDistance> Distance() const {
+    PointCloudDistanceOptions po;
+    po.robot_radius_m = kRadius;
+    return std::make_unique<PointCloudDistance>(tree_, po);
+  }
+  const EsdfMap& esdf() const { return esdf_; }
+
+ private:
+  const std::vector<Point3f>& world_;
+  std::vector<std::uint8_t> revealed_;
+  std::vector<Point3f> known_;
+  KdTree tree_;
+  EsdfMap esdf_;
+};
+
+RecedingHorizonOptions Options() {
+  RecedingHorizonOptions o;
+  o.local.limits = {2.0, 2.0, 0.0};
+  o.local.search.robot_radius_m = kRadius;
+  return o;
+}
+
+State StateOf(const RecedingHorizonPlanner& planner, double t_s) {
+  State s;
+  const PiecewisePolynomial& traj = planner.trajectory();
+  const double tau = std::clamp(t_s - planner.trajectory_start_s(), 0.0, traj.Duration());
+  s.position_m = traj.Evaluate(tau, 0);
+  s.velocity_mps = traj.Evaluate(tau, 1);
+  s.acceleration_mps2 = traj.Evaluate(tau, 2);
+  s.jerk_mps3 = traj.Evaluate(tau, 3);
+  if (tau >= traj.Duration()) s.velocity_mps = s.acceleration_mps2 = s.jerk_mps3 = Vec3::Zero();
+  return s;
+}
+
+TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
+  for (const std::uint64_t seed : {1, 2}) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    const testing::ForestScene world = testing::MakeForestScene(Vec3(20, 20, 5), 120, 0.0, seed, 0.1);
+    const KdTree world_tree(world.forest.cloud);
+    auto free_near = [&](Vec3 p) {
+      while (world_tree.NearestDistance(p) - kRadius < 0.6) p.y() += 0.2;
+      return p;
+    };
+    const Vec3 start = free_near(Vec3(1, 10, 1.5));
+    const Vec3 goal = free_near(Vec3(19, 10, 1.5));
+    KnownMap known(world.forest.cloud, world.esdf.options());
+    // Nothing is known yet: the global path is the straight line (unknown
+    // space is free for the global path, §3.3.3).
+    auto planner = RecedingHorizonPlanner::Create({start, goal}, Options());
+    ASSERT_TRUE(planner.ok());
+    State current;
+    current.position_m = start;
+    double worst_world_clearance = 1e9;
+    int collisions = 0, horizons = 0;
+    bool reached = false;
+    for (double t = 0.0; t < 120.0; t += 0.1) {
+      if (planner->has_trajectory()) current = StateOf(*planner, t);
+      // The flown stretch since the last step, against the whole world.
+      if (planner->has_trajectory()) {
+        for (int k = 0; k <= 5; ++k) {
+          const State s = StateOf(*planner, t - 0.1 + 0.02 * k);
+          worst_world_clearance = std::min(worst_world_clearance, world_tree.NearestDistance(s.position_m) - kRadius);
+        }
+      }
+      known.Sense(current.position_m);
+      const auto distance = known.Distance();
+      auto step = planner->Update(t, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+      ASSERT_TRUE(step.ok()) << step.status();
+      if (step->decision == HorizonDecision::kGoalReached) {
+        reached = true;
+        break;
+      }
+      if (step->decision == HorizonDecision::kCollision) ++collisions;
+      if (step->decision == HorizonDecision::kExecutionHorizon) ++horizons;
+      if (getenv("ALOFT_RH_DEBUG") && (step->plan || !step->reason.empty()) && step->decision != HorizonDecision::kKeep) {
+        std::printf("t %.1f %s: %s -> %s\n", t, ToString(step->decision), step->reason.c_str(),
+                    step->plan ? (std::string(ToString(step->plan->result.outcome)) + " " + step->plan->result.reason).c_str() : "-");
+      }
+      if (step->plan) {
+        // Every plan it flies was verified against the map known then.
+        if (step->plan->result.outcome == Outcome::kSuccess) {
+          EXPECT_TRUE(step->plan->result.verification.passed);
+          EXPECT_LT((step->plan->result.trajectory.Evaluate(0.0) - current.position_m).norm(), 1e-9);
+        }
+      }
+    }
+    EXPECT_TRUE(reached) << "at " << current.position_m.transpose();
+    EXPECT_GE(worst_world_clearance, 0.0);
+    EXPECT_GE(horizons, 3);  // 18 m in 2 m execution horizons
+    EXPECT_GE(planner->plans(), 4);
+    std::printf("seed %d: %d plans, %d early (collision), worst clearance %.3f m\n", static_cast<int>(seed),
+                planner->plans(), collisions, worst_world_clearance);
+  }
+}
+
+TEST(RecedingHorizonTest, AnObstacleOnTheExecutedPartTriggersAnImmediateReplan) {
+  EsdfOptions eo;
+  eo.dims = Index3(100, 60, 40);
+  eo.resolution_m = 0.1;
+  const std::vector<Point3f> nothing;
+  KnownMap known(nothing, eo);
+  known.Add({Point3f(9.5f, 5.5f, 3.5f)});  // one far point, so the tree is not empty
+  auto planner = RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)}, Options());
+  ASSERT_TRUE(planner.ok());
+  State current;
+  current.position_m = Vec3(1, 3, 2);
+  auto distance = known.Distance();
+  auto first = planner->Update(0.0, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  ASSERT_TRUE(first.ok());
+  ASSERT_EQ(first->decision, HorizonDecision::kFirstPlan);
+  ASSERT_TRUE(planner->has_trajectory());
+  // Nothing changed: the trajectory is kept.
+  current = StateOf(*planner, 0.5);
+  auto keep = planner->Update(0.5, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  ASSERT_TRUE(keep.ok());
+  EXPECT_EQ(keep->decision, HorizonDecision::kKeep);
+  EXPECT_FALSE(keep->plan.has_value());
+  // A wall appears 1 m ahead of the vehicle, across the path.
+  const Vec3 ahead = current.position_m + Vec3(1.0, 0, 0);
+  std::vector<Point3f> wall;
+  for (double y = 2.0; y <= 4.0; y += 0.05) {
+    for (double z = 1.0; z <= 3.0; z += 0.05) wall.emplace_back(static_cast<float>(ahead.x()), static_cast<float>(y), static_cast<float>(z));
+  }
+  known.Add(wall);
+  distance = known.Distance();
+  auto replan = planner->Update(0.5, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  ASSERT_TRUE(replan.ok()) << replan.status();
+  EXPECT_EQ(replan->decision, HorizonDecision::kCollision) << replan->reason;
+  ASSERT_TRUE(replan->plan.has_value());
+  ASSERT_EQ(replan->plan->result.outcome, Outcome::kSuccess) << replan->plan->result.reason;
+  EXPECT_GE(replan->plan->result.verification.min_clearance_m, Options().local.safety_margin_m);
+  EXPECT_EQ(planner->trajectory_start_s(), 0.5);
+}
+
+TEST(RecedingHorizonTest, LocalTargetMovesOffObstaclesAndBadInputIsRefused) {
+  auto planner = RecedingHorizonPlanner::Create({Vec3(0, 0, 1), Vec3(10, 0, 1)}, Options());
+  ASSERT_TRUE(planner.ok());
+  // Free everywhere: 5 m ahead on the path.
+  auto free = [](const Vec3&) { return 10.0; };
+  const auto t0 = planner->LocalTarget(Vec3(1, 0.5, 1), free);
+  ASSERT_TRUE(t0.has_value());
+  EXPECT_LT((*t0 - Vec3(6, 0, 1)).norm(), 1e-9);
+  // An obstacle ball of radius 1 around (6, 0, 1): the target moves just out of it.
+  auto ball = [](const Vec3& p) { return (p - Vec3(6, 0, 1)).norm() - 1.0; };
+  const auto t1 = planner->LocalTarget(Vec3(1, 0.5, 1), ball);
+  ASSERT_TRUE(t1.has_value());
+  EXPECT_GE(ball(*t1), Options().target_clearance_m);
+  EXPECT_LE((*t1 - Vec3(6, 0, 1)).norm(), 1.0 + Options().target_clearance_m + Options().target_search_step_m + 1e-9);
+  // Blocked everywhere: no target.
+  EXPECT_FALSE(planner->LocalTarget(Vec3(1, 0, 1), [](const Vec3&) { return -1.0; }).has_value());
+  EXPECT_FALSE(RecedingHorizonPlanner::Create({}, Options()).ok());
+  RecedingHorizonOptions bad = Options();
+  bad.execution_horizon_m = 6.0;  // beyond the planning horizon
+  EXPECT_FALSE(RecedingHorizonPlanner::Create({Vec3::Zero(), Vec3::Ones()}, bad).ok());
+}
+
+}  // namespace
+}  // namespace aloft
