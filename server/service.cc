@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/timing.h"
 #include "planners/optimize/time_optimal.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
 #include "planners/pipeline/gradient_planner.h"
@@ -328,10 +329,37 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   return absl::OkStatus();
 }
 
+// The gradient planner's distances: the session's points (the POINT_CLOUD
+// layer when it holds any, else the raw points), else the ESDF.
+absl::StatusOr<std::unique_ptr<ObstacleDistance>> SessionDistance(const SessionMaps& maps, double robot_radius_m,
+                                                                  const char* what) {
+  const KdTree* tree = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
+  if (!tree->empty()) {
+    PointCloudDistanceOptions po;
+    po.robot_radius_m = robot_radius_m;
+    return std::make_unique<PointCloudDistance>(*tree, po);
+  }
+  if (maps.esdf) return std::make_unique<EsdfDistance>(*maps.esdf, robot_radius_m);
+  return absl::FailedPreconditionError(
+      absl::StrFormat("%s needs a map: upload points or keep the ESDF layer", what));
+}
+
+// Clearance for checks outside the verifier (Replan, Navigate): the raw
+// points when there are any, else the ESDF (outside its window: -radius).
+std::function<double(const Vec3&)> SessionClearance(const SessionMaps& maps, double robot_radius_m) {
+  if (!maps.raw.points().empty()) return ClearanceFunction(maps, robot_radius_m);
+  return [&maps, robot_radius_m](const Vec3& p) {
+    const auto sample = maps.esdf ? maps.esdf->Query(p) : std::nullopt;
+    return sample ? sample->distance_m - robot_radius_m : -robot_radius_m;
+  };
+}
+
+RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits& limits);
+
 // GRADIENT (ch. 3): distances from the session's points when it has any
 // (the kd-tree the thesis queries), else from the ESDF; the initial path
 // from waypoints_m, else A* on the ESDF.
-absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Session& session, const SessionMaps& maps,
+absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
                               const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
   GradientPlanInput input;
@@ -374,19 +402,8 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
   if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
   o.stop = stop;
 
-  std::optional<PointCloudDistance> cloud_distance;
-  std::optional<EsdfDistance> esdf_distance;
-  ObstacleDistance* distance = nullptr;
-  const KdTree* tree = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
-  if (!tree->empty()) {
-    PointCloudDistanceOptions po;
-    po.robot_radius_m = params.robot_radius_m;
-    distance = &cloud_distance.emplace(*tree, po);
-  } else if (maps.esdf) {
-    distance = &esdf_distance.emplace(*maps.esdf, params.robot_radius_m);
-  } else {
-    return absl::FailedPreconditionError("planner GRADIENT needs a map: upload points or keep the ESDF layer");
-  }
+  ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
+                         SessionDistance(maps, params.robot_radius_m, "planner GRADIENT"));
   ALOFT_ASSIGN_OR_RETURN(const GradientPlan plan,
                          PlanGradient(input, maps.esdf ? &*maps.esdf : nullptr, *distance, o));
   convert::ToProto(plan.result, resp->mutable_envelope());
@@ -394,6 +411,50 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
     convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
     if (req.include_native()) convert::ToProto(ToBezier(plan.result.trajectory), resp->mutable_trajectory());
   }
+  if (plan.result.outcome == Outcome::kSuccess) {
+    // The plan's path and goal become the session's mission, which Replan
+    // continues from the vehicle's state.
+    RecedingHorizonOptions mission = MissionOptions(params, o.limits);
+    mission.local = o;
+    mission.local.clearance_m = nullptr;
+    mission.local.stop = StopCondition();
+    maps.mission = *RecedingHorizonPlanner::Create(plan.initial_path_m, mission);
+  }
+  return absl::OkStatus();
+}
+
+// Receding-horizon options for a session: its limits and robot radius,
+// the thesis' horizons (5 m planning, 2 m execution).
+RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits& limits) {
+  RecedingHorizonOptions o;
+  o.local.limits = limits;
+  o.local.search.robot_radius_m = params.robot_radius_m;
+  return o;
+}
+
+absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, SessionMaps& maps,
+                        const StopCondition& stop, v1::ReplanResponse* resp) {
+  const SessionParams& params = session.params();
+  if (!maps.mission) {
+    return absl::FailedPreconditionError(
+        "Replan continues a mission: plan one first with PlanTrajectory(GRADIENT) or Navigate");
+  }
+  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Replan"));
+  const State current = convert::FromProto(req.current());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("current", current.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("horizon_s", req.horizon_s()));
+  if (req.horizon_s() < 0) return absl::InvalidArgumentError("horizon_s must be >= 0");
+  ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
+                         SessionDistance(maps, params.robot_radius_m, "Replan"));
+  const double horizon_m = req.horizon_s() * params.limits.max_speed_mps;
+  ALOFT_ASSIGN_OR_RETURN(HorizonStep step,
+                         maps.mission->Replan(0.0, current, *maps.esdf, *distance,
+                                              SessionClearance(maps, params.robot_radius_m), stop, horizon_m));
+  if (!step.plan) return absl::FailedPreconditionError("Replan: " + step.reason);
+  convert::ToProto(step.plan->result, resp->mutable_envelope());
+  if (!step.plan->result.trajectory.empty()) convert::ToProto(step.plan->result.trajectory, resp->mutable_trajectory());
+  convert::ToProto(step.local_target_m, resp->mutable_local_target_m());
   return absl::OkStatus();
 }
 
@@ -721,6 +782,30 @@ absl::StatusOr<std::optional<Eigen::Isometry3d>> SensorToWorld(const v1::PointCl
   return std::optional<Eigen::Isometry3d>(t);
 }
 
+struct PointCounts {
+  std::uint64_t received = 0;
+  std::uint64_t non_finite = 0;
+  std::uint64_t out_of_bounds = 0;
+};
+
+// Appends the finite, in-bounds points of a chunk's xyz_f32 bytes (a
+// multiple of 12) to `out`, in the world frame.
+void DecodePoints(const std::string& bytes, const std::optional<Eigen::Isometry3d>& to_world, const Box& bounds,
+                  std::vector<Point3f>* out, PointCounts* counts) {
+  for (std::size_t i = 0; i + 12 <= bytes.size(); i += 12) {
+    Point3f p(ReadF32LE(&bytes[i]), ReadF32LE(&bytes[i + 4]), ReadF32LE(&bytes[i + 8]));
+    if (to_world) p = (*to_world * p.cast<double>()).cast<float>();
+    ++counts->received;
+    if (!p.allFinite()) {
+      ++counts->non_finite;
+    } else if (!bounds.Contains(p.cast<double>())) {
+      ++counts->out_of_bounds;
+    } else {
+      out->push_back(p);
+    }
+  }
+}
+
 class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> {
  public:
   UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx,
@@ -785,19 +870,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           "upload is truncated or corrupt; the map is unchanged",
           chunks_, bytes.size()));
     }
-    const Box& bounds = session_->params().bounds;
-    for (std::size_t i = 0; i < bytes.size(); i += 12) {
-      Point3f p(ReadF32LE(&bytes[i]), ReadF32LE(&bytes[i + 4]), ReadF32LE(&bytes[i + 8]));
-      if (to_world_) p = (*to_world_ * p.cast<double>()).cast<float>();
-      ++resp_points_received_;
-      if (!p.allFinite()) {
-        ++dropped_non_finite_;
-      } else if (!bounds.Contains(p.cast<double>())) {
-        ++dropped_out_of_bounds_;
-      } else {
-        points_.push_back(p);
-      }
-    }
+    DecodePoints(bytes, to_world_, session_->params().bounds, &points_, &counts_);
     return CheckQuota(header_.replace() ? 0 : session_->point_count());
   }
 
@@ -806,15 +879,15 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
       Done(absl::InvalidArgumentError("empty upload: the stream carried no header chunk"));
       return;
     }
-    if (resp_points_received_ == 0) {
+    if (counts_.received == 0) {
       Done(absl::InvalidArgumentError("empty upload: the stream carried no points"));
       return;
     }
-    if (header_.expected_points() != 0 && header_.expected_points() != resp_points_received_) {
+    if (header_.expected_points() != 0 && header_.expected_points() != counts_.received) {
       Done(absl::InvalidArgumentError(absl::StrFormat(
           "truncated upload: the header promised %d points but the stream carried %d; the map "
           "is unchanged",
-          header_.expected_points(), resp_points_received_)));
+          header_.expected_points(), counts_.received)));
       return;
     }
     const auto t0 = std::chrono::steady_clock::now();
@@ -834,14 +907,14 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           maps.tree.Build(maps.raw.points());
           maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           UpdateDerivedLayers(session_->params(), header_, points_, maps);
-          resp_->set_points_received(resp_points_received_);
+          resp_->set_points_received(counts_.received);
           resp_->set_points_accepted(points_.size());
-          resp_->set_points_dropped_non_finite(dropped_non_finite_);
-          resp_->set_points_dropped_out_of_bounds(dropped_out_of_bounds_);
+          resp_->set_points_dropped_non_finite(counts_.non_finite);
+          resp_->set_points_dropped_out_of_bounds(counts_.out_of_bounds);
           resp_->set_session_point_count(maps.raw.size());
           resp_->set_ingest_s(maps.last_upload_s);
           Done(absl::OkStatus(), absl::StrFormat("seq=%d points=%d accepted=%d", header_.sequence(),
-                                                 resp_points_received_, points_.size()));
+                                                 counts_.received, points_.size()));
         });
     if (!queued.ok()) Done(queued);
   }
@@ -861,9 +934,169 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
   std::shared_ptr<Session> session_;
   std::vector<Point3f> points_;
   int chunks_ = 0;
-  std::uint64_t resp_points_received_ = 0;
-  std::uint64_t dropped_non_finite_ = 0;
-  std::uint64_t dropped_out_of_bounds_ = 0;
+  PointCounts counts_;
+};
+
+v1::HorizonDecision ToProto(HorizonDecision d) {
+  switch (d) {
+    case HorizonDecision::kFirstPlan: return v1::FIRST_PLAN;
+    case HorizonDecision::kKeep: return v1::KEEP;
+    case HorizonDecision::kExecutionHorizon: return v1::EXECUTION_HORIZON;
+    case HorizonDecision::kCollision: return v1::COLLISION;
+    case HorizonDecision::kGoalReached: return v1::GOAL_REACHED;
+    case HorizonDecision::kRequested: return v1::REQUESTED;
+  }
+  return v1::HORIZON_DECISION_UNSPECIFIED;
+}
+
+// Navigate: one request at a time, in order. Each message's scan is decoded
+// off the strand, then committed to the maps and answered on the session's
+// strand; the next read starts only after the answer is written, so at most
+// one task or one write is outstanding and the reactor outlives both.
+class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse> {
+ public:
+  NavigateReactor(PlannerService* service, grpc::CallbackServerContext* ctx)
+      : service_(service), ctx_(ctx), call_(service->BeginCall(ctx, "Navigate", "-")),
+        t0_(std::chrono::steady_clock::now()) {
+    if (service_->draining()) {
+      Done(absl::UnavailableError("aloftd is shutting down"));
+      return;
+    }
+    StartRead(&req_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {  // the client closed its side
+      Done(absl::OkStatus());
+      return;
+    }
+    if (absl::Status s = Receive(); !s.ok()) {
+      Done(s);
+      return;
+    }
+    const absl::Status queued = session_->Schedule(
+        service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
+        [this](SessionMaps& maps, Rng&) {
+          if (ctx_->IsCancelled()) {
+            Done(absl::CancelledError("the client cancelled the stream"));
+            return;
+          }
+          if (absl::Status s = Step(maps); !s.ok()) {
+            Done(s);
+            return;
+          }
+          StartWrite(&resp_);
+        });
+    if (!queued.ok()) Done(queued);
+  }
+
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Done(absl::CancelledError("the stream broke while answering"));
+      return;
+    }
+    ++steps_;
+    req_.Clear();
+    resp_.Clear();
+    StartRead(&req_);
+  }
+
+  void OnDone() override { delete this; }
+
+ private:
+  // Off the strand: the session (first message) and the scan's points.
+  absl::Status Receive() {
+    if (!session_) {
+      if (req_.session_id().empty()) return absl::InvalidArgumentError("the first NavigateRequest must name the session");
+      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(req_.session_id()));
+      call_.session_id = req_.session_id();
+    } else if (!req_.session_id().empty() && req_.session_id() != session_->id()) {
+      return absl::InvalidArgumentError("a Navigate stream serves one session");
+    }
+    session_->Touch();
+    points_.clear();
+    counts_ = {};
+    if (req_.has_scan()) {
+      const v1::PointCloudChunk::Header& h = req_.scan().header();
+      if (h.has_sensor_origin_m()) ALOFT_RETURN_IF_ERROR(CheckFinite("scan.header.sensor_origin_m", convert::FromProto(h.sensor_origin_m())));
+      ALOFT_ASSIGN_OR_RETURN(const std::optional<Eigen::Isometry3d> to_world, SensorToWorld(h));
+      if (req_.scan().xyz_f32().size() % 12 != 0) {
+        return absl::InvalidArgumentError("scan.xyz_f32 is not a multiple of 12 bytes (x, y, z as float32)");
+      }
+      DecodePoints(req_.scan().xyz_f32(), to_world, session_->params().bounds, &points_, &counts_);
+    }
+    return absl::OkStatus();
+  }
+
+  // On the strand: commit the scan, update the mission, fill the answer.
+  absl::Status Step(SessionMaps& maps) {
+    const SessionParams& params = session_->params();
+    ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Navigate"));
+    const State odometry = convert::FromProto(req_.odometry());
+    ALOFT_RETURN_IF_ERROR(CheckFinite("odometry", odometry));
+    ALOFT_RETURN_IF_ERROR(CheckInBounds("odometry", odometry.position_m, params.bounds));
+    ALOFT_RETURN_IF_ERROR(CheckFinite("stamp_s", req_.stamp_s()));
+    if (!points_.empty()) {
+      const auto quota = static_cast<std::uint64_t>(service_->sessions().config().max_points);
+      if (maps.raw.size() + points_.size() > quota) {
+        return absl::ResourceExhaustedError(absl::StrFormat(
+            "the scan would bring the session to %d points; the quota is %d (sessions.max_points)",
+            maps.raw.size() + points_.size(), quota));
+      }
+      maps.raw.Append(points_);
+      maps.tree.Build(maps.raw.points());
+      UpdateDerivedLayers(params, req_.scan().header(), points_, maps);
+    }
+    if (req_.has_goal_m()) {
+      const Vec3 goal = convert::FromProto(req_.goal_m());
+      ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
+      ALOFT_RETURN_IF_ERROR(CheckInBounds("goal_m", goal, params.bounds));
+      if (!maps.mission || (maps.mission->global_path_m().back() - goal).norm() > 1e-9) {
+        // A new mission. Nothing beyond the sensor is known yet, and the
+        // global path treats unknown space as free (§3.3.3): the straight
+        // line; the local planner finds the way around what is seen.
+        ALOFT_ASSIGN_OR_RETURN(RecedingHorizonPlanner mission,
+                               RecedingHorizonPlanner::Create({odometry.position_m, goal},
+                                                              MissionOptions(params, params.limits)));
+        maps.mission = std::move(mission);
+      }
+    }
+    if (!maps.mission) return absl::InvalidArgumentError("the first NavigateRequest must carry goal_m");
+    const double t_s = req_.stamp_s() > 0 ? req_.stamp_s() : SecondsSince(t0_);
+    ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
+                           SessionDistance(maps, params.robot_radius_m, "Navigate"));
+    ALOFT_ASSIGN_OR_RETURN(HorizonStep step,
+                           maps.mission->Update(t_s, odometry, *maps.esdf, *distance,
+                                                SessionClearance(maps, params.robot_radius_m), StopFromContext(ctx_)));
+    resp_.set_decision(ToProto(step.decision));
+    resp_.set_reason(step.reason);
+    resp_.set_scan_points_accepted(points_.size());
+    resp_.set_trajectory_start_s(maps.mission->trajectory_start_s());
+    if (step.plan) {
+      convert::ToProto(step.plan->result, resp_.mutable_envelope());
+      if (step.plan->result.outcome == Outcome::kSuccess) {
+        convert::ToProto(step.plan->result.trajectory, resp_.mutable_trajectory());
+      }
+      convert::ToProto(step.local_target_m, resp_.mutable_local_target_m());
+    }
+    return absl::OkStatus();
+  }
+
+  void Done(const absl::Status& status) {
+    service_->EndCall(call_, status, absl::StrFormat("steps=%d", steps_));
+    Finish(ToGrpc(status));
+  }
+
+  PlannerService* service_;
+  grpc::CallbackServerContext* ctx_;
+  PlannerService::CallLog call_;
+  std::chrono::steady_clock::time_point t0_;
+  std::shared_ptr<Session> session_;
+  v1::NavigateRequest req_;
+  v1::NavigateResponse resp_;
+  std::vector<Point3f> points_;
+  PointCounts counts_;
+  int steps_ = 0;
 };
 
 }  // namespace
@@ -1042,17 +1275,16 @@ grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext
 }
 
 grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx,
-                                                 const v1::ReplanRequest* req, v1::ReplanResponse*) {
-  return FinishNow(ctx, BeginCall(ctx, "Replan", req->session_id()),
-                   Unimplemented("local B-spline replanning (thesis ch. 7)"));
+                                                 const v1::ReplanRequest* req, v1::ReplanResponse* resp) {
+  return OnSession(ctx, "Replan", req->session_id(),
+                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
+                     return ReplanTask(*req, session, maps, stop, resp);
+                   });
 }
 
 grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse>* PlannerService::Navigate(
     grpc::CallbackServerContext* ctx) {
-  const absl::Status s = Unimplemented("the receding-horizon Navigate loop (thesis ch. 3-5, 7)");
-  EndCall(BeginCall(ctx, "Navigate", "-"), s);
-  return new FinishNowReactor<grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse>>(
-      ToGrpc(s));
+  return new NavigateReactor(this, ctx);
 }
 
 }  // namespace aloft::server

@@ -25,6 +25,7 @@
 #include "planners/map/occupancy.h"
 #include "planners/map/point_map.h"
 #include "planners/map/raw_points.h"
+#include "planners/pipeline/receding_horizon.h"
 #include "server/config.h"
 #include "server/worker_pool.h"
 
@@ -57,6 +58,9 @@ struct SessionMaps {
   double last_occupancy_s = 0.0;
   std::optional<EsdfMap> esdf;        // ESDF, over the session bounds
   double last_esdf_s = 0.0;
+  // The receding-horizon mission (thesis §3.3.3): set by
+  // PlanTrajectory(GRADIENT) and Navigate, used by Replan and Navigate.
+  std::optional<RecedingHorizonPlanner> mission;
 };
 
 // Voxels per axis of the session's grid layers: ceil(extent / resolution).

@@ -49,6 +49,7 @@ const char* ToString(HorizonDecision decision) {
     case HorizonDecision::kExecutionHorizon: return "EXECUTION_HORIZON";
     case HorizonDecision::kCollision: return "COLLISION";
     case HorizonDecision::kGoalReached: return "GOAL_REACHED";
+    case HorizonDecision::kRequested: return "REQUESTED";
   }
   return "UNKNOWN";
 }
@@ -71,8 +72,10 @@ absl::StatusOr<RecedingHorizonPlanner> RecedingHorizonPlanner::Create(std::vecto
 }
 
 std::optional<Vec3> RecedingHorizonPlanner::LocalTarget(const Vec3& p_m,
-                                                        const std::function<double(const Vec3&)>& clearance_m) const {
-  const double s = ProjectOnto(global_path_m_, p_m) + options_.planning_horizon_m;
+                                                        const std::function<double(const Vec3&)>& clearance_m,
+                                                        double planning_horizon_m) const {
+  const double horizon_m = planning_horizon_m > 0.0 ? planning_horizon_m : options_.planning_horizon_m;
+  const double s = ProjectOnto(global_path_m_, p_m) + horizon_m;
   const Vec3 target = PointAlong(global_path_m_, s);
   const double need = options_.target_clearance_m;
   if (clearance_m(target) >= need) return target;
@@ -160,10 +163,31 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
     }
   }
 
-  const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m);
+  PlanNow(t_s, current, esdf, distance, clearance_m, stop, 0.0, step);
+  return step;
+}
+
+absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Replan(double t_s, const State& current, const EsdfMap& esdf,
+                                                           ObstacleDistance& distance,
+                                                           const std::function<double(const Vec3&)>& clearance_m,
+                                                           const StopCondition& stop, double planning_horizon_m) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current state", current));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("time", t_s));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("planning horizon", planning_horizon_m));
+  HorizonStep step;
+  step.decision = HorizonDecision::kRequested;
+  step.reason = "requested";
+  PlanNow(t_s, current, esdf, distance, clearance_m, stop, planning_horizon_m, step);
+  return step;
+}
+
+void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const EsdfMap& esdf, ObstacleDistance& distance,
+                                     const std::function<double(const Vec3&)>& clearance_m, const StopCondition& stop,
+                                     double planning_horizon_m, HorizonStep& step) {
+  const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m, planning_horizon_m);
   if (!target) {
     step.reason += "; no free local target near the global path";
-    return step;
+    return;
   }
   step.local_target_m = *target;
   GradientPlannerOptions local = options_.local;
@@ -174,7 +198,7 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
   auto plan = PlanGradient({current, goal_state, {}}, &esdf, distance, local);
   if (!plan.ok()) {
     step.reason += "; local planner: " + std::string(plan.status().message());
-    return step;
+    return;
   }
   ++plans_;
   if (plan->result.outcome == Outcome::kSuccess) {
@@ -194,7 +218,6 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
     }
   }
   step.plan = std::move(*plan);
-  return step;
 }
 
 }  // namespace aloft

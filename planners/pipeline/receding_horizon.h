@@ -46,6 +46,7 @@ enum class HorizonDecision {
   kExecutionHorizon,  // Psi_e flown (or the trajectory ended short of the goal)
   kCollision,         // the map shows a collision ahead within Psi_e
   kGoalReached,
+  kRequested,         // Replan: the caller asked for a plan now
 };
 const char* ToString(HorizonDecision decision);
 
@@ -72,6 +73,13 @@ class RecedingHorizonPlanner {
                                      ObstacleDistance& distance, const std::function<double(const Vec3&)>& clearance_m,
                                      const StopCondition& stop);
 
+  // A plan now from `current`, whatever the state of the current
+  // trajectory (decision kRequested); planning_horizon_m > 0 replaces Psi_p
+  // for this plan.
+  absl::StatusOr<HorizonStep> Replan(double t_s, const State& current, const EsdfMap& esdf,
+                                     ObstacleDistance& distance, const std::function<double(const Vec3&)>& clearance_m,
+                                     const StopCondition& stop, double planning_horizon_m = 0.0);
+
   bool has_trajectory() const { return !trajectory_.empty(); }
   const PiecewisePolynomial& trajectory() const { return trajectory_; }
   double trajectory_start_s() const { return start_s_; }
@@ -81,12 +89,18 @@ class RecedingHorizonPlanner {
   // The local target for a vehicle at p: the global path's point Psi_p
   // ahead of p's projection onto it, moved to free space if needed; nullopt
   // when no free point is near.
-  std::optional<Vec3> LocalTarget(const Vec3& p_m, const std::function<double(const Vec3&)>& clearance_m) const;
+  std::optional<Vec3> LocalTarget(const Vec3& p_m, const std::function<double(const Vec3&)>& clearance_m,
+                                  double planning_horizon_m = 0.0) const;
 
  private:
   RecedingHorizonPlanner() = default;
   // Arc length flown along the current trajectory by local time tau.
   double ArcLengthAt(double tau_s) const;
+  // Plans from `current` to the local target and, on success, makes the
+  // result the current trajectory; fills step's target, plan and reason.
+  void PlanNow(double t_s, const State& current, const EsdfMap& esdf, ObstacleDistance& distance,
+               const std::function<double(const Vec3&)>& clearance_m, const StopCondition& stop,
+               double planning_horizon_m, HorizonStep& step);
 
   std::vector<Vec3> global_path_m_;
   RecedingHorizonOptions options_;

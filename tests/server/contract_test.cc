@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <thread>
 
 #include <gmock/gmock.h>
@@ -14,6 +15,7 @@
 #include "clients/cpp/client.h"
 #include "health.grpc.pb.h"
 #include "planners/map/forest.h"
+#include "planners/map/kd_tree.h"
 #include "planners/map/occupancy.h"
 #include "server/convert.h"
 #include "server/server.h"
@@ -441,25 +443,10 @@ TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
   {
     grpc::ClientContext ctx;
     Deadline(&ctx);
-    v1::ReplanResponse resp;
-    EXPECT_CODE(client::FromGrpc(stub_->Replan(&ctx, {}, &resp)), kUnimplemented, "replanning");
-  }
-  {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
     v1::TeachResponse resp;
     auto writer = stub_->Teach(&ctx, &resp);
     writer->WritesDone();
     EXPECT_CODE(client::FromGrpc(writer->Finish()), kUnimplemented, "teach");
-  }
-  {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
-    auto stream = stub_->Navigate(&ctx);
-    stream->WritesDone();
-    v1::NavigateResponse resp;
-    EXPECT_FALSE(stream->Read(&resp));
-    EXPECT_CODE(client::FromGrpc(stream->Finish()), kUnimplemented, "Navigate");
   }
 }
 
@@ -800,10 +787,10 @@ TEST_F(ContractTest, GradientPlansAVerifiedTrajectoryAndReportsBadInput) {
   bad = req;
   Set(bad.mutable_waypoints_m(0), 10, 10, std::nan(""));
   EXPECT_CODE(client_->PlanTrajectory(bad).status(), kInvalidArgument, "waypoints_m[0]");
-  // Start inside a pillar (A* refuses it by name).
+  // Start within the robot radius of a map point.
   bad = LaneRequest(id, v1::GRADIENT);
-  const Pillar& p = forest.pillars.front();
-  Set(bad.mutable_start()->mutable_position_m(), p.center_m.x(), p.center_m.y(), 0.5);
+  const Vec3 q = forest.cloud.front().cast<double>();
+  Set(bad.mutable_start()->mutable_position_m(), q.x(), q.y(), q.z() + 0.1);
   EXPECT_CODE(client_->PlanTrajectory(bad).status(), kFailedPrecondition, "start");
   // A wall across the map: no path, and no trajectory.
   std::vector<Point3f> wall;
@@ -815,6 +802,147 @@ TEST_F(ContractTest, GradientPlansAVerifiedTrajectoryAndReportsBadInput) {
   ASSERT_TRUE(resp.ok()) << resp.status();
   EXPECT_EQ(resp->envelope().outcome(), v1::NO_PATH) << resp->envelope().reason();
   EXPECT_EQ(resp->trajectory().pieces_size(), 0);
+}
+
+grpc::Status Replan(v1::Planner::Stub& stub, const v1::ReplanRequest& req, v1::ReplanResponse* resp) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  return stub.Replan(&ctx, req, resp);
+}
+
+TEST_F(ContractTest, ReplanContinuesTheGradientMissionFromTheVehiclesState) {
+  const std::string id = ForestSession(*client_, 15);
+  v1::ReplanRequest rreq;
+  rreq.set_session_id(id);
+  Set(rreq.mutable_current()->mutable_position_m(), 1, 10, 1.5);
+  v1::ReplanResponse rresp;
+  EXPECT_CODE(client::FromGrpc(Replan(*stub_, rreq, &rresp)), kFailedPrecondition, "mission");
+
+  auto plan = client_->PlanTrajectory(LaneRequest(id, v1::GRADIENT));
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  ASSERT_EQ(plan->envelope().outcome(), v1::SUCCESS);
+  // The vehicle is 1.2 s into the plan, moving: replan from there.
+  const PiecewisePolynomial flown = *convert::FromProto(plan->trajectory());
+  State current;
+  current.position_m = flown.Evaluate(1.2, 0);
+  current.velocity_mps = flown.Evaluate(1.2, 1);
+  current.acceleration_mps2 = flown.Evaluate(1.2, 2);
+  convert::ToProto(current, rreq.mutable_current());
+  rreq.set_horizon_s(2.0);  // 4 m at the session's 2 m/s
+  ASSERT_TRUE(Replan(*stub_, rreq, &rresp).ok());
+  ASSERT_EQ(rresp.envelope().outcome(), v1::SUCCESS) << rresp.envelope().reason();
+  EXPECT_TRUE(rresp.envelope().verification().passed());
+  const PiecewisePolynomial next = *convert::FromProto(rresp.trajectory());
+  EXPECT_LT((next.Evaluate(0.0, 0) - current.position_m).norm(), 1e-6);
+  EXPECT_LT((next.Evaluate(0.0, 1) - current.velocity_mps).norm(), 1e-6);
+  // The local target lies on the lane about 4 m further on.
+  const Vec3 target = convert::FromProto(rresp.local_target_m());
+  EXPECT_NEAR(target.x(), current.position_m.x() + 4.0, 0.5);
+  EXPECT_LT((next.Evaluate(next.Duration()) - target).norm(), 1e-6);
+  rreq.set_horizon_s(-1);
+  EXPECT_CODE(client::FromGrpc(Replan(*stub_, rreq, &rresp)), kInvalidArgument, "horizon_s");
+}
+
+TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
+  // The world, unknown to the session: only what the vehicle scans within
+  // 5 m reaches it, through the stream.
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 4)};
+  fo.pillar_count = 60;
+  fo.max_height_m = 4.0;
+  fo.keep_clear_path_m = {Vec3(1, 10, 1.5), Vec3(19, 10, 1.5)};
+  fo.keep_clear_m = 0.6;
+  Rng rng(16);
+  const Forest world = GenerateForest(fo, rng);
+  const KdTree world_tree(world.cloud);
+  v1::SessionParams params;
+  params.set_vehicle("navigate");
+  params.mutable_bounds()->mutable_max_m()->set_x(20);
+  params.mutable_bounds()->mutable_max_m()->set_y(20);
+  params.mutable_bounds()->mutable_max_m()->set_z(4);
+  params.set_resolution_m(0.2);
+  params.set_robot_radius_m(0.25);
+  params.mutable_limits()->set_max_speed_mps(2.0);
+  params.mutable_limits()->set_max_acceleration_mps2(2.0);
+  params.add_layers(v1::MAP_LAYER_RAW_POINTS);
+  params.add_layers(v1::MAP_LAYER_ESDF);
+  auto info = client_->CreateSession(params);
+  ASSERT_TRUE(info.ok());
+  const std::string id = info->session_id();
+
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 120s);
+  auto stream = stub_->Navigate(&ctx);
+  std::vector<std::uint8_t> seen(world.cloud.size(), 0);
+  const Vec3 goal(19, 10, 1.5);
+  State state;
+  state.position_m = Vec3(1, 10, 1.5);
+  PiecewisePolynomial trajectory;
+  double trajectory_start_s = 0.0;
+  std::map<v1::HorizonDecision, int> decisions;
+  double worst_clearance = 1e9;
+  bool reached = false;
+  for (int k = 0; k < 400 && !reached; ++k) {
+    const double t = 0.1 * (k + 1);
+    if (!trajectory.empty()) {
+      const double tau = std::clamp(t - trajectory_start_s, 0.0, trajectory.Duration());
+      state.position_m = trajectory.Evaluate(tau, 0);
+      state.velocity_mps = tau < trajectory.Duration() ? trajectory.Evaluate(tau, 1) : Vec3::Zero();
+      state.acceleration_mps2 = tau < trajectory.Duration() ? trajectory.Evaluate(tau, 2) : Vec3::Zero();
+      state.jerk_mps3 = tau < trajectory.Duration() ? trajectory.Evaluate(tau, 3) : Vec3::Zero();
+    }
+    worst_clearance = std::min(worst_clearance, world_tree.NearestDistance(state.position_m) - 0.25);
+    v1::NavigateRequest req;
+    if (k == 0) {
+      req.set_session_id(id);
+      convert::ToProto(goal, req.mutable_goal_m());
+    }
+    convert::ToProto(state, req.mutable_odometry());
+    req.set_stamp_s(t);
+    std::vector<Point3f> scan;
+    for (std::size_t i = 0; i < world.cloud.size(); ++i) {
+      if (!seen[i] && (world.cloud[i].cast<double>() - state.position_m).norm() <= 5.0) {
+        seen[i] = 1;
+        scan.push_back(world.cloud[i]);
+      }
+    }
+    if (!scan.empty()) req.mutable_scan()->set_xyz_f32(client::PackXyzF32(scan.data(), scan.size()));
+    ASSERT_TRUE(stream->Write(req));
+    v1::NavigateResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    const Box bounds{Vec3(0, 0, 0), Vec3(20, 20, 4)};
+    EXPECT_EQ(resp.scan_points_accepted(),
+              std::count_if(scan.begin(), scan.end(), [&](const Point3f& p) { return bounds.Contains(p.cast<double>()); }));
+    ++decisions[resp.decision()];
+    if (resp.decision() == v1::GOAL_REACHED) reached = true;
+    if (resp.has_envelope() && resp.envelope().outcome() == v1::SUCCESS) {
+      EXPECT_TRUE(resp.envelope().verification().passed());
+      trajectory = *convert::FromProto(resp.trajectory());
+      trajectory_start_s = resp.trajectory_start_s();
+      EXPECT_DOUBLE_EQ(trajectory_start_s, t);
+    }
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_TRUE(reached) << "stopped at " << state.position_m.transpose();
+  EXPECT_GE(worst_clearance, 0.0);
+  EXPECT_EQ(decisions[v1::FIRST_PLAN], 1);
+  EXPECT_GE(decisions[v1::EXECUTION_HORIZON], 3);
+  EXPECT_GT(decisions[v1::KEEP], decisions[v1::EXECUTION_HORIZON]);
+
+  // Bad first messages end the stream with the reason.
+  grpc::ClientContext bad_ctx;
+  bad_ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  auto bad = stub_->Navigate(&bad_ctx);
+  v1::NavigateRequest no_goal;
+  no_goal.set_session_id(id);
+  Set(no_goal.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
+  no_goal.set_stamp_s(1.0);
+  Set(no_goal.mutable_goal_m(), 40, 10, 1.5);  // outside the bounds
+  bad->Write(no_goal);
+  v1::NavigateResponse ignored;
+  EXPECT_FALSE(bad->Read(&ignored));
+  EXPECT_CODE(client::FromGrpc(bad->Finish()), kOutOfRange, "goal_m");
 }
 
 TEST_F(ContractTest, FmmBezierBadInputAndNoPath) {
