@@ -1,5 +1,6 @@
 #include "planners/pipeline/gradient_planner.h"
 
+#include <chrono>
 #include <cmath>
 #include <string>
 
@@ -128,6 +129,35 @@ TEST(GradientPlannerTest, TheOptimizationImprovesClearanceAndSmoothnessOverTheIn
   EXPECT_LT(s2.final.total, s2.initial.total);
   EXPECT_LT(s2.final.smoothness, s2.initial.smoothness);
   EXPECT_GE(plan->initial_path_m.size(), 2u);
+}
+
+TEST(GradientPlannerTest, AnExpiredDeadlineReturnsTheBestSoFarAsAnOutcome) {
+  const Scene s = MakeClutter(5);
+  Rng rng(5);
+  const Vec3 a = FreePoint(s, rng, 0.8);
+  Vec3 b = FreePoint(s, rng, 0.8);
+  while ((b - a).norm() < 8.0) b = FreePoint(s, rng, 0.8);
+  GradientPlannerOptions o = Options(s);
+  o.stop = StopCondition::Timeout(std::chrono::nanoseconds(0));
+  PointCloudDistance distance = Distance(s);
+  // The search itself stops: no path yet, no trajectory.
+  const auto searched = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, o);
+  ASSERT_TRUE(searched.ok()) << searched.status();
+  EXPECT_EQ(searched->result.outcome, Outcome::kBestEffortTimeout);
+  EXPECT_TRUE(searched->result.trajectory.empty());
+  // With a path given, both stages stop at once and the rest-to-rest start
+  // is what comes back: still verified, never claimed better than it is.
+  const auto given = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, Options(s));
+  ASSERT_TRUE(given.ok());
+  std::vector<Vec3> corners(given->initial_path_m.begin() + 1, given->initial_path_m.end() - 1);
+  o.stop = StopCondition::Timeout(std::chrono::nanoseconds(0));
+  const auto stopped = PlanGradient({At(a), At(b), corners}, nullptr, distance, o);
+  ASSERT_TRUE(stopped.ok());
+  EXPECT_EQ(stopped->first_stage.status, "STOPPED");
+  EXPECT_EQ(stopped->second_stage.status, "STOPPED");
+  EXPECT_EQ(stopped->second_stage.iterations, 0);
+  ASSERT_FALSE(stopped->result.trajectory.empty());
+  EXPECT_EQ(stopped->result.outcome == Outcome::kSuccess, stopped->result.verification.passed);
 }
 
 TEST(GradientPlannerTest, UsesAGivenPathAndReportsBadInput) {
