@@ -118,6 +118,15 @@ absl::Status CheckEndpoints(const char* start_name, const Vec3& start, const cha
   return CheckInBounds(goal_name, goal, bounds);
 }
 
+// The request's start and goal states: finite, and inside the session bounds.
+absl::Status ReadEndpoints(const v1::PlanTrajectoryRequest& req, const Box& bounds, State* start, State* goal) {
+  *start = convert::FromProto(req.start());
+  *goal = convert::FromProto(req.goal());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", *start));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", *goal));
+  return CheckEndpoints("start", start->position_m, "goal", goal->position_m, bounds);
+}
+
 // The order of a Bezier planner's pieces: 0 means 6, else 3..15.
 absl::StatusOr<int> BezierOrder(int requested, const char* field) {
   const int order = requested == 0 ? 6 : requested;
@@ -159,11 +168,7 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
                                   v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
   MinSnapPlannerInput input;
-  input.start = convert::FromProto(req.start());
-  input.goal = convert::FromProto(req.goal());
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
-  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", input.start.position_m, "goal", input.goal.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(ReadEndpoints(req, params.bounds, &input.start, &input.goal));
   ALOFT_ASSIGN_OR_RETURN(input.waypoints_m, WaypointsFrom(req, params.bounds));
 
   MinSnapPlannerOptions options;
@@ -230,11 +235,8 @@ absl::Status PlanFmmBezierTask(const v1::PlanTrajectoryRequest& req, const Sessi
                                const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "planner FMM_BEZIER"));
   const SessionParams& params = session.params();
-  const State start = convert::FromProto(req.start());
-  const State goal = convert::FromProto(req.goal());
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
-  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", start.position_m, "goal", goal.position_m, params.bounds));
+  State start, goal;
+  ALOFT_RETURN_IF_ERROR(ReadEndpoints(req, params.bounds, &start, &goal));
   ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
                          FmmBezierOptionsFrom(req.fmm_bezier(), req.has_limits() ? convert::FromProto(req.limits())
                                                                                  : params.limits,
@@ -295,11 +297,8 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
                                   Rng& rng, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
   ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
-  const State start = convert::FromProto(req.start());
-  const State goal = convert::FromProto(req.goal());
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
-  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", start.position_m, "goal", goal.position_m, params.bounds));
+  State start, goal;
+  ALOFT_RETURN_IF_ERROR(ReadEndpoints(req, params.bounds, &start, &goal));
   const v1::PointCloudRrtOptions& ro = req.point_cloud_rrt();
   PointCloudRrtPlannerOptions o;
   o.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
@@ -363,11 +362,7 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
                               const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
   GradientPlanInput input;
-  input.start = convert::FromProto(req.start());
-  input.goal = convert::FromProto(req.goal());
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
-  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start", input.start.position_m, "goal", input.goal.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(ReadEndpoints(req, params.bounds, &input.start, &input.goal));
   ALOFT_ASSIGN_OR_RETURN(input.path_m, WaypointsFrom(req, params.bounds));
 
   const v1::GradientOptions& go = req.gradient();

@@ -26,6 +26,17 @@ std::string Timings(const v1::PlanResponseEnvelope& env) {
   return out;
 }
 
+// Outcome, limits, clearance and timings of one plan.
+void PrintPlan(const char* label, const v1::PlanResponseEnvelope& env) {
+  const v1::VerificationReport& rep = env.verification();
+  std::cout << absl::StrFormat("%-12s %s: %s\n", label, v1::Outcome_Name(env.outcome()), env.reason());
+  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2, min clearance %.3f m, "
+                               "passed %s\n",
+                               rep.max_speed_mps(), rep.max_acceleration_mps2(), rep.min_clearance_m(),
+                               rep.passed() ? "yes" : "NO");
+  std::cout << "  timings    " << Timings(env) << "\n";
+}
+
 int Fail(const char* step, const absl::Status& s) {
   std::cerr << "mission: " << step << " failed: " << absl::StatusCodeToString(s.code()) << ": "
             << s.message() << "\n";
@@ -167,13 +178,7 @@ int RunMission(client::Client& client, const Args& args) {
   auto spheres = session->Plan(rrt);
   if (!spheres.ok()) return Fail("PlanTrajectory(POINT_CLOUD_RRT)", spheres.status());
   const v1::PlanResponseEnvelope& renv = spheres->envelope();
-  const v1::VerificationReport& rrep = renv.verification();
-  std::cout << absl::StrFormat("rrt+bezier   %s: %s\n", v1::Outcome_Name(renv.outcome()), renv.reason());
-  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2, min clearance %.3f m, "
-                               "passed %s\n",
-                               rrep.max_speed_mps(), rrep.max_acceleration_mps2(), rrep.min_clearance_m(),
-                               rrep.passed() ? "yes" : "NO");
-  std::cout << "  timings    " << Timings(renv) << "\n";
+  PrintPlan("rrt+bezier", renv);
 
   // And with the ch. 3 planner: A* on the ESDF, then gradient-based
   // optimization against the point cloud's distances.
@@ -182,20 +187,14 @@ int RunMission(client::Client& client, const Args& args) {
   auto smooth = session->Plan(gradient);
   if (!smooth.ok()) return Fail("PlanTrajectory(GRADIENT)", smooth.status());
   const v1::PlanResponseEnvelope& genv = smooth->envelope();
-  const v1::VerificationReport& grep = genv.verification();
-  std::cout << absl::StrFormat("gradient     %s: %s\n", v1::Outcome_Name(genv.outcome()), genv.reason());
-  std::cout << absl::StrFormat("  max speed         %.3f m/s, max acceleration %.3f m/s^2, min clearance %.3f m, "
-                               "passed %s\n",
-                               grep.max_speed_mps(), grep.max_acceleration_mps2(), grep.min_clearance_m(),
-                               grep.passed() ? "yes" : "NO");
-  std::cout << "  timings    " << Timings(genv) << "\n";
+  PrintPlan("gradient", genv);
 
   if (!args.Has("keep-session")) {
     if (absl::Status s = session->Delete(); !s.ok()) return Fail("DeleteSession", s);
   }
   const bool ok = env.outcome() == v1::SUCCESS && rep.passed() && fast->envelope().outcome() == v1::SUCCESS &&
                   frep.passed() && aenv.outcome() == v1::SUCCESS && arep.passed() && renv.outcome() == v1::SUCCESS &&
-                  rrep.passed() && genv.outcome() == v1::SUCCESS && grep.passed();
+                  renv.verification().passed() && genv.outcome() == v1::SUCCESS && genv.verification().passed();
   std::cout << (ok ? "mission      OK: verified trajectory\n" : "mission      FAILED\n");
   return ok ? 0 : 1;
 }

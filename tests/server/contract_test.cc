@@ -640,11 +640,11 @@ TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
               "no OCCUPANCY layer");
 }
 
-// A session with raw points and an ESDF over a 20 x 20 x 4 m forest with a
-// lane kept clear along y = 10.
-std::string ForestSession(client::Client& client, std::uint64_t seed, Forest* forest_out = nullptr) {
+// Params of a 20 x 20 x 4 m session with raw points and an ESDF at 0.2 m,
+// robot radius 0.25 m, 2 m/s and 2 m/s^2.
+v1::SessionParams ForestParams(const std::string& vehicle) {
   v1::SessionParams params;
-  params.set_vehicle("fmm");
+  params.set_vehicle(vehicle);
   params.mutable_bounds()->mutable_max_m()->set_x(20);
   params.mutable_bounds()->mutable_max_m()->set_y(20);
   params.mutable_bounds()->mutable_max_m()->set_z(4);
@@ -654,16 +654,26 @@ std::string ForestSession(client::Client& client, std::uint64_t seed, Forest* fo
   params.mutable_limits()->set_max_acceleration_mps2(2.0);
   params.add_layers(v1::MAP_LAYER_RAW_POINTS);
   params.add_layers(v1::MAP_LAYER_ESDF);
-  auto info = client.CreateSession(params);
-  EXPECT_TRUE(info.ok()) << info.status();
+  return params;
+}
+
+// 60 pillars over those bounds, a lane kept clear_m clear along y = 10.
+Forest LaneForest(std::uint64_t seed, double clear_m) {
   ForestOptions fo;
   fo.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 4)};
   fo.pillar_count = 60;
   fo.max_height_m = 4.0;
   fo.keep_clear_path_m = {Vec3(1, 10, 1.5), Vec3(19, 10, 1.5)};
-  fo.keep_clear_m = 1.0;
+  fo.keep_clear_m = clear_m;
   Rng rng(seed);
-  Forest forest = GenerateForest(fo, rng);
+  return GenerateForest(fo, rng);
+}
+
+// A session of ForestParams with a LaneForest (1 m lane) uploaded.
+std::string ForestSession(client::Client& client, std::uint64_t seed, Forest* forest_out = nullptr) {
+  auto info = client.CreateSession(ForestParams("fmm"));
+  EXPECT_TRUE(info.ok()) << info.status();
+  Forest forest = LaneForest(seed, 1.0);
   auto up = client.UploadPoints(info->session_id(), forest.cloud);
   EXPECT_TRUE(up.ok()) << up.status();
   if (forest_out != nullptr) *forest_out = std::move(forest);
@@ -846,27 +856,9 @@ TEST_F(ContractTest, ReplanContinuesTheGradientMissionFromTheVehiclesState) {
 TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
   // The world, unknown to the session: only what the vehicle scans within
   // 5 m reaches it, through the stream.
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 4)};
-  fo.pillar_count = 60;
-  fo.max_height_m = 4.0;
-  fo.keep_clear_path_m = {Vec3(1, 10, 1.5), Vec3(19, 10, 1.5)};
-  fo.keep_clear_m = 0.6;
-  Rng rng(16);
-  const Forest world = GenerateForest(fo, rng);
+  const Forest world = LaneForest(16, 0.6);
   const KdTree world_tree(world.cloud);
-  v1::SessionParams params;
-  params.set_vehicle("navigate");
-  params.mutable_bounds()->mutable_max_m()->set_x(20);
-  params.mutable_bounds()->mutable_max_m()->set_y(20);
-  params.mutable_bounds()->mutable_max_m()->set_z(4);
-  params.set_resolution_m(0.2);
-  params.set_robot_radius_m(0.25);
-  params.mutable_limits()->set_max_speed_mps(2.0);
-  params.mutable_limits()->set_max_acceleration_mps2(2.0);
-  params.add_layers(v1::MAP_LAYER_RAW_POINTS);
-  params.add_layers(v1::MAP_LAYER_ESDF);
-  auto info = client_->CreateSession(params);
+  auto info = client_->CreateSession(ForestParams("navigate"));
   ASSERT_TRUE(info.ok());
   const std::string id = info->session_id();
 

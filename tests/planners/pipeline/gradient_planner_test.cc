@@ -59,6 +59,14 @@ Vec3 FreePoint(const Scene& s, Rng& rng, double clear_m) {
   }
 }
 
+// Two free points at least min_apart_m apart.
+std::pair<Vec3, Vec3> FreePair(const Scene& s, Rng& rng, double clear_m, double min_apart_m) {
+  const Vec3 a = FreePoint(s, rng, clear_m);
+  Vec3 b = FreePoint(s, rng, clear_m);
+  while ((b - a).norm() < min_apart_m) b = FreePoint(s, rng, clear_m);
+  return {a, b};
+}
+
 TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcomes) {
   int cases = 0, successes = 0;
   double worst_clearance = 1e9;
@@ -66,9 +74,7 @@ TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcome
     const Scene s = MakeClutter(seed);
     Rng rng(100 + seed);
     for (int k = 0; k < 10; ++k) {
-      const Vec3 a = FreePoint(s, rng, 0.4);
-      Vec3 b = FreePoint(s, rng, 0.4);
-      while ((b - a).norm() < 8.0) b = FreePoint(s, rng, 0.4);
+      const auto [a, b] = FreePair(s, rng, 0.4, 8.0);
       PointCloudDistance distance = Distance(s);
       const auto plan = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, Options(s));
       ASSERT_TRUE(plan.ok()) << plan.status();
@@ -116,9 +122,7 @@ TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcome
 TEST(GradientPlannerTest, TheOptimizationImprovesClearanceAndSmoothnessOverTheInitialPath) {
   const Scene s = MakeClutter(7);
   Rng rng(7);
-  const Vec3 a = FreePoint(s, rng, 0.5);
-  Vec3 b = FreePoint(s, rng, 0.5);
-  while ((b - a).norm() < 10.0) b = FreePoint(s, rng, 0.5);
+  const auto [a, b] = FreePair(s, rng, 0.5, 10.0);
   PointCloudDistance distance = Distance(s);
   const auto plan = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, Options(s));
   ASSERT_TRUE(plan.ok());
@@ -134,9 +138,7 @@ TEST(GradientPlannerTest, TheOptimizationImprovesClearanceAndSmoothnessOverTheIn
 TEST(GradientPlannerTest, AnExpiredDeadlineReturnsTheBestSoFarAsAnOutcome) {
   const Scene s = MakeClutter(5);
   Rng rng(5);
-  const Vec3 a = FreePoint(s, rng, 0.8);
-  Vec3 b = FreePoint(s, rng, 0.8);
-  while ((b - a).norm() < 8.0) b = FreePoint(s, rng, 0.8);
+  const auto [a, b] = FreePair(s, rng, 0.8, 8.0);
   GradientPlannerOptions o = Options(s);
   o.stop = StopCondition::Timeout(std::chrono::nanoseconds(0));
   PointCloudDistance distance = Distance(s);
