@@ -21,34 +21,114 @@ void KdTree::Build(std::vector<Point3f> points) {
   points_ = std::move(points);
   nodes_.clear();
   if (points_.empty()) return;
-  nodes_.reserve(2 * points_.size() / kLeafSize + 1);
-  BuildNode(0, static_cast<std::uint32_t>(points_.size()));
+  const std::size_t n = points_.size();
+
+  // Quantize to cubic cells, 16 bits on the widest axis and as many on the
+  // others as their extent needs, and interleave the bits most significant
+  // first, always from the axis with the most left (the widest remaining
+  // extent): sorting by this key orders the points so that every split of
+  // the tree is one bit of it, i.e. a cut across the widest side of the
+  // node's cell. A linear-time radix sort replaces the median selection per
+  // level (O(n log n)) of a median-split build.
+  Eigen::Vector3f lo = points_.front(), hi = points_.front();
+  for (const Point3f& p : points_) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const Eigen::Vector3d extent = (hi - lo).cast<double>();
+  const double cell = std::max(extent.maxCoeff(), 1e-9) / 65536.0;
+  int bits[3];
+  for (int a = 0; a < 3; ++a) {
+    bits[a] = std::clamp(static_cast<int>(std::ceil(std::log2(extent[a] / cell + 1.0))), 0, 16);
+  }
+  // schedule_[pos]: the axis of key bit pos; its bit within that axis.
+  const int total_bits = bits[0] + bits[1] + bits[2];
+  schedule_.assign(static_cast<std::size_t>(total_bits), 0);
+  std::uint64_t spread[3][2][256] = {};  // key bits of each byte value of each axis' quantized value
+  int left[3] = {bits[0], bits[1], bits[2]};
+  for (int pos = total_bits - 1; pos >= 0; --pos) {
+    int axis = 0;
+    for (int a = 1; a < 3; ++a) {
+      if (left[a] > left[axis]) axis = a;
+    }
+    const int bit = --left[axis];
+    schedule_[static_cast<std::size_t>(pos)] = static_cast<std::uint8_t>(axis);
+    for (int v = 0; v < 256; ++v) {
+      if (v & (1 << (bit % 8))) spread[axis][bit / 8][v] |= std::uint64_t{1} << pos;
+    }
+  }
+  std::vector<std::uint64_t> keys(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::uint64_t key = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double u = (static_cast<double>(points_[i][a]) - lo[a]) / cell;
+      const auto q = static_cast<std::uint32_t>(std::clamp(u, 0.0, static_cast<double>((1u << bits[a]) - 1)));
+      key |= spread[a][0][q & 0xff] | spread[a][1][(q >> 8) & 0xff];
+    }
+    keys[i] = key;
+  }
+  // LSD radix sort of (key, index), 16 bits a pass.
+  std::vector<std::uint32_t> order(n), scratch(n);
+  for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
+  std::vector<std::uint32_t> count(65537);
+  for (int shift = 0; shift < total_bits; shift += 16) {
+    std::fill(count.begin(), count.end(), 0u);
+    for (std::size_t i = 0; i < n; ++i) ++count[((keys[order[i]] >> shift) & 0xffff) + 1];
+    for (std::size_t d = 1; d < count.size(); ++d) count[d] += count[d - 1];
+    for (std::size_t i = 0; i < n; ++i) scratch[count[(keys[order[i]] >> shift) & 0xffff]++] = order[i];
+    order.swap(scratch);
+  }
+  std::vector<Point3f> sorted(n);
+  sorted_keys_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    sorted[i] = points_[order[i]];
+    sorted_keys_[i] = keys[order[i]];
+  }
+  points_ = std::move(sorted);
+  nodes_.reserve(2 * n / kLeafSize + 64);
+  BuildNode(0, static_cast<std::uint32_t>(n), total_bits - 1);
+  sorted_keys_.clear();
+  sorted_keys_.shrink_to_fit();
 }
 
-std::int32_t KdTree::BuildNode(std::uint32_t begin, std::uint32_t end) {
+std::int32_t KdTree::BuildNode(std::uint32_t begin, std::uint32_t end, int pos) {
+  // Skip the bits that do not separate this range (all its keys agree).
+  std::uint32_t mid = end;
+  while (end - begin > kLeafSize && pos >= 0) {
+    const std::uint64_t mask = std::uint64_t{1} << pos;
+    // Keys are sorted and share every bit above pos: the first key with bit
+    // pos set splits the range.
+    mid = static_cast<std::uint32_t>(
+        std::partition_point(sorted_keys_.begin() + begin, sorted_keys_.begin() + end,
+                             [mask](std::uint64_t k) { return (k & mask) == 0; }) -
+        sorted_keys_.begin());
+    if (mid != begin && mid != end) break;
+    --pos;
+  }
   const auto id = static_cast<std::int32_t>(nodes_.size());
   Node node;
   node.begin = begin;
   node.end = end;
   nodes_.push_back(node);
-  Eigen::Vector3f lo = points_[begin], hi = points_[begin];
-  for (std::uint32_t i = begin + 1; i < end; ++i) {
-    lo = lo.cwiseMin(points_[i]);
-    hi = hi.cwiseMax(points_[i]);
+  if (end - begin <= kLeafSize || pos < 0) {
+    Eigen::Vector3f lo = points_[begin], hi = points_[begin];
+    for (std::uint32_t i = begin + 1; i < end; ++i) {
+      lo = lo.cwiseMin(points_[i]);
+      hi = hi.cwiseMax(points_[i]);
+    }
+    nodes_[id].lo = lo;
+    nodes_[id].hi = hi;
+    return id;
   }
-  nodes_[id].lo = lo;
-  nodes_[id].hi = hi;
-  if (end - begin <= kLeafSize) return id;
-  // Median split on the widest axis.
-  Eigen::Index axis;
-  (hi - lo).maxCoeff(&axis);
-  const std::uint32_t mid = begin + (end - begin) / 2;
-  std::nth_element(points_.begin() + begin, points_.begin() + mid, points_.begin() + end,
-                   [axis](const Point3f& a, const Point3f& b) { return a[axis] < b[axis]; });
-  nodes_[id].axis = static_cast<std::uint8_t>(axis);
-  nodes_[id].split = points_[mid][axis];
-  const std::int32_t left = BuildNode(begin, mid);
-  const std::int32_t right = BuildNode(mid, end);
+  const std::uint8_t axis = schedule_[static_cast<std::size_t>(pos)];
+  const std::int32_t left = BuildNode(begin, mid, pos - 1);
+  const std::int32_t right = BuildNode(mid, end, pos - 1);
+  // Boxes bottom-up; every left point lies below every right one on the
+  // split axis, so the right box's lower face separates them.
+  nodes_[id].lo = nodes_[left].lo.cwiseMin(nodes_[right].lo);
+  nodes_[id].hi = nodes_[left].hi.cwiseMax(nodes_[right].hi);
+  nodes_[id].axis = axis;
+  nodes_[id].split = nodes_[right].lo[axis];
   nodes_[id].left = left;
   nodes_[id].right = right;
   return id;

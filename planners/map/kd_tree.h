@@ -1,7 +1,9 @@
 // Static 3-d tree over a point set: nearest neighbour, k nearest and radius
-// search (thesis §3.2.3, §5.2.3 query the map this way). Built in
-// O(n log n) by median splits on the widest axis; rebuilt when the points
-// change. Tested against linear scans.
+// search (thesis §3.2.3, §5.2.3 query the map this way). Built in linear
+// time: the points are radix-sorted by an interleaved cell key whose every
+// bit cuts a cell across its widest side, and the tree's splits are those
+// bits (at most 8 points a leaf, except points sharing a 2^-16-of-the-extent
+// cell). Rebuilt when the points change. Tested against linear scans.
 #pragma once
 
 #include <cstdint>
@@ -43,12 +45,16 @@ class KdTree {
   };
   static constexpr std::uint32_t kLeafSize = 8;
 
-  std::int32_t BuildNode(std::uint32_t begin, std::uint32_t end);
+  // Node over [begin, end) of the sorted points, split at key bit pos or below.
+  std::int32_t BuildNode(std::uint32_t begin, std::uint32_t end, int pos);
   template <typename Visit>
   void Search(const Eigen::Vector3f& q, float& bound2, Visit&& visit) const;
 
   std::vector<Point3f> points_;
   std::vector<Node> nodes_;
+  // Build scratch: the key bits' axes, and the sorted keys while building.
+  std::vector<std::uint8_t> schedule_;
+  std::vector<std::uint64_t> sorted_keys_;
 };
 
 }  // namespace aloft

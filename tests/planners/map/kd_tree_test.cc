@@ -38,6 +38,37 @@ TEST(KdTreeTest, NearestMatchesLinearScan) {
   EXPECT_TRUE(std::isinf(KdTree().NearestDistance(Vec3::Zero())));
 }
 
+TEST(KdTreeTest, DegenerateSetsMatchLinearScan) {
+  // Duplicates beyond a leaf's size, a flat sheet, a line, and a cluster
+  // far smaller than the set's extent (cells of 2^-16 of it).
+  Rng rng(4);
+  std::vector<std::vector<Point3f>> sets;
+  sets.push_back(std::vector<Point3f>(50, Point3f(1, 2, 3)));
+  std::vector<Point3f> sheet, line, cluster;
+  for (int i = 0; i < 900; ++i) {
+    sheet.emplace_back(static_cast<float>(rng.Uniform(0, 30)), static_cast<float>(rng.Uniform(0, 30)), 1.0f);
+    line.emplace_back(static_cast<float>(0.01 * i), 2.0f, 3.0f);
+    cluster.emplace_back(static_cast<float>(rng.Uniform(0, 1e-4)), static_cast<float>(rng.Uniform(0, 1e-4)),
+                         static_cast<float>(rng.Uniform(0, 1e-4)));
+  }
+  cluster.emplace_back(100.0f, 100.0f, 100.0f);
+  sets.push_back(sheet);
+  sets.push_back(line);
+  sets.push_back(cluster);
+  for (const auto& points : sets) {
+    RawPointStore brute;
+    brute.Append(points);
+    const KdTree tree(points);
+    ASSERT_EQ(tree.size(), points.size());
+    for (int q = 0; q < 200; ++q) {
+      const Vec3 query = points[static_cast<std::size_t>(rng.UniformInt(0, static_cast<std::int64_t>(points.size()) - 1))]
+                             .cast<double>() +
+                         Vec3(rng.Normal(), rng.Normal(), rng.Normal()) * 0.3;
+      EXPECT_NEAR(tree.NearestDistance(query), brute.NearestDistanceBruteForce(query), 1e-5);
+    }
+  }
+}
+
 TEST(KdTreeTest, KNearestAndRadiusMatchLinearScan) {
   Rng rng(2);
   const KdTree tree(RandomPoints(rng, 3000));
