@@ -900,6 +900,7 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           if (header_.replace()) maps.raw.Clear();
           maps.raw.Append(points_);
           maps.tree.Build(maps.raw.points());
+          session_->PublishPointCount(maps.raw.size());
           maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           UpdateDerivedLayers(session_->params(), header_, points_, maps);
           resp_->set_points_received(counts_.received);
@@ -1040,6 +1041,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
       }
       maps.raw.Append(points_);
       maps.tree.Build(maps.raw.points());
+      session_->PublishPointCount(maps.raw.size());
       UpdateDerivedLayers(params, req_.scan().header(), points_, maps);
     }
     if (req_.has_goal_m()) {

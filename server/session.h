@@ -82,6 +82,11 @@ class Session : public std::enable_shared_from_this<Session> {
   void Touch();
 
   std::uint64_t point_count() const { return point_count_.load(); }
+  // Publishes the raw point count from inside a task, before the task
+  // answers its call (the strand also publishes it after every task, but a
+  // client that reads GetSession right after its upload's answer must see
+  // the new count).
+  void PublishPointCount(std::uint64_t n) { point_count_ = n; }
   std::uint64_t requests_served() const { return requests_served_.load(); }
   bool busy() const;
 
