@@ -43,12 +43,7 @@ Vec3 SampleEllipsoid(const Vec3& a, const Vec3& b, double c, Rng& rng) {
   return 0.5 * (a + b) + e1 * (0.5 * c * u.x()) + e2 * (minor * u.y()) + e3 * (minor * u.z());
 }
 
-}  // namespace
-
-absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
-                                                      const SafeRegionRrtOptions& o, Rng& rng) {
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start_m));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal_m));
+absl::Status ValidateRrtOptions(const SafeRegionRrtOptions& o) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("bounds.min_m", o.bounds.min_m));
   ALOFT_RETURN_IF_ERROR(CheckFinite("bounds.max_m", o.bounds.max_m));
   if (o.bounds.IsEmpty()) return absl::InvalidArgumentError("the sampling bounds are empty");
@@ -59,43 +54,76 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
         "need margin >= 0, 0 < min_radius <= max_radius, 0 <= min_overlap <= min_radius, goal_bias in [0, 1] and "
         "positive node and iteration caps");
   }
-  auto radius_at = [&](const Vec3& p) { return std::min(map.NearestDistance(p) - o.margin_m, o.max_radius_m); };
+  return absl::OkStatus();
+}
+
+double RadiusAt(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
+  return std::min(map.NearestDistance(p) - o.margin_m, o.max_radius_m);
+}
+
+}  // namespace
+
+absl::StatusOr<SafeRegionTree> SafeRegionTree::Create(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
+                                                      const SafeRegionRrtOptions& o) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start_m));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal_m));
+  ALOFT_RETURN_IF_ERROR(ValidateRrtOptions(o));
   for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", start_m}, {"goal", goal_m}}) {
-    const double r = radius_at(p);
-    if (r < 0.0) {
+    if (RadiusAt(map, o, p) < 0.0) {
       return absl::FailedPreconditionError(absl::StrFormat(
           "%s (%g, %g, %g) is within %.3f m of a map point (margin %.3f m)", what, p.x(), p.y(), p.z(),
           map.NearestDistance(p), o.margin_m));
     }
   }
-  SafeRegionRrtResult result;
-  std::vector<SafeRegionNode>& tree = result.tree;
-  std::vector<std::vector<int>> children;
-  tree.push_back({Sphere{start_m, std::max(radius_at(start_m), 0.0)}, -1, 0.0});
-  children.emplace_back();
-  int best_goal = -1;
-  double best_cost = std::numeric_limits<double>::infinity();
-  auto consider_goal = [&](int n) {
-    const SafeRegionNode& node = tree[static_cast<std::size_t>(n)];
-    const double d = (goal_m - node.sphere.center_m).norm();
-    if (d > node.sphere.radius_m) return;
-    if (node.cost_m + d < best_cost) {
-      if (best_goal < 0) result.first_path_cost_m = node.cost_m + d;
-      best_cost = node.cost_m + d;
-      best_goal = n;
-    }
-  };
-  consider_goal(0);
+  SafeRegionTree t;
+  t.goal_m_ = goal_m;
+  t.best_cost_m_ = std::numeric_limits<double>::infinity();
+  t.nodes_.push_back({Sphere{start_m, std::max(RadiusAt(map, o, start_m), 0.0)}, -1, 0.0});
+  t.children_.emplace_back();
+  t.ConsiderGoal(0);
+  return t;
+}
+
+void SafeRegionTree::ConsiderGoal(int n) {
+  const SafeRegionNode& node = nodes_[static_cast<std::size_t>(n)];
+  const double d = (goal_m_ - node.sphere.center_m).norm();
+  if (d > node.sphere.radius_m) return;
+  if (node.cost_m + d < best_cost_m_) {
+    if (best_goal_ < 0) first_cost_m_ = node.cost_m + d;
+    best_cost_m_ = node.cost_m + d;
+    best_goal_ = n;
+  }
+}
+
+void SafeRegionTree::FindBestGoal() {
+  best_goal_ = -1;
+  best_cost_m_ = std::numeric_limits<double>::infinity();
+  const double first = first_cost_m_;
+  for (std::size_t i = 0; i < nodes_.size(); ++i) ConsiderGoal(static_cast<int>(i));
+  if (first > 0.0) first_cost_m_ = first;
+}
+
+bool SafeRegionTree::Holds(const Vec3& p_m) const {
+  for (const SafeRegionNode& n : nodes_) {
+    if ((p_m - n.sphere.center_m).norm() <= n.sphere.radius_m) return true;
+  }
+  return false;
+}
+
+absl::Status SafeRegionTree::Grow(const KdTree& map, const SafeRegionRrtOptions& o, Rng& rng) {
+  ALOFT_RETURN_IF_ERROR(ValidateRrtOptions(o));
+  const Vec3 start_m = nodes_[static_cast<std::size_t>(root_)].sphere.center_m;
   int after_reach = 0;
-  for (int it = 0; it < o.max_iterations && static_cast<int>(tree.size()) < o.max_nodes; ++it) {
-    result.iterations = it + 1;
-    if (best_goal >= 0 && after_reach++ >= o.refine_iterations) break;
+  last_iterations_ = 0;
+  for (int it = 0; it < o.max_iterations && static_cast<int>(nodes_.size()) < o.max_nodes; ++it) {
+    last_iterations_ = it + 1;
+    if (best_goal_ >= 0 && after_reach++ >= o.refine_iterations) break;
     if (o.stop.ShouldStop(static_cast<std::uint64_t>(it))) break;
     Vec3 sample;
     if (rng.Uniform(0.0, 1.0) < o.goal_bias) {
-      sample = goal_m;
-    } else if (o.informed_sampling && best_goal >= 0) {
-      sample = SampleEllipsoid(start_m, goal_m, best_cost, rng);
+      sample = goal_m_;
+    } else if (o.informed_sampling && best_goal_ >= 0) {
+      sample = SampleEllipsoid(start_m, goal_m_, best_cost_m_, rng);
       if (!o.bounds.Contains(sample)) continue;
     } else {
       sample = rng.UniformInBox(o.bounds);
@@ -103,19 +131,19 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
     // The nearest node by centre distance.
     int nearest = 0;
     double nearest_d = std::numeric_limits<double>::infinity();
-    for (std::size_t i = 0; i < tree.size(); ++i) {
-      const double d = (tree[i].sphere.center_m - sample).norm();
+    for (std::size_t i = 0; i < nodes_.size(); ++i) {
+      const double d = (nodes_[i].sphere.center_m - sample).norm();
       if (d < nearest_d) {
         nearest_d = d;
         nearest = static_cast<int>(i);
       }
     }
-    const Sphere& ns = tree[static_cast<std::size_t>(nearest)].sphere;
+    const Sphere& ns = nodes_[static_cast<std::size_t>(nearest)].sphere;
     if (nearest_d <= ns.radius_m) continue;  // already covered
     // Steer onto the nearest sphere's surface, towards the sample.
     const Vec3 center = ns.center_m + (sample - ns.center_m) * (ns.radius_m / nearest_d);
     if (!o.bounds.Contains(center)) continue;
-    const double radius = radius_at(center);
+    const double radius = RadiusAt(map, o, center);
     if (radius < o.min_radius_m) continue;
     // Near set: every node whose sphere overlaps the new one; the parent is
     // the one with the shortest path through the centres.
@@ -123,50 +151,190 @@ absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const V
     int parent = -1;
     double parent_cost = std::numeric_limits<double>::infinity();
     bool redundant = false;
-    for (std::size_t i = 0; i < tree.size(); ++i) {
-      const double d = (tree[i].sphere.center_m - center).norm();
-      if (d + radius <= tree[i].sphere.radius_m) redundant = true;  // inside an existing sphere
-      if (d >= tree[i].sphere.radius_m + radius - o.min_overlap_m) continue;
+    for (std::size_t i = 0; i < nodes_.size(); ++i) {
+      const double d = (nodes_[i].sphere.center_m - center).norm();
+      if (d + radius <= nodes_[i].sphere.radius_m) redundant = true;  // inside an existing sphere
+      if (d >= nodes_[i].sphere.radius_m + radius - o.min_overlap_m) continue;
       near.push_back(static_cast<int>(i));
-      if (tree[i].cost_m + d < parent_cost) {
-        parent_cost = tree[i].cost_m + d;
+      if (nodes_[i].cost_m + d < parent_cost) {
+        parent_cost = nodes_[i].cost_m + d;
         parent = static_cast<int>(i);
       }
     }
     if (redundant || parent < 0) continue;
-    const int id = static_cast<int>(tree.size());
-    tree.push_back({Sphere{center, radius}, parent, parent_cost});
-    children.emplace_back();
-    children[static_cast<std::size_t>(parent)].push_back(id);
+    const int id = static_cast<int>(nodes_.size());
+    nodes_.push_back({Sphere{center, radius}, parent, parent_cost});
+    children_.emplace_back();
+    children_[static_cast<std::size_t>(parent)].push_back(id);
     // Rewire: neighbours that are cheaper through the new node.
     for (const int i : near) {
-      if (i == parent || i == 0) continue;
-      SafeRegionNode& node = tree[static_cast<std::size_t>(i)];
+      if (i == parent || i == root_) continue;
+      SafeRegionNode& node = nodes_[static_cast<std::size_t>(i)];
       const double via = parent_cost + (node.sphere.center_m - center).norm();
       if (via + 1e-12 >= node.cost_m) continue;
-      auto& siblings = children[static_cast<std::size_t>(node.parent)];
+      auto& siblings = children_[static_cast<std::size_t>(node.parent)];
       siblings.erase(std::remove(siblings.begin(), siblings.end(), i), siblings.end());
       node.parent = id;
       node.cost_m = via;
-      children[static_cast<std::size_t>(id)].push_back(i);
-      PropagateCost(tree, children, i);
+      children_[static_cast<std::size_t>(id)].push_back(i);
+      PropagateCost(nodes_, children_, i);
     }
     // Costs may have dropped anywhere: re-check the goal spheres.
-    consider_goal(id);
-    if (best_goal >= 0) {
-      const SafeRegionNode& g = tree[static_cast<std::size_t>(best_goal)];
-      best_cost = g.cost_m + (goal_m - g.sphere.center_m).norm();
-      for (const int i : near) consider_goal(i);
+    ConsiderGoal(id);
+    if (best_goal_ >= 0) {
+      const SafeRegionNode& g = nodes_[static_cast<std::size_t>(best_goal_)];
+      best_cost_m_ = g.cost_m + (goal_m_ - g.sphere.center_m).norm();
+      for (const int i : near) ConsiderGoal(i);
     }
   }
-  if (best_goal < 0) return result;
+  return absl::OkStatus();
+}
+
+void SafeRegionTree::Compact(const std::vector<char>& keep) {
+  std::vector<int> remap(nodes_.size(), -1);
+  std::vector<SafeRegionNode> kept;
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    if (!keep[i]) continue;
+    remap[i] = static_cast<int>(kept.size());
+    kept.push_back(nodes_[i]);
+  }
+  for (SafeRegionNode& n : kept) {
+    if (n.parent >= 0) n.parent = remap[static_cast<std::size_t>(n.parent)];
+  }
+  root_ = remap[static_cast<std::size_t>(root_)];
+  nodes_ = std::move(kept);
+  children_.assign(nodes_.size(), {});
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    if (nodes_[i].parent >= 0) children_[static_cast<std::size_t>(nodes_[i].parent)].push_back(static_cast<int>(i));
+  }
+  FindBestGoal();
+}
+
+void SafeRegionTree::RecomputeCosts() {
+  nodes_[static_cast<std::size_t>(root_)].cost_m = 0.0;
+  PropagateCost(nodes_, children_, root_);
+}
+
+int SafeRegionTree::Prune() {
+  if (best_goal_ < 0) return 0;
+  std::vector<char> keep(nodes_.size(), 1);
+  int removed = 0;
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    const SafeRegionNode& n = nodes_[i];
+    // No path through n can be shorter than this (triangle inequality).
+    const double bound = n.cost_m + (goal_m_ - n.sphere.center_m).norm();
+    if (static_cast<int>(i) != root_ && bound > best_cost_m_ + 1e-9) {
+      keep[i] = 0;
+      ++removed;
+    }
+  }
+  if (removed > 0) Compact(keep);
+  return removed;
+}
+
+SafeRegionRevalidation SafeRegionTree::Revalidate(const KdTree& map, const SafeRegionRrtOptions& o) {
+  SafeRegionRevalidation stats;
+  // Most promising first; a child's bound is never below its parent's, and
+  // its cost is larger, so parents come first.
+  std::vector<int> order(nodes_.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+  auto bound = [&](int i) {
+    const SafeRegionNode& n = nodes_[static_cast<std::size_t>(i)];
+    return n.cost_m + (goal_m_ - n.sphere.center_m).norm();
+  };
+  std::sort(order.begin(), order.end(), [&](int a, int b) {
+    const double ba = bound(a), bb = bound(b);
+    if (ba != bb) return ba < bb;
+    return nodes_[static_cast<std::size_t>(a)].cost_m < nodes_[static_cast<std::size_t>(b)].cost_m;
+  });
+  std::vector<char> keep(nodes_.size(), 1);
+  for (const int i : order) {
+    SafeRegionNode& n = nodes_[static_cast<std::size_t>(i)];
+    if (n.parent >= 0 && !keep[static_cast<std::size_t>(n.parent)]) {
+      keep[static_cast<std::size_t>(i)] = 0;
+      continue;
+    }
+    ++stats.checked;
+    const double r = RadiusAt(map, o, n.sphere.center_m);
+    if (r < n.sphere.radius_m) {
+      n.sphere.radius_m = std::max(r, 0.0);
+      ++stats.shrunk;
+    }
+    if (i == root_) continue;  // the vehicle's sphere stays, however small
+    const SafeRegionNode& p = nodes_[static_cast<std::size_t>(n.parent)];
+    const bool overlaps =
+        (n.sphere.center_m - p.sphere.center_m).norm() < n.sphere.radius_m + p.sphere.radius_m - o.min_overlap_m;
+    if (n.sphere.radius_m < o.min_radius_m || !overlaps) keep[static_cast<std::size_t>(i)] = 0;
+  }
+  // Children whose parent was cut after them in the order (equal bounds).
+  bool changed = true;
+  while (changed) {
+    changed = false;
+    for (std::size_t i = 0; i < nodes_.size(); ++i) {
+      if (keep[i] && nodes_[i].parent >= 0 && !keep[static_cast<std::size_t>(nodes_[i].parent)]) {
+        keep[i] = 0;
+        changed = true;
+      }
+    }
+  }
+  for (const char k : keep) stats.cut += k ? 0 : 1;
+  Compact(keep);
+  return stats;
+}
+
+absl::Status SafeRegionTree::Reroot(const Vec3& p_m) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("new root", p_m));
+  int best = -1;
+  double depth = -1.0;
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    const double d = nodes_[i].sphere.radius_m - (p_m - nodes_[i].sphere.center_m).norm();
+    if (d >= 0.0 && d > depth) {
+      depth = d;
+      best = static_cast<int>(i);
+    }
+  }
+  if (best < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrFormat("no sphere of the tree holds (%g, %g, %g)", p_m.x(), p_m.y(), p_m.z()));
+  }
+  // Reverse the parent links on the path from the old root.
+  int child = -1;
+  for (int n = best; n >= 0;) {
+    const int up = nodes_[static_cast<std::size_t>(n)].parent;
+    nodes_[static_cast<std::size_t>(n)].parent = child;
+    child = n;
+    n = up;
+  }
+  root_ = best;
+  children_.assign(nodes_.size(), {});
+  for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    if (nodes_[i].parent >= 0) children_[static_cast<std::size_t>(nodes_[i].parent)].push_back(static_cast<int>(i));
+  }
+  RecomputeCosts();
+  FindBestGoal();
+  return absl::OkStatus();
+}
+
+SafeRegionRrtResult SafeRegionTree::Result() const {
+  SafeRegionRrtResult result;
+  result.tree = nodes_;
+  result.iterations = last_iterations_;
+  result.first_path_cost_m = first_cost_m_;
+  if (best_goal_ < 0) return result;
   result.reached = true;
-  result.path_cost_m = best_cost;
-  for (int n = best_goal; n >= 0; n = tree[static_cast<std::size_t>(n)].parent) {
-    result.corridor.push_back(tree[static_cast<std::size_t>(n)].sphere);
+  result.path_cost_m = best_cost_m_;
+  for (int n = best_goal_; n >= 0; n = nodes_[static_cast<std::size_t>(n)].parent) {
+    result.corridor.push_back(nodes_[static_cast<std::size_t>(n)].sphere);
   }
   std::reverse(result.corridor.begin(), result.corridor.end());
   return result;
+}
+
+absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
+                                                      const SafeRegionRrtOptions& o, Rng& rng) {
+  ALOFT_ASSIGN_OR_RETURN(SafeRegionTree tree, SafeRegionTree::Create(map, start_m, goal_m, o));
+  ALOFT_RETURN_IF_ERROR(tree.Grow(map, o, rng));
+  return tree.Result();
 }
 
 }  // namespace aloft

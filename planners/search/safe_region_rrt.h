@@ -6,11 +6,14 @@
 // union. The corridor is the sphere sequence from the start to a sphere
 // that contains the goal.
 //
-// This is the core of Alg. 1-2 (sampling with goal bias, steering onto the
-// nearest sphere, parent choice and rewiring by path length through the
-// centres, goal containment) and informed sampling once a solution exists.
-// Pruning, commitment and the anytime refinement across calls (Alg. 3-4)
-// are not implemented yet.
+// Alg. 1-2 (sampling with goal bias, steering onto the nearest sphere,
+// parent choice and rewiring by path length through the centres, goal
+// containment) with informed sampling once a solution exists; and, for a
+// tree kept across calls (SafeRegionTree, Alg. 3-4 of §5.3.2):
+// branch-and-bound pruning, re-rooting at the node that holds the end of
+// the committed trajectory, and re-validation after the map changed
+// (spheres shrunk to the new distances, branches that lose their overlap or
+// their minimum radius cut, most promising nodes first).
 #pragma once
 
 #include <cstddef>
@@ -68,5 +71,71 @@ struct SafeRegionRrtResult {
 // FAILED_PRECONDITION when start or goal lies within margin_m of a point.
 absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
                                                       const SafeRegionRrtOptions& options, Rng& rng);
+
+struct SafeRegionRevalidation {
+  int checked = 0;  // nodes re-measured
+  int shrunk = 0;   // spheres made smaller to fit the new map
+  int cut = 0;      // nodes removed (an invalid node and everything below it)
+};
+
+// A safe-region tree that lives across calls (the anytime planner of
+// §5.3.2): grown by Grow (Alg. 1-2), kept focused by Prune, moved with the
+// vehicle by Reroot and kept valid on a changing map by Revalidate. Costs
+// are path lengths through the centres from the root.
+class SafeRegionTree {
+ public:
+  // A tree of the root sphere at start. Errors as PlanSafeRegionRrt's.
+  static absl::StatusOr<SafeRegionTree> Create(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
+                                               const SafeRegionRrtOptions& options);
+
+  // Up to options.max_iterations more samples (this call), stopping
+  // options.refine_iterations after the goal is first held in this call,
+  // at options.max_nodes nodes, or when options.stop fires. Never makes the
+  // best path longer. INVALID_ARGUMENT for bad options.
+  absl::Status Grow(const KdTree& map, const SafeRegionRrtOptions& options, Rng& rng);
+
+  // Branch and bound (Alg. 3): removes every node whose lower bound cost +
+  // |goal - centre| exceeds the best path's cost (a node's descendants
+  // have larger bounds, so whole subtrees go). Returns how many.
+  int Prune();
+
+  // Re-measures every sphere on `map` (most promising first: ascending
+  // lower bound, so parents before children) and shrinks those that now
+  // reach into obstacles; a node whose radius falls below min_radius_m or
+  // that no longer overlaps its parent is cut with its subtree (Alg. 4).
+  SafeRegionRevalidation Revalidate(const KdTree& map, const SafeRegionRrtOptions& options);
+
+  // Makes the node that holds p (deepest inside) the root: the path from
+  // the old root is reversed (sphere overlaps are symmetric) and costs are
+  // recomputed. FAILED_PRECONDITION when no sphere holds p.
+  absl::Status Reroot(const Vec3& p_m);
+
+  bool reached() const { return best_goal_ >= 0; }
+  double best_cost_m() const { return best_cost_m_; }
+  const Vec3& goal_m() const { return goal_m_; }
+  const std::vector<SafeRegionNode>& nodes() const { return nodes_; }
+  // True when some sphere holds p.
+  bool Holds(const Vec3& p_m) const;
+  // The tree, the corridor to the goal and the costs; iterations of the
+  // last Grow.
+  SafeRegionRrtResult Result() const;
+
+ private:
+  SafeRegionTree() = default;
+  void ConsiderGoal(int n);
+  void FindBestGoal();
+  // Keeps the nodes with keep[i] (a set closed under parents), renumbered.
+  void Compact(const std::vector<char>& keep);
+  void RecomputeCosts();
+
+  std::vector<SafeRegionNode> nodes_;
+  std::vector<std::vector<int>> children_;
+  int root_ = 0;
+  Vec3 goal_m_ = Vec3::Zero();
+  int best_goal_ = -1;
+  double best_cost_m_ = 0.0;
+  double first_cost_m_ = 0.0;
+  int last_iterations_ = 0;
+};
 
 }  // namespace aloft

@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <limits>
+#include <set>
+#include <tuple>
 
 #include <gtest/gtest.h>
 
@@ -127,6 +129,148 @@ TEST(SafeRegionRrtTest, SeededRunsRepeatAndBadInputIsRefused) {
   bad.min_radius_m = 0.0;
   EXPECT_EQ(PlanSafeRegionRrt(tree, start, goal, bad, c).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// Every sphere is free against `cloud` (brute force), every edge an
+// overlap, every node reaches the root (no cycles), costs add up.
+void ExpectValidTree(const std::vector<SafeRegionNode>& nodes, const std::vector<Point3f>& cloud, double margin_m) {
+  int roots = 0;
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    const SafeRegionNode& n = nodes[i];
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const Point3f& q : cloud) nearest = std::min(nearest, (q.cast<double>() - n.sphere.center_m).norm());
+    EXPECT_LE(n.sphere.radius_m, std::max(nearest - margin_m, 0.0) + 1e-5) << i;
+    if (n.parent < 0) {
+      ++roots;
+      EXPECT_EQ(n.cost_m, 0.0);
+      continue;
+    }
+    const SafeRegionNode& p = nodes[static_cast<std::size_t>(n.parent)];
+    const double d = (n.sphere.center_m - p.sphere.center_m).norm();
+    EXPECT_LT(d, n.sphere.radius_m + p.sphere.radius_m) << i;
+    EXPECT_NEAR(n.cost_m, p.cost_m + d, 1e-9) << i;
+    int steps = 0;
+    for (int k = static_cast<int>(i); k >= 0 && steps <= static_cast<int>(nodes.size()); k = nodes[static_cast<std::size_t>(k)].parent) ++steps;
+    EXPECT_LE(steps, static_cast<int>(nodes.size())) << "cycle at " << i;
+  }
+  EXPECT_EQ(roots, 1);
+}
+
+using Key = std::tuple<double, double, double>;
+Key KeyOf(const Vec3& c) { return {c.x(), c.y(), c.z()}; }
+
+TEST(SafeRegionTreeTest, RefinementAcrossCallsNeverLengthensTheBestPath) {
+  const Forest forest = MakeForest(4);
+  const KdTree map(forest.cloud);
+  const Vec3 start = FreeNear(forest, 0.5), goal = FreeNear(forest, 19.5);
+  SafeRegionRrtOptions o = Options();
+  o.max_iterations = 400;  // a small budget per call
+  o.refine_iterations = 400;
+  auto tree = SafeRegionTree::Create(map, start, goal, o);
+  ASSERT_TRUE(tree.ok());
+  Rng rng(4);
+  double best = std::numeric_limits<double>::infinity();
+  int calls_reached = 0;
+  for (int call = 0; call < 12; ++call) {
+    ASSERT_TRUE(tree->Grow(map, o, rng).ok());
+    if (!tree->reached()) continue;
+    ++calls_reached;
+    EXPECT_LE(tree->best_cost_m(), best + 1e-12) << "call " << call;
+    best = tree->best_cost_m();
+    // Branch and bound removes nodes but never the best path.
+    const int removed = tree->Prune();
+    EXPECT_GE(removed, 0);
+    EXPECT_NEAR(tree->best_cost_m(), best, 1e-12);
+    for (const SafeRegionNode& n : tree->nodes()) {
+      EXPECT_LE(n.cost_m + (goal - n.sphere.center_m).norm(), best + 1e-9);
+    }
+  }
+  EXPECT_GE(calls_reached, 6);
+  ExpectValidTree(tree->nodes(), forest.cloud, o.margin_m);
+  const SafeRegionRrtResult r = tree->Result();
+  ASSERT_TRUE(r.reached);
+  EXPECT_LE(r.path_cost_m, r.first_path_cost_m + 1e-12);
+}
+
+TEST(SafeRegionTreeTest, AnObstacleInTheCorridorCutsExactlyTheBranchesItInvalidates) {
+  const Forest forest = MakeForest(5);
+  std::vector<Point3f> cloud = forest.cloud;
+  const KdTree map(cloud);
+  const Vec3 start = FreeNear(forest, 0.5), goal = FreeNear(forest, 19.5);
+  SafeRegionRrtOptions o = Options();
+  auto tree = SafeRegionTree::Create(map, start, goal, o);
+  ASSERT_TRUE(tree.ok());
+  Rng rng(5);
+  ASSERT_TRUE(tree->Grow(map, o, rng).ok());
+  ASSERT_TRUE(tree->reached());
+  const SafeRegionRrtResult before = tree->Result();
+  // A 0.6 m ball of points at the centre of the corridor's middle sphere.
+  const Vec3 c = before.corridor[before.corridor.size() / 2].center_m;
+  for (int k = 0; k < 400; ++k) {
+    Vec3 u(rng.Normal(), rng.Normal(), rng.Normal());
+    cloud.push_back((c + 0.3 * u.normalized() * rng.Uniform(0.0, 1.0)).cast<float>());
+  }
+  const KdTree changed(cloud);
+  // The expected survivors, by brute force: new radius min(r, d - margin);
+  // a node is invalid below min_radius or without overlap with its
+  // (re-measured) parent; everything below an invalid node goes too.
+  const std::vector<SafeRegionNode>& nodes = before.tree;
+  std::vector<double> r_new(nodes.size());
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const Point3f& q : cloud) nearest = std::min(nearest, (q.cast<double>() - nodes[i].sphere.center_m).norm());
+    r_new[i] = std::max(std::min(nodes[i].sphere.radius_m, std::min(nearest - o.margin_m, o.max_radius_m)), 0.0);
+  }
+  std::set<Key> expected;
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    bool ok = true;
+    for (int k = static_cast<int>(i); k >= 0 && ok; k = nodes[static_cast<std::size_t>(k)].parent) {
+      const SafeRegionNode& n = nodes[static_cast<std::size_t>(k)];
+      if (n.parent < 0) break;
+      const SafeRegionNode& p = nodes[static_cast<std::size_t>(n.parent)];
+      const double d = (n.sphere.center_m - p.sphere.center_m).norm();
+      ok = r_new[static_cast<std::size_t>(k)] >= o.min_radius_m &&
+           d < r_new[static_cast<std::size_t>(k)] + r_new[static_cast<std::size_t>(n.parent)];
+    }
+    if (ok) expected.insert(KeyOf(nodes[i].sphere.center_m));
+  }
+  ASSERT_LT(expected.size(), nodes.size());  // the ball did cut something
+  const SafeRegionRevalidation stats = tree->Revalidate(changed, o);
+  EXPECT_EQ(stats.cut, static_cast<int>(nodes.size() - expected.size()));
+  EXPECT_GT(stats.shrunk, 0);
+  std::set<Key> kept;
+  for (const SafeRegionNode& n : tree->nodes()) kept.insert(KeyOf(n.sphere.center_m));
+  EXPECT_EQ(kept, expected);
+  ExpectValidTree(tree->nodes(), cloud, o.margin_m);
+  // Growing again on the new map finds a valid corridor around the ball.
+  for (int call = 0; call < 5 && !tree->reached(); ++call) ASSERT_TRUE(tree->Grow(changed, o, rng).ok());
+  ASSERT_TRUE(tree->reached());
+  ExpectValidTree(tree->nodes(), cloud, o.margin_m);
+  const SafeRegionRrtResult after = tree->Result();
+  EXPECT_LE((after.corridor.back().center_m - goal).norm(), after.corridor.back().radius_m);
+}
+
+TEST(SafeRegionTreeTest, RerootingMovesTheRootAndKeepsTheTreeValid) {
+  const Forest forest = MakeForest(6);
+  const KdTree map(forest.cloud);
+  const Vec3 start = FreeNear(forest, 0.5), goal = FreeNear(forest, 19.5);
+  auto tree = SafeRegionTree::Create(map, start, goal, Options());
+  ASSERT_TRUE(tree.ok());
+  Rng rng(6);
+  ASSERT_TRUE(tree->Grow(map, Options(), rng).ok());
+  ASSERT_TRUE(tree->reached());
+  const SafeRegionRrtResult before = tree->Result();
+  // The vehicle committed to the first part: the end of it is inside the
+  // corridor's third sphere.
+  const Vec3 committed_end = before.corridor[std::min<std::size_t>(2, before.corridor.size() - 1)].center_m;
+  ASSERT_TRUE(tree->Reroot(committed_end).ok());
+  ExpectValidTree(tree->nodes(), forest.cloud, Options().margin_m);
+  const SafeRegionRrtResult after = tree->Result();
+  ASSERT_TRUE(after.reached);
+  EXPECT_LE((committed_end - after.corridor.front().center_m).norm(), after.corridor.front().radius_m);
+  EXPECT_EQ(after.tree.size(), before.tree.size());  // nothing lost
+  EXPECT_LT(after.path_cost_m, before.path_cost_m);  // part of the way is flown
+  EXPECT_EQ(tree->Reroot(Vec3(-50, -50, -50)).code(), absl::StatusCode::kFailedPrecondition);
 }
 
 }  // namespace
