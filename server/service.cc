@@ -319,7 +319,17 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   o.bezier.norm_limits = !ro.per_axis_limits();
   o.rrt.bounds = params.bounds;
   o.stop = stop;
-  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, start, goal, o, rng));
+  if (ro.new_tree()) maps.rrt_tree.reset();
+  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, start, goal, o, rng, &maps.rrt_tree));
+  v1::PointCloudRrtReport* report = resp->mutable_point_cloud_rrt();
+  report->set_refined(plan.refined);
+  report->set_tree_spheres(static_cast<std::uint32_t>(plan.tree.tree.size()));
+  report->set_iterations(static_cast<std::uint32_t>(plan.tree.iterations));
+  report->set_cut_spheres(static_cast<std::uint32_t>(plan.revalidation.cut));
+  report->set_shrunk_spheres(static_cast<std::uint32_t>(plan.revalidation.shrunk));
+  report->set_pruned_spheres(static_cast<std::uint32_t>(plan.pruned));
+  report->set_path_cost_m(plan.tree.reached ? plan.tree.path_cost_m : 0.0);
+  report->set_first_path_cost_m(plan.tree.first_path_cost_m);
   convert::ToProto(plan.result, resp->mutable_envelope());
   if (!plan.result.trajectory.empty()) {
     convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());

@@ -26,6 +26,7 @@
 #include "planners/map/point_map.h"
 #include "planners/map/raw_points.h"
 #include "planners/pipeline/receding_horizon.h"
+#include "planners/search/safe_region_rrt.h"
 #include "server/config.h"
 #include "server/worker_pool.h"
 
@@ -61,6 +62,8 @@ struct SessionMaps {
   // The receding-horizon mission (thesis §3.3.3): set by
   // PlanTrajectory(GRADIENT) and Navigate, used by Replan and Navigate.
   std::optional<RecedingHorizonPlanner> mission;
+  // The safe-region tree of POINT_CLOUD_RRT, refined across calls (§5.3.2).
+  std::optional<SafeRegionTree> rrt_tree;
 };
 
 // Voxels per axis of the session's grid layers: ceil(extent / resolution).

@@ -11,7 +11,8 @@
 namespace aloft {
 
 absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const State& start, const State& goal,
-                                                    const PointCloudRrtPlannerOptions& o, Rng& rng) {
+                                                    const PointCloudRrtPlannerOptions& o, Rng& rng,
+                                                    std::optional<SafeRegionTree>* kept) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
@@ -21,7 +22,23 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   ro.margin_m = o.robot_radius_m + o.safety_margin_m;
   ro.stop = o.stop;
   const auto t0 = std::chrono::steady_clock::now();
-  ALOFT_ASSIGN_OR_RETURN(plan.tree, PlanSafeRegionRrt(map, start.position_m, goal.position_m, ro, rng));
+  if (kept == nullptr) {
+    ALOFT_ASSIGN_OR_RETURN(plan.tree, PlanSafeRegionRrt(map, start.position_m, goal.position_m, ro, rng));
+  } else {
+    if (*kept && ((*kept)->goal_m() - goal.position_m).norm() <= 1e-9 && (*kept)->Holds(start.position_m)) {
+      plan.revalidation = (*kept)->Revalidate(map, ro);
+      // Re-validation may have shrunk the start's sphere away.
+      plan.refined = (*kept)->Reroot(start.position_m).ok();
+    }
+    if (!plan.refined) {
+      ALOFT_ASSIGN_OR_RETURN(SafeRegionTree planted,
+                             SafeRegionTree::Create(map, start.position_m, goal.position_m, ro));
+      *kept = std::move(planted);
+    }
+    ALOFT_RETURN_IF_ERROR((*kept)->Grow(map, ro, rng));
+    plan.pruned = (*kept)->Prune();
+    plan.tree = (*kept)->Result();
+  }
   r.timings.push_back({"safe_region_rrt",
                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
   if (!plan.tree.reached) {

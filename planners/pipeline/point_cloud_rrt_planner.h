@@ -5,6 +5,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -40,6 +41,11 @@ struct PointCloudRrtPlannerOptions {
 struct PointCloudRrtPlan {
   PlanResult result;
   SafeRegionRrtResult tree;        // tree.corridor: the chain before shortcutting
+  // With a kept tree: whether this call refined it (else it was planted),
+  // and what re-validation on the current map did.
+  bool refined = false;
+  SafeRegionRevalidation revalidation;
+  int pruned = 0;
   std::vector<Sphere> corridor;    // the spheres the curve was fitted in
   std::vector<BezierPiece> bezier;
 };
@@ -47,7 +53,15 @@ struct PointCloudRrtPlan {
 // Errors as PlanSafeRegionRrt's; no corridor within the budget is outcome
 // NO_PATH, an infeasible curve INFEASIBLE. Clearance is verified against
 // the same kd-tree.
+//
+// With `kept` (the anytime planner of §5.3.2), the tree outlives the call:
+// when *kept holds a tree for the same goal with a sphere holding the
+// start, it is re-validated on `map` (spheres shrunk, invalid branches cut),
+// re-rooted at the start and grown further, then pruned by branch and
+// bound; otherwise a new tree is planted there. On a static map the best
+// path through the centres never gets longer from call to call.
 absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const State& start, const State& goal,
-                                                    const PointCloudRrtPlannerOptions& options, Rng& rng);
+                                                    const PointCloudRrtPlannerOptions& options, Rng& rng,
+                                                    std::optional<SafeRegionTree>* kept = nullptr);
 
 }  // namespace aloft

@@ -937,6 +937,68 @@ TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
   EXPECT_CODE(client::FromGrpc(bad->Finish()), kOutOfRange, "goal_m");
 }
 
+TEST_F(ContractTest, PointCloudRrtTreesLiveInTheirSessionsAndImproveAcrossCalls) {
+  // Two sessions on different forests, planned from two threads at once:
+  // each keeps its own tree, whose path never lengthens on its static map,
+  // and each trajectory is verified against its own session's points.
+  const std::string a = ForestSession(*client_, 21), b = ForestSession(*client_, 22);
+  auto run = [this](const std::string& id, std::vector<double>* costs, std::vector<bool>* refined, bool* ok) {
+    *ok = true;
+    for (int call = 0; call < 4; ++call) {
+      v1::PlanTrajectoryRequest req = LaneRequest(id, v1::POINT_CLOUD_RRT);
+      req.mutable_point_cloud_rrt()->set_max_iterations(3000);
+      auto resp = client_->PlanTrajectory(req);
+      if (!resp.ok() || resp->envelope().outcome() != v1::SUCCESS || !resp->envelope().verification().passed()) {
+        *ok = false;
+        return;
+      }
+      costs->push_back(resp->point_cloud_rrt().path_cost_m());
+      refined->push_back(resp->point_cloud_rrt().refined());
+    }
+  };
+  std::vector<double> costs_a, costs_b;
+  std::vector<bool> refined_a, refined_b;
+  bool ok_a = false, ok_b = false;
+  std::thread ta(run, a, &costs_a, &refined_a, &ok_a), tb(run, b, &costs_b, &refined_b, &ok_b);
+  ta.join();
+  tb.join();
+  ASSERT_TRUE(ok_a);
+  ASSERT_TRUE(ok_b);
+  for (const auto* refined : {&refined_a, &refined_b}) {
+    EXPECT_FALSE(refined->front());  // planted by the first call
+    for (std::size_t k = 1; k < refined->size(); ++k) EXPECT_TRUE((*refined)[k]) << k;
+  }
+  for (const auto* costs : {&costs_a, &costs_b}) {
+    for (std::size_t k = 1; k < costs->size(); ++k) EXPECT_LE((*costs)[k], (*costs)[k - 1] + 1e-9) << k;
+  }
+  // Another goal plants a new tree; so does new_tree.
+  v1::PlanTrajectoryRequest other = LaneRequest(a, v1::POINT_CLOUD_RRT);
+  Set(other.mutable_goal()->mutable_position_m(), 18, 10, 2.0);
+  auto resp = client_->PlanTrajectory(other);
+  ASSERT_TRUE(resp.ok());
+  EXPECT_FALSE(resp->point_cloud_rrt().refined());
+  other.mutable_point_cloud_rrt()->set_new_tree(true);
+  resp = client_->PlanTrajectory(other);
+  ASSERT_TRUE(resp.ok());
+  EXPECT_FALSE(resp->point_cloud_rrt().refined());
+
+  // A wall of new points across part of the lane: the kept tree is
+  // re-validated (spheres cut or shrunk) and the new trajectory clears it.
+  v1::PlanTrajectoryRequest lane = LaneRequest(b, v1::POINT_CLOUD_RRT);
+  std::vector<Point3f> wall;
+  for (float y = 9.0f; y <= 11.0f; y += 0.1f) {
+    for (float z = 0.05f; z < 4.0f; z += 0.1f) wall.emplace_back(10.0f, y, z);
+  }
+  ASSERT_TRUE(client_->UploadPoints(b, wall).ok());
+  resp = client_->PlanTrajectory(lane);
+  ASSERT_TRUE(resp.ok()) << resp.status();
+  EXPECT_TRUE(resp->point_cloud_rrt().refined());
+  EXPECT_GT(resp->point_cloud_rrt().cut_spheres() + resp->point_cloud_rrt().shrunk_spheres(), 0u);
+  ASSERT_EQ(resp->envelope().outcome(), v1::SUCCESS) << resp->envelope().reason();
+  EXPECT_TRUE(resp->envelope().verification().passed());
+  EXPECT_GE(resp->envelope().verification().min_clearance_m(), 0.0);
+}
+
 TEST_F(ContractTest, FmmBezierBadInputAndNoPath) {
   Forest forest;
   const std::string id = ForestSession(*client_, 12, &forest);
