@@ -20,6 +20,7 @@ float BoxDistance2(const Eigen::Vector3f& q, const Eigen::Vector3f& lo, const Ei
 void KdTree::Build(std::vector<Point3f> points) {
   points_ = std::move(points);
   nodes_.clear();
+  original_.clear();
   if (points_.empty()) return;
   const std::size_t n = points_.size();
 
@@ -85,6 +86,7 @@ void KdTree::Build(std::vector<Point3f> points) {
     sorted_keys_[i] = keys[order[i]];
   }
   points_ = std::move(sorted);
+  original_ = std::move(order);
   nodes_.reserve(2 * n / kLeafSize + 64);
   BuildNode(0, static_cast<std::uint32_t>(n), total_bits - 1);
   sorted_keys_.clear();

@@ -24,6 +24,8 @@ class KdTree {
   std::size_t size() const { return points_.size(); }
   bool empty() const { return points_.empty(); }
   const std::vector<Point3f>& points() const { return points_; }  // in tree order
+  // Position in the vector given to Build of the point at tree index i.
+  std::uint32_t OriginalIndex(std::size_t i) const { return original_[i]; }
 
   // Distance to, and index (into points()) of, the nearest point;
   // {+infinity, -1} when empty.
@@ -51,6 +53,7 @@ class KdTree {
   void Search(const Eigen::Vector3f& q, float& bound2, Visit&& visit) const;
 
   std::vector<Point3f> points_;
+  std::vector<std::uint32_t> original_;  // tree index -> input index
   std::vector<Node> nodes_;
   // Build scratch: the key bits' axes, and the sorted keys while building.
   std::vector<std::uint8_t> schedule_;

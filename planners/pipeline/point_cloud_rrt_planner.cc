@@ -20,7 +20,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   PlanResult& r = plan.result;
   SafeRegionRrtOptions ro = o.rrt;
   ro.margin_m = o.robot_radius_m + o.safety_margin_m;
-  ro.stop = o.stop;
+  ro.stop = o.rrt.stop | o.stop;  // the front end's own budget, within the call's
   const auto t0 = std::chrono::steady_clock::now();
   if (kept == nullptr) {
     ALOFT_ASSIGN_OR_RETURN(plan.tree, PlanSafeRegionRrt(map, start.position_m, goal.position_m, ro, rng));
@@ -42,7 +42,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   r.timings.push_back({"safe_region_rrt",
                        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
   if (!plan.tree.reached) {
-    r.outcome = o.stop.ShouldStop() ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
+    r.outcome = ro.stop.ShouldStop() ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
     // The best partial progress: how close the tree's spheres came.
     double closest_m = std::numeric_limits<double>::infinity();
     for (const SafeRegionNode& n : plan.tree.tree) {

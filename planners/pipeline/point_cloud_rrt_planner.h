@@ -23,7 +23,9 @@ struct PointCloudRrtPlannerOptions {
   // Extra distance kept from the points beyond the robot radius (the sphere
   // radii are the nearest distance minus both).
   double safety_margin_m = 0.05;
-  SafeRegionRrtOptions rrt;  // its margin is replaced by the two above
+  // Its margin is replaced by the two above; its stop (a front-end budget)
+  // applies together with `stop` below.
+  SafeRegionRrtOptions rrt;
   // The tree's sphere chain is shortcut to spheres that overlap by at least
   // this much (fewer segments and roomier joints for the curve).
   double min_overlap_m = 0.2;

@@ -103,6 +103,50 @@ void SafeRegionTree::FindBestGoal() {
   if (first > 0.0) first_cost_m_ = first;
 }
 
+void SafeRegionTree::Index() {
+  std::vector<Point3f> centres;
+  centres.reserve(nodes_.size());
+  for (const SafeRegionNode& n : nodes_) centres.push_back(n.sphere.center_m.cast<float>());
+  index_.Build(std::move(centres));
+  indexed_ = nodes_.size();
+}
+
+int SafeRegionTree::NearestNode(const Vec3& p, double* distance_m) const {
+  int best = -1;
+  double best_d = std::numeric_limits<double>::infinity();
+  if (indexed_ > 0) {
+    const auto [d, i] = index_.Nearest(p);
+    if (i >= 0) {
+      best = static_cast<int>(index_.OriginalIndex(static_cast<std::size_t>(i)));
+      best_d = (nodes_[static_cast<std::size_t>(best)].sphere.center_m - p).norm();
+    }
+  }
+  for (std::size_t i = indexed_; i < nodes_.size(); ++i) {
+    const double d = (nodes_[i].sphere.center_m - p).norm();
+    if (d < best_d) {
+      best_d = d;
+      best = static_cast<int>(i);
+    }
+  }
+  *distance_m = best_d;
+  return best;
+}
+
+std::vector<int> SafeRegionTree::NodesWithin(const Vec3& p, double radius_m) const {
+  std::vector<int> out;
+  if (indexed_ > 0) {
+    // Float storage: widen a little; callers test the exact condition.
+    for (const std::int64_t i : index_.Radius(p, radius_m + 1e-3)) {
+      out.push_back(static_cast<int>(index_.OriginalIndex(static_cast<std::size_t>(i))));
+    }
+  }
+  for (std::size_t i = indexed_; i < nodes_.size(); ++i) {
+    if ((nodes_[i].sphere.center_m - p).norm() <= radius_m + 1e-3) out.push_back(static_cast<int>(i));
+  }
+  std::sort(out.begin(), out.end());  // the order of the former full scan
+  return out;
+}
+
 bool SafeRegionTree::Holds(const Vec3& p_m) const {
   for (const SafeRegionNode& n : nodes_) {
     if ((p_m - n.sphere.center_m).norm() <= n.sphere.radius_m) return true;
@@ -128,16 +172,11 @@ absl::Status SafeRegionTree::Grow(const KdTree& map, const SafeRegionRrtOptions&
     } else {
       sample = rng.UniformInBox(o.bounds);
     }
-    // The nearest node by centre distance.
-    int nearest = 0;
-    double nearest_d = std::numeric_limits<double>::infinity();
-    for (std::size_t i = 0; i < nodes_.size(); ++i) {
-      const double d = (nodes_[i].sphere.center_m - sample).norm();
-      if (d < nearest_d) {
-        nearest_d = d;
-        nearest = static_cast<int>(i);
-      }
-    }
+    // The nearest node by centre distance; the index is rebuilt once the
+    // unindexed tail holds a quarter of the nodes (amortized O(1) a node).
+    if (nodes_.size() - indexed_ > std::max<std::size_t>(64, nodes_.size() / 4)) Index();
+    double nearest_d = 0.0;
+    const int nearest = NearestNode(sample, &nearest_d);
     const Sphere& ns = nodes_[static_cast<std::size_t>(nearest)].sphere;
     if (nearest_d <= ns.radius_m) continue;  // already covered
     // Steer onto the nearest sphere's surface, towards the sample.
@@ -147,11 +186,14 @@ absl::Status SafeRegionTree::Grow(const KdTree& map, const SafeRegionRrtOptions&
     if (radius < o.min_radius_m) continue;
     // Near set: every node whose sphere overlaps the new one; the parent is
     // the one with the shortest path through the centres.
+    // Spheres that overlap or hold the new one have their centres within
+    // radius + max_radius_m of its centre.
     std::vector<int> near;
     int parent = -1;
     double parent_cost = std::numeric_limits<double>::infinity();
     bool redundant = false;
-    for (std::size_t i = 0; i < nodes_.size(); ++i) {
+    for (const int candidate : NodesWithin(center, radius + o.max_radius_m)) {
+      const auto i = static_cast<std::size_t>(candidate);
       const double d = (nodes_[i].sphere.center_m - center).norm();
       if (d + radius <= nodes_[i].sphere.radius_m) redundant = true;  // inside an existing sphere
       if (d >= nodes_[i].sphere.radius_m + radius - o.min_overlap_m) continue;
@@ -203,6 +245,8 @@ void SafeRegionTree::Compact(const std::vector<char>& keep) {
   }
   root_ = remap[static_cast<std::size_t>(root_)];
   nodes_ = std::move(kept);
+  indexed_ = 0;  // renumbered: rebuilt on the next Grow
+  index_ = KdTree();
   children_.assign(nodes_.size(), {});
   for (std::size_t i = 0; i < nodes_.size(); ++i) {
     if (nodes_[i].parent >= 0) children_[static_cast<std::size_t>(nodes_[i].parent)].push_back(static_cast<int>(i));

@@ -128,8 +128,17 @@ class SafeRegionTree {
   void Compact(const std::vector<char>& keep);
   void RecomputeCosts();
 
+  // Nearest node and overlapping nodes of a new sphere: a kd-tree over the
+  // first indexed_ centres, rebuilt as the tree grows, plus a scan of the
+  // rest (the scans over all nodes made each sample O(n)).
+  void Index();
+  int NearestNode(const Vec3& p, double* distance_m) const;
+  std::vector<int> NodesWithin(const Vec3& p, double radius_m) const;
+
   std::vector<SafeRegionNode> nodes_;
   std::vector<std::vector<int>> children_;
+  KdTree index_;
+  std::size_t indexed_ = 0;
   int root_ = 0;
   Vec3 goal_m_ = Vec3::Zero();
   int best_goal_ = -1;

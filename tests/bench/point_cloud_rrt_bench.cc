@@ -1,16 +1,18 @@
-// The setup of thesis tables 5.1-5.2, reduced: the forest-pointcloud family
-// (DESIGN §7: 100 x 100 x 10 m, 600 pillars 0.6-3.2 m wide, 1-10 m tall),
-// 10 seeded maps x 10 random goals at least 40 m from the start, one tree
-// per plan (the thesis grew 500 per map), v 2 m/s and a 2 m/s^2 per axis,
-// average speed 1 m/s for the allocation. Counters: success rates (path,
-// trajectory), verified violations, path and trajectory time p50/p90,
-// length, spheres per corridor.
+// The setup of thesis tables 5.1-5.2: forest-pointcloud maps (DESIGN §7:
+// 100 x 100 x 10 m, pillars 0.6-3.2 m wide, 1-10 m tall) at the tables'
+// density of 500 trees (pillars) a map, 10 seeded maps x 40 random goals at
+// least 40 m from the start, a 50 ms front-end budget (1 s for the whole
+// plan), v 2 m/s and a 2 m/s^2 per axis, average speed 1 m/s for the
+// allocation. One tree per goal (each goal is a new mission). Counters:
+// success rates (path, trajectory), verified violations, path and
+// trajectory time p50/p90, length, spheres per corridor.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/point_cloud_rrt_bench
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <vector>
 
 #include "planners/map/forest.h"
@@ -25,12 +27,13 @@ using bench::Percentile;
 
 void BM_Tables51to52(benchmark::State& state) {
   std::vector<double> path_ms, traj_ms, length, spheres;
-  int plans = 0, paths = 0, trajectories = 0, violations = 0;
+  int plans = 0, paths = 0, trajectories = 0, violations = 0, path_timeouts = 0, path_exhausted = 0;
+  int reached_second_call = 0, reached_third_call = 0;
   for (auto _ : state) {
     for (int m = 0; m < 10; ++m) {
       ForestOptions fo;
       fo.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 10)};
-      fo.pillar_count = 600;
+      fo.pillar_count = 500;
       fo.min_width_m = 0.6;
       fo.max_width_m = 3.2;
       fo.min_height_m = 1.0;
@@ -47,7 +50,7 @@ void BM_Tables51to52(benchmark::State& state) {
         }
       };
       const Vec3 start = free_point();
-      for (int k = 0; k < 10; ++k) {
+      for (int k = 0; k < 40; ++k) {
         Vec3 goal = free_point();
         while ((goal - start).norm() < 40.0) goal = free_point();
         PointCloudRrtPlannerOptions o;
@@ -57,17 +60,38 @@ void BM_Tables51to52(benchmark::State& state) {
         o.average_speed_mps = 1.0;
         o.bezier.per_axis_limits = true;  // as the thesis
         o.rrt.bounds = {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};
-        o.stop = StopCondition::Timeout(std::chrono::milliseconds(500));
+        o.rrt.stop = StopCondition::Timeout(std::chrono::milliseconds(50));
+        o.stop = StopCondition::Timeout(std::chrono::seconds(1));
         State s, g;
         s.position_m = start;
         g.position_m = goal;
         ++plans;
-        auto plan = PlanPointCloudRrt(map, s, g, o, rng);
+        // The tree is kept: when the first 50 ms call runs out, the next
+        // calls (the next planning cycles) refine the same tree, as the
+        // anytime planner of §5.3.2 does; up to three calls.
+        std::optional<SafeRegionTree> kept;
+        auto plan = PlanPointCloudRrt(map, s, g, o, rng, &kept);
         if (!plan.ok()) continue;
+        int calls = 1;
+        while (!plan->tree.reached && calls < 3) {
+          o.rrt.stop = StopCondition::Timeout(std::chrono::milliseconds(50));
+          o.stop = StopCondition::Timeout(std::chrono::seconds(1));
+          auto again = PlanPointCloudRrt(map, s, g, o, rng, &kept);
+          if (!again.ok()) break;
+          ++calls;
+          if (again->tree.reached) ++(calls == 2 ? reached_second_call : reached_third_call);
+          plan = std::move(again);
+        }
         const PlanResult& r = plan->result;
         for (const StageTiming& t : r.timings) {
           if (t.stage == "safe_region_rrt") path_ms.push_back(1e3 * t.seconds);
           if (t.stage.rfind("bezier_qp", 0) == 0) traj_ms.push_back(1e3 * t.seconds);
+        }
+        // The path time is the last call's (all calls: 50 ms each at most).
+        if (calls > 1 || r.outcome == Outcome::kBestEffortTimeout) {
+          ++path_timeouts;  // the first call ran out of budget
+        } else if (!plan->tree.reached) {
+          ++path_exhausted;
         }
         if (!plan->tree.reached) continue;
         ++paths;
@@ -80,6 +104,11 @@ void BM_Tables51to52(benchmark::State& state) {
     }
   }
   state.counters["plans"] = plans;
+  state.counters["path_timeouts"] = path_timeouts;    // the 50 ms budget ran out
+  state.counters["path_exhausted"] = path_exhausted;  // node or iteration cap
+  state.counters["path_first_call_pct"] = 100.0 * (paths - reached_second_call - reached_third_call) / std::max(1, plans);
+  state.counters["reached_second_call"] = reached_second_call;
+  state.counters["reached_third_call"] = reached_third_call;
   state.counters["path_success_pct"] = 100.0 * paths / std::max(1, plans);
   state.counters["trajectory_success_pct"] = 100.0 * trajectories / std::max(1, plans);
   state.counters["verified_violations"] = violations;
