@@ -293,6 +293,11 @@ absl::Status FindSphereCorridorTask(const v1::FindCorridorRequest& req, const Se
   return absl::OkStatus();
 }
 
+absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::PointCloudRrtOptions& ro,
+                                                                     const Limits& limits,
+                                                                     const SessionParams& params);
+void ToProto(const PointCloudRrtPlan& plan, v1::PointCloudRrtReport* report);
+
 absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
                                   Rng& rng, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
@@ -300,8 +305,27 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   State start, goal;
   ALOFT_RETURN_IF_ERROR(ReadEndpoints(req, params.bounds, &start, &goal));
   const v1::PointCloudRrtOptions& ro = req.point_cloud_rrt();
+  ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o,
+                         PointCloudRrtOptionsFrom(ro, req.has_limits() ? convert::FromProto(req.limits()) : params.limits,
+                                                  params));
+  o.stop = stop;
+  if (ro.new_tree()) maps.rrt_tree.reset();
+  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, start, goal, o, rng, &maps.rrt_tree));
+  ToProto(plan, resp->mutable_point_cloud_rrt());
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  if (!plan.result.trajectory.empty()) {
+    convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
+    if (req.include_native()) convert::ToProto(plan.bezier, resp->mutable_trajectory());
+  }
+  return absl::OkStatus();
+}
+
+// The ch. 5 planner's options from a request's and the session's.
+absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::PointCloudRrtOptions& ro,
+                                                                     const Limits& limits,
+                                                                     const SessionParams& params) {
   PointCloudRrtPlannerOptions o;
-  o.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
+  o.limits = limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   o.robot_radius_m = params.robot_radius_m;
   ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(ro.order(), "point_cloud_rrt.order"));
@@ -318,10 +342,10 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   o.bezier.per_axis_limits = ro.per_axis_limits();
   o.bezier.norm_limits = !ro.per_axis_limits();
   o.rrt.bounds = params.bounds;
-  o.stop = stop;
-  if (ro.new_tree()) maps.rrt_tree.reset();
-  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, start, goal, o, rng, &maps.rrt_tree));
-  v1::PointCloudRrtReport* report = resp->mutable_point_cloud_rrt();
+  return o;
+}
+
+void ToProto(const PointCloudRrtPlan& plan, v1::PointCloudRrtReport* report) {
   report->set_refined(plan.refined);
   report->set_tree_spheres(static_cast<std::uint32_t>(plan.tree.tree.size()));
   report->set_iterations(static_cast<std::uint32_t>(plan.tree.iterations));
@@ -330,12 +354,23 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   report->set_pruned_spheres(static_cast<std::uint32_t>(plan.pruned));
   report->set_path_cost_m(plan.tree.reached ? plan.tree.path_cost_m : 0.0);
   report->set_first_path_cost_m(plan.tree.first_path_cost_m);
-  convert::ToProto(plan.result, resp->mutable_envelope());
-  if (!plan.result.trajectory.empty()) {
-    convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
-    if (req.include_native()) convert::ToProto(plan.bezier, resp->mutable_trajectory());
-  }
-  return absl::OkStatus();
+}
+
+// A receding-horizon local planner on the session's kept safe-region tree
+// (ch. 5 through Navigate): each plan refines the tree toward the target
+// from the vehicle's state. The session's maps and generator outlive the
+// mission that holds this.
+LocalPlanner RrtLocalPlanner(SessionMaps& maps, Rng& rng, const SessionParams& params) {
+  return [&maps, &rng, &params](const State& current, const Vec3& target_m,
+                                const StopCondition& stop) -> absl::StatusOr<PlanResult> {
+    ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
+    ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params));
+    o.stop = stop;
+    State goal;
+    goal.position_m = target_m;
+    ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlan plan, PlanPointCloudRrt(*map, current, goal, o, rng, &maps.rrt_tree));
+    return std::move(plan.result);
+  };
 }
 
 // The gradient planner's distances: the session's points (the POINT_CLOUD
@@ -437,9 +472,42 @@ RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits&
   return o;
 }
 
-absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, SessionMaps& maps,
+// Replan(POINT_CLOUD_RRT): the session's kept tree, re-rooted at the
+// vehicle and refined toward its goal (§5.3.2).
+absl::Status ReplanRrtTask(const v1::ReplanRequest& req, const Session& session, SessionMaps& maps, Rng& rng,
+                           const StopCondition& stop, v1::ReplanResponse* resp) {
+  const SessionParams& params = session.params();
+  if (!maps.rrt_tree) {
+    return absl::FailedPreconditionError(
+        "Replan(POINT_CLOUD_RRT) refines the session's tree: plan with PlanTrajectory(POINT_CLOUD_RRT) first");
+  }
+  const State current = convert::FromProto(req.current());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("current", current.position_m, params.bounds));
+  ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "Replan(POINT_CLOUD_RRT)"));
+  ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params));
+  o.stop = stop;
+  State goal;
+  goal.position_m = maps.rrt_tree->goal_m();
+  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, current, goal, o, rng, &maps.rrt_tree));
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  if (!plan.result.trajectory.empty()) convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
+  convert::ToProto(goal.position_m, resp->mutable_local_target_m());
+  ToProto(plan, resp->mutable_point_cloud_rrt());
+  return absl::OkStatus();
+}
+
+absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, SessionMaps& maps, Rng& rng,
                         const StopCondition& stop, v1::ReplanResponse* resp) {
   const SessionParams& params = session.params();
+  switch (req.planner()) {
+    case v1::PLANNER_KIND_UNSPECIFIED:
+    case v1::GRADIENT: break;
+    case v1::POINT_CLOUD_RRT: return ReplanRrtTask(req, session, maps, rng, stop, resp);
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrFormat("Replan supports GRADIENT and POINT_CLOUD_RRT, got planner %d", req.planner()));
+  }
   if (!maps.mission) {
     return absl::FailedPreconditionError(
         "Replan continues a mission: plan one first with PlanTrajectory(GRADIENT) or Navigate");
@@ -457,8 +525,8 @@ absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, Se
                          maps.mission->Replan(0.0, current, *maps.esdf, *distance,
                                               SessionClearance(maps, params.robot_radius_m), stop, horizon_m));
   if (!step.plan) return absl::FailedPreconditionError("Replan: " + step.reason);
-  convert::ToProto(step.plan->result, resp->mutable_envelope());
-  if (!step.plan->result.trajectory.empty()) convert::ToProto(step.plan->result.trajectory, resp->mutable_trajectory());
+  convert::ToProto(*step.plan, resp->mutable_envelope());
+  if (!step.plan->trajectory.empty()) convert::ToProto(step.plan->trajectory, resp->mutable_trajectory());
   convert::ToProto(step.local_target_m, resp->mutable_local_target_m());
   return absl::OkStatus();
 }
@@ -982,12 +1050,12 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
     }
     const absl::Status queued = session_->Schedule(
         service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
-        [this](SessionMaps& maps, Rng&) {
+        [this](SessionMaps& maps, Rng& rng) {
           if (ctx_->IsCancelled()) {
             Done(absl::CancelledError("the client cancelled the stream"));
             return;
           }
-          if (absl::Status s = Step(maps); !s.ok()) {
+          if (absl::Status s = Step(maps, rng); !s.ok()) {
             Done(s);
             return;
           }
@@ -1035,8 +1103,13 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
   }
 
   // On the strand: commit the scan, update the mission, fill the answer.
-  absl::Status Step(SessionMaps& maps) {
+  absl::Status Step(SessionMaps& maps, Rng& rng) {
     const SessionParams& params = session_->params();
+    const v1::PlannerKind planner = req_.planner() == v1::PLANNER_KIND_UNSPECIFIED ? v1::GRADIENT : req_.planner();
+    if (planner != v1::GRADIENT && planner != v1::POINT_CLOUD_RRT) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("Navigate supports GRADIENT and POINT_CLOUD_RRT, got planner %d", req_.planner()));
+    }
     ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Navigate"));
     const State odometry = convert::FromProto(req_.odometry());
     ALOFT_RETURN_IF_ERROR(CheckFinite("odometry", odometry));
@@ -1058,14 +1131,23 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
       const Vec3 goal = convert::FromProto(req_.goal_m());
       ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
       ALOFT_RETURN_IF_ERROR(CheckInBounds("goal_m", goal, params.bounds));
-      if (!maps.mission || (maps.mission->global_path_m().back() - goal).norm() > 1e-9) {
+      const bool rrt = planner == v1::POINT_CLOUD_RRT;
+      if (!maps.mission || (maps.mission->global_path_m().back() - goal).norm() > 1e-9 || maps.mission_rrt != rrt) {
         // A new mission. Nothing beyond the sensor is known yet, and the
         // global path treats unknown space as free (§3.3.3): the straight
-        // line; the local planner finds the way around what is seen.
+        // line; the local planner finds the way around what is seen. The
+        // ch. 5 tree plans to the goal itself (its tree is the global
+        // search), so its local target is the goal.
+        RecedingHorizonOptions mission_options = MissionOptions(params, params.limits);
+        if (rrt) mission_options.planning_horizon_m = std::numeric_limits<double>::max() / 4;
         ALOFT_ASSIGN_OR_RETURN(RecedingHorizonPlanner mission,
-                               RecedingHorizonPlanner::Create({odometry.position_m, goal},
-                                                              MissionOptions(params, params.limits)));
+                               RecedingHorizonPlanner::Create({odometry.position_m, goal}, mission_options));
+        if (rrt) {
+          mission.set_local_planner(RrtLocalPlanner(maps, rng, params));
+          maps.rrt_tree.reset();
+        }
         maps.mission = std::move(mission);
+        maps.mission_rrt = rrt;
       }
     }
     if (!maps.mission) return absl::InvalidArgumentError("the first NavigateRequest must carry goal_m");
@@ -1080,9 +1162,9 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
     resp_.set_scan_points_accepted(points_.size());
     resp_.set_trajectory_start_s(maps.mission->trajectory_start_s());
     if (step.plan) {
-      convert::ToProto(step.plan->result, resp_.mutable_envelope());
-      if (step.plan->result.outcome == Outcome::kSuccess) {
-        convert::ToProto(step.plan->result.trajectory, resp_.mutable_trajectory());
+      convert::ToProto(*step.plan, resp_.mutable_envelope());
+      if (step.plan->outcome == Outcome::kSuccess) {
+        convert::ToProto(step.plan->trajectory, resp_.mutable_trajectory());
       }
       convert::ToProto(step.local_target_m, resp_.mutable_local_target_m());
     }
@@ -1284,8 +1366,8 @@ grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx,
                                                  const v1::ReplanRequest* req, v1::ReplanResponse* resp) {
   return OnSession(ctx, "Replan", req->session_id(),
-                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                     return ReplanTask(*req, session, maps, stop, resp);
+                   [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
+                     return ReplanTask(*req, session, maps, rng, stop, resp);
                    });
 }
 

@@ -62,6 +62,7 @@ struct SessionMaps {
   // The receding-horizon mission (thesis §3.3.3): set by
   // PlanTrajectory(GRADIENT) and Navigate, used by Replan and Navigate.
   std::optional<RecedingHorizonPlanner> mission;
+  bool mission_rrt = false;  // the mission plans with the ch. 5 tree
   // The safe-region tree of POINT_CLOUD_RRT, refined across calls (§5.3.2).
   std::optional<SafeRegionTree> rrt_tree;
 };

@@ -190,19 +190,29 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
     return;
   }
   step.local_target_m = *target;
-  GradientPlannerOptions local = options_.local;
-  local.stop = stop;
-  local.clearance_m = clearance_m;
-  State goal_state;
-  goal_state.position_m = *target;
-  auto plan = PlanGradient({current, goal_state, {}}, &esdf, distance, local);
+  absl::StatusOr<PlanResult> plan;
+  if (local_planner_) {
+    plan = local_planner_(current, *target, stop);
+  } else {
+    GradientPlannerOptions local = options_.local;
+    local.stop = stop;
+    local.clearance_m = clearance_m;
+    State goal_state;
+    goal_state.position_m = *target;
+    auto gradient = PlanGradient({current, goal_state, {}}, &esdf, distance, local);
+    if (gradient.ok()) {
+      plan = std::move(gradient->result);
+    } else {
+      plan = gradient.status();
+    }
+  }
   if (!plan.ok()) {
     step.reason += "; local planner: " + std::string(plan.status().message());
     return;
   }
   ++plans_;
-  if (plan->result.outcome == Outcome::kSuccess) {
-    trajectory_ = plan->result.trajectory;
+  if (plan->outcome == Outcome::kSuccess) {
+    trajectory_ = plan->trajectory;
     start_s_ = t_s;
     arc_table_m_.clear();
     const double duration = trajectory_.Duration();

@@ -54,8 +54,13 @@ struct HorizonStep {
   HorizonDecision decision = HorizonDecision::kKeep;
   std::string reason;
   Vec3 local_target_m = Vec3::Zero();  // when a plan was made
-  std::optional<GradientPlan> plan;    // when a plan was made (any outcome)
+  std::optional<PlanResult> plan;      // when a plan was made (any outcome)
 };
+
+// A local planner in place of the gradient planner: a trajectory from
+// `current` to `target_m` (at rest) on the maps as they are now.
+using LocalPlanner =
+    std::function<absl::StatusOr<PlanResult>(const State& current, const Vec3& target_m, const StopCondition& stop)>;
 
 class RecedingHorizonPlanner {
  public:
@@ -79,6 +84,10 @@ class RecedingHorizonPlanner {
   absl::StatusOr<HorizonStep> Replan(double t_s, const State& current, const EsdfMap& esdf,
                                      ObstacleDistance& distance, const std::function<double(const Vec3&)>& clearance_m,
                                      const StopCondition& stop, double planning_horizon_m = 0.0);
+
+  // Plans with `planner` from now on instead of the gradient planner (the
+  // maps passed to Update are then only used for the collision check).
+  void set_local_planner(LocalPlanner planner) { local_planner_ = std::move(planner); }
 
   bool has_trajectory() const { return !trajectory_.empty(); }
   const PiecewisePolynomial& trajectory() const { return trajectory_; }
@@ -108,6 +117,7 @@ class RecedingHorizonPlanner {
   double start_s_ = 0.0;
   std::vector<double> arc_table_m_;  // arc length every kArcStep_s of the trajectory
   int plans_ = 0;
+  LocalPlanner local_planner_;
 };
 
 }  // namespace aloft

@@ -57,8 +57,12 @@ absl::Status ValidateRrtOptions(const SafeRegionRrtOptions& o) {
   return absl::OkStatus();
 }
 
+// A sphere's radius at p: the free distance minus the margin, capped, and
+// kept inside the sampling bounds (the map's extent: beyond it nothing is
+// known, and the curve in the spheres must not leave it).
 double RadiusAt(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
-  return std::min(map.NearestDistance(p) - o.margin_m, o.max_radius_m);
+  const double to_faces = std::min((p - o.bounds.min_m).minCoeff(), (o.bounds.max_m - p).minCoeff());
+  return std::min({map.NearestDistance(p) - o.margin_m, o.max_radius_m, to_faces});
 }
 
 }  // namespace
@@ -69,6 +73,10 @@ absl::StatusOr<SafeRegionTree> SafeRegionTree::Create(const KdTree& map, const V
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal_m));
   ALOFT_RETURN_IF_ERROR(ValidateRrtOptions(o));
   for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", start_m}, {"goal", goal_m}}) {
+    if (!o.bounds.Contains(p)) {
+      return absl::OutOfRangeError(absl::StrFormat("%s (%g, %g, %g) lies outside the sampling bounds", what, p.x(),
+                                                   p.y(), p.z()));
+    }
     if (RadiusAt(map, o, p) < 0.0) {
       return absl::FailedPreconditionError(absl::StrFormat(
           "%s (%g, %g, %g) is within %.3f m of a map point (margin %.3f m)", what, p.x(), p.y(), p.z(),

@@ -29,7 +29,9 @@
 namespace aloft {
 
 struct SafeRegionRrtOptions {
-  Box bounds;                   // sampling volume
+  // Sampling volume; spheres are also kept inside it (a radius never
+  // exceeds the distance to its faces), so the corridor stays in it.
+  Box bounds;
   double margin_m = 0.3;        // robot radius plus safety margin
   double min_radius_m = 0.1;    // smaller spheres are not added
   double max_radius_m = 3.0;    // radii are capped here
@@ -68,7 +70,8 @@ struct SafeRegionRrtResult {
 };
 
 // INVALID_ARGUMENT for non-finite input, an empty box, or bad options;
-// FAILED_PRECONDITION when start or goal lies within margin_m of a point.
+// OUT_OF_RANGE when start or goal lies outside the bounds;
+// FAILED_PRECONDITION when either lies within margin_m of a point.
 absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
                                                       const SafeRegionRrtOptions& options, Rng& rng);
 

@@ -853,42 +853,48 @@ TEST_F(ContractTest, ReplanContinuesTheGradientMissionFromTheVehiclesState) {
   EXPECT_CODE(client::FromGrpc(Replan(*stub_, rreq, &rresp)), kInvalidArgument, "horizon_s");
 }
 
-TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
-  // The world, unknown to the session: only what the vehicle scans within
-  // 5 m reaches it, through the stream.
-  const Forest world = LaneForest(16, 0.6);
-  const KdTree world_tree(world.cloud);
-  auto info = client_->CreateSession(ForestParams("navigate"));
-  ASSERT_TRUE(info.ok());
-  const std::string id = info->session_id();
+// What one simulated Navigate flight saw.
+struct NavigateFlight {
+  bool reached = false;
+  double worst_clearance_m = 1e9;
+  std::map<v1::HorizonDecision, int> decisions;
+  Vec3 last_position_m = Vec3::Zero();
+};
 
+// Flies a vehicle that tracks every trajectory exactly from (1, 10, 1.5) to
+// (19, 10, 1.5) through `world`, unknown to the session: each 0.1 s message
+// carries the odometry and the world's points newly within 5 m.
+NavigateFlight FlyNavigate(v1::Planner::Stub& stub, const std::string& id, const Forest& world,
+                           v1::PlannerKind planner) {
+  NavigateFlight flight;
+  const KdTree world_tree(world.cloud);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + 120s);
-  auto stream = stub_->Navigate(&ctx);
+  auto stream = stub.Navigate(&ctx);
   std::vector<std::uint8_t> seen(world.cloud.size(), 0);
   const Vec3 goal(19, 10, 1.5);
+  const Box bounds{Vec3(0, 0, 0), Vec3(20, 20, 4)};
   State state;
   state.position_m = Vec3(1, 10, 1.5);
   PiecewisePolynomial trajectory;
   double trajectory_start_s = 0.0;
-  std::map<v1::HorizonDecision, int> decisions;
-  double worst_clearance = 1e9;
-  bool reached = false;
-  for (int k = 0; k < 400 && !reached; ++k) {
+  for (int k = 0; k < 400 && !flight.reached; ++k) {
     const double t = 0.1 * (k + 1);
     if (!trajectory.empty()) {
       const double tau = std::clamp(t - trajectory_start_s, 0.0, trajectory.Duration());
+      const bool moving = tau < trajectory.Duration();
       state.position_m = trajectory.Evaluate(tau, 0);
-      state.velocity_mps = tau < trajectory.Duration() ? trajectory.Evaluate(tau, 1) : Vec3::Zero();
-      state.acceleration_mps2 = tau < trajectory.Duration() ? trajectory.Evaluate(tau, 2) : Vec3::Zero();
-      state.jerk_mps3 = tau < trajectory.Duration() ? trajectory.Evaluate(tau, 3) : Vec3::Zero();
+      state.velocity_mps = moving ? trajectory.Evaluate(tau, 1) : Vec3::Zero();
+      state.acceleration_mps2 = moving ? trajectory.Evaluate(tau, 2) : Vec3::Zero();
+      state.jerk_mps3 = moving ? trajectory.Evaluate(tau, 3) : Vec3::Zero();
     }
-    worst_clearance = std::min(worst_clearance, world_tree.NearestDistance(state.position_m) - 0.25);
+    flight.worst_clearance_m = std::min(flight.worst_clearance_m, world_tree.NearestDistance(state.position_m) - 0.25);
     v1::NavigateRequest req;
     if (k == 0) {
       req.set_session_id(id);
       convert::ToProto(goal, req.mutable_goal_m());
     }
+    req.set_planner(planner);
     convert::ToProto(state, req.mutable_odometry());
     req.set_stamp_s(t);
     std::vector<Point3f> scan;
@@ -899,14 +905,13 @@ TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
       }
     }
     if (!scan.empty()) req.mutable_scan()->set_xyz_f32(client::PackXyzF32(scan.data(), scan.size()));
-    ASSERT_TRUE(stream->Write(req));
+    EXPECT_TRUE(stream->Write(req));
     v1::NavigateResponse resp;
-    ASSERT_TRUE(stream->Read(&resp));
-    const Box bounds{Vec3(0, 0, 0), Vec3(20, 20, 4)};
+    if (!stream->Read(&resp)) break;
     EXPECT_EQ(resp.scan_points_accepted(),
               std::count_if(scan.begin(), scan.end(), [&](const Point3f& p) { return bounds.Contains(p.cast<double>()); }));
-    ++decisions[resp.decision()];
-    if (resp.decision() == v1::GOAL_REACHED) reached = true;
+    ++flight.decisions[resp.decision()];
+    if (resp.decision() == v1::GOAL_REACHED) flight.reached = true;
     if (resp.has_envelope() && resp.envelope().outcome() == v1::SUCCESS) {
       EXPECT_TRUE(resp.envelope().verification().passed());
       trajectory = *convert::FromProto(resp.trajectory());
@@ -916,11 +921,24 @@ TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
   }
   stream->WritesDone();
   EXPECT_TRUE(stream->Finish().ok());
-  EXPECT_TRUE(reached) << "stopped at " << state.position_m.transpose();
-  EXPECT_GE(worst_clearance, 0.0);
-  EXPECT_EQ(decisions[v1::FIRST_PLAN], 1);
-  EXPECT_GE(decisions[v1::EXECUTION_HORIZON], 3);
-  EXPECT_GT(decisions[v1::KEEP], decisions[v1::EXECUTION_HORIZON]);
+  flight.last_position_m = state.position_m;
+  return flight;
+}
+
+TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
+  const Forest world = LaneForest(16, 0.6);
+  for (const v1::PlannerKind planner : {v1::GRADIENT, v1::POINT_CLOUD_RRT}) {
+    SCOPED_TRACE(v1::PlannerKind_Name(planner));
+    auto info = client_->CreateSession(ForestParams("navigate"));
+    ASSERT_TRUE(info.ok());
+    NavigateFlight flight = FlyNavigate(*stub_, info->session_id(), world, planner);
+    EXPECT_TRUE(flight.reached) << "stopped at " << flight.last_position_m.transpose();
+    EXPECT_GE(flight.worst_clearance_m, 0.0);
+    EXPECT_EQ(flight.decisions.at(v1::FIRST_PLAN), 1);
+    EXPECT_GE(flight.decisions[v1::EXECUTION_HORIZON], 3);
+    EXPECT_GT(flight.decisions[v1::KEEP], flight.decisions[v1::EXECUTION_HORIZON]);
+  }
+  const std::string id = client_->CreateSession(ForestParams("navigate"))->session_id();
 
   // Bad first messages end the stream with the reason.
   grpc::ClientContext bad_ctx;
@@ -970,6 +988,33 @@ TEST_F(ContractTest, PointCloudRrtTreesLiveInTheirSessionsAndImproveAcrossCalls)
   }
   for (const auto* costs : {&costs_a, &costs_b}) {
     for (std::size_t k = 1; k < costs->size(); ++k) EXPECT_LE((*costs)[k], (*costs)[k - 1] + 1e-9) << k;
+  }
+  // Replan(POINT_CLOUD_RRT): the vehicle, 1 s into a plan, moving; the
+  // kept tree is re-rooted there and refined toward its goal.
+  {
+    auto plan = client_->PlanTrajectory(LaneRequest(a, v1::POINT_CLOUD_RRT));
+    ASSERT_TRUE(plan.ok());
+    const PiecewisePolynomial flown = *convert::FromProto(plan->trajectory());
+    State current;
+    current.position_m = flown.Evaluate(1.0, 0);
+    current.velocity_mps = flown.Evaluate(1.0, 1);
+    current.acceleration_mps2 = flown.Evaluate(1.0, 2);
+    v1::ReplanRequest rreq;
+    rreq.set_session_id(a);
+    rreq.set_planner(v1::POINT_CLOUD_RRT);
+    convert::ToProto(current, rreq.mutable_current());
+    v1::ReplanResponse rresp;
+    ASSERT_TRUE(Replan(*stub_, rreq, &rresp).ok());
+    ASSERT_EQ(rresp.envelope().outcome(), v1::SUCCESS) << rresp.envelope().reason();
+    EXPECT_TRUE(rresp.point_cloud_rrt().refined());
+    const PiecewisePolynomial next = *convert::FromProto(rresp.trajectory());
+    EXPECT_LT((next.Evaluate(0.0, 0) - current.position_m).norm(), 1e-6);
+    EXPECT_LT((next.Evaluate(0.0, 1) - current.velocity_mps).norm(), 1e-6);
+    EXPECT_LT((next.Evaluate(next.Duration()) - Vec3(19, 10, 1.5)).norm(), 1e-6);
+    rreq.set_session_id(NewSession());
+    EXPECT_CODE(client::FromGrpc(Replan(*stub_, rreq, &rresp)), kFailedPrecondition, "tree");
+    rreq.set_planner(v1::FMM_BEZIER);
+    EXPECT_CODE(client::FromGrpc(Replan(*stub_, rreq, &rresp)), kInvalidArgument, "Replan supports");
   }
   // Another goal plants a new tree; so does new_tree.
   v1::PlanTrajectoryRequest other = LaneRequest(a, v1::POINT_CLOUD_RRT);

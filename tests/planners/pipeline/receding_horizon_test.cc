@@ -126,13 +126,13 @@ TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
       if (step->decision == HorizonDecision::kExecutionHorizon) ++horizons;
       if (getenv("ALOFT_RH_DEBUG") && (step->plan || !step->reason.empty()) && step->decision != HorizonDecision::kKeep) {
         std::printf("t %.1f %s: %s -> %s\n", t, ToString(step->decision), step->reason.c_str(),
-                    step->plan ? (std::string(ToString(step->plan->result.outcome)) + " " + step->plan->result.reason).c_str() : "-");
+                    step->plan ? (std::string(ToString(step->plan->outcome)) + " " + step->plan->reason).c_str() : "-");
       }
       if (step->plan) {
         // Every plan it flies was verified against the map known then.
-        if (step->plan->result.outcome == Outcome::kSuccess) {
-          EXPECT_TRUE(step->plan->result.verification.passed);
-          EXPECT_LT((step->plan->result.trajectory.Evaluate(0.0) - current.position_m).norm(), 1e-9);
+        if (step->plan->outcome == Outcome::kSuccess) {
+          EXPECT_TRUE(step->plan->verification.passed);
+          EXPECT_LT((step->plan->trajectory.Evaluate(0.0) - current.position_m).norm(), 1e-9);
         }
       }
     }
@@ -179,8 +179,8 @@ TEST(RecedingHorizonTest, AnObstacleOnTheExecutedPartTriggersAnImmediateReplan) 
   ASSERT_TRUE(replan.ok()) << replan.status();
   EXPECT_EQ(replan->decision, HorizonDecision::kCollision) << replan->reason;
   ASSERT_TRUE(replan->plan.has_value());
-  ASSERT_EQ(replan->plan->result.outcome, Outcome::kSuccess) << replan->plan->result.reason;
-  EXPECT_GE(replan->plan->result.verification.min_clearance_m, Options().local.safety_margin_m);
+  ASSERT_EQ(replan->plan->outcome, Outcome::kSuccess) << replan->plan->reason;
+  EXPECT_GE(replan->plan->verification.min_clearance_m, Options().local.safety_margin_m);
   EXPECT_EQ(planner->trajectory_start_s(), 0.5);
 }
 

@@ -111,9 +111,22 @@ TEST(SafeRegionRrtTest, SeededRunsRepeatAndBadInputIsRefused) {
     EXPECT_EQ(ra->corridor[j].center_m, rb->corridor[j].center_m);
   }
   Rng c(1);
-  const Vec3 on_point = forest.cloud.front().cast<double>();
+  Vec3 on_point = forest.cloud.front().cast<double>();
+  for (const Point3f& q : forest.cloud) {
+    if (Options().bounds.Contains(q.cast<double>())) {
+      on_point = q.cast<double>();
+      break;
+    }
+  }
   EXPECT_EQ(PlanSafeRegionRrt(tree, on_point, goal, Options(), c).status().code(),
             absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(PlanSafeRegionRrt(tree, Vec3(-1, 5, 1.5), goal, Options(), c).status().code(),
+            absl::StatusCode::kOutOfRange);
+  // Every sphere stays inside the sampling bounds.
+  for (const SafeRegionNode& n : ra->tree) {
+    EXPECT_GE((n.sphere.center_m - Options().bounds.min_m).minCoeff(), n.sphere.radius_m - 1e-12);
+    EXPECT_GE((Options().bounds.max_m - n.sphere.center_m).minCoeff(), n.sphere.radius_m - 1e-12);
+  }
   // A required overlap makes every edge at least that deep.
   SafeRegionRrtOptions deep = Options();
   deep.min_overlap_m = 0.1;
