@@ -638,6 +638,30 @@ TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
   // A session without the layer says so.
   EXPECT_CODE(client::FromGrpc(LoadOccupancy(*stub_, NewSession(), bt, &loaded)), kFailedPrecondition,
               "no OCCUPANCY layer");
+
+  // GRADIENT on a session with no points: distances from the ESDF. A wall
+  // of occupied cells across the straight line from start to goal.
+  OccupancyMap wall = *OccupancyMap::Create(0.2);
+  std::vector<Point3f> cells;
+  for (float y = 7.1f; y < 13.0f; y += 0.2f) {
+    for (float z = 0.1f; z < 4.0f; z += 0.2f) cells.emplace_back(10.1f, y, z);
+  }
+  wall.InsertHits(cells);
+  ASSERT_TRUE(LoadOccupancy(*stub_, id, wall.ToBinary(), &loaded).ok());
+  v1::PlanTrajectoryRequest req;
+  req.set_session_id(id);
+  req.set_planner(v1::GRADIENT);
+  Set(req.mutable_start()->mutable_position_m(), 6, 10, 2);
+  Set(req.mutable_goal()->mutable_position_m(), 14, 10, 2);
+  auto plan = client_->PlanTrajectory(req);
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  ASSERT_EQ(plan->envelope().outcome(), v1::SUCCESS) << plan->envelope().reason();
+  EXPECT_FALSE(plan->envelope().verification().clearance_checked());  // no points to check against
+  const PiecewisePolynomial curve = *convert::FromProto(plan->trajectory());
+  std::vector<Vec3> samples;
+  for (int k = 0; k <= 200; ++k) samples.push_back(curve.Evaluate(curve.Duration() * k / 200));
+  ASSERT_TRUE(QueryDistance(*stub_, id, samples, &d).ok());
+  for (int k = 0; k < d.distance_m_size(); ++k) EXPECT_GE(d.distance_m(k), 0.0) << k;  // ESDF minus radius
 }
 
 // Params of a 20 x 20 x 4 m session with raw points and an ESDF at 0.2 m,
