@@ -979,6 +979,46 @@ TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
   EXPECT_CODE(client::FromGrpc(bad->Finish()), kOutOfRange, "goal_m");
 }
 
+TEST_F(ContractTest, NavigateSurvivesCancellationAndRefusesBadScans) {
+  const std::string id = ForestSession(*client_, 17);
+  // Cancelled while a plan may be running: the server stays well and the
+  // session serves the next call.
+  for (int round = 0; round < 5; ++round) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+    auto stream = stub_->Navigate(&ctx);
+    v1::NavigateRequest req;
+    req.set_session_id(id);
+    Set(req.mutable_goal_m(), 19, 10, 1.5);
+    Set(req.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
+    req.set_stamp_s(1.0);
+    stream->Write(req);
+    if (round % 2 == 1) std::this_thread::sleep_for(std::chrono::milliseconds(20 * round));
+    ctx.TryCancel();
+    v1::NavigateResponse ignored;
+    while (stream->Read(&ignored)) {
+    }
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  auto after = client_->PlanTrajectory(LaneRequest(id, v1::GRADIENT));
+  ASSERT_TRUE(after.ok()) << after.status();
+  EXPECT_EQ(after->envelope().outcome(), v1::SUCCESS);
+
+  // A scan whose bytes are not whole points ends the stream by name.
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  auto stream = stub_->Navigate(&ctx);
+  v1::NavigateRequest req;
+  req.set_session_id(id);
+  Set(req.mutable_goal_m(), 19, 10, 1.5);
+  Set(req.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
+  req.mutable_scan()->set_xyz_f32(std::string(13, '\0'));
+  stream->Write(req);
+  v1::NavigateResponse ignored;
+  EXPECT_FALSE(stream->Read(&ignored));
+  EXPECT_CODE(client::FromGrpc(stream->Finish()), kInvalidArgument, "multiple of 12");
+}
+
 TEST_F(ContractTest, PointCloudRrtTreesLiveInTheirSessionsAndImproveAcrossCalls) {
   // Two sessions on different forests, planned from two threads at once:
   // each keeps its own tree, whose path never lengthens on its static map,
