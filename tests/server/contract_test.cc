@@ -309,13 +309,15 @@ TEST_F(ContractTest, PlanTrajectoryReturnsAVerifiedTrajectory) {
   const auto& c0 = first.control_points_m(0);
   EXPECT_LT((Vec3(c0.x(), c0.y(), c0.z()) - Vec3(2, 10, 1.5)).norm(), 1e-9);
 
-  // A request's limits override the session's.
+  // A request's limits override the session's (`rep` belongs to the
+  // response about to be replaced: keep what is compared).
+  const double default_duration_s = rep.duration_s();
   req.mutable_limits()->set_max_speed_mps(0.5);
   req.mutable_limits()->set_max_acceleration_mps2(0.5);
   resp = client_->PlanTrajectory(req);
   ASSERT_TRUE(resp.ok());
   EXPECT_LE(resp->envelope().verification().max_speed_mps(), 0.5 * (1 + 1e-6));
-  EXPECT_GT(resp->envelope().verification().duration_s(), rep.duration_s());
+  EXPECT_GT(resp->envelope().verification().duration_s(), default_duration_s);
 }
 
 TEST_F(ContractTest, PlanTrajectoryBadInput) {
