@@ -16,6 +16,18 @@ using solver::Affine;
 constexpr int kMinOrder = 3;
 constexpr int kMaxOrder = 15;
 
+// Where each segment's control points sit among the variables: segment s
+// has orders[s] + 1 points per axis, axis-major.
+struct Layout {
+  std::vector<int> orders;
+  std::vector<int> offsets;
+  int total = 0;
+  int Variable(int seg, int axis, int i) const {
+    return offsets[static_cast<std::size_t>(seg)] + axis * (orders[static_cast<std::size_t>(seg)] + 1) + i;
+  }
+  int order(int seg) const { return orders[static_cast<std::size_t>(seg)]; }
+};
+
 // n! / (n - l)!, exact in double for the orders used here.
 double FallingFactorial(int n, int l) {
   double f = 1.0;
@@ -26,24 +38,26 @@ double FallingFactorial(int n, int l) {
 // The l-th derivative at t = (end ? T : 0) of segment `seg`, axis `axis`:
 // n!/(n-l)! / T^l times the l-th forward difference of the first (or last)
 // l + 1 control points.
-Affine EndDerivative(int n, int seg, int axis, int l, double T, bool end) {
+Affine EndDerivative(const Layout& lay, int seg, int axis, int l, double T, bool end) {
+  const int n = lay.order(seg);
   Affine e;
   const double scale = FallingFactorial(n, l) / std::pow(T, l);
   for (int m = 0; m <= l; ++m) {
     const double sign = ((l - m) % 2 == 0) ? 1.0 : -1.0;
     const int i = end ? n - l + m : m;
-    e.Add(BezierVariable(n, seg, axis, i), scale * sign * Binomial(l, m));
+    e.Add(lay.Variable(seg, axis, i), scale * sign * Binomial(l, m));
   }
   return e;
 }
 
 // Control point i of the l-th derivative's hodograph of a segment, one axis.
-Affine HodographPoint(int n, int seg, int axis, int l, int i, double T) {
+Affine HodographPoint(const Layout& lay, int seg, int axis, int l, int i, double T) {
+  const int n = lay.order(seg);
   Affine e;
   const double scale = FallingFactorial(n, l) / std::pow(T, l);
   for (int m = 0; m <= l; ++m) {
     const double sign = ((l - m) % 2 == 0) ? 1.0 : -1.0;
-    e.Add(BezierVariable(n, seg, axis, i + m), scale * sign * Binomial(l, m));
+    e.Add(lay.Variable(seg, axis, i + m), scale * sign * Binomial(l, m));
   }
   return e;
 }
@@ -61,16 +75,24 @@ double StateDerivative(const State& s, int l, int axis) {
 
 absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCorridorProblem& p,
                                                                   const BezierCorridorOptions& o) {
-  const int n = o.order;
   const int k = o.minimize_derivative;
   const int segments = static_cast<int>(p.regions.size());
-  if (n < kMinOrder || n > kMaxOrder) {
-    return absl::InvalidArgumentError(absl::StrFormat("order must be in [%d, %d], got %d", kMinOrder, kMaxOrder, n));
-  }
-  if (k < 1 || k > n) {
-    return absl::InvalidArgumentError(absl::StrFormat("minimize_derivative must be in [1, %d], got %d", n, k));
-  }
   if (segments == 0) return absl::InvalidArgumentError("the corridor has no regions");
+  if (!p.orders.empty() && p.orders.size() != p.regions.size()) {
+    return absl::InvalidArgumentError(absl::StrFormat("%d regions but %d orders", segments, p.orders.size()));
+  }
+  Layout lay;
+  lay.orders = p.orders.empty() ? std::vector<int>(p.regions.size(), o.order) : p.orders;
+  for (const int n : lay.orders) {
+    if (n < kMinOrder || n > kMaxOrder) {
+      return absl::InvalidArgumentError(absl::StrFormat("order must be in [%d, %d], got %d", kMinOrder, kMaxOrder, n));
+    }
+    if (k < 1 || k > n) {
+      return absl::InvalidArgumentError(absl::StrFormat("minimize_derivative must be in [1, %d], got %d", n, k));
+    }
+    lay.offsets.push_back(lay.total);
+    lay.total += 3 * (n + 1);
+  }
   if (p.durations_s.size() != p.regions.size()) {
     return absl::InvalidArgumentError(absl::StrFormat("%d regions but %d durations", segments, p.durations_s.size()));
   }
@@ -82,53 +104,62 @@ absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCo
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", p.start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", p.goal));
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
-  const int continuity = std::min(o.continuity_order < 0 ? k - 1 : o.continuity_order, n - 1);
+  const int continuity_wanted = o.continuity_order < 0 ? k - 1 : o.continuity_order;
   // Boundary states up to acceleration, as far as the order allows both
   // ends of one segment to be set independently.
-  const int boundary = std::min(2, (n - 1) / 2);
+  const int start_boundary = std::min(2, (lay.order(0) - 1) / 2);
+  const int goal_boundary = std::min(2, (lay.order(segments - 1) - 1) / 2);
 
   solver::ProblemBuilder b;
-  b.AddVariables(segments * 3 * (n + 1));
+  b.AddVariables(lay.total);
 
   // Objective (eq. 4.6-4.7): int_0^T (d^k p / dt^k)^2 dt per segment and
   // axis = T^(1-2k) (n!/(n-k)!)^2 (D_k c)^T G_(n-k) (D_k c), with D_k the
   // k-th difference and G_m the Gram matrix of the degree-m Bernstein basis.
-  const int m = n - k;
-  Eigen::MatrixXd gram(m + 1, m + 1);
-  for (int i = 0; i <= m; ++i) {
-    for (int j = 0; j <= m; ++j) gram(i, j) = Binomial(m, i) * Binomial(m, j) / ((2 * m + 1) * Binomial(2 * m, i + j));
-  }
-  Eigen::MatrixXd diff = Eigen::MatrixXd::Zero(m + 1, n + 1);
-  for (int i = 0; i <= m; ++i) {
-    for (int l = 0; l <= k; ++l) diff(i, i + l) = (((k - l) % 2 == 0) ? 1.0 : -1.0) * Binomial(k, l);
-  }
-  const Eigen::MatrixXd base = diff.transpose() * gram * diff;
-  const double ff = FallingFactorial(n, k);
+  auto base_of = [k](int n) {
+    const int m = n - k;
+    Eigen::MatrixXd gram(m + 1, m + 1);
+    for (int i = 0; i <= m; ++i) {
+      for (int j = 0; j <= m; ++j) {
+        gram(i, j) = Binomial(m, i) * Binomial(m, j) / ((2 * m + 1) * Binomial(2 * m, i + j));
+      }
+    }
+    Eigen::MatrixXd diff = Eigen::MatrixXd::Zero(m + 1, n + 1);
+    for (int i = 0; i <= m; ++i) {
+      for (int l = 0; l <= k; ++l) diff(i, i + l) = (((k - l) % 2 == 0) ? 1.0 : -1.0) * Binomial(k, l);
+    }
+    const double ff = FallingFactorial(n, k);
+    return Eigen::MatrixXd(ff * ff * diff.transpose() * gram * diff);
+  };
+  std::vector<Eigen::MatrixXd> bases(kMaxOrder + 1);  // by order, built once each
   for (int s = 0; s < segments; ++s) {
+    const int n = lay.order(s);
+    if (bases[static_cast<std::size_t>(n)].size() == 0) bases[static_cast<std::size_t>(n)] = base_of(n);
     const double T = p.durations_s[static_cast<std::size_t>(s)];
-    const Eigen::MatrixXd q = std::pow(T, 1 - 2 * k) * ff * ff * base;
+    const Eigen::MatrixXd q = std::pow(T, 1 - 2 * k) * bases[static_cast<std::size_t>(n)];
     for (int a = 0; a < 3; ++a) {
       for (int i = 0; i <= n; ++i) {
-        b.AddQuadraticCost(BezierVariable(n, s, a, i), BezierVariable(n, s, a, i), q(i, i));
-        for (int j = i + 1; j <= n; ++j) {
-          b.AddQuadraticCost(BezierVariable(n, s, a, i), BezierVariable(n, s, a, j), 2 * q(i, j));
-        }
+        b.AddQuadraticCost(lay.Variable(s, a, i), lay.Variable(s, a, i), q(i, i));
+        for (int j = i + 1; j <= n; ++j) b.AddQuadraticCost(lay.Variable(s, a, i), lay.Variable(s, a, j), 2 * q(i, j));
       }
     }
   }
 
   for (int a = 0; a < 3; ++a) {
     // Boundary states (eq. 4.9).
-    for (int l = 0; l <= boundary; ++l) {
-      b.AddEquality(EndDerivative(n, 0, a, l, p.durations_s.front(), false).Plus(-StateDerivative(p.start, l, a)));
-      b.AddEquality(
-          EndDerivative(n, segments - 1, a, l, p.durations_s.back(), true).Plus(-StateDerivative(p.goal, l, a)));
+    for (int l = 0; l <= start_boundary; ++l) {
+      b.AddEquality(EndDerivative(lay, 0, a, l, p.durations_s.front(), false).Plus(-StateDerivative(p.start, l, a)));
     }
-    // Continuity at the joints (eq. 4.10).
+    for (int l = 0; l <= goal_boundary; ++l) {
+      b.AddEquality(
+          EndDerivative(lay, segments - 1, a, l, p.durations_s.back(), true).Plus(-StateDerivative(p.goal, l, a)));
+    }
+    // Continuity at the joints (eq. 4.10), up to what both sides can carry.
     for (int s = 0; s + 1 < segments; ++s) {
+      const int continuity = std::min(continuity_wanted, std::min(lay.order(s), lay.order(s + 1)) - 1);
       for (int l = 0; l <= continuity; ++l) {
-        b.AddEquality(EndDerivative(n, s, a, l, p.durations_s[static_cast<std::size_t>(s)], true) -
-                      EndDerivative(n, s + 1, a, l, p.durations_s[static_cast<std::size_t>(s + 1)], false));
+        b.AddEquality(EndDerivative(lay, s, a, l, p.durations_s[static_cast<std::size_t>(s)], true) -
+                      EndDerivative(lay, s + 1, a, l, p.durations_s[static_cast<std::size_t>(s + 1)], false));
       }
     }
   }
@@ -136,19 +167,20 @@ absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCo
   // Safety (eq. 4.11, 5.16-5.18): every control point in its segment's region.
   for (int s = 0; s < segments; ++s) {
     const Region& region = p.regions[static_cast<std::size_t>(s)];
+    const int n = lay.order(s);
     for (int i = 0; i <= n; ++i) {
       if (const auto* poly = std::get_if<Polytope>(&region)) {
         for (Eigen::Index r = 0; r < poly->normals.rows(); ++r) {
           Affine e = Affine::Constant(-poly->offsets_m(r));
           for (int a = 0; a < 3; ++a) {
-            if (poly->normals(r, a) != 0.0) e.Add(BezierVariable(n, s, a, i), poly->normals(r, a));
+            if (poly->normals(r, a) != 0.0) e.Add(lay.Variable(s, a, i), poly->normals(r, a));
           }
           b.AddLessEqual(e);
         }
       } else {
         const Sphere& sphere = std::get<Sphere>(region);
         std::vector<Affine> cone = {Affine::Constant(sphere.radius_m)};
-        for (int a = 0; a < 3; ++a) cone.push_back(Affine::Variable(BezierVariable(n, s, a, i)).Plus(-sphere.center_m[a]));
+        for (int a = 0; a < 3; ++a) cone.push_back(Affine::Variable(lay.Variable(s, a, i)).Plus(-sphere.center_m[a]));
         b.AddSecondOrderCone(cone);
       }
     }
@@ -158,12 +190,13 @@ absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCo
   const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
   for (int s = 0; s < segments; ++s) {
     const double T = p.durations_s[static_cast<std::size_t>(s)];
+    const int n = lay.order(s);
     for (int l = 1; l <= 3 && l <= n; ++l) {
       if (!(limit[l] > 0.0)) continue;
       for (int i = 0; i + l <= n; ++i) {
         std::vector<Affine> cone = {Affine::Constant(limit[l])};
         for (int a = 0; a < 3; ++a) {
-          const Affine h = HodographPoint(n, s, a, l, i, T);
+          const Affine h = HodographPoint(lay, s, a, l, i, T);
           if (o.per_axis_limits) {
             b.AddLessEqual(h + Affine::Constant(-limit[l]));
             b.AddLessEqual(-h + Affine::Constant(-limit[l]));
@@ -200,14 +233,16 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
       result.reason = absl::StrFormat("the conic solver stopped: %s", solution.summary.BriefReport());
       return result;
   }
-  const int n = options.order;
+  int offset = 0;  // the layout of BuildBezierCorridorProgram
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
+    const int n = problem.orders.empty() ? options.order : problem.orders[s];
     BezierPiece piece;
     piece.duration_s = problem.durations_s[s];
     piece.control_points_m.resize(3, n + 1);
     for (int a = 0; a < 3; ++a) {
-      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = solution.x(BezierVariable(n, static_cast<int>(s), a, i));
+      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = solution.x(offset + a * (n + 1) + i);
     }
+    offset += 3 * (n + 1);
     result.pieces.push_back(std::move(piece));
   }
   result.objective = solution.summary.primal_objective;

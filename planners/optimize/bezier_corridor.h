@@ -27,6 +27,10 @@ struct BezierCorridorProblem {
   std::vector<double> durations_s;  // one per segment, > 0
   State start;                      // position, velocity, acceleration
   State goal;
+  // Order of each segment (thesis §5.4.3: high for long segments in large
+  // free volumes, low for short ones, so fewer variables); empty: every
+  // segment takes BezierCorridorOptions::order.
+  std::vector<int> orders;
 };
 
 struct BezierCorridorOptions {
@@ -60,7 +64,9 @@ struct BezierCorridorResult {
 // INVALID_ARGUMENT for mismatched sizes, non-positive durations, an order
 // outside 3..15, k outside [1, order], or non-finite input. Boundary states
 // fix position, velocity and acceleration (orders 3 and 4: position and
-// velocity, which is all one segment of them can take at both ends).
+// velocity, which is all one segment of them can take at both ends); a
+// joint between segments of different orders is continuous up to the
+// derivative both can carry (order - 1 of the lower).
 absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCorridorProblem& problem,
                                                                   const BezierCorridorOptions& options);
 
@@ -68,7 +74,7 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
                                                          const BezierCorridorOptions& options);
 
 // Index of control point i of axis `axis` of segment `segment` in the
-// program's variables.
+// program's variables, when every segment has the same order.
 inline int BezierVariable(int order, int segment, int axis, int i) { return (segment * 3 + axis) * (order + 1) + i; }
 
 }  // namespace aloft

@@ -98,6 +98,15 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   // Sphere chains zig-zag: each leg also gets its rest-to-rest time.
   FloorSegmentTimes(lengths, o.limits, o.max_segment_speed_fraction, o.segment_acceleration_fraction,
                     &problem.durations_s);
+  if (o.min_order > 0) {
+    // §5.4.3: long legs get the freedom of high orders, short ones few
+    // variables.
+    const int lowest = std::min(o.min_order, o.bezier.order);
+    for (const double length : lengths) {
+      const int extra = static_cast<int>(std::floor(length / o.order_step_m));
+      problem.orders.push_back(std::min(lowest + extra, o.bezier.order));
+    }
+  }
   CorridorTrajectoryOptions to;
   to.limits = o.limits;
   to.bezier = o.bezier;

@@ -30,6 +30,13 @@ struct PointCloudRrtPlannerOptions {
   // this much (fewer segments and roomier joints for the curve).
   double min_overlap_m = 0.2;
   BezierCorridorOptions bezier;
+  // Per-segment order by the leg's length (§5.4.3): min_order plus one per
+  // order_step_m of leg, at most bezier.order. 0: every piece at
+  // bezier.order. On the tables 5.1-5.2 benchmark, orders 5-6 instead of a
+  // uniform 6 cut the SOCP's p50 by a fifth at the same success
+  // (docs/benchmarks.md).
+  int min_order = 5;
+  double order_step_m = 1.0;
   double average_speed_mps = 1.0;
   double max_segment_speed_fraction = 0.6;  // as in FmmBezierPlannerOptions
   // Each leg also gets at least 2 sqrt(length / (fraction a_max)): the time

@@ -59,6 +59,8 @@ void BM_Tables51to52(benchmark::State& state) {
         o.robot_radius_m = 0.3;
         o.average_speed_mps = 1.0;
         o.bezier.per_axis_limits = true;  // as the thesis
+        o.bezier.order = static_cast<int>(state.range(0));
+        o.min_order = static_cast<int>(state.range(1));
         o.rrt.bounds = {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};
         o.rrt.stop = StopCondition::Timeout(std::chrono::milliseconds(50));
         o.stop = StopCondition::Timeout(std::chrono::seconds(1));
@@ -119,7 +121,9 @@ void BM_Tables51to52(benchmark::State& state) {
   state.counters["length_m_p50"] = Percentile(length, 0.5);
   state.counters["spheres_p50"] = Percentile(spheres, 0.5);
 }
-BENCHMARK(BM_Tables51to52)->Unit(benchmark::kSecond)->Iterations(1);
+// Args: the (highest) order, and the lowest for per-segment orders (0: uniform).
+BENCHMARK(BM_Tables51to52)->ArgNames({"order", "min_order"})->Args({6, 0})->Args({6, 5})->Args({8, 5})
+    ->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace
 }  // namespace aloft

@@ -182,6 +182,42 @@ TEST(BezierCorridorTest, EveryOrderFromThreeToFifteenSolvesExactly) {
   }
 }
 
+TEST(BezierCorridorTest, PerSegmentOrdersSolveBetweenTheUniformOnes) {
+  // §5.4.3: orders by segment. Any degree-5 piece is also a degree-8 piece
+  // with control points in the hull of its own (degree elevation), so the
+  // mixed optimum lies between the uniform order-8 and order-5 optima.
+  const BezierCorridorProblem uniform = ZigZag(4, 2.5);
+  BezierCorridorOptions o;
+  o.limits.max_speed_mps = 3.0;
+  o.limits.max_acceleration_mps2 = 4.0;
+  auto objective = [&](const std::vector<int>& orders) {
+    BezierCorridorProblem p = uniform;
+    p.orders = orders;
+    auto r = SolveBezierCorridor(p, o);
+    EXPECT_TRUE(r.ok() && r->status == BezierCorridorStatus::kSolved);
+    if (!r.ok() || r->status != BezierCorridorStatus::kSolved) return std::nan("");
+    for (std::size_t s = 0; s < orders.size(); ++s) EXPECT_EQ(r->pieces[s].control_points_m.cols(), orders[s] + 1);
+    VerifyOptions v;
+    v.limits = o.limits;
+    v.per_axis_limits = true;
+    v.continuity_order = 2;  // min jerk: C2 at every joint, whatever the orders
+    v.corridor = p.regions;
+    const VerificationReport rep = Verify(ToPolynomial(r->pieces), v);
+    EXPECT_TRUE(rep.passed) << (rep.violations.empty() ? "" : rep.violations[0]);
+    return r->objective;
+  };
+  const double low = objective({5, 5, 5, 5});
+  const double mixed = objective({5, 8, 6, 7});
+  const double high = objective({8, 8, 8, 8});
+  EXPECT_LE(high, mixed * (1 + 1e-6) + 1e-9);
+  EXPECT_LE(mixed, low * (1 + 1e-6) + 1e-9);
+  BezierCorridorProblem bad = uniform;
+  bad.orders = {5, 5};  // not one per segment
+  EXPECT_EQ(SolveBezierCorridor(bad, o).status().code(), absl::StatusCode::kInvalidArgument);
+  bad.orders = {5, 5, 16, 5};
+  EXPECT_EQ(SolveBezierCorridor(bad, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(BezierCorridorTest, OverTightLimitsAreReportedInfeasible) {
   const BezierCorridorProblem p = ZigZag(4, 0.5);  // 2.5 m legs in 0.5 s
   BezierCorridorOptions o;
