@@ -981,6 +981,17 @@ TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
   EXPECT_CODE(client::FromGrpc(bad->Finish()), kOutOfRange, "goal_m");
 }
 
+// A first Navigate message: session, the lane's goal, the vehicle at rest
+// at the lane's start.
+v1::NavigateRequest FirstNavigateRequest(const std::string& id) {
+  v1::NavigateRequest req;
+  req.set_session_id(id);
+  Set(req.mutable_goal_m(), 19, 10, 1.5);
+  Set(req.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
+  req.set_stamp_s(1.0);
+  return req;
+}
+
 TEST_F(ContractTest, NavigateSurvivesCancellationAndRefusesBadScans) {
   const std::string id = ForestSession(*client_, 17);
   // Cancelled while a plan may be running: the server stays well and the
@@ -989,12 +1000,7 @@ TEST_F(ContractTest, NavigateSurvivesCancellationAndRefusesBadScans) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + 10s);
     auto stream = stub_->Navigate(&ctx);
-    v1::NavigateRequest req;
-    req.set_session_id(id);
-    Set(req.mutable_goal_m(), 19, 10, 1.5);
-    Set(req.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
-    req.set_stamp_s(1.0);
-    stream->Write(req);
+    stream->Write(FirstNavigateRequest(id));
     if (round % 2 == 1) std::this_thread::sleep_for(std::chrono::milliseconds(20 * round));
     ctx.TryCancel();
     v1::NavigateResponse ignored;
@@ -1010,10 +1016,7 @@ TEST_F(ContractTest, NavigateSurvivesCancellationAndRefusesBadScans) {
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + 10s);
   auto stream = stub_->Navigate(&ctx);
-  v1::NavigateRequest req;
-  req.set_session_id(id);
-  Set(req.mutable_goal_m(), 19, 10, 1.5);
-  Set(req.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
+  v1::NavigateRequest req = FirstNavigateRequest(id);
   req.mutable_scan()->set_xyz_f32(std::string(13, '\0'));
   stream->Write(req);
   v1::NavigateResponse ignored;
