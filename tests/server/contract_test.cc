@@ -986,8 +986,8 @@ TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
 v1::NavigateRequest FirstNavigateRequest(const std::string& id) {
   v1::NavigateRequest req;
   req.set_session_id(id);
-  Set(req.mutable_goal_m(), 19, 10, 1.5);
-  Set(req.mutable_odometry()->mutable_position_m(), 1, 10, 1.5);
+  convert::ToProto(Vec3(19, 10, 1.5), req.mutable_goal_m());
+  convert::ToProto(Vec3(1, 10, 1.5), req.mutable_odometry()->mutable_position_m());
   req.set_stamp_s(1.0);
   return req;
 }
