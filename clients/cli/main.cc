@@ -88,18 +88,21 @@ int PlanCommand(client::Client& client, const Args& args) {
   const std::string planner = args.Get("planner", "min-snap");
   if (planner == "min-snap") {
     req.set_planner(v1::MIN_SNAP_WAYPOINTS);
-  } else if (planner == "fmm") {
-    req.set_planner(v1::FMM_BEZIER);
+  } else if (planner == "fmm" || planner == "rrt") {
+    // The corridor planners share their time-allocation flags.
     auto average = args.GetDouble("average-speed", 0.0);
     if (!average.ok()) return Fail(average.status());
-    req.mutable_fmm_bezier()->set_average_speed_mps(*average);
-    req.mutable_fmm_bezier()->set_per_axis_limits(args.Has("per-axis"));
-  } else if (planner == "rrt") {
-    req.set_planner(v1::POINT_CLOUD_RRT);
-    auto average = args.GetDouble("average-speed", 0.0);
-    if (!average.ok()) return Fail(average.status());
-    req.mutable_point_cloud_rrt()->set_average_speed_mps(*average);
-    req.mutable_point_cloud_rrt()->set_per_axis_limits(args.Has("per-axis"));
+    auto set_corridor_flags = [&](auto* options) {
+      options->set_average_speed_mps(*average);
+      options->set_per_axis_limits(args.Has("per-axis"));
+    };
+    if (planner == "fmm") {
+      req.set_planner(v1::FMM_BEZIER);
+      set_corridor_flags(req.mutable_fmm_bezier());
+    } else {
+      req.set_planner(v1::POINT_CLOUD_RRT);
+      set_corridor_flags(req.mutable_point_cloud_rrt());
+    }
   } else if (planner == "gradient") {
     // --via points, when given, are the corners of the initial path.
     req.set_planner(v1::GRADIENT);

@@ -65,4 +65,16 @@ Forest GenerateForest(const ForestOptions& options, Rng& rng) {
   return forest;
 }
 
+ForestOptions ForestPointcloudFamily() {
+  ForestOptions o;
+  o.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 10)};
+  o.pillar_count = 600;
+  o.min_width_m = 0.6;
+  o.max_width_m = 3.2;
+  o.min_height_m = 1.0;
+  o.max_height_m = 10.0;
+  o.surface_spacing_m = 0.2;
+  return o;
+}
+
 }  // namespace aloft

@@ -10,6 +10,7 @@
 
 namespace aloft {
 
+// The defaults are DESIGN §7's forest-btraj family (thesis table 4.1).
 struct ForestOptions {
   Box bounds{Vec3(0, 0, 0), Vec3(50, 50, 5)};
   int pillar_count = 500;
@@ -37,6 +38,10 @@ struct Forest {
 };
 
 Forest GenerateForest(const ForestOptions& options, Rng& rng);
+
+// DESIGN §7's forest-pointcloud family (thesis tables 5.1-5.2): 100 x 100 x
+// 10 m, 600 pillars 0.6-3.2 m wide and 1-10 m tall, surfaces every 0.2 m.
+ForestOptions ForestPointcloudFamily();
 
 // Horizontal distance from p to the polyline (ignores z: pillars are vertical).
 double HorizontalDistanceToPolyline(const Vec3& p, const std::vector<Vec3>& polyline);

@@ -39,13 +39,7 @@ struct Scenario {
 };
 
 Scenario MakeScenario(std::uint64_t seed) {
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(50, 50, 5)};
-  fo.pillar_count = 500;
-  fo.min_width_m = 0.3;
-  fo.max_width_m = 1.6;
-  fo.min_height_m = 1.0;
-  fo.max_height_m = 6.0;
+  ForestOptions fo;  // forest-btraj
   fo.surface_spacing_m = 0.1;
   Rng rng(seed);
   Forest forest = GenerateForest(fo, rng);

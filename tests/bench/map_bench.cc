@@ -54,12 +54,8 @@ BENCHMARK(BM_KdTreeNearest)->Unit(benchmark::kMicrosecond);
 // forest-pointcloud family of DESIGN §7 (600 pillars 0.6-3.2 m wide), 5 m
 // tall as in the thesis' figure, held at a density limit of range(0) cm.
 void BM_PointMapTreeRebuild(benchmark::State& state) {
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 5)};
-  fo.pillar_count = 600;
-  fo.min_width_m = 0.6;
-  fo.max_width_m = 3.2;
-  fo.max_height_m = 10.0;
+  ForestOptions fo = ForestPointcloudFamily();
+  fo.bounds.max_m.z() = 5.0;  // pillars clipped at 5 m
   fo.surface_spacing_m = 0.1;
   Rng rng(1);
   const Forest forest = GenerateForest(fo, rng);

@@ -31,14 +31,8 @@ void BM_Tables51to52(benchmark::State& state) {
   int reached_second_call = 0, reached_third_call = 0;
   for (auto _ : state) {
     for (int m = 0; m < 10; ++m) {
-      ForestOptions fo;
-      fo.bounds = {Vec3(0, 0, 0), Vec3(100, 100, 10)};
-      fo.pillar_count = 500;
-      fo.min_width_m = 0.6;
-      fo.max_width_m = 3.2;
-      fo.min_height_m = 1.0;
-      fo.max_height_m = 10.0;
-      fo.surface_spacing_m = 0.2;
+      ForestOptions fo = ForestPointcloudFamily();
+      fo.pillar_count = 500;  // the tables' density
       Rng forest_rng(static_cast<std::uint64_t>(200 + m));
       const Forest forest = GenerateForest(fo, forest_rng);
       const KdTree map(forest.cloud);

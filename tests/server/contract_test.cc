@@ -733,26 +733,36 @@ void ExpectVerifiedPlan(const v1::PlanTrajectoryResponse& resp) {
   EXPECT_EQ(resp.trajectory().bezier_size(), resp.trajectory().pieces_size());
 }
 
+// The stage names of an envelope's timings, in order.
+std::vector<std::string> StageNames(const v1::PlanResponseEnvelope& env) {
+  std::vector<std::string> stages;
+  for (const auto& t : env.timings()) stages.push_back(t.stage());
+  return stages;
+}
+
+// FindCorridor along the forest session's lane.
+grpc::Status LaneCorridor(v1::Planner::Stub& stub, const std::string& id, v1::CorridorMethod method,
+                          v1::FindCorridorResponse* resp) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  v1::FindCorridorRequest req;
+  req.set_session_id(id);
+  req.set_method(method);
+  convert::ToProto(Vec3(1, 10, 1.5), req.mutable_start_m());
+  convert::ToProto(Vec3(19, 10, 1.5), req.mutable_goal_m());
+  return stub.FindCorridor(&ctx, req, resp);
+}
+
 TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
   const std::string id = ForestSession(*client_, 11);
   auto resp = client_->PlanTrajectory(LaneRequest(id, v1::FMM_BEZIER));
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
-  const v1::PlanResponseEnvelope& env = resp->envelope();
-  std::vector<std::string> stages;
-  for (const auto& t : env.timings()) stages.push_back(t.stage());
-  EXPECT_THAT(stages, ::testing::IsSupersetOf({"fast_marching", "corridor", "bezier_qp", "verify"}));
+  EXPECT_THAT(StageNames(resp->envelope()), ::testing::IsSupersetOf({"fast_marching", "corridor", "bezier_qp", "verify"}));
 
   // The corridor alone, with a time per box.
-  grpc::ClientContext ctx;
-  Deadline(&ctx);
-  v1::FindCorridorRequest creq;
-  creq.set_session_id(id);
-  creq.set_method(v1::CUBES);
-  Set(creq.mutable_start_m(), 1, 10, 1.5);
-  Set(creq.mutable_goal_m(), 19, 10, 1.5);
   v1::FindCorridorResponse cresp;
-  ASSERT_TRUE(stub_->FindCorridor(&ctx, creq, &cresp).ok());
+  ASSERT_TRUE(LaneCorridor(*stub_, id, v1::CUBES, &cresp).ok());
   EXPECT_EQ(cresp.envelope().outcome(), v1::SUCCESS);
   EXPECT_EQ(cresp.corridor().boxes_size(), resp->trajectory().pieces_size());
   EXPECT_EQ(cresp.corridor().region_time_s_size(), cresp.corridor().boxes_size());
@@ -766,15 +776,8 @@ TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
   // The sphere corridor alone: overlapping spheres from start to goal.
-  grpc::ClientContext ctx;
-  Deadline(&ctx);
-  v1::FindCorridorRequest creq;
-  creq.set_session_id(id);
-  creq.set_method(v1::SPHERES);
-  Set(creq.mutable_start_m(), 1, 10, 1.5);
-  Set(creq.mutable_goal_m(), 19, 10, 1.5);
   v1::FindCorridorResponse cresp;
-  ASSERT_TRUE(stub_->FindCorridor(&ctx, creq, &cresp).ok());
+  ASSERT_TRUE(LaneCorridor(*stub_, id, v1::SPHERES, &cresp).ok());
   ASSERT_EQ(cresp.envelope().outcome(), v1::SUCCESS) << cresp.envelope().reason();
   ASSERT_GE(cresp.corridor().spheres_size(), 2);
   EXPECT_EQ(cresp.path_m_size(), cresp.corridor().spheres_size() + 2);
@@ -798,9 +801,8 @@ TEST_F(ContractTest, GradientPlansAVerifiedTrajectoryAndReportsBadInput) {
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
   EXPECT_GE(resp->envelope().verification().min_clearance_m(), 0.1);  // the default safety margin
-  std::vector<std::string> stages;
-  for (const auto& t : resp->envelope().timings()) stages.push_back(t.stage());
-  EXPECT_THAT(stages, ::testing::IsSupersetOf({"a_star", "gradient_stage_1", "gradient_stage_2", "verify"}));
+  EXPECT_THAT(StageNames(resp->envelope()),
+              ::testing::IsSupersetOf({"a_star", "gradient_stage_1", "gradient_stage_2", "verify"}));
   ASSERT_EQ(resp->envelope().solver_size(), 2);
 
   // A given initial path replaces A*; L-BFGS behind the same request.
@@ -810,9 +812,7 @@ TEST_F(ContractTest, GradientPlansAVerifiedTrajectoryAndReportsBadInput) {
   resp = client_->PlanTrajectory(req);
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
-  stages.clear();
-  for (const auto& t : resp->envelope().timings()) stages.push_back(t.stage());
-  EXPECT_THAT(stages, ::testing::Not(::testing::Contains("a_star")));
+  EXPECT_THAT(StageNames(resp->envelope()), ::testing::Not(::testing::Contains("a_star")));
 
   v1::PlanTrajectoryRequest bad = req;
   bad.mutable_gradient()->set_collision_weight(-1);
