@@ -26,6 +26,20 @@ namespace {
 using ::testing::HasSubstr;
 using namespace std::chrono_literals;
 
+// A 20 x 20 x 4 m session at 0.2 m, robot radius 0.3 m, 2 m/s and 2 m/s^2.
+v1::SessionParams BaseParams() {
+  v1::SessionParams p;
+  p.set_vehicle("test");
+  p.mutable_bounds()->mutable_max_m()->set_x(20);
+  p.mutable_bounds()->mutable_max_m()->set_y(20);
+  p.mutable_bounds()->mutable_max_m()->set_z(4);
+  p.set_resolution_m(0.2);
+  p.set_robot_radius_m(0.3);
+  p.mutable_limits()->set_max_speed_mps(2.0);
+  p.mutable_limits()->set_max_acceleration_mps2(2.0);
+  return p;
+}
+
 class ContractTest : public ::testing::Test {
  protected:
   void StartServer(std::vector<std::string> overrides = {}) {
@@ -43,18 +57,7 @@ class ContractTest : public ::testing::Test {
   }
   void SetUp() override { StartServer(); }
 
-  static v1::SessionParams Params() {
-    v1::SessionParams p;
-    p.set_vehicle("test");
-    p.mutable_bounds()->mutable_max_m()->set_x(20);
-    p.mutable_bounds()->mutable_max_m()->set_y(20);
-    p.mutable_bounds()->mutable_max_m()->set_z(4);
-    p.set_resolution_m(0.2);
-    p.set_robot_radius_m(0.3);
-    p.mutable_limits()->set_max_speed_mps(2.0);
-    p.mutable_limits()->set_max_acceleration_mps2(2.0);
-    return p;
-  }
+  static v1::SessionParams Params() { return BaseParams(); }
 
   std::string NewSession() {
     auto info = client_->CreateSession(Params());
@@ -669,15 +672,9 @@ TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
 // Params of a 20 x 20 x 4 m session with raw points and an ESDF at 0.2 m,
 // robot radius 0.25 m, 2 m/s and 2 m/s^2.
 v1::SessionParams ForestParams(const std::string& vehicle) {
-  v1::SessionParams params;
+  v1::SessionParams params = BaseParams();
   params.set_vehicle(vehicle);
-  params.mutable_bounds()->mutable_max_m()->set_x(20);
-  params.mutable_bounds()->mutable_max_m()->set_y(20);
-  params.mutable_bounds()->mutable_max_m()->set_z(4);
-  params.set_resolution_m(0.2);
   params.set_robot_radius_m(0.25);
-  params.mutable_limits()->set_max_speed_mps(2.0);
-  params.mutable_limits()->set_max_acceleration_mps2(2.0);
   params.add_layers(v1::MAP_LAYER_RAW_POINTS);
   params.add_layers(v1::MAP_LAYER_ESDF);
   return params;
