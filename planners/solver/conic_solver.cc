@@ -363,29 +363,12 @@ int ConicSolver::Impl::Factor(const ConicOptions& o) {
 // Solves the unregularized system with the regularized factor, refining
 // against the true matrix.
 Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
-  const auto true_mul = [&](const Vec& v) {
-    Vec y = SymMul(kkt, v);
-    for (int j = 0; j < kkt_dim; ++j) y[j] -= eps_static * signs[j] * v[j];
-    return y;
-  };
-  Vec sol = rhs;
-  ldl.Solve(sol);
-  ++solves;
-  Vec r = rhs - true_mul(sol);
-  double r_norm = InfNorm(r);
-  const double target = o.refinement_tolerance * (1.0 + InfNorm(rhs));
-  for (int it = 0; it < max_rounds && r_norm > target; ++it) {
-    Vec dx = r;
-    ldl.Solve(dx);
-    ++solves;
-    const Vec sol_new = sol + dx;
-    const Vec r_new = rhs - true_mul(sol_new);
-    const double new_norm = InfNorm(r_new);
-    if (!(new_norm < r_norm)) break;  // stalled
-    sol = sol_new;
-    r = r_new;
-    r_norm = new_norm;
-  }
+  SparseLdl::RefineOptions refine;
+  refine.regularization = eps_static;
+  refine.max_rounds = max_rounds;
+  refine.tolerance = o.refinement_tolerance;
+  Vec sol;
+  solves += ldl.SolveRefined(rhs, refine, &sol);
   return sol;
 }
 

@@ -1,5 +1,8 @@
 #include "planners/solver/sparse_ldl.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include <Eigen/OrderingMethods>
 
 #include "absl/strings/str_format.h"
@@ -137,19 +140,83 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
   return regularized;
 }
 
+void SparseLdl::SolvePermuted(double* x) const {
+  for (int i = 0; i < n_; ++i) {
+    const double xi = x[i];
+    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) x[l_index_[q]] -= l_value_[q] * xi;
+  }
+  for (int i = 0; i < n_; ++i) x[i] *= d_inv_[i];
+  for (int i = n_ - 1; i >= 0; --i) {
+    double xi = x[i];
+    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) xi -= l_value_[q] * x[l_index_[q]];
+    x[i] = xi;
+  }
+}
+
 void SparseLdl::Solve(Eigen::VectorXd& b) const {
   for (int i = 0; i < n_; ++i) work_[new_index_[i]] = b[i];
-  for (int i = 0; i < n_; ++i) {
-    const double xi = work_[i];
-    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) work_[l_index_[q]] -= l_value_[q] * xi;
-  }
-  for (int i = 0; i < n_; ++i) work_[i] *= d_inv_[i];
-  for (int i = n_ - 1; i >= 0; --i) {
-    double xi = work_[i];
-    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) xi -= l_value_[q] * work_[l_index_[q]];
-    work_[i] = xi;
-  }
+  SolvePermuted(work_.data());
   for (int i = 0; i < n_; ++i) b[i] = work_[new_index_[i]];
+}
+
+double SparseLdl::Residual(const double* b, const double* x, double regularization,
+                           double* r) const {
+  // Symmetric product from the upper triangle: column j contributes
+  // A(i,j) x_j to row i and A(i,j) x_i to row j.
+  for (int i = 0; i < n_; ++i) r[i] = b[i] + regularization * permuted_sign_[i] * x[i];
+  for (int j = 0; j < n_; ++j) {
+    const double xj = x[j];
+    double acc = 0.0;
+    for (int p = a_ptr_[j]; p < a_ptr_[j + 1]; ++p) {
+      const int i = a_index_[p];
+      const double v = a_value_[p];
+      if (i == j) {
+        acc += v * xj;
+      } else {
+        acc += v * x[i];
+        r[i] -= v * xj;
+      }
+    }
+    r[j] -= acc;
+  }
+  double norm = 0.0;
+  for (int i = 0; i < n_; ++i) norm = std::max(norm, std::abs(r[i]));
+  return norm;
+}
+
+int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options,
+                            Eigen::VectorXd* x) const {
+  ref_b_.resize(n_);
+  ref_r_.resize(n_);
+  ref_dx_.resize(n_);
+  ref_x_.resize(n_);
+  double b_norm = 0.0;
+  for (int i = 0; i < n_; ++i) {
+    ref_b_[new_index_[i]] = b[i];
+    b_norm = std::max(b_norm, std::abs(b[i]));
+  }
+  double* xp = work_.data();
+  std::copy(ref_b_.data(), ref_b_.data() + n_, xp);
+  SolvePermuted(xp);
+  int solves = 1;
+  const double target = options.tolerance * (1.0 + b_norm);
+  double r_norm = options.max_rounds > 0 ? Residual(ref_b_.data(), xp, options.regularization, ref_r_.data())
+                                         : 0.0;
+  for (int round = 0; round < options.max_rounds && r_norm > target; ++round) {
+    std::copy(ref_r_.data(), ref_r_.data() + n_, ref_dx_.data());
+    SolvePermuted(ref_dx_.data());
+    ++solves;
+    for (int i = 0; i < n_; ++i) ref_x_[i] = xp[i] + ref_dx_[i];
+    // The new residual goes to ref_dx_ (no longer needed) until accepted.
+    const double new_norm = Residual(ref_b_.data(), ref_x_.data(), options.regularization, ref_dx_.data());
+    if (!(new_norm < r_norm)) break;  // stalled: keep the previous iterate
+    std::copy(ref_x_.data(), ref_x_.data() + n_, xp);
+    ref_r_.swap(ref_dx_);
+    r_norm = new_norm;
+  }
+  x->resize(n_);
+  for (int i = 0; i < n_; ++i) (*x)[i] = xp[new_index_[i]];
+  return solves;
 }
 
 }  // namespace aloft::solver

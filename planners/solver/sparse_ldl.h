@@ -36,6 +36,21 @@ class SparseLdl {
   // Solves (L D L^T) x = b in place, in the original (unpermuted) ordering.
   void Solve(Eigen::VectorXd& b) const;
 
+  // Solves M x = b for the matrix M = (values given to Factor) minus
+  // `regularization` * diag(signs): the factor is of a regularized matrix,
+  // and iterative refinement against M recovers the unregularized solution.
+  // Refinement stops when ||b - M x||_inf <= tolerance (1 + ||b||_inf),
+  // after `max_rounds`, or when a round does not reduce the residual (the
+  // round is discarded).
+  // Works in the permuted ordering throughout; returns the triangular
+  // solves made.
+  struct RefineOptions {
+    double regularization = 0.0;
+    int max_rounds = 0;
+    double tolerance = 0.0;
+  };
+  int SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options, Eigen::VectorXd* x) const;
+
   int size() const { return n_; }
   int factor_nonzeros() const { return static_cast<int>(l_index_.size()); }
 
@@ -55,7 +70,13 @@ class SparseLdl {
   std::vector<int> y_pattern_, elim_buffer_, next_in_col_;
   std::vector<char> y_mark_;
   std::vector<int> permuted_sign_;
-  mutable Eigen::VectorXd work_;
+  // Solve and refinement work space (permuted ordering).
+  mutable Eigen::VectorXd work_, ref_b_, ref_r_, ref_dx_, ref_x_;
+
+  void SolvePermuted(double* x) const;
+  // r = b - (A - regularization * diag(sign)) x, in the permuted ordering;
+  // returns ||r||_inf.
+  double Residual(const double* b, const double* x, double regularization, double* r) const;
 };
 
 }  // namespace aloft::solver

@@ -3,6 +3,7 @@
 #include <benchmark/benchmark.h>
 
 #include "../planners/solver/ipopt_oracle.h"
+#include "../planners/solver/random_problems.h"
 #include "../planners/solver/thesis_shapes.h"
 
 namespace aloft::solver {
@@ -23,6 +24,10 @@ ConicProblem TimeOptimal(int grid) {
 void Report(benchmark::State& state, const ConicSolution& s) {
   state.counters["iterations"] = s.summary.iterations;
   state.counters["solved"] = s.summary.status == ConicStatus::kSolved ? 1 : 0;
+  state.counters["kkt_rows"] = s.summary.kkt_dimension;
+  state.counters["solves"] = s.summary.triangular_solves;
+  state.counters["setup_ms"] = 1e3 * s.summary.setup_seconds;
+  state.counters["factor_ms"] = 1e3 * s.summary.factor_seconds;
 }
 
 // Bezier QP (eq. 4.13): 20 segments x 3 axes x order 6..10.
@@ -62,6 +67,44 @@ void BM_TimeOptimalIpopt(benchmark::State& state) {
 }
 BENCHMARK(BM_TimeOptimalConic)->Arg(30)->Arg(300)->Arg(1000)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_TimeOptimalIpopt)->Arg(30)->Arg(300)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// Robustness sweep (not a timing): 1000 random programs with known optima,
+// the tests' generator; every third has rows scaled over 10^+-3. Counters:
+// failures (neither solved nor solved at reduced accuracy, or the objective
+// off the known optimum by more than 1e-4), reduced-accuracy endings, mean
+// iterations and triangular solves per program.
+void BM_RobustnessSweep(benchmark::State& state) {
+  int failures = 0, inaccurate = 0;
+  long iterations = 0, solves = 0;
+  constexpr int kPrograms = 1000;
+  for (auto _ : state) {
+    Rng rng(4242);
+    failures = inaccurate = 0;
+    iterations = solves = 0;
+    for (int trial = 0; trial < kPrograms; ++trial) {
+      testing::RandomShape shape = testing::WellScaledShape(rng);
+      if (trial % 3 == 2) shape.scale = 3.0;
+      const testing::KnownProblem k = testing::RandomKnownProblem(rng, shape);
+      const auto sol = SolveConic(k.problem);
+      if (!sol.ok()) {
+        ++failures;
+        continue;
+      }
+      const ConicStatus status = sol->summary.status;
+      const bool answered = status == ConicStatus::kSolved || status == ConicStatus::kSolvedInaccurate;
+      const double err = std::abs(sol->summary.primal_objective - k.objective) / std::max(1.0, std::abs(k.objective));
+      failures += !answered || err > 1e-4;
+      inaccurate += status == ConicStatus::kSolvedInaccurate;
+      iterations += sol->summary.iterations;
+      solves += sol->summary.triangular_solves;
+    }
+  }
+  state.counters["failures"] = failures;
+  state.counters["inaccurate"] = inaccurate;
+  state.counters["mean_iterations"] = static_cast<double>(iterations) / kPrograms;
+  state.counters["mean_solves"] = static_cast<double>(solves) / kPrograms;
+}
+BENCHMARK(BM_RobustnessSweep)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 }  // namespace aloft::solver

@@ -14,6 +14,7 @@ namespace {
 using testing::KnownProblem;
 using testing::RandomKnownProblem;
 using testing::RandomShape;
+using testing::WellScaledShape;
 
 double RelErr(double a, double b) { return std::abs(a - b) / std::max(1.0, std::abs(b)); }
 
@@ -30,20 +31,6 @@ void ExpectOptimalityConditions(const ConicProblem& p, const ConicSolution& sol,
     row += c.dim;
   }
   EXPECT_LT(std::abs(sol.s.dot(sol.z)), tol * scale * 100);
-}
-
-RandomShape WellScaledShape(Rng& rng) {
-  RandomShape sh;
-  sh.n = static_cast<int>(rng.UniformInt(2, 30));
-  sh.equalities = static_cast<int>(rng.UniformInt(0, sh.n / 2));
-  sh.inequalities = static_cast<int>(rng.UniformInt(0, 20));
-  sh.soc_dims.clear();
-  const int cones = static_cast<int>(rng.UniformInt(0, 5));
-  for (int i = 0; i < cones; ++i) sh.soc_dims.push_back(static_cast<int>(rng.UniformInt(1, 10)));
-  if (sh.inequalities == 0 && sh.soc_dims.empty()) sh.inequalities = 1;
-  sh.p_rank = static_cast<int>(rng.UniformInt(0, sh.n));  // 0: LP / SOCP
-  sh.density = rng.Uniform(0.1, 0.9);
-  return sh;
 }
 
 // 200 random QPs, LPs, SOCPs and mixed programs with known optima, each also

@@ -111,4 +111,20 @@ inline KnownProblem RandomKnownProblem(Rng& rng, const RandomShape& shape) {
   return k;
 }
 
+// The random shape of the solver tests: n <= 30, up to 20 inequalities and
+// 5 cones of dimension <= 10, P of random rank (0: LP / SOCP).
+inline RandomShape WellScaledShape(Rng& rng) {
+  RandomShape sh;
+  sh.n = static_cast<int>(rng.UniformInt(2, 30));
+  sh.equalities = static_cast<int>(rng.UniformInt(0, sh.n / 2));
+  sh.inequalities = static_cast<int>(rng.UniformInt(0, 20));
+  sh.soc_dims.clear();
+  const int cones = static_cast<int>(rng.UniformInt(0, 5));
+  for (int i = 0; i < cones; ++i) sh.soc_dims.push_back(static_cast<int>(rng.UniformInt(1, 10)));
+  if (sh.inequalities == 0 && sh.soc_dims.empty()) sh.inequalities = 1;
+  sh.p_rank = static_cast<int>(rng.UniformInt(0, sh.n));  // 0: LP / SOCP
+  sh.density = rng.Uniform(0.1, 0.9);
+  return sh;
+}
+
 }  // namespace aloft::solver::testing
