@@ -28,13 +28,30 @@ CurveSample Sample(const PolynomialPiece& p, double s) {
   return {t * p.Evaluate(t * s, 1), t * t * p.Evaluate(t * s, 2)};
 }
 
-// Bernstein coefficients, over one cell [s0, s0 + ds] of piece p, of the
-// polynomials (in sigma in [0, 1]) that multiply a_k and b_k in the
-// acceleration and in the squared speed.
-struct CellBasis {
-  Eigen::MatrixXd accel_a, accel_b;            // 3 x (D+1): f' + 2 ds sigma f'', and f''
-  Eigen::MatrixXd speed2_b, speed2_a;          // 1 x (E+1): |f'|^2, and 2 ds sigma |f'|^2
-  Eigen::MatrixXd axis_speed2_b, axis_speed2_a;  // 3 x (E+1): the same per axis
+// Over one cell [s0, s0 + ds] of a piece, with sigma in [0, 1] and
+// b(s) = b_k + 2 a_k (s - s0), the acceleration is
+//   A(sigma) = f'(s) a_k + f''(s) b(s) = g_a(sigma) a_k + g_b(sigma) b_k,
+//   g_a = f' + 2 ds sigma f'',  g_b = f'',
+// and the squared speed |f'(s)|^2 b(s). The limits are certified over the
+// whole cell, not only at the grid points, by two bounds:
+//  - speed: |f'|^2 b <= M max(b_k, b_k+1), M the largest Bernstein
+//    coefficient of |f'|^2 on the cell (convex hull), since b is linear;
+//  - acceleration: A deviates from the chord between its end values by at
+//    most sigma (1 - sigma) / 2 max |A''| <= (alpha |a_k| + beta b_k) / 8
+//    (Green's function of the second derivative; b_k >= 0), with alpha and
+//    beta the largest Bernstein coefficients of |g_a''| and |g_b''|, so
+//    |A(0)|, |A(1)| <= a_max - (alpha |a_k| + beta b_k) / 8 bounds the cell.
+// The tightening is O(ds^2) of the curve's higher derivatives; the thesis
+// constrains the grid points only, and lets the limits be exceeded between
+// them.
+struct CellBounds {
+  Eigen::Matrix<double, 3, 2> a_ends, b_ends;  // g_a, g_b at sigma = 0 and 1
+  // Bounds on |g_a''|, |g_b''|: per axis, and of the Euclidean norm.
+  Vec3 alpha_axis = Vec3::Zero(), beta_axis = Vec3::Zero();
+  double alpha_norm = 0.0, beta_norm = 0.0;
+  // Bounds on |f'|^2 over the cell: per axis, and of the Euclidean norm.
+  Vec3 speed2_axis = Vec3::Zero();
+  double speed2_norm = 0.0;
 };
 
 // Coefficients in sigma of q(alpha + beta sigma).
@@ -49,64 +66,55 @@ Eigen::VectorXd Multiply(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
   return r;
 }
 
-// Rows of monomial coefficients (padded to a common degree) to Bernstein.
-// Coefficients below 1e-12 of their row's largest are rounding residue (near
-// a rest end f' ~ s^3) and would only add near-empty constraint rows: they
-// are set to zero.
-Eigen::MatrixXd Bernstein(const std::vector<Eigen::VectorXd>& rows) {
+// Second derivative in sigma of a polynomial given lowest order first.
+Eigen::VectorXd SecondDerivative(const Eigen::VectorXd& p) {
+  if (p.size() < 3) return Eigen::VectorXd::Zero(1);
+  Eigen::VectorXd r(p.size() - 2);
+  for (Eigen::Index i = 0; i + 2 < p.size(); ++i) r[i] = static_cast<double>((i + 2) * (i + 1)) * p[i + 2];
+  return r;
+}
+
+// Rows (monomial coefficients, one row per axis, padded to one degree) to
+// Bernstein control points: columns are points of a 3-D Bezier curve.
+Eigen::MatrixXd BernsteinRows(const std::vector<Eigen::VectorXd>& rows) {
   Eigen::Index n = 1;
   for (const auto& r : rows) n = std::max(n, r.size());
   Eigen::MatrixXd m = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rows.size()), n);
   for (std::size_t i = 0; i < rows.size(); ++i) m.row(static_cast<Eigen::Index>(i)).head(rows[i].size()) = rows[i].transpose();
-  Eigen::MatrixXd b = MonomialToBernstein(m);
-  for (Eigen::Index i = 0; i < b.rows(); ++i) {
-    const double scale = b.row(i).cwiseAbs().maxCoeff();
-    for (Eigen::Index j = 0; j < b.cols(); ++j) {
-      if (std::abs(b(i, j)) < 1e-12 * scale) b(i, j) = 0.0;
-    }
-  }
-  return b;
+  return MonomialToBernstein(m);
 }
 
-CellBasis CellBernstein(const PolynomialPiece& p, double s0, double ds) {
+double Sum(const Eigen::VectorXd& p) { return p.sum(); }  // value at sigma = 1
+
+CellBounds CellBernstein(const PolynomialPiece& p, double s0, double ds) {
   const double T = p.duration_s;
   const CoeffMatrix d1 = p.DerivativeCoeffs(1), d2 = p.DerivativeCoeffs(2);
-  std::vector<Eigen::VectorXd> ga, gb, speed_axis_b, speed_axis_a;
-  Eigen::VectorXd speed_b = Eigen::VectorXd::Zero(1);
+  std::vector<Eigen::VectorXd> ga2, gb2, speed2;
+  CellBounds c;
   const Eigen::Vector2d sigma_times(0.0, 2.0 * ds);  // 2 ds sigma
   for (int axis = 0; axis < 3; ++axis) {
     // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma.
     const Eigen::VectorXd f1 = T * ComposeLinear(d1.row(axis).transpose(), T * s0, T * ds);
     const Eigen::VectorXd f2 = T * T * ComposeLinear(d2.row(axis).transpose(), T * s0, T * ds);
-    Eigen::VectorXd a_coeff = Multiply(f2, sigma_times);
-    a_coeff.head(f1.size()) += f1;
-    ga.push_back(a_coeff);
-    gb.push_back(f2);
-    const Eigen::VectorXd sq = Multiply(f1, f1);
-    speed_axis_b.push_back(sq);
-    speed_axis_a.push_back(Multiply(sq, sigma_times));
-    if (speed_b.size() < sq.size()) {
-      Eigen::VectorXd grown = Eigen::VectorXd::Zero(sq.size());
-      grown.head(speed_b.size()) = speed_b;
-      speed_b = grown;
-    }
-    speed_b.head(sq.size()) += sq;
+    Eigen::VectorXd ga = Multiply(f2, sigma_times);
+    ga.head(f1.size()) += f1;
+    c.a_ends(axis, 0) = ga[0];
+    c.a_ends(axis, 1) = Sum(ga);
+    c.b_ends(axis, 0) = f2[0];
+    c.b_ends(axis, 1) = Sum(f2);
+    ga2.push_back(SecondDerivative(ga));
+    gb2.push_back(SecondDerivative(f2));
+    speed2.push_back(Multiply(f1, f1));
   }
-  CellBasis c;
-  std::vector<Eigen::VectorXd> accel_rows = ga;  // one common degree for both factors
-  accel_rows.insert(accel_rows.end(), gb.begin(), gb.end());
-  const Eigen::MatrixXd both = Bernstein(accel_rows);
-  c.accel_a = both.topRows(3);
-  c.accel_b = both.bottomRows(3);
-  std::vector<Eigen::VectorXd> speed_rows = {speed_b, Multiply(speed_b, sigma_times)};
-  const Eigen::MatrixXd sp = Bernstein(speed_rows);
-  c.speed2_b = sp.row(0);
-  c.speed2_a = sp.row(1);
-  std::vector<Eigen::VectorXd> axis_rows = speed_axis_b;
-  axis_rows.insert(axis_rows.end(), speed_axis_a.begin(), speed_axis_a.end());
-  const Eigen::MatrixXd ax = Bernstein(axis_rows);
-  c.axis_speed2_b = ax.topRows(3);
-  c.axis_speed2_a = ax.bottomRows(3);
+  const Eigen::MatrixXd a2 = BernsteinRows(ga2), b2 = BernsteinRows(gb2), v2 = BernsteinRows(speed2);
+  for (int axis = 0; axis < 3; ++axis) {
+    c.alpha_axis[axis] = a2.row(axis).cwiseAbs().maxCoeff();
+    c.beta_axis[axis] = b2.row(axis).cwiseAbs().maxCoeff();
+    c.speed2_axis[axis] = v2.row(axis).maxCoeff();
+  }
+  c.alpha_norm = a2.colwise().norm().maxCoeff();
+  c.beta_norm = b2.colwise().norm().maxCoeff();
+  c.speed2_norm = v2.colwise().sum().maxCoeff();
   return c;
 }
 
@@ -205,17 +213,6 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     v.c = pb.AddVariables(K + 1);
     v.d = pb.AddVariables(K);
   }
-  const auto add_accel_limit = [&](const std::vector<Affine>& acc) {
-    if (norm) {
-      pb.AddSecondOrderCone({Affine::Constant(amax), acc[0], acc[1], acc[2]});
-    } else {
-      for (const Affine& e : acc) {
-        if (e.terms.empty()) continue;
-        pb.AddLessEqual(e + Affine::Constant(-amax));
-        pb.AddLessEqual(-e + Affine::Constant(-amax));
-      }
-    }
-  };
   std::vector<std::vector<Affine>> mid_accel;  // representative acceleration per cell, in order
   for (int i = 0; i < m; ++i) {
     const PieceVars& v = vars[i];
@@ -224,35 +221,40 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       pb.AddEquality(Affine::Variable(v.b + k + 1).Add(v.b + k, -1).Add(v.a + k, -2 * ds));    // eq. 6.27
       pb.AddRotatedCone({Affine::Variable(v.d + k), Affine::Variable(v.c + k).Add(v.c + k + 1, 1),
                          Affine::Constant(std::sqrt(2.0))});                                    // eq. 6.34
-      // Acceleration (eq. 6.45) and speed (eq. 6.42) over the whole cell,
-      // certified: with sigma in [0, 1] and b(s) = b_k + 2 a_k (s - s_k),
-      //   acceleration = sum_j B_j(sigma) (Ga_j a_k + Gb_j b_k),
-      //   |f'|^2 b     = sum_j B_j(sigma) (Hb_j b_k + Ha_j a_k),
-      // with fixed Bernstein coefficients. Bounding every control point bounds
-      // the cell (convex hull), so the limits hold between grid points too.
+      // Acceleration (eq. 6.45) and speed (eq. 6.42) certified over the
+      // whole cell (see CellBounds): both ends of the cell within the
+      // tightened limit, |a_k| <= u_k.
       const double s0 = k * ds;
-      const CellBasis basis = CellBernstein(pieces[i], s0, ds);
-      for (Eigen::Index j = 0; j < basis.accel_a.cols(); ++j) {
-        // Equal neighbouring control points (low-degree curves) add nothing.
-        if (j > 0 && basis.accel_a.col(j).isApprox(basis.accel_a.col(j - 1), 1e-14) &&
-            basis.accel_b.col(j).isApprox(basis.accel_b.col(j - 1), 1e-14)) {
-          continue;
-        }
+      const CellBounds cell = CellBernstein(pieces[i], s0, ds);
+      const int u = pb.AddVariable();
+      pb.AddLessEqual(Affine::Variable(v.a + k).Add(u, -1));
+      pb.AddLessEqual(Affine::Variable(v.a + k, -1).Add(u, -1));
+      for (int end = 0; end < 2; ++end) {
         std::vector<Affine> acc(3);
         for (int axis = 0; axis < 3; ++axis) {
-          if (basis.accel_a(axis, j) != 0) acc[axis].Add(v.a + k, basis.accel_a(axis, j));
-          if (basis.accel_b(axis, j) != 0) acc[axis].Add(v.b + k, basis.accel_b(axis, j));
+          if (cell.a_ends(axis, end) != 0) acc[axis].Add(v.a + k, cell.a_ends(axis, end));
+          if (cell.b_ends(axis, end) != 0) acc[axis].Add(v.b + k, cell.b_ends(axis, end));
         }
-        add_accel_limit(acc);
+        if (norm) {
+          // a_max - (alpha u + beta b_k) / 8 >= |A(end)|.
+          Affine head = Affine::Constant(amax);
+          if (cell.alpha_norm > 0) head.Add(u, -cell.alpha_norm / 8);
+          if (cell.beta_norm > 0) head.Add(v.b + k, -cell.beta_norm / 8);
+          pb.AddSecondOrderCone({head, acc[0], acc[1], acc[2]});
+        } else {
+          for (int axis = 0; axis < 3; ++axis) {
+            Affine slack;
+            if (cell.alpha_axis[axis] > 0) slack.Add(u, cell.alpha_axis[axis] / 8);
+            if (cell.beta_axis[axis] > 0) slack.Add(v.b + k, cell.beta_axis[axis] / 8);
+            pb.AddLessEqual(acc[axis] + slack + Affine::Constant(-amax));
+            pb.AddLessEqual(-acc[axis] + slack + Affine::Constant(-amax));
+          }
+        }
       }
-      for (int row = 0; row < (norm ? 1 : 3); ++row) {
-        const Eigen::MatrixXd& hb = norm ? basis.speed2_b : basis.axis_speed2_b;
-        const Eigen::MatrixXd& ha = norm ? basis.speed2_a : basis.axis_speed2_a;
-        for (Eigen::Index j = 0; j < hb.cols(); ++j) {
-          if (hb(row, j) == 0 && ha(row, j) == 0) continue;
-          if (j > 0 && hb(row, j) == hb(row, j - 1) && ha(row, j) == ha(row, j - 1)) continue;
-          pb.AddLessEqual(Affine{{{v.b + k, hb(row, j)}, {v.a + k, ha(row, j)}}, -vmax * vmax});
-        }
+      const double speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();
+      if (speed2 > 0) {
+        pb.AddLessEqual(Affine::Variable(v.b + k, speed2).Plus(-vmax * vmax));
+        pb.AddLessEqual(Affine::Variable(v.b + k, speed2).Add(v.a + k, 2 * ds * speed2).Plus(-vmax * vmax));
       }
       mid_accel.push_back(Acceleration(Sample(pieces[i], s0 + 0.5 * ds), v.a + k, v.b + k, v.b + k + 1, 0.5, 0.5));
     }

@@ -89,6 +89,7 @@ struct ConicSolver::Impl {
   mutable int solves = 0;  // triangular solves in this Solve()
   double static_base = 1e-8;
   double eps_static = 1e-8;  // in effect for the current factorization
+  Vec static_shift;          // eps_static * sign per KKT row
 
   // Scratch for per-cone work (sized to the largest cone), so that the
   // iteration allocates nothing per cone.
@@ -353,7 +354,11 @@ void ConicSolver::Impl::FillKkt(bool initial) {
   double max_diag = 0.0;
   for (int j = 0; j < kkt_dim; ++j) max_diag = std::max(max_diag, std::abs(v[diag_pos[j]]));
   eps_static = static_base + kProportionalRegularization * max_diag;
-  for (int j = 0; j < kkt_dim; ++j) v[diag_pos[j]] += eps_static * signs[j];
+  static_shift.setZero(kkt_dim);
+  for (int j = 0; j < kkt_dim; ++j) {
+    static_shift[j] = eps_static * signs[j];
+    v[diag_pos[j]] += static_shift[j];
+  }
 }
 
 int ConicSolver::Impl::Factor(const ConicOptions& o) {
@@ -364,7 +369,7 @@ int ConicSolver::Impl::Factor(const ConicOptions& o) {
 // against the true matrix.
 Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
   SparseLdl::RefineOptions refine;
-  refine.regularization = eps_static;
+  refine.regularization = &static_shift;
   refine.max_rounds = max_rounds;
   refine.tolerance = o.refinement_tolerance;
   Vec sol;
@@ -549,6 +554,11 @@ ConicSolution ConicSolver::Solve() {
     I.kappa = 1.0;
   }
 
+  if (o.verbose && n > 0 && m > 0) {
+    std::fprintf(stderr, "scaled |q| %.1e |b| %.1e, D in [%.1e, %.1e], E in [%.1e, %.1e], c %.1e, start mu %.1e\n",
+                 InfNorm(I.q), InfNorm(I.b), I.D.minCoeff(), I.D.maxCoeff(), I.E.minCoeff(), I.E.maxCoeff(), I.c,
+                 (I.s.dot(I.z) + 1.0) / (I.degree + 1));
+  }
   struct Best {
     double merit = std::numeric_limits<double>::infinity();
     Vec x, s, z;

@@ -55,6 +55,7 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   // Elimination tree and column counts of L.
   parent_.assign(n_, -1);
   l_count_.assign(n_, 0);
+  row_ptr_.assign(n_ + 1, 0);
   std::vector<int> visited(n_, -1);
   for (int j = 0; j < n_; ++j) {
     visited[j] = j;
@@ -63,15 +64,40 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
       while (visited[i] != j) {
         if (parent_[i] == -1) parent_[i] = j;
         ++l_count_[i];
+        ++row_ptr_[j + 1];  // L(j, i) != 0
         visited[i] = j;
         i = parent_[i];
       }
     }
   }
   l_ptr_.assign(n_ + 1, 0);
-  for (int j = 0; j < n_; ++j) l_ptr_[j + 1] = l_ptr_[j] + l_count_[j];
+  for (int j = 0; j < n_; ++j) {
+    l_ptr_[j + 1] = l_ptr_[j] + l_count_[j];
+    row_ptr_[j + 1] += row_ptr_[j];
+  }
   l_index_.assign(static_cast<std::size_t>(l_ptr_[n_]), 0);
   l_value_.assign(l_index_.size(), 0.0);
+  row_index_.assign(l_index_.size(), 0);
+  row_value_.assign(l_index_.size(), 0.0);
+
+  // The strict upper triangle and the diagonal apart, for the residuals.
+  off_ptr_.assign(n_ + 1, 0);
+  off_index_.clear();
+  off_source_.clear();
+  diag_source_.assign(n_, 0);
+  for (int j = 0; j < n_; ++j) {
+    for (int k = a_ptr_[j]; k < a_ptr_[j + 1]; ++k) {
+      if (a_index_[k] == j) {
+        diag_source_[j] = a_source_[k];
+      } else {
+        off_index_.push_back(a_index_[k]);
+        off_source_.push_back(a_source_[k]);
+      }
+    }
+    off_ptr_[j + 1] = static_cast<int>(off_index_.size());
+  }
+  off_value_.assign(off_index_.size(), 0.0);
+  a_diag_.assign(n_, 0.0);
   d_.assign(n_, 0.0);
   d_inv_.assign(n_, 0.0);
   a_value_.assign(a_index_.size(), 0.0);
@@ -88,6 +114,8 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
 int SparseLdl::Factor(const double* values, const std::vector<int>& signs, double epsilon,
                       double delta) {
   for (std::size_t k = 0; k < a_source_.size(); ++k) a_value_[k] = values[a_source_[k]];
+  for (std::size_t k = 0; k < off_source_.size(); ++k) off_value_[k] = values[off_source_[k]];
+  for (int i = 0; i < n_; ++i) a_diag_[i] = values[diag_source_[i]];
   for (int i = 0; i < n_; ++i) permuted_sign_[new_index_[i]] = signs[i] >= 0 ? 1 : -1;
   int regularized = 0;
   for (int j = 0; j < n_; ++j) next_in_col_[j] = l_ptr_[j];
@@ -113,6 +141,7 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
       }
       while (chain > 0) y_pattern_[nnz_y++] = elim_buffer_[--chain];
     }
+    int row_pos = row_ptr_[k];
     for (int t = nnz_y - 1; t >= 0; --t) {
       const int c = y_pattern_[t];
       const double yc = y_[c];
@@ -123,6 +152,8 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
       const double l_kc = yc * d_inv_[c];
       l_index_[end] = k;
       l_value_[end] = l_kc;
+      row_index_[row_pos] = c;
+      row_value_[row_pos++] = l_kc;
       diag -= yc * l_kc;
       ++next_in_col_[c];
       y_[c] = 0.0;
@@ -141,13 +172,15 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
 }
 
 void SparseLdl::SolvePermuted(double* x) const {
+  // L y = b row by row (gather form: no stores in the inner loop), then
+  // L^T x = D^-1 y column by column, with the diagonal folded in.
   for (int i = 0; i < n_; ++i) {
-    const double xi = x[i];
-    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) x[l_index_[q]] -= l_value_[q] * xi;
+    double yi = x[i];
+    for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) yi -= row_value_[q] * x[row_index_[q]];
+    x[i] = yi;
   }
-  for (int i = 0; i < n_; ++i) x[i] *= d_inv_[i];
   for (int i = n_ - 1; i >= 0; --i) {
-    double xi = x[i];
+    double xi = x[i] * d_inv_[i];
     for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) xi -= l_value_[q] * x[l_index_[q]];
     x[i] = xi;
   }
@@ -159,23 +192,19 @@ void SparseLdl::Solve(Eigen::VectorXd& b) const {
   for (int i = 0; i < n_; ++i) b[i] = work_[new_index_[i]];
 }
 
-double SparseLdl::Residual(const double* b, const double* x, double regularization,
+double SparseLdl::Residual(const double* b, const double* x, const double* shift,
                            double* r) const {
-  // Symmetric product from the upper triangle: column j contributes
-  // A(i,j) x_j to row i and A(i,j) x_i to row j.
-  for (int i = 0; i < n_; ++i) r[i] = b[i] + regularization * permuted_sign_[i] * x[i];
+  // Symmetric product from the strict upper triangle: entry (i, j), i < j,
+  // contributes A(i,j) x_j to row i and A(i,j) x_i to row j.
+  for (int i = 0; i < n_; ++i) r[i] = b[i] - (a_diag_[i] - shift[i]) * x[i];
   for (int j = 0; j < n_; ++j) {
     const double xj = x[j];
     double acc = 0.0;
-    for (int p = a_ptr_[j]; p < a_ptr_[j + 1]; ++p) {
-      const int i = a_index_[p];
-      const double v = a_value_[p];
-      if (i == j) {
-        acc += v * xj;
-      } else {
-        acc += v * x[i];
-        r[i] -= v * xj;
-      }
+    for (int p = off_ptr_[j]; p < off_ptr_[j + 1]; ++p) {
+      const int i = off_index_[p];
+      const double v = off_value_[p];
+      acc += v * x[i];
+      r[i] -= v * xj;
     }
     r[j] -= acc;
   }
@@ -190,6 +219,10 @@ int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& optio
   ref_r_.resize(n_);
   ref_dx_.resize(n_);
   ref_x_.resize(n_);
+  ref_shift_.setZero(n_);
+  if (options.regularization != nullptr) {
+    for (int i = 0; i < n_; ++i) ref_shift_[new_index_[i]] = (*options.regularization)[i];
+  }
   double b_norm = 0.0;
   for (int i = 0; i < n_; ++i) {
     ref_b_[new_index_[i]] = b[i];
@@ -200,7 +233,7 @@ int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& optio
   SolvePermuted(xp);
   int solves = 1;
   const double target = options.tolerance * (1.0 + b_norm);
-  double r_norm = options.max_rounds > 0 ? Residual(ref_b_.data(), xp, options.regularization, ref_r_.data())
+  double r_norm = options.max_rounds > 0 ? Residual(ref_b_.data(), xp, ref_shift_.data(), ref_r_.data())
                                          : 0.0;
   for (int round = 0; round < options.max_rounds && r_norm > target; ++round) {
     std::copy(ref_r_.data(), ref_r_.data() + n_, ref_dx_.data());
@@ -208,7 +241,7 @@ int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& optio
     ++solves;
     for (int i = 0; i < n_; ++i) ref_x_[i] = xp[i] + ref_dx_[i];
     // The new residual goes to ref_dx_ (no longer needed) until accepted.
-    const double new_norm = Residual(ref_b_.data(), ref_x_.data(), options.regularization, ref_dx_.data());
+    const double new_norm = Residual(ref_b_.data(), ref_x_.data(), ref_shift_.data(), ref_dx_.data());
     if (!(new_norm < r_norm)) break;  // stalled: keep the previous iterate
     std::copy(ref_x_.data(), ref_x_.data() + n_, xp);
     ref_r_.swap(ref_dx_);

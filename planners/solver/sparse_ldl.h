@@ -37,15 +37,16 @@ class SparseLdl {
   void Solve(Eigen::VectorXd& b) const;
 
   // Solves M x = b for the matrix M = (values given to Factor) minus
-  // `regularization` * diag(signs): the factor is of a regularized matrix,
-  // and iterative refinement against M recovers the unregularized solution.
+  // diag(regularization) (original ordering): the factor is of a
+  // regularized matrix, and iterative refinement against M recovers the
+  // unregularized solution.
   // Refinement stops when ||b - M x||_inf <= tolerance (1 + ||b||_inf),
   // after `max_rounds`, or when a round does not reduce the residual (the
   // round is discarded).
   // Works in the permuted ordering throughout; returns the triangular
   // solves made.
   struct RefineOptions {
-    double regularization = 0.0;
+    const Eigen::VectorXd* regularization = nullptr;  // none when null
     int max_rounds = 0;
     double tolerance = 0.0;
   };
@@ -65,18 +66,24 @@ class SparseLdl {
   std::vector<int> parent_, l_count_, l_ptr_;
   std::vector<int> l_index_;
   std::vector<double> l_value_, d_, d_inv_;
+  // L again by rows (for the forward solve in gather form).
+  std::vector<int> row_ptr_, row_index_;
+  std::vector<double> row_value_;
+  // Permuted strict upper triangle and diagonal, for the residuals.
+  std::vector<int> off_ptr_, off_index_, off_source_, diag_source_;
+  std::vector<double> off_value_, a_diag_;
   // Work space for Factor (mutable state of one factorization).
   std::vector<double> a_value_, y_;
   std::vector<int> y_pattern_, elim_buffer_, next_in_col_;
   std::vector<char> y_mark_;
   std::vector<int> permuted_sign_;
   // Solve and refinement work space (permuted ordering).
-  mutable Eigen::VectorXd work_, ref_b_, ref_r_, ref_dx_, ref_x_;
+  mutable Eigen::VectorXd work_, ref_b_, ref_r_, ref_dx_, ref_x_, ref_shift_;
 
   void SolvePermuted(double* x) const;
-  // r = b - (A - regularization * diag(sign)) x, in the permuted ordering;
-  // returns ||r||_inf.
-  double Residual(const double* b, const double* x, double regularization, double* r) const;
+  // r = b - (A - diag(shift)) x, all in the permuted ordering; returns
+  // ||r||_inf.
+  double Residual(const double* b, const double* x, const double* shift, double* r) const;
 };
 
 }  // namespace aloft::solver

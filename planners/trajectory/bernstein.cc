@@ -9,13 +9,11 @@ namespace aloft {
 double Binomial(int n, int k) {
   if (k < 0 || k > n || n < 0) return 0.0;
   k = std::min(k, n - k);
-  // One row of Pascal's triangle up to column k.
-  std::vector<double> row(static_cast<std::size_t>(k) + 1, 0.0);
-  row[0] = 1.0;
-  for (int i = 1; i <= n; ++i) {
-    for (int j = std::min(i, k); j >= 1; --j) row[j] += row[j - 1];
-  }
-  return row[k];
+  // r_i = C(n - k + i, i) is an integer at every step, so the product stays
+  // exact while it is below 2^53 (every n this project uses).
+  double r = 1.0;
+  for (int i = 1; i <= k; ++i) r = r * (n - k + i) / i;
+  return r;
 }
 
 Eigen::MatrixXd MonomialToBernstein(const Eigen::MatrixXd& monomial) {

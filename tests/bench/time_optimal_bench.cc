@@ -5,6 +5,8 @@
 // planner's feasible heuristic timing (2 m/s, 2 m/s^2).
 #include <cstdio>
 
+#include <cstdlib>
+
 #include <benchmark/benchmark.h>
 
 #include "planners/common/rng.h"
@@ -39,6 +41,7 @@ TimeOptimalOptions Options(int k, TimeOptimalOptions::LimitKind kind) {
   o.limits = {2, 2, 0};
   o.cells_per_piece = k;
   o.limit_kind = kind;
+  o.solver.verbose = std::getenv("VERBOSE") != nullptr;
   return o;
 }
 
@@ -52,6 +55,9 @@ void BM_TimeOptimal(benchmark::State& state) {
   state.counters["iterations"] = r.solver.iterations;
   state.counters["optimal_s"] = r.total_time_s;
   state.counters["heuristic_s"] = curve.Duration();
+  state.counters["kkt_rows"] = r.solver.kkt_dimension;
+  state.counters["solves"] = r.solver.triangular_solves;
+  state.counters["setup_ms"] = 1e3 * r.solver.setup_seconds;
 }
 BENCHMARK(BM_TimeOptimal)->ArgsProduct({{10, 30, 50, 80}, {0, 1}})->Unit(benchmark::kMillisecond);
 
