@@ -6,7 +6,10 @@
 // the SOCP of eq. 6.25-6.51: c_k <= sqrt(b_k) (eq. 6.36), d_k >= 1 /
 // (c_k + c_k+1) (eq. 6.34), t >= |a|^2 / 2 (eq. 6.39), linear speed limits on
 // b (eq. 6.42) and acceleration limits f' a + f'' b (eq. 6.45), per axis or
-// as Euclidean norms (one cone each).
+// as Euclidean norms (one cone each). Unlike the thesis, which constrains the
+// grid points only, the limits hold over every cell: both cell ends are
+// constrained, tightened by a bound on the deviation inside the cell
+// (CellBounds in the .cc).
 //
 // The result is exact in the universal form: inside a cell s(t) is quadratic,
 // so p_i(T_i s(t)) is a polynomial of twice the degree.
