@@ -1,5 +1,6 @@
 #include "planners/optimize/bezier_corridor.h"
 
+#include <array>
 #include <cmath>
 #include <variant>
 
@@ -71,10 +72,12 @@ double StateDerivative(const State& s, int l, int axis) {
   }
 }
 
-}  // namespace
+// Which hodograph control points get their limit rows / cones: per
+// segment, derivative l (1..3) and point i; null: all of them.
+using LimitMask = std::vector<std::array<std::vector<char>, 4>>;
 
-absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCorridorProblem& p,
-                                                                  const BezierCorridorOptions& o) {
+absl::StatusOr<solver::ProblemBuilder> BuildProgram(const BezierCorridorProblem& p, const BezierCorridorOptions& o,
+                                                    const LimitMask* mask) {
   const int k = o.minimize_derivative;
   const int segments = static_cast<int>(p.regions.size());
   if (segments == 0) return absl::InvalidArgumentError("the corridor has no regions");
@@ -194,6 +197,9 @@ absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCo
     for (int l = 1; l <= 3 && l <= n; ++l) {
       if (!(limit[l] > 0.0)) continue;
       for (int i = 0; i + l <= n; ++i) {
+        if (mask != nullptr && !(*mask)[static_cast<std::size_t>(s)][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)]) {
+          continue;
+        }
         std::vector<Affine> cone = {Affine::Constant(limit[l])};
         for (int a = 0; a < 3; ++a) {
           const Affine h = HodographPoint(lay, s, a, l, i, T);
@@ -210,11 +216,68 @@ absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCo
   return b;
 }
 
-absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorProblem& problem,
-                                                         const BezierCorridorOptions& options) {
-  ALOFT_ASSIGN_OR_RETURN(const solver::ProblemBuilder builder, BuildBezierCorridorProgram(problem, options));
-  ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
-  ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
+}  // namespace
+
+absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCorridorProblem& p,
+                                                                  const BezierCorridorOptions& o) {
+  return BuildProgram(p, o, nullptr);
+}
+
+namespace {
+
+std::vector<BezierPiece> Pieces(const BezierCorridorProblem& problem, const BezierCorridorOptions& options,
+                                const Eigen::VectorXd& x) {
+  std::vector<BezierPiece> pieces;
+  int offset = 0;  // the layout of BuildProgram
+  for (std::size_t s = 0; s < problem.regions.size(); ++s) {
+    const int n = problem.orders.empty() ? options.order : problem.orders[s];
+    BezierPiece piece;
+    piece.duration_s = problem.durations_s[s];
+    piece.control_points_m.resize(3, n + 1);
+    for (int a = 0; a < 3; ++a) {
+      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = x(offset + a * (n + 1) + i);
+    }
+    offset += 3 * (n + 1);
+    pieces.push_back(std::move(piece));
+  }
+  return pieces;
+}
+
+// Marks the hodograph control points of `pieces` at or above `fraction` of
+// their limit (per axis and / or as a norm, as the options limit them) that
+// the mask does not hold yet; returns how many it added and, in `violated`,
+// whether any exceeds the limit itself (beyond `tolerance`, relative).
+int MarkNearLimits(const std::vector<BezierPiece>& pieces, const BezierCorridorOptions& o, double fraction,
+                   double tolerance, LimitMask* mask, bool* violated) {
+  const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
+  int added = 0;
+  *violated = false;
+  for (std::size_t s = 0; s < pieces.size(); ++s) {
+    const Eigen::MatrixXd& c = pieces[s].control_points_m;
+    const int n = static_cast<int>(c.cols()) - 1;
+    const double T = pieces[s].duration_s;
+    Eigen::MatrixXd h = c;  // l-th hodograph: n!/(n-l)!/T^l times the l-th differences
+    for (int l = 1; l <= 3 && l <= n; ++l) {
+      const Eigen::MatrixXd next = (h.rightCols(h.cols() - 1) - h.leftCols(h.cols() - 1)) * ((n - l + 1) / T);
+      h = next;
+      if (!(limit[l] > 0.0)) continue;
+      for (int i = 0; i + l <= n; ++i) {
+        double size = 0.0;
+        if (o.per_axis_limits) size = h.col(i).cwiseAbs().maxCoeff();
+        if (o.norm_limits) size = std::max(size, h.col(i).norm());
+        if (size > limit[l] * (1.0 + tolerance)) *violated = true;
+        char& held = (*mask)[s][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)];
+        if (!held && size >= fraction * limit[l]) {
+          held = 1;
+          ++added;
+        }
+      }
+    }
+  }
+  return added;
+}
+
+BezierCorridorResult FromSolution(const solver::ConicSolution& solution) {
   BezierCorridorResult result;
   result.summary = solution.summary;
   switch (solution.summary.status) {
@@ -227,26 +290,74 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
       result.reason =
           "no Bezier curve of this order stays in the corridor within the limits for the allocated times "
           "(the solver certified infeasibility)";
-      return result;
+      break;
     default:
       result.status = BezierCorridorStatus::kSolverFailed;
       result.reason = absl::StrFormat("the conic solver stopped: %s", solution.summary.BriefReport());
-      return result;
+      break;
   }
-  int offset = 0;  // the layout of BuildBezierCorridorProgram
+  return result;
+}
+
+}  // namespace
+
+absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorProblem& problem,
+                                                         const BezierCorridorOptions& options) {
+  const bool limited = options.per_axis_limits || options.norm_limits;
+  if (!options.lazy_limits || !limited) {
+    ALOFT_ASSIGN_OR_RETURN(const solver::ProblemBuilder builder, BuildProgram(problem, options, nullptr));
+    ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
+    ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
+    BezierCorridorResult result = FromSolution(solution);
+    result.limit_rounds = 1;
+    if (result.status != BezierCorridorStatus::kSolved) return result;
+    result.pieces = Pieces(problem, options, solution.x);
+    result.objective = solution.summary.primal_objective;
+    return result;
+  }
+  // Constraint generation: the limits are mostly inactive (the allocated
+  // times are seldom tight), so the program starts without them and gains
+  // the hodograph points that reach or exceed kNearLimit of their limit,
+  // until the solution holds every limit. A relaxation's optimum that is
+  // feasible for the full program is optimal for it, so the answer is the
+  // same; an infeasible relaxation proves the full program infeasible.
+  // The last round holds every limit, so the rounds always end.
+  constexpr double kNearLimit = 0.9;
+  LimitMask mask(problem.regions.size());
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
     const int n = problem.orders.empty() ? options.order : problem.orders[s];
-    BezierPiece piece;
-    piece.duration_s = problem.durations_s[s];
-    piece.control_points_m.resize(3, n + 1);
-    for (int a = 0; a < 3; ++a) {
-      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = solution.x(offset + a * (n + 1) + i);
-    }
-    offset += 3 * (n + 1);
-    result.pieces.push_back(std::move(piece));
+    for (int l = 1; l <= 3; ++l) mask[s][static_cast<std::size_t>(l)].assign(static_cast<std::size_t>(std::max(0, n - l + 1)), 0);
   }
-  result.objective = solution.summary.primal_objective;
-  return result;
+  BezierCorridorResult result;
+  int iterations = 0;
+  double solve_s = 0.0, setup_s = 0.0;
+  for (int round = 1;; ++round) {
+    const bool last = round >= options.max_limit_rounds;
+    ALOFT_ASSIGN_OR_RETURN(const solver::ProblemBuilder builder,
+                           BuildProgram(problem, options, last ? nullptr : &mask));
+    ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
+    ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
+    iterations += solution.summary.iterations;
+    solve_s += solution.summary.solve_seconds;
+    setup_s += solution.summary.setup_seconds;
+    result = FromSolution(solution);
+    result.limit_rounds = round;
+    result.summary.iterations = iterations;
+    result.summary.solve_seconds = solve_s;
+    result.summary.setup_seconds = setup_s;
+    if (result.status != BezierCorridorStatus::kSolved) return result;
+    std::vector<BezierPiece> pieces = Pieces(problem, options, solution.x);
+    bool violated = false;
+    // The solver meets the rows it holds to its tolerance; a point it does
+    // not hold must be within the limit to the same relative tolerance.
+    const double tolerance = options.solver.eps_rel + options.solver.eps_abs;
+    MarkNearLimits(pieces, options, kNearLimit, tolerance, &mask, &violated);
+    if (last || !violated) {
+      result.pieces = std::move(pieces);
+      result.objective = solution.summary.primal_objective;
+      return result;
+    }
+  }
 }
 
 }  // namespace aloft

@@ -47,6 +47,13 @@ struct BezierCorridorOptions {
   // every hodograph control point, a second-order cone each (what a user
   // means by "max speed"; exact for the curve by the convex hull property).
   bool norm_limits = false;
+  // Constraint generation for the limits: solve without them, add the
+  // hodograph points that come near or over their limit, solve again, up
+  // to max_limit_rounds (the last holds every limit). The answer is the
+  // full program's optimum; most corridors need one or two rounds of a
+  // program much smaller than the full one.
+  bool lazy_limits = true;
+  int max_limit_rounds = 4;
   solver::ConicOptions solver;
 };
 
@@ -57,7 +64,10 @@ struct BezierCorridorResult {
   std::string reason;
   std::vector<BezierPiece> pieces;
   double objective = 0.0;  // sum over axes and segments of int (d^k p)^2 dt
+  // The last solve's summary, with iterations and solve_seconds summed over
+  // the limit rounds.
   solver::ConicSummary summary;
+  int limit_rounds = 0;  // programs solved (lazy_limits)
 };
 
 // The conic program, for inspection (tests check its KKT conditions).

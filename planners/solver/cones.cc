@@ -200,7 +200,10 @@ double MaxStep(const Cone& c, const Eigen::Ref<const Eigen::VectorXd>& u,
       const double cc = std::max(JNorm2(u), 0.0);
       const double disc = b * b - a * cc;
       double root = kInf;
-      if (std::abs(a) < 1e-14 * std::max(1.0, d.squaredNorm())) {
+      // A direction on the cone's boundary (A = 0 up to rounding, relative to
+      // |d|^2: an absolute test would take every tiny direction for one and
+      // halve the step to the root of 2 B a + C).
+      if (std::abs(a) <= 1e-12 * d.squaredNorm()) {
         if (b < 0) root = -cc / (2 * b);
       } else if (a < 0) {
         // One positive root (the roots' product C / A is negative).

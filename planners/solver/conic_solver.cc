@@ -594,9 +594,15 @@ ConicSolution ConicSolver::Solve() {
         sum.primal_residual <= o.eps_abs + o.eps_rel * std::max({b_norm, InfNorm(axb), InfNorm(sb)});
     const bool dual_ok =
         sum.dual_residual <= o.eps_abs + o.eps_rel * std::max({q_norm, InfNorm(pxb), InfNorm(atzb)});
-    const bool gap_ok =
-        sum.gap <= o.eps_abs ||
-        sum.gap <= o.eps_rel * std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective));
+    // The objective gap equals s'z + x'r_dual - z'r_primal: with large x or
+    // z its floor is the residuals' (x'r_dual ~ 1e-7 for 1500 positions of
+    // ~50 m at r_dual ~ 1e-10), not the complementarity. So, as ECOS does,
+    // complementarity s'z within the tolerance also counts, once both
+    // residuals are within theirs.
+    const double scale_obj = std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective));
+    const double complementarity = std::abs(sb.dot(zb));
+    const bool gap_ok = sum.gap <= o.eps_abs || sum.gap <= o.eps_rel * scale_obj ||
+                        complementarity <= o.eps_abs || complementarity <= o.eps_rel * scale_obj;
     if (primal_ok && dual_ok && gap_ok) {
       sum.status = ConicStatus::kSolved;
       break;

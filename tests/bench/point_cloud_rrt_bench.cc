@@ -7,6 +7,8 @@
 // success rates (path, trajectory), verified violations, path and
 // trajectory time p50/p90, length, spheres per corridor.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/point_cloud_rrt_bench
+#include <cstdlib>
+
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -26,11 +28,11 @@ namespace {
 using bench::Percentile;
 
 void BM_Tables51to52(benchmark::State& state) {
-  std::vector<double> path_ms, traj_ms, length, spheres;
+  std::vector<double> path_ms, traj_ms, length, spheres, joined, socp_iterations, attempts;
   int plans = 0, paths = 0, trajectories = 0, violations = 0, path_timeouts = 0, path_exhausted = 0;
   int reached_second_call = 0, reached_third_call = 0;
   for (auto _ : state) {
-    for (int m = 0; m < 10; ++m) {
+    for (int m = 0; m < 3; ++m) {
       ForestOptions fo = ForestPointcloudFamily();
       fo.pillar_count = 500;  // the tables' density
       Rng forest_rng(static_cast<std::uint64_t>(200 + m));
@@ -44,7 +46,7 @@ void BM_Tables51to52(benchmark::State& state) {
         }
       };
       const Vec3 start = free_point();
-      for (int k = 0; k < 40; ++k) {
+      for (int k = 0; k < 15; ++k) {
         Vec3 goal = free_point();
         while ((goal - start).norm() < 40.0) goal = free_point();
         PointCloudRrtPlannerOptions o;
@@ -53,6 +55,7 @@ void BM_Tables51to52(benchmark::State& state) {
         o.robot_radius_m = 0.3;
         o.average_speed_mps = 1.0;
         o.bezier.per_axis_limits = true;  // as the thesis
+        o.bezier.solver.verbose = std::getenv("VERBOSE") != nullptr;
         o.bezier.order = static_cast<int>(state.range(0));
         o.min_order = static_cast<int>(state.range(1));
         o.rrt.bounds = {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};
@@ -92,6 +95,9 @@ void BM_Tables51to52(benchmark::State& state) {
         if (!plan->tree.reached) continue;
         ++paths;
         spheres.push_back(static_cast<double>(plan->tree.corridor.size()));
+        joined.push_back(static_cast<double>(plan->corridor.size()));
+        attempts.push_back(static_cast<double>(r.solver.size()));
+        for (const SolverReport& sr : r.solver) socp_iterations.push_back(sr.iterations);
         if (!r.trajectory.empty() && !r.verification.passed) ++violations;
         if (r.outcome != Outcome::kSuccess) continue;
         ++trajectories;
@@ -114,6 +120,9 @@ void BM_Tables51to52(benchmark::State& state) {
   state.counters["trajectory_ms_p90"] = Percentile(traj_ms, 0.9);
   state.counters["length_m_p50"] = Percentile(length, 0.5);
   state.counters["spheres_p50"] = Percentile(spheres, 0.5);
+  state.counters["corridor_spheres_p50"] = Percentile(joined, 0.5);  // after the overlap shortcut
+  state.counters["socp_attempts_p90"] = Percentile(attempts, 0.9);
+  state.counters["socp_iterations_p50"] = Percentile(socp_iterations, 0.5);
 }
 // Args: the (highest) order, and the lowest for per-segment orders (0: uniform).
 BENCHMARK(BM_Tables51to52)->ArgNames({"order", "min_order"})->Args({6, 0})->Args({6, 5})->Args({8, 5})

@@ -218,6 +218,44 @@ TEST(BezierCorridorTest, PerSegmentOrdersSolveBetweenTheUniformOnes) {
   EXPECT_EQ(SolveBezierCorridor(bad, o).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+// Constraint generation for the limits returns the full program's optimum:
+// with the limits inactive in one round, with active limits in more.
+TEST(BezierCorridorTest, LazyLimitsGiveTheFullProgramsOptimum) {
+  for (const bool norm : {false, true}) {
+    for (const double seconds : {4.0, 1.8}) {  // 2.5 m legs: slack, then tight
+      const BezierCorridorProblem p = ZigZag(6, seconds);
+      BezierCorridorOptions full;
+      full.order = 7;
+      full.limits.max_speed_mps = 2.0;
+      full.limits.max_acceleration_mps2 = 3.0;
+      full.per_axis_limits = !norm;
+      full.norm_limits = norm;
+      full.lazy_limits = false;
+      BezierCorridorOptions lazy = full;
+      lazy.lazy_limits = true;
+      const auto a = SolveBezierCorridor(p, full);
+      const auto b = SolveBezierCorridor(p, lazy);
+      ASSERT_TRUE(a.ok() && b.ok());
+      ASSERT_EQ(a->status, BezierCorridorStatus::kSolved) << a->reason;
+      ASSERT_EQ(b->status, BezierCorridorStatus::kSolved) << b->reason;
+      EXPECT_EQ(a->limit_rounds, 1);
+      if (seconds > 3.0) {
+        EXPECT_EQ(b->limit_rounds, 1) << "the limits are slack: one round";
+      } else {
+        EXPECT_GE(b->limit_rounds, 2) << "the limits are active: the first round violates them";
+      }
+      EXPECT_NEAR(b->objective, a->objective, 1e-6 * (1 + std::abs(a->objective)));
+      double worst_m = 0.0;
+      for (std::size_t s = 0; s < a->pieces.size(); ++s) {
+        worst_m = std::max(worst_m, (a->pieces[s].control_points_m - b->pieces[s].control_points_m).cwiseAbs().maxCoeff());
+      }
+      EXPECT_LT(worst_m, 1e-4) << "norm " << norm << ", " << seconds << " s";
+      const VerificationReport rep = VerifyAgainst(p, *b, lazy);
+      EXPECT_TRUE(rep.passed) << "norm " << norm << ", " << seconds << " s";
+    }
+  }
+}
+
 TEST(BezierCorridorTest, OverTightLimitsAreReportedInfeasible) {
   const BezierCorridorProblem p = ZigZag(4, 0.5);  // 2.5 m legs in 0.5 s
   BezierCorridorOptions o;

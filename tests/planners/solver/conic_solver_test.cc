@@ -305,5 +305,28 @@ TEST(ConesTest, NesterovToddScalingAndStepLengths) {
   }
 }
 
+// The step to the boundary does not depend on the scale of the point and
+// direction: a direction along -u (an inactive constraint's multiplier
+// going to zero) reaches the apex at 1 / 1.002, at any magnitude. (An
+// absolute test for a direction on the cone's boundary once halved such
+// steps for tiny multipliers, and the interior-point iterations crawled.)
+TEST(ConeTest, MaxStepIsScaleFree) {
+  const Cone c{ConeType::kSecondOrder, 4};
+  Eigen::VectorXd u(4);
+  u << 1.0, 0.2, -0.1, 0.05;
+  const Eigen::VectorXd d = -1.002 * u;
+  for (const double scale : {1e-9, 1e-6, 1.0, 1e6}) {
+    EXPECT_NEAR(cone::MaxStep(c, scale * u, scale * d, 10.0), 1.0 / 1.002, 1e-7) << "scale " << scale;
+  }
+  // And on the boundary itself (A = 0): d = (1, 1, 0, 0) from the interior
+  // never leaves the cone along its surface direction... unless pushed out.
+  Eigen::VectorXd v(4), e(4);
+  v << 1.0, 0.0, 0.0, 0.0;
+  e << -1.0, 1.0, 0.0, 0.0;  // |e1| = -e0: boundary direction, B < 0
+  for (const double scale : {1e-9, 1.0, 1e6}) {
+    EXPECT_NEAR(cone::MaxStep(c, scale * v, scale * e, 10.0), 0.5, 1e-9) << "scale " << scale;
+  }
+}
+
 }  // namespace
 }  // namespace aloft::solver
