@@ -4,6 +4,8 @@
 #include <cmath>
 #include <variant>
 
+#include <Eigen/Cholesky>
+
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "planners/trajectory/bernstein.h"
@@ -18,16 +20,38 @@ constexpr int kMinOrder = 3;
 constexpr int kMaxOrder = 15;
 
 // Where each segment's control points sit among the variables: segment s
-// has orders[s] + 1 points per axis, axis-major.
+// has orders[s] + 1 points per axis, axis-major. A variable is a control
+// point minus its segment's reference point (the sphere's centre, or the
+// point nearest a polytope's planes): the constants of the program are then
+// corridor-sized instead of map-sized (a 100 m map put 1e4 into the
+// equilibrated right-hand side, and the interior-point start far off).
+// Derivatives, the objective and the limits do not see the shift.
 struct Layout {
   std::vector<int> orders;
   std::vector<int> offsets;
+  std::vector<Vec3> references_m;
   int total = 0;
   int Variable(int seg, int axis, int i) const {
     return offsets[static_cast<std::size_t>(seg)] + axis * (orders[static_cast<std::size_t>(seg)] + 1) + i;
   }
   int order(int seg) const { return orders[static_cast<std::size_t>(seg)]; }
+  // Control point i of a segment, one axis, in metres.
+  Affine Point(int seg, int axis, int i) const {
+    return Affine::Variable(Variable(seg, axis, i)).Plus(references_m[static_cast<std::size_t>(seg)][axis]);
+  }
 };
+
+Vec3 ReferencePoint(const Region& region) {
+  if (const auto* sphere = std::get_if<Sphere>(&region)) return sphere->center_m;
+  // Least squares over the planes n_r . x = o_r (a box's centre); a
+  // degenerate set of normals falls back to the origin's projection.
+  const Polytope& poly = std::get<Polytope>(region);
+  const Eigen::Matrix3d normal = poly.normals.transpose() * poly.normals;
+  const Vec3 rhs = poly.normals.transpose() * poly.offsets_m;
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(normal);
+  const Vec3 x = ldlt.solve(rhs);
+  return x.allFinite() && ldlt.info() == Eigen::Success ? x : Vec3::Zero();
+}
 
 // n! / (n - l)!, exact in double for the orders used here.
 double FallingFactorial(int n, int l) {
@@ -41,6 +65,7 @@ double FallingFactorial(int n, int l) {
 // l + 1 control points.
 Affine EndDerivative(const Layout& lay, int seg, int axis, int l, double T, bool end) {
   const int n = lay.order(seg);
+  if (l == 0) return lay.Point(seg, axis, end ? n : 0);
   Affine e;
   const double scale = FallingFactorial(n, l) / std::pow(T, l);
   for (int m = 0; m <= l; ++m) {
@@ -96,6 +121,7 @@ absl::StatusOr<solver::ProblemBuilder> BuildProgram(const BezierCorridorProblem&
     lay.offsets.push_back(lay.total);
     lay.total += 3 * (n + 1);
   }
+  for (const Region& region : p.regions) lay.references_m.push_back(ReferencePoint(region));
   if (p.durations_s.size() != p.regions.size()) {
     return absl::InvalidArgumentError(absl::StrFormat("%d regions but %d durations", segments, p.durations_s.size()));
   }
@@ -176,14 +202,14 @@ absl::StatusOr<solver::ProblemBuilder> BuildProgram(const BezierCorridorProblem&
         for (Eigen::Index r = 0; r < poly->normals.rows(); ++r) {
           Affine e = Affine::Constant(-poly->offsets_m(r));
           for (int a = 0; a < 3; ++a) {
-            if (poly->normals(r, a) != 0.0) e.Add(lay.Variable(s, a, i), poly->normals(r, a));
+            if (poly->normals(r, a) != 0.0) e = e + lay.Point(s, a, i) * poly->normals(r, a);
           }
           b.AddLessEqual(e);
         }
       } else {
         const Sphere& sphere = std::get<Sphere>(region);
         std::vector<Affine> cone = {Affine::Constant(sphere.radius_m)};
-        for (int a = 0; a < 3; ++a) cone.push_back(Affine::Variable(lay.Variable(s, a, i)).Plus(-sphere.center_m[a]));
+        for (int a = 0; a < 3; ++a) cone.push_back(lay.Point(s, a, i).Plus(-sphere.center_m[a]));
         b.AddSecondOrderCone(cone);
       }
     }
@@ -234,8 +260,9 @@ std::vector<BezierPiece> Pieces(const BezierCorridorProblem& problem, const Bezi
     BezierPiece piece;
     piece.duration_s = problem.durations_s[s];
     piece.control_points_m.resize(3, n + 1);
+    const Vec3 reference_m = ReferencePoint(problem.regions[s]);  // as BuildProgram's layout
     for (int a = 0; a < 3; ++a) {
-      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = x(offset + a * (n + 1) + i);
+      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = x(offset + a * (n + 1) + i) + reference_m[a];
     }
     offset += 3 * (n + 1);
     pieces.push_back(std::move(piece));

@@ -4,7 +4,10 @@
 // point of a segment lies in its region, which by the convex hull property
 // keeps the whole segment there.
 //
-// Variables are the control points in metres. The thesis scales each
+// Variables are the control points in metres, each relative to its
+// segment's reference point (sphere centre, or the point nearest a
+// polytope's planes), which keeps the program's constants corridor-sized.
+// The thesis scales each
 // segment's control points by its duration (eq. 4.5) to condition the
 // problem; that is a diagonal change of variables, which the solver's Ruiz
 // equilibration applies anyway, so the unscaled form is kept.
@@ -84,7 +87,8 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
                                                          const BezierCorridorOptions& options);
 
 // Index of control point i of axis `axis` of segment `segment` in the
-// program's variables, when every segment has the same order.
+// program's variables (relative to the segment's reference point), when
+// every segment has the same order.
 inline int BezierVariable(int order, int segment, int axis, int i) { return (segment * 3 + axis) * (order + 1) + i; }
 
 }  // namespace aloft

@@ -53,27 +53,13 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
         plan.tree.iterations, plan.tree.tree.size(), closest_m);
     return plan;
   }
-  // Shortcut the chain: from each sphere, jump to the farthest later one it
-  // overlaps by at least min_overlap_m (the chain stays connected, holds
-  // the start and the goal, and has fewer, larger joints for the curve).
-  std::vector<Sphere> spheres;
-  {
-    const std::vector<Sphere>& chain = plan.tree.corridor;
-    std::size_t i = 0;
-    spheres.push_back(chain[0]);
-    while (i + 1 < chain.size()) {
-      std::size_t next = i + 1;
-      for (std::size_t k = chain.size() - 1; k > i + 1; --k) {
-        const double depth = chain[i].radius_m + chain[k].radius_m - (chain[k].center_m - chain[i].center_m).norm();
-        if (depth >= o.min_overlap_m) {
-          next = k;
-          break;
-        }
-      }
-      spheres.push_back(chain[next]);
-      i = next;
-    }
-  }
+  // Fewer, larger spheres along the chain's centre line (fewer segments
+  // for the curve; every sphere still safe by the kd-tree).
+  const std::vector<Sphere> spheres =
+      o.resample_step_m > 0.0
+          ? ResampleCorridor(map, plan.tree.corridor, start.position_m, goal.position_m, ro, o.min_overlap_m,
+                             o.resample_step_m)
+          : plan.tree.corridor;
   // Waypoints: the start, the middle of each overlap (on the centre line,
   // at the plane where the two sphere surfaces meet), the goal.
   std::vector<Vec3> way = {start.position_m};

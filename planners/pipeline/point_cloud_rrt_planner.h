@@ -26,9 +26,11 @@ struct PointCloudRrtPlannerOptions {
   // Its margin is replaced by the two above; its stop (a front-end budget)
   // applies together with `stop` below.
   SafeRegionRrtOptions rrt;
-  // The tree's sphere chain is shortcut to spheres that overlap by at least
-  // this much (fewer segments and roomier joints for the curve).
+  // The curve's corridor: spheres centred on the tree chain's centre line,
+  // every resample_step_m, each the farthest that overlaps the previous at
+  // least min_overlap_m deep (ResampleCorridor). 0: the tree's chain.
   double min_overlap_m = 0.2;
+  double resample_step_m = 0.1;
   BezierCorridorOptions bezier;
   // Per-segment order by the leg's length (§5.4.3): min_order plus one per
   // order_step_m of leg, at most bezier.order. 0: every piece at

@@ -57,15 +57,91 @@ absl::Status ValidateRrtOptions(const SafeRegionRrtOptions& o) {
   return absl::OkStatus();
 }
 
-// A sphere's radius at p: the free distance minus the margin, capped, and
-// kept inside the sampling bounds (the map's extent: beyond it nothing is
-// known, and the curve in the spheres must not leave it).
 double RadiusAt(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
+  return SafeRegionRadius(map, o, p);
+}
+
+}  // namespace
+
+double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
   const double to_faces = std::min((p - o.bounds.min_m).minCoeff(), (o.bounds.max_m - p).minCoeff());
   return std::min({map.NearestDistance(p) - o.margin_m, o.max_radius_m, to_faces});
 }
 
-}  // namespace
+std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
+                                     const Vec3& goal_m, const SafeRegionRrtOptions& o, double min_overlap_m,
+                                     double step_m) {
+  if (chain.empty() || !(step_m > 0.0)) return chain;
+  // Candidates, in order along the line start, chain centres, goal: the
+  // chain's own spheres at its centres (the first as it is, it holds the
+  // start), and spheres every step_m between them, as large as the map
+  // allows.
+  struct Candidate {
+    Sphere sphere;
+    int vertex = -1;  // chain index when it is the chain's sphere
+    double arc_m = 0.0;  // position along the line
+  };
+  std::vector<Candidate> nodes;
+  std::vector<Vec3> line = {start_m};
+  for (std::size_t k = 1; k < chain.size(); ++k) line.push_back(chain[k].center_m);
+  line.push_back(goal_m);
+  double arc_m = 0.0;
+  for (std::size_t k = 0; k + 1 < line.size(); ++k) {
+    if (k < chain.size()) nodes.push_back({chain[k], static_cast<int>(k), arc_m});
+    const double length_m = (line[k + 1] - line[k]).norm();
+    const int steps = std::max(1, static_cast<int>(std::ceil(length_m / step_m)));
+    for (int i = 1; i < steps; ++i) {
+      const double f = static_cast<double>(i) / steps;
+      const Vec3 p = line[k] + (line[k + 1] - line[k]) * f;
+      const double r = SafeRegionRadius(map, o, p);
+      if (r >= o.min_radius_m) nodes.push_back({{p, r}, -1, arc_m + f * length_m});
+    }
+    arc_m += length_m;
+  }
+  const double goal_r = SafeRegionRadius(map, o, goal_m);
+  if (goal_r >= o.min_radius_m) nodes.push_back({{goal_m, goal_r}, -1, arc_m});
+  const auto depth = [](const Sphere& a, const Sphere& b) {
+    return a.radius_m + b.radius_m - (a.center_m - b.center_m).norm();
+  };
+  // Fewest spheres from the first to one that holds the goal, over links
+  // that overlap min_overlap_m deep (or half the smaller radius, in narrow
+  // places), plus the chain's own links: the chain is always a way through.
+  const std::size_t n = nodes.size();
+  constexpr int kUnreached = std::numeric_limits<int>::max();
+  std::vector<int> count(n, kUnreached), from(n, -1);
+  count[0] = 1;
+  int end = -1;
+  for (std::size_t i = 0; i < n && end < 0; ++i) {
+    if (count[i] == kUnreached) continue;
+    const Sphere& a = nodes[i].sphere;
+    if ((goal_m - a.center_m).norm() < a.radius_m) {
+      end = static_cast<int>(i);  // candidates are in line order: the first to hold it has the fewest
+      break;
+    }
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const Sphere& b = nodes[j].sphere;
+      const bool chain_link = nodes[i].vertex >= 0 && nodes[j].vertex == nodes[i].vertex + 1;
+      // Links span at most two spheres' width in the line's own length
+      // (beyond that the line would have to double back), so the search
+      // stays linear in the candidates; the chain's own link comes first.
+      if (!chain_link && nodes[j].arc_m - nodes[i].arc_m > 4.0 * o.max_radius_m &&
+          (nodes[i].vertex < 0 || nodes[j].vertex > nodes[i].vertex + 1)) {
+        break;
+      }
+      const double d = depth(a, b);
+      const bool linked = chain_link ? d > 0.0 : d >= std::min(min_overlap_m, 0.5 * std::min(a.radius_m, b.radius_m));
+      if (linked && count[i] + 1 < count[j]) {
+        count[j] = count[i] + 1;
+        from[j] = static_cast<int>(i);
+      }
+    }
+  }
+  if (end < 0) return chain;  // cannot happen: the chain's last sphere holds the goal
+  std::vector<Sphere> out;
+  for (int i = end; i >= 0; i = from[static_cast<std::size_t>(i)]) out.push_back(nodes[static_cast<std::size_t>(i)].sphere);
+  std::reverse(out.begin(), out.end());
+  return out.size() < chain.size() ? out : chain;
+}
 
 absl::StatusOr<SafeRegionTree> SafeRegionTree::Create(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
                                                       const SafeRegionRrtOptions& o) {

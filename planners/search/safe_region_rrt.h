@@ -75,6 +75,22 @@ struct SafeRegionRrtResult {
 absl::StatusOr<SafeRegionRrtResult> PlanSafeRegionRrt(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
                                                       const SafeRegionRrtOptions& options, Rng& rng);
 
+// A safe sphere's radius at p: the distance to the nearest map point minus
+// the margin, capped at max_radius_m and at the distance to the bounds'
+// faces (beyond them nothing is known; the corridor must not leave them).
+double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& options, const Vec3& p_m);
+
+// A corridor of fewer, larger spheres along a chain's centre line (start,
+// the centres, goal): from each sphere, the farthest sphere centred on the
+// line, every step_m, that overlaps it at least min_overlap_m deep, until
+// one holds the goal. The tree's chain advances by about one radius a
+// sphere (each centre lies on its parent's surface); this one by up to two.
+// Every sphere is safe by SafeRegionRadius. Returns `chain` itself where no
+// candidate continues the corridor, or when it is not shorter.
+std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
+                                     const Vec3& goal_m, const SafeRegionRrtOptions& options, double min_overlap_m,
+                                     double step_m);
+
 struct SafeRegionRevalidation {
   int checked = 0;  // nodes re-measured
   int shrunk = 0;   // spheres made smaller to fit the new map

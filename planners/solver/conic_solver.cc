@@ -555,8 +555,11 @@ ConicSolution ConicSolver::Solve() {
   }
 
   if (o.verbose && n > 0 && m > 0) {
-    std::fprintf(stderr, "scaled |q| %.1e |b| %.1e, D in [%.1e, %.1e], E in [%.1e, %.1e], c %.1e, start mu %.1e\n",
-                 InfNorm(I.q), InfNorm(I.b), I.D.minCoeff(), I.D.maxCoeff(), I.E.minCoeff(), I.E.maxCoeff(), I.c,
+    std::fprintf(stderr,
+                 "n %d, m %d, KKT %d rows (%d nonzeros), factor %d nonzeros; scaled |q| %.1e |b| %.1e, D in [%.1e, "
+                 "%.1e], E in [%.1e, %.1e], c %.1e, start mu %.1e\n",
+                 n, m, I.kkt_dim, static_cast<int>(I.kkt.nonZeros()), I.ldl.factor_nonzeros(), InfNorm(I.q),
+                 InfNorm(I.b), I.D.minCoeff(), I.D.maxCoeff(), I.E.minCoeff(), I.E.maxCoeff(), I.c,
                  (I.s.dot(I.z) + 1.0) / (I.degree + 1));
   }
   struct Best {

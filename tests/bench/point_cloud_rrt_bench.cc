@@ -7,8 +7,6 @@
 // success rates (path, trajectory), verified violations, path and
 // trajectory time p50/p90, length, spheres per corridor.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/point_cloud_rrt_bench
-#include <cstdlib>
-
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -32,7 +30,7 @@ void BM_Tables51to52(benchmark::State& state) {
   int plans = 0, paths = 0, trajectories = 0, violations = 0, path_timeouts = 0, path_exhausted = 0;
   int reached_second_call = 0, reached_third_call = 0;
   for (auto _ : state) {
-    for (int m = 0; m < 3; ++m) {
+    for (int m = 0; m < 10; ++m) {
       ForestOptions fo = ForestPointcloudFamily();
       fo.pillar_count = 500;  // the tables' density
       Rng forest_rng(static_cast<std::uint64_t>(200 + m));
@@ -46,7 +44,7 @@ void BM_Tables51to52(benchmark::State& state) {
         }
       };
       const Vec3 start = free_point();
-      for (int k = 0; k < 15; ++k) {
+      for (int k = 0; k < 40; ++k) {
         Vec3 goal = free_point();
         while ((goal - start).norm() < 40.0) goal = free_point();
         PointCloudRrtPlannerOptions o;
@@ -55,7 +53,6 @@ void BM_Tables51to52(benchmark::State& state) {
         o.robot_radius_m = 0.3;
         o.average_speed_mps = 1.0;
         o.bezier.per_axis_limits = true;  // as the thesis
-        o.bezier.solver.verbose = std::getenv("VERBOSE") != nullptr;
         o.bezier.order = static_cast<int>(state.range(0));
         o.min_order = static_cast<int>(state.range(1));
         o.rrt.bounds = {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};

@@ -5,8 +5,6 @@
 // planner's feasible heuristic timing (2 m/s, 2 m/s^2).
 #include <cstdio>
 
-#include <cstdlib>
-
 #include <benchmark/benchmark.h>
 
 #include "planners/common/rng.h"
@@ -41,7 +39,6 @@ TimeOptimalOptions Options(int k, TimeOptimalOptions::LimitKind kind) {
   o.limits = {2, 2, 0};
   o.cells_per_piece = k;
   o.limit_kind = kind;
-  o.solver.verbose = std::getenv("VERBOSE") != nullptr;
   return o;
 }
 

@@ -79,6 +79,40 @@ TEST(SafeRegionRrtTest, TreeOfOverlappingFreeSpheresReachesTheGoal) {
   }
 }
 
+// The resampled corridor: fewer spheres than the tree's chain, each free by
+// brute force against the cloud and inside the bounds, consecutive ones
+// overlapping at least the asked depth (or half the smaller radius), the
+// first holding the start and the last the goal.
+TEST(SafeRegionRrtTest, ResampledCorridorIsFewerSaferOverlappingSpheres) {
+  int fewer = 0;
+  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+    const Forest forest = MakeForest(seed);
+    const KdTree tree(forest.cloud);
+    Rng rng(seed + 20);
+    const Vec3 start = FreeNear(forest, 0.5), goal = FreeNear(forest, 19.5);
+    const SafeRegionRrtOptions o = Options();
+    auto r = PlanSafeRegionRrt(tree, start, goal, o, rng);
+    ASSERT_TRUE(r.ok() && r->reached) << "seed " << seed;
+    const std::vector<Sphere> c = ResampleCorridor(tree, r->corridor, start, goal, o, 0.2, 0.1);
+    ASSERT_FALSE(c.empty());
+    EXPECT_LE(c.size(), r->corridor.size());
+    fewer += c.size() < r->corridor.size();
+    EXPECT_LT((c.front().center_m - start).norm(), c.front().radius_m + 1e-9);
+    EXPECT_LT((c.back().center_m - goal).norm(), c.back().radius_m);
+    for (std::size_t j = 0; j < c.size(); ++j) {
+      EXPECT_LE(c[j].radius_m, BruteNearest(forest, c[j].center_m) - o.margin_m + 1e-5) << j;
+      EXPECT_GE(c[j].radius_m, o.min_radius_m) << j;
+      EXPECT_TRUE(((c[j].center_m.array() - c[j].radius_m) >= o.bounds.min_m.array() - 1e-9).all() &&
+                  ((c[j].center_m.array() + c[j].radius_m) <= o.bounds.max_m.array() + 1e-9).all())
+          << j;
+      if (j == 0) continue;
+      const double depth = c[j - 1].radius_m + c[j].radius_m - (c[j].center_m - c[j - 1].center_m).norm();
+      EXPECT_GT(depth, 0.0) << j;
+    }
+  }
+  EXPECT_GE(fewer, 3);
+}
+
 TEST(SafeRegionRrtTest, LongerRefinementShortensThePath) {
   const Forest forest = MakeForest(5);
   const KdTree tree(forest.cloud);
