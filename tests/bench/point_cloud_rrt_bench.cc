@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <optional>
 #include <vector>
 
@@ -25,10 +26,70 @@ namespace {
 
 using bench::Percentile;
 
+// Cells (of `cell_m`) reachable from the start's cell through face
+// neighbours whose centres are at least clearance_m + cell_m / 2 from every
+// point: the straight moves between such centres keep clearance_m, so a goal
+// in a reached cell certainly has a path for a robot of that clearance
+// (conservative: a goal outside may still have one through narrower gaps).
+using Cell3 = Eigen::Vector3i;
+
+class Reachable {
+ public:
+  Reachable(const KdTree& map, const Box& bounds, double cell_m, double clearance_m, const Vec3& start)
+      : bounds_(bounds), cell_m_(cell_m) {
+    for (int a = 0; a < 3; ++a) n_[a] = static_cast<int>(std::floor((bounds.max_m[a] - bounds.min_m[a]) / cell_m));
+    state_.assign(static_cast<std::size_t>(n_[0]) * n_[1] * n_[2], 0);  // 0 unknown, 1 blocked, 2 reached
+    const double need = clearance_m + 0.5 * cell_m;
+    auto free = [&](const Cell3& c) {
+      std::uint8_t& st = state_[Linear(c)];
+      if (st == 0) st = map.NearestDistance(Center(c)) >= need ? 3 : 1;  // 3: free, not yet reached
+      return st == 3;
+    };
+    std::vector<Cell3> stack;
+    const Cell3 s0 = CellOf(start);
+    if (Inside(s0) && free(s0)) {
+      state_[Linear(s0)] = 2;
+      stack.push_back(s0);
+    }
+    while (!stack.empty()) {
+      const Cell3 c = stack.back();
+      stack.pop_back();
+      for (int a = 0; a < 3; ++a) {
+        for (const int d : {-1, 1}) {
+          Cell3 m = c;
+          m[a] += d;
+          if (!Inside(m) || !free(m)) continue;
+          state_[Linear(m)] = 2;
+          stack.push_back(m);
+        }
+      }
+    }
+  }
+  bool Holds(const Vec3& p) const {
+    const Cell3 c = CellOf(p);
+    return Inside(c) && state_[Linear(c)] == 2;
+  }
+
+ private:
+  Cell3 CellOf(const Vec3& p) const {
+    return ((p - bounds_.min_m) / cell_m_).array().floor().cast<int>().matrix();
+  }
+  Vec3 Center(const Cell3& c) const { return bounds_.min_m + (c.cast<double>().array() + 0.5).matrix() * cell_m_; }
+  bool Inside(const Cell3& c) const { return (c.array() >= 0).all() && c[0] < n_[0] && c[1] < n_[1] && c[2] < n_[2]; }
+  std::size_t Linear(const Cell3& c) const {
+    return static_cast<std::size_t>(c[0]) + static_cast<std::size_t>(n_[0]) * (c[1] + static_cast<std::size_t>(n_[1]) * c[2]);
+  }
+  Box bounds_;
+  double cell_m_;
+  int n_[3];
+  std::vector<std::uint8_t> state_;
+};
+
 void BM_Tables51to52(benchmark::State& state) {
   std::vector<double> path_ms, traj_ms, length, spheres, joined, socp_iterations, attempts;
   int plans = 0, paths = 0, trajectories = 0, violations = 0, path_timeouts = 0, path_exhausted = 0;
   int reached_second_call = 0, reached_third_call = 0;
+  int reachable = 0, paths_reachable = 0, trajectories_reachable = 0;
   for (auto _ : state) {
     for (int m = 0; m < 10; ++m) {
       ForestOptions fo = ForestPointcloudFamily();
@@ -44,6 +105,8 @@ void BM_Tables51to52(benchmark::State& state) {
         }
       };
       const Vec3 start = free_point();
+      // Robot radius 0.3 m plus the 0.05 m margin, on 0.25 m cells.
+      const Reachable certified(map, {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)}, 0.25, 0.35, start);
       for (int k = 0; k < 40; ++k) {
         Vec3 goal = free_point();
         while ((goal - start).norm() < 40.0) goal = free_point();
@@ -62,6 +125,8 @@ void BM_Tables51to52(benchmark::State& state) {
         s.position_m = start;
         g.position_m = goal;
         ++plans;
+        const bool goal_reachable = certified.Holds(goal);
+        reachable += goal_reachable;
         // The tree is kept: when the first 50 ms call runs out, the next
         // calls (the next planning cycles) refine the same tree, as the
         // anytime planner of §5.3.2 does; up to three calls.
@@ -91,6 +156,7 @@ void BM_Tables51to52(benchmark::State& state) {
         }
         if (!plan->tree.reached) continue;
         ++paths;
+        paths_reachable += goal_reachable;
         spheres.push_back(static_cast<double>(plan->tree.corridor.size()));
         joined.push_back(static_cast<double>(plan->corridor.size()));
         attempts.push_back(static_cast<double>(r.solver.size()));
@@ -98,6 +164,7 @@ void BM_Tables51to52(benchmark::State& state) {
         if (!r.trajectory.empty() && !r.verification.passed) ++violations;
         if (r.outcome != Outcome::kSuccess) continue;
         ++trajectories;
+        trajectories_reachable += goal_reachable;
         length.push_back(r.verification.length_m);
       }
     }
@@ -111,13 +178,17 @@ void BM_Tables51to52(benchmark::State& state) {
   state.counters["path_success_pct"] = 100.0 * paths / std::max(1, plans);
   state.counters["trajectory_success_pct"] = 100.0 * trajectories / std::max(1, plans);
   state.counters["verified_violations"] = violations;
+  // Over the goals a flood fill certifies reachable (Reachable above).
+  state.counters["certified_reachable_goals"] = reachable;
+  state.counters["path_success_reachable_pct"] = 100.0 * paths_reachable / std::max(1, reachable);
+  state.counters["trajectory_success_reachable_pct"] = 100.0 * trajectories_reachable / std::max(1, reachable);
   state.counters["path_ms_p50"] = Percentile(path_ms, 0.5);
   state.counters["path_ms_p90"] = Percentile(path_ms, 0.9);
   state.counters["trajectory_ms_p50"] = Percentile(traj_ms, 0.5);
   state.counters["trajectory_ms_p90"] = Percentile(traj_ms, 0.9);
   state.counters["length_m_p50"] = Percentile(length, 0.5);
   state.counters["spheres_p50"] = Percentile(spheres, 0.5);
-  state.counters["corridor_spheres_p50"] = Percentile(joined, 0.5);  // after the overlap shortcut
+  state.counters["corridor_spheres_p50"] = Percentile(joined, 0.5);  // resampled (ResampleCorridor)
   state.counters["socp_attempts_p90"] = Percentile(attempts, 0.9);
   state.counters["socp_iterations_p50"] = Percentile(socp_iterations, 0.5);
 }
