@@ -35,7 +35,12 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
     r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), SecondsSince(t0)});
     r.solver.push_back({"conic", solver::ToString(curve.summary.status), curve.summary.iterations,
                         curve.summary.primal_objective, curve.summary.solve_seconds});
-    if (curve.status != BezierCorridorStatus::kInfeasible || attempt >= o.max_time_stretches) break;
+    // A solver failure (not a deadline) on a barely feasible allocation is
+    // no answer for it either: stretch as for a certified infeasibility.
+    const bool retry = curve.status == BezierCorridorStatus::kInfeasible ||
+                       (curve.status == BezierCorridorStatus::kSolverFailed &&
+                        curve.summary.status != solver::ConicStatus::kStopped);
+    if (!retry || attempt >= o.max_time_stretches) break;
     if (o.stop.ShouldStop()) break;
     for (double& d : problem.durations_s) d *= o.stretch_factor;
   }

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <unordered_map>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -221,44 +222,55 @@ double GridSpeed(const GridSearchOptions& o, double clearance_m) {
   return o.max_speed_mps * (std::tanh(clearance_m - o.tanh_shift_m) + 1.0) / 2.0;
 }
 
-absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
-                                           const GridSearchOptions& options) {
-  const auto t0 = std::chrono::steady_clock::now();
-  ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
-  ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
-  GridSearchResult result;
-  // One record per voxel, so that a neighbour's time and state share a
-  // cache line: key < 0 marks an accepted voxel.
-  constexpr double kAccepted = -1.0;
+namespace {
+
+// The wave of eq. 4.1 on any grid with the interface of Grid (n, h, stride,
+// Linear, Local, Inside, Speed): arrival times from `start` until `goal` is
+// accepted, and the backtracked path of local indices. `scale` is the
+// heuristic's seconds per local unit of distance to the goal.
+struct Wave {
+  GridSearchStatus status = GridSearchStatus::kUnreachable;
+  std::size_t expanded = 0;
+  std::vector<Index3> path;         // local indices, start to goal
+  std::vector<double> path_time_s;  // their arrival times
+  // Per cell: arrival time and key (key < 0: accepted).
   struct Cell {
     double t = kInf;
     double key = kInf;
   };
-  std::vector<Cell> cells(g.speed.size());
-  // The heuristic in window units: |l - goal| h w / v.
-  const Eigen::Vector3d goal_l = e.goal.cast<double>();
-  const double scale = options.use_heuristic ? g.h * options.heuristic_weight / HeuristicSpeed(g) : 0.0;
+  std::vector<Cell> cells;
+  bool accepted(std::size_t i) const { return cells[i].key < 0.0; }
+};
+
+template <typename G>
+Wave March(const G& g, const Index3& start, const Index3& goal, double scale, const StopCondition& stop) {
+  Wave w;
+  // One record per voxel, so that a neighbour's time and state share a
+  // cache line: key < 0 marks an accepted voxel.
+  constexpr double kAccepted = -1.0;
+  auto& cells = w.cells;
+  cells.assign(static_cast<std::size_t>(g.n.x()) * g.n.y() * g.n.z(), {});
+  const Eigen::Vector3d goal_l = goal.cast<double>();
   auto heuristic = [&](const Index3& l) { return (l.cast<double>() - goal_l).norm() * scale; };
   MinQueue queue;
-  const std::size_t start_i = g.Linear(e.start), goal_i = g.Linear(e.goal);
-  cells[start_i] = {0.0, heuristic(e.start)};
+  const std::size_t start_i = g.Linear(start), goal_i = g.Linear(goal);
+  cells[start_i] = {0.0, heuristic(start)};
   queue.push({cells[start_i].key, static_cast<std::uint32_t>(start_i)});
   std::uint64_t pops = 0;
-  result.status = GridSearchStatus::kUnreachable;
   const double tau_h = g.h;
   while (!queue.empty()) {
     const QueueEntry top = queue.top();
     queue.pop();
-    Cell& c = cells[top.index];
+    Wave::Cell& c = cells[top.index];
     if (top.key != c.key) continue;  // stale, or accepted already
-    if ((++pops & 1023) == 0 && options.stop.ShouldStop(pops)) {
-      result.status = GridSearchStatus::kStopped;
+    if ((++pops & 1023) == 0 && stop.ShouldStop(pops)) {
+      w.status = GridSearchStatus::kStopped;
       break;
     }
     c.key = kAccepted;
-    ++result.expanded;
+    ++w.expanded;
     if (top.index == goal_i) {
-      result.status = GridSearchStatus::kReached;
+      w.status = GridSearchStatus::kReached;
       break;
     }
     const Index3 l = g.Local(top.index);
@@ -268,7 +280,7 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
         Index3 m = l;
         m[axis] += step;
         const std::size_t j = step < 0 ? top.index - g.stride[axis] : top.index + g.stride[axis];
-        Cell& nj = cells[j];
+        Wave::Cell& nj = cells[j];
         if (nj.key == kAccepted) continue;
         const double f = g.Speed(j, m);
         if (f <= 0.0) continue;
@@ -292,17 +304,16 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
       }
     }
   }
-  auto accepted = [&](std::size_t i) { return cells[i].key == kAccepted; };
-  if (result.status == GridSearchStatus::kReached) {
+  if (w.status == GridSearchStatus::kReached) {
     // Backtracking: discrete gradient descent on the arrival time. Each
     // accepted voxel's time was solved from an accepted face neighbour with
     // a smaller time, so the descent to the smallest face neighbour always
     // goes down and ends at the start.
-    std::vector<GridPathNode> reversed;
     std::size_t i = goal_i;
     while (true) {
       const Index3 l = g.Local(i);
-      reversed.push_back({esdf.window_min() + l, g.Center(l), cells[i].t});
+      w.path.push_back(l);
+      w.path_time_s.push_back(cells[i].t);
       if (i == start_i) break;
       std::size_t next = i;
       for (int axis = 0; axis < 3; ++axis) {
@@ -311,20 +322,187 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
           m[axis] += step;
           if (!g.Inside(m)) continue;
           const std::size_t j = g.Linear(m);
-          if (accepted(j) && cells[j].t < cells[next].t) next = j;
+          if (w.accepted(j) && cells[j].t < cells[next].t) next = j;
         }
       }
       if (next == i) break;  // cannot happen (see above); never loop
       i = next;
     }
-    result.path.assign(reversed.rbegin(), reversed.rend());
+    std::reverse(w.path.begin(), w.path.end());
+    std::reverse(w.path_time_s.begin(), w.path_time_s.end());
+  }
+  return w;
+}
+
+// Blocks of c x c x c window voxels as one cell, for a first wave at a c
+// times coarser resolution. A block is passable only when every voxel of it
+// inside the window is traversable, so any walk through face-adjacent
+// blocks can be replayed voxel by voxel; its speed is the slowest voxel's
+// (the block's crossing time is never underestimated). Blocks are measured
+// on first use.
+struct CoarseGrid {
+  const Grid& fine;
+  int c;
+  Index3 n;
+  double h;
+  std::size_t stride[3];
+  mutable std::vector<float> speed;  // < 0: not measured yet
+
+  std::size_t Linear(const Index3& l) const {
+    return static_cast<std::size_t>(l.x()) +
+           static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(l.y()) + static_cast<std::size_t>(n.y()) * l.z());
+  }
+  Index3 Local(std::size_t i) const {
+    const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y());
+    return Index3(static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny)));
+  }
+  bool Inside(const Index3& l) const { return (l.array() >= 0).all() && (l.array() < n.array()).all(); }
+  // The window voxels of block l: [lo, hi] inclusive.
+  void Voxels(const Index3& l, Index3* lo, Index3* hi) const {
+    *lo = l * c;
+    *hi = (*lo + Index3::Constant(c - 1)).cwiseMin(fine.n - Index3::Ones());
+  }
+  // The voxel that stands for block l: its middle, within the window.
+  Index3 Representative(const Index3& l) const {
+    Index3 lo, hi;
+    Voxels(l, &lo, &hi);
+    return (lo + Index3::Constant(c / 2)).cwiseMin(hi);
+  }
+  double Speed(std::size_t i, const Index3& l) const {
+    if (speed[i] < 0.0f) {
+      Index3 lo, hi, v;
+      Voxels(l, &lo, &hi);
+      double slowest = kInf;
+      for (v.z() = lo.z(); v.z() <= hi.z() && slowest > 0.0; ++v.z()) {
+        for (v.y() = lo.y(); v.y() <= hi.y() && slowest > 0.0; ++v.y()) {
+          for (v.x() = lo.x(); v.x() <= hi.x() && slowest > 0.0; ++v.x()) {
+            slowest = std::min(slowest, fine.Speed(fine.Linear(v), v));
+          }
+        }
+      }
+      speed[i] = static_cast<float>(slowest);
+    }
+    return speed[i];
+  }
+};
+
+CoarseGrid MakeCoarse(const Grid& fine, int c) {
+  CoarseGrid g{fine, c, (fine.n + Index3::Constant(c - 1)) / c, fine.h * c, {}, {}};
+  g.stride[0] = 1;
+  g.stride[1] = static_cast<std::size_t>(g.n.x());
+  g.stride[2] = static_cast<std::size_t>(g.n.x()) * static_cast<std::size_t>(g.n.y());
+  g.speed.assign(static_cast<std::size_t>(g.n.x()) * g.n.y() * g.n.z(), -1.0f);
+  return g;
+}
+
+// Appends the axis-parallel walk from the path's last voxel to `to`, one
+// face step at a time, with arrival times interpolated from t0 to t1.
+void WalkTo(const Index3& to, double t0, double t1, std::vector<Index3>* voxels, std::vector<double>* times) {
+  Index3 at = voxels->back();
+  const int steps = (to - at).cwiseAbs().sum();
+  for (int s = 1; s <= steps; ++s) {
+    for (int axis = 0; axis < 3; ++axis) {
+      if (at[axis] != to[axis]) {
+        at[axis] += to[axis] > at[axis] ? 1 : -1;
+        break;
+      }
+    }
+    voxels->push_back(at);
+    times->push_back(t0 + (t1 - t0) * s / steps);
+  }
+}
+
+// The coarse wave's block path replayed on voxels: start, each block's
+// representative, goal. Consecutive representatives of face-adjacent blocks
+// differ along the adjacency axis only, so each walk stays inside the two
+// blocks (all traversable), and the walks to and from the ends stay inside
+// their blocks.
+void Replay(const CoarseGrid& g, const Wave& coarse, const Index3& start, const Index3& goal,
+            std::vector<Index3>* voxels, std::vector<double>* times) {
+  voxels->assign(1, start);
+  times->assign(1, 0.0);
+  for (std::size_t k = 0; k < coarse.path.size(); ++k) {
+    const double t = coarse.path_time_s[k];
+    WalkTo(g.Representative(coarse.path[k]), times->back(), std::max(t, times->back()), voxels, times);
+  }
+  WalkTo(goal, times->back(), times->back() + g.fine.h / g.fine.Speed(g.fine.Linear(goal), goal), voxels, times);
+  // The walks into and out of a block can turn back over themselves (an
+  // end off the block's middle): cut every loop, so no voxel repeats; the
+  // cut keeps neighbours face-adjacent.
+  std::vector<Index3> simple;
+  std::vector<double> simple_t;
+  std::unordered_map<std::size_t, std::size_t> at;  // voxel -> position in `simple`
+  for (std::size_t k = 0; k < voxels->size(); ++k) {
+    const std::size_t key = g.fine.Linear((*voxels)[k]);
+    if (const auto it = at.find(key); it != at.end()) {
+      for (std::size_t r = it->second + 1; r < simple.size(); ++r) at.erase(g.fine.Linear(simple[r]));
+      simple.resize(it->second + 1);
+      simple_t.resize(it->second + 1);
+      continue;
+    }
+    at[key] = simple.size();
+    simple.push_back((*voxels)[k]);
+    simple_t.push_back((*times)[k]);
+  }
+  // Strictly increasing times along the walk (a representative reached at
+  // the start's own time, or a zero-length walk).
+  for (std::size_t k = 1; k < simple_t.size(); ++k) simple_t[k] = std::max(simple_t[k], simple_t[k - 1] + 1e-9);
+  *voxels = std::move(simple);
+  *times = std::move(simple_t);
+}
+
+}  // namespace
+
+absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                           const GridSearchOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (options.coarsening < 1 || options.coarsening > 16) {
+    return absl::InvalidArgumentError(absl::StrFormat("coarsening must be in [1, 16], got %d", options.coarsening));
+  }
+  ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
+  ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
+  GridSearchResult result;
+  const double heuristic_speed = HeuristicSpeed(g);
+  const double scale = options.use_heuristic ? options.heuristic_weight / heuristic_speed : 0.0;
+  if (options.coarsening > 1 && !options.keep_arrival_field) {
+    const CoarseGrid coarse = MakeCoarse(g, options.coarsening);
+    const Index3 cs = e.start / options.coarsening, cg = e.goal / options.coarsening;
+    if (coarse.Speed(coarse.Linear(cs), cs) > 0.0 && coarse.Speed(coarse.Linear(cg), cg) > 0.0) {
+      const Wave w = March(coarse, cs, cg, scale * coarse.h, options.stop);
+      result.expanded = w.expanded;
+      result.coarse_expanded = w.expanded;
+      if (w.status == GridSearchStatus::kStopped) {
+        result.status = GridSearchStatus::kStopped;
+        result.seconds = Seconds(t0);
+        return result;
+      }
+      if (w.status == GridSearchStatus::kReached) {
+        std::vector<Index3> voxels;
+        std::vector<double> times;
+        Replay(coarse, w, e.start, e.goal, &voxels, &times);
+        result.status = GridSearchStatus::kReached;
+        for (std::size_t k = 0; k < voxels.size(); ++k) {
+          result.path.push_back({esdf.window_min() + voxels[k], g.Center(voxels[k]), times[k]});
+        }
+        result.seconds = Seconds(t0);
+        return result;
+      }
+    }
+    // The blocks close a gap the voxels leave open (or hold an end): the
+    // wave at full resolution decides.
+  }
+  const Wave w = March(g, e.start, e.goal, scale * g.h, options.stop);
+  result.status = w.status;
+  result.expanded += w.expanded;
+  for (std::size_t k = 0; k < w.path.size(); ++k) {
+    result.path.push_back({esdf.window_min() + w.path[k], g.Center(w.path[k]), w.path_time_s[k]});
   }
   if (options.keep_arrival_field) {
-    result.arrival_s.resize(cells.size());
-    result.accepted_mask.resize(cells.size());
-    for (std::size_t i = 0; i < cells.size(); ++i) {
-      result.arrival_s[i] = accepted(i) ? cells[i].t : kInf;
-      result.accepted_mask[i] = accepted(i) ? 1 : 0;
+    result.arrival_s.resize(w.cells.size());
+    result.accepted_mask.resize(w.cells.size());
+    for (std::size_t i = 0; i < w.cells.size(); ++i) {
+      result.arrival_s[i] = w.accepted(i) ? w.cells[i].t : kInf;
+      result.accepted_mask[i] = w.accepted(i) ? 1 : 0;
     }
   }
   result.seconds = Seconds(t0);

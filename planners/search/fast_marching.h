@@ -39,6 +39,13 @@ struct GridSearchOptions {
   // Replaces eq. 4.2 (tests: a uniform field). Takes the clearance in m,
   // returns a speed in (0, max_speed_mps], non-decreasing in clearance.
   std::function<double(double clearance_m)> speed_of_clearance;
+  // A first wave on blocks of coarsening^3 voxels (a block passable when
+  // all its voxels are, at its slowest voxel's speed), replayed voxel by
+  // voxel; the full-resolution wave runs only when the blocks find no way
+  // (a gap narrower than a block). 1: the full-resolution wave alone. The
+  // path then is optimal on the blocks, not on the voxels. Ignored with
+  // keep_arrival_field.
+  int coarsening = 1;
   // Fill GridSearchResult::arrival_s and accepted_mask (a copy of the whole
   // window's field; tests and diagnostics).
   bool keep_arrival_field = false;
@@ -59,7 +66,8 @@ struct GridSearchResult {
   // Start to goal, consecutive voxels sharing a face (fast marching) or any
   // of the 26 neighbours (A*); arrival times strictly increasing.
   std::vector<GridPathNode> path;
-  std::size_t expanded = 0;  // voxels accepted
+  std::size_t expanded = 0;  // voxels (and blocks) accepted
+  std::size_t coarse_expanded = 0;  // blocks accepted by the coarse wave
   double seconds = 0.0;
   // With keep_arrival_field (fast marching) or always (A*): per window
   // voxel, x fastest, the arrival time or cost, +infinity where not reached.

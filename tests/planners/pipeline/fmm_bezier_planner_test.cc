@@ -92,6 +92,21 @@ TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
   EXPECT_TRUE(strict->result.trajectory.pieces().empty());
 }
 
+// A solver that gives no answer (here: an iteration cap of 2) is retried
+// with stretched times like an infeasible allocation, and reported with the
+// solver's reason when none helps.
+TEST(FmmBezierPlannerTest, SolverFailuresAreRetriedWithStretchedTimes) {
+  const Scene s = MakeScene(2);
+  FmmBezierPlannerOptions o = Options(s, 0.25);
+  o.bezier.solver.max_iterations = 2;
+  auto plan = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->result.outcome, Outcome::kInfeasible);
+  EXPECT_EQ(plan->result.solver.size(), static_cast<std::size_t>(o.max_time_stretches + 1));
+  for (const SolverReport& r : plan->result.solver) EXPECT_EQ(r.status, "MAX_ITERATIONS");
+  EXPECT_NE(plan->result.reason.find("conic solver stopped"), std::string::npos) << plan->result.reason;
+}
+
 TEST(FmmBezierPlannerTest, SegmentTimeFloorSavesStretches) {
   // An average speed above the limit: the per-segment floor (length over
   // 0.6 v_max) takes the segments that the scaled arrival times make too

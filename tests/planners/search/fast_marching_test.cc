@@ -104,6 +104,80 @@ TEST(FastMarchingTest, PathIsFaceConnectedAndMonotoneInArrivalTime) {
   }
 }
 
+// The coarse-to-fine wave: the same guarantees as the full-resolution path
+// (face-connected traversable voxels from the start's to the goal's, no
+// voxel twice, arrival times increasing) for several block sizes, with far
+// fewer cells accepted than the full-resolution wave.
+TEST(FastMarchingTest, CoarseWaveGivesAValidPathForFewerCells) {
+  EsdfMap map = ForestMap(3);
+  const Vec3 start(1, 5, 1.5), goal(19, 5, 1.5);
+  GridSearchOptions fine;
+  fine.robot_radius_m = 0.2;
+  auto reference = FastMarch(map, start, goal, fine);
+  ASSERT_TRUE(reference.ok() && reference->status == GridSearchStatus::kReached);
+  const double margin = std::sqrt(3.0) * 0.2;
+  for (const int c : {2, 3, 4}) {
+    GridSearchOptions o = fine;
+    o.coarsening = c;
+    auto r = FastMarch(map, start, goal, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->status, GridSearchStatus::kReached) << "coarsening " << c;
+    EXPECT_GT(r->coarse_expanded, 0u);
+    EXPECT_LT(r->expanded, reference->expanded / 3) << "coarsening " << c;
+    ASSERT_GE(r->path.size(), 2u);
+    EXPECT_EQ(r->path.front().voxel, map.IndexOf(start));
+    EXPECT_EQ(r->path.back().voxel, map.IndexOf(goal));
+    std::vector<Index3> seen;
+    for (std::size_t k = 0; k < r->path.size(); ++k) {
+      EXPECT_GE(map.DistanceAt(r->path[k].voxel), 0.2 + margin) << "coarsening " << c << " node " << k;
+      EXPECT_EQ(std::count(seen.begin(), seen.end(), r->path[k].voxel), 0) << "voxel twice at " << k;
+      seen.push_back(r->path[k].voxel);
+      if (k == 0) continue;
+      EXPECT_EQ((r->path[k].voxel - r->path[k - 1].voxel).cwiseAbs().sum(), 1) << k;
+      EXPECT_GT(r->path[k].arrival_s, r->path[k - 1].arrival_s) << k;
+    }
+  }
+}
+
+// A wall with one gap a voxel wider than the robot needs but narrower than
+// a block: the blocks find no way, the full-resolution wave does.
+TEST(FastMarchingTest, CoarseWaveFallsBackWhereBlocksCloseAGap) {
+  EsdfOptions eo;
+  eo.dims = Index3(40, 20, 10);
+  eo.resolution_m = 0.2;
+  EsdfMap map = *EsdfMap::Create(eo, Vec3::Zero());
+  Index3 g;
+  for (g.z() = 0; g.z() < 10; ++g.z()) {
+    for (g.y() = 0; g.y() < 20; ++g.y()) {
+      for (g.x() = 0; g.x() < 40; ++g.x()) {
+        // A wall at x = 20 across y and z, open only for y in [9, 10] ... the
+        // gap of 2 voxels at every height.
+        const bool wall = g.x() == 20 && !(g.y() >= 9 && g.y() <= 10);
+        map.SetState(g, wall ? VoxelState::kOccupied : VoxelState::kFree);
+      }
+    }
+  }
+  map.Rebuild();
+  GridSearchOptions o;
+  o.margin_m = 0.0;  // the gap's centre voxels have clearance 0.2 m (one voxel)
+  o.robot_radius_m = 0.0;
+  o.coarsening = 4;
+  const Vec3 start(1.0, 1.9, 1.0), goal(7.0, 1.9, 1.0);
+  auto r = FastMarch(map, start, goal, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->status, GridSearchStatus::kReached);
+  EXPECT_GT(r->coarse_expanded, 0u);
+  EXPECT_GT(r->expanded, r->coarse_expanded);  // the full-resolution wave ran too
+  bool crossed = false;
+  for (const GridPathNode& n : r->path) {
+    EXPECT_GE(map.DistanceAt(n.voxel), 0.0);
+    crossed = crossed || n.voxel.x() == 20;
+  }
+  EXPECT_TRUE(crossed);
+  o.coarsening = 0;
+  EXPECT_EQ(FastMarch(map, start, goal, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(FastMarchingTest, HeuristicExpandsLessAndAgreesWithThePlainWave) {
   EsdfMap map = ForestMap(5);
   GridSearchOptions plain;
