@@ -215,6 +215,12 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
     return absl::InvalidArgumentError("fmm_bezier.heuristic_weight must be >= 1 (0: 1)");
   }
   o.search.heuristic_weight = req.heuristic_weight() == 0 ? 1.0 : req.heuristic_weight();
+  if (req.has_coarsening()) {
+    if (req.coarsening() < 1 || req.coarsening() > 16) {
+      return absl::InvalidArgumentError("fmm_bezier.coarsening must be in [1, 16]");
+    }
+    o.search.coarsening = req.coarsening();
+  }
   if (req.has_max_time_stretches()) {
     if (req.max_time_stretches() < 0 || req.max_time_stretches() > 20) {
       return absl::InvalidArgumentError("fmm_bezier.max_time_stretches must be in [0, 20]");

@@ -20,7 +20,13 @@ struct FmmBezierPlannerOptions {
   Limits limits;
   double robot_radius_m = 0.0;
   // Fast marching (eq. 4.2). max_speed_mps defaults to limits.max_speed_mps.
-  GridSearchOptions search;
+  // A first wave on blocks of 4 voxels: on the forest-btraj benchmark
+  // 9 ms p50 instead of 430 ms, at the same success (docs/benchmarks.md).
+  GridSearchOptions search = [] {
+    GridSearchOptions s;
+    s.coarsening = 4;
+    return s;
+  }();
   CubeCorridorOptions corridor;
   // Order and objective of the curve; its limits and radius come from above.
   BezierCorridorOptions bezier;

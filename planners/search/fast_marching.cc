@@ -24,7 +24,7 @@ struct Grid {
   Index3 n;
   double h;
   double margin_m;
-  mutable std::vector<float> speed;  // < 0: not computed yet; 0: not traversable
+  mutable std::vector<float> speed;  // < 0: not computed yet; 0: not traversable; empty: no cache
   std::size_t stride[3];             // of the linear index along x, y, z
   // Speed by the ESDF's squared voxel distance (the only thing it depends
   // on), filled on first use: eq. 4.2 costs a tanh, a table lookup does not.
@@ -41,22 +41,23 @@ struct Grid {
   bool Inside(const Index3& l) const { return (l.array() >= 0).all() && (l.array() < n.array()).all(); }
   Vec3 Center(const Index3& l) const { return esdf.CenterOf(esdf.window_min() + l); }
   double Speed(std::size_t i, const Index3& l) const {
-    if (speed[i] < 0.0f) {
-      const std::int32_t sq = esdf.SignedSquaredDistanceVoxels(esdf.window_min() + l);
-      if (sq <= 0) {
-        speed[i] = 0.0f;  // an obstacle
-      } else {
-        const std::size_t key = std::min<std::size_t>(static_cast<std::size_t>(sq), speed_by_squared.size() - 1);
-        if (speed_by_squared[key] < 0.0f) {
-          const double clearance_m = esdf.DistanceAt(esdf.window_min() + l) - options.robot_radius_m;
-          speed_by_squared[key] =
-              clearance_m >= margin_m ? static_cast<float>(GridSpeed(options, clearance_m)) : 0.0f;
-        }
-        speed[i] = speed_by_squared[key];
-      }
-    }
+    if (speed.empty()) return Measure(l);  // no per-voxel cache (the coarse waves)
+    if (speed[i] < 0.0f) speed[i] = Measure(l);
     return speed[i];
   }
+  float Measure(const Index3& l) const {
+    const std::int32_t sq = esdf.SignedSquaredDistanceVoxels(esdf.window_min() + l);
+    if (sq <= 0) return 0.0f;  // an obstacle
+    const std::size_t key = std::min<std::size_t>(static_cast<std::size_t>(sq), speed_by_squared.size() - 1);
+    if (speed_by_squared[key] < 0.0f) {
+      const double clearance_m = esdf.DistanceAt(esdf.window_min() + l) - options.robot_radius_m;
+      speed_by_squared[key] = clearance_m >= margin_m ? static_cast<float>(GridSpeed(options, clearance_m)) : 0.0f;
+    }
+    return speed_by_squared[key];
+  }
+  // The per-voxel cache, for the full-resolution wave (which meets each
+  // voxel up to six times).
+  void CacheSpeeds() { speed.assign(esdf.voxel_count(), -1.0f); }
 };
 
 struct Endpoints {
@@ -81,7 +82,6 @@ absl::StatusOr<Grid> MakeGrid(const EsdfMap& esdf, const GridSearchOptions& o) {
                              static_cast<std::int64_t>(g.n.y()) * g.n.y() + static_cast<std::int64_t>(g.n.z()) * g.n.z();
   const std::int64_t entries = std::min<std::int64_t>(diag2, esdf.squared_cap_voxels(false)) + 1;
   g.speed_by_squared.assign(static_cast<std::size_t>(entries), -1.0f);
-  g.speed.assign(esdf.voxel_count(), -1.0f);
   return g;
 }
 
@@ -335,11 +335,13 @@ Wave March(const G& g, const Index3& start, const Index3& goal, double scale, co
 }
 
 // Blocks of c x c x c window voxels as one cell, for a first wave at a c
-// times coarser resolution. A block is passable only when every voxel of it
-// inside the window is traversable, so any walk through face-adjacent
-// blocks can be replayed voxel by voxel; its speed is the slowest voxel's
-// (the block's crossing time is never underestimated). Blocks are measured
-// on first use.
+// times coarser resolution. Each block stands for its representative voxel
+// (its middle) and the three axis lines through it across the block; the
+// block is passable when those voxels are traversable, so a walk through
+// face-adjacent blocks replays voxel by voxel along the lines between
+// representatives. Its speed is the representative's (the slowest voxel's
+// made a block that grazes an obstacle look impassably slow, and the time
+// allocation lopsided). Blocks are measured on first use.
 struct CoarseGrid {
   const Grid& fine;
   int c;
@@ -347,6 +349,10 @@ struct CoarseGrid {
   double h;
   std::size_t stride[3];
   mutable std::vector<float> speed;  // < 0: not measured yet
+  // The blocks of the start and goal voxels, passable whatever their lines
+  // (at their end voxel's speed): the replay checks the walks there.
+  std::size_t start_block = 0, goal_block = 0;
+  double start_speed = 0.0, goal_speed = 0.0;
 
   std::size_t Linear(const Index3& l) const {
     return static_cast<std::size_t>(l.x()) +
@@ -370,62 +376,91 @@ struct CoarseGrid {
   }
   double Speed(std::size_t i, const Index3& l) const {
     if (speed[i] < 0.0f) {
-      Index3 lo, hi, v;
+      Index3 lo, hi;
       Voxels(l, &lo, &hi);
-      double slowest = kInf;
-      for (v.z() = lo.z(); v.z() <= hi.z() && slowest > 0.0; ++v.z()) {
-        for (v.y() = lo.y(); v.y() <= hi.y() && slowest > 0.0; ++v.y()) {
-          for (v.x() = lo.x(); v.x() <= hi.x() && slowest > 0.0; ++v.x()) {
-            slowest = std::min(slowest, fine.Speed(fine.Linear(v), v));
-          }
+      const Index3 r = Representative(l);
+      bool passable = true;
+      for (int axis = 0; axis < 3 && passable; ++axis) {
+        Index3 v = r;
+        for (v[axis] = lo[axis]; v[axis] <= hi[axis] && passable; ++v[axis]) {
+          passable = fine.Speed(fine.Linear(v), v) > 0.0;
         }
       }
-      speed[i] = static_cast<float>(slowest);
+      speed[i] = passable ? static_cast<float>(fine.Speed(fine.Linear(r), r)) : 0.0f;
+      if (speed[i] <= 0.0f && (i == start_block || i == goal_block)) {
+        speed[i] = static_cast<float>(i == start_block ? start_speed : goal_speed);
+      }
     }
     return speed[i];
   }
 };
 
-CoarseGrid MakeCoarse(const Grid& fine, int c) {
-  CoarseGrid g{fine, c, (fine.n + Index3::Constant(c - 1)) / c, fine.h * c, {}, {}};
+CoarseGrid MakeCoarse(const Grid& fine, int c, const Index3& start, const Index3& goal) {
+  CoarseGrid g{fine, c, (fine.n + Index3::Constant(c - 1)) / c, fine.h * c, {}, {}, 0, 0, 0.0, 0.0};
   g.stride[0] = 1;
   g.stride[1] = static_cast<std::size_t>(g.n.x());
   g.stride[2] = static_cast<std::size_t>(g.n.x()) * static_cast<std::size_t>(g.n.y());
   g.speed.assign(static_cast<std::size_t>(g.n.x()) * g.n.y() * g.n.z(), -1.0f);
+  g.start_block = g.Linear(start / c);
+  g.goal_block = g.Linear(goal / c);
+  g.start_speed = fine.Speed(fine.Linear(start), start);
+  g.goal_speed = fine.Speed(fine.Linear(goal), goal);
   return g;
 }
 
-// Appends the axis-parallel walk from the path's last voxel to `to`, one
-// face step at a time, with arrival times interpolated from t0 to t1.
-void WalkTo(const Index3& to, double t0, double t1, std::vector<Index3>* voxels, std::vector<double>* times) {
-  Index3 at = voxels->back();
-  const int steps = (to - at).cwiseAbs().sum();
-  for (int s = 1; s <= steps; ++s) {
-    for (int axis = 0; axis < 3; ++axis) {
-      if (at[axis] != to[axis]) {
+// Appends an axis-parallel walk from the path's last voxel to `to`, one
+// face step at a time, with arrival times interpolated from t0 to t1: the
+// first of the six axis orders whose voxels are all traversable. False (and
+// nothing appended) when none is.
+bool WalkTo(const Grid& fine, const Index3& to, double t0, double t1, std::vector<Index3>* voxels,
+            std::vector<double>* times) {
+  static constexpr int kOrders[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  const Index3 from = voxels->back();
+  const int steps = (to - from).cwiseAbs().sum();
+  for (const auto& order : kOrders) {
+    std::vector<Index3> walk;
+    Index3 at = from;
+    bool ok = true;
+    for (const int axis : order) {
+      while (ok && at[axis] != to[axis]) {
         at[axis] += to[axis] > at[axis] ? 1 : -1;
-        break;
+        ok = fine.Speed(fine.Linear(at), at) > 0.0;
+        walk.push_back(at);
       }
     }
-    voxels->push_back(at);
-    times->push_back(t0 + (t1 - t0) * s / steps);
+    if (!ok) continue;
+    for (std::size_t s = 0; s < walk.size(); ++s) {
+      voxels->push_back(walk[s]);
+      times->push_back(t0 + (t1 - t0) * static_cast<double>(s + 1) / steps);
+    }
+    return true;
   }
+  return false;
 }
 
-// The coarse wave's block path replayed on voxels: start, each block's
-// representative, goal. Consecutive representatives of face-adjacent blocks
-// differ along the adjacency axis only, so each walk stays inside the two
-// blocks (all traversable), and the walks to and from the ends stay inside
-// their blocks.
-void Replay(const CoarseGrid& g, const Wave& coarse, const Index3& start, const Index3& goal,
+// The coarse wave's block path replayed on voxels: start, the blocks'
+// representatives, goal. Consecutive representatives of face-adjacent
+// blocks differ along the adjacency axis only, so the walk between them
+// runs along the two blocks' lines (traversable: the blocks are passable).
+// The end blocks are passable by decree (see CoarseGrid), so their
+// representatives are skipped when not traversable, and the walks from the
+// start and to the goal are checked voxel by voxel. False when no walk
+// reaches the next target.
+bool Replay(const CoarseGrid& g, const Wave& coarse, const Index3& start, const Index3& goal,
             std::vector<Index3>* voxels, std::vector<double>* times) {
   voxels->assign(1, start);
   times->assign(1, 0.0);
+  const auto traversable = [&](const Index3& v) { return g.fine.Speed(g.fine.Linear(v), v) > 0.0; };
   for (std::size_t k = 0; k < coarse.path.size(); ++k) {
+    const Index3 r = g.Representative(coarse.path[k]);
+    if ((k == 0 || k + 1 == coarse.path.size()) && !traversable(r)) continue;
     const double t = coarse.path_time_s[k];
-    WalkTo(g.Representative(coarse.path[k]), times->back(), std::max(t, times->back()), voxels, times);
+    if (!WalkTo(g.fine, r, times->back(), std::max(t, times->back()), voxels, times)) return false;
   }
-  WalkTo(goal, times->back(), times->back() + g.fine.h / g.fine.Speed(g.fine.Linear(goal), goal), voxels, times);
+  if (!WalkTo(g.fine, goal, times->back(), times->back() + g.fine.h / g.fine.Speed(g.fine.Linear(goal), goal),
+              voxels, times)) {
+    return false;
+  }
   // The walks into and out of a block can turn back over themselves (an
   // end off the block's middle): cut every loop, so no voxel repeats; the
   // cut keeps neighbours face-adjacent.
@@ -449,6 +484,7 @@ void Replay(const CoarseGrid& g, const Wave& coarse, const Index3& start, const 
   for (std::size_t k = 1; k < simple_t.size(); ++k) simple_t[k] = std::max(simple_t[k], simple_t[k - 1] + 1e-9);
   *voxels = std::move(simple);
   *times = std::move(simple_t);
+  return true;
 }
 
 }  // namespace
@@ -459,38 +495,37 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
   if (options.coarsening < 1 || options.coarsening > 16) {
     return absl::InvalidArgumentError(absl::StrFormat("coarsening must be in [1, 16], got %d", options.coarsening));
   }
-  ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
+  ALOFT_ASSIGN_OR_RETURN(Grid g, MakeGrid(esdf, options));
   ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
   GridSearchResult result;
   const double heuristic_speed = HeuristicSpeed(g);
   const double scale = options.use_heuristic ? options.heuristic_weight / heuristic_speed : 0.0;
-  if (options.coarsening > 1 && !options.keep_arrival_field) {
-    const CoarseGrid coarse = MakeCoarse(g, options.coarsening);
-    const Index3 cs = e.start / options.coarsening, cg = e.goal / options.coarsening;
-    if (coarse.Speed(coarse.Linear(cs), cs) > 0.0 && coarse.Speed(coarse.Linear(cg), cg) > 0.0) {
-      const Wave w = March(coarse, cs, cg, scale * coarse.h, options.stop);
-      result.expanded = w.expanded;
-      result.coarse_expanded = w.expanded;
-      if (w.status == GridSearchStatus::kStopped) {
-        result.status = GridSearchStatus::kStopped;
-        result.seconds = Seconds(t0);
-        return result;
-      }
-      if (w.status == GridSearchStatus::kReached) {
-        std::vector<Index3> voxels;
-        std::vector<double> times;
-        Replay(coarse, w, e.start, e.goal, &voxels, &times);
-        result.status = GridSearchStatus::kReached;
-        for (std::size_t k = 0; k < voxels.size(); ++k) {
-          result.path.push_back({esdf.window_min() + voxels[k], g.Center(voxels[k]), times[k]});
-        }
-        result.seconds = Seconds(t0);
-        return result;
-      }
+  // Coarse waves first, halving the block size after each that finds no
+  // way (a gap narrower than its blocks, or an end in a blocked block).
+  for (int c = options.keep_arrival_field ? 1 : options.coarsening; c > 1; c /= 2) {
+    const CoarseGrid coarse = MakeCoarse(g, c, e.start, e.goal);
+    const Index3 cs = e.start / c, cg = e.goal / c;
+    const Wave w = March(coarse, cs, cg, scale * coarse.h, options.stop);
+    result.expanded += w.expanded;
+    result.coarse_expanded += w.expanded;
+    if (w.status == GridSearchStatus::kStopped) {
+      result.status = GridSearchStatus::kStopped;
+      result.seconds = Seconds(t0);
+      return result;
     }
-    // The blocks close a gap the voxels leave open (or hold an end): the
-    // wave at full resolution decides.
+    std::vector<Index3> voxels;
+    std::vector<double> times;
+    if (w.status == GridSearchStatus::kReached && Replay(coarse, w, e.start, e.goal, &voxels, &times)) {
+      result.status = GridSearchStatus::kReached;
+      result.coarsening = c;
+      for (std::size_t k = 0; k < voxels.size(); ++k) {
+        result.path.push_back({esdf.window_min() + voxels[k], g.Center(voxels[k]), times[k]});
+      }
+      result.seconds = Seconds(t0);
+      return result;
+    }
   }
+  g.CacheSpeeds();
   const Wave w = March(g, e.start, e.goal, scale * g.h, options.stop);
   result.status = w.status;
   result.expanded += w.expanded;
@@ -512,7 +547,8 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
 absl::StatusOr<GridSearchResult> AStar(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
                                        const GridSearchOptions& options) {
   const auto t0 = std::chrono::steady_clock::now();
-  ALOFT_ASSIGN_OR_RETURN(const Grid g, MakeGrid(esdf, options));
+  ALOFT_ASSIGN_OR_RETURN(Grid g, MakeGrid(esdf, options));
+  g.CacheSpeeds();
   ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
   GridSearchResult result;
   std::vector<double> cost(g.speed.size(), kInf);

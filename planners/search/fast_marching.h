@@ -41,10 +41,10 @@ struct GridSearchOptions {
   std::function<double(double clearance_m)> speed_of_clearance;
   // A first wave on blocks of coarsening^3 voxels (a block passable when
   // all its voxels are, at its slowest voxel's speed), replayed voxel by
-  // voxel; the full-resolution wave runs only when the blocks find no way
-  // (a gap narrower than a block). 1: the full-resolution wave alone. The
-  // path then is optimal on the blocks, not on the voxels. Ignored with
-  // keep_arrival_field.
+  // voxel; when the blocks find no way (a gap narrower than a block), the
+  // block size is halved, down to the full-resolution wave. 1: the
+  // full-resolution wave alone. The path then is optimal on the blocks, not
+  // on the voxels. Ignored with keep_arrival_field.
   int coarsening = 1;
   // Fill GridSearchResult::arrival_s and accepted_mask (a copy of the whole
   // window's field; tests and diagnostics).
@@ -67,7 +67,8 @@ struct GridSearchResult {
   // of the 26 neighbours (A*); arrival times strictly increasing.
   std::vector<GridPathNode> path;
   std::size_t expanded = 0;  // voxels (and blocks) accepted
-  std::size_t coarse_expanded = 0;  // blocks accepted by the coarse wave
+  std::size_t coarse_expanded = 0;  // blocks accepted by the coarse waves
+  int coarsening = 1;               // block size of the wave that found the path
   double seconds = 0.0;
   // With keep_arrival_field (fast marching) or always (A*): per window
   // voxel, x fastest, the arrival time or cost, +infinity where not reached.

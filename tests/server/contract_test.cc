@@ -756,6 +756,12 @@ TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
   EXPECT_THAT(StageNames(resp->envelope()), ::testing::IsSupersetOf({"fast_marching", "corridor", "bezier_qp", "verify"}));
+  // The wave on voxels alone (no blocks first) plans a verified curve too.
+  v1::PlanTrajectoryRequest voxels = LaneRequest(id, v1::FMM_BEZIER);
+  voxels.mutable_fmm_bezier()->set_coarsening(1);
+  auto fine = client_->PlanTrajectory(voxels);
+  ASSERT_TRUE(fine.ok()) << fine.status();
+  ExpectVerifiedPlan(*fine);
 
   // The corridor alone, with a time per box.
   v1::FindCorridorResponse cresp;
@@ -1127,6 +1133,9 @@ TEST_F(ContractTest, FmmBezierBadInputAndNoPath) {
   Set(req.mutable_start()->mutable_position_m(), 1, 10, 1.5);
   req.mutable_fmm_bezier()->set_order(20);
   EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "order");
+  req.clear_fmm_bezier();
+  req.mutable_fmm_bezier()->set_coarsening(0);
+  EXPECT_CODE(client_->PlanTrajectory(req).status(), kInvalidArgument, "coarsening");
   req.clear_fmm_bezier();
   // A wall across the map: no path.
   std::vector<Point3f> wall;

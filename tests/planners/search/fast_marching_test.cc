@@ -123,6 +123,7 @@ TEST(FastMarchingTest, CoarseWaveGivesAValidPathForFewerCells) {
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->status, GridSearchStatus::kReached) << "coarsening " << c;
     EXPECT_GT(r->coarse_expanded, 0u);
+    EXPECT_GT(r->coarsening, 1) << "the blocks found the way";
     EXPECT_LT(r->expanded, reference->expanded / 3) << "coarsening " << c;
     ASSERT_GE(r->path.size(), 2u);
     EXPECT_EQ(r->path.front().voxel, map.IndexOf(start));
@@ -139,8 +140,8 @@ TEST(FastMarchingTest, CoarseWaveGivesAValidPathForFewerCells) {
   }
 }
 
-// A wall with one gap a voxel wider than the robot needs but narrower than
-// a block: the blocks find no way, the full-resolution wave does.
+// A wall with a one-voxel gap off every block's axis lines: the blocks find
+// no way (4, then 2 voxels), the full-resolution wave does.
 TEST(FastMarchingTest, CoarseWaveFallsBackWhereBlocksCloseAGap) {
   EsdfOptions eo;
   eo.dims = Index3(40, 20, 10);
@@ -150,9 +151,9 @@ TEST(FastMarchingTest, CoarseWaveFallsBackWhereBlocksCloseAGap) {
   for (g.z() = 0; g.z() < 10; ++g.z()) {
     for (g.y() = 0; g.y() < 20; ++g.y()) {
       for (g.x() = 0; g.x() < 40; ++g.x()) {
-        // A wall at x = 20 across y and z, open only for y in [9, 10] ... the
-        // gap of 2 voxels at every height.
-        const bool wall = g.x() == 20 && !(g.y() >= 9 && g.y() <= 10);
+        // A wall at x = 20 across y and z, open only at y = 8 (the blocks'
+        // lines run at y = 4k + 2 and 2k + 1).
+        const bool wall = g.x() == 20 && g.y() != 8;
         map.SetState(g, wall ? VoxelState::kOccupied : VoxelState::kFree);
       }
     }
@@ -168,6 +169,7 @@ TEST(FastMarchingTest, CoarseWaveFallsBackWhereBlocksCloseAGap) {
   ASSERT_EQ(r->status, GridSearchStatus::kReached);
   EXPECT_GT(r->coarse_expanded, 0u);
   EXPECT_GT(r->expanded, r->coarse_expanded);  // the full-resolution wave ran too
+  EXPECT_EQ(r->coarsening, 1);
   bool crossed = false;
   for (const GridPathNode& n : r->path) {
     EXPECT_GE(map.DistanceAt(n.voxel), 0.0);
