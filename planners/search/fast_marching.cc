@@ -15,21 +15,18 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// The window as a dense grid: speeds, traversability and index arithmetic.
-// Speeds are computed on first use: a heuristic-driven search touches a
-// small part of the window.
-struct Grid {
-  const EsdfMap& esdf;
-  const GridSearchOptions& options;
-  Index3 n;
-  double h;
-  double margin_m;
-  mutable std::vector<float> speed;  // < 0: not computed yet; 0: not traversable; empty: no cache
-  std::size_t stride[3];             // of the linear index along x, y, z
-  // Speed by the ESDF's squared voxel distance (the only thing it depends
-  // on), filled on first use: eq. 4.2 costs a tanh, a table lookup does not.
-  mutable std::vector<float> speed_by_squared;
+// Index arithmetic of a dense n.x() x n.y() x n.z() grid, x fastest.
+struct GridIndex {
+  Index3 n = Index3::Zero();
+  std::size_t stride[3] = {0, 0, 0};  // of the linear index along x, y, z
 
+  void SetDims(const Index3& dims) {
+    n = dims;
+    stride[0] = 1;
+    stride[1] = static_cast<std::size_t>(n.x());
+    stride[2] = static_cast<std::size_t>(n.x()) * static_cast<std::size_t>(n.y());
+  }
+  std::size_t size() const { return stride[2] * static_cast<std::size_t>(n.z()); }
   std::size_t Linear(const Index3& l) const {
     return static_cast<std::size_t>(l.x()) +
            static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(l.y()) + static_cast<std::size_t>(n.y()) * l.z());
@@ -39,6 +36,25 @@ struct Grid {
     return Index3(static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny)));
   }
   bool Inside(const Index3& l) const { return (l.array() >= 0).all() && (l.array() < n.array()).all(); }
+};
+
+// The window as a dense grid: speeds, traversability and index arithmetic.
+// Speeds are computed on first use: a heuristic-driven search touches a
+// small part of the window.
+struct Grid : GridIndex {
+  Grid(const EsdfMap& map, const GridSearchOptions& o, double res, double margin)
+      : esdf(map), options(o), h(res), margin_m(margin) {
+    SetDims(map.dims());
+  }
+  const EsdfMap& esdf;
+  const GridSearchOptions& options;
+  double h;
+  double margin_m;
+  mutable std::vector<float> speed;  // < 0: not computed yet; 0: not traversable; empty: no cache
+  // Speed by the ESDF's squared voxel distance (the only thing it depends
+  // on), filled on first use: eq. 4.2 costs a tanh, a table lookup does not.
+  mutable std::vector<float> speed_by_squared;
+
   Vec3 Center(const Index3& l) const { return esdf.CenterOf(esdf.window_min() + l); }
   double Speed(std::size_t i, const Index3& l) const {
     if (speed.empty()) return Measure(l);  // no per-voxel cache (the coarse waves)
@@ -72,10 +88,7 @@ absl::StatusOr<Grid> MakeGrid(const EsdfMap& esdf, const GridSearchOptions& o) {
     return absl::InvalidArgumentError(absl::StrFormat("heuristic_weight must be >= 1, got %g", o.heuristic_weight));
   }
   const double h = esdf.resolution_m();
-  Grid g{esdf, o, esdf.dims(), h, EffectiveMargin(esdf, o.margin_m), {}, {}, {}};
-  g.stride[0] = 1;
-  g.stride[1] = static_cast<std::size_t>(g.n.x());
-  g.stride[2] = static_cast<std::size_t>(g.n.x()) * static_cast<std::size_t>(g.n.y());
+  Grid g(esdf, o, h, EffectiveMargin(esdf, o.margin_m));
   // Squared distances beyond the window's diagonal (or the cap) all mean
   // "as far as the field reports": one shared last entry.
   const std::int64_t diag2 = static_cast<std::int64_t>(g.n.x()) * g.n.x() +
@@ -249,7 +262,7 @@ Wave March(const G& g, const Index3& start, const Index3& goal, double scale, co
   // cache line: key < 0 marks an accepted voxel.
   constexpr double kAccepted = -1.0;
   auto& cells = w.cells;
-  cells.assign(static_cast<std::size_t>(g.n.x()) * g.n.y() * g.n.z(), {});
+  cells.assign(g.size(), {});
   const Eigen::Vector3d goal_l = goal.cast<double>();
   auto heuristic = [&](const Index3& l) { return (l.cast<double>() - goal_l).norm() * scale; };
   MinQueue queue;
@@ -342,27 +355,19 @@ Wave March(const G& g, const Index3& start, const Index3& goal, double scale, co
 // representatives. Its speed is the representative's (the slowest voxel's
 // made a block that grazes an obstacle look impassably slow, and the time
 // allocation lopsided). Blocks are measured on first use.
-struct CoarseGrid {
+struct CoarseGrid : GridIndex {
+  CoarseGrid(const Grid& f, int block) : fine(f), c(block), h(f.h * block) {
+    SetDims((f.n + Index3::Constant(block - 1)) / block);
+  }
   const Grid& fine;
   int c;
-  Index3 n;
   double h;
-  std::size_t stride[3];
   mutable std::vector<float> speed;  // < 0: not measured yet
   // The blocks of the start and goal voxels, passable whatever their lines
   // (at their end voxel's speed): the replay checks the walks there.
   std::size_t start_block = 0, goal_block = 0;
   double start_speed = 0.0, goal_speed = 0.0;
 
-  std::size_t Linear(const Index3& l) const {
-    return static_cast<std::size_t>(l.x()) +
-           static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(l.y()) + static_cast<std::size_t>(n.y()) * l.z());
-  }
-  Index3 Local(std::size_t i) const {
-    const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y());
-    return Index3(static_cast<int>(i % nx), static_cast<int>((i / nx) % ny), static_cast<int>(i / (nx * ny)));
-  }
-  bool Inside(const Index3& l) const { return (l.array() >= 0).all() && (l.array() < n.array()).all(); }
   // The window voxels of block l: [lo, hi] inclusive.
   void Voxels(const Index3& l, Index3* lo, Index3* hi) const {
     *lo = l * c;
@@ -396,11 +401,8 @@ struct CoarseGrid {
 };
 
 CoarseGrid MakeCoarse(const Grid& fine, int c, const Index3& start, const Index3& goal) {
-  CoarseGrid g{fine, c, (fine.n + Index3::Constant(c - 1)) / c, fine.h * c, {}, {}, 0, 0, 0.0, 0.0};
-  g.stride[0] = 1;
-  g.stride[1] = static_cast<std::size_t>(g.n.x());
-  g.stride[2] = static_cast<std::size_t>(g.n.x()) * static_cast<std::size_t>(g.n.y());
-  g.speed.assign(static_cast<std::size_t>(g.n.x()) * g.n.y() * g.n.z(), -1.0f);
+  CoarseGrid g(fine, c);
+  g.speed.assign(g.size(), -1.0f);
   g.start_block = g.Linear(start / c);
   g.goal_block = g.Linear(goal / c);
   g.start_speed = fine.Speed(fine.Linear(start), start);

@@ -109,16 +109,7 @@ void BM_Table41(benchmark::State& state) {
         }
         total_ms.push_back(ms - verify_ms);  // planning time, without the independent check
         if (r.outcome == Outcome::kNoPath) ++no_path;
-        if (r.outcome == Outcome::kInfeasible) {
-          ++infeasible;
-          std::fprintf(stderr, "INFEASIBLE: %s; %zu boxes, %zu path\n", r.reason.c_str(), plan->corridor.boxes.size(), plan->path.size());
-          for (const auto& sr : r.solver) std::fprintf(stderr, "  %s %d it %.3g\n", sr.status.c_str(), sr.iterations, sr.objective);
-          for (std::size_t j = 0; j < plan->corridor.boxes.size() && j < 400; ++j) {
-            const Box& bx = plan->corridor.boxes[j];
-            const Vec3 ext = bx.max_m - bx.min_m;
-            if (ext.minCoeff() < 0.45) std::fprintf(stderr, "   box %zu extent %.2f %.2f %.2f dur %.3f\n", j, ext.x(), ext.y(), ext.z(), plan->corridor.durations_s[j]);
-          }
-        }
+        if (r.outcome == Outcome::kInfeasible) ++infeasible;
         if (!r.trajectory.empty() && !r.verification.passed) ++violations;
         if (r.outcome != Outcome::kSuccess) continue;
         ++success;
@@ -145,19 +136,17 @@ void BM_Table41(benchmark::State& state) {
   state.counters["esdf_build_ms_p50"] = Percentile(esdf_ms, 0.5);
 }
 // range(0): average speed (cm/s); range(1): the fast-marching heuristic
-// weight (1: the optimal wave); range(2): coarsening (1: the wave on voxels
-// alone).
+// weight (1: the optimal wave); range(2): coarsening (4: the planner's
+// default; 1: the wave on voxels alone).
 BENCHMARK(BM_Table41)
     ->ArgNames({"cm_per_s", "weight", "coarsening"})
-    ->Args({65, 1, 1})
+    ->Args({65, 1, 4})
+    ->Args({100, 1, 4})
+    ->Args({150, 1, 4})
     ->Args({100, 1, 1})
-    ->Args({150, 1, 1})
     ->Args({100, 10, 1})
     ->Args({100, 1, 2})
-    ->Args({100, 1, 3})
-    ->Args({100, 1, 4})
     ->Args({100, 1, 8})
-    ->Args({100, 2, 4})
     ->Unit(benchmark::kSecond)
     ->Iterations(1);
 
