@@ -256,64 +256,88 @@ absl::Status SafeRegionTree::Grow(const KdTree& map, const SafeRegionRrtOptions&
     } else {
       sample = rng.UniformInBox(o.bounds);
     }
-    // The nearest node by centre distance; the index is rebuilt once the
-    // unindexed tail holds a quarter of the nodes (amortized O(1) a node).
-    if (nodes_.size() - indexed_ > std::max<std::size_t>(64, nodes_.size() / 4)) Index();
-    double nearest_d = 0.0;
-    const int nearest = NearestNode(sample, &nearest_d);
-    const Sphere& ns = nodes_[static_cast<std::size_t>(nearest)].sphere;
-    if (nearest_d <= ns.radius_m) continue;  // already covered
-    // Steer onto the nearest sphere's surface, towards the sample.
-    const Vec3 center = ns.center_m + (sample - ns.center_m) * (ns.radius_m / nearest_d);
-    if (!o.bounds.Contains(center)) continue;
-    const double radius = RadiusAt(map, o, center);
-    if (radius < o.min_radius_m) continue;
-    // Near set: every node whose sphere overlaps the new one; the parent is
-    // the one with the shortest path through the centres.
-    // Spheres that overlap or hold the new one have their centres within
-    // radius + max_radius_m of its centre.
-    std::vector<int> near;
-    int parent = -1;
-    double parent_cost = std::numeric_limits<double>::infinity();
-    bool redundant = false;
-    for (const int candidate : NodesWithin(center, radius + o.max_radius_m)) {
-      const auto i = static_cast<std::size_t>(candidate);
-      const double d = (nodes_[i].sphere.center_m - center).norm();
-      if (d + radius <= nodes_[i].sphere.radius_m) redundant = true;  // inside an existing sphere
-      if (d >= nodes_[i].sphere.radius_m + radius - o.min_overlap_m) continue;
-      near.push_back(static_cast<int>(i));
-      if (nodes_[i].cost_m + d < parent_cost) {
-        parent_cost = nodes_[i].cost_m + d;
-        parent = static_cast<int>(i);
-      }
-    }
-    if (redundant || parent < 0) continue;
-    const int id = static_cast<int>(nodes_.size());
-    nodes_.push_back({Sphere{center, radius}, parent, parent_cost});
-    children_.emplace_back();
-    children_[static_cast<std::size_t>(parent)].push_back(id);
-    // Rewire: neighbours that are cheaper through the new node.
-    for (const int i : near) {
-      if (i == parent || i == root_) continue;
-      SafeRegionNode& node = nodes_[static_cast<std::size_t>(i)];
-      const double via = parent_cost + (node.sphere.center_m - center).norm();
-      if (via + 1e-12 >= node.cost_m) continue;
-      auto& siblings = children_[static_cast<std::size_t>(node.parent)];
-      siblings.erase(std::remove(siblings.begin(), siblings.end(), i), siblings.end());
-      node.parent = id;
-      node.cost_m = via;
-      children_[static_cast<std::size_t>(id)].push_back(i);
-      PropagateCost(nodes_, children_, i);
-    }
-    // Costs may have dropped anywhere: re-check the goal spheres.
-    ConsiderGoal(id);
-    if (best_goal_ >= 0) {
-      const SafeRegionNode& g = nodes_[static_cast<std::size_t>(best_goal_)];
-      best_cost_m_ = g.cost_m + (goal_m_ - g.sphere.center_m).norm();
-      for (const int i : near) ConsiderGoal(i);
-    }
+    Extend(map, o, sample);
   }
   return absl::OkStatus();
+}
+
+int SafeRegionTree::Extend(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& sample) {
+  // The nearest node by centre distance; the index is rebuilt once the
+  // unindexed tail holds a quarter of the nodes (amortized O(1) a node).
+  if (nodes_.size() - indexed_ > std::max<std::size_t>(64, nodes_.size() / 4)) Index();
+  double nearest_d = 0.0;
+  const int nearest = NearestNode(sample, &nearest_d);
+  const Sphere& ns = nodes_[static_cast<std::size_t>(nearest)].sphere;
+  if (nearest_d <= ns.radius_m) return -1;  // already covered
+  // Steer onto the nearest sphere's surface, towards the sample.
+  Vec3 center = ns.center_m + (sample - ns.center_m) * (ns.radius_m / nearest_d);
+  if (!o.bounds.Contains(center)) return -1;
+  double radius = RadiusAt(map, o, center);
+  if (radius < o.min_radius_m) {
+    if (!o.retract_small_spheres) return -1;
+    // Too close to a point: retract towards the middle of the free space,
+    // away from the nearest point, while staying inside the nearest sphere
+    // (so the two still overlap): the centre moves at most half the
+    // nearest sphere's radius back along the centre line and sideways.
+    const std::int64_t q = map.Nearest(center).second;
+    if (q < 0) return -1;
+    const Vec3 away = center - map.points()[static_cast<std::size_t>(q)].cast<double>();
+    const double an = away.norm();
+    if (!(an > 0.0)) return -1;
+    const Vec3 retracted = center + away * (0.5 * ns.radius_m / an);
+    const Vec3 inside = ns.center_m + (retracted - ns.center_m) *
+                                          std::min(1.0, 0.95 * ns.radius_m / std::max((retracted - ns.center_m).norm(), 1e-12));
+    if (!o.bounds.Contains(inside)) return -1;
+    const double r2 = RadiusAt(map, o, inside);
+    if (r2 < o.min_radius_m) return -1;
+    center = inside;
+    radius = r2;
+  }
+  // Near set: every node whose sphere overlaps the new one; the parent is
+  // the one with the shortest path through the centres.
+  // Spheres that overlap or hold the new one have their centres within
+  // radius + max_radius_m of its centre.
+  std::vector<int> near;
+  int parent = -1;
+  double parent_cost = std::numeric_limits<double>::infinity();
+  bool redundant = false;
+  for (const int candidate : NodesWithin(center, radius + o.max_radius_m)) {
+    const auto i = static_cast<std::size_t>(candidate);
+    const double d = (nodes_[i].sphere.center_m - center).norm();
+    if (d + radius <= nodes_[i].sphere.radius_m) redundant = true;  // inside an existing sphere
+    if (d >= nodes_[i].sphere.radius_m + radius - o.min_overlap_m) continue;
+    near.push_back(static_cast<int>(i));
+    if (nodes_[i].cost_m + d < parent_cost) {
+      parent_cost = nodes_[i].cost_m + d;
+      parent = static_cast<int>(i);
+    }
+  }
+  if (redundant || parent < 0) return -1;
+  const int id = static_cast<int>(nodes_.size());
+  nodes_.push_back({Sphere{center, radius}, parent, parent_cost});
+  children_.emplace_back();
+  children_[static_cast<std::size_t>(parent)].push_back(id);
+  // Rewire: neighbours that are cheaper through the new node.
+  for (const int i : near) {
+    if (i == parent || i == root_) continue;
+    SafeRegionNode& node = nodes_[static_cast<std::size_t>(i)];
+    const double via = parent_cost + (node.sphere.center_m - center).norm();
+    if (via + 1e-12 >= node.cost_m) continue;
+    auto& siblings = children_[static_cast<std::size_t>(node.parent)];
+    siblings.erase(std::remove(siblings.begin(), siblings.end(), i), siblings.end());
+    node.parent = id;
+    node.cost_m = via;
+    children_[static_cast<std::size_t>(id)].push_back(i);
+    PropagateCost(nodes_, children_, i);
+  }
+  // Costs may have dropped anywhere: re-check the goal spheres.
+  ConsiderGoal(id);
+  if (best_goal_ >= 0) {
+    const SafeRegionNode& g = nodes_[static_cast<std::size_t>(best_goal_)];
+    best_cost_m_ = g.cost_m + (goal_m_ - g.sphere.center_m).norm();
+    for (const int i : near) ConsiderGoal(i);
+  }
+  return id;
 }
 
 void SafeRegionTree::Compact(const std::vector<char>& keep) {

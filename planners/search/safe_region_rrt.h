@@ -42,6 +42,11 @@ struct SafeRegionRrtOptions {
   // the forest benchmark (59 % -> 30 %), so it is off by default.
   double min_overlap_m = 0.0;
   double goal_bias = 0.1;       // probability of sampling the goal
+  // A steered centre whose sphere would be below min_radius_m is moved
+  // away from its nearest point (at most half the nearest sphere's radius,
+  // staying inside that sphere) before it is given up: in a narrow passage
+  // the steered points hug a wall, the retracted ones its middle.
+  bool retract_small_spheres = true;
   int max_nodes = 10000;
   int max_iterations = 60000;
   // After the goal is reached, keep refining (rewiring) for this many more
@@ -143,6 +148,10 @@ class SafeRegionTree {
   SafeRegionTree() = default;
   void ConsiderGoal(int n);
   void FindBestGoal();
+  // One step of Alg. 1 towards `sample` from the nearest node: steer, size
+  // (retracting a too-small sphere), choose the parent, rewire. Returns the
+  // new node, or -1 when none was added.
+  int Extend(const KdTree& map, const SafeRegionRrtOptions& options, const Vec3& sample);
   // Keeps the nodes with keep[i] (a set closed under parents), renumbered.
   void Compact(const std::vector<char>& keep);
   void RecomputeCosts();

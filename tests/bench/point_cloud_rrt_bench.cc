@@ -97,7 +97,10 @@ void BM_Tables51to52(benchmark::State& state) {
       Rng forest_rng(static_cast<std::uint64_t>(200 + m));
       const Forest forest = GenerateForest(fo, forest_rng);
       const KdTree map(forest.cloud);
+      // Goals from their own stream, the planner from another: every
+      // configuration meets the same start and goals.
       Rng rng(static_cast<std::uint64_t>(300 + m));
+      Rng planner_rng(static_cast<std::uint64_t>(700 + m));
       auto free_point = [&]() {
         while (true) {
           const Vec3 p = rng.UniformInBox({Vec3(2, 2, 1), Vec3(98, 98, 4)});
@@ -118,6 +121,7 @@ void BM_Tables51to52(benchmark::State& state) {
         o.bezier.per_axis_limits = true;  // as the thesis
         o.bezier.order = static_cast<int>(state.range(0));
         o.min_order = static_cast<int>(state.range(1));
+        o.rrt.retract_small_spheres = state.range(2) != 0;
         o.rrt.bounds = {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};
         o.rrt.stop = StopCondition::Timeout(std::chrono::milliseconds(50));
         o.stop = StopCondition::Timeout(std::chrono::seconds(1));
@@ -131,13 +135,13 @@ void BM_Tables51to52(benchmark::State& state) {
         // calls (the next planning cycles) refine the same tree, as the
         // anytime planner of §5.3.2 does; up to three calls.
         std::optional<SafeRegionTree> kept;
-        auto plan = PlanPointCloudRrt(map, s, g, o, rng, &kept);
+        auto plan = PlanPointCloudRrt(map, s, g, o, planner_rng, &kept);
         if (!plan.ok()) continue;
         int calls = 1;
         while (!plan->tree.reached && calls < 3) {
           o.rrt.stop = StopCondition::Timeout(std::chrono::milliseconds(50));
           o.stop = StopCondition::Timeout(std::chrono::seconds(1));
-          auto again = PlanPointCloudRrt(map, s, g, o, rng, &kept);
+          auto again = PlanPointCloudRrt(map, s, g, o, planner_rng, &kept);
           if (!again.ok()) break;
           ++calls;
           if (again->tree.reached) ++(calls == 2 ? reached_second_call : reached_third_call);
@@ -192,8 +196,14 @@ void BM_Tables51to52(benchmark::State& state) {
   state.counters["socp_attempts_p90"] = Percentile(attempts, 0.9);
   state.counters["socp_iterations_p50"] = Percentile(socp_iterations, 0.5);
 }
-// Args: the (highest) order, and the lowest for per-segment orders (0: uniform).
-BENCHMARK(BM_Tables51to52)->ArgNames({"order", "min_order"})->Args({6, 0})->Args({6, 5})->Args({8, 5})
+// Args: the (highest) order, the lowest for per-segment orders (0: uniform),
+// and whether the tree retracts too-small spheres (the default: 1).
+BENCHMARK(BM_Tables51to52)
+    ->ArgNames({"order", "min_order", "retract"})
+    ->Args({6, 0, 1})
+    ->Args({6, 5, 1})
+    ->Args({8, 5, 1})
+    ->Args({6, 5, 0})
     ->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace
