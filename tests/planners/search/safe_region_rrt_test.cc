@@ -113,6 +113,58 @@ TEST(SafeRegionRrtTest, ResampledCorridorIsFewerSaferOverlappingSpheres) {
   EXPECT_GE(fewer, 3);
 }
 
+// A wall across the whole volume, pierced by a 2 m tube of 1 m square
+// section: inside it only centres within ~5 cm of the axis hold a sphere of
+// the minimum radius. Steering towards an off-axis goal puts the new centres
+// off the axis; retraction moves them back.
+TEST(SafeRegionRrtTest, RetractionThreadsANarrowTube) {
+  std::vector<Point3f> cloud;
+  for (float x = -1.0f; x <= 1.0f + 1e-6f; x += 0.05f) {
+    for (float t = -0.5f; t <= 0.5f + 1e-6f; t += 0.05f) {
+      cloud.emplace_back(x, t, -0.5f);
+      cloud.emplace_back(x, t, 0.5f);
+      cloud.emplace_back(x, -0.5f, t);
+      cloud.emplace_back(x, 0.5f, t);
+    }
+  }
+  for (const float x : {-1.0f, 1.0f}) {
+    for (float y = -3.0f; y <= 3.0f + 1e-6f; y += 0.1f) {
+      for (float z = -3.0f; z <= 3.0f + 1e-6f; z += 0.1f) {
+        if (std::abs(y) < 0.5f && std::abs(z) < 0.5f) continue;
+        cloud.emplace_back(x, y, z);
+      }
+    }
+  }
+  const KdTree map(cloud);
+  SafeRegionRrtOptions o;
+  o.bounds = {Vec3(-4, -3, -3), Vec3(4, 3, 3)};
+  o.margin_m = 0.35;
+  o.max_iterations = 20000;
+  const Vec3 start(-3, -1.5, 1.0), goal(3, 2.0, -1.0);
+  int reached_with = 0, reached_without = 0;
+  for (const std::uint64_t seed : {1, 2, 3}) {
+    Rng a(seed), b(seed);
+    SafeRegionRrtOptions plain = o;
+    plain.retract_small_spheres = false;
+    auto with = PlanSafeRegionRrt(map, start, goal, o, a);
+    auto without = PlanSafeRegionRrt(map, start, goal, plain, b);
+    ASSERT_TRUE(with.ok() && without.ok());
+    reached_with += with->reached;
+    reached_without += without->reached;
+    // Every sphere, retracted or not, is free and overlaps its parent.
+    for (const SafeRegionNode& n : with->tree) {
+      EXPECT_LE(n.sphere.radius_m, map.NearestDistance(n.sphere.center_m) - o.margin_m + 1e-9);
+      EXPECT_GE(n.sphere.radius_m, o.min_radius_m);
+      if (n.parent < 0) continue;
+      const Sphere& p = with->tree[static_cast<std::size_t>(n.parent)].sphere;
+      EXPECT_LT((n.sphere.center_m - p.center_m).norm(), n.sphere.radius_m + p.radius_m);
+    }
+  }
+  std::printf("tube: reached %d of 3 with retraction, %d without\n", reached_with, reached_without);
+  EXPECT_EQ(reached_with, 3);
+  EXPECT_GT(reached_with, reached_without);  // seeded: 3 against 1
+}
+
 TEST(SafeRegionRrtTest, LongerRefinementShortensThePath) {
   const Forest forest = MakeForest(5);
   const KdTree tree(forest.cloud);
