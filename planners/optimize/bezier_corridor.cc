@@ -1,5 +1,6 @@
 #include "planners/optimize/bezier_corridor.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <variant>
@@ -331,17 +332,8 @@ BezierCorridorResult FromSolution(const solver::ConicSolution& solution) {
 absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorProblem& problem,
                                                          const BezierCorridorOptions& options) {
   const bool limited = options.per_axis_limits || options.norm_limits;
-  if (!options.lazy_limits || !limited) {
-    ALOFT_ASSIGN_OR_RETURN(const solver::ProblemBuilder builder, BuildProgram(problem, options, nullptr));
-    ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
-    ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
-    BezierCorridorResult result = FromSolution(solution);
-    result.limit_rounds = 1;
-    if (result.status != BezierCorridorStatus::kSolved) return result;
-    result.pieces = Pieces(problem, options, solution.x);
-    result.objective = solution.summary.primal_objective;
-    return result;
-  }
+  // Without constraint generation: one round, which holds every limit.
+  const int max_rounds = options.lazy_limits && limited ? std::max(1, options.max_limit_rounds) : 1;
   // Constraint generation: the limits are mostly inactive (the allocated
   // times are seldom tight), so the program starts without them and gains
   // the hodograph points that reach or exceed kNearLimit of their limit,
@@ -359,7 +351,7 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   int iterations = 0;
   double solve_s = 0.0, setup_s = 0.0;
   for (int round = 1;; ++round) {
-    const bool last = round >= options.max_limit_rounds;
+    const bool last = round >= max_rounds;
     ALOFT_ASSIGN_OR_RETURN(const solver::ProblemBuilder builder,
                            BuildProgram(problem, options, last ? nullptr : &mask));
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());

@@ -500,14 +500,16 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
   ALOFT_ASSIGN_OR_RETURN(Grid g, MakeGrid(esdf, options));
   ALOFT_ASSIGN_OR_RETURN(const Endpoints e, Locate(g, start_m, goal_m, options));
   GridSearchResult result;
-  const double heuristic_speed = HeuristicSpeed(g);
-  const double scale = options.use_heuristic ? options.heuristic_weight / heuristic_speed : 0.0;
   // Coarse waves first, halving the block size after each that finds no
   // way (a gap narrower than its blocks, or an end in a blocked block).
+  // Their heuristic takes v_m itself (eq. 4.2's bound, as the thesis):
+  // the window's fastest speed needs a scan of the whole ESDF (~1.6 ms on
+  // the forest-btraj maps), worth it only for the wave on voxels.
+  const double coarse_scale = options.use_heuristic ? options.heuristic_weight / options.max_speed_mps : 0.0;
   for (int c = options.keep_arrival_field ? 1 : options.coarsening; c > 1; c /= 2) {
     const CoarseGrid coarse = MakeCoarse(g, c, e.start, e.goal);
     const Index3 cs = e.start / c, cg = e.goal / c;
-    const Wave w = March(coarse, cs, cg, scale * coarse.h, options.stop);
+    const Wave w = March(coarse, cs, cg, coarse_scale * coarse.h, options.stop);
     result.expanded += w.expanded;
     result.coarse_expanded += w.expanded;
     if (w.status == GridSearchStatus::kStopped) {
@@ -528,6 +530,7 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
     }
   }
   g.CacheSpeeds();
+  const double scale = options.use_heuristic ? options.heuristic_weight / HeuristicSpeed(g) : 0.0;
   const Wave w = March(g, e.start, e.goal, scale * g.h, options.stop);
   result.status = w.status;
   result.expanded += w.expanded;
