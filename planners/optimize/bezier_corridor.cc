@@ -344,7 +344,9 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   constexpr double kNearLimit = 0.9;
   LimitMask mask(problem.regions.size());
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
-    const int n = problem.orders.empty() ? options.order : problem.orders[s];
+    // (Mismatched orders are BuildProgram's to reject; the mask only must
+    // not read past them.)
+    const int n = s < problem.orders.size() ? problem.orders[s] : options.order;
     for (int l = 1; l <= 3; ++l) mask[s][static_cast<std::size_t>(l)].assign(static_cast<std::size_t>(std::max(0, n - l + 1)), 0);
   }
   BezierCorridorResult result;
