@@ -88,9 +88,12 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
     // §5.4.3: long legs get the freedom of high orders, short ones few
     // variables.
     const int lowest = std::min(o.min_order, o.bezier.order);
-    for (const double length : lengths) {
-      const int extra = static_cast<int>(std::floor(length / o.order_step_m));
-      problem.orders.push_back(std::min(lowest + extra, o.bezier.order));
+    for (std::size_t j = 0; j < lengths.size(); ++j) {
+      const int extra = static_cast<int>(std::floor(lengths[j] / o.order_step_m));
+      int order = std::min(lowest + extra, o.bezier.order);
+      // The end segments carry the boundary accelerations: order 5 at least.
+      if (j == 0 || j + 1 == lengths.size()) order = std::max(order, std::min(5, o.bezier.order));
+      problem.orders.push_back(order);
     }
   }
   CorridorTrajectoryOptions to;

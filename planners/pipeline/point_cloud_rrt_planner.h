@@ -33,11 +33,12 @@ struct PointCloudRrtPlannerOptions {
   double resample_step_m = 0.1;
   BezierCorridorOptions bezier;
   // Per-segment order by the leg's length (§5.4.3): min_order plus one per
-  // order_step_m of leg, at most bezier.order. 0: every piece at
-  // bezier.order. On the tables 5.1-5.2 benchmark, orders 5-6 instead of a
-  // uniform 6 cut the SOCP's p50 by a fifth at the same success
-  // (docs/benchmarks.md).
-  int min_order = 5;
+  // order_step_m of leg, at most bezier.order; the first and last segments
+  // at least 5 (they carry the boundary accelerations). 0: every piece at
+  // bezier.order. On the tables 5.1-5.2 benchmark (docs/benchmarks.md),
+  // same goals: orders 4-6 take the SOCP's p50 from 20.4 ms (5-6) to
+  // 16.2 ms for a jerk energy 0.3 % higher; 3-6 to 13.5 ms for 4 % higher.
+  int min_order = 4;
   double order_step_m = 1.0;
   double average_speed_mps = 1.0;
   double max_segment_speed_fraction = 0.6;  // as in FmmBezierPlannerOptions

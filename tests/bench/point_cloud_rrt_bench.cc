@@ -86,7 +86,7 @@ class Reachable {
 };
 
 void BM_Tables51to52(benchmark::State& state) {
-  std::vector<double> path_ms, traj_ms, length, spheres, joined, socp_iterations, attempts;
+  std::vector<double> path_ms, traj_ms, length, spheres, joined, socp_iterations, attempts, jerk_energy;
   int plans = 0, paths = 0, trajectories = 0, violations = 0, path_timeouts = 0, path_exhausted = 0;
   int reached_second_call = 0, reached_third_call = 0;
   int reachable = 0, paths_reachable = 0, trajectories_reachable = 0;
@@ -170,6 +170,7 @@ void BM_Tables51to52(benchmark::State& state) {
         ++trajectories;
         trajectories_reachable += goal_reachable;
         length.push_back(r.verification.length_m);
+        jerk_energy.push_back(r.verification.jerk_energy);
       }
     }
   }
@@ -191,20 +192,25 @@ void BM_Tables51to52(benchmark::State& state) {
   state.counters["trajectory_ms_p50"] = Percentile(traj_ms, 0.5);
   state.counters["trajectory_ms_p90"] = Percentile(traj_ms, 0.9);
   state.counters["length_m_p50"] = Percentile(length, 0.5);
+  state.counters["jerk_energy_p50"] = Percentile(jerk_energy, 0.5);
   state.counters["spheres_p50"] = Percentile(spheres, 0.5);
   state.counters["corridor_spheres_p50"] = Percentile(joined, 0.5);  // resampled (ResampleCorridor)
   state.counters["socp_attempts_p90"] = Percentile(attempts, 0.9);
   state.counters["socp_iterations_p50"] = Percentile(socp_iterations, 0.5);
 }
-// Args: the (highest) order, the lowest for per-segment orders (0: uniform),
-// and whether the tree retracts too-small spheres (the default: 1).
+// Args: the (highest) order, the lowest for per-segment orders (0: uniform;
+// the default 4), and whether the tree retracts too-small spheres (the
+// default: 1).
 BENCHMARK(BM_Tables51to52)
     ->ArgNames({"order", "min_order", "retract"})
+    ->Args({6, 4, 1})
     ->Args({6, 0, 1})
     ->Args({6, 5, 1})
-    ->Args({8, 5, 1})
-    ->Args({6, 5, 0})
-    ->Unit(benchmark::kSecond)->Iterations(1);
+    ->Args({6, 3, 1})
+    ->Args({8, 4, 1})
+    ->Args({6, 4, 0})
+    ->Unit(benchmark::kSecond)
+    ->Iterations(1);
 
 }  // namespace
 }  // namespace aloft
