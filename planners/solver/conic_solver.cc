@@ -105,7 +105,11 @@ struct ConicSolver::Impl {
   absl::Status BuildKkt();
   void FillKkt(bool initial);
   int Factor(const ConicOptions& o);
+  SparseLdl::RefineOptions Refinement(const ConicOptions& o, int max_rounds) const;
   Vec SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const;
+  Vec DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const;
+  void FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& ds, double dkappa,
+                       Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const;
   void Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1, const Vec& z1,
                  const Vec& dx, const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
                  Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const;
@@ -367,22 +371,23 @@ int ConicSolver::Impl::Factor(const ConicOptions& o) {
 
 // Solves the unregularized system with the regularized factor, refining
 // against the true matrix.
-Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
+SparseLdl::RefineOptions ConicSolver::Impl::Refinement(const ConicOptions& o, int max_rounds) const {
   SparseLdl::RefineOptions refine;
   refine.regularization = &static_shift;
   refine.max_rounds = max_rounds;
   refine.tolerance = o.refinement_tolerance;
+  return refine;
+}
+
+Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
   Vec sol;
-  solves += ldl.SolveRefined(rhs, refine, &sol);
+  solves += ldl.SolveRefined(rhs, Refinement(o, max_rounds), &sol);
   return sol;
 }
 
-// Newton direction of the homogeneous embedding for right-hand sides
-// (dx, dz, dtau, ds, dkappa), given [x1; z1] = K^-1 [-q; b].
-void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1,
-                                  const Vec& z1, const Vec& dx, const Vec& dz, double dtau,
-                                  const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz,
-                                  double* Dtau, double* Dkappa) const {
+// Right-hand side of the KKT system for the Newton direction with
+// residuals (dx, dz) and complementarity term ds: [-dx; -dz + W (lambda \ ds)].
+Vec ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const {
   Vec rhs = Vec::Zero(kkt_dim);
   rhs.head(n) = -dx;
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
@@ -392,14 +397,20 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, 
       rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim);
       continue;
     }
-    // -dz + W (lambda \ ds)
     auto div = work1.head(cone.dim);
     auto wdiv = work2.head(cone.dim);
     cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
     cone::MulW(cone, scaling[k], div, wdiv);
     rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim) + wdiv;
   }
-  const Vec sol = SolveKkt(rhs, o, refinement_rounds);
+  return rhs;
+}
+
+// The Newton direction of the homogeneous embedding from the KKT solution
+// `sol` of DirectionRhs, given [x1; z1] = K^-1 [-q; b].
+void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& ds,
+                                        double dkappa, Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau,
+                                        double* Dkappa) const {
   const Vec x2 = sol.head(n), z2 = sol.segment(n, m);
   const Vec xi = x / tau;
   const Vec pxi = SymMul(P, xi);
@@ -429,6 +440,16 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, 
     Ds->segment(r0, cone.dim) *= -1.0;
   }
   *Dkappa = -(dkappa + kappa * *Dtau) / tau;
+}
+
+// Newton direction of the homogeneous embedding for right-hand sides
+// (dx, dz, dtau, ds, dkappa), given [x1; z1] = K^-1 [-q; b].
+void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1,
+                                  const Vec& z1, const Vec& dx, const Vec& dz, double dtau,
+                                  const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz,
+                                  double* Dtau, double* Dkappa) const {
+  const Vec sol = SolveKkt(DirectionRhs(dx, dz, ds), o, refinement_rounds);
+  FinishDirection(sol, x1, z1, dtau, ds, dkappa, Dx, Ds, Dz, Dtau, Dkappa);
 }
 
 double ConicSolver::Impl::MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, double Dkappa,
@@ -681,8 +702,6 @@ ConicSolution ConicSolver::Solve() {
     Vec rhs1 = Vec::Zero(I.kkt_dim);
     rhs1.head(n) = -I.q;
     rhs1.segment(n, m) = I.b;
-    const Vec sol1 = I.SolveKkt(rhs1, o, o.refinement_steps);
-    const Vec x1 = sol1.head(n), z1 = sol1.segment(n, m);
 
     // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
     Vec ds(m);
@@ -692,12 +711,16 @@ ConicSolution ConicSolver::Solve() {
       cone::JordanProduct(cones[k], I.scaling[k].lambda, I.scaling[k].lambda,
                           ds.segment(I.cone_start[k], cones[k].dim));
     }
+    // [x1; z1] = K^-1 [-q; b] and the predictor's KKT solve need only the
+    // factor: one paired solve. The predictor only sets sigma and the
+    // corrector term: one refinement round is enough for it.
+    Vec sol1, sol_affine;
+    I.solves += I.ldl.SolveRefinedPair(rhs1, I.Refinement(o, o.refinement_steps), I.DirectionRhs(rx, rz, ds),
+                                       std::min(1, o.refinement_steps), &sol1, &sol_affine);
+    const Vec x1 = sol1.head(n), z1 = sol1.segment(n, m);
     Vec dxa, dsa, dza;
     double dtaua = 0, dkappaa = 0;
-    // The predictor only sets sigma and the corrector term: one refinement
-    // round is enough for it.
-    I.Direction(o, std::min(1, o.refinement_steps), x1, z1, rx, rz, rtau, ds, I.tau * I.kappa, &dxa,
-                &dsa, &dza, &dtaua, &dkappaa);
+    I.FinishDirection(sol_affine, x1, z1, rtau, ds, I.tau * I.kappa, &dxa, &dsa, &dza, &dtaua, &dkappaa);
     const double alpha_aff = I.MaxStep(dsa, dza, dtaua, dkappaa, 1.0);
     const double sigma = std::pow(1.0 - alpha_aff, 3);
 

@@ -186,14 +186,41 @@ void SparseLdl::SolvePermuted(double* x) const {
   }
 }
 
+void SparseLdl::SolvePermuted2(double* x, double* y) const {
+  // Two independent chains of multiply-adds in one pass: the triangular
+  // solve is latency-bound along the elimination tree, so the second
+  // right-hand side comes nearly for free.
+  for (int i = 0; i < n_; ++i) {
+    double xi = x[i], yi = y[i];
+    for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) {
+      const int j = row_index_[q];
+      const double v = row_value_[q];
+      xi -= v * x[j];
+      yi -= v * y[j];
+    }
+    x[i] = xi;
+    y[i] = yi;
+  }
+  for (int i = n_ - 1; i >= 0; --i) {
+    double xi = x[i] * d_inv_[i], yi = y[i] * d_inv_[i];
+    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) {
+      const int j = l_index_[q];
+      const double v = l_value_[q];
+      xi -= v * x[j];
+      yi -= v * y[j];
+    }
+    x[i] = xi;
+    y[i] = yi;
+  }
+}
+
 void SparseLdl::Solve(Eigen::VectorXd& b) const {
   for (int i = 0; i < n_; ++i) work_[new_index_[i]] = b[i];
   SolvePermuted(work_.data());
   for (int i = 0; i < n_; ++i) b[i] = work_[new_index_[i]];
 }
 
-double SparseLdl::Residual(const double* b, const double* x, const double* shift,
-                           double* r) const {
+double SparseLdl::Residual(const double* b, const double* x, const double* shift, double* r) const {
   // Symmetric product from the strict upper triangle: entry (i, j), i < j,
   // contributes A(i,j) x_j to row i and A(i,j) x_i to row j.
   for (int i = 0; i < n_; ++i) r[i] = b[i] - (a_diag_[i] - shift[i]) * x[i];
@@ -213,43 +240,156 @@ double SparseLdl::Residual(const double* b, const double* x, const double* shift
   return norm;
 }
 
-int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options,
-                            Eigen::VectorXd* x) const {
-  ref_b_.resize(n_);
-  ref_r_.resize(n_);
-  ref_dx_.resize(n_);
-  ref_x_.resize(n_);
+void SparseLdl::Residual2(const double* b1, const double* x1, double* r1, double* norm1, const double* b2,
+                          const double* x2, double* r2, double* norm2, const double* shift) const {
+  for (int i = 0; i < n_; ++i) {
+    const double d = a_diag_[i] - shift[i];
+    r1[i] = b1[i] - d * x1[i];
+    r2[i] = b2[i] - d * x2[i];
+  }
+  for (int j = 0; j < n_; ++j) {
+    const double x1j = x1[j], x2j = x2[j];
+    double acc1 = 0.0, acc2 = 0.0;
+    for (int p = off_ptr_[j]; p < off_ptr_[j + 1]; ++p) {
+      const int i = off_index_[p];
+      const double v = off_value_[p];
+      acc1 += v * x1[i];
+      acc2 += v * x2[i];
+      r1[i] -= v * x1j;
+      r2[i] -= v * x2j;
+    }
+    r1[j] -= acc1;
+    r2[j] -= acc2;
+  }
+  *norm1 = *norm2 = 0.0;
+  for (int i = 0; i < n_; ++i) {
+    *norm1 = std::max(*norm1, std::abs(r1[i]));
+    *norm2 = std::max(*norm2, std::abs(r2[i]));
+  }
+}
+
+// One right-hand side's refinement state, in the permuted ordering.
+struct SparseLdl::Refinement {
+  Eigen::VectorXd b, x, r, dx, x_new;
+  double target = 0.0, r_norm = 0.0;
+  int rounds_left = 0, solves = 0;
+  bool active = false;
+};
+
+void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& options, Refinement* s) const {
+  s->b.resize(n_);
+  double b_norm = 0.0;
+  for (int i = 0; i < n_; ++i) {
+    s->b[new_index_[i]] = b[i];
+    b_norm = std::max(b_norm, std::abs(b[i]));
+  }
+  s->x = s->b;
+  s->r.resize(n_);
+  s->dx.resize(n_);
+  s->x_new.resize(n_);
+  s->target = options.tolerance * (1.0 + b_norm);
+  s->rounds_left = options.max_rounds;
+  s->solves = 1;
+}
+
+void SparseLdl::ShiftFrom(const RefineOptions& options) const {
   ref_shift_.setZero(n_);
   if (options.regularization != nullptr) {
     for (int i = 0; i < n_; ++i) ref_shift_[new_index_[i]] = (*options.regularization)[i];
   }
-  double b_norm = 0.0;
-  for (int i = 0; i < n_; ++i) {
-    ref_b_[new_index_[i]] = b[i];
-    b_norm = std::max(b_norm, std::abs(b[i]));
+}
+
+// Refinement (see SolveRefined) of up to two right-hand sides at once: while
+// both need a round, they share the pair kernels; each stops on its own.
+void SparseLdl::Refine(Refinement* const* states, int count) const {
+  const double* shift = ref_shift_.data();
+  // The first solves, and the residuals of those that will refine.
+  if (count == 2) {
+    SolvePermuted2(states[0]->x.data(), states[1]->x.data());
+  } else {
+    SolvePermuted(states[0]->x.data());
   }
-  double* xp = work_.data();
-  std::copy(ref_b_.data(), ref_b_.data() + n_, xp);
-  SolvePermuted(xp);
-  int solves = 1;
-  const double target = options.tolerance * (1.0 + b_norm);
-  double r_norm = options.max_rounds > 0 ? Residual(ref_b_.data(), xp, ref_shift_.data(), ref_r_.data())
-                                         : 0.0;
-  for (int round = 0; round < options.max_rounds && r_norm > target; ++round) {
-    std::copy(ref_r_.data(), ref_r_.data() + n_, ref_dx_.data());
-    SolvePermuted(ref_dx_.data());
-    ++solves;
-    for (int i = 0; i < n_; ++i) ref_x_[i] = xp[i] + ref_dx_[i];
-    // The new residual goes to ref_dx_ (no longer needed) until accepted.
-    const double new_norm = Residual(ref_b_.data(), ref_x_.data(), ref_shift_.data(), ref_dx_.data());
-    if (!(new_norm < r_norm)) break;  // stalled: keep the previous iterate
-    std::copy(ref_x_.data(), ref_x_.data() + n_, xp);
-    ref_r_.swap(ref_dx_);
-    r_norm = new_norm;
+  std::vector<Refinement*> live;
+  for (int k = 0; k < count; ++k) {
+    if (states[k]->rounds_left > 0) live.push_back(states[k]);
   }
+  const auto residuals = [&](const std::vector<Refinement*>& v, auto&& x_of, auto&& r_of, double* norms) {
+    if (v.size() == 2) {
+      Residual2(v[0]->b.data(), x_of(v[0]), r_of(v[0]), &norms[0], v[1]->b.data(), x_of(v[1]), r_of(v[1]),
+                &norms[1], shift);
+    } else if (v.size() == 1) {
+      norms[0] = Residual(v[0]->b.data(), x_of(v[0]), shift, r_of(v[0]));
+    }
+  };
+  double norms[2] = {0.0, 0.0};
+  residuals(live, [](Refinement* s) { return s->x.data(); }, [](Refinement* s) { return s->r.data(); }, norms);
+  for (std::size_t k = 0; k < live.size(); ++k) {
+    live[k]->r_norm = norms[k];
+    live[k]->active = live[k]->r_norm > live[k]->target;
+  }
+  while (true) {
+    std::vector<Refinement*> round;
+    for (Refinement* s : live) {
+      if (s->active && s->rounds_left > 0) round.push_back(s);
+    }
+    if (round.empty()) break;
+    for (Refinement* s : round) s->dx = s->r;
+    if (round.size() == 2) {
+      SolvePermuted2(round[0]->dx.data(), round[1]->dx.data());
+    } else {
+      SolvePermuted(round[0]->dx.data());
+    }
+    for (Refinement* s : round) {
+      ++s->solves;
+      --s->rounds_left;
+      s->x_new = s->x + s->dx;
+    }
+    // The new residuals go to dx (no longer needed) until accepted.
+    residuals(round, [](Refinement* s) { return s->x_new.data(); }, [](Refinement* s) { return s->dx.data(); },
+              norms);
+    for (std::size_t k = 0; k < round.size(); ++k) {
+      Refinement* s = round[k];
+      if (!(norms[k] < s->r_norm)) {  // stalled: keep the previous iterate
+        s->active = false;
+        continue;
+      }
+      s->x.swap(s->x_new);
+      s->r.swap(s->dx);
+      s->r_norm = norms[k];
+      s->active = s->r_norm > s->target;
+    }
+  }
+}
+
+int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options,
+                            Eigen::VectorXd* x) const {
+  ShiftFrom(options);
+  Refinement s;
+  StartRefinement(b, options, &s);
+  Refinement* states[1] = {&s};
+  Refine(states, 1);
   x->resize(n_);
-  for (int i = 0; i < n_; ++i) (*x)[i] = xp[new_index_[i]];
-  return solves;
+  for (int i = 0; i < n_; ++i) (*x)[i] = s.x[new_index_[i]];
+  return s.solves;
+}
+
+int SparseLdl::SolveRefinedPair(const Eigen::VectorXd& b1, const RefineOptions& options1, const Eigen::VectorXd& b2,
+                                int max_rounds2, Eigen::VectorXd* x1, Eigen::VectorXd* x2) const {
+  ShiftFrom(options1);
+  Refinement s1, s2;
+  StartRefinement(b1, options1, &s1);
+  RefineOptions options2 = options1;
+  options2.max_rounds = max_rounds2;
+  StartRefinement(b2, options2, &s2);
+  Refinement* states[2] = {&s1, &s2};
+  Refine(states, 2);
+  x1->resize(n_);
+  x2->resize(n_);
+  for (int i = 0; i < n_; ++i) {
+    (*x1)[i] = s1.x[new_index_[i]];
+    (*x2)[i] = s2.x[new_index_[i]];
+  }
+  return s1.solves + s2.solves;
 }
 
 }  // namespace aloft::solver

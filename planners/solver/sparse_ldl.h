@@ -51,6 +51,12 @@ class SparseLdl {
     double tolerance = 0.0;
   };
   int SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options, Eigen::VectorXd* x) const;
+  // Two right-hand sides with the same regularization and tolerance (b2
+  // with its own round cap): the same results as two SolveRefined calls,
+  // bit for bit, with the triangular solves and residuals of both done in
+  // shared passes while both refine. Returns the triangular solves.
+  int SolveRefinedPair(const Eigen::VectorXd& b1, const RefineOptions& options1, const Eigen::VectorXd& b2,
+                       int max_rounds2, Eigen::VectorXd* x1, Eigen::VectorXd* x2) const;
 
   int size() const { return n_; }
   int factor_nonzeros() const { return static_cast<int>(l_index_.size()); }
@@ -78,12 +84,19 @@ class SparseLdl {
   std::vector<char> y_mark_;
   std::vector<int> permuted_sign_;
   // Solve and refinement work space (permuted ordering).
-  mutable Eigen::VectorXd work_, ref_b_, ref_r_, ref_dx_, ref_x_, ref_shift_;
+  mutable Eigen::VectorXd work_, ref_shift_;
 
+  struct Refinement;
   void SolvePermuted(double* x) const;
+  void SolvePermuted2(double* x, double* y) const;
   // r = b - (A - diag(shift)) x, all in the permuted ordering; returns
   // ||r||_inf.
   double Residual(const double* b, const double* x, const double* shift, double* r) const;
+  void Residual2(const double* b1, const double* x1, double* r1, double* norm1, const double* b2, const double* x2,
+                 double* r2, double* norm2, const double* shift) const;
+  void ShiftFrom(const RefineOptions& options) const;
+  void StartRefinement(const Eigen::VectorXd& b, const RefineOptions& options, Refinement* state) const;
+  void Refine(Refinement* const* states, int count) const;
 };
 
 }  // namespace aloft::solver

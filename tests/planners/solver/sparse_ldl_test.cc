@@ -68,6 +68,53 @@ TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
   }
 }
 
+// Refinement recovers the unregularized solution from a factor of the
+// regularized matrix, and the paired solve gives both right-hand sides
+// bit for bit what two single solves give.
+TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
+  Rng rng(11);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int n = static_cast<int>(rng.UniformInt(1, 30)), m = static_cast<int>(rng.UniformInt(0, 30));
+    Eigen::MatrixXd dense;
+    const auto upper = RandomQuasiDefinite(rng, n, m, rng.Uniform(0.05, 0.8), &dense);
+    SparseLdl ldl;
+    ASSERT_TRUE(ldl.Analyze(upper).ok());
+    std::vector<int> signs(n + m, 1);
+    for (int i = n; i < n + m; ++i) signs[i] = -1;
+    // Factor A + 1e-4 diag(signs); refine against A.
+    const double eps = 1e-4;
+    Eigen::VectorXd shift(n + m);
+    for (int i = 0; i < n + m; ++i) shift[i] = eps * signs[static_cast<std::size_t>(i)];
+    SparseLdl::SparseMatrix regularized = upper;
+    for (int i = 0; i < n + m; ++i) regularized.coeffRef(i, i) += shift[i];
+    ldl.Factor(regularized.valuePtr(), signs, 1e-13, 1e-7);
+    Eigen::VectorXd b1(n + m), b2(n + m);
+    for (int i = 0; i < n + m; ++i) {
+      b1[i] = rng.Normal();
+      b2[i] = rng.Normal();
+    }
+    SparseLdl::RefineOptions refine;
+    refine.regularization = &shift;
+    refine.max_rounds = 10;
+    refine.tolerance = 1e-14;
+    Eigen::VectorXd x1, x2, p1, p2;
+    const int single = ldl.SolveRefined(b1, refine, &x1);
+    refine.max_rounds = 2;
+    const int single2 = ldl.SolveRefined(b2, refine, &x2);
+    refine.max_rounds = 10;
+    const int paired = ldl.SolveRefinedPair(b1, refine, b2, 2, &p1, &p2);
+    const Eigen::VectorXd reference = dense.fullPivLu().solve(b1);
+    EXPECT_LT((x1 - reference).cwiseAbs().maxCoeff(), 1e-9 * (1 + reference.cwiseAbs().maxCoeff()))
+        << "trial " << trial;
+    EXPECT_GE(single, 2) << "the regularization leaves something to refine";
+    EXPECT_EQ(paired, single + single2);
+    for (int i = 0; i < n + m; ++i) {
+      EXPECT_EQ(p1[i], x1[i]) << "trial " << trial;
+      EXPECT_EQ(p2[i], x2[i]) << "trial " << trial;
+    }
+  }
+}
+
 TEST(SparseLdlTest, DynamicRegularizationReplacesBadPivots) {
   // [1 1; 1 1] is singular: the second pivot is 0 and gets replaced.
   Eigen::MatrixXd upper(2, 2);
