@@ -189,26 +189,25 @@ void SparseLdl::SolvePermuted(double* x) const {
 void SparseLdl::SolvePermuted2(double* x, double* y) const {
   // Two independent chains of multiply-adds in one pass: the triangular
   // solve is latency-bound along the elimination tree, so the second
-  // right-hand side comes nearly for free.
+  // right-hand side comes nearly for free. Forward by the rows of L, then
+  // backward by its columns with D^-1 folded in, as SolvePermuted.
+  const auto subtract = [&](const std::vector<int>& ptr, const std::vector<int>& index,
+                            const std::vector<double>& value, int i, double* xi, double* yi) {
+    for (int q = ptr[i]; q < ptr[i + 1]; ++q) {
+      const int j = index[q];
+      *xi -= value[q] * x[j];
+      *yi -= value[q] * y[j];
+    }
+  };
   for (int i = 0; i < n_; ++i) {
     double xi = x[i], yi = y[i];
-    for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) {
-      const int j = row_index_[q];
-      const double v = row_value_[q];
-      xi -= v * x[j];
-      yi -= v * y[j];
-    }
+    subtract(row_ptr_, row_index_, row_value_, i, &xi, &yi);
     x[i] = xi;
     y[i] = yi;
   }
   for (int i = n_ - 1; i >= 0; --i) {
     double xi = x[i] * d_inv_[i], yi = y[i] * d_inv_[i];
-    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) {
-      const int j = l_index_[q];
-      const double v = l_value_[q];
-      xi -= v * x[j];
-      yi -= v * y[j];
-    }
+    subtract(l_ptr_, l_index_, l_value_, i, &xi, &yi);
     x[i] = xi;
     y[i] = yi;
   }

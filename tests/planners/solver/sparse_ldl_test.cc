@@ -38,16 +38,33 @@ SparseLdl::SparseMatrix RandomQuasiDefinite(Rng& rng, int n, int m, double densi
   return s;
 }
 
+// A random system of up to 30 + 30 rows, analysed; signs + for the first n.
+struct RandomSystem {
+  int n = 0, m = 0;
+  Eigen::MatrixXd dense;
+  SparseLdl::SparseMatrix upper;
+  std::vector<int> signs;
+  SparseLdl ldl;
+};
+void MakeRandomSystem(Rng& rng, RandomSystem* r) {
+  r->n = static_cast<int>(rng.UniformInt(1, 30));
+  r->m = static_cast<int>(rng.UniformInt(0, 30));
+  r->upper = RandomQuasiDefinite(rng, r->n, r->m, rng.Uniform(0.05, 0.8), &r->dense);
+  ASSERT_TRUE(r->ldl.Analyze(r->upper).ok());
+  r->signs.assign(static_cast<std::size_t>(r->n + r->m), 1);
+  for (int i = r->n; i < r->n + r->m; ++i) r->signs[static_cast<std::size_t>(i)] = -1;
+}
+
 TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
   Rng rng(3);
   for (int trial = 0; trial < 60; ++trial) {
-    const int n = static_cast<int>(rng.UniformInt(1, 30)), m = static_cast<int>(rng.UniformInt(0, 30));
-    Eigen::MatrixXd dense;
-    const auto upper = RandomQuasiDefinite(rng, n, m, rng.Uniform(0.05, 0.8), &dense);
-    SparseLdl ldl;
-    ASSERT_TRUE(ldl.Analyze(upper).ok());
-    std::vector<int> signs(n + m, 1);
-    for (int i = n; i < n + m; ++i) signs[i] = -1;
+    RandomSystem sys;
+    ASSERT_NO_FATAL_FAILURE(MakeRandomSystem(rng, &sys));
+    const int n = sys.n, m = sys.m;
+    const Eigen::MatrixXd& dense = sys.dense;
+    const auto& upper = sys.upper;
+    SparseLdl& ldl = sys.ldl;
+    const std::vector<int>& signs = sys.signs;
     EXPECT_EQ(ldl.Factor(upper.valuePtr(), signs, 1e-13, 1e-7), 0) << "trial " << trial;
     Eigen::VectorXd b(n + m);
     for (int i = 0; i < n + m; ++i) b[i] = rng.Normal();
@@ -74,13 +91,13 @@ TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
 TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
   Rng rng(11);
   for (int trial = 0; trial < 40; ++trial) {
-    const int n = static_cast<int>(rng.UniformInt(1, 30)), m = static_cast<int>(rng.UniformInt(0, 30));
-    Eigen::MatrixXd dense;
-    const auto upper = RandomQuasiDefinite(rng, n, m, rng.Uniform(0.05, 0.8), &dense);
-    SparseLdl ldl;
-    ASSERT_TRUE(ldl.Analyze(upper).ok());
-    std::vector<int> signs(n + m, 1);
-    for (int i = n; i < n + m; ++i) signs[i] = -1;
+    RandomSystem sys;
+    ASSERT_NO_FATAL_FAILURE(MakeRandomSystem(rng, &sys));
+    const int n = sys.n, m = sys.m;
+    const Eigen::MatrixXd& dense = sys.dense;
+    const auto& upper = sys.upper;
+    SparseLdl& ldl = sys.ldl;
+    const std::vector<int>& signs = sys.signs;
     // Factor A + 1e-4 diag(signs); refine against A.
     const double eps = 1e-4;
     Eigen::VectorXd shift(n + m);
