@@ -102,8 +102,9 @@ double StateDerivative(const State& s, int l, int axis) {
 // segment, derivative l (1..3) and point i; null: all of them.
 using LimitMask = std::vector<std::array<std::vector<char>, 4>>;
 
-absl::StatusOr<solver::ProblemBuilder> BuildProgram(const BezierCorridorProblem& p, const BezierCorridorOptions& o,
-                                                    const LimitMask* mask) {
+// The layout of a problem's variables, after checking the problem: INVALID_ARGUMENT
+// as BuildBezierCorridorProgram documents.
+absl::StatusOr<Layout> MakeLayout(const BezierCorridorProblem& p, const BezierCorridorOptions& o) {
   const int k = o.minimize_derivative;
   const int segments = static_cast<int>(p.regions.size());
   if (segments == 0) return absl::InvalidArgumentError("the corridor has no regions");
@@ -134,6 +135,13 @@ absl::StatusOr<solver::ProblemBuilder> BuildProgram(const BezierCorridorProblem&
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", p.start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", p.goal));
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  return lay;
+}
+
+solver::ProblemBuilder BuildProgram(const BezierCorridorProblem& p, const BezierCorridorOptions& o, const Layout& lay,
+                                    const LimitMask* mask) {
+  const int k = o.minimize_derivative;
+  const int segments = static_cast<int>(p.regions.size());
   const int continuity_wanted = o.continuity_order < 0 ? k - 1 : o.continuity_order;
   // Boundary states up to acceleration, as far as the order allows both
   // ends of one segment to be set independently.
@@ -247,62 +255,53 @@ absl::StatusOr<solver::ProblemBuilder> BuildProgram(const BezierCorridorProblem&
 
 absl::StatusOr<solver::ProblemBuilder> BuildBezierCorridorProgram(const BezierCorridorProblem& p,
                                                                   const BezierCorridorOptions& o) {
-  return BuildProgram(p, o, nullptr);
+  ALOFT_ASSIGN_OR_RETURN(const Layout lay, MakeLayout(p, o));
+  return BuildProgram(p, o, lay, nullptr);
 }
 
 namespace {
 
-std::vector<BezierPiece> Pieces(const BezierCorridorProblem& problem, const BezierCorridorOptions& options,
-                                const Eigen::VectorXd& x) {
+std::vector<BezierPiece> Pieces(const BezierCorridorProblem& problem, const Layout& lay, const Eigen::VectorXd& x) {
   std::vector<BezierPiece> pieces;
-  int offset = 0;  // the layout of BuildProgram
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
-    const int n = problem.orders.empty() ? options.order : problem.orders[s];
+    const int seg = static_cast<int>(s), n = lay.order(seg);
     BezierPiece piece;
     piece.duration_s = problem.durations_s[s];
     piece.control_points_m.resize(3, n + 1);
-    const Vec3 reference_m = ReferencePoint(problem.regions[s]);  // as BuildProgram's layout
     for (int a = 0; a < 3; ++a) {
-      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = x(offset + a * (n + 1) + i) + reference_m[a];
+      for (int i = 0; i <= n; ++i) piece.control_points_m(a, i) = lay.Point(seg, a, i).Evaluate(x);
     }
-    offset += 3 * (n + 1);
     pieces.push_back(std::move(piece));
   }
   return pieces;
 }
 
-// Marks the hodograph control points of `pieces` at or above `fraction` of
-// their limit (per axis and / or as a norm, as the options limit them) that
-// the mask does not hold yet; returns how many it added and, in `violated`,
-// whether any exceeds the limit itself (beyond `tolerance`, relative).
-int MarkNearLimits(const std::vector<BezierPiece>& pieces, const BezierCorridorOptions& o, double fraction,
-                   double tolerance, LimitMask* mask, bool* violated) {
+// Marks the hodograph control points of the solution x at or above
+// `fraction` of their limit (per axis and / or as a norm, as the options
+// limit them; the same expressions as BuildProgram's rows) that the mask
+// does not hold yet; sets `violated` when any exceeds the limit itself
+// (beyond `tolerance`, relative).
+void MarkNearLimits(const BezierCorridorProblem& p, const BezierCorridorOptions& o, const Layout& lay,
+                    const Eigen::VectorXd& x, double fraction, double tolerance, LimitMask* mask, bool* violated) {
   const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
-  int added = 0;
   *violated = false;
-  for (std::size_t s = 0; s < pieces.size(); ++s) {
-    const Eigen::MatrixXd& c = pieces[s].control_points_m;
-    const int n = static_cast<int>(c.cols()) - 1;
-    const double T = pieces[s].duration_s;
-    Eigen::MatrixXd h = c;  // l-th hodograph: n!/(n-l)!/T^l times the l-th differences
+  for (int s = 0; s < static_cast<int>(p.regions.size()); ++s) {
+    const int n = lay.order(s);
+    const double T = p.durations_s[static_cast<std::size_t>(s)];
     for (int l = 1; l <= 3 && l <= n; ++l) {
-      const Eigen::MatrixXd next = (h.rightCols(h.cols() - 1) - h.leftCols(h.cols() - 1)) * ((n - l + 1) / T);
-      h = next;
       if (!(limit[l] > 0.0)) continue;
       for (int i = 0; i + l <= n; ++i) {
+        Vec3 h;
+        for (int a = 0; a < 3; ++a) h[a] = HodographPoint(lay, s, a, l, i, T).Evaluate(x);
         double size = 0.0;
-        if (o.per_axis_limits) size = h.col(i).cwiseAbs().maxCoeff();
-        if (o.norm_limits) size = std::max(size, h.col(i).norm());
+        if (o.per_axis_limits) size = h.cwiseAbs().maxCoeff();
+        if (o.norm_limits) size = std::max(size, h.norm());
         if (size > limit[l] * (1.0 + tolerance)) *violated = true;
-        char& held = (*mask)[s][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)];
-        if (!held && size >= fraction * limit[l]) {
-          held = 1;
-          ++added;
-        }
+        char& held = (*mask)[static_cast<std::size_t>(s)][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)];
+        if (size >= fraction * limit[l]) held = 1;
       }
     }
   }
-  return added;
 }
 
 BezierCorridorResult FromSolution(const solver::ConicSolution& solution) {
@@ -342,11 +341,10 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   // same; an infeasible relaxation proves the full program infeasible.
   // The last round holds every limit, so the rounds always end.
   constexpr double kNearLimit = 0.9;
+  ALOFT_ASSIGN_OR_RETURN(const Layout lay, MakeLayout(problem, options));
   LimitMask mask(problem.regions.size());
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
-    // (Mismatched orders are BuildProgram's to reject; the mask only must
-    // not read past them.)
-    const int n = s < problem.orders.size() ? problem.orders[s] : options.order;
+    const int n = lay.order(static_cast<int>(s));
     for (int l = 1; l <= 3; ++l) mask[s][static_cast<std::size_t>(l)].assign(static_cast<std::size_t>(std::max(0, n - l + 1)), 0);
   }
   BezierCorridorResult result;
@@ -354,8 +352,7 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   double solve_s = 0.0, setup_s = 0.0;
   for (int round = 1;; ++round) {
     const bool last = round >= max_rounds;
-    ALOFT_ASSIGN_OR_RETURN(const solver::ProblemBuilder builder,
-                           BuildProgram(problem, options, last ? nullptr : &mask));
+    const solver::ProblemBuilder builder = BuildProgram(problem, options, lay, last ? nullptr : &mask);
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
     iterations += solution.summary.iterations;
@@ -367,14 +364,13 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
     result.summary.solve_seconds = solve_s;
     result.summary.setup_seconds = setup_s;
     if (result.status != BezierCorridorStatus::kSolved) return result;
-    std::vector<BezierPiece> pieces = Pieces(problem, options, solution.x);
     bool violated = false;
     // The solver meets the rows it holds to its tolerance; a point it does
     // not hold must be within the limit to the same relative tolerance.
     const double tolerance = options.solver.eps_rel + options.solver.eps_abs;
-    MarkNearLimits(pieces, options, kNearLimit, tolerance, &mask, &violated);
+    MarkNearLimits(problem, options, lay, solution.x, kNearLimit, tolerance, &mask, &violated);
     if (last || !violated) {
-      result.pieces = std::move(pieces);
+      result.pieces = Pieces(problem, lay, solution.x);
       result.objective = solution.summary.primal_objective;
       return result;
     }

@@ -84,9 +84,7 @@ Eigen::MatrixXd BernsteinRows(const std::vector<Eigen::VectorXd>& rows) {
   return MonomialToBernstein(m);
 }
 
-double Sum(const Eigen::VectorXd& p) { return p.sum(); }  // value at sigma = 1
-
-CellBounds CellBernstein(const PolynomialPiece& p, double s0, double ds) {
+CellBounds CellBoundsOf(const PolynomialPiece& p, double s0, double ds) {
   const double T = p.duration_s;
   const CoeffMatrix d1 = p.DerivativeCoeffs(1), d2 = p.DerivativeCoeffs(2);
   std::vector<Eigen::VectorXd> ga2, gb2, speed2;
@@ -99,9 +97,9 @@ CellBounds CellBernstein(const PolynomialPiece& p, double s0, double ds) {
     Eigen::VectorXd ga = Multiply(f2, sigma_times);
     ga.head(f1.size()) += f1;
     c.a_ends(axis, 0) = ga[0];
-    c.a_ends(axis, 1) = Sum(ga);
+    c.a_ends(axis, 1) = ga.sum();  // the value at sigma = 1
     c.b_ends(axis, 0) = f2[0];
-    c.b_ends(axis, 1) = Sum(f2);
+    c.b_ends(axis, 1) = f2.sum();
     ga2.push_back(SecondDerivative(ga));
     gb2.push_back(SecondDerivative(f2));
     speed2.push_back(Multiply(f1, f1));
@@ -225,7 +223,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       // whole cell (see CellBounds): both ends of the cell within the
       // tightened limit, |a_k| <= u_k.
       const double s0 = k * ds;
-      const CellBounds cell = CellBernstein(pieces[i], s0, ds);
+      const CellBounds cell = CellBoundsOf(pieces[i], s0, ds);
       const int u = pb.AddVariable();
       pb.AddLessEqual(Affine::Variable(v.a + k).Add(u, -1));
       pb.AddLessEqual(Affine::Variable(v.a + k, -1).Add(u, -1));

@@ -356,8 +356,14 @@ Wave March(const G& g, const Index3& start, const Index3& goal, double scale, co
 // made a block that grazes an obstacle look impassably slow, and the time
 // allocation lopsided). Blocks are measured on first use.
 struct CoarseGrid : GridIndex {
-  CoarseGrid(const Grid& f, int block) : fine(f), c(block), h(f.h * block) {
+  CoarseGrid(const Grid& f, int block, const Index3& start, const Index3& goal)
+      : fine(f), c(block), h(f.h * block) {
     SetDims((f.n + Index3::Constant(block - 1)) / block);
+    speed.assign(size(), -1.0f);
+    start_block = Linear(start / c);
+    goal_block = Linear(goal / c);
+    start_speed = fine.Speed(fine.Linear(start), start);
+    goal_speed = fine.Speed(fine.Linear(goal), goal);
   }
   const Grid& fine;
   int c;
@@ -400,26 +406,17 @@ struct CoarseGrid : GridIndex {
   }
 };
 
-CoarseGrid MakeCoarse(const Grid& fine, int c, const Index3& start, const Index3& goal) {
-  CoarseGrid g(fine, c);
-  g.speed.assign(g.size(), -1.0f);
-  g.start_block = g.Linear(start / c);
-  g.goal_block = g.Linear(goal / c);
-  g.start_speed = fine.Speed(fine.Linear(start), start);
-  g.goal_speed = fine.Speed(fine.Linear(goal), goal);
-  return g;
-}
-
 // Appends an axis-parallel walk from the path's last voxel to `to`, one
 // face step at a time, with arrival times interpolated from t0 to t1: the
 // first of the six axis orders whose voxels are all traversable. False (and
 // nothing appended) when none is.
+constexpr int kAxisOrders[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+
 bool WalkTo(const Grid& fine, const Index3& to, double t0, double t1, std::vector<Index3>* voxels,
             std::vector<double>* times) {
-  static constexpr int kOrders[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
   const Index3 from = voxels->back();
   const int steps = (to - from).cwiseAbs().sum();
-  for (const auto& order : kOrders) {
+  for (const auto& order : kAxisOrders) {
     std::vector<Index3> walk;
     Index3 at = from;
     bool ok = true;
@@ -507,7 +504,7 @@ absl::StatusOr<GridSearchResult> FastMarch(const EsdfMap& esdf, const Vec3& star
   // the forest-btraj maps), worth it only for the wave on voxels.
   const double coarse_scale = options.use_heuristic ? options.heuristic_weight / options.max_speed_mps : 0.0;
   for (int c = options.keep_arrival_field ? 1 : options.coarsening; c > 1; c /= 2) {
-    const CoarseGrid coarse = MakeCoarse(g, c, e.start, e.goal);
+    const CoarseGrid coarse(g, c, e.start, e.goal);
     const Index3 cs = e.start / c, cg = e.goal / c;
     const Wave w = March(coarse, cs, cg, coarse_scale * coarse.h, options.stop);
     result.expanded += w.expanded;

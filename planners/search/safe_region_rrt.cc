@@ -57,15 +57,17 @@ absl::Status ValidateRrtOptions(const SafeRegionRrtOptions& o) {
   return absl::OkStatus();
 }
 
-double RadiusAt(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
-  return SafeRegionRadius(map, o, p);
+// The radius at p for a given distance to the nearest point (see
+// SafeRegionRadius).
+double RadiusFromDistance(const SafeRegionRrtOptions& o, const Vec3& p, double nearest_m) {
+  const double to_faces = std::min((p - o.bounds.min_m).minCoeff(), (o.bounds.max_m - p).minCoeff());
+  return std::min({nearest_m - o.margin_m, o.max_radius_m, to_faces});
 }
 
 }  // namespace
 
 double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
-  const double to_faces = std::min((p - o.bounds.min_m).minCoeff(), (o.bounds.max_m - p).minCoeff());
-  return std::min({map.NearestDistance(p) - o.margin_m, o.max_radius_m, to_faces});
+  return RadiusFromDistance(o, p, map.NearestDistance(p));
 }
 
 std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
@@ -120,14 +122,12 @@ std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere
     }
     for (std::size_t j = i + 1; j < n; ++j) {
       const Sphere& b = nodes[j].sphere;
+      // Links are searched within four radii of line length (beyond that
+      // the line would have to double back), so the search stays linear in
+      // the candidates. The chain's own next sphere is always inside that:
+      // consecutive centres are less than two radii apart.
+      if (nodes[j].arc_m - nodes[i].arc_m > 4.0 * o.max_radius_m) break;
       const bool chain_link = nodes[i].vertex >= 0 && nodes[j].vertex == nodes[i].vertex + 1;
-      // Links span at most two spheres' width in the line's own length
-      // (beyond that the line would have to double back), so the search
-      // stays linear in the candidates; the chain's own link comes first.
-      if (!chain_link && nodes[j].arc_m - nodes[i].arc_m > 4.0 * o.max_radius_m &&
-          (nodes[i].vertex < 0 || nodes[j].vertex > nodes[i].vertex + 1)) {
-        break;
-      }
       const double d = depth(a, b);
       const bool linked = chain_link ? d > 0.0 : d >= std::min(min_overlap_m, 0.5 * std::min(a.radius_m, b.radius_m));
       if (linked && count[i] + 1 < count[j]) {
@@ -153,7 +153,7 @@ absl::StatusOr<SafeRegionTree> SafeRegionTree::Create(const KdTree& map, const V
       return absl::OutOfRangeError(absl::StrFormat("%s (%g, %g, %g) lies outside the sampling bounds", what, p.x(),
                                                    p.y(), p.z()));
     }
-    if (RadiusAt(map, o, p) < 0.0) {
+    if (SafeRegionRadius(map, o, p) < 0.0) {
       return absl::FailedPreconditionError(absl::StrFormat(
           "%s (%g, %g, %g) is within %.3f m of a map point (margin %.3f m)", what, p.x(), p.y(), p.z(),
           map.NearestDistance(p), o.margin_m));
@@ -162,7 +162,7 @@ absl::StatusOr<SafeRegionTree> SafeRegionTree::Create(const KdTree& map, const V
   SafeRegionTree t;
   t.goal_m_ = goal_m;
   t.best_cost_m_ = std::numeric_limits<double>::infinity();
-  t.nodes_.push_back({Sphere{start_m, std::max(RadiusAt(map, o, start_m), 0.0)}, -1, 0.0});
+  t.nodes_.push_back({Sphere{start_m, std::max(SafeRegionRadius(map, o, start_m), 0.0)}, -1, 0.0});
   t.children_.emplace_back();
   t.ConsiderGoal(0);
   return t;
@@ -261,35 +261,33 @@ absl::Status SafeRegionTree::Grow(const KdTree& map, const SafeRegionRrtOptions&
   return absl::OkStatus();
 }
 
-int SafeRegionTree::Extend(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& sample) {
+void SafeRegionTree::Extend(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& sample) {
   // The nearest node by centre distance; the index is rebuilt once the
   // unindexed tail holds a quarter of the nodes (amortized O(1) a node).
   if (nodes_.size() - indexed_ > std::max<std::size_t>(64, nodes_.size() / 4)) Index();
   double nearest_d = 0.0;
   const int nearest = NearestNode(sample, &nearest_d);
   const Sphere& ns = nodes_[static_cast<std::size_t>(nearest)].sphere;
-  if (nearest_d <= ns.radius_m) return -1;  // already covered
+  if (nearest_d <= ns.radius_m) return;  // already covered
   // Steer onto the nearest sphere's surface, towards the sample.
   Vec3 center = ns.center_m + (sample - ns.center_m) * (ns.radius_m / nearest_d);
-  if (!o.bounds.Contains(center)) return -1;
-  double radius = RadiusAt(map, o, center);
+  if (!o.bounds.Contains(center)) return;
+  const auto [nearest_m, nearest_point] = map.Nearest(center);
+  double radius = RadiusFromDistance(o, center, nearest_m);
   if (radius < o.min_radius_m) {
-    if (!o.retract_small_spheres) return -1;
+    if (!o.retract_small_spheres || nearest_point < 0) return;
     // Too close to a point: retract towards the middle of the free space,
-    // away from the nearest point, while staying inside the nearest sphere
-    // (so the two still overlap): the centre moves at most half the
-    // nearest sphere's radius back along the centre line and sideways.
-    const std::int64_t q = map.Nearest(center).second;
-    if (q < 0) return -1;
-    const Vec3 away = center - map.points()[static_cast<std::size_t>(q)].cast<double>();
+    // away from the nearest point, by half the nearest sphere's radius,
+    // and back inside that sphere (so the two still overlap).
+    const Vec3 away = center - map.points()[static_cast<std::size_t>(nearest_point)].cast<double>();
     const double an = away.norm();
-    if (!(an > 0.0)) return -1;
+    if (!(an > 0.0)) return;
     const Vec3 retracted = center + away * (0.5 * ns.radius_m / an);
     const Vec3 inside = ns.center_m + (retracted - ns.center_m) *
                                           std::min(1.0, 0.95 * ns.radius_m / std::max((retracted - ns.center_m).norm(), 1e-12));
-    if (!o.bounds.Contains(inside)) return -1;
-    const double r2 = RadiusAt(map, o, inside);
-    if (r2 < o.min_radius_m) return -1;
+    if (!o.bounds.Contains(inside)) return;
+    const double r2 = SafeRegionRadius(map, o, inside);
+    if (r2 < o.min_radius_m) return;
     center = inside;
     radius = r2;
   }
@@ -312,7 +310,7 @@ int SafeRegionTree::Extend(const KdTree& map, const SafeRegionRrtOptions& o, con
       parent = static_cast<int>(i);
     }
   }
-  if (redundant || parent < 0) return -1;
+  if (redundant || parent < 0) return;
   const int id = static_cast<int>(nodes_.size());
   nodes_.push_back({Sphere{center, radius}, parent, parent_cost});
   children_.emplace_back();
@@ -337,7 +335,6 @@ int SafeRegionTree::Extend(const KdTree& map, const SafeRegionRrtOptions& o, con
     best_cost_m_ = g.cost_m + (goal_m_ - g.sphere.center_m).norm();
     for (const int i : near) ConsiderGoal(i);
   }
-  return id;
 }
 
 void SafeRegionTree::Compact(const std::vector<char>& keep) {
@@ -407,7 +404,7 @@ SafeRegionRevalidation SafeRegionTree::Revalidate(const KdTree& map, const SafeR
       continue;
     }
     ++stats.checked;
-    const double r = RadiusAt(map, o, n.sphere.center_m);
+    const double r = SafeRegionRadius(map, o, n.sphere.center_m);
     if (r < n.sphere.radius_m) {
       n.sphere.radius_m = std::max(r, 0.0);
       ++stats.shrunk;

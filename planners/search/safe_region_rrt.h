@@ -149,9 +149,9 @@ class SafeRegionTree {
   void ConsiderGoal(int n);
   void FindBestGoal();
   // One step of Alg. 1 towards `sample` from the nearest node: steer, size
-  // (retracting a too-small sphere), choose the parent, rewire. Returns the
-  // new node, or -1 when none was added.
-  int Extend(const KdTree& map, const SafeRegionRrtOptions& options, const Vec3& sample);
+  // (retracting a too-small sphere), choose the parent, rewire; adds at
+  // most one node.
+  void Extend(const KdTree& map, const SafeRegionRrtOptions& options, const Vec3& sample);
   // Keeps the nodes with keep[i] (a set closed under parents), renumbered.
   void Compact(const std::vector<char>& keep);
   void RecomputeCosts();

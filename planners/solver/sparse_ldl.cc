@@ -36,19 +36,18 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   }
   for (char c : has_diag) diag_missing = diag_missing || !c;
   if (diag_missing) return absl::InvalidArgumentError("LDL: a diagonal entry is missing");
-  a_ptr_.assign(n_ + 1, 0);
-  for (int j = 0; j < n_; ++j) a_ptr_[j + 1] = a_ptr_[j] + count[j];
-  a_index_.assign(static_cast<std::size_t>(a_ptr_[n_]), 0);
-  a_source_.assign(a_index_.size(), 0);
-  std::vector<int> next(a_ptr_.begin(), a_ptr_.end() - 1);
+  std::vector<int> a_ptr(n_ + 1, 0);
+  for (int j = 0; j < n_; ++j) a_ptr[j + 1] = a_ptr[j] + count[j];
+  std::vector<int> a_index(static_cast<std::size_t>(a_ptr[n_]), 0), a_source(a_index.size(), 0);
+  std::vector<int> next(a_ptr.begin(), a_ptr.end() - 1);
   for (int j = 0; j < n_; ++j) {
     for (int k = upper.outerIndexPtr()[j]; k < upper.outerIndexPtr()[j + 1]; ++k) {
       const int i = upper.innerIndexPtr()[k];
       const int pi = new_index_[i], pj = new_index_[j];
       const int col = std::max(pi, pj);
       const int pos = next[col]++;
-      a_index_[pos] = std::min(pi, pj);
-      a_source_[pos] = k;
+      a_index[pos] = std::min(pi, pj);
+      a_source[pos] = k;
     }
   }
 
@@ -59,8 +58,8 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   std::vector<int> visited(n_, -1);
   for (int j = 0; j < n_; ++j) {
     visited[j] = j;
-    for (int k = a_ptr_[j]; k < a_ptr_[j + 1]; ++k) {
-      int i = a_index_[k];
+    for (int k = a_ptr[j]; k < a_ptr[j + 1]; ++k) {
+      int i = a_index[k];
       while (visited[i] != j) {
         if (parent_[i] == -1) parent_[i] = j;
         ++l_count_[i];
@@ -80,18 +79,19 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   row_index_.assign(l_index_.size(), 0);
   row_value_.assign(l_index_.size(), 0.0);
 
-  // The strict upper triangle and the diagonal apart, for the residuals.
+  // The strict upper triangle and the diagonal apart (the factorization
+  // reads them by columns, the residuals by entries).
   off_ptr_.assign(n_ + 1, 0);
   off_index_.clear();
   off_source_.clear();
   diag_source_.assign(n_, 0);
   for (int j = 0; j < n_; ++j) {
-    for (int k = a_ptr_[j]; k < a_ptr_[j + 1]; ++k) {
-      if (a_index_[k] == j) {
-        diag_source_[j] = a_source_[k];
+    for (int k = a_ptr[j]; k < a_ptr[j + 1]; ++k) {
+      if (a_index[k] == j) {
+        diag_source_[j] = a_source[k];
       } else {
-        off_index_.push_back(a_index_[k]);
-        off_source_.push_back(a_source_[k]);
+        off_index_.push_back(a_index[k]);
+        off_source_.push_back(a_source[k]);
       }
     }
     off_ptr_[j + 1] = static_cast<int>(off_index_.size());
@@ -100,7 +100,6 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   a_diag_.assign(n_, 0.0);
   d_.assign(n_, 0.0);
   d_inv_.assign(n_, 0.0);
-  a_value_.assign(a_index_.size(), 0.0);
   y_.assign(n_, 0.0);
   y_pattern_.assign(n_, 0);
   elim_buffer_.assign(n_, 0);
@@ -113,7 +112,6 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
 
 int SparseLdl::Factor(const double* values, const std::vector<int>& signs, double epsilon,
                       double delta) {
-  for (std::size_t k = 0; k < a_source_.size(); ++k) a_value_[k] = values[a_source_[k]];
   for (std::size_t k = 0; k < off_source_.size(); ++k) off_value_[k] = values[off_source_[k]];
   for (int i = 0; i < n_; ++i) a_diag_[i] = values[diag_source_[i]];
   for (int i = 0; i < n_; ++i) permuted_sign_[new_index_[i]] = signs[i] >= 0 ? 1 : -1;
@@ -124,14 +122,10 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
     // collected so that every node comes after its descendants when read
     // backwards.
     int nnz_y = 0;
-    double diag = 0.0;
-    for (int p = a_ptr_[k]; p < a_ptr_[k + 1]; ++p) {
-      const int i = a_index_[p];
-      if (i == k) {
-        diag = a_value_[p];
-        continue;
-      }
-      y_[i] = a_value_[p];
+    double diag = a_diag_[k];
+    for (int p = off_ptr_[k]; p < off_ptr_[k + 1]; ++p) {
+      const int i = off_index_[p];
+      y_[i] = off_value_[p];
       if (y_mark_[i]) continue;
       int chain = 0;
       for (int node = i; node != -1 && node < k && !y_mark_[node];
@@ -267,21 +261,16 @@ void SparseLdl::Residual2(const double* b1, const double* x1, double* r1, double
   }
 }
 
-// One right-hand side's refinement state, in the permuted ordering.
-struct SparseLdl::Refinement {
-  Eigen::VectorXd b, x, r, dx, x_new;
-  double target = 0.0, r_norm = 0.0;
-  int rounds_left = 0, solves = 0;
-  bool active = false;
-};
-
 void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& options, Refinement* s) const {
+  // The state's vectors keep their size from call to call: no allocation
+  // once the first solve has run.
   s->b.resize(n_);
   double b_norm = 0.0;
   for (int i = 0; i < n_; ++i) {
     s->b[new_index_[i]] = b[i];
     b_norm = std::max(b_norm, std::abs(b[i]));
   }
+  s->x.resize(n_);
   s->x = s->b;
   s->r.resize(n_);
   s->dx.resize(n_);
@@ -308,45 +297,49 @@ void SparseLdl::Refine(Refinement* const* states, int count) const {
   } else {
     SolvePermuted(states[0]->x.data());
   }
-  std::vector<Refinement*> live;
+  Refinement* live[2];
+  int live_n = 0;
   for (int k = 0; k < count; ++k) {
-    if (states[k]->rounds_left > 0) live.push_back(states[k]);
+    if (states[k]->rounds_left > 0) live[live_n++] = states[k];
   }
-  const auto residuals = [&](const std::vector<Refinement*>& v, auto&& x_of, auto&& r_of, double* norms) {
-    if (v.size() == 2) {
+  // Residuals of up to two states, by the pair kernel when there are two.
+  const auto residuals = [&](Refinement* const* v, int v_n, auto&& x_of, auto&& r_of, double* norms) {
+    if (v_n == 2) {
       Residual2(v[0]->b.data(), x_of(v[0]), r_of(v[0]), &norms[0], v[1]->b.data(), x_of(v[1]), r_of(v[1]),
                 &norms[1], shift);
-    } else if (v.size() == 1) {
+    } else if (v_n == 1) {
       norms[0] = Residual(v[0]->b.data(), x_of(v[0]), shift, r_of(v[0]));
     }
   };
   double norms[2] = {0.0, 0.0};
-  residuals(live, [](Refinement* s) { return s->x.data(); }, [](Refinement* s) { return s->r.data(); }, norms);
-  for (std::size_t k = 0; k < live.size(); ++k) {
+  residuals(live, live_n, [](Refinement* s) { return s->x.data(); }, [](Refinement* s) { return s->r.data(); }, norms);
+  for (int k = 0; k < live_n; ++k) {
     live[k]->r_norm = norms[k];
     live[k]->active = live[k]->r_norm > live[k]->target;
   }
   while (true) {
-    std::vector<Refinement*> round;
-    for (Refinement* s : live) {
-      if (s->active && s->rounds_left > 0) round.push_back(s);
+    Refinement* round[2];
+    int round_n = 0;
+    for (int k = 0; k < live_n; ++k) {
+      if (live[k]->active && live[k]->rounds_left > 0) round[round_n++] = live[k];
     }
-    if (round.empty()) break;
-    for (Refinement* s : round) s->dx = s->r;
-    if (round.size() == 2) {
+    if (round_n == 0) break;
+    for (int k = 0; k < round_n; ++k) round[k]->dx = round[k]->r;
+    if (round_n == 2) {
       SolvePermuted2(round[0]->dx.data(), round[1]->dx.data());
     } else {
       SolvePermuted(round[0]->dx.data());
     }
-    for (Refinement* s : round) {
+    for (int k = 0; k < round_n; ++k) {
+      Refinement* s = round[k];
       ++s->solves;
       --s->rounds_left;
       s->x_new = s->x + s->dx;
     }
     // The new residuals go to dx (no longer needed) until accepted.
-    residuals(round, [](Refinement* s) { return s->x_new.data(); }, [](Refinement* s) { return s->dx.data(); },
-              norms);
-    for (std::size_t k = 0; k < round.size(); ++k) {
+    residuals(round, round_n, [](Refinement* s) { return s->x_new.data(); },
+              [](Refinement* s) { return s->dx.data(); }, norms);
+    for (int k = 0; k < round_n; ++k) {
       Refinement* s = round[k];
       if (!(norms[k] < s->r_norm)) {  // stalled: keep the previous iterate
         s->active = false;
@@ -363,7 +356,7 @@ void SparseLdl::Refine(Refinement* const* states, int count) const {
 int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options,
                             Eigen::VectorXd* x) const {
   ShiftFrom(options);
-  Refinement s;
+  Refinement& s = refinement_[0];
   StartRefinement(b, options, &s);
   Refinement* states[1] = {&s};
   Refine(states, 1);
@@ -375,7 +368,8 @@ int SparseLdl::SolveRefined(const Eigen::VectorXd& b, const RefineOptions& optio
 int SparseLdl::SolveRefinedPair(const Eigen::VectorXd& b1, const RefineOptions& options1, const Eigen::VectorXd& b2,
                                 int max_rounds2, Eigen::VectorXd* x1, Eigen::VectorXd* x2) const {
   ShiftFrom(options1);
-  Refinement s1, s2;
+  Refinement& s1 = refinement_[0];
+  Refinement& s2 = refinement_[1];
   StartRefinement(b1, options1, &s1);
   RefineOptions options2 = options1;
   options2.max_rounds = max_rounds2;

@@ -65,9 +65,6 @@ class SparseLdl {
   int n_ = 0;
   // Permutation: permuted index of original row i.
   std::vector<int> new_index_;
-  // Permuted upper triangle: column pointers, row indices, and for each of
-  // its entries the position of its value in the original storage.
-  std::vector<int> a_ptr_, a_index_, a_source_;
   // Elimination tree and factor structure.
   std::vector<int> parent_, l_count_, l_ptr_;
   std::vector<int> l_index_;
@@ -75,18 +72,26 @@ class SparseLdl {
   // L again by rows (for the forward solve in gather form).
   std::vector<int> row_ptr_, row_index_;
   std::vector<double> row_value_;
-  // Permuted strict upper triangle and diagonal, for the residuals.
+  // Permuted strict upper triangle (by columns: row indices and, for each
+  // entry, the position of its value in the original storage) and diagonal.
   std::vector<int> off_ptr_, off_index_, off_source_, diag_source_;
   std::vector<double> off_value_, a_diag_;
   // Work space for Factor (mutable state of one factorization).
-  std::vector<double> a_value_, y_;
+  std::vector<double> y_;
   std::vector<int> y_pattern_, elim_buffer_, next_in_col_;
   std::vector<char> y_mark_;
   std::vector<int> permuted_sign_;
+  // One right-hand side's refinement state, in the permuted ordering.
+  struct Refinement {
+    Eigen::VectorXd b, x, r, dx, x_new;
+    double target = 0.0, r_norm = 0.0;
+    int rounds_left = 0, solves = 0;
+    bool active = false;
+  };
   // Solve and refinement work space (permuted ordering).
   mutable Eigen::VectorXd work_, ref_shift_;
+  mutable Refinement refinement_[2];
 
-  struct Refinement;
   void SolvePermuted(double* x) const;
   void SolvePermuted2(double* x, double* y) const;
   // r = b - (A - diag(shift)) x, all in the permuted ordering; returns

@@ -60,11 +60,7 @@ TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
   for (int trial = 0; trial < 60; ++trial) {
     RandomSystem sys;
     ASSERT_NO_FATAL_FAILURE(MakeRandomSystem(rng, &sys));
-    const int n = sys.n, m = sys.m;
-    const Eigen::MatrixXd& dense = sys.dense;
-    const auto& upper = sys.upper;
-    SparseLdl& ldl = sys.ldl;
-    const std::vector<int>& signs = sys.signs;
+    auto& [n, m, dense, upper, signs, ldl] = sys;
     EXPECT_EQ(ldl.Factor(upper.valuePtr(), signs, 1e-13, 1e-7), 0) << "trial " << trial;
     Eigen::VectorXd b(n + m);
     for (int i = 0; i < n + m; ++i) b[i] = rng.Normal();
@@ -93,11 +89,7 @@ TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
   for (int trial = 0; trial < 40; ++trial) {
     RandomSystem sys;
     ASSERT_NO_FATAL_FAILURE(MakeRandomSystem(rng, &sys));
-    const int n = sys.n, m = sys.m;
-    const Eigen::MatrixXd& dense = sys.dense;
-    const auto& upper = sys.upper;
-    SparseLdl& ldl = sys.ldl;
-    const std::vector<int>& signs = sys.signs;
+    auto& [n, m, dense, upper, signs, ldl] = sys;
     // Factor A + 1e-4 diag(signs); refine against A.
     const double eps = 1e-4;
     Eigen::VectorXd shift(n + m);
