@@ -94,6 +94,7 @@ struct ConicSolver::Impl {
   // Scratch for per-cone work (sized to the largest cone), so that the
   // iteration allocates nothing per cone.
   mutable Vec work1, work2, work3;
+  double refine_floor = 0.0;  // absolute refinement target (0 for the starting point)
 
   // Iterate (scaled space).
   Vec x, s, z;
@@ -376,6 +377,7 @@ SparseLdl::RefineOptions ConicSolver::Impl::Refinement(const ConicOptions& o, in
   refine.regularization = &static_shift;
   refine.max_rounds = max_rounds;
   refine.tolerance = o.refinement_tolerance;
+  refine.floor = refine_floor;
   return refine;
 }
 
@@ -689,6 +691,7 @@ ConicSolution ConicSolver::Solve() {
     const Vec rz = I.A * I.x + I.s - I.b * I.tau;
     const double rtau = I.q.dot(I.x) + I.b.dot(I.z) + I.kappa + I.x.dot(px) / I.tau;
     const double mu = (I.s.dot(I.z) + I.tau * I.kappa) / (I.degree + 1);
+    I.refine_floor = o.refinement_mu_fraction * mu;
 
     // Scaling and factorization.
     for (std::size_t k = 0; k < cones.size(); ++k) {

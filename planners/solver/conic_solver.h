@@ -61,8 +61,16 @@ struct ConicOptions {
   double dynamic_delta = 2e-7;           // ...are replaced by this
   int refinement_steps = 10;
   // Refinement stops once the KKT residual is below this, relative to the
-  // right-hand side.
+  // right-hand side...
   double refinement_tolerance = 1e-13;
+  // ...or below this fraction of the iterate's mu (inexact Newton
+  // directions: far from the solution the method needs the direction only
+  // to an accuracy proportional to mu, and the termination tests use the
+  // true residuals, so this never loosens the answer). 1000 random
+  // degenerate problems: 1e-5 and 0 take the same iterations with no
+  // failures; half the triangular solves on the time-optimal SOCP
+  // (docs/benchmarks.md). 0 turns it off.
+  double refinement_mu_fraction = 1e-5;
   StopCondition stop;
   bool verbose = false;                  // one line per iteration on stderr
 };

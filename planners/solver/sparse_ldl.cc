@@ -275,7 +275,7 @@ void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& o
   s->r.resize(n_);
   s->dx.resize(n_);
   s->x_new.resize(n_);
-  s->target = options.tolerance * (1.0 + b_norm);
+  s->target = std::max(options.tolerance * (1.0 + b_norm), options.floor);
   s->rounds_left = options.max_rounds;
   s->solves = 1;
 }

@@ -40,8 +40,8 @@ class SparseLdl {
   // diag(regularization) (original ordering): the factor is of a
   // regularized matrix, and iterative refinement against M recovers the
   // unregularized solution.
-  // Refinement stops when ||b - M x||_inf <= tolerance (1 + ||b||_inf),
-  // after `max_rounds`, or when a round does not reduce the residual (the
+  // Refinement stops when ||b - M x||_inf <= max(tolerance (1 + ||b||_inf),
+  // floor), after `max_rounds`, or when a round does not reduce the residual (the
   // round is discarded).
   // Works in the permuted ordering throughout; returns the triangular
   // solves made.
@@ -49,6 +49,7 @@ class SparseLdl {
     const Eigen::VectorXd* regularization = nullptr;  // none when null
     int max_rounds = 0;
     double tolerance = 0.0;
+    double floor = 0.0;  // absolute
   };
   int SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options, Eigen::VectorXd* x) const;
   // Two right-hand sides with the same regularization and tolerance (b2

@@ -121,6 +121,14 @@ TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
       EXPECT_EQ(p1[i], x1[i]) << "trial " << trial;
       EXPECT_EQ(p2[i], x2[i]) << "trial " << trial;
     }
+    // An absolute floor ends refinement as soon as the residual of the
+    // unregularized system is below it: fewer solves, and the floor holds.
+    refine.floor = 1e-6 * b1.cwiseAbs().maxCoeff();
+    Eigen::VectorXd xf;
+    const int floored = ldl.SolveRefined(b1, refine, &xf);
+    EXPECT_LE(floored, single);
+    EXPECT_LE((b1 - dense * xf).cwiseAbs().maxCoeff(), refine.floor * (1 + 1e-9)) << "trial " << trial;
+    refine.floor = 0.0;
   }
 }
 

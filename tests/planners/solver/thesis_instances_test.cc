@@ -69,5 +69,30 @@ TEST(ThesisInstancesTest, RestToRestTimeOptimalIsSolvedToReducedAccuracy) {
   EXPECT_NEAR(time.Evaluate(sol->x), 7.0, 0.35);  // L/v + v/a
 }
 
+TEST(ThesisInstancesTest, InexactDirectionsKeepTheAnswerWithFewerSolves) {
+  // Refinement that stops at a fraction of mu (inexact Newton directions)
+  // against refinement to the full tolerance on every solve: the same
+  // status and optimum, in fewer triangular solves.
+  testing::TimeOptimalShape shape;
+  shape.grid = 300;
+  shape.boundary_speed_mps = 0.5;
+  Affine time;
+  const std::vector<ProblemBuilder> builders = {testing::BuildBezierProblem(BezierShape{8, 6, 3.0, true}),
+                                                testing::BuildTimeOptimalProblem(shape, &time)};
+  for (const ProblemBuilder& builder : builders) {
+    const ConicProblem problem = builder.Build().value();
+    ConicOptions exact;
+    exact.refinement_mu_fraction = 0.0;
+    const auto full = SolveConic(problem, exact);
+    const auto inexact = SolveConic(problem);
+    ASSERT_TRUE(full.ok() && inexact.ok());
+    EXPECT_EQ(inexact->summary.status, ConicStatus::kSolved) << inexact->summary.BriefReport();
+    EXPECT_EQ(full->summary.status, ConicStatus::kSolved) << full->summary.BriefReport();
+    EXPECT_LT(RelErr(inexact->summary.primal_objective, full->summary.primal_objective), 1e-7);
+    EXPECT_LT(builder.MaxViolation(inexact->x), 1e-6);
+    EXPECT_LT(inexact->summary.triangular_solves, full->summary.triangular_solves);
+  }
+}
+
 }  // namespace
 }  // namespace aloft::solver
