@@ -25,7 +25,7 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   // Permuted upper triangle, remembering where each value comes from.
   std::vector<int> count(n_, 0);
   bool diag_missing = false;
-  std::vector<char> has_diag(n_, 0);
+  std::vector<int> has_diag(n_, 0);
   for (int j = 0; j < n_; ++j) {
     for (int k = upper.outerIndexPtr()[j]; k < upper.outerIndexPtr()[j + 1]; ++k) {
       const int i = upper.innerIndexPtr()[k];
@@ -34,7 +34,7 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
       ++count[std::max(new_index_[i], new_index_[j])];
     }
   }
-  for (char c : has_diag) diag_missing = diag_missing || !c;
+  for (int c : has_diag) diag_missing = diag_missing || c == 0;
   if (diag_missing) return absl::InvalidArgumentError("LDL: a diagonal entry is missing");
   std::vector<int> a_ptr(n_ + 1, 0);
   for (int j = 0; j < n_; ++j) a_ptr[j + 1] = a_ptr[j] + count[j];
@@ -78,6 +78,34 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   l_value_.assign(l_index_.size(), 0.0);
   row_index_.assign(l_index_.size(), 0);
   row_value_.assign(l_index_.size(), 0.0);
+  col_pos_.assign(l_index_.size(), 0);
+  // The pattern of each row of L (the elimination-tree reach of the row's
+  // entries of the upper triangle), sorted: ascending order is a valid
+  // order for the row's triangular solve in Factor, and the pattern is
+  // the same for every factorization, so Factor does no symbolic work.
+  // For each entry L(k, c), its position in column c (filled in order of
+  // k, so every column's rows come out sorted).
+  {
+    std::vector<int> col_next(l_ptr_.begin(), l_ptr_.end() - 1);
+    std::fill(visited.begin(), visited.end(), -1);
+    for (int k = 0; k < n_; ++k) {
+      visited[k] = k;
+      int* row = row_index_.data() + row_ptr_[k];
+      int count_k = 0;
+      for (int e = a_ptr[k]; e < a_ptr[k + 1]; ++e) {
+        for (int i = a_index[e]; visited[i] != k; i = parent_[i]) {
+          visited[i] = k;
+          row[count_k++] = i;
+        }
+      }
+      std::sort(row, row + count_k);
+      for (int t = 0; t < count_k; ++t) {
+        const int pos = col_next[row[t]]++;
+        l_index_[pos] = k;
+        col_pos_[row_ptr_[k] + t] = pos;
+      }
+    }
+  }
 
   // The strict upper triangle and the diagonal apart (the factorization
   // reads them by columns, the residuals by entries).
@@ -101,10 +129,6 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   d_.assign(n_, 0.0);
   d_inv_.assign(n_, 0.0);
   y_.assign(n_, 0.0);
-  y_pattern_.assign(n_, 0);
-  elim_buffer_.assign(n_, 0);
-  next_in_col_.assign(n_, 0);
-  y_mark_.assign(n_, 0);
   permuted_sign_.assign(n_, 1);
   work_.resize(n_);
   return absl::OkStatus();
@@ -116,42 +140,21 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
   for (int i = 0; i < n_; ++i) a_diag_[i] = values[diag_source_[i]];
   for (int i = 0; i < n_; ++i) permuted_sign_[new_index_[i]] = signs[i] >= 0 ? 1 : -1;
   int regularized = 0;
-  for (int j = 0; j < n_; ++j) next_in_col_[j] = l_ptr_[j];
   for (int k = 0; k < n_; ++k) {
-    // Pattern of row k of L: the elimination-tree reach of column k's entries,
-    // collected so that every node comes after its descendants when read
-    // backwards.
-    int nnz_y = 0;
+    // Row k of L from the triangular solve L(0:k, 0:k) y = A(0:k, k), over
+    // the row's precomputed pattern (Analyze) in ascending order.
+    for (int p = off_ptr_[k]; p < off_ptr_[k + 1]; ++p) y_[off_index_[p]] = off_value_[p];
     double diag = a_diag_[k];
-    for (int p = off_ptr_[k]; p < off_ptr_[k + 1]; ++p) {
-      const int i = off_index_[p];
-      y_[i] = off_value_[p];
-      if (y_mark_[i]) continue;
-      int chain = 0;
-      for (int node = i; node != -1 && node < k && !y_mark_[node];
-           node = parent_[node]) {
-        y_mark_[node] = 1;
-        elim_buffer_[chain++] = node;
-      }
-      while (chain > 0) y_pattern_[nnz_y++] = elim_buffer_[--chain];
-    }
-    int row_pos = row_ptr_[k];
-    for (int t = nnz_y - 1; t >= 0; --t) {
-      const int c = y_pattern_[t];
+    for (int t = row_ptr_[k]; t < row_ptr_[k + 1]; ++t) {
+      const int c = row_index_[t];
+      const int end = col_pos_[t];  // L(k, c); the entries above it are rows < k
       const double yc = y_[c];
-      const int end = next_in_col_[c];
-      for (int q = l_ptr_[c]; q < end; ++q) {
-        y_[l_index_[q]] -= l_value_[q] * yc;
-      }
+      for (int q = l_ptr_[c]; q < end; ++q) y_[l_index_[q]] -= l_value_[q] * yc;
       const double l_kc = yc * d_inv_[c];
-      l_index_[end] = k;
       l_value_[end] = l_kc;
-      row_index_[row_pos] = c;
-      row_value_[row_pos++] = l_kc;
+      row_value_[t] = l_kc;
       diag -= yc * l_kc;
-      ++next_in_col_[c];
       y_[c] = 0.0;
-      y_mark_[c] = 0;
     }
     // Dynamic regularization: a pivot of the wrong sign or too small.
     const int sign = permuted_sign_[k];

@@ -70,8 +70,9 @@ class SparseLdl {
   std::vector<int> parent_, l_count_, l_ptr_;
   std::vector<int> l_index_;
   std::vector<double> l_value_, d_, d_inv_;
-  // L again by rows (for the forward solve in gather form).
-  std::vector<int> row_ptr_, row_index_;
+  // L again by rows (the forward solve's gather form, and Factor's fixed
+  // row patterns, ascending), with each entry's position in its column.
+  std::vector<int> row_ptr_, row_index_, col_pos_;
   std::vector<double> row_value_;
   // Permuted strict upper triangle (by columns: row indices and, for each
   // entry, the position of its value in the original storage) and diagonal.
@@ -79,8 +80,6 @@ class SparseLdl {
   std::vector<double> off_value_, a_diag_;
   // Work space for Factor (mutable state of one factorization).
   std::vector<double> y_;
-  std::vector<int> y_pattern_, elim_buffer_, next_in_col_;
-  std::vector<char> y_mark_;
   std::vector<int> permuted_sign_;
   // One right-hand side's refinement state, in the permuted ordering.
   struct Refinement {
