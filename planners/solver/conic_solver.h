@@ -52,7 +52,13 @@ struct ConicOptions {
   int max_iterations = 200;
   double step_fraction = 0.99;    // of the distance to the cone boundary
   bool equilibrate = true;
-  int equilibrate_iterations = 10;
+  // Ruiz passes. Full equilibration (10 passes) scales the Bezier programs'
+  // rows up by ~200 against their jerk-dominated columns, and the starting
+  // point's mu with them; 2 passes: 15 -> 13 iterations on point-cloud
+  // SOCPs, 7 -> 6 on the Bezier QP, the random sweep's reduced-accuracy
+  // endings 14 -> 1 of 1000, the time-optimal re-timing unchanged
+  // (docs/benchmarks.md).
+  int equilibrate_iterations = 2;
   // Added to the KKT diagonal, plus eps^2 times its largest entry. 1e-7
   // solved the most of 1000 random degenerate problems (1e-8: 43 failures,
   // 1e-7: 19, 1e-6: 30).
