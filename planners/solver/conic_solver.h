@@ -73,10 +73,11 @@ struct ConicOptions {
   // directions: far from the solution the method needs the direction only
   // to an accuracy proportional to mu, and the termination tests use the
   // true residuals, so this never loosens the answer). 1000 random
-  // degenerate problems: 1e-5 and 0 take the same iterations with no
-  // failures; half the triangular solves on the time-optimal SOCP
-  // (docs/benchmarks.md). 0 turns it off.
-  double refinement_mu_fraction = 1e-5;
+  // degenerate problems: 1e-3, 1e-5 and 0 take the same iterations with no
+  // failures; 1e-3 needs 40 % fewer triangular solves than 1e-5 on
+  // point-cloud SOCPs and the time-optimal SOCP (docs/benchmarks.md).
+  // 0 turns it off.
+  double refinement_mu_fraction = 1e-3;
   StopCondition stop;
   bool verbose = false;                  // one line per iteration on stderr
 };
