@@ -597,29 +597,39 @@ ConicSolution ConicSolver::Solve() {
   sum.status = ConicStatus::kMaxIterations;
   int iter = 0;
   for (;; ++iter) {
-    // Unscaled, normalized iterate for the termination tests.
+    // Residuals of the embedding (scaled space).
+    const Vec px = SymMul(I.P, I.x);
+    const Vec ax = I.A * I.x;
+    const Vec atz = I.At * I.z;
+    const Vec rx = px + atz + I.q * I.tau;
+    const Vec rz = ax + I.s - I.b * I.tau;
+    // Unscaled, normalized iterate for the termination tests. With
+    // P_s = c D P D, q_s = c D q, A_s = E A D, b_s = E b and x = D x_s,
+    // s = s_s / E, z = E z_s / c, the unscaled residuals and products are
+    // the scaled ones unscaled: A x + s - b = E^-1 r_z / tau and
+    // P x + A^T z + q = D^-1 r_x / (c tau), with no products of their own.
+    const double inv_tau = 1.0 / I.tau, inv_ctau = inv_tau / I.c;
     const Vec xu = I.D.cwiseProduct(I.x);
     const Vec su = I.s.cwiseQuotient(I.E);
     const Vec zu = I.E.cwiseProduct(I.z) / I.c;
-    const Vec xb = xu / I.tau, sb = su / I.tau, zb = zu / I.tau;
-    const Vec pxb = SymMul(I.original.P, xb);
-    const Vec axb = I.original.A * xb;
-    const Vec atzb = I.original.A.transpose() * zb;
-    const double xpx = xb.dot(pxb);
-    sum.primal_objective = 0.5 * xpx + q0.dot(xb);
-    sum.dual_objective = -0.5 * xpx - b0.dot(zb);
-    sum.primal_residual = InfNorm(axb + sb - b0);
-    sum.dual_residual = InfNorm(pxb + atzb + q0);
+    const Vec xb = xu * inv_tau, sb = su * inv_tau, zb = zu * inv_tau;
+    const double xpx = I.x.dot(px) * inv_ctau * inv_tau;
+    sum.primal_objective = 0.5 * xpx + I.q.dot(I.x) * inv_ctau;
+    sum.dual_objective = -0.5 * xpx - I.b.dot(I.z) * inv_ctau;
+    sum.primal_residual = rz.cwiseQuotient(I.E).lpNorm<Eigen::Infinity>() * inv_tau;
+    sum.dual_residual = rx.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
+    const double ax_norm = ax.cwiseQuotient(I.E).lpNorm<Eigen::Infinity>() * inv_tau;
+    const double px_norm = px.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
+    const double atz_norm = atz.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
     sum.gap = std::abs(sum.primal_objective - sum.dual_objective);
     sum.iterations = iter;
     out.x = xb;
     out.s = sb;
     out.z = zb;
 
-    const bool primal_ok =
-        sum.primal_residual <= o.eps_abs + o.eps_rel * std::max({b_norm, InfNorm(axb), InfNorm(sb)});
-    const bool dual_ok =
-        sum.dual_residual <= o.eps_abs + o.eps_rel * std::max({q_norm, InfNorm(pxb), InfNorm(atzb)});
+    const double sb_norm = InfNorm(sb);
+    const bool primal_ok = sum.primal_residual <= o.eps_abs + o.eps_rel * std::max({b_norm, ax_norm, sb_norm});
+    const bool dual_ok = sum.dual_residual <= o.eps_abs + o.eps_rel * std::max({q_norm, px_norm, atz_norm});
     // The objective gap equals s'z + x'r_dual - z'r_primal: with large x or
     // z its floor is the residuals' (x'r_dual ~ 1e-7 for 1500 positions of
     // ~50 m at r_dual ~ 1e-10), not the complementarity. So, as ECOS does,
@@ -636,8 +646,8 @@ ConicSolution ConicSolver::Solve() {
     // How far, in multiples of the reduced tolerances, the iterate is from
     // "solved"; the best iterate is kept for a reduced-accuracy answer.
     const double merit = std::max(
-        {sum.primal_residual / (o.eps_abs_reduced + o.eps_rel_reduced * std::max({b_norm, InfNorm(axb), InfNorm(sb)})),
-         sum.dual_residual / (o.eps_abs_reduced + o.eps_rel_reduced * std::max({q_norm, InfNorm(pxb), InfNorm(atzb)})),
+        {sum.primal_residual / (o.eps_abs_reduced + o.eps_rel_reduced * std::max({b_norm, ax_norm, sb_norm})),
+         sum.dual_residual / (o.eps_abs_reduced + o.eps_rel_reduced * std::max({q_norm, px_norm, atz_norm})),
          std::min(sum.gap / o.eps_abs_reduced,
                   sum.gap / (o.eps_rel_reduced * std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective))))});
     if (std::isfinite(merit) && merit < best.merit) {
@@ -685,10 +695,6 @@ ConicSolution ConicSolver::Solve() {
       break;
     }
 
-    // Residuals of the embedding (scaled space).
-    const Vec px = SymMul(I.P, I.x);
-    const Vec rx = px + I.At * I.z + I.q * I.tau;
-    const Vec rz = I.A * I.x + I.s - I.b * I.tau;
     const double rtau = I.q.dot(I.x) + I.b.dot(I.z) + I.kappa + I.x.dot(px) / I.tau;
     const double mu = (I.s.dot(I.z) + I.tau * I.kappa) / (I.degree + 1);
     I.refine_floor = o.refinement_mu_fraction * mu;
