@@ -118,11 +118,11 @@ Eigen::MatrixXd WSquared(const Cone& c, const NtScaling& w) {
     case ConeType::kZero: return Eigen::MatrixXd::Zero(c.dim, c.dim);
     case ConeType::kNonnegative: return w.w.cwiseAbs2().asDiagonal();
     case ConeType::kSecondOrder: {
-      // W^2 = eta^2 (2 w w^T - J).
-      Eigen::MatrixXd m = 2.0 * w.w * w.w.transpose();
-      m(0, 0) -= 1.0;
-      for (int i = 1; i < c.dim; ++i) m(i, i) += 1.0;
-      return w.eta * w.eta * m;
+      Eigen::MatrixXd m(c.dim, c.dim);
+      for (int a = 0; a < c.dim; ++a) {
+        for (int r = 0; r < c.dim; ++r) m(r, a) = SocWSquaredEntry(w, r, a);
+      }
+      return m;
     }
   }
   return {};

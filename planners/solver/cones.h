@@ -56,6 +56,12 @@ void MulWInv(const Cone& c, const NtScaling& w, const Eigen::Ref<const Eigen::Ve
 // W^2 as a dense block (small second-order cones; the orthant's W^2 is the
 // diagonal w^2).
 Eigen::MatrixXd WSquared(const Cone& c, const NtScaling& w);
+// Entry (r, a) of W^2 of a second-order cone, eta^2 (2 w w^T - J), without
+// forming the matrix.
+inline double SocWSquaredEntry(const NtScaling& w, int r, int a) {
+  const double j = r != a ? 0.0 : (a == 0 ? -1.0 : 1.0);
+  return w.eta * w.eta * (2.0 * w.w[r] * w.w[a] + j);
+}
 
 // Sparse form of a second-order cone's W^2 for large cones:
 //   W^2 = eta^2 (D + u u^T - v v^T),  D = diag(d, 1, ..., 1),  v_0 = 0,

@@ -348,10 +348,9 @@ void ConicSolver::Impl::FillKkt(bool initial) {
       for (int a = 0; a < cone.dim; ++a) v[h_pos[k][a]] = -scaling[k].w[a] * scaling[k].w[a];
       continue;
     }
-    const Eigen::MatrixXd w2 = cone::WSquared(cone, scaling[k]);
     int t = 0;
     for (int a = 0; a < cone.dim; ++a) {
-      for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -w2(r, a);
+      for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -cone::SocWSquaredEntry(scaling[k], r, a);
     }
   }
   // Static regularization, proportional to the largest diagonal entry so
