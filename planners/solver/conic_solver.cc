@@ -115,6 +115,9 @@ struct ConicSolver::Impl {
                  const Vec& dx, const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
                  Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const;
   double MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, double Dkappa, double cap) const;
+  void PrepareTauRow(const Vec& px, const Vec& x1, const Vec& z1);
+  Vec tau_row_g;  // of the current iteration (PrepareTauRow)
+  double tau_row_denom = -1.0;
 };
 
 absl::Status ConicSolver::Impl::Validate(const ConicProblem& p) const {
@@ -412,18 +415,10 @@ Vec ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds)
 void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& ds,
                                         double dkappa, Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau,
                                         double* Dkappa) const {
-  const Vec x2 = sol.head(n), z2 = sol.segment(n, m);
-  const Vec xi = x / tau;
-  const Vec pxi = SymMul(P, xi);
-  // Denominator in the sign-definite form -( (x1-xi)'P(x1-xi) + |W z1|^2 + kappa/tau ).
-  // The tau row of the Newton system after eliminating the rest. Its value
-  // equals -((x1-xi)'P(x1-xi) + |W z1|^2 + kappa/tau) < 0 when [x1; z1] is
-  // exact; the direct form stays consistent with the computed [x1; z1] when
-  // the KKT solve is inexact (degenerate problems), which keeps the step's
-  // residual reduction intact.
-  const double denom = (q + 2.0 * pxi).dot(x1) + b.dot(z1) - kappa / tau - xi.dot(pxi);
-  const double num = -dtau + dkappa / tau - (q + 2.0 * pxi).dot(x2) - b.dot(z2);
-  *Dtau = num / denom;
+  const auto x2 = sol.head(n);
+  const auto z2 = sol.segment(n, m);
+  const double num = -dtau + dkappa / tau - tau_row_g.dot(x2) - b.dot(z2);
+  *Dtau = num / tau_row_denom;
   *Dx = x2 + *Dtau * x1;
   *Dz = z2 + *Dtau * z1;
   Ds->setZero(m);
@@ -441,6 +436,19 @@ void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec
     Ds->segment(r0, cone.dim) *= -1.0;
   }
   *Dkappa = -(dkappa + kappa * *Dtau) / tau;
+}
+
+// The tau row of the Newton system after eliminating the rest, shared by
+// the iteration's directions: g = q + 2 P x / tau, and the denominator in
+// the direct form g'x1 + b'z1 - kappa/tau - x'Px/tau^2. It equals
+// -((x1-xi)'P(x1-xi) + |W z1|^2 + kappa/tau) < 0 when [x1; z1] is exact;
+// the direct form stays consistent with the computed [x1; z1] when the KKT
+// solve is inexact (degenerate problems), which keeps the step's residual
+// reduction intact. `px` = P x.
+void ConicSolver::Impl::PrepareTauRow(const Vec& px, const Vec& x1, const Vec& z1) {
+  const double inv_tau = 1.0 / tau;
+  tau_row_g = q + (2.0 * inv_tau) * px;
+  tau_row_denom = tau_row_g.dot(x1) + b.dot(z1) - kappa * inv_tau - x.dot(px) * inv_tau * inv_tau;
 }
 
 // Newton direction of the homogeneous embedding for right-hand sides
@@ -594,6 +602,12 @@ ConicSolution ConicSolver::Solve() {
   const Vec& b0 = I.original.b;
   const double q_norm = InfNorm(q0), b_norm = InfNorm(b0);
   sum.status = ConicStatus::kMaxIterations;
+  // Per-iteration vectors, kept across iterations (no allocation once
+  // sized); [-q; b] does not change.
+  Vec rhs1 = Vec::Zero(I.kkt_dim);
+  rhs1.head(n) = -I.q;
+  rhs1.segment(n, m) = I.b;
+  Vec ds, sol1, sol_affine, x1, z1, dxa, dsa, dza, dx, dsv, dz;
   int iter = 0;
   for (;; ++iter) {
     // Residuals of the embedding (scaled space).
@@ -707,13 +721,9 @@ ConicSolution ConicSolver::Solve() {
     t_f = Clock::now();
     sum.dynamic_regularizations += I.Factor(o);
     factor_s += Seconds(t_f);
-    Vec rhs1 = Vec::Zero(I.kkt_dim);
-    rhs1.head(n) = -I.q;
-    rhs1.segment(n, m) = I.b;
 
     // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
-    Vec ds(m);
-    ds.setZero();
+    ds.setZero(m);
     for (std::size_t k = 0; k < cones.size(); ++k) {
       if (cones[k].type == ConeType::kZero) continue;
       cone::JordanProduct(cones[k], I.scaling[k].lambda, I.scaling[k].lambda,
@@ -722,11 +732,11 @@ ConicSolution ConicSolver::Solve() {
     // [x1; z1] = K^-1 [-q; b] and the predictor's KKT solve need only the
     // factor: one paired solve. The predictor only sets sigma and the
     // corrector term: one refinement round is enough for it.
-    Vec sol1, sol_affine;
     I.solves += I.ldl.SolveRefinedPair(rhs1, I.Refinement(o, o.refinement_steps), I.DirectionRhs(rx, rz, ds),
                                        std::min(1, o.refinement_steps), &sol1, &sol_affine);
-    const Vec x1 = sol1.head(n), z1 = sol1.segment(n, m);
-    Vec dxa, dsa, dza;
+    x1 = sol1.head(n);
+    z1 = sol1.segment(n, m);
+    I.PrepareTauRow(px, x1, z1);
     double dtaua = 0, dkappaa = 0;
     I.FinishDirection(sol_affine, x1, z1, rtau, ds, I.tau * I.kappa, &dxa, &dsa, &dza, &dtaua, &dkappaa);
     const double alpha_aff = I.MaxStep(dsa, dza, dtaua, dkappaa, 1.0);
@@ -747,7 +757,6 @@ ConicSolution ConicSolver::Solve() {
       cone::AddIdentity(cone, ds.segment(r0, cone.dim), -sigma * mu);
     }
     const double dkappa = I.tau * I.kappa + dtaua * dkappaa - sigma * mu;
-    Vec dx, dsv, dz;
     double dtau = 0, dkap = 0;
     I.Direction(o, o.refinement_steps, x1, z1, (1 - sigma) * rx, (1 - sigma) * rz, (1 - sigma) * rtau, ds, dkappa, &dx,
                 &dsv, &dz, &dtau, &dkap);
