@@ -107,8 +107,10 @@ struct ConicSolver::Impl {
   void FillKkt(bool initial);
   int Factor(const ConicOptions& o);
   SparseLdl::RefineOptions Refinement(const ConicOptions& o, int max_rounds) const;
-  Vec SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const;
-  Vec DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const;
+  // Both return a buffer of the Impl, overwritten by the next call.
+  const Vec& SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const;
+  const Vec& DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const;
+  mutable Vec kkt_rhs, kkt_sol;
   void FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& ds, double dkappa,
                        Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const;
   void Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1, const Vec& z1,
@@ -383,16 +385,16 @@ SparseLdl::RefineOptions ConicSolver::Impl::Refinement(const ConicOptions& o, in
   return refine;
 }
 
-Vec ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
-  Vec sol;
-  solves += ldl.SolveRefined(rhs, Refinement(o, max_rounds), &sol);
-  return sol;
+const Vec& ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const {
+  solves += ldl.SolveRefined(rhs, Refinement(o, max_rounds), &kkt_sol);
+  return kkt_sol;
 }
 
 // Right-hand side of the KKT system for the Newton direction with
 // residuals (dx, dz) and complementarity term ds: [-dx; -dz + W (lambda \ ds)].
-Vec ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const {
-  Vec rhs = Vec::Zero(kkt_dim);
+const Vec& ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const {
+  Vec& rhs = kkt_rhs;
+  rhs.setZero(kkt_dim);
   rhs.head(n) = -dx;
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
@@ -457,7 +459,7 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, 
                                   const Vec& z1, const Vec& dx, const Vec& dz, double dtau,
                                   const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz,
                                   double* Dtau, double* Dkappa) const {
-  const Vec sol = SolveKkt(DirectionRhs(dx, dz, ds), o, refinement_rounds);
+  const Vec& sol = SolveKkt(DirectionRhs(dx, dz, ds), o, refinement_rounds);
   FinishDirection(sol, x1, z1, dtau, ds, dkappa, Dx, Ds, Dz, Dtau, Dkappa);
 }
 
