@@ -551,7 +551,8 @@ ConicSolution ConicSolver::Solve() {
   double factor_s = 0.0;
 
   // Starting point: solve [P A^T; A -H] [x; z] = [-q; b] with H = I on the
-  // inequality cones, take s = -z there, and shift s and z into the cones.
+  // inequality cones, take s = -z there, z from [-q; 0], and shift s and z
+  // into the cones.
   I.FillKkt(true);
   auto t_f = Clock::now();
   sum.dynamic_regularizations += I.Factor(o);
@@ -569,6 +570,15 @@ ConicSolution ConicSolver::Solve() {
     for (std::size_t k = 0; k < cones.size(); ++k) {
       if (cones[k].type == ConeType::kZero) I.s.segment(I.cone_start[k], cones[k].dim).setZero();
     }
+    // z from the same system with [-q; 0] (z = A x for the x minimizing
+    // 1/2 x'Px + q'x + 1/2 |Ax|^2): a dual estimate of the cost alone, not
+    // of the primal residual. For programs with q = 0 (the Bezier ones) z
+    // starts at the cone's identity; the random sweep's mean iterations
+    // 10.05 -> 9.63, the time-optimal re-timing 22 -> 19 (docs/benchmarks.md).
+    Vec dual = Vec::Zero(I.kkt_dim);
+    dual.head(n) = -I.q;
+    I.ldl.Solve(dual);
+    I.z = dual.segment(n, m);
     const auto shift = [&](Vec& v) {
       double min_eig = std::numeric_limits<double>::infinity();
       for (std::size_t k = 0; k < cones.size(); ++k) {
