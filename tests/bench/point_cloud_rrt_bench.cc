@@ -26,20 +26,37 @@ namespace {
 
 using bench::Percentile;
 
-// Cells (of `cell_m`) reachable from the start's cell through face
-// neighbours whose centres are at least clearance_m + cell_m / 2 from every
-// point: the straight moves between such centres keep clearance_m, so a goal
-// in a reached cell certainly has a path for a robot of that clearance
-// (conservative: a goal outside may still have one through narrower gaps).
+// Cells (of `cell_m`) reachable from the start's cell, two ways:
+// - kCertain: through face neighbours whose centres are at least
+//   clearance_m + cell_m / 2 from every point. The straight moves between
+//   such centres keep clearance_m, so a goal in a reached cell certainly has
+//   a path for a robot of that clearance (a goal outside may still have one
+//   through narrower gaps).
+// - kPossible: through all 26 neighbours whose centres are at least
+//   clearance_m - (sqrt(3) / 2) cell_m from every point. Every cell that a
+//   path of clearance_m crosses has such a centre, and consecutive cells of
+//   a path are neighbours, so a goal outside the reached cells certainly has
+//   no path of that clearance within the bounds: no planner can reach it.
 using Cell3 = Eigen::Vector3i;
 
 class Reachable {
  public:
-  Reachable(const KdTree& map, const Box& bounds, double cell_m, double clearance_m, const Vec3& start)
+  enum class Mode { kCertain, kPossible };
+  Reachable(const KdTree& map, const Box& bounds, double cell_m, double clearance_m, const Vec3& start, Mode mode)
       : bounds_(bounds), cell_m_(cell_m) {
     for (int a = 0; a < 3; ++a) n_[a] = static_cast<int>(std::floor((bounds.max_m[a] - bounds.min_m[a]) / cell_m));
     state_.assign(static_cast<std::size_t>(n_[0]) * n_[1] * n_[2], 0);  // 0 unknown, 1 blocked, 2 reached
-    const double need = clearance_m + 0.5 * cell_m;
+    const bool certain = mode == Mode::kCertain;
+    const double need = certain ? clearance_m + 0.5 * cell_m : clearance_m - 0.5 * std::sqrt(3.0) * cell_m;
+    std::vector<Cell3> steps;
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int moved = std::abs(dx) + std::abs(dy) + std::abs(dz);
+          if (moved == 1 || (!certain && moved > 1)) steps.emplace_back(dx, dy, dz);
+        }
+      }
+    }
     auto free = [&](const Cell3& c) {
       std::uint8_t& st = state_[Linear(c)];
       if (st == 0) st = map.NearestDistance(Center(c)) >= need ? 3 : 1;  // 3: free, not yet reached
@@ -54,14 +71,11 @@ class Reachable {
     while (!stack.empty()) {
       const Cell3 c = stack.back();
       stack.pop_back();
-      for (int a = 0; a < 3; ++a) {
-        for (const int d : {-1, 1}) {
-          Cell3 m = c;
-          m[a] += d;
-          if (!Inside(m) || !free(m)) continue;
-          state_[Linear(m)] = 2;
-          stack.push_back(m);
-        }
+      for (const Cell3& step : steps) {
+        const Cell3 m = c + step;
+        if (!Inside(m) || !free(m)) continue;
+        state_[Linear(m)] = 2;
+        stack.push_back(m);
       }
     }
   }
@@ -90,6 +104,7 @@ void BM_Tables51to52(benchmark::State& state) {
   int plans = 0, paths = 0, trajectories = 0, violations = 0, path_timeouts = 0, path_exhausted = 0;
   int reached_second_call = 0, reached_third_call = 0;
   int reachable = 0, paths_reachable = 0, trajectories_reachable = 0;
+  int possible = 0, trajectories_possible = 0;
   for (auto _ : state) {
     for (int m = 0; m < 10; ++m) {
       ForestOptions fo = ForestPointcloudFamily();
@@ -109,7 +124,9 @@ void BM_Tables51to52(benchmark::State& state) {
       };
       const Vec3 start = free_point();
       // Robot radius 0.3 m plus the 0.05 m margin, on 0.25 m cells.
-      const Reachable certified(map, {Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)}, 0.25, 0.35, start);
+      const Box bounds{Vec3(0, 0, 0.5), Vec3(100, 100, 9.5)};
+      const Reachable certified(map, bounds, 0.25, 0.35, start, Reachable::Mode::kCertain);
+      const Reachable feasible(map, bounds, 0.25, 0.35, start, Reachable::Mode::kPossible);
       for (int k = 0; k < 40; ++k) {
         Vec3 goal = free_point();
         while ((goal - start).norm() < 40.0) goal = free_point();
@@ -130,7 +147,9 @@ void BM_Tables51to52(benchmark::State& state) {
         g.position_m = goal;
         ++plans;
         const bool goal_reachable = certified.Holds(goal);
+        const bool goal_possible = feasible.Holds(goal);
         reachable += goal_reachable;
+        possible += goal_possible;
         // The tree is kept: when the first 50 ms call runs out, the next
         // calls (the next planning cycles) refine the same tree, as the
         // anytime planner of §5.3.2 does; up to three calls.
@@ -169,6 +188,7 @@ void BM_Tables51to52(benchmark::State& state) {
         if (r.outcome != Outcome::kSuccess) continue;
         ++trajectories;
         trajectories_reachable += goal_reachable;
+        trajectories_possible += goal_possible;
         length.push_back(r.verification.length_m);
         jerk_energy.push_back(r.verification.jerk_energy);
       }
@@ -187,6 +207,9 @@ void BM_Tables51to52(benchmark::State& state) {
   state.counters["certified_reachable_goals"] = reachable;
   state.counters["path_success_reachable_pct"] = 100.0 * paths_reachable / std::max(1, reachable);
   state.counters["trajectory_success_reachable_pct"] = 100.0 * trajectories_reachable / std::max(1, reachable);
+  // Over the goals a path can reach at all (the rest certainly cannot be).
+  state.counters["certified_unreachable_goals"] = plans - possible;
+  state.counters["trajectory_success_possible_pct"] = 100.0 * trajectories_possible / std::max(1, possible);
   state.counters["path_ms_p50"] = Percentile(path_ms, 0.5);
   state.counters["path_ms_p90"] = Percentile(path_ms, 0.9);
   state.counters["trajectory_ms_p50"] = Percentile(traj_ms, 0.5);
