@@ -59,9 +59,10 @@ struct ConicOptions {
   // endings 14 -> 1 of 1000, the time-optimal re-timing unchanged
   // (docs/benchmarks.md).
   int equilibrate_iterations = 2;
-  // Added to the KKT diagonal, plus eps^2 times its largest entry. 1e-7
-  // solved the most of 1000 random degenerate problems (1e-8: 43 failures,
-  // 1e-7: 19, 1e-6: 30).
+  // Added to the KKT diagonal, plus eps^2 times its largest entry. On 1000
+  // random degenerate problems with the other defaults: 1e-7 and 3e-8 no
+  // failures, 1e-8 five (an earlier solver: 1e-8 43, 1e-7 19, 1e-6 30);
+  // 1e-7 keeps the margin.
   double static_regularization = 1e-7;
   double dynamic_epsilon = 1e-13;        // pivots below this...
   double dynamic_delta = 2e-7;           // ...are replaced by this
