@@ -61,23 +61,8 @@ double FallingFactorial(int n, int l) {
   return f;
 }
 
-// The l-th derivative at t = (end ? T : 0) of segment `seg`, axis `axis`:
-// n!/(n-l)! / T^l times the l-th forward difference of the first (or last)
-// l + 1 control points.
-Affine EndDerivative(const Layout& lay, int seg, int axis, int l, double T, bool end) {
-  const int n = lay.order(seg);
-  if (l == 0) return lay.Point(seg, axis, end ? n : 0);
-  Affine e;
-  const double scale = FallingFactorial(n, l) / std::pow(T, l);
-  for (int m = 0; m <= l; ++m) {
-    const double sign = ((l - m) % 2 == 0) ? 1.0 : -1.0;
-    const int i = end ? n - l + m : m;
-    e.Add(lay.Variable(seg, axis, i), scale * sign * Binomial(l, m));
-  }
-  return e;
-}
-
-// Control point i of the l-th derivative's hodograph of a segment, one axis.
+// Control point i of the l-th derivative's hodograph of a segment, one axis:
+// n!/(n-l)! / T^l times the l-th forward difference of points i..i+l.
 Affine HodographPoint(const Layout& lay, int seg, int axis, int l, int i, double T) {
   const int n = lay.order(seg);
   Affine e;
@@ -87,6 +72,14 @@ Affine HodographPoint(const Layout& lay, int seg, int axis, int l, int i, double
     e.Add(lay.Variable(seg, axis, i + m), scale * sign * Binomial(l, m));
   }
   return e;
+}
+
+// The l-th derivative at t = (end ? T : 0) of segment `seg`, axis `axis`:
+// the hodograph's first (or last) control point.
+Affine EndDerivative(const Layout& lay, int seg, int axis, int l, double T, bool end) {
+  const int n = lay.order(seg);
+  if (l == 0) return lay.Point(seg, axis, end ? n : 0);
+  return HodographPoint(lay, seg, axis, l, end ? n - l : 0, T);
 }
 
 double StateDerivative(const State& s, int l, int axis) {
@@ -101,6 +94,35 @@ double StateDerivative(const State& s, int l, int axis) {
 // Which hodograph control points get their limit rows / cones: per
 // segment, derivative l (1..3) and point i; null: all of them.
 using LimitMask = std::vector<std::array<std::vector<char>, 4>>;
+
+// The mask's entry for hodograph point i of derivative l of segment s
+// (LimitMask or const LimitMask).
+template <typename Mask>
+auto& Held(Mask& mask, int s, int l, int i) {
+  return mask[static_cast<std::size_t>(s)][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)];
+}
+
+// Hodograph control point i of derivative l of a segment, all three axes.
+std::array<Affine, 3> HodographPoints(const Layout& lay, int seg, int l, int i, double T) {
+  return {HodographPoint(lay, seg, 0, l, i, T), HodographPoint(lay, seg, 1, l, i, T), HodographPoint(lay, seg, 2, l, i, T)};
+}
+
+// Calls f(segment, l, i, limit, T) for every hodograph control point of a
+// limited derivative l (eq. 4.12: velocity, acceleration, jerk): the
+// program's limit rows and the constraint generation's check walk the same
+// points.
+template <typename F>
+void ForEachLimitedPoint(const BezierCorridorProblem& p, const BezierCorridorOptions& o, const Layout& lay, F&& f) {
+  const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
+  for (int s = 0; s < static_cast<int>(p.regions.size()); ++s) {
+    const double T = p.durations_s[static_cast<std::size_t>(s)];
+    const int n = lay.order(s);
+    for (int l = 1; l <= 3 && l <= n; ++l) {
+      if (!(limit[l] > 0.0)) continue;
+      for (int i = 0; i + l <= n; ++i) f(s, l, i, limit[l], T);
+    }
+  }
+}
 
 // The layout of a problem's variables, after checking the problem: INVALID_ARGUMENT
 // as BuildBezierCorridorProgram documents.
@@ -225,29 +247,18 @@ solver::ProblemBuilder BuildProgram(const BezierCorridorProblem& p, const Bezier
   }
 
   // Dynamics on the hodographs (eq. 4.12), per axis and/or as norms.
-  const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
-  for (int s = 0; s < segments; ++s) {
-    const double T = p.durations_s[static_cast<std::size_t>(s)];
-    const int n = lay.order(s);
-    for (int l = 1; l <= 3 && l <= n; ++l) {
-      if (!(limit[l] > 0.0)) continue;
-      for (int i = 0; i + l <= n; ++i) {
-        if (mask != nullptr && !(*mask)[static_cast<std::size_t>(s)][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)]) {
-          continue;
-        }
-        std::vector<Affine> cone = {Affine::Constant(limit[l])};
-        for (int a = 0; a < 3; ++a) {
-          const Affine h = HodographPoint(lay, s, a, l, i, T);
-          if (o.per_axis_limits) {
-            b.AddLessEqual(h + Affine::Constant(-limit[l]));
-            b.AddLessEqual(-h + Affine::Constant(-limit[l]));
-          }
-          cone.push_back(h);
-        }
-        if (o.norm_limits) b.AddSecondOrderCone(cone);
+  ForEachLimitedPoint(p, o, lay, [&](int s, int l, int i, double limit, double T) {
+    if (mask != nullptr && !Held(*mask, s, l, i)) return;
+    std::vector<Affine> cone = {Affine::Constant(limit)};
+    for (const Affine& ha : HodographPoints(lay, s, l, i, T)) {
+      if (o.per_axis_limits) {
+        b.AddLessEqual(ha + Affine::Constant(-limit));
+        b.AddLessEqual(-ha + Affine::Constant(-limit));
       }
+      cone.push_back(ha);
     }
-  }
+    if (o.norm_limits) b.AddSecondOrderCone(cone);
+  });
   return b;
 }
 
@@ -283,25 +294,16 @@ std::vector<BezierPiece> Pieces(const BezierCorridorProblem& problem, const Layo
 // (beyond `tolerance`, relative).
 void MarkNearLimits(const BezierCorridorProblem& p, const BezierCorridorOptions& o, const Layout& lay,
                     const Eigen::VectorXd& x, double fraction, double tolerance, LimitMask* mask, bool* violated) {
-  const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
   *violated = false;
-  for (int s = 0; s < static_cast<int>(p.regions.size()); ++s) {
-    const int n = lay.order(s);
-    const double T = p.durations_s[static_cast<std::size_t>(s)];
-    for (int l = 1; l <= 3 && l <= n; ++l) {
-      if (!(limit[l] > 0.0)) continue;
-      for (int i = 0; i + l <= n; ++i) {
-        Vec3 h;
-        for (int a = 0; a < 3; ++a) h[a] = HodographPoint(lay, s, a, l, i, T).Evaluate(x);
-        double size = 0.0;
-        if (o.per_axis_limits) size = h.cwiseAbs().maxCoeff();
-        if (o.norm_limits) size = std::max(size, h.norm());
-        if (size > limit[l] * (1.0 + tolerance)) *violated = true;
-        char& held = (*mask)[static_cast<std::size_t>(s)][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)];
-        if (size >= fraction * limit[l]) held = 1;
-      }
-    }
-  }
+  ForEachLimitedPoint(p, o, lay, [&](int s, int l, int i, double limit, double T) {
+    const std::array<Affine, 3> h = HodographPoints(lay, s, l, i, T);
+    const Vec3 value(h[0].Evaluate(x), h[1].Evaluate(x), h[2].Evaluate(x));
+    double size = 0.0;
+    if (o.per_axis_limits) size = value.cwiseAbs().maxCoeff();
+    if (o.norm_limits) size = std::max(size, value.norm());
+    if (size > limit * (1.0 + tolerance)) *violated = true;
+    if (size >= fraction * limit) Held(*mask, s, l, i) = 1;
+  });
 }
 
 BezierCorridorResult FromSolution(const solver::ConicSolution& solution) {
