@@ -1,5 +1,6 @@
 // Test scenes shared by the grid planners' tests: a seeded forest with a
-// lane kept clear along its middle, and the forest's ESDF.
+// lane kept clear along its middle, and the forest's ESDF; and hand-made
+// grids (every voxel known, occupied where a predicate says).
 #pragma once
 
 #include <cstdint>
@@ -36,6 +37,26 @@ inline ForestScene MakeForestScene(const Vec3& size_m, int pillars, double keep_
   esdf.InsertHits(forest.cloud);
   esdf.Rebuild();
   return {std::move(forest), std::move(esdf)};
+}
+
+// A dims grid at resolution_m, origin at zero, every voxel known: occupied
+// where occupied(voxel index) holds, free elsewhere; the ESDF rebuilt.
+template <typename Occupied>
+EsdfMap GridScene(const Index3& dims, double resolution_m, Occupied&& occupied) {
+  EsdfOptions o;
+  o.dims = dims;
+  o.resolution_m = resolution_m;
+  EsdfMap map = *EsdfMap::Create(o, Vec3::Zero());
+  Index3 g;
+  for (g.z() = 0; g.z() < dims.z(); ++g.z()) {
+    for (g.y() = 0; g.y() < dims.y(); ++g.y()) {
+      for (g.x() = 0; g.x() < dims.x(); ++g.x()) {
+        map.SetState(g, occupied(g) ? VoxelState::kOccupied : VoxelState::kFree);
+      }
+    }
+  }
+  map.Rebuild();
+  return map;
 }
 
 }  // namespace aloft::testing

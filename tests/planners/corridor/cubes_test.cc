@@ -82,20 +82,9 @@ TEST(CubeCorridorTest, BoxesHoldThePathStayClearOfEveryPointAndOverlap) {
 TEST(CubeCorridorTest, InflationIsMaximalOnEveryFace) {
   // In an empty room the box of any node grows to the walls on all six faces
   // (up to the traversability margin) - including the last face tried.
-  EsdfOptions o;
-  o.dims = Index3(30, 20, 10);
-  o.resolution_m = 0.2;
-  EsdfMap esdf = *EsdfMap::Create(o, Vec3::Zero());
-  Index3 g;
-  for (g.z() = 0; g.z() < 10; ++g.z()) {
-    for (g.y() = 0; g.y() < 20; ++g.y()) {
-      for (g.x() = 0; g.x() < 30; ++g.x()) {
-        const bool wall = g.x() == 0 || g.x() == 29 || g.y() == 0 || g.y() == 19 || g.z() == 0 || g.z() == 9;
-        esdf.SetState(g, wall ? VoxelState::kOccupied : VoxelState::kFree);
-      }
-    }
-  }
-  esdf.Rebuild();
+  const EsdfMap esdf = testing::GridScene(Index3(30, 20, 10), 0.2, [](const Index3& g) {
+    return g.x() == 0 || g.x() == 29 || g.y() == 0 || g.y() == 19 || g.z() == 0 || g.z() == 9;
+  });
   CubeCorridorOptions co;
   co.margin_m = 0.0;
   const std::vector<GridPathNode> node = {{Index3(10, 10, 5), esdf.CenterOf(Index3(10, 10, 5)), 0.0}};

@@ -13,18 +13,7 @@ namespace aloft {
 namespace {
 
 EsdfMap EmptyMap(const Index3& dims, double res) {
-  EsdfOptions o;
-  o.dims = dims;
-  o.resolution_m = res;
-  EsdfMap map = *EsdfMap::Create(o, Vec3::Zero());
-  Index3 g;
-  for (g.z() = 0; g.z() < dims.z(); ++g.z()) {
-    for (g.y() = 0; g.y() < dims.y(); ++g.y()) {
-      for (g.x() = 0; g.x() < dims.x(); ++g.x()) map.SetState(g, VoxelState::kFree);
-    }
-  }
-  map.Rebuild();
-  return map;
+  return testing::GridScene(dims, res, [](const Index3&) { return false; });
 }
 
 // A 20 x 10 x 4 m forest at 0.2 m (the forest-btraj pillars, fewer of them).
@@ -143,22 +132,9 @@ TEST(FastMarchingTest, CoarseWaveGivesAValidPathForFewerCells) {
 // A wall with a one-voxel gap off every block's axis lines: the blocks find
 // no way (4, then 2 voxels), the full-resolution wave does.
 TEST(FastMarchingTest, CoarseWaveFallsBackWhereBlocksCloseAGap) {
-  EsdfOptions eo;
-  eo.dims = Index3(40, 20, 10);
-  eo.resolution_m = 0.2;
-  EsdfMap map = *EsdfMap::Create(eo, Vec3::Zero());
-  Index3 g;
-  for (g.z() = 0; g.z() < 10; ++g.z()) {
-    for (g.y() = 0; g.y() < 20; ++g.y()) {
-      for (g.x() = 0; g.x() < 40; ++g.x()) {
-        // A wall at x = 20 across y and z, open only at y = 8 (the blocks'
-        // lines run at y = 4k + 2 and 2k + 1).
-        const bool wall = g.x() == 20 && g.y() != 8;
-        map.SetState(g, wall ? VoxelState::kOccupied : VoxelState::kFree);
-      }
-    }
-  }
-  map.Rebuild();
+  // A wall at x = 20 across y and z, open only at y = 8 (the blocks' lines
+  // run at y = 4k + 2 and 2k + 1).
+  EsdfMap map = testing::GridScene(Index3(40, 20, 10), 0.2, [](const Index3& g) { return g.x() == 20 && g.y() != 8; });
   GridSearchOptions o;
   o.margin_m = 0.0;  // the gap's centre voxels have clearance 0.2 m (one voxel)
   o.robot_radius_m = 0.0;
