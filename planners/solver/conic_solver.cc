@@ -558,26 +558,23 @@ ConicSolution ConicSolver::Solve() {
   sum.dynamic_regularizations += I.Factor(o);
   factor_s += Seconds(t_f);
   {
-    Vec rhs = Vec::Zero(I.kkt_dim);
-    rhs.head(n) = -I.q;
-    rhs.segment(n, m) = I.b;
-    // The initial matrix is not the "true" one of SolveKkt (H = I): plain solve.
-    Vec sol = rhs;
-    I.ldl.Solve(sol);
+    // [x; z] from [-q; b], and z again from [-q; 0] (z = A x for the x
+    // minimizing 1/2 x'Px + q'x + 1/2 |Ax|^2): a dual estimate of the cost
+    // alone, not of the primal residual. For programs with q = 0 (the
+    // Bezier ones) z starts at the cone's identity; the random sweep's mean
+    // iterations 10.05 -> 9.63, the time-optimal re-timing 22 -> 19
+    // (docs/benchmarks.md). The initial matrix is not the "true" one of
+    // SolveKkt (H = I): plain solves, both in one pass.
+    Vec sol = Vec::Zero(I.kkt_dim);
+    sol.head(n) = -I.q;
+    Vec dual = sol;
+    sol.segment(n, m) = I.b;
+    I.ldl.Solve(sol, dual);
     I.x = sol.head(n);
-    I.z = sol.segment(n, m);
-    I.s = -I.z;
+    I.s = -sol.segment(n, m);
     for (std::size_t k = 0; k < cones.size(); ++k) {
       if (cones[k].type == ConeType::kZero) I.s.segment(I.cone_start[k], cones[k].dim).setZero();
     }
-    // z from the same system with [-q; 0] (z = A x for the x minimizing
-    // 1/2 x'Px + q'x + 1/2 |Ax|^2): a dual estimate of the cost alone, not
-    // of the primal residual. For programs with q = 0 (the Bezier ones) z
-    // starts at the cone's identity; the random sweep's mean iterations
-    // 10.05 -> 9.63, the time-optimal re-timing 22 -> 19 (docs/benchmarks.md).
-    Vec dual = Vec::Zero(I.kkt_dim);
-    dual.head(n) = -I.q;
-    I.ldl.Solve(dual);
     I.z = dual.segment(n, m);
     const auto shift = [&](Vec& v) {
       double min_eig = std::numeric_limits<double>::infinity();
@@ -638,7 +635,8 @@ ConicSolution ConicSolver::Solve() {
     const Vec su = I.s.cwiseQuotient(I.E);
     const Vec zu = I.E.cwiseProduct(I.z) / I.c;
     const Vec xb = xu * inv_tau, sb = su * inv_tau, zb = zu * inv_tau;
-    const double xpx = I.x.dot(px) * inv_ctau * inv_tau;
+    const double x_px = I.x.dot(px);
+    const double xpx = x_px * inv_ctau * inv_tau;
     sum.primal_objective = 0.5 * xpx + I.q.dot(I.x) * inv_ctau;
     sum.dual_objective = -0.5 * xpx - I.b.dot(I.z) * inv_ctau;
     sum.primal_residual = rz.cwiseQuotient(I.E).lpNorm<Eigen::Infinity>() * inv_tau;
@@ -720,7 +718,7 @@ ConicSolution ConicSolver::Solve() {
       break;
     }
 
-    const double rtau = I.q.dot(I.x) + I.b.dot(I.z) + I.kappa + I.x.dot(px) / I.tau;
+    const double rtau = I.q.dot(I.x) + I.b.dot(I.z) + I.kappa + x_px / I.tau;
     const double mu = (I.s.dot(I.z) + I.tau * I.kappa) / (I.degree + 1);
     I.refine_floor = o.refinement_mu_fraction * mu;
 

@@ -131,6 +131,7 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
   y_.assign(n_, 0.0);
   permuted_sign_.assign(n_, 1);
   work_.resize(n_);
+  work2_.resize(n_);
   return absl::OkStatus();
 }
 
@@ -214,6 +215,18 @@ void SparseLdl::Solve(Eigen::VectorXd& b) const {
   for (int i = 0; i < n_; ++i) work_[new_index_[i]] = b[i];
   SolvePermuted(work_.data());
   for (int i = 0; i < n_; ++i) b[i] = work_[new_index_[i]];
+}
+
+void SparseLdl::Solve(Eigen::VectorXd& b1, Eigen::VectorXd& b2) const {
+  for (int i = 0; i < n_; ++i) {
+    work_[new_index_[i]] = b1[i];
+    work2_[new_index_[i]] = b2[i];
+  }
+  SolvePermuted2(work_.data(), work2_.data());
+  for (int i = 0; i < n_; ++i) {
+    b1[i] = work_[new_index_[i]];
+    b2[i] = work2_[new_index_[i]];
+  }
 }
 
 double SparseLdl::Residual(const double* b, const double* x, const double* shift, double* r) const {

@@ -35,6 +35,8 @@ class SparseLdl {
 
   // Solves (L D L^T) x = b in place, in the original (unpermuted) ordering.
   void Solve(Eigen::VectorXd& b) const;
+  // Two right-hand sides in one pass (as two Solve calls, bit for bit).
+  void Solve(Eigen::VectorXd& b1, Eigen::VectorXd& b2) const;
 
   // Solves M x = b for the matrix M = (values given to Factor) minus
   // diag(regularization) (original ordering): the factor is of a
@@ -89,7 +91,7 @@ class SparseLdl {
     bool active = false;
   };
   // Solve and refinement work space (permuted ordering).
-  mutable Eigen::VectorXd work_, ref_shift_;
+  mutable Eigen::VectorXd work_, work2_, ref_shift_;
   mutable Refinement refinement_[2];
 
   void SolvePermuted(double* x) const;

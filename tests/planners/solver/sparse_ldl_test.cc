@@ -69,6 +69,14 @@ TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
     const Eigen::VectorXd reference = dense.fullPivLu().solve(b);
     EXPECT_LT((x - reference).cwiseAbs().maxCoeff(), 1e-9 * (1 + reference.cwiseAbs().maxCoeff()))
         << "trial " << trial;
+    // Two right-hand sides in one pass: the single solves, bit for bit.
+    Eigen::VectorXd p1 = b, p2 = 2.0 * b - Eigen::VectorXd::Ones(n + m), x2 = p2;
+    ldl.Solve(x2);
+    ldl.Solve(p1, p2);
+    for (int i = 0; i < n + m; ++i) {
+      EXPECT_EQ(p1[i], x[i]) << "trial " << trial;
+      EXPECT_EQ(p2[i], x2[i]) << "trial " << trial;
+    }
     // Same pattern, new values: refactor without new analysis.
     Eigen::MatrixXd scaled = dense * 3.0;
     scaled.bottomRightCorner(m, m) = dense.bottomRightCorner(m, m) * 3.0;
