@@ -21,6 +21,17 @@ double HorizontalDistanceToPolyline(const Vec3& p, const std::vector<Vec3>& poly
   return best;
 }
 
+bool InsideAnyPillar(const Forest& forest, const Vec3& p) {
+  for (const Pillar& pillar : forest.pillars) {
+    const double half = 0.5 * pillar.width_m;
+    if (std::abs(p.x() - pillar.center_m.x()) <= half && std::abs(p.y() - pillar.center_m.y()) <= half &&
+        p.z() >= pillar.center_m.z() && p.z() <= pillar.center_m.z() + pillar.height_m) {
+      return true;
+    }
+  }
+  return false;
+}
+
 Forest GenerateForest(const ForestOptions& options, Rng& rng) {
   Forest forest;
   const Box& b = options.bounds;

@@ -43,6 +43,12 @@ Forest GenerateForest(const ForestOptions& options, Rng& rng);
 // 10 m, 600 pillars 0.6-3.2 m wide and 1-10 m tall, surfaces every 0.2 m.
 ForestOptions ForestPointcloudFamily();
 
+// True when p lies inside (or on) some pillar. The cloud samples only the
+// pillars' surfaces, every surface_spacing_m: a point deep inside a wide
+// pillar is far from every point, yet sealed off. Scenario generators that
+// want free space test this as well as the distance to the cloud.
+bool InsideAnyPillar(const Forest& forest, const Vec3& p_m);
+
 // Horizontal distance from p to the polyline (ignores z: pillars are vertical).
 double HorizontalDistanceToPolyline(const Vec3& p, const std::vector<Vec3>& polyline);
 

@@ -119,7 +119,9 @@ void BM_Tables51to52(benchmark::State& state) {
       auto free_point = [&]() {
         while (true) {
           const Vec3 p = rng.UniformInBox({Vec3(2, 2, 1), Vec3(98, 98, 4)});
-          if (map.NearestDistance(p) >= 0.8) return p;
+          // Free space: clear of the points and not inside a (hollow,
+          // sealed) pillar; a wide pillar's inside is far from its walls.
+          if (map.NearestDistance(p) >= 0.8 && !InsideAnyPillar(forest, p)) return p;
         }
       };
       const Vec3 start = free_point();

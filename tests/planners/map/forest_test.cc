@@ -34,6 +34,28 @@ TEST(ForestTest, PointsInsideBoundsAndLaneKeptClear) {
   }
 }
 
+// A pillar wide enough to hold a point 0.8 m from its walls: the point is
+// inside, far from the cloud, and InsideAnyPillar says so; points just
+// outside a wall or above the roof are not inside.
+TEST(ForestTest, InsideAnyPillarSeesThroughHollowSurfaces) {
+  Forest forest;
+  forest.pillars.push_back({Vec3(5, 5, 0), 2.4, 3.0});
+  const Vec3 inside(5.1, 4.9, 1.5);
+  EXPECT_TRUE(InsideAnyPillar(forest, inside));
+  EXPECT_TRUE(InsideAnyPillar(forest, Vec3(6.19, 5, 3.0)));  // under the roof, by the wall
+  EXPECT_FALSE(InsideAnyPillar(forest, Vec3(6.21, 5, 1.5)));
+  EXPECT_FALSE(InsideAnyPillar(forest, Vec3(5, 5, 3.01)));
+  EXPECT_FALSE(InsideAnyPillar(forest, Vec3(5, 5, -0.01)));
+  // The generator's own pillars: the middle of each is inside.
+  ForestOptions options;
+  options.pillar_count = 20;
+  Rng rng(5);
+  const Forest generated = GenerateForest(options, rng);
+  for (const Pillar& p : generated.pillars) {
+    EXPECT_TRUE(InsideAnyPillar(generated, p.center_m + Vec3(0, 0, 0.5 * p.height_m)));
+  }
+}
+
 TEST(RawPointStoreTest, BruteForceDistanceAndBounds) {
   RawPointStore store;
   EXPECT_TRUE(std::isinf(store.NearestDistanceBruteForce(Vec3::Zero())));
