@@ -330,6 +330,13 @@ BezierCorridorResult FromSolution(const solver::ConicSolution& solution) {
 
 }  // namespace
 
+solver::ConicOptions CurveSolverOptions() {
+  solver::ConicOptions o;
+  o.eps_abs = 1e-7;
+  o.eps_rel = 1e-7;
+  return o;
+}
+
 absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorProblem& problem,
                                                          const BezierCorridorOptions& options) {
   const bool limited = options.per_axis_limits || options.norm_limits;

@@ -36,6 +36,14 @@ struct BezierCorridorProblem {
   std::vector<int> orders;
 };
 
+// The conic solver's options for curve programs: tolerances of 1e-7 instead
+// of the solver's 1e-8. The verifier passes a limit within a relative 1e-6
+// (VerifyOptions::tolerance), so 1e-7 keeps a tenfold margin, and the
+// positions are still exact to micrometres. On the point-cloud benchmark's
+// SOCPs it saves 0.8 of 13.3 iterations a program with the same verdicts
+// and objectives to five digits (docs/benchmarks.md).
+solver::ConicOptions CurveSolverOptions();
+
 struct BezierCorridorOptions {
   int order = 6;                   // 3..15
   int minimize_derivative = 3;     // k of eq. 4.6: 3 jerk, 4 snap; <= order
@@ -57,7 +65,7 @@ struct BezierCorridorOptions {
   // program much smaller than the full one.
   bool lazy_limits = true;
   int max_limit_rounds = 4;
-  solver::ConicOptions solver;
+  solver::ConicOptions solver = CurveSolverOptions();
 };
 
 enum class BezierCorridorStatus { kSolved, kInfeasible, kSolverFailed };

@@ -224,49 +224,53 @@ absl::Status ConicSolver::Impl::BuildKkt() {
   }
   kkt_dim = n + m + 2 * expanded;
   const int dim = kkt_dim;
-  // Column layout, built explicitly so that every piece's positions are known.
+  // Column layout, built explicitly so that every piece's positions are
+  // known. The rows of each column, emitted in ascending order (P's and
+  // A^T's columns are sorted, and each cone's block lies below A^T's rows):
+  // once to count them, once to fill the pattern.
+  const auto for_each_entry = [&](auto&& emit) {
+    for (int j = 0; j < n; ++j) {
+      bool has_diag = false;
+      for (SparseMatrix::InnerIterator e(P, j); e; ++e) {
+        emit(j, static_cast<int>(e.row()));
+        has_diag = has_diag || e.row() == j;
+      }
+      if (!has_diag) emit(j, j);
+    }
+    for (std::size_t k = 0; k < original.cones.size(); ++k) {
+      const Cone& cone = original.cones[k];
+      const int r0 = cone_start[k];
+      for (int a = 0; a < cone.dim; ++a) {
+        const int col = n + r0 + a;
+        for (SparseMatrix::InnerIterator e(At, r0 + a); e; ++e) emit(col, static_cast<int>(e.row()));
+        if (cone.type == ConeType::kSecondOrder && expansion[k] < 0) {
+          for (int r = 0; r <= a; ++r) emit(col, n + r0 + r);
+        } else {
+          emit(col, col);
+        }
+      }
+      if (expansion[k] >= 0) {
+        for (int e = 0; e < 2; ++e) {
+          const int col = n + m + 2 * expansion[k] + e;
+          for (int a = 0; a < cone.dim; ++a) emit(col, n + r0 + a);
+          emit(col, col);
+        }
+      }
+    }
+  };
   std::vector<int> col_ptr(dim + 1, 0);
-  std::vector<std::vector<int>> rows(dim);
-  for (int j = 0; j < n; ++j) {
-    bool has_diag = false;
-    for (SparseMatrix::InnerIterator e(P, j); e; ++e) {
-      rows[j].push_back(static_cast<int>(e.row()));
-      has_diag = has_diag || e.row() == j;
-    }
-    if (!has_diag) rows[j].push_back(j);
-  }
-  for (int i = 0; i < m; ++i) {
-    for (SparseMatrix::InnerIterator e(At, i); e; ++e) rows[n + i].push_back(static_cast<int>(e.row()));
-  }
-  for (std::size_t k = 0; k < original.cones.size(); ++k) {
-    const Cone& cone = original.cones[k];
-    const int r0 = cone_start[k];
-    for (int a = 0; a < cone.dim; ++a) {
-      const int col = n + r0 + a;
-      if (cone.type == ConeType::kSecondOrder && expansion[k] < 0) {
-        for (int r = 0; r <= a; ++r) rows[col].push_back(n + r0 + r);
-      } else {
-        rows[col].push_back(col);
-      }
-    }
-    if (expansion[k] >= 0) {
-      for (int e = 0; e < 2; ++e) {
-        const int col = n + m + 2 * expansion[k] + e;
-        for (int a = 0; a < cone.dim; ++a) rows[col].push_back(n + r0 + a);
-        rows[col].push_back(col);
-      }
-    }
-  }
-  for (int j = 0; j < dim; ++j) {
-    std::sort(rows[j].begin(), rows[j].end());
-    col_ptr[j + 1] = col_ptr[j] + static_cast<int>(rows[j].size());
-  }
+  for_each_entry([&](int col, int) { ++col_ptr[col + 1]; });
+  for (int j = 0; j < dim; ++j) col_ptr[j + 1] += col_ptr[j];
   kkt.resize(dim, dim);
   kkt.resizeNonZeros(col_ptr[dim]);
-  for (int j = 0; j <= dim; ++j) kkt.outerIndexPtr()[j] = col_ptr[j];
-  for (int j = 0; j < dim; ++j) {
-    for (std::size_t t = 0; t < rows[j].size(); ++t) {
-      kkt.innerIndexPtr()[col_ptr[j] + static_cast<int>(t)] = rows[j][t];
+  std::copy(col_ptr.begin(), col_ptr.end(), kkt.outerIndexPtr());
+  {
+    std::vector<int> next(col_ptr.begin(), col_ptr.end() - 1);
+    int* rows = kkt.innerIndexPtr();
+    for_each_entry([&](int col, int row) { rows[next[col]++] = row; });
+    for (int j = 0; j < dim; ++j) {
+      // Unsorted input columns (Eigen does not promise sorted ones).
+      if (!std::is_sorted(rows + col_ptr[j], rows + col_ptr[j + 1])) std::sort(rows + col_ptr[j], rows + col_ptr[j + 1]);
     }
   }
   std::fill(kkt.valuePtr(), kkt.valuePtr() + kkt.nonZeros(), 0.0);

@@ -51,53 +51,43 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
     }
   }
 
-  // Elimination tree and column counts of L.
+  // Elimination tree, column counts and row patterns of L in one pass:
+  // row j of L is the elimination-tree reach of row j's entries of the
+  // upper triangle, walked up to j (each node once, by `visited`).
   parent_.assign(n_, -1);
   l_count_.assign(n_, 0);
   row_ptr_.assign(n_ + 1, 0);
+  row_index_.clear();
+  row_index_.reserve(static_cast<std::size_t>(2 * a_ptr[n_]));
   std::vector<int> visited(n_, -1);
   for (int j = 0; j < n_; ++j) {
     visited[j] = j;
     for (int k = a_ptr[j]; k < a_ptr[j + 1]; ++k) {
-      int i = a_index[k];
-      while (visited[i] != j) {
+      for (int i = a_index[k]; visited[i] != j; i = parent_[i]) {
         if (parent_[i] == -1) parent_[i] = j;
         ++l_count_[i];
-        ++row_ptr_[j + 1];  // L(j, i) != 0
+        row_index_.push_back(i);  // L(j, i) != 0
         visited[i] = j;
-        i = parent_[i];
       }
     }
+    row_ptr_[j + 1] = static_cast<int>(row_index_.size());
   }
   l_ptr_.assign(n_ + 1, 0);
-  for (int j = 0; j < n_; ++j) {
-    l_ptr_[j + 1] = l_ptr_[j] + l_count_[j];
-    row_ptr_[j + 1] += row_ptr_[j];
-  }
+  for (int j = 0; j < n_; ++j) l_ptr_[j + 1] = l_ptr_[j] + l_count_[j];
   l_index_.assign(static_cast<std::size_t>(l_ptr_[n_]), 0);
   l_value_.assign(l_index_.size(), 0.0);
-  row_index_.assign(l_index_.size(), 0);
   row_value_.assign(l_index_.size(), 0.0);
   col_pos_.assign(l_index_.size(), 0);
-  // The pattern of each row of L (the elimination-tree reach of the row's
-  // entries of the upper triangle), sorted: ascending order is a valid
-  // order for the row's triangular solve in Factor, and the pattern is
-  // the same for every factorization, so Factor does no symbolic work.
-  // For each entry L(k, c), its position in column c (filled in order of
-  // k, so every column's rows come out sorted).
+  // Each row's pattern sorted: ascending order is a valid order for the
+  // row's triangular solve in Factor, and the pattern is the same for
+  // every factorization, so Factor does no symbolic work. For each entry
+  // L(k, c), its position in column c (filled in order of k, so every
+  // column's rows come out sorted).
   {
     std::vector<int> col_next(l_ptr_.begin(), l_ptr_.end() - 1);
-    std::fill(visited.begin(), visited.end(), -1);
     for (int k = 0; k < n_; ++k) {
-      visited[k] = k;
       int* row = row_index_.data() + row_ptr_[k];
-      int count_k = 0;
-      for (int e = a_ptr[k]; e < a_ptr[k + 1]; ++e) {
-        for (int i = a_index[e]; visited[i] != k; i = parent_[i]) {
-          visited[i] = k;
-          row[count_k++] = i;
-        }
-      }
+      const int count_k = row_ptr_[k + 1] - row_ptr_[k];
       std::sort(row, row + count_k);
       for (int t = 0; t < count_k; ++t) {
         const int pos = col_next[row[t]]++;
