@@ -13,21 +13,30 @@ bool Contains(const Index3& lo, const Index3& hi, const Index3& g) {
   return (g.array() >= lo.array()).all() && (g.array() <= hi.array()).all();
 }
 
-// Whether every voxel of the box [lo, hi] is traversable.
-bool AllTraversable(const EsdfMap& esdf, const Index3& lo, const Index3& hi, const CubeCorridorOptions& o) {
-  Index3 g;
-  for (g.z() = lo.z(); g.z() <= hi.z(); ++g.z()) {
-    for (g.y() = lo.y(); g.y() <= hi.y(); ++g.y()) {
-      for (g.x() = lo.x(); g.x() <= hi.x(); ++g.x()) {
-        if (!Traversable(esdf, g, o.robot_radius_m, o.margin_m)) return false;
+// Traversable(esdf, g, robot radius, margin) for the voxels of boxes: the
+// window test once a box, the clearance as a squared voxel distance.
+struct FreeTest {
+  FreeTest(const EsdfMap& map, const CubeCorridorOptions& o)
+      : esdf(map), min_squared(map.SquaredThreshold(o.robot_radius_m + EffectiveMargin(map, o.margin_m))) {}
+  // Whether every voxel of the box [lo, hi] is traversable.
+  bool All(const Index3& lo, const Index3& hi) const {
+    if (!esdf.InWindow(lo) || !esdf.InWindow(hi)) return false;  // voxels outside are not traversable
+    Index3 g;
+    for (g.z() = lo.z(); g.z() <= hi.z(); ++g.z()) {
+      for (g.y() = lo.y(); g.y() <= hi.y(); ++g.y()) {
+        for (g.x() = lo.x(); g.x() <= hi.x(); ++g.x()) {
+          if (esdf.SignedSquaredDistanceVoxels(g) < min_squared) return false;
+        }
       }
     }
+    return true;
   }
-  return true;
-}
+  const EsdfMap& esdf;
+  std::int32_t min_squared;
+};
 
 // Grows [lo, hi] face by face, round robin, while the next layer is free.
-void Inflate(const EsdfMap& esdf, Index3& lo, Index3& hi, const CubeCorridorOptions& o) {
+void Inflate(const FreeTest& free, Index3& lo, Index3& hi, const CubeCorridorOptions& o) {
   bool open[6] = {true, true, true, true, true, true};
   int grown[6] = {0, 0, 0, 0, 0, 0};
   bool any = true;
@@ -43,7 +52,7 @@ void Inflate(const EsdfMap& esdf, Index3& lo, Index3& hi, const CubeCorridorOpti
       } else {
         layer_lo[axis] = layer_hi[axis] = lo[axis] - 1;
       }
-      if (grown[face] >= o.max_inflation_voxels || !AllTraversable(esdf, layer_lo, layer_hi, o)) {
+      if (grown[face] >= o.max_inflation_voxels || !free.All(layer_lo, layer_hi)) {
         open[face] = false;
         continue;
       }
@@ -69,6 +78,7 @@ absl::StatusOr<CubeCorridor> BuildCubeCorridor(const EsdfMap& esdf, const std::v
   }
   const double margin_m = EffectiveMargin(esdf, o.margin_m);
   const double res = esdf.resolution_m();
+  const FreeTest free(esdf, o);
   CubeCorridor c;
   for (std::size_t k = 0; k < path.size(); ++k) {
     const Index3& v = path[k].voxel;
@@ -86,11 +96,11 @@ absl::StatusOr<CubeCorridor> BuildCubeCorridor(const EsdfMap& esdf, const std::v
       lo = lo.cwiseMin(path[k - 1].voxel);
       hi = hi.cwiseMax(path[k - 1].voxel);
     }
-    if (!AllTraversable(esdf, lo, hi, o)) {  // never expected (see above); stay safe
+    if (!free.All(lo, hi)) {  // never expected (see above); stay safe
       lo = v.cwiseMin(path[k > 0 ? k - 1 : 0].voxel);
       hi = v.cwiseMax(path[k > 0 ? k - 1 : 0].voxel);
     }
-    Inflate(esdf, lo, hi, o);
+    Inflate(free, lo, hi, o);
     // A previous box inside the new one is redundant: the new one takes its
     // place (and its start time).
     if (!c.lo.empty() && (c.lo.back().array() >= lo.array()).all() && (c.hi.back().array() <= hi.array()).all()) {

@@ -555,6 +555,22 @@ double EsdfMap::Metres(std::int32_t signed_squared) const {
   return inside ? -magnitude : magnitude;
 }
 
+std::int32_t EsdfMap::SquaredThreshold(double distance_m) const {
+  // Binary search over the signed values Metres can see, on its monotone
+  // step function.
+  std::int64_t lo = -static_cast<std::int64_t>(cap_inside_), hi = cap_;
+  if (!(Metres(static_cast<std::int32_t>(hi)) >= distance_m)) return std::numeric_limits<std::int32_t>::max();
+  while (lo < hi) {
+    const std::int64_t mid = lo + (hi - lo) / 2;
+    if (Metres(static_cast<std::int32_t>(mid)) >= distance_m) {
+      hi = mid;
+    } else {
+      lo = mid + 1;
+    }
+  }
+  return static_cast<std::int32_t>(lo);
+}
+
 double EsdfMap::MaxDistance() const {
   // Over squared values; one square root at the end.
   std::int32_t best = std::numeric_limits<std::int32_t>::min();

@@ -153,6 +153,12 @@ class EsdfMap {
   // The same in metres, |value| capped at the truncation distance
   // (untruncated: at the window diagonal).
   double DistanceAt(const Index3& g) const;
+  // The smallest signed squared distance s whose distance in metres is at
+  // least distance_m, so that DistanceAt(g) >= distance_m exactly when
+  // SignedSquaredDistanceVoxels(g) >= s (the metres grow with s): a clearance
+  // test without a square root per voxel. INT32_MAX when no value reaches
+  // distance_m.
+  std::int32_t SquaredThreshold(double distance_m) const;
   // The largest DistanceAt over the window (a scan of the window).
   double MaxDistance() const;
   // Trilinear distance and gradient at p; nullopt outside WindowBounds().

@@ -364,6 +364,11 @@ struct CoarseGrid : GridIndex {
     goal_block = Linear(goal / c);
     start_speed = fine.Speed(fine.Linear(start), start);
     goal_speed = fine.Speed(fine.Linear(goal), goal);
+    // Eq. 4.2's speed is positive at every clearance; a custom speed must
+    // be positive from the margin up (it is non-decreasing) for the
+    // one-lookup test of Speed.
+    lipschitz_pass = GridSpeed(fine.options, fine.margin_m) > 0.0;
+    clear_lines_sq = fine.esdf.SquaredThreshold(fine.options.robot_radius_m + fine.margin_m + fine.h * (c / 2));
   }
   const Grid& fine;
   int c;
@@ -373,6 +378,10 @@ struct CoarseGrid : GridIndex {
   // (at their end voxel's speed): the replay checks the walks there.
   std::size_t start_block = 0, goal_block = 0;
   double start_speed = 0.0, goal_speed = 0.0;
+  // A representative this clear (squared voxels) has every voxel of its
+  // lines, at most c/2 voxels away, traversable.
+  std::int32_t clear_lines_sq = 0;
+  bool lipschitz_pass = false;
 
   // The window voxels of block l: [lo, hi] inclusive.
   void Voxels(const Index3& l, Index3* lo, Index3* hi) const {
@@ -390,14 +399,24 @@ struct CoarseGrid : GridIndex {
       Index3 lo, hi;
       Voxels(l, &lo, &hi);
       const Index3 r = Representative(l);
-      bool passable = true;
-      for (int axis = 0; axis < 3 && passable; ++axis) {
-        Index3 v = r;
-        for (v[axis] = lo[axis]; v[axis] <= hi[axis] && passable; ++v[axis]) {
-          passable = fine.Speed(fine.Linear(v), v) > 0.0;
+      const double speed_r = fine.Speed(fine.Linear(r), r);
+      // The ESDF is 1-Lipschitz over voxel centres and a line voxel lies at
+      // most c/2 voxels from r: a representative with that much clearance
+      // to spare holds every voxel of its lines traversable (their speed is
+      // positive at any clearance >= the margin), so one lookup stands for
+      // the line checks. The same verdict either way.
+      bool passable = speed_r > 0.0 && lipschitz_pass &&
+                      fine.esdf.SignedSquaredDistanceVoxels(fine.esdf.window_min() + r) >= clear_lines_sq;
+      if (!passable && speed_r > 0.0) {
+        passable = true;
+        for (int axis = 0; axis < 3 && passable; ++axis) {
+          Index3 v = r;
+          for (v[axis] = lo[axis]; v[axis] <= hi[axis] && passable; ++v[axis]) {
+            passable = fine.Speed(fine.Linear(v), v) > 0.0;
+          }
         }
       }
-      speed[i] = passable ? static_cast<float>(fine.Speed(fine.Linear(r), r)) : 0.0f;
+      speed[i] = passable ? static_cast<float>(speed_r) : 0.0f;
       if (speed[i] <= 0.0f && (i == start_block || i == goal_block)) {
         speed[i] = static_cast<float>(i == start_block ? start_speed : goal_speed);
       }

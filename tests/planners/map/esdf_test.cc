@@ -101,6 +101,14 @@ TEST(EsdfTest, BatchTransformEqualsBruteForceOnRandomGrids) {
         double max_m = -std::numeric_limits<double>::infinity();
         ForEachVoxel(map, [&](const Index3& g) { max_m = std::max(max_m, map.DistanceAt(g)); });
         EXPECT_EQ(map.MaxDistance(), max_m);
+        // The squared threshold is the metres test without square roots.
+        for (const double d : {-0.5, -0.15, 0.0, 0.05, 0.1, 0.17, 0.3, 0.35, 0.36, 0.5, 5.0}) {
+          const std::int32_t threshold = map.SquaredThreshold(d);
+          ForEachVoxel(map, [&](const Index3& g) {
+            ASSERT_EQ(map.DistanceAt(g) >= d, map.SignedSquaredDistanceVoxels(g) >= threshold)
+                << "d " << d << " at " << g.transpose();
+          });
+        }
         ++checked;
       }
     }
