@@ -209,6 +209,62 @@ class MinQueue {
   std::vector<QueueEntry> heap_;
 };
 
+// The same heap with one entry per cell: a cell's key only decreases
+// (the wave's tentative times), so an improvement sifts its entry up
+// instead of pushing another. Fewer entries than the lazy MinQueue (which
+// holds up to six per cell) and no stale pops.
+class IndexedMinQueue {
+ public:
+  explicit IndexedMinQueue(std::size_t cells) : position_(cells, kAbsent) {}
+  bool empty() const { return heap_.empty(); }
+  const QueueEntry& top() const { return heap_.front(); }
+  // Inserts `index` with `key`, or lowers its key to `key`.
+  void PushOrDecrease(std::uint32_t index, double key) {
+    std::size_t i = position_[index];
+    if (i == kAbsent) {
+      i = heap_.size();
+      heap_.push_back({key, index});
+    }
+    while (i > 0) {
+      const std::size_t parent = (i - 1) / 4;
+      if (!(heap_[parent].key > key)) break;
+      Place(i, heap_[parent]);
+      i = parent;
+    }
+    Place(i, {key, index});
+  }
+  void pop() {
+    position_[heap_.front().index] = kAbsent;
+    const QueueEntry last = heap_.back();
+    heap_.pop_back();
+    if (heap_.empty()) return;
+    std::size_t i = 0;
+    const std::size_t n = heap_.size();
+    while (true) {
+      const std::size_t first = 4 * i + 1;
+      if (first >= n) break;
+      std::size_t best = first;
+      const std::size_t end = std::min(first + 4, n);
+      for (std::size_t c = first + 1; c < end; ++c) {
+        if (heap_[c].key < heap_[best].key) best = c;
+      }
+      if (!(heap_[best].key < last.key)) break;
+      Place(i, heap_[best]);
+      i = best;
+    }
+    Place(i, last);
+  }
+
+ private:
+  static constexpr std::uint32_t kAbsent = std::numeric_limits<std::uint32_t>::max();
+  void Place(std::size_t i, const QueueEntry& e) {
+    heap_[i] = e;
+    position_[e.index] = static_cast<std::uint32_t>(i);
+  }
+  std::vector<QueueEntry> heap_;
+  std::vector<std::uint32_t> position_;
+};
+
 }  // namespace
 
 const char* ToString(GridSearchStatus status) {
@@ -265,17 +321,16 @@ Wave March(const G& g, const Index3& start, const Index3& goal, double scale, co
   cells.assign(g.size(), {});
   const Eigen::Vector3d goal_l = goal.cast<double>();
   auto heuristic = [&](const Index3& l) { return (l.cast<double>() - goal_l).norm() * scale; };
-  MinQueue queue;
+  IndexedMinQueue queue(g.size());
   const std::size_t start_i = g.Linear(start), goal_i = g.Linear(goal);
   cells[start_i] = {0.0, heuristic(start)};
-  queue.push({cells[start_i].key, static_cast<std::uint32_t>(start_i)});
+  queue.PushOrDecrease(static_cast<std::uint32_t>(start_i), cells[start_i].key);
   std::uint64_t pops = 0;
   const double tau_h = g.h;
   while (!queue.empty()) {
     const QueueEntry top = queue.top();
     queue.pop();
     Wave::Cell& c = cells[top.index];
-    if (top.key != c.key) continue;  // stale, or accepted already
     if ((++pops & 1023) == 0 && stop.ShouldStop(pops)) {
       w.status = GridSearchStatus::kStopped;
       break;
@@ -312,7 +367,7 @@ Wave March(const G& g, const Index3& start, const Index3& goal, double scale, co
         if (t < nj.t) {
           nj.t = t;
           nj.key = t + heuristic(m);
-          queue.push({nj.key, static_cast<std::uint32_t>(j)});
+          queue.PushOrDecrease(static_cast<std::uint32_t>(j), nj.key);
         }
       }
     }
