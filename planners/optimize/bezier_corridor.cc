@@ -334,6 +334,7 @@ solver::ConicOptions CurveSolverOptions() {
   solver::ConicOptions o;
   o.eps_abs = 1e-7;
   o.eps_rel = 1e-7;
+  o.refinement_steps = 3;
   return o;
 }
 

@@ -36,12 +36,19 @@ struct BezierCorridorProblem {
   std::vector<int> orders;
 };
 
-// The conic solver's options for curve programs: tolerances of 1e-7 instead
-// of the solver's 1e-8. The verifier passes a limit within a relative 1e-6
-// (VerifyOptions::tolerance), so 1e-7 keeps a tenfold margin, and the
-// positions are still exact to micrometres. On the point-cloud benchmark's
-// SOCPs it saves 0.8 of 13.3 iterations a program with the same verdicts
-// and objectives to five digits (docs/benchmarks.md).
+// The conic solver's options for curve programs:
+// - tolerances of 1e-7 instead of the solver's 1e-8. The verifier passes a
+//   limit within a relative 1e-6 (VerifyOptions::tolerance), so 1e-7 keeps
+//   a tenfold margin, and the positions are still exact to micrometres. On
+//   the point-cloud benchmark's SOCPs it saves 0.8 of 13.3 iterations a
+//   program with the same verdicts and objectives to five digits.
+// - at most 3 refinement rounds a KKT solve instead of 10. The box QPs of
+//   the fast-marching planner refine slowly (the jerk Hessian leaves
+//   directions whose curvature is near the static regularization) and
+//   used ~11 triangular solves an iteration; with 3 rounds, 40 dumped
+//   programs take the same iterations (17.3) and verdicts with 39 % fewer
+//   solves, 31 % less time. The termination tests use the true residuals,
+//   so this never loosens the answer. (docs/benchmarks.md)
 solver::ConicOptions CurveSolverOptions();
 
 struct BezierCorridorOptions {
