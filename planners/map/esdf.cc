@@ -195,17 +195,6 @@ Vec3 EsdfMap::CenterOf(const Index3& g) const {
   return options_.anchor_m + (g.cast<double>().array() + 0.5).matrix() * options_.resolution_m;
 }
 
-std::size_t EsdfMap::Slot(const Index3& g) const {
-  // g is inside the window, so each ring coordinate wraps at most once.
-  const Index3& n = options_.dims;
-  Index3 p = g - window_min_ + ring_offset_;
-  for (int a = 0; a < 3; ++a) {
-    if (p[a] >= n[a]) p[a] -= n[a];
-  }
-  return static_cast<std::size_t>(p.x()) +
-         static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(p.y()) + static_cast<std::size_t>(n.y()) * p.z());
-}
-
 void EsdfMap::Assign(std::size_t slot, VoxelState state, float log_odds) {
   state_[slot] = state;
   log_odds_[slot] = log_odds;
@@ -537,11 +526,6 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
   never_built_ = false;
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return stats;
-}
-
-std::int32_t EsdfMap::SignedSquaredDistanceVoxels(const Index3& g) const {
-  const std::size_t slot = Slot(g);
-  return obstacle_[slot] ? -pass3_[slot].neg : pass3_[slot].pos;
 }
 
 double EsdfMap::DistanceAt(const Index3& g) const { return Metres(SignedSquaredDistanceVoxels(g)); }

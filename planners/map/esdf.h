@@ -211,4 +211,22 @@ class EsdfMap {
   std::vector<std::uint32_t> scan_touched_;
 };
 
+// The per-voxel lookups are defined here, inline: planners call them
+// millions of times a plan (fast marching, cube inflation).
+inline std::size_t EsdfMap::Slot(const Index3& g) const {
+  // g is inside the window, so each ring coordinate wraps at most once.
+  const Index3& n = options_.dims;
+  Index3 p = g - window_min_ + ring_offset_;
+  for (int a = 0; a < 3; ++a) {
+    if (p[a] >= n[a]) p[a] -= n[a];
+  }
+  return static_cast<std::size_t>(p.x()) +
+         static_cast<std::size_t>(n.x()) * (static_cast<std::size_t>(p.y()) + static_cast<std::size_t>(n.y()) * p.z());
+}
+
+inline std::int32_t EsdfMap::SignedSquaredDistanceVoxels(const Index3& g) const {
+  const std::size_t slot = Slot(g);
+  return obstacle_[slot] ? -pass3_[slot].neg : pass3_[slot].pos;
+}
+
 }  // namespace aloft
