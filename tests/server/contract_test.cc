@@ -1155,18 +1155,21 @@ TEST_F(ContractTest, OneSessionsQueueIsBounded) {
   const std::string id = NewSession();
   auto plan = client_->PlanTrajectory(PlanRequest(id));
   ASSERT_TRUE(plan.ok());
-  // A long job: re-timing with a fine grid keeps the session's strand busy.
+  // A long job: re-timing on a grid of 8 000 cells keeps the session's
+  // strand busy for seconds; it is cancelled once the queue has been
+  // probed, so the test does not depend on how fast the solver is.
+  grpc::ClientContext long_ctx;
+  Deadline(&long_ctx, 120s);
   std::thread long_job([&] {
     v1::OptimizeTimeRequest req;
     req.set_session_id(id);
     *req.mutable_trajectory() = plan->trajectory();
-    req.set_grid_points(800);
-    grpc::ClientContext ctx;
-    Deadline(&ctx, 120s);
+    req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
     v1::OptimizeTimeResponse resp;
-    EXPECT_TRUE(stub_->OptimizeTime(&ctx, req, &resp).ok());
+    const grpc::Status status = stub_->OptimizeTime(&long_ctx, req, &resp);
+    EXPECT_TRUE(status.ok() || status.error_code() == grpc::StatusCode::CANCELLED) << status.error_message();
   });
-  // Give it time to start (it runs for about two seconds), then queue behind it.
+  // Give it time to start, then queue behind it.
   std::this_thread::sleep_for(300ms);
   std::vector<std::thread> threads;
   std::atomic<int> ok{0}, exhausted{0};
@@ -1181,6 +1184,7 @@ TEST_F(ContractTest, OneSessionsQueueIsBounded) {
     });
   }
   for (auto& t : threads) t.join();
+  long_ctx.TryCancel();
   long_job.join();
   // One request fits in the queue behind the running one; the rest are refused.
   EXPECT_EQ(ok.load(), 1);
