@@ -36,8 +36,9 @@ struct PointCloudRrtPlannerOptions {
   // order_step_m of leg, at most bezier.order; the first and last segments
   // at least 5 (they carry the boundary accelerations). 0: every piece at
   // bezier.order. On the tables 5.1-5.2 benchmark (docs/benchmarks.md),
-  // same goals: orders 4-6 take the SOCP's p50 from 10.9 ms (5-6) to
-  // 8.95 ms for a jerk energy 0.1 % higher; 3-6 to 7.9 ms for 4 % higher.
+  // same goals: orders 4-6 take the SOCP's p50 from 11.1 ms (5-6) to
+  // 8.6 ms for the same jerk energy (within 0.2 %); 3-6 to 8.2 ms for 4 %
+  // more.
   int min_order = 4;
   double order_step_m = 1.0;
   double average_speed_mps = 1.0;
