@@ -66,8 +66,12 @@ struct Grid : GridIndex {
     if (sq <= 0) return 0.0f;  // an obstacle
     const std::size_t key = std::min<std::size_t>(static_cast<std::size_t>(sq), speed_by_squared.size() - 1);
     if (speed_by_squared[key] < 0.0f) {
-      const double clearance_m = esdf.DistanceAt(esdf.window_min() + l) - options.robot_radius_m;
-      speed_by_squared[key] = clearance_m >= margin_m ? static_cast<float>(GridSpeed(options, clearance_m)) : 0.0f;
+      // Traversable's test, in the same form (the squared thresholds of the
+      // coarse wave and the cube corridor reproduce it exactly).
+      const double distance_m = esdf.DistanceAt(esdf.window_min() + l);
+      speed_by_squared[key] = distance_m >= options.robot_radius_m + margin_m
+                                  ? static_cast<float>(GridSpeed(options, distance_m - options.robot_radius_m))
+                                  : 0.0f;
     }
     return speed_by_squared[key];
   }
@@ -238,7 +242,9 @@ double EffectiveMargin(const EsdfMap& esdf, double margin_m) {
 }
 
 bool Traversable(const EsdfMap& esdf, const Index3& voxel, double robot_radius_m, double margin_m) {
-  return esdf.InWindow(voxel) && esdf.DistanceAt(voxel) - robot_radius_m >= EffectiveMargin(esdf, margin_m);
+  // Distance against radius plus margin: EsdfMap::SquaredThreshold of that
+  // sum is the same test on squared voxel distances.
+  return esdf.InWindow(voxel) && esdf.DistanceAt(voxel) >= robot_radius_m + EffectiveMargin(esdf, margin_m);
 }
 
 double GridSpeed(const GridSearchOptions& o, double clearance_m) {
