@@ -1,5 +1,7 @@
 #include "planners/pipeline/point_cloud_rrt_planner.h"
 
+#include <algorithm>
+#include <limits>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -56,6 +58,17 @@ TEST(PointCloudRrtPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
       const Sphere& a = plan->corridor[j];
       const Sphere& b = plan->corridor[j + 1];
       EXPECT_LT((a.center_m - b.center_m).norm(), a.radius_m + b.radius_m) << j;
+    }
+    // Clearance against the raw cloud >= the safety margin beyond the
+    // robot's radius: the verifier holds the curve inside the spheres (to
+    // 1e-6 m), and every sphere keeps radius + margin from every point, by
+    // brute force over the cloud.
+    const double keep_m = Options().robot_radius_m + Options().safety_margin_m;
+    for (std::size_t j = 0; j < plan->corridor.size(); ++j) {
+      const Sphere& sphere = plan->corridor[j];
+      double nearest_m = std::numeric_limits<double>::infinity();
+      for (const Point3f& q : forest.cloud) nearest_m = std::min(nearest_m, (q.cast<double>() - sphere.center_m).norm());
+      EXPECT_GE(nearest_m - sphere.radius_m, keep_m - 1e-6) << "sphere " << j << " of seed " << seed;
     }
   }
 }
