@@ -91,9 +91,6 @@ double StateDerivative(const State& s, int l, int axis) {
   }
 }
 
-// Which hodograph control points get their limit rows / cones: per
-// segment, derivative l (1..3) and point i; null: all of them.
-using LimitMask = std::vector<std::array<std::vector<char>, 4>>;
 
 // The mask's entry for hodograph point i of derivative l of segment s
 // (LimitMask or const LimitMask).
@@ -353,10 +350,16 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   constexpr double kNearLimit = 0.9;
   ALOFT_ASSIGN_OR_RETURN(const Layout lay, MakeLayout(problem, options));
   LimitMask mask(problem.regions.size());
+  bool shaped = problem.held_limits.size() == problem.regions.size();
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
     const int n = lay.order(static_cast<int>(s));
-    for (int l = 1; l <= 3; ++l) mask[s][static_cast<std::size_t>(l)].assign(static_cast<std::size_t>(std::max(0, n - l + 1)), 0);
+    for (int l = 1; l <= 3; ++l) {
+      const auto points = static_cast<std::size_t>(std::max(0, n - l + 1));
+      mask[s][static_cast<std::size_t>(l)].assign(points, 0);
+      shaped = shaped && problem.held_limits[s][static_cast<std::size_t>(l)].size() == points;
+    }
   }
+  if (shaped) mask = problem.held_limits;  // a previous solve's rows, as the caller asks
   BezierCorridorResult result;
   int iterations = 0;
   double solve_s = 0.0, setup_s = 0.0;
@@ -373,7 +376,10 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
     result.summary.iterations = iterations;
     result.summary.solve_seconds = solve_s;
     result.summary.setup_seconds = setup_s;
-    if (result.status != BezierCorridorStatus::kSolved) return result;
+    if (result.status != BezierCorridorStatus::kSolved) {
+      result.held_limits = std::move(mask);
+      return result;
+    }
     bool violated = false;
     // The solver meets the rows it holds to its tolerance; a point it does
     // not hold must be within the limit to the same relative tolerance.
@@ -382,6 +388,7 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
     if (last || !violated) {
       result.pieces = Pieces(problem, lay, solution.x);
       result.objective = solution.summary.primal_objective;
+      result.held_limits = std::move(mask);
       return result;
     }
   }

@@ -13,6 +13,7 @@
 // equilibration applies anyway, so the unscaled form is kept.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,11 @@
 
 namespace aloft {
 
+// Which hodograph control points' limit rows a program holds (constraint
+// generation, BezierCorridorOptions::lazy_limits): held[segment][l][i] for
+// derivative l (1 velocity, 2 acceleration, 3 jerk) and point i.
+using LimitMask = std::vector<std::array<std::vector<char>, 4>>;
+
 struct BezierCorridorProblem {
   std::vector<Region> regions;      // one per segment (Polytope or Sphere)
   std::vector<double> durations_s;  // one per segment, > 0
@@ -34,6 +40,11 @@ struct BezierCorridorProblem {
   // free volumes, low for short ones, so fewer variables); empty: every
   // segment takes BezierCorridorOptions::order.
   std::vector<int> orders;
+  // Limit rows held from the first round of constraint generation, e.g.
+  // those a solve of the same corridor with other times ended with
+  // (BezierCorridorResult::held_limits). Any subset gives the same answer;
+  // the right one saves rounds. Empty, or shaped for other orders: none.
+  LimitMask held_limits;
 };
 
 // The conic solver's options for curve programs:
@@ -86,6 +97,9 @@ struct BezierCorridorResult {
   // the limit rounds.
   solver::ConicSummary summary;
   int limit_rounds = 0;  // programs solved (lazy_limits)
+  // The limit rows the last program held (with lazy_limits), to start a
+  // re-solve of the same corridor from.
+  LimitMask held_limits;
 };
 
 // The conic program, for inspection (tests check its KKT conditions).

@@ -43,6 +43,9 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
     if (!retry || attempt >= o.max_time_stretches) break;
     if (o.stop.ShouldStop()) break;
     for (double& d : problem.durations_s) d *= o.stretch_factor;
+    // The limits that bound this attempt likely bound the next: its
+    // constraint generation starts from them instead of from none.
+    problem.held_limits = curve.held_limits;
   }
   if (curve.status == BezierCorridorStatus::kInfeasible) {
     r.outcome = Outcome::kInfeasible;

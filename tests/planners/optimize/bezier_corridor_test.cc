@@ -256,6 +256,37 @@ TEST(BezierCorridorTest, LazyLimitsGiveTheFullProgramsOptimum) {
   }
 }
 
+// A re-solve that starts from the limit rows a previous solve ended with
+// needs one round and gives the same optimum; a mask shaped for other
+// orders is ignored.
+TEST(BezierCorridorTest, HeldLimitsStartConstraintGenerationWhereTheLastSolveEnded) {
+  BezierCorridorProblem p = ZigZag(6, 1.8);  // active limits (see above)
+  BezierCorridorOptions o;
+  o.order = 7;
+  o.limits.max_speed_mps = 2.0;
+  o.limits.max_acceleration_mps2 = 3.0;
+  const auto first = SolveBezierCorridor(p, o);
+  ASSERT_TRUE(first.ok());
+  ASSERT_EQ(first->status, BezierCorridorStatus::kSolved) << first->reason;
+  ASSERT_GE(first->limit_rounds, 2);
+  p.held_limits = first->held_limits;
+  const auto again = SolveBezierCorridor(p, o);
+  ASSERT_TRUE(again.ok());
+  ASSERT_EQ(again->status, BezierCorridorStatus::kSolved) << again->reason;
+  EXPECT_EQ(again->limit_rounds, 1);
+  EXPECT_NEAR(again->objective, first->objective, 1e-6 * (1 + std::abs(first->objective)));
+  EXPECT_TRUE(VerifyAgainst(p, *again, o).passed);
+  BezierCorridorOptions other = o;
+  other.order = 6;
+  const auto fresh = SolveBezierCorridor(p, other);  // the mask does not fit order 6
+  ASSERT_TRUE(fresh.ok());
+  p.held_limits.clear();
+  const auto cleared = SolveBezierCorridor(p, other);
+  ASSERT_TRUE(cleared.ok());
+  EXPECT_EQ(fresh->limit_rounds, cleared->limit_rounds);
+  EXPECT_EQ(fresh->objective, cleared->objective);
+}
+
 TEST(BezierCorridorTest, OverTightLimitsAreReportedInfeasible) {
   const BezierCorridorProblem p = ZigZag(4, 0.5);  // 2.5 m legs in 0.5 s
   BezierCorridorOptions o;
