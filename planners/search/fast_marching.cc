@@ -383,10 +383,11 @@ struct CoarseGrid : GridIndex {
     start_speed = fine.Speed(fine.Linear(start), start);
     goal_speed = fine.Speed(fine.Linear(goal), goal);
     // Eq. 4.2's speed is positive at every clearance; a custom speed must
-    // be positive from the margin up (it is non-decreasing) for the
-    // one-lookup test of Speed.
+    // be positive from the margin up (it is non-decreasing) for LinesPass.
     lipschitz_pass = GridSpeed(fine.options, fine.margin_m) > 0.0;
-    clear_lines_sq = fine.esdf.SquaredThreshold(fine.options.robot_radius_m + fine.margin_m + fine.h * (c / 2));
+    for (int k = 0; k <= c / 2; ++k) {
+      reach_sq.push_back(fine.esdf.SquaredThreshold(fine.options.robot_radius_m + fine.margin_m + fine.h * k));
+    }
   }
   const Grid& fine;
   int c;
@@ -396,10 +397,44 @@ struct CoarseGrid : GridIndex {
   // (at their end voxel's speed): the replay checks the walks there.
   std::size_t start_block = 0, goal_block = 0;
   double start_speed = 0.0, goal_speed = 0.0;
-  // A representative this clear (squared voxels) has every voxel of its
-  // lines, at most c/2 voxels away, traversable.
-  std::int32_t clear_lines_sq = 0;
+  // reach_sq[k]: the squared voxel distance at which a voxel has k voxels
+  // of clearance to spare, k = 0..c/2 (0: traversable).
+  std::vector<std::int32_t> reach_sq;
   bool lipschitz_pass = false;
+
+  // How many voxels beyond one of squared distance sq the bound vouches for.
+  int Reach(std::int32_t sq) const {
+    int k = 0;
+    while (k + 1 < static_cast<int>(reach_sq.size()) && sq >= reach_sq[static_cast<std::size_t>(k) + 1]) ++k;
+    return k;
+  }
+  // Whether every voxel of the traversable representative r's three axis
+  // lines across the block [lo, hi] is traversable. The ESDF is 1-Lipschitz
+  // over voxel centres, so a voxel with k voxels of clearance to spare
+  // vouches for the next k along a line: walking out from r, only the
+  // voxels nothing vouches for are looked up (none when r itself has c/2 to
+  // spare, as in open space). The same verdict as looking up every voxel,
+  // since their speed is positive at any clearance >= the margin.
+  bool LinesPass(const Index3& r, const Index3& lo, const Index3& hi) const {
+    const Index3 origin = fine.esdf.window_min();
+    const int reach_r = Reach(fine.esdf.SignedSquaredDistanceVoxels(origin + r));
+    for (int axis = 0; axis < 3; ++axis) {
+      for (const int dir : {-1, 1}) {
+        int vouched = reach_r;
+        Index3 v = r;
+        for (v[axis] = r[axis] + dir; v[axis] >= lo[axis] && v[axis] <= hi[axis]; v[axis] += dir) {
+          if (vouched > 0) {
+            --vouched;
+            continue;
+          }
+          const std::int32_t sq = fine.esdf.SignedSquaredDistanceVoxels(origin + v);
+          if (sq < reach_sq[0]) return false;
+          vouched = Reach(sq);
+        }
+      }
+    }
+    return true;
+  }
 
   // The window voxels of block l: [lo, hi] inclusive.
   void Voxels(const Index3& l, Index3* lo, Index3* hi) const {
@@ -418,15 +453,10 @@ struct CoarseGrid : GridIndex {
       Voxels(l, &lo, &hi);
       const Index3 r = Representative(l);
       const double speed_r = fine.Speed(fine.Linear(r), r);
-      // The ESDF is 1-Lipschitz over voxel centres and a line voxel lies at
-      // most c/2 voxels from r: a representative with that much clearance
-      // to spare holds every voxel of its lines traversable (their speed is
-      // positive at any clearance >= the margin), so one lookup stands for
-      // the line checks. The same verdict either way.
-      bool passable = speed_r > 0.0 && lipschitz_pass &&
-                      fine.esdf.SignedSquaredDistanceVoxels(fine.esdf.window_min() + r) >= clear_lines_sq;
-      if (!passable && speed_r > 0.0) {
-        passable = true;
+      bool passable = speed_r > 0.0;
+      if (passable && lipschitz_pass) {
+        passable = LinesPass(r, lo, hi);
+      } else if (passable) {
         for (int axis = 0; axis < 3 && passable; ++axis) {
           Index3 v = r;
           for (v[axis] = lo[axis]; v[axis] <= hi[axis] && passable; ++v[axis]) {
