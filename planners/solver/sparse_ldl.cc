@@ -159,51 +159,36 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
   return regularized;
 }
 
-void SparseLdl::SolvePermuted(double* x) const {
+template <int K>
+void SparseLdl::SolvePermutedK(double* const (&x)[K]) const {
   // L y = b row by row (gather form: no stores in the inner loop), then
-  // L^T x = D^-1 y column by column, with the diagonal folded in.
+  // L^T x = D^-1 y column by column, with the diagonal folded in. The K
+  // right-hand sides are independent chains of multiply-adds: the solve is
+  // latency-bound along the elimination tree, so a second comes nearly for
+  // free, and each gets the operations of a pass of its own.
+  double v[K];
   for (int i = 0; i < n_; ++i) {
-    double yi = x[i];
-    for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) yi -= row_value_[q] * x[row_index_[q]];
-    x[i] = yi;
-  }
-  for (int i = n_ - 1; i >= 0; --i) {
-    double xi = x[i] * d_inv_[i];
-    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) xi -= l_value_[q] * x[l_index_[q]];
-    x[i] = xi;
-  }
-}
-
-void SparseLdl::SolvePermuted2(double* x, double* y) const {
-  // Two independent chains of multiply-adds in one pass: the triangular
-  // solve is latency-bound along the elimination tree, so the second
-  // right-hand side comes nearly for free. Forward by the rows of L, then
-  // backward by its columns with D^-1 folded in, as SolvePermuted.
-  const auto subtract = [&](const std::vector<int>& ptr, const std::vector<int>& index,
-                            const std::vector<double>& value, int i, double* xi, double* yi) {
-    for (int q = ptr[i]; q < ptr[i + 1]; ++q) {
-      const int j = index[q];
-      *xi -= value[q] * x[j];
-      *yi -= value[q] * y[j];
+    for (int k = 0; k < K; ++k) v[k] = x[k][i];
+    for (int q = row_ptr_[i]; q < row_ptr_[i + 1]; ++q) {
+      const int j = row_index_[q];
+      for (int k = 0; k < K; ++k) v[k] -= row_value_[q] * x[k][j];
     }
-  };
-  for (int i = 0; i < n_; ++i) {
-    double xi = x[i], yi = y[i];
-    subtract(row_ptr_, row_index_, row_value_, i, &xi, &yi);
-    x[i] = xi;
-    y[i] = yi;
+    for (int k = 0; k < K; ++k) x[k][i] = v[k];
   }
   for (int i = n_ - 1; i >= 0; --i) {
-    double xi = x[i] * d_inv_[i], yi = y[i] * d_inv_[i];
-    subtract(l_ptr_, l_index_, l_value_, i, &xi, &yi);
-    x[i] = xi;
-    y[i] = yi;
+    for (int k = 0; k < K; ++k) v[k] = x[k][i] * d_inv_[i];
+    for (int q = l_ptr_[i]; q < l_ptr_[i + 1]; ++q) {
+      const int j = l_index_[q];
+      for (int k = 0; k < K; ++k) v[k] -= l_value_[q] * x[k][j];
+    }
+    for (int k = 0; k < K; ++k) x[k][i] = v[k];
   }
 }
 
 void SparseLdl::Solve(Eigen::VectorXd& b) const {
   for (int i = 0; i < n_; ++i) work_[new_index_[i]] = b[i];
-  SolvePermuted(work_.data());
+  double* const x[1] = {work_.data()};
+  SolvePermutedK(x);
   for (int i = 0; i < n_; ++i) b[i] = work_[new_index_[i]];
 }
 
@@ -212,58 +197,42 @@ void SparseLdl::Solve(Eigen::VectorXd& b1, Eigen::VectorXd& b2) const {
     work_[new_index_[i]] = b1[i];
     work2_[new_index_[i]] = b2[i];
   }
-  SolvePermuted2(work_.data(), work2_.data());
+  double* const x[2] = {work_.data(), work2_.data()};
+  SolvePermutedK(x);
   for (int i = 0; i < n_; ++i) {
     b1[i] = work_[new_index_[i]];
     b2[i] = work2_[new_index_[i]];
   }
 }
 
-double SparseLdl::Residual(const double* b, const double* x, const double* shift, double* r) const {
+template <int K>
+void SparseLdl::ResidualK(const double* const (&b)[K], const double* const (&x)[K], const double* shift,
+                          double* const (&r)[K], double (&norm)[K]) const {
   // Symmetric product from the strict upper triangle: entry (i, j), i < j,
   // contributes A(i,j) x_j to row i and A(i,j) x_i to row j.
-  for (int i = 0; i < n_; ++i) r[i] = b[i] - (a_diag_[i] - shift[i]) * x[i];
-  for (int j = 0; j < n_; ++j) {
-    const double xj = x[j];
-    double acc = 0.0;
-    for (int p = off_ptr_[j]; p < off_ptr_[j + 1]; ++p) {
-      const int i = off_index_[p];
-      const double v = off_value_[p];
-      acc += v * x[i];
-      r[i] -= v * xj;
-    }
-    r[j] -= acc;
-  }
-  double norm = 0.0;
-  for (int i = 0; i < n_; ++i) norm = std::max(norm, std::abs(r[i]));
-  return norm;
-}
-
-void SparseLdl::Residual2(const double* b1, const double* x1, double* r1, double* norm1, const double* b2,
-                          const double* x2, double* r2, double* norm2, const double* shift) const {
   for (int i = 0; i < n_; ++i) {
     const double d = a_diag_[i] - shift[i];
-    r1[i] = b1[i] - d * x1[i];
-    r2[i] = b2[i] - d * x2[i];
+    for (int k = 0; k < K; ++k) r[k][i] = b[k][i] - d * x[k][i];
   }
   for (int j = 0; j < n_; ++j) {
-    const double x1j = x1[j], x2j = x2[j];
-    double acc1 = 0.0, acc2 = 0.0;
+    double xj[K], acc[K];
+    for (int k = 0; k < K; ++k) {
+      xj[k] = x[k][j];
+      acc[k] = 0.0;
+    }
     for (int p = off_ptr_[j]; p < off_ptr_[j + 1]; ++p) {
       const int i = off_index_[p];
       const double v = off_value_[p];
-      acc1 += v * x1[i];
-      acc2 += v * x2[i];
-      r1[i] -= v * x1j;
-      r2[i] -= v * x2j;
+      for (int k = 0; k < K; ++k) {
+        acc[k] += v * x[k][i];
+        r[k][i] -= v * xj[k];
+      }
     }
-    r1[j] -= acc1;
-    r2[j] -= acc2;
+    for (int k = 0; k < K; ++k) r[k][j] -= acc[k];
   }
-  *norm1 = *norm2 = 0.0;
+  for (int k = 0; k < K; ++k) norm[k] = 0.0;
   for (int i = 0; i < n_; ++i) {
-    *norm1 = std::max(*norm1, std::abs(r1[i]));
-    *norm2 = std::max(*norm2, std::abs(r2[i]));
+    for (int k = 0; k < K; ++k) norm[k] = std::max(norm[k], std::abs(r[k][i]));
   }
 }
 
@@ -297,26 +266,42 @@ void SparseLdl::ShiftFrom(const RefineOptions& options) const {
 // both need a round, they share the pair kernels; each stops on its own.
 void SparseLdl::Refine(Refinement* const* states, int count) const {
   const double* shift = ref_shift_.data();
+  // The kernels on the vectors `of` picks from up to two states, in one
+  // pass when there are two.
+  const auto solve = [&](Refinement* const* v, int v_n, auto&& of) {
+    if (v_n == 2) {
+      double* const x[2] = {of(v[0]), of(v[1])};
+      SolvePermutedK(x);
+    } else {
+      double* const x[1] = {of(v[0])};
+      SolvePermutedK(x);
+    }
+  };
+  const auto residuals = [&](Refinement* const* v, int v_n, auto&& x_of, auto&& r_of, double* norms) {
+    if (v_n == 2) {
+      const double* const b[2] = {v[0]->b.data(), v[1]->b.data()};
+      const double* const x[2] = {x_of(v[0]), x_of(v[1])};
+      double* const r[2] = {r_of(v[0]), r_of(v[1])};
+      double out[2];
+      ResidualK(b, x, shift, r, out);
+      norms[0] = out[0];
+      norms[1] = out[1];
+    } else if (v_n == 1) {
+      const double* const b[1] = {v[0]->b.data()};
+      const double* const x[1] = {x_of(v[0])};
+      double* const r[1] = {r_of(v[0])};
+      double out[1];
+      ResidualK(b, x, shift, r, out);
+      norms[0] = out[0];
+    }
+  };
   // The first solves, and the residuals of those that will refine.
-  if (count == 2) {
-    SolvePermuted2(states[0]->x.data(), states[1]->x.data());
-  } else {
-    SolvePermuted(states[0]->x.data());
-  }
+  solve(states, count, [](Refinement* s) { return s->x.data(); });
   Refinement* live[2];
   int live_n = 0;
   for (int k = 0; k < count; ++k) {
     if (states[k]->rounds_left > 0) live[live_n++] = states[k];
   }
-  // Residuals of up to two states, by the pair kernel when there are two.
-  const auto residuals = [&](Refinement* const* v, int v_n, auto&& x_of, auto&& r_of, double* norms) {
-    if (v_n == 2) {
-      Residual2(v[0]->b.data(), x_of(v[0]), r_of(v[0]), &norms[0], v[1]->b.data(), x_of(v[1]), r_of(v[1]),
-                &norms[1], shift);
-    } else if (v_n == 1) {
-      norms[0] = Residual(v[0]->b.data(), x_of(v[0]), shift, r_of(v[0]));
-    }
-  };
   double norms[2] = {0.0, 0.0};
   residuals(live, live_n, [](Refinement* s) { return s->x.data(); }, [](Refinement* s) { return s->r.data(); }, norms);
   for (int k = 0; k < live_n; ++k) {
@@ -331,11 +316,7 @@ void SparseLdl::Refine(Refinement* const* states, int count) const {
     }
     if (round_n == 0) break;
     for (int k = 0; k < round_n; ++k) round[k]->dx = round[k]->r;
-    if (round_n == 2) {
-      SolvePermuted2(round[0]->dx.data(), round[1]->dx.data());
-    } else {
-      SolvePermuted(round[0]->dx.data());
-    }
+    solve(round, round_n, [](Refinement* s) { return s->dx.data(); });
     for (int k = 0; k < round_n; ++k) {
       Refinement* s = round[k];
       ++s->solves;

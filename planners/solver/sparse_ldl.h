@@ -94,13 +94,15 @@ class SparseLdl {
   mutable Eigen::VectorXd work_, work2_, ref_shift_;
   mutable Refinement refinement_[2];
 
-  void SolvePermuted(double* x) const;
-  void SolvePermuted2(double* x, double* y) const;
-  // r = b - (A - diag(shift)) x, all in the permuted ordering; returns
-  // ||r||_inf.
-  double Residual(const double* b, const double* x, const double* shift, double* r) const;
-  void Residual2(const double* b1, const double* x1, double* r1, double* norm1, const double* b2, const double* x2,
-                 double* r2, double* norm2, const double* shift) const;
+  // The triangular solves, in place, and the residuals
+  // r = b - (A - diag(shift)) x (returning ||r||_inf) of K right-hand sides
+  // in one pass, all in the permuted ordering; each right-hand side gets
+  // the same operations, bit for bit, as in a pass of its own.
+  template <int K>
+  void SolvePermutedK(double* const (&x)[K]) const;
+  template <int K>
+  void ResidualK(const double* const (&b)[K], const double* const (&x)[K], const double* shift, double* const (&r)[K],
+                 double (&norm)[K]) const;
   void ShiftFrom(const RefineOptions& options) const;
   void StartRefinement(const Eigen::VectorXd& b, const RefineOptions& options, Refinement* state) const;
   void Refine(Refinement* const* states, int count) const;
