@@ -54,12 +54,20 @@ void MakeRandomSystem(Rng& rng, RandomSystem* r) {
   r->signs.assign(static_cast<std::size_t>(r->n + r->m), 1);
   for (int i = r->n; i < r->n + r->m; ++i) r->signs[static_cast<std::size_t>(i)] = -1;
 }
-
-TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
-  Rng rng(3);
-  for (int trial = 0; trial < 60; ++trial) {
+// check(trial, system, rng) on `trials` random systems drawn from `seed`
+// (the check may draw more from the same stream).
+template <typename F>
+void ForEachRandomSystem(std::uint64_t seed, int trials, F&& check) {
+  Rng rng(seed);
+  for (int trial = 0; trial < trials; ++trial) {
     RandomSystem sys;
     ASSERT_NO_FATAL_FAILURE(MakeRandomSystem(rng, &sys));
+    check(trial, sys, rng);
+  }
+}
+
+TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
+  ForEachRandomSystem(3, 60, [](int trial, RandomSystem& sys, Rng& rng) {
     auto& [n, m, dense, upper, signs, ldl] = sys;
     EXPECT_EQ(ldl.Factor(upper.valuePtr(), signs, 1e-13, 1e-7), 0) << "trial " << trial;
     Eigen::VectorXd b(n + m);
@@ -86,17 +94,14 @@ TEST(SparseLdlTest, SolvesRandomQuasiDefiniteSystemsLikeDenseLu) {
     Eigen::VectorXd y = b;
     ldl.Solve(y);
     EXPECT_LT((y - reference / 3.0).cwiseAbs().maxCoeff(), 1e-9 * (1 + reference.cwiseAbs().maxCoeff()));
-  }
+  });
 }
 
 // Refinement recovers the unregularized solution from a factor of the
 // regularized matrix, and the paired solve gives both right-hand sides
 // bit for bit what two single solves give.
 TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
-  Rng rng(11);
-  for (int trial = 0; trial < 40; ++trial) {
-    RandomSystem sys;
-    ASSERT_NO_FATAL_FAILURE(MakeRandomSystem(rng, &sys));
+  ForEachRandomSystem(11, 40, [](int trial, RandomSystem& sys, Rng& rng) {
     auto& [n, m, dense, upper, signs, ldl] = sys;
     // Factor A + 1e-4 diag(signs); refine against A.
     const double eps = 1e-4;
@@ -137,7 +142,7 @@ TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
     EXPECT_LE(floored, single);
     EXPECT_LE((b1 - dense * xf).cwiseAbs().maxCoeff(), refine.floor * (1 + 1e-9)) << "trial " << trial;
     refine.floor = 0.0;
-  }
+  });
 }
 
 TEST(SparseLdlTest, DynamicRegularizationReplacesBadPivots) {
