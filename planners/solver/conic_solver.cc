@@ -91,15 +91,28 @@ struct ConicSolver::Impl {
   double eps_static = 1e-8;  // in effect for the current factorization
   Vec static_shift;          // eps_static * sign per KKT row
 
-  // Scratch for per-cone work (sized to the largest cone), so that the
-  // iteration allocates nothing per cone.
-  mutable Vec work1, work2, work3;
   double refine_floor = 0.0;  // absolute refinement target (0 for the starting point)
 
   // Iterate (scaled space).
   Vec x, s, z;
   double tau = 1.0, kappa = 1.0;
-  std::vector<NtScaling> scaling;
+  // Nesterov-Todd scaling of every cone in flat arrays (row-indexed w and
+  // lambda; eta per cone, second-order cones only): the iteration's cone
+  // passes below run over thousands of small cones without per-cone
+  // objects. Zero-cone rows are unused.
+  Vec nt_w, nt_lambda;
+  std::vector<double> nt_eta;
+  // Cone passes over whole m-vectors (zero-cone rows of `out` set to 0).
+  void ComputeScalings();
+  void MulW(const Vec& v, Vec* out) const;
+  void MulWInv(const Vec& v, Vec* out) const;
+  void JordanProduct(const Vec& u, const Vec& v, Vec* out) const;
+  void DivideByLambda(const Vec& v, Vec* out) const;  // lambda \ v
+  double MaxStepIn(const Vec& u, const Vec& d, double cap) const;
+  template <typename Orthant, typename Soc>
+  void ForEachCone(Orthant&& orthant, Soc&& soc) const;
+  void ClearZeroRows(Vec* out) const;
+  mutable Vec work1, work2, work3;  // m-vectors for the passes' intermediate results
 
   absl::Status Validate(const ConicProblem& p) const;
   void Equilibrate(const ConicOptions& o);
@@ -334,7 +347,7 @@ void ConicSolver::Impl::FillKkt(bool initial) {
       if (initial) {  // W = I: D = I, u = v = 0
         for (int a = 0; a < dim; ++a) v[pos[a]] = -1.0;
       } else {
-        const cone::SocExpansion e = cone::ExpandWSquared(cone, scaling[k]);
+        const cone::SocExpansion e = cone::ExpandWSquared(cone.dim, nt_w.data() + cone_start[k], nt_eta[k]);
         const double eta = std::sqrt(e.eta2);
         v[pos[0]] = -e.eta2 * e.d;
         for (int a = 1; a < dim; ++a) v[pos[a]] = -e.eta2;
@@ -354,12 +367,14 @@ void ConicSolver::Impl::FillKkt(bool initial) {
     }
     if (cone.type == ConeType::kNonnegative) {
       // Diagonal W^2 = s / z, written directly (no dense block).
-      for (int a = 0; a < cone.dim; ++a) v[h_pos[k][a]] = -scaling[k].w[a] * scaling[k].w[a];
+      const double* w = nt_w.data() + cone_start[k];
+      for (int a = 0; a < cone.dim; ++a) v[h_pos[k][a]] = -w[a] * w[a];
       continue;
     }
+    const double* w = nt_w.data() + cone_start[k];
     int t = 0;
     for (int a = 0; a < cone.dim; ++a) {
-      for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -cone::SocWSquaredEntry(scaling[k], r, a);
+      for (int r = 0; r <= a; ++r) v[h_pos[k][t++]] = -soc::WSquaredEntry(w, nt_eta[k], r, a);
     }
   }
   // Static regularization, proportional to the largest diagonal entry so
@@ -398,21 +413,12 @@ const Vec& ConicSolver::Impl::SolveKkt(const Vec& rhs, const ConicOptions& o, in
 // residuals (dx, dz) and complementarity term ds: [-dx; -dz + W (lambda \ ds)].
 const Vec& ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const {
   Vec& rhs = kkt_rhs;
-  rhs.setZero(kkt_dim);
+  rhs.resize(kkt_dim);
   rhs.head(n) = -dx;
-  for (std::size_t k = 0; k < original.cones.size(); ++k) {
-    const Cone& cone = original.cones[k];
-    const int r0 = cone_start[k];
-    if (cone.type == ConeType::kZero) {
-      rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim);
-      continue;
-    }
-    auto div = work1.head(cone.dim);
-    auto wdiv = work2.head(cone.dim);
-    cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
-    cone::MulW(cone, scaling[k], div, wdiv);
-    rhs.segment(n + r0, cone.dim) = -dz.segment(r0, cone.dim) + wdiv;
-  }
+  DivideByLambda(ds, &work1);
+  MulW(work1, &work2);  // 0 on zero-cone rows
+  rhs.segment(n, m) = work2 - dz;
+  rhs.tail(kkt_dim - n - m).setZero();
   return rhs;
 }
 
@@ -427,20 +433,12 @@ void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec
   *Dtau = num / tau_row_denom;
   *Dx = x2 + *Dtau * x1;
   *Dz = z2 + *Dtau * z1;
-  Ds->setZero(m);
-  for (std::size_t k = 0; k < original.cones.size(); ++k) {
-    const Cone& cone = original.cones[k];
-    if (cone.type == ConeType::kZero) continue;
-    const int r0 = cone_start[k];
-    // Ds = -W (lambda \ ds + W Dz)
-    auto div = work1.head(cone.dim);
-    auto wdz = work2.head(cone.dim);
-    cone::JordanDivide(cone, scaling[k].lambda, ds.segment(r0, cone.dim), div);
-    cone::MulW(cone, scaling[k], Dz->segment(r0, cone.dim), wdz);
-    div += wdz;
-    cone::MulW(cone, scaling[k], div, Ds->segment(r0, cone.dim));
-    Ds->segment(r0, cone.dim) *= -1.0;
-  }
+  // Ds = -W (lambda \ ds + W Dz)
+  DivideByLambda(ds, &work1);
+  MulW(*Dz, &work2);
+  work1 += work2;
+  MulW(work1, Ds);
+  *Ds = -*Ds;
   *Dkappa = -(dkappa + kappa * *Dtau) / tau;
 }
 
@@ -472,14 +470,87 @@ double ConicSolver::Impl::MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, dou
   double alpha = cap;
   if (Dtau < 0) alpha = std::min(alpha, -tau / Dtau);
   if (Dkappa < 0) alpha = std::min(alpha, -kappa / Dkappa);
+  alpha = MaxStepIn(s, Ds, alpha);
+  alpha = MaxStepIn(z, Dz, alpha);
+  return std::max(alpha, 0.0);
+}
+
+template <typename Orthant, typename Soc>
+void ConicSolver::Impl::ForEachCone(Orthant&& orthant, Soc&& soc) const {
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
-    if (cone.type == ConeType::kZero) continue;
-    const int r0 = cone_start[k];
-    alpha = cone::MaxStep(cone, s.segment(r0, cone.dim), Ds.segment(r0, cone.dim), alpha);
-    alpha = cone::MaxStep(cone, z.segment(r0, cone.dim), Dz.segment(r0, cone.dim), alpha);
+    if (cone.type == ConeType::kNonnegative) {
+      orthant(cone_start[k], cone.dim);
+    } else if (cone.type == ConeType::kSecondOrder) {
+      soc(k, cone_start[k], cone.dim);
+    }
   }
-  return std::max(alpha, 0.0);
+}
+
+void ConicSolver::Impl::ClearZeroRows(Vec* out) const {
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    if (original.cones[k].type == ConeType::kZero) out->segment(cone_start[k], original.cones[k].dim).setZero();
+  }
+}
+
+void ConicSolver::Impl::ComputeScalings() {
+  ForEachCone(
+      [&](int r0, int dim) {
+        for (int i = r0; i < r0 + dim; ++i) {
+          nt_w[i] = std::sqrt(s[i] / z[i]);
+          nt_lambda[i] = std::sqrt(s[i] * z[i]);
+        }
+      },
+      [&](std::size_t k, int r0, int dim) {
+        soc::Scaling(dim, s.data() + r0, z.data() + r0, nt_w.data() + r0, &nt_eta[k], nt_lambda.data() + r0);
+      });
+}
+
+void ConicSolver::Impl::MulW(const Vec& v, Vec* out) const {
+  out->resize(m);
+  ForEachCone([&](int r0, int dim) { out->segment(r0, dim) = nt_w.segment(r0, dim).cwiseProduct(v.segment(r0, dim)); },
+              [&](std::size_t k, int r0, int dim) {
+                soc::MulW(dim, nt_w.data() + r0, nt_eta[k], v.data() + r0, out->data() + r0);
+              });
+  ClearZeroRows(out);
+}
+
+void ConicSolver::Impl::MulWInv(const Vec& v, Vec* out) const {
+  out->resize(m);
+  ForEachCone([&](int r0, int dim) { out->segment(r0, dim) = v.segment(r0, dim).cwiseQuotient(nt_w.segment(r0, dim)); },
+              [&](std::size_t k, int r0, int dim) {
+                soc::MulWInv(dim, nt_w.data() + r0, nt_eta[k], v.data() + r0, out->data() + r0);
+              });
+  ClearZeroRows(out);
+}
+
+void ConicSolver::Impl::JordanProduct(const Vec& u, const Vec& v, Vec* out) const {
+  out->resize(m);
+  ForEachCone([&](int r0, int dim) { out->segment(r0, dim) = u.segment(r0, dim).cwiseProduct(v.segment(r0, dim)); },
+              [&](std::size_t, int r0, int dim) { soc::JordanProduct(dim, u.data() + r0, v.data() + r0, out->data() + r0); });
+  ClearZeroRows(out);
+}
+
+void ConicSolver::Impl::DivideByLambda(const Vec& v, Vec* out) const {
+  out->resize(m);
+  ForEachCone(
+      [&](int r0, int dim) { out->segment(r0, dim) = v.segment(r0, dim).cwiseQuotient(nt_lambda.segment(r0, dim)); },
+      [&](std::size_t, int r0, int dim) {
+        soc::JordanDivide(dim, nt_lambda.data() + r0, v.data() + r0, out->data() + r0);
+      });
+  ClearZeroRows(out);
+}
+
+double ConicSolver::Impl::MaxStepIn(const Vec& u, const Vec& d, double cap) const {
+  double alpha = cap;
+  ForEachCone(
+      [&](int r0, int dim) {
+        for (int i = r0; i < r0 + dim; ++i) {
+          if (d[i] < 0) alpha = std::min(alpha, -u[i] / d[i]);
+        }
+      },
+      [&](std::size_t, int r0, int dim) { alpha = soc::MaxStep(dim, u.data() + r0, d.data() + r0, alpha); });
+  return alpha;
 }
 
 ConicSolver::ConicSolver(ConicOptions options) : options_(std::move(options)) {}
@@ -502,11 +573,6 @@ absl::Status ConicSolver::Setup(const ConicProblem& problem) {
     start += cone.dim;
     impl->degree += cone::Degree(cone);
   }
-  int max_dim = 1;
-  for (const Cone& cone : problem.cones) max_dim = std::max(max_dim, cone.dim);
-  impl->work1.resize(max_dim);
-  impl->work2.resize(max_dim);
-  impl->work3.resize(max_dim);
   impl->Equilibrate(options_);
   if (absl::Status s = impl->BuildKkt(); !s.ok()) return s;
   impl_ = std::move(impl);
@@ -551,7 +617,9 @@ ConicSolution ConicSolver::Solve() {
   const auto& cones = I.original.cones;
   I.static_base = o.static_regularization;
   I.solves = 0;
-  I.scaling.assign(cones.size(), {});
+  I.nt_w.setZero(m);
+  I.nt_lambda.setZero(m);
+  I.nt_eta.assign(cones.size(), 1.0);
   double factor_s = 0.0;
 
   // Starting point: solve [P A^T; A -H] [x; z] = [-q; b] with H = I on the
@@ -621,24 +689,27 @@ ConicSolution ConicSolver::Solve() {
   rhs1.head(n) = -I.q;
   rhs1.segment(n, m) = I.b;
   Vec ds, sol1, sol_affine, x1, z1, dxa, dsa, dza, dx, dsv, dz;
+  Vec px(n), ax(m), atz(n), rx(n), rz(m), rx_c(n), rz_c(m);
   int iter = 0;
   for (;; ++iter) {
     // Residuals of the embedding (scaled space).
-    const Vec px = SymMul(I.P, I.x);
-    const Vec ax = I.A * I.x;
-    const Vec atz = I.At * I.z;
-    const Vec rx = px + atz + I.q * I.tau;
-    const Vec rz = ax + I.s - I.b * I.tau;
+    px.noalias() = I.P.selfadjointView<Eigen::Upper>() * I.x;
+    ax.noalias() = I.A * I.x;
+    atz.noalias() = I.At * I.z;
+    rx = px + atz + I.q * I.tau;
+    rz = ax + I.s - I.b * I.tau;
     // Unscaled, normalized iterate for the termination tests. With
     // P_s = c D P D, q_s = c D q, A_s = E A D, b_s = E b and x = D x_s,
     // s = s_s / E, z = E z_s / c, the unscaled residuals and products are
     // the scaled ones unscaled: A x + s - b = E^-1 r_z / tau and
     // P x + A^T z + q = D^-1 r_x / (c tau), with no products of their own.
     const double inv_tau = 1.0 / I.tau, inv_ctau = inv_tau / I.c;
-    const Vec xu = I.D.cwiseProduct(I.x);
-    const Vec su = I.s.cwiseQuotient(I.E);
-    const Vec zu = I.E.cwiseProduct(I.z) / I.c;
-    const Vec xb = xu * inv_tau, sb = su * inv_tau, zb = zu * inv_tau;
+    Vec& xb = out.x;
+    Vec& sb = out.s;
+    Vec& zb = out.z;
+    xb = I.D.cwiseProduct(I.x) * inv_tau;
+    sb = I.s.cwiseQuotient(I.E) * inv_tau;
+    zb = I.E.cwiseProduct(I.z) * inv_ctau;
     const double x_px = I.x.dot(px);
     const double xpx = x_px * inv_ctau * inv_tau;
     sum.primal_objective = 0.5 * xpx + I.q.dot(I.x) * inv_ctau;
@@ -650,9 +721,6 @@ ConicSolution ConicSolver::Solve() {
     const double atz_norm = atz.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
     sum.gap = std::abs(sum.primal_objective - sum.dual_objective);
     sum.iterations = iter;
-    out.x = xb;
-    out.s = sb;
-    out.z = zb;
 
     const double sb_norm = InfNorm(sb);
     const bool primal_ok = sum.primal_residual <= o.eps_abs + o.eps_rel * std::max({b_norm, ax_norm, sb_norm});
@@ -679,7 +747,11 @@ ConicSolution ConicSolver::Solve() {
                   sum.gap / (o.eps_rel_reduced * std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective))))});
     if (std::isfinite(merit) && merit < best.merit) {
       if (merit < 0.5 * best.merit) best.improved_at = iter;
-      best = {merit, out.x, out.s, out.z, sum, best.improved_at};
+      best.merit = merit;
+      best.x = xb;
+      best.s = sb;
+      best.z = zb;
+      best.summary = sum;
     }
     // Stagnation: no halving of the merit for a while, and the best is
     // already good to reduced accuracy.
@@ -688,10 +760,11 @@ ConicSolution ConicSolver::Solve() {
       sum.message = "stagnated at reduced accuracy";
       break;
     }
-    // Certificates (unnormalized iterate, scale-free tests).
-    const double btz = b0.dot(zu);
+    // Certificates (scale-free tests: the normalization by tau > 0 drops
+    // out).
+    const double btz = b0.dot(zb);
     if (btz < 0) {
-      const Vec zn = zu / -btz;
+      const Vec zn = zb / -btz;
       if (InfNorm(I.original.A.transpose() * zn) <= o.eps_infeasible) {
         sum.status = ConicStatus::kPrimalInfeasible;
         out.x = Vec::Constant(n, std::numeric_limits<double>::quiet_NaN());
@@ -700,9 +773,9 @@ ConicSolution ConicSolver::Solve() {
         break;
       }
     }
-    const double qtx = q0.dot(xu);
+    const double qtx = q0.dot(xb);
     if (qtx < 0) {
-      const Vec xn = xu / -qtx, sn = su / -qtx;
+      const Vec xn = xb / -qtx, sn = sb / -qtx;
       if (InfNorm(SymMul(I.original.P, xn)) <= o.eps_infeasible &&
           InfNorm(I.original.A * xn + sn) <= o.eps_infeasible) {
         sum.status = ConicStatus::kDualInfeasible;
@@ -727,22 +800,14 @@ ConicSolution ConicSolver::Solve() {
     I.refine_floor = o.refinement_mu_fraction * mu;
 
     // Scaling and factorization.
-    for (std::size_t k = 0; k < cones.size(); ++k) {
-      cone::ComputeScaling(cones[k], I.s.segment(I.cone_start[k], cones[k].dim),
-                           I.z.segment(I.cone_start[k], cones[k].dim), &I.scaling[k]);
-    }
+    I.ComputeScalings();
     I.FillKkt(false);
     t_f = Clock::now();
     sum.dynamic_regularizations += I.Factor(o);
     factor_s += Seconds(t_f);
 
     // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
-    ds.setZero(m);
-    for (std::size_t k = 0; k < cones.size(); ++k) {
-      if (cones[k].type == ConeType::kZero) continue;
-      cone::JordanProduct(cones[k], I.scaling[k].lambda, I.scaling[k].lambda,
-                          ds.segment(I.cone_start[k], cones[k].dim));
-    }
+    I.JordanProduct(I.nt_lambda, I.nt_lambda, &ds);
     // [x1; z1] = K^-1 [-q; b] and the predictor's KKT solve need only the
     // factor: one paired solve. The predictor only sets sigma and the
     // corrector term: one refinement round is enough for it.
@@ -757,23 +822,18 @@ ConicSolution ConicSolver::Solve() {
     const double sigma = std::pow(1.0 - alpha_aff, 3);
 
     // Corrector: Mehrotra's second-order term (W^-1 Ds_a) o (W Dz_a).
-    for (std::size_t k = 0; k < cones.size(); ++k) {
-      const Cone& cone = cones[k];
-      if (cone.type == ConeType::kZero) continue;
-      const int r0 = I.cone_start[k];
-      auto a = I.work1.head(cone.dim);
-      auto bw = I.work2.head(cone.dim);
-      auto corr = I.work3.head(cone.dim);
-      cone::MulWInv(cone, I.scaling[k], dsa.segment(r0, cone.dim), a);
-      cone::MulW(cone, I.scaling[k], dza.segment(r0, cone.dim), bw);
-      cone::JordanProduct(cone, a, bw, corr);
-      ds.segment(r0, cone.dim) += corr;
-      cone::AddIdentity(cone, ds.segment(r0, cone.dim), -sigma * mu);
-    }
+    I.MulWInv(dsa, &I.work1);
+    I.MulW(dza, &I.work2);
+    I.JordanProduct(I.work1, I.work2, &I.work3);
+    ds += I.work3;
+    I.ForEachCone([&](int r0, int dim) { ds.segment(r0, dim).array() -= sigma * mu; },
+                  [&](std::size_t, int r0, int) { ds[r0] -= sigma * mu; });
     const double dkappa = I.tau * I.kappa + dtaua * dkappaa - sigma * mu;
     double dtau = 0, dkap = 0;
-    I.Direction(o, o.refinement_steps, x1, z1, (1 - sigma) * rx, (1 - sigma) * rz, (1 - sigma) * rtau, ds, dkappa, &dx,
-                &dsv, &dz, &dtau, &dkap);
+    rx_c = (1 - sigma) * rx;
+    rz_c = (1 - sigma) * rz;
+    I.Direction(o, o.refinement_steps, x1, z1, rx_c, rz_c, (1 - sigma) * rtau, ds, dkappa, &dx, &dsv, &dz, &dtau,
+                &dkap);
     const double alpha = std::min(1.0, o.step_fraction * I.MaxStep(dsv, dz, dtau, dkap, 1e300));
     if (!(alpha > 0) || !dx.allFinite() || !std::isfinite(dtau)) {
       sum.status = ConicStatus::kNumericalError;
