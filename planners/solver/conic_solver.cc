@@ -401,6 +401,7 @@ SparseLdl::RefineOptions ConicSolver::Impl::Refinement(const ConicOptions& o, in
   refine.max_rounds = max_rounds;
   refine.tolerance = o.refinement_tolerance;
   refine.floor = refine_floor;
+  refine.stop_ratio = o.refinement_stop_ratio;
   return refine;
 }
 

@@ -79,6 +79,14 @@ struct ConicOptions {
   // point-cloud SOCPs and the time-optimal SOCP (docs/benchmarks.md).
   // 0 turns it off.
   double refinement_mu_fraction = 1e-3;
+  // Refinement also stops after a round that reduces the residual by less
+  // than this factor: it has reached the rounding floor (Clarabel stops
+  // the same way). Without it the time-optimal SOCP's last iterations spent
+  // all 10 rounds each creeping toward an unreachable 1e-13: K = 30 took
+  // 116 triangular solves per program, 89 with it, in the same iterations.
+  // On the 1000 random programs: 46.8 -> 40.6 solves, the same 3
+  // reduced-accuracy endings (5: 4 of them, 20: 6). 0 turns it off.
+  double refinement_stop_ratio = 2.0;
   StopCondition stop;
   bool verbose = false;                  // one line per iteration on stderr
 };

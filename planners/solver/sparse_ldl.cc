@@ -252,6 +252,7 @@ void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& o
   s->x_new.resize(n_);
   s->target = std::max(options.tolerance * (1.0 + b_norm), options.floor);
   s->rounds_left = options.max_rounds;
+  s->stop_ratio = options.stop_ratio;
   s->solves = 1;
 }
 
@@ -332,10 +333,13 @@ void SparseLdl::Refine(Refinement* const* states, int count) const {
         s->active = false;
         continue;
       }
+      // A round that gains less than the stop ratio has reached the
+      // rounding floor: keep it, but do not pay for another.
+      const bool slow = norms[k] * s->stop_ratio > s->r_norm;
       s->x.swap(s->x_new);
       s->r.swap(s->dx);
       s->r_norm = norms[k];
-      s->active = s->r_norm > s->target;
+      s->active = s->r_norm > s->target && !slow;
     }
   }
 }

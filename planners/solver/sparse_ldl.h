@@ -43,8 +43,9 @@ class SparseLdl {
   // regularized matrix, and iterative refinement against M recovers the
   // unregularized solution.
   // Refinement stops when ||b - M x||_inf <= max(tolerance (1 + ||b||_inf),
-  // floor), after `max_rounds`, or when a round does not reduce the residual (the
-  // round is discarded).
+  // floor), after `max_rounds`, when a round does not reduce the residual (the
+  // round is discarded), or when it reduces it by less than `stop_ratio` (the
+  // round is kept).
   // Works in the permuted ordering throughout; returns the triangular
   // solves made.
   struct RefineOptions {
@@ -52,6 +53,7 @@ class SparseLdl {
     int max_rounds = 0;
     double tolerance = 0.0;
     double floor = 0.0;  // absolute
+    double stop_ratio = 0.0;
   };
   int SolveRefined(const Eigen::VectorXd& b, const RefineOptions& options, Eigen::VectorXd* x) const;
   // Two right-hand sides with the same regularization and tolerance (b2
@@ -86,7 +88,7 @@ class SparseLdl {
   // One right-hand side's refinement state, in the permuted ordering.
   struct Refinement {
     Eigen::VectorXd b, x, r, dx, x_new;
-    double target = 0.0, r_norm = 0.0;
+    double target = 0.0, r_norm = 0.0, stop_ratio = 0.0;
     int rounds_left = 0, solves = 0;
     bool active = false;
   };

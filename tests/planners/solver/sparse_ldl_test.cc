@@ -142,6 +142,27 @@ TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
     EXPECT_LE(floored, single);
     EXPECT_LE((b1 - dense * xf).cwiseAbs().maxCoeff(), refine.floor * (1 + 1e-9)) << "trial " << trial;
     refine.floor = 0.0;
+    // A stop ratio ends refinement at the first round that gains less than
+    // it (and keeps that round). With an unreachable tolerance: a huge
+    // ratio stops after one round, better than no refinement; ratio 2
+    // takes no more solves than refining to the stall, and lands within
+    // the factor 2 it gave up of the stalled residual.
+    refine.tolerance = 0.0;
+    Eigen::VectorXd x_full, x_ratio, x_one, x_none;
+    const int full = ldl.SolveRefined(b1, refine, &x_full);
+    refine.stop_ratio = 2.0;
+    const int ratio = ldl.SolveRefined(b1, refine, &x_ratio);
+    refine.stop_ratio = 1e30;
+    EXPECT_EQ(ldl.SolveRefined(b1, refine, &x_one), 2) << "trial " << trial;
+    refine.max_rounds = 0;
+    ldl.SolveRefined(b1, refine, &x_none);
+    refine.max_rounds = 10;
+    const auto residual = [&](const Eigen::VectorXd& x) { return (b1 - dense * x).cwiseAbs().maxCoeff(); };
+    EXPECT_LT(residual(x_one), residual(x_none)) << "trial " << trial;
+    EXPECT_LE(ratio, full) << "trial " << trial;
+    EXPECT_LE(residual(x_ratio), 2.0 * residual(x_full) + 1e-15 * (1 + b1.cwiseAbs().maxCoeff())) << "trial " << trial;
+    refine.stop_ratio = 0.0;
+    refine.tolerance = 1e-14;
   });
 }
 
