@@ -14,10 +14,20 @@ namespace {
 using solver::Affine;
 using solver::ProblemBuilder;
 
-// Grid variables of one piece.
+// Grid variables of one piece: b = sdot^2 and c <= sqrt(b) at the K + 1
+// grid points, d >= 1 / (c_k + c_k+1) per cell. The cell's sddot is not a
+// variable of its own: a_k = (b_k+1 - b_k) / (2 ds) (eq. 6.27) is
+// substituted wherever it appears, which keeps the program smaller (no
+// equality row and no column per cell).
 struct PieceVars {
-  int b = 0, a = 0, c = 0, d = 0;  // first index of each block
+  int b = 0, c = 0, d = 0;  // first index of each block
 };
+
+// e + coeff * a_k of a piece, a_k = (b_k+1 - b_k) / (2 ds) (eq. 6.27).
+Affine AddA(Affine e, const PieceVars& v, int k, double ds, double coeff) {
+  if (coeff != 0) e.Add(v.b + k + 1, coeff / (2 * ds)).Add(v.b + k, -coeff / (2 * ds));
+  return e;
+}
 
 // f'(s), f''(s) of piece i on s in [0, 1]: f(s) = p(T s).
 struct CurveSample {
@@ -116,16 +126,13 @@ CellBounds CellBoundsOf(const PolynomialPiece& p, double s0, double ds) {
   return c;
 }
 
-// f'(s) a + f''(s) b(s) per axis, with b(s) = w0 b_k + w1 b_k+1.
-std::vector<Affine> Acceleration(const CurveSample& f, int a_var, int b0, int b1, double w0, double w1) {
+// f'(s) a_k + f''(s) b(s) per axis at the middle of cell k, where
+// b(s) = (b_k + b_k+1) / 2.
+std::vector<Affine> MidAcceleration(const CurveSample& f, const PieceVars& v, int k, double ds) {
   std::vector<Affine> out;
   for (int axis = 0; axis < 3; ++axis) {
-    Affine e;
-    if (f.d1[axis] != 0) e.Add(a_var, f.d1[axis]);
-    if (f.d2[axis] != 0) {
-      if (w0 != 0) e.Add(b0, f.d2[axis] * w0);
-      if (w1 != 0) e.Add(b1, f.d2[axis] * w1);
-    }
+    Affine e = AddA(Affine(), v, k, ds, f.d1[axis]);
+    if (f.d2[axis] != 0) e.Add(v.b + k, 0.5 * f.d2[axis]).Add(v.b + k + 1, 0.5 * f.d2[axis]);
     out.push_back(e);
   }
   return out;
@@ -207,16 +214,16 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   std::vector<PieceVars> vars(m);
   for (auto& v : vars) {
     v.b = pb.AddVariables(K + 1);
-    v.a = pb.AddVariables(K);
     v.c = pb.AddVariables(K + 1);
     v.d = pb.AddVariables(K);
   }
   std::vector<std::vector<Affine>> mid_accel;  // representative acceleration per cell, in order
   for (int i = 0; i < m; ++i) {
     const PieceVars& v = vars[i];
+    // Largest |f'|^2 bound of the cells on either side of each grid point.
+    std::vector<double> speed2(static_cast<std::size_t>(K + 1), 0.0);
     for (int k = 0; k < K; ++k) {
       pb.AddLinearCost(v.d + k, 2 * ds);                                                       // eq. 6.37
-      pb.AddEquality(Affine::Variable(v.b + k + 1).Add(v.b + k, -1).Add(v.a + k, -2 * ds));    // eq. 6.27
       pb.AddRotatedCone({Affine::Variable(v.d + k), Affine::Variable(v.c + k).Add(v.c + k + 1, 1),
                          Affine::Constant(std::sqrt(2.0))});                                    // eq. 6.34
       // Acceleration (eq. 6.45) and speed (eq. 6.42) certified over the
@@ -225,12 +232,12 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       const double s0 = k * ds;
       const CellBounds cell = CellBoundsOf(pieces[i], s0, ds);
       const int u = pb.AddVariable();
-      pb.AddLessEqual(Affine::Variable(v.a + k).Add(u, -1));
-      pb.AddLessEqual(Affine::Variable(v.a + k, -1).Add(u, -1));
+      pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, 1.0));
+      pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, -1.0));
       for (int end = 0; end < 2; ++end) {
         std::vector<Affine> acc(3);
         for (int axis = 0; axis < 3; ++axis) {
-          if (cell.a_ends(axis, end) != 0) acc[axis].Add(v.a + k, cell.a_ends(axis, end));
+          acc[axis] = AddA(acc[axis], v, k, ds, cell.a_ends(axis, end));
           if (cell.b_ends(axis, end) != 0) acc[axis].Add(v.b + k, cell.b_ends(axis, end));
         }
         if (norm) {
@@ -249,12 +256,15 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
           }
         }
       }
-      const double speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();
-      if (speed2 > 0) {
-        pb.AddLessEqual(Affine::Variable(v.b + k, speed2).Plus(-vmax * vmax));
-        pb.AddLessEqual(Affine::Variable(v.b + k, speed2).Add(v.a + k, 2 * ds * speed2).Plus(-vmax * vmax));
-      }
-      mid_accel.push_back(Acceleration(Sample(pieces[i], s0 + 0.5 * ds), v.a + k, v.b + k, v.b + k + 1, 0.5, 0.5));
+      const double cell_speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();
+      speed2[k] = std::max(speed2[k], cell_speed2);
+      speed2[k + 1] = std::max(speed2[k + 1], cell_speed2);
+      mid_accel.push_back(MidAcceleration(Sample(pieces[i], s0 + 0.5 * ds), v, k, ds));
+    }
+    // b at both ends of each cell (b is linear in between) within the
+    // speed bound of the cells either side: one row per grid point.
+    for (int k = 0; k <= K; ++k) {
+      if (speed2[k] > 0) pb.AddLessEqual(Affine::Variable(v.b + k, speed2[k]).Plus(-vmax * vmax));
     }
     for (int k = 0; k <= K; ++k) {
       // A boundary b fixed to beta makes c <= sqrt(beta) tight at the optimum;
@@ -297,7 +307,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     pb.AddLinearCost(t, o.rho * ds);
     std::vector<Affine> cone = {Affine::Variable(t), Affine::Constant(0.5)};
     for (const auto& v : vars) {
-      for (int k = 0; k < K; ++k) cone.push_back(Affine::Variable(v.a + k));
+      for (int k = 0; k < K; ++k) cone.push_back(AddA(Affine(), v, k, ds, 1.0));
     }
     pb.AddRotatedCone(cone);
   }
