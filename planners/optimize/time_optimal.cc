@@ -64,67 +64,96 @@ struct CellBounds {
   double speed2_norm = 0.0;
 };
 
-// Coefficients in sigma of q(alpha + beta sigma).
-Eigen::VectorXd ComposeLinear(const Eigen::VectorXd& q, double alpha, double beta) {
-  const Eigen::VectorXd full = ComposeWithQuadratic(q, alpha, beta, 0.0);
-  return full.head(q.size());
-}
-
-Eigen::VectorXd Multiply(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
-  Eigen::VectorXd r = Eigen::VectorXd::Zero(a.size() + b.size() - 1);
-  for (Eigen::Index i = 0; i < a.size(); ++i) r.segment(i, b.size()) += a[i] * b;
-  return r;
-}
-
-// Second derivative in sigma of a polynomial given lowest order first.
-Eigen::VectorXd SecondDerivative(const Eigen::VectorXd& p) {
-  if (p.size() < 3) return Eigen::VectorXd::Zero(1);
-  Eigen::VectorXd r(p.size() - 2);
-  for (Eigen::Index i = 0; i + 2 < p.size(); ++i) r[i] = static_cast<double>((i + 2) * (i + 1)) * p[i + 2];
-  return r;
-}
-
-// Rows (monomial coefficients, one row per axis, padded to one degree) to
-// Bernstein control points: columns are points of a 3-D Bezier curve.
-Eigen::MatrixXd BernsteinRows(const std::vector<Eigen::VectorXd>& rows) {
-  Eigen::Index n = 1;
-  for (const auto& r : rows) n = std::max(n, r.size());
-  Eigen::MatrixXd m = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(rows.size()), n);
-  for (std::size_t i = 0; i < rows.size(); ++i) m.row(static_cast<Eigen::Index>(i)).head(rows[i].size()) = rows[i].transpose();
-  return MonomialToBernstein(m);
-}
-
-CellBounds CellBoundsOf(const PolynomialPiece& p, double s0, double ds) {
-  const double T = p.duration_s;
-  const CoeffMatrix d1 = p.DerivativeCoeffs(1), d2 = p.DerivativeCoeffs(2);
-  std::vector<Eigen::VectorXd> ga2, gb2, speed2;
-  CellBounds c;
-  const Eigen::Vector2d sigma_times(0.0, 2.0 * ds);  // 2 ds sigma
-  for (int axis = 0; axis < 3; ++axis) {
-    // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma.
-    const Eigen::VectorXd f1 = T * ComposeLinear(d1.row(axis).transpose(), T * s0, T * ds);
-    const Eigen::VectorXd f2 = T * T * ComposeLinear(d2.row(axis).transpose(), T * s0, T * ds);
-    Eigen::VectorXd ga = Multiply(f2, sigma_times);
-    ga.head(f1.size()) += f1;
-    c.a_ends(axis, 0) = ga[0];
-    c.a_ends(axis, 1) = ga.sum();  // the value at sigma = 1
-    c.b_ends(axis, 0) = f2[0];
-    c.b_ends(axis, 1) = f2.sum();
-    ga2.push_back(SecondDerivative(ga));
-    gb2.push_back(SecondDerivative(f2));
-    speed2.push_back(Multiply(f1, f1));
+// CellBounds of every cell of one piece. The piece's derivative
+// polynomials, the monomial-to-Bernstein matrices and the work space are
+// shared by its cells, so a cell costs a few small products and no
+// allocation.
+class CellBounder {
+ public:
+  explicit CellBounder(const PolynomialPiece& p)
+      : T_(p.duration_s), d1_(p.DerivativeCoeffs(1)), d2_(p.DerivativeCoeffs(2)) {
+    const int n1 = static_cast<int>(d1_.cols()), n2 = static_cast<int>(d2_.cols());
+    f1_.resize(3, n1);
+    f2_.resize(3, n2);
+    ga_.resize(3, std::max(n1, n2 + 1));
+    ga2_.resize(3, std::max<Eigen::Index>(ga_.cols() - 2, 1));
+    gb2_.resize(3, std::max(n2 - 2, 1));
+    v2_.resize(3, 2 * n1 - 1);
+    to_bernstein_a_ = ToBernstein(static_cast<int>(ga2_.cols()) - 1);
+    to_bernstein_b_ = ToBernstein(static_cast<int>(gb2_.cols()) - 1);
+    to_bernstein_v_ = ToBernstein(static_cast<int>(v2_.cols()) - 1);
   }
-  const Eigen::MatrixXd a2 = BernsteinRows(ga2), b2 = BernsteinRows(gb2), v2 = BernsteinRows(speed2);
-  for (int axis = 0; axis < 3; ++axis) {
-    c.alpha_axis[axis] = a2.row(axis).cwiseAbs().maxCoeff();
-    c.beta_axis[axis] = b2.row(axis).cwiseAbs().maxCoeff();
-    c.speed2_axis[axis] = v2.row(axis).maxCoeff();
+
+  CellBounds Of(double s0, double ds) {
+    CellBounds c;
+    for (int axis = 0; axis < 3; ++axis) {
+      // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma.
+      ShiftScale(d1_.row(axis), T_ * s0, T_ * ds, T_, f1_.row(axis));
+      ShiftScale(d2_.row(axis), T_ * s0, T_ * ds, T_ * T_, f2_.row(axis));
+    }
+    // g_a = f' + 2 ds sigma f''.
+    ga_.setZero();
+    ga_.leftCols(f1_.cols()) = f1_;
+    ga_.middleCols(1, f2_.cols()) += (2.0 * ds) * f2_;
+    c.a_ends.col(0) = ga_.col(0);
+    c.a_ends.col(1) = ga_.rowwise().sum();  // the value at sigma = 1
+    c.b_ends.col(0) = f2_.col(0);
+    c.b_ends.col(1) = f2_.rowwise().sum();
+    SecondDerivative(ga_, &ga2_);
+    SecondDerivative(f2_, &gb2_);
+    v2_.setZero();
+    for (Eigen::Index i = 0; i < f1_.cols(); ++i) {
+      for (Eigen::Index j = 0; j < f1_.cols(); ++j) v2_.col(i + j) += f1_.col(i).cwiseProduct(f1_.col(j));
+    }
+    // Control points (columns) of the three curves.
+    a2_.noalias() = ga2_ * to_bernstein_a_.transpose();
+    b2_.noalias() = gb2_ * to_bernstein_b_.transpose();
+    v2b_.noalias() = v2_ * to_bernstein_v_.transpose();
+    for (int axis = 0; axis < 3; ++axis) {
+      c.alpha_axis[axis] = a2_.row(axis).cwiseAbs().maxCoeff();
+      c.beta_axis[axis] = b2_.row(axis).cwiseAbs().maxCoeff();
+      c.speed2_axis[axis] = v2b_.row(axis).maxCoeff();
+    }
+    c.alpha_norm = a2_.colwise().norm().maxCoeff();
+    c.beta_norm = b2_.colwise().norm().maxCoeff();
+    c.speed2_norm = v2b_.colwise().sum().maxCoeff();
+    return c;
   }
-  c.alpha_norm = a2.colwise().norm().maxCoeff();
-  c.beta_norm = b2.colwise().norm().maxCoeff();
-  c.speed2_norm = v2.colwise().sum().maxCoeff();
-  return c;
-}
+
+ private:
+  // Row i of M maps monomial coefficients to Bernstein coefficient i of
+  // degree n: b_i = sum_{k <= i} C(i, k) / C(n, k) a_k.
+  static Eigen::MatrixXd ToBernstein(int n) {
+    Eigen::MatrixXd m = Eigen::MatrixXd::Zero(n + 1, n + 1);
+    for (int i = 0; i <= n; ++i) {
+      for (int k = 0; k <= i; ++k) m(i, k) = Binomial(i, k) / Binomial(n, k);
+    }
+    return m;
+  }
+  // out(sigma) = scale q(alpha + beta sigma), coefficients lowest first: a
+  // Taylor shift by alpha (repeated synthetic division), then the powers
+  // of beta.
+  template <typename In, typename Out>
+  static void ShiftScale(const In& q, double alpha, double beta, double scale, Out&& out) {
+    out = q;
+    const Eigen::Index n = q.size() - 1;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      for (Eigen::Index j = n - 1; j >= i; --j) out[j] += alpha * out[j + 1];
+    }
+    double power = scale;
+    for (Eigen::Index j = 0; j <= n; ++j, power *= beta) out[j] *= power;
+  }
+  // Second derivative in sigma, per row (0 for a polynomial of degree < 2).
+  static void SecondDerivative(const Eigen::MatrixXd& p, Eigen::MatrixXd* out) {
+    out->setZero();
+    for (Eigen::Index i = 0; i + 2 < p.cols(); ++i) out->col(i) = static_cast<double>((i + 2) * (i + 1)) * p.col(i + 2);
+  }
+
+  double T_;
+  CoeffMatrix d1_, d2_;
+  Eigen::MatrixXd to_bernstein_a_, to_bernstein_b_, to_bernstein_v_;
+  Eigen::MatrixXd f1_, f2_, ga_, ga2_, gb2_, v2_, a2_, b2_, v2b_;
+};
 
 // f'(s) a_k + f''(s) b(s) per axis at the middle of cell k, where
 // b(s) = (b_k + b_k+1) / 2.
@@ -220,6 +249,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   std::vector<std::vector<Affine>> mid_accel;  // representative acceleration per cell, in order
   for (int i = 0; i < m; ++i) {
     const PieceVars& v = vars[i];
+    CellBounder bounder(pieces[i]);
     // Largest |f'|^2 bound of the cells on either side of each grid point.
     std::vector<double> speed2(static_cast<std::size_t>(K + 1), 0.0);
     for (int k = 0; k < K; ++k) {
@@ -230,7 +260,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       // whole cell (see CellBounds): both ends of the cell within the
       // tightened limit, |a_k| <= u_k.
       const double s0 = k * ds;
-      const CellBounds cell = CellBoundsOf(pieces[i], s0, ds);
+      const CellBounds cell = bounder.Of(s0, ds);
       const int u = pb.AddVariable();
       pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, 1.0));
       pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, -1.0));
