@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <limits>
 
+#include <Eigen/OrderingMethods>
+
 #include "absl/strings/str_format.h"
 #include "planners/solver/sparse_ldl.h"
 
@@ -117,6 +119,7 @@ struct ConicSolver::Impl {
   absl::Status Validate(const ConicProblem& p) const;
   void Equilibrate(const ConicOptions& o);
   absl::Status BuildKkt();
+  std::vector<int> KktOrder() const;
   void FillKkt(bool initial);
   int Factor(const ConicOptions& o);
   SparseLdl::RefineOptions Refinement(const ConicOptions& o, int max_rounds) const;
@@ -328,7 +331,97 @@ absl::Status ConicSolver::Impl::BuildKkt() {
   signs.assign(dim, -1);
   for (int j = 0; j < n; ++j) signs[j] = 1;
   for (int j = n + m; j < dim; j += 2) signs[j] = 1;
-  return ldl.Analyze(kkt);
+  const std::vector<int> order = KktOrder();
+  return ldl.Analyze(kkt, &order);
+}
+
+// Elimination order of the KKT matrix. The rows of the inequality cones go
+// first, in "leaves" — each orthant row, each small second-order cone's
+// block, each row of an expanded cone — and then what remains (x, the
+// equality rows and the expansion rows) in AMD's order for the pattern that
+// eliminating the leaves leaves behind: each leaf joins its neighbours into
+// a clique, the pattern of P + A^T W^-2 A. That is the order AMD itself
+// picks on the whole KKT pattern for these programs (leaves have the least
+// degree), the same fill, at a fraction of the cost: AMD's graph has
+// n + (equality rows) nodes instead of n + m; on the time-optimal SOCP at
+// K = 30 the symbolic analysis 1.8 -> 0.5 ms (docs/benchmarks.md). A leaf
+// with more than kMaxLeafNeighbours neighbours (a dense row) would make a
+// large clique; its rows stay with the rest and AMD places them.
+std::vector<int> ConicSolver::Impl::KktOrder() const {
+  constexpr int kMaxLeafNeighbours = 32;
+  const int dim = kkt_dim;
+  // Neighbours of cone row r outside its cone block: its variables, and
+  // the expansion rows of its cone.
+  std::vector<int> neighbours;
+  const auto row_neighbours = [&](std::size_t k, int r, std::vector<int>* out) {
+    for (SparseMatrix::InnerIterator e(At, r); e; ++e) out->push_back(static_cast<int>(e.row()));
+    if (expansion[k] >= 0) {
+      out->push_back(n + m + 2 * expansion[k]);
+      out->push_back(n + m + 2 * expansion[k] + 1);
+    }
+  };
+  // Leaves: (first row, rows) in KKT indices, with their neighbours.
+  struct Leaf {
+    int first = 0, rows = 0;
+    std::vector<int> neighbours;
+  };
+  std::vector<Leaf> leaves;
+  std::vector<char> is_leaf(static_cast<std::size_t>(dim), 0);
+  for (std::size_t k = 0; k < original.cones.size(); ++k) {
+    const Cone& cone = original.cones[k];
+    if (cone.type == ConeType::kZero) continue;
+    const int r0 = cone_start[k];
+    const bool block = cone.type == ConeType::kSecondOrder && expansion[k] < 0;
+    for (int a = 0; a < cone.dim; a += block ? cone.dim : 1) {
+      Leaf leaf{n + r0 + a, block ? cone.dim : 1, {}};
+      for (int r = 0; r < leaf.rows; ++r) row_neighbours(k, r0 + a + r, &leaf.neighbours);
+      std::sort(leaf.neighbours.begin(), leaf.neighbours.end());
+      leaf.neighbours.erase(std::unique(leaf.neighbours.begin(), leaf.neighbours.end()), leaf.neighbours.end());
+      if (static_cast<int>(leaf.neighbours.size()) > kMaxLeafNeighbours) continue;
+      for (int r = 0; r < leaf.rows; ++r) is_leaf[static_cast<std::size_t>(leaf.first + r)] = 1;
+      leaves.push_back(std::move(leaf));
+    }
+  }
+  // The remaining nodes, numbered compactly, and their pattern: the KKT's
+  // own entries between them plus each leaf's clique.
+  std::vector<int> compact(static_cast<std::size_t>(dim), -1), node;
+  for (int j = 0; j < dim; ++j) {
+    if (!is_leaf[static_cast<std::size_t>(j)]) {
+      compact[static_cast<std::size_t>(j)] = static_cast<int>(node.size());
+      node.push_back(j);
+    }
+  }
+  std::vector<Eigen::Triplet<double, int>> pattern;
+  for (int j = 0; j < dim; ++j) {
+    const int cj = compact[static_cast<std::size_t>(j)];
+    if (cj < 0) continue;
+    for (SparseMatrix::InnerIterator e(kkt, j); e; ++e) {
+      const int ci = compact[static_cast<std::size_t>(e.row())];
+      if (ci >= 0) pattern.emplace_back(ci, cj, 1.0);
+    }
+  }
+  for (const Leaf& leaf : leaves) {
+    for (const int u : leaf.neighbours) {
+      for (const int w : leaf.neighbours) {
+        const int ca = compact[static_cast<std::size_t>(u)], cb = compact[static_cast<std::size_t>(w)];
+        if (ca <= cb) pattern.emplace_back(ca, cb, 1.0);
+      }
+    }
+  }
+  const int kept = static_cast<int>(node.size());
+  SparseMatrix reduced(kept, kept);
+  reduced.setFromTriplets(pattern.begin(), pattern.end());
+  const SparseMatrix full = reduced.selfadjointView<Eigen::Upper>();
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_inv;
+  Eigen::AMDOrdering<int> amd;
+  amd(full, p_inv);
+  std::vector<int> order;
+  order.reserve(static_cast<std::size_t>(dim));
+  for (const Leaf& leaf : leaves) {
+    for (int r = 0; r < leaf.rows; ++r) order.push_back(leaf.first + r);
+  }
+  for (int k = 0; k < kept; ++k) order.push_back(node[static_cast<std::size_t>(p_inv.indices()[k])]);
+  return order;
 }
 
 // KKT values: [P + eps I, A^T; A, -(W^2 + eps I)]; `initial` uses W = I

@@ -9,18 +9,28 @@
 
 namespace aloft::solver {
 
-absl::Status SparseLdl::Analyze(const SparseMatrix& upper) {
+absl::Status SparseLdl::Analyze(const SparseMatrix& upper, const std::vector<int>* order) {
   if (upper.rows() != upper.cols()) return absl::InvalidArgumentError("LDL: matrix is not square");
   if (!upper.isCompressed()) return absl::InvalidArgumentError("LDL: matrix is not compressed");
   n_ = static_cast<int>(upper.rows());
 
-  // Fill-reducing order on the pattern of the full symmetric matrix.
-  SparseMatrix full = upper.selfadjointView<Eigen::Upper>();
-  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_inv;
-  Eigen::AMDOrdering<int> amd;
-  amd(full, p_inv);
-  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p = p_inv.inverse();
-  new_index_.assign(p.indices().data(), p.indices().data() + n_);
+  if (order != nullptr) {
+    if (static_cast<int>(order->size()) != n_) return absl::InvalidArgumentError("LDL: order has the wrong size");
+    new_index_.assign(n_, -1);
+    for (int k = 0; k < n_; ++k) {
+      const int i = (*order)[k];
+      if (i < 0 || i >= n_ || new_index_[i] != -1) return absl::InvalidArgumentError("LDL: order is not a permutation");
+      new_index_[i] = k;
+    }
+  } else {
+    // Fill-reducing order on the pattern of the full symmetric matrix.
+    SparseMatrix full = upper.selfadjointView<Eigen::Upper>();
+    Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_inv;
+    Eigen::AMDOrdering<int> amd;
+    amd(full, p_inv);
+    const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p = p_inv.inverse();
+    new_index_.assign(p.indices().data(), p.indices().data() + n_);
+  }
 
   // Permuted upper triangle, remembering where each value comes from.
   std::vector<int> count(n_, 0);

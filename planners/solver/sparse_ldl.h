@@ -25,8 +25,10 @@ class SparseLdl {
 
   // Symbolic analysis of the upper triangle of `upper` (compressed, square,
   // every diagonal entry present). Later calls to Factor must pass values in
-  // the same pattern.
-  absl::Status Analyze(const SparseMatrix& upper);
+  // the same pattern. The elimination order is AMD's on the full pattern,
+  // or `order` when given: order[k] is the row eliminated k-th (a
+  // permutation; INVALID_ARGUMENT otherwise).
+  absl::Status Analyze(const SparseMatrix& upper, const std::vector<int>* order = nullptr);
 
   // Numeric factorization. `values` are in the storage order of the matrix
   // given to Analyze; `signs` (+1 / -1 per row) the expected pivot signs.
