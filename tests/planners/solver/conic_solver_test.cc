@@ -175,6 +175,32 @@ TEST(ConicSolverTest, RedundantEqualitiesAndTinyAndHugeCones) {
   EXPECT_LT(RelErr(sol->summary.primal_objective, k.objective), 1e-6);
 }
 
+// A dense inequality row is not eliminated ahead of its variables (it
+// would join all 400 into one clique, 80 000 factor entries): the
+// elimination order leaves it to AMD, and the factor stays sparse.
+// minimize sum x_i over x_i >= i / 400 and sum x_i <= 1000: x_i = i / 400.
+TEST(ConicSolverTest, DenseRowsDoNotFillTheFactor) {
+  const int n = 400;
+  ProblemBuilder b;
+  const int x = b.AddVariables(n);
+  Affine sum = Affine::Constant(-1000.0);
+  double optimum = 0.0;
+  for (int i = 0; i < n; ++i) {
+    b.AddLinearCost(x + i, 1.0);
+    b.AddGreaterEqual(Affine::Variable(x + i).Plus(-i / 400.0));
+    sum.Add(x + i, 1.0);
+    optimum += i / 400.0;
+  }
+  b.AddLessEqual(sum);
+  const auto problem = b.Build();
+  ASSERT_TRUE(problem.ok());
+  const auto sol = SolveConic(*problem);
+  ASSERT_TRUE(sol.ok());
+  EXPECT_EQ(sol->summary.status, ConicStatus::kSolved) << sol->summary.BriefReport();
+  EXPECT_NEAR(sol->summary.primal_objective, optimum, 1e-6 * optimum);
+  EXPECT_LT(sol->summary.factor_nonzeros, 4 * (2 * n + 1));
+}
+
 TEST(ConicSolverTest, UpdateResolvesTheSamePatternWithNewNumbers) {
   Rng rng(9);
   RandomShape sh;

@@ -166,6 +166,42 @@ TEST(SparseLdlTest, RefinementUndoesTheRegularizationAndPairsMatchSingles) {
   });
 }
 
+// Any elimination order of a quasi-definite matrix factors it: a given
+// order (here reversed and a random shuffle) solves like AMD's, and an
+// order that is not a permutation is refused.
+TEST(SparseLdlTest, GivenOrdersSolveLikeAmd) {
+  ForEachRandomSystem(21, 40, [](int trial, RandomSystem& sys, Rng& rng) {
+    auto& [n, m, dense, upper, signs, ldl] = sys;
+    const int size = n + m;
+    Eigen::VectorXd b(size);
+    for (int i = 0; i < size; ++i) b[i] = rng.Normal();
+    const Eigen::VectorXd reference = dense.fullPivLu().solve(b);
+    std::vector<int> reversed(static_cast<std::size_t>(size)), shuffled;
+    for (int i = 0; i < size; ++i) reversed[static_cast<std::size_t>(i)] = size - 1 - i;
+    shuffled = reversed;
+    for (int i = size - 1; i > 0; --i) {
+      std::swap(shuffled[static_cast<std::size_t>(i)], shuffled[static_cast<std::size_t>(rng.UniformInt(0, i))]);
+    }
+    for (const auto* order : {&reversed, &shuffled}) {
+      SparseLdl given;
+      ASSERT_TRUE(given.Analyze(upper, order).ok());
+      given.Factor(upper.valuePtr(), signs, 1e-13, 1e-7);
+      Eigen::VectorXd x = b;
+      given.Solve(x);
+      EXPECT_LT((x - reference).cwiseAbs().maxCoeff(), 1e-8 * (1 + reference.cwiseAbs().maxCoeff()))
+          << "trial " << trial;
+    }
+    std::vector<int> repeated = reversed;
+    repeated[0] = repeated[static_cast<std::size_t>(size - 1)];
+    SparseLdl bad;
+    if (size > 1) {
+      EXPECT_FALSE(bad.Analyze(upper, &repeated).ok());
+    }
+    std::vector<int> short_order(reversed.begin(), reversed.end() - 1);
+    EXPECT_FALSE(bad.Analyze(upper, &short_order).ok());
+  });
+}
+
 TEST(SparseLdlTest, DynamicRegularizationReplacesBadPivots) {
   // [1 1; 1 1] is singular: the second pivot is 0 and gets replaced.
   Eigen::MatrixXd upper(2, 2);
