@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <type_traits>
 
 #include <Eigen/OrderingMethods>
 
@@ -104,17 +105,27 @@ struct ConicSolver::Impl {
   // objects. Zero-cone rows are unused.
   Vec nt_w, nt_lambda;
   std::vector<double> nt_eta;
-  // Cone passes over whole m-vectors (zero-cone rows of `out` set to 0).
+  // The iteration's cone operations, each one pass over the cones
+  // (ForEachCone) that does all its per-cone work at once.
   void ComputeScalings();
-  void MulW(const Vec& v, Vec* out) const;
-  void MulWInv(const Vec& v, Vec* out) const;
-  void JordanProduct(const Vec& u, const Vec& v, Vec* out) const;
-  void DivideByLambda(const Vec& v, Vec* out) const;  // lambda \ v
-  double MaxStepIn(const Vec& u, const Vec& d, double cap) const;
-  template <typename Orthant, typename Soc>
-  void ForEachCone(Orthant&& orthant, Soc&& soc) const;
-  void ClearZeroRows(Vec* out) const;
-  mutable Vec work1, work2, work3;  // m-vectors for the passes' intermediate results
+  // lambda o lambda (the affine step's complementarity term).
+  void LambdaSquared(Vec* out) const;
+  // The KKT right-hand side's cone rows: W (lambda \ ds) - dz (-dz on
+  // equality rows).
+  void ConeRhs(const Vec& ds, const Vec& dz, double* out) const;
+  // Ds = -W (lambda \ ds + W Dz) (0 on equality rows).
+  void SlackDirection(const Vec& ds, const Vec& Dz, Vec* Ds) const;
+  // ds += (W^-1 Dsa) o (W Dza) - shift e: Mehrotra's second-order term and
+  // the centring shift.
+  void AddCorrector(const Vec& dsa, const Vec& dza, double shift, Vec* ds) const;
+  // Largest alpha <= cap with s + alpha Ds and z + alpha Dz in the cones.
+  double MaxConeStep(const Vec& Ds, const Vec& Dz, double cap) const;
+  // zero(r0, dim), orthant(r0, dim) and soc(k, r0, dim) for each cone.
+  // Second-order cones of dimension 3 and 4 (the thesis programs' cones)
+  // get dim as a compile-time constant, which unrolls the inline kernels.
+  template <typename Zero, typename Orthant, typename Soc>
+  void ForEachCone(Zero&& zero, Orthant&& orthant, Soc&& soc) const;
+  mutable Vec work1, work2;  // per-cone intermediate results, at the cone's rows
 
   absl::Status Validate(const ConicProblem& p) const;
   void Equilibrate(const ConicOptions& o);
@@ -509,9 +520,7 @@ const Vec& ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const V
   Vec& rhs = kkt_rhs;
   rhs.resize(kkt_dim);
   rhs.head(n) = -dx;
-  DivideByLambda(ds, &work1);
-  MulW(work1, &work2);  // 0 on zero-cone rows
-  rhs.segment(n, m) = work2 - dz;
+  ConeRhs(ds, dz, rhs.data() + n);
   rhs.tail(kkt_dim - n - m).setZero();
   return rhs;
 }
@@ -527,12 +536,7 @@ void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec
   *Dtau = num / tau_row_denom;
   *Dx = x2 + *Dtau * x1;
   *Dz = z2 + *Dtau * z1;
-  // Ds = -W (lambda \ ds + W Dz)
-  DivideByLambda(ds, &work1);
-  MulW(*Dz, &work2);
-  work1 += work2;
-  MulW(work1, Ds);
-  *Ds = -*Ds;
+  SlackDirection(ds, *Dz, Ds);
   *Dkappa = -(dkappa + kappa * *Dtau) / tau;
 }
 
@@ -564,86 +568,126 @@ double ConicSolver::Impl::MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, dou
   double alpha = cap;
   if (Dtau < 0) alpha = std::min(alpha, -tau / Dtau);
   if (Dkappa < 0) alpha = std::min(alpha, -kappa / Dkappa);
-  alpha = MaxStepIn(s, Ds, alpha);
-  alpha = MaxStepIn(z, Dz, alpha);
-  return std::max(alpha, 0.0);
+  return std::max(MaxConeStep(Ds, Dz, alpha), 0.0);
 }
 
-template <typename Orthant, typename Soc>
-void ConicSolver::Impl::ForEachCone(Orthant&& orthant, Soc&& soc) const {
+template <typename Zero, typename Orthant, typename Soc>
+void ConicSolver::Impl::ForEachCone(Zero&& zero, Orthant&& orthant, Soc&& soc) const {
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
-    if (cone.type == ConeType::kNonnegative) {
-      orthant(cone_start[k], cone.dim);
-    } else if (cone.type == ConeType::kSecondOrder) {
-      soc(k, cone_start[k], cone.dim);
+    const int r0 = cone_start[k];
+    switch (cone.type) {
+      case ConeType::kZero: zero(r0, cone.dim); break;
+      case ConeType::kNonnegative: orthant(r0, cone.dim); break;
+      case ConeType::kSecondOrder:
+        if (cone.dim == 3) {
+          soc(k, r0, std::integral_constant<int, 3>());
+        } else if (cone.dim == 4) {
+          soc(k, r0, std::integral_constant<int, 4>());
+        } else {
+          soc(k, r0, cone.dim);
+        }
+        break;
     }
-  }
-}
-
-void ConicSolver::Impl::ClearZeroRows(Vec* out) const {
-  for (std::size_t k = 0; k < original.cones.size(); ++k) {
-    if (original.cones[k].type == ConeType::kZero) out->segment(cone_start[k], original.cones[k].dim).setZero();
   }
 }
 
 void ConicSolver::Impl::ComputeScalings() {
   ForEachCone(
+      [](int, int) {},
       [&](int r0, int dim) {
         for (int i = r0; i < r0 + dim; ++i) {
           nt_w[i] = std::sqrt(s[i] / z[i]);
           nt_lambda[i] = std::sqrt(s[i] * z[i]);
         }
       },
-      [&](std::size_t k, int r0, int dim) {
+      [&](std::size_t k, int r0, auto dim) {
         soc::Scaling(dim, s.data() + r0, z.data() + r0, nt_w.data() + r0, &nt_eta[k], nt_lambda.data() + r0);
       });
 }
 
-void ConicSolver::Impl::MulW(const Vec& v, Vec* out) const {
+void ConicSolver::Impl::LambdaSquared(Vec* out) const {
   out->resize(m);
-  ForEachCone([&](int r0, int dim) { out->segment(r0, dim) = nt_w.segment(r0, dim).cwiseProduct(v.segment(r0, dim)); },
-              [&](std::size_t k, int r0, int dim) {
-                soc::MulW(dim, nt_w.data() + r0, nt_eta[k], v.data() + r0, out->data() + r0);
-              });
-  ClearZeroRows(out);
+  double* o = out->data();
+  const double* l = nt_lambda.data();
+  ForEachCone([&](int r0, int dim) { std::fill(o + r0, o + r0 + dim, 0.0); },
+              [&](int r0, int dim) {
+                for (int i = r0; i < r0 + dim; ++i) o[i] = l[i] * l[i];
+              },
+              [&](std::size_t, int r0, auto dim) { soc::JordanProduct(dim, l + r0, l + r0, o + r0); });
 }
 
-void ConicSolver::Impl::MulWInv(const Vec& v, Vec* out) const {
-  out->resize(m);
-  ForEachCone([&](int r0, int dim) { out->segment(r0, dim) = v.segment(r0, dim).cwiseQuotient(nt_w.segment(r0, dim)); },
-              [&](std::size_t k, int r0, int dim) {
-                soc::MulWInv(dim, nt_w.data() + r0, nt_eta[k], v.data() + r0, out->data() + r0);
-              });
-  ClearZeroRows(out);
-}
-
-void ConicSolver::Impl::JordanProduct(const Vec& u, const Vec& v, Vec* out) const {
-  out->resize(m);
-  ForEachCone([&](int r0, int dim) { out->segment(r0, dim) = u.segment(r0, dim).cwiseProduct(v.segment(r0, dim)); },
-              [&](std::size_t, int r0, int dim) { soc::JordanProduct(dim, u.data() + r0, v.data() + r0, out->data() + r0); });
-  ClearZeroRows(out);
-}
-
-void ConicSolver::Impl::DivideByLambda(const Vec& v, Vec* out) const {
-  out->resize(m);
-  ForEachCone(
-      [&](int r0, int dim) { out->segment(r0, dim) = v.segment(r0, dim).cwiseQuotient(nt_lambda.segment(r0, dim)); },
-      [&](std::size_t, int r0, int dim) {
-        soc::JordanDivide(dim, nt_lambda.data() + r0, v.data() + r0, out->data() + r0);
-      });
-  ClearZeroRows(out);
-}
-
-double ConicSolver::Impl::MaxStepIn(const Vec& u, const Vec& d, double cap) const {
-  double alpha = cap;
+void ConicSolver::Impl::ConeRhs(const Vec& ds, const Vec& dz, double* out) const {
+  const double* w = nt_w.data();
+  const double* l = nt_lambda.data();
+  double* t = work1.data();
   ForEachCone(
       [&](int r0, int dim) {
+        for (int i = r0; i < r0 + dim; ++i) out[i] = -dz[i];
+      },
+      [&](int r0, int dim) {
+        for (int i = r0; i < r0 + dim; ++i) out[i] = w[i] * (ds[i] / l[i]) - dz[i];
+      },
+      [&](std::size_t k, int r0, auto dim) {
+        soc::JordanDivide(dim, l + r0, ds.data() + r0, t + r0);
+        soc::MulW(dim, w + r0, nt_eta[k], t + r0, out + r0);
+        for (int i = r0; i < r0 + dim; ++i) out[i] -= dz[i];
+      });
+}
+
+void ConicSolver::Impl::SlackDirection(const Vec& ds, const Vec& Dz, Vec* Ds) const {
+  Ds->resize(m);
+  double* out = Ds->data();
+  const double* w = nt_w.data();
+  const double* l = nt_lambda.data();
+  double* t1 = work1.data();
+  double* t2 = work2.data();
+  ForEachCone([&](int r0, int dim) { std::fill(out + r0, out + r0 + dim, 0.0); },
+              [&](int r0, int dim) {
+                for (int i = r0; i < r0 + dim; ++i) out[i] = -w[i] * (ds[i] / l[i] + w[i] * Dz[i]);
+              },
+              [&](std::size_t k, int r0, auto dim) {
+                soc::JordanDivide(dim, l + r0, ds.data() + r0, t1 + r0);
+                soc::MulW(dim, w + r0, nt_eta[k], Dz.data() + r0, t2 + r0);
+                for (int i = r0; i < r0 + dim; ++i) t1[i] += t2[i];
+                soc::MulW(dim, w + r0, nt_eta[k], t1 + r0, out + r0);
+                for (int i = r0; i < r0 + dim; ++i) out[i] = -out[i];
+              });
+}
+
+void ConicSolver::Impl::AddCorrector(const Vec& dsa, const Vec& dza, double shift, Vec* ds) const {
+  double* out = ds->data();
+  const double* w = nt_w.data();
+  double* t1 = work1.data();
+  double* t2 = work2.data();
+  ForEachCone([](int, int) {},
+              [&](int r0, int dim) {
+                // (W^-1 Dsa) o (W Dza) = Dsa Dza for the orthant.
+                for (int i = r0; i < r0 + dim; ++i) out[i] += dsa[i] * dza[i] - shift;
+              },
+              [&](std::size_t k, int r0, auto dim) {
+                soc::MulWInv(dim, w + r0, nt_eta[k], dsa.data() + r0, t1 + r0);
+                soc::MulW(dim, w + r0, nt_eta[k], dza.data() + r0, t2 + r0);
+                const double head = soc::Dot(dim, t1 + r0, t2 + r0);
+                for (int i = 1; i < dim; ++i) out[r0 + i] += t1[r0] * t2[r0 + i] + t2[r0] * t1[r0 + i];
+                out[r0] += head - shift;
+              });
+}
+
+double ConicSolver::Impl::MaxConeStep(const Vec& Ds, const Vec& Dz, double cap) const {
+  double alpha = cap;
+  ForEachCone(
+      [](int, int) {},
+      [&](int r0, int dim) {
         for (int i = r0; i < r0 + dim; ++i) {
-          if (d[i] < 0) alpha = std::min(alpha, -u[i] / d[i]);
+          if (Ds[i] < 0) alpha = std::min(alpha, -s[i] / Ds[i]);
+          if (Dz[i] < 0) alpha = std::min(alpha, -z[i] / Dz[i]);
         }
       },
-      [&](std::size_t, int r0, int dim) { alpha = soc::MaxStep(dim, u.data() + r0, d.data() + r0, alpha); });
+      [&](std::size_t, int r0, auto dim) {
+        alpha = soc::MaxStep(dim, s.data() + r0, Ds.data() + r0, alpha);
+        alpha = soc::MaxStep(dim, z.data() + r0, Dz.data() + r0, alpha);
+      });
   return alpha;
 }
 
@@ -713,6 +757,8 @@ ConicSolution ConicSolver::Solve() {
   I.solves = 0;
   I.nt_w.setZero(m);
   I.nt_lambda.setZero(m);
+  I.work1.setZero(m);
+  I.work2.setZero(m);
   I.nt_eta.assign(cones.size(), 1.0);
   double factor_s = 0.0;
 
@@ -901,7 +947,7 @@ ConicSolution ConicSolver::Solve() {
     factor_s += Seconds(t_f);
 
     // Predictor (affine) step: ds = lambda o lambda, dkappa = tau kappa.
-    I.JordanProduct(I.nt_lambda, I.nt_lambda, &ds);
+    I.LambdaSquared(&ds);
     // [x1; z1] = K^-1 [-q; b] and the predictor's KKT solve need only the
     // factor: one paired solve. The predictor only sets sigma and the
     // corrector term: one refinement round is enough for it.
@@ -916,12 +962,7 @@ ConicSolution ConicSolver::Solve() {
     const double sigma = std::pow(1.0 - alpha_aff, 3);
 
     // Corrector: Mehrotra's second-order term (W^-1 Ds_a) o (W Dz_a).
-    I.MulWInv(dsa, &I.work1);
-    I.MulW(dza, &I.work2);
-    I.JordanProduct(I.work1, I.work2, &I.work3);
-    ds += I.work3;
-    I.ForEachCone([&](int r0, int dim) { ds.segment(r0, dim).array() -= sigma * mu; },
-                  [&](std::size_t, int r0, int) { ds[r0] -= sigma * mu; });
+    I.AddCorrector(dsa, dza, sigma * mu, &ds);
     const double dkappa = I.tau * I.kappa + dtaua * dkappaa - sigma * mu;
     double dtau = 0, dkap = 0;
     rx_c = (1 - sigma) * rx;
