@@ -166,6 +166,7 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
     d_[k] = diag;
     d_inv_[k] = 1.0 / diag;
   }
+  last_dynamic_ = regularized;
   return regularized;
 }
 
@@ -268,6 +269,7 @@ void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& o
 
 void SparseLdl::ShiftFrom(const RefineOptions& options) const {
   ref_shift_.setZero(n_);
+  ref_has_shift_ = options.regularization != nullptr;
   if (options.regularization != nullptr) {
     for (int i = 0; i < n_; ++i) ref_shift_[new_index_[i]] = (*options.regularization)[i];
   }
@@ -277,6 +279,7 @@ void SparseLdl::ShiftFrom(const RefineOptions& options) const {
 // both need a round, they share the pair kernels; each stops on its own.
 void SparseLdl::Refine(Refinement* const* states, int count) const {
   const double* shift = ref_shift_.data();
+  const bool options_have_shift = ref_has_shift_;
   // The kernels on the vectors `of` picks from up to two states, in one
   // pass when there are two.
   const auto solve = [&](Refinement* const* v, int v_n, auto&& of) {
@@ -311,7 +314,17 @@ void SparseLdl::Refine(Refinement* const* states, int count) const {
   Refinement* live[2];
   int live_n = 0;
   for (int k = 0; k < count; ++k) {
-    if (states[k]->rounds_left > 0) live[live_n++] = states[k];
+    Refinement* st = states[k];
+    if (st->rounds_left <= 0) continue;
+    // Without dynamic regularization the factor is of M + diag(shift), so
+    // the first residual b - M x is shift o x up to the solve's rounding:
+    // when that is well below the target, the residual pass is skipped.
+    if (options_have_shift && last_dynamic_ == 0) {
+      double estimate = 0.0;
+      for (int i = 0; i < n_; ++i) estimate = std::max(estimate, std::abs(shift[i] * st->x[i]));
+      if (estimate <= 0.1 * st->target) continue;
+    }
+    live[live_n++] = st;
   }
   double norms[2] = {0.0, 0.0};
   residuals(live, live_n, [](Refinement* s) { return s->x.data(); }, [](Refinement* s) { return s->r.data(); }, norms);

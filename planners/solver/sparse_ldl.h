@@ -87,6 +87,7 @@ class SparseLdl {
   // Work space for Factor (mutable state of one factorization).
   std::vector<double> y_;
   std::vector<int> permuted_sign_;
+  int last_dynamic_ = 0;  // pivots the last Factor regularized
   // One right-hand side's refinement state, in the permuted ordering.
   struct Refinement {
     Eigen::VectorXd b, x, r, dx, x_new;
@@ -96,6 +97,7 @@ class SparseLdl {
   };
   // Solve and refinement work space (permuted ordering).
   mutable Eigen::VectorXd work_, work2_, ref_shift_;
+  mutable bool ref_has_shift_ = false;
   mutable Refinement refinement_[2];
 
   // The triangular solves, in place, and the residuals
