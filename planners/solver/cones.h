@@ -118,6 +118,14 @@ inline void JordanDivide(int dim, const double* u, const double* v, double* out)
 
 // Largest alpha <= cap with u + alpha d in the cone, for u in its interior.
 inline double MaxStep(int dim, const double* u, const double* d, double cap) {
+  // When u + cap d is inside, so is the whole segment (the cone is convex):
+  // no root is needed, and most cones of an interior-point step end here.
+  if (cap < std::numeric_limits<double>::infinity()) {
+    const double v0 = u[0] + cap * d[0];
+    double v1_sq = 0.0;
+    for (int i = 1; i < dim; ++i) v1_sq += (u[i] + cap * d[i]) * (u[i] + cap * d[i]);
+    if (v0 > 0 && v1_sq < v0 * v0) return cap;
+  }
   double alpha = cap;
   // Boundary: (u0 + a d0)^2 = |u1 + a d1|^2 with u0 + a d0 >= 0, i.e. the
   // first positive root of A a^2 + 2 B a + C.

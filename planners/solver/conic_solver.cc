@@ -969,7 +969,9 @@ ConicSolution ConicSolver::Solve() {
     rz_c = (1 - sigma) * rz;
     I.Direction(o, o.refinement_steps, x1, z1, rx_c, rz_c, (1 - sigma) * rtau, ds, dkappa, &dx, &dsv, &dz, &dtau,
                 &dkap);
-    const double alpha = std::min(1.0, o.step_fraction * I.MaxStep(dsv, dz, dtau, dkap, 1e300));
+    // Steps beyond 1 / step_fraction end at 1 anyway: that cap lets most
+    // cones skip the root of their boundary crossing.
+    const double alpha = std::min(1.0, o.step_fraction * I.MaxStep(dsv, dz, dtau, dkap, 1.0 / o.step_fraction));
     if (!(alpha > 0) || !dx.allFinite() || !std::isfinite(dtau)) {
       sum.status = ConicStatus::kNumericalError;
       sum.message = "no progress possible (zero or non-finite step)";
