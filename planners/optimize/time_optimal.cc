@@ -209,6 +209,12 @@ Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, dou
   return r;
 }
 
+solver::ConicOptions TimeOptimalSolverOptions() {
+  solver::ConicOptions o;
+  o.eps_abs = o.eps_rel = 1e-7;
+  return o;
+}
+
 absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
                                                const TimeOptimalOptions& o) {
   ALOFT_RETURN_IF_ERROR(curve.Validate());

@@ -25,6 +25,15 @@
 
 namespace aloft {
 
+// The conic solver's options for the re-timing: its defaults with
+// feasibility and gap tolerances of 1e-7 instead of 1e-8. The trajectory
+// verifier's relative tolerance is 1e-6. On the bench's 20 curves the worst
+// excess over the limits anywhere on the trajectory is 3.4e-7 with 1e-8
+// and none with 1e-7 (the iterate stops further inside), with the same
+// durations to six digits; K = 30 takes 19.5 iterations instead of 20.7
+// (docs/benchmarks.md).
+solver::ConicOptions TimeOptimalSolverOptions();
+
 struct TimeOptimalOptions {
   enum class LimitKind {
     kPerAxis,  // |v_x|, |v_y|, |v_z| <= max_speed (as the thesis writes them)
@@ -47,7 +56,7 @@ struct TimeOptimalOptions {
   Vec3 goal_velocity_mps = Vec3::Zero();
   Vec3 start_acceleration_mps2 = Vec3::Zero();
   Vec3 goal_acceleration_mps2 = Vec3::Zero();
-  solver::ConicOptions solver;
+  solver::ConicOptions solver = TimeOptimalSolverOptions();
 };
 
 // One grid cell of the profile.
