@@ -76,6 +76,7 @@ struct ConicSolver::Impl {
   SparseMatrix P, A, At;  // scaled; At = A^T kept for the KKT columns
   Vec q, b;
   Vec D, E;               // column and row scaling
+  Vec D_inv, E_inv;       // and their inverses
   double c = 1.0;         // cost scaling
   int n = 0, m = 0, degree = 0;
   std::vector<int> cone_start;
@@ -239,6 +240,8 @@ void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
     q *= c;
   }
   At = A.transpose();
+  D_inv = D.cwiseInverse();
+  E_inv = E.cwiseInverse();
 }
 
 absl::Status ConicSolver::Impl::BuildKkt() {
@@ -836,33 +839,60 @@ ConicSolution ConicSolver::Solve() {
     px.noalias() = I.P.selfadjointView<Eigen::Upper>() * I.x;
     ax.noalias() = I.A * I.x;
     atz.noalias() = I.At * I.z;
-    rx = px + atz + I.q * I.tau;
-    rz = ax + I.s - I.b * I.tau;
     // Unscaled, normalized iterate for the termination tests. With
     // P_s = c D P D, q_s = c D q, A_s = E A D, b_s = E b and x = D x_s,
     // s = s_s / E, z = E z_s / c, the unscaled residuals and products are
     // the scaled ones unscaled: A x + s - b = E^-1 r_z / tau and
     // P x + A^T z + q = D^-1 r_x / (c tau), with no products of their own.
+    // One pass over the rows and one over the columns compute the
+    // residuals, the unscaled iterate and the norms and products below.
     const double inv_tau = 1.0 / I.tau, inv_ctau = inv_tau / I.c;
     Vec& xb = out.x;
     Vec& sb = out.s;
     Vec& zb = out.z;
-    xb = I.D.cwiseProduct(I.x) * inv_tau;
-    sb = I.s.cwiseQuotient(I.E) * inv_tau;
-    zb = I.E.cwiseProduct(I.z) * inv_ctau;
-    const double x_px = I.x.dot(px);
+    xb.resize(n);
+    sb.resize(m);
+    zb.resize(m);
+    double primal_res = 0, ax_norm = 0, sb_norm = 0, bz = 0, sz = 0, b0_zb = 0, complementarity = 0;
+    for (int i = 0; i < m; ++i) {
+      const double r = ax[i] + I.s[i] - I.b[i] * I.tau;
+      rz[i] = r;
+      const double inv_e = I.E_inv[i];
+      sb[i] = I.s[i] * inv_e * inv_tau;
+      zb[i] = I.E[i] * I.z[i] * inv_ctau;
+      primal_res = std::max(primal_res, std::abs(r) * inv_e);
+      ax_norm = std::max(ax_norm, std::abs(ax[i]) * inv_e);
+      sb_norm = std::max(sb_norm, std::abs(sb[i]));
+      bz += I.b[i] * I.z[i];
+      sz += I.s[i] * I.z[i];
+      b0_zb += b0[i] * zb[i];
+      complementarity += sb[i] * zb[i];
+    }
+    double dual_res = 0, px_norm = 0, atz_norm = 0, x_px = 0, qx = 0, q0_xb = 0;
+    for (int j = 0; j < n; ++j) {
+      const double r = px[j] + atz[j] + I.q[j] * I.tau;
+      rx[j] = r;
+      xb[j] = I.D[j] * I.x[j] * inv_tau;
+      const double inv_d = I.D_inv[j];
+      dual_res = std::max(dual_res, std::abs(r) * inv_d);
+      px_norm = std::max(px_norm, std::abs(px[j]) * inv_d);
+      atz_norm = std::max(atz_norm, std::abs(atz[j]) * inv_d);
+      x_px += I.x[j] * px[j];
+      qx += I.q[j] * I.x[j];
+      q0_xb += q0[j] * xb[j];
+    }
+    ax_norm *= inv_tau;
+    px_norm *= inv_ctau;
+    atz_norm *= inv_ctau;
+    complementarity = std::abs(complementarity);
     const double xpx = x_px * inv_ctau * inv_tau;
-    sum.primal_objective = 0.5 * xpx + I.q.dot(I.x) * inv_ctau;
-    sum.dual_objective = -0.5 * xpx - I.b.dot(I.z) * inv_ctau;
-    sum.primal_residual = rz.cwiseQuotient(I.E).lpNorm<Eigen::Infinity>() * inv_tau;
-    sum.dual_residual = rx.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
-    const double ax_norm = ax.cwiseQuotient(I.E).lpNorm<Eigen::Infinity>() * inv_tau;
-    const double px_norm = px.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
-    const double atz_norm = atz.cwiseQuotient(I.D).lpNorm<Eigen::Infinity>() * inv_ctau;
+    sum.primal_objective = 0.5 * xpx + qx * inv_ctau;
+    sum.dual_objective = -0.5 * xpx - bz * inv_ctau;
+    sum.primal_residual = primal_res * inv_tau;
+    sum.dual_residual = dual_res * inv_ctau;
     sum.gap = std::abs(sum.primal_objective - sum.dual_objective);
     sum.iterations = iter;
 
-    const double sb_norm = InfNorm(sb);
     const bool primal_ok = sum.primal_residual <= o.eps_abs + o.eps_rel * std::max({b_norm, ax_norm, sb_norm});
     const bool dual_ok = sum.dual_residual <= o.eps_abs + o.eps_rel * std::max({q_norm, px_norm, atz_norm});
     // The objective gap equals s'z + x'r_dual - z'r_primal: with large x or
@@ -871,7 +901,6 @@ ConicSolution ConicSolver::Solve() {
     // complementarity s'z within the tolerance also counts, once both
     // residuals are within theirs.
     const double scale_obj = std::min(std::abs(sum.primal_objective), std::abs(sum.dual_objective));
-    const double complementarity = std::abs(sb.dot(zb));
     const bool gap_ok = sum.gap <= o.eps_abs || sum.gap <= o.eps_rel * scale_obj ||
                         complementarity <= o.eps_abs || complementarity <= o.eps_rel * scale_obj;
     if (primal_ok && dual_ok && gap_ok) {
@@ -888,10 +917,12 @@ ConicSolution ConicSolver::Solve() {
     if (std::isfinite(merit) && merit < best.merit) {
       if (merit < 0.5 * best.merit) best.improved_at = iter;
       best.merit = merit;
-      best.x = xb;
-      best.s = sb;
-      best.z = zb;
       best.summary = sum;
+      if (merit <= 1.0) {  // the iterate is only ever answered with then
+        best.x = xb;
+        best.s = sb;
+        best.z = zb;
+      }
     }
     // Stagnation: no halving of the merit for a while, and the best is
     // already good to reduced accuracy.
@@ -901,9 +932,10 @@ ConicSolution ConicSolver::Solve() {
       break;
     }
     // Certificates (scale-free tests: the normalization by tau > 0 drops
-    // out).
-    const double btz = b0.dot(zb);
-    if (btz < 0) {
+    // out). |A^T z| and |P x| of the normalized iterate are at hand
+    // (atz_norm, px_norm): only a candidate gets the exact check.
+    const double btz = b0_zb;
+    if (btz < 0 && atz_norm <= 10 * o.eps_infeasible * -btz) {
       const Vec zn = zb / -btz;
       if (InfNorm(I.original.A.transpose() * zn) <= o.eps_infeasible) {
         sum.status = ConicStatus::kPrimalInfeasible;
@@ -913,8 +945,8 @@ ConicSolution ConicSolver::Solve() {
         break;
       }
     }
-    const double qtx = q0.dot(xb);
-    if (qtx < 0) {
+    const double qtx = q0_xb;
+    if (qtx < 0 && px_norm <= 10 * o.eps_infeasible * -qtx) {
       const Vec xn = xb / -qtx, sn = sb / -qtx;
       if (InfNorm(SymMul(I.original.P, xn)) <= o.eps_infeasible &&
           InfNorm(I.original.A * xn + sn) <= o.eps_infeasible) {
@@ -935,8 +967,8 @@ ConicSolution ConicSolver::Solve() {
       break;
     }
 
-    const double rtau = I.q.dot(I.x) + I.b.dot(I.z) + I.kappa + x_px / I.tau;
-    const double mu = (I.s.dot(I.z) + I.tau * I.kappa) / (I.degree + 1);
+    const double rtau = qx + bz + I.kappa + x_px / I.tau;
+    const double mu = (sz + I.tau * I.kappa) / (I.degree + 1);
     I.refine_floor = o.refinement_mu_fraction * mu;
 
     // Scaling and factorization.
