@@ -364,40 +364,42 @@ absl::Status ConicSolver::Impl::BuildKkt() {
 std::vector<int> ConicSolver::Impl::KktOrder() const {
   constexpr int kMaxLeafNeighbours = 32;
   const int dim = kkt_dim;
-  // Neighbours of cone row r outside its cone block: its variables, and
-  // the expansion rows of its cone.
-  std::vector<int> neighbours;
-  const auto row_neighbours = [&](std::size_t k, int r, std::vector<int>* out) {
-    for (SparseMatrix::InnerIterator e(At, r); e; ++e) out->push_back(static_cast<int>(e.row()));
-    if (expansion[k] >= 0) {
-      out->push_back(n + m + 2 * expansion[k]);
-      out->push_back(n + m + 2 * expansion[k] + 1);
-    }
-  };
-  // Leaves: (first row, rows) in KKT indices, with their neighbours.
-  struct Leaf {
-    int first = 0, rows = 0;
-    std::vector<int> neighbours;
-  };
-  std::vector<Leaf> leaves;
+  // Leaves: first KKT row and row count, with their neighbours outside
+  // their own block (the variables of their rows, and the expansion rows of
+  // an expanded cone), sorted and unique, in one flat array.
+  std::vector<int> leaf_first, leaf_rows, leaf_ptr = {0}, neighbours;
   std::vector<char> is_leaf(static_cast<std::size_t>(dim), 0);
   for (std::size_t k = 0; k < original.cones.size(); ++k) {
     const Cone& cone = original.cones[k];
     if (cone.type == ConeType::kZero) continue;
     const int r0 = cone_start[k];
     const bool block = cone.type == ConeType::kSecondOrder && expansion[k] < 0;
-    for (int a = 0; a < cone.dim; a += block ? cone.dim : 1) {
-      Leaf leaf{n + r0 + a, block ? cone.dim : 1, {}};
-      for (int r = 0; r < leaf.rows; ++r) row_neighbours(k, r0 + a + r, &leaf.neighbours);
-      std::sort(leaf.neighbours.begin(), leaf.neighbours.end());
-      leaf.neighbours.erase(std::unique(leaf.neighbours.begin(), leaf.neighbours.end()), leaf.neighbours.end());
-      if (static_cast<int>(leaf.neighbours.size()) > kMaxLeafNeighbours) continue;
-      for (int r = 0; r < leaf.rows; ++r) is_leaf[static_cast<std::size_t>(leaf.first + r)] = 1;
-      leaves.push_back(std::move(leaf));
+    const int rows = block ? cone.dim : 1;
+    for (int a = 0; a < cone.dim; a += rows) {
+      const std::size_t begin = neighbours.size();
+      for (int r = r0 + a; r < r0 + a + rows; ++r) {
+        for (SparseMatrix::InnerIterator e(At, r); e; ++e) neighbours.push_back(static_cast<int>(e.row()));
+      }
+      if (expansion[k] >= 0) {
+        neighbours.push_back(n + m + 2 * expansion[k]);
+        neighbours.push_back(n + m + 2 * expansion[k] + 1);
+      }
+      const auto first = neighbours.begin() + static_cast<std::ptrdiff_t>(begin);
+      std::sort(first, neighbours.end());
+      neighbours.erase(std::unique(first, neighbours.end()), neighbours.end());
+      if (static_cast<int>(neighbours.size() - begin) > kMaxLeafNeighbours) {
+        neighbours.resize(begin);
+        continue;
+      }
+      for (int r = 0; r < rows; ++r) is_leaf[static_cast<std::size_t>(n + r0 + a + r)] = 1;
+      leaf_first.push_back(n + r0 + a);
+      leaf_rows.push_back(rows);
+      leaf_ptr.push_back(static_cast<int>(neighbours.size()));
     }
   }
-  // The remaining nodes, numbered compactly, and their pattern: the KKT's
-  // own entries between them plus each leaf's clique.
+  // The remaining nodes, numbered compactly, and the upper triangle of
+  // their pattern: the KKT's own entries between them plus each leaf's
+  // clique (AMD symmetrizes it).
   std::vector<int> compact(static_cast<std::size_t>(dim), -1), node;
   for (int j = 0; j < dim; ++j) {
     if (!is_leaf[static_cast<std::size_t>(j)]) {
@@ -406,6 +408,7 @@ std::vector<int> ConicSolver::Impl::KktOrder() const {
     }
   }
   std::vector<Eigen::Triplet<double, int>> pattern;
+  pattern.reserve(kkt.nonZeros() + 3 * neighbours.size());
   for (int j = 0; j < dim; ++j) {
     const int cj = compact[static_cast<std::size_t>(j)];
     if (cj < 0) continue;
@@ -414,25 +417,25 @@ std::vector<int> ConicSolver::Impl::KktOrder() const {
       if (ci >= 0) pattern.emplace_back(ci, cj, 1.0);
     }
   }
-  for (const Leaf& leaf : leaves) {
-    for (const int u : leaf.neighbours) {
-      for (const int w : leaf.neighbours) {
-        const int ca = compact[static_cast<std::size_t>(u)], cb = compact[static_cast<std::size_t>(w)];
-        if (ca <= cb) pattern.emplace_back(ca, cb, 1.0);
+  for (std::size_t l = 0; l + 1 < leaf_ptr.size(); ++l) {
+    for (int u = leaf_ptr[l]; u < leaf_ptr[l + 1]; ++u) {
+      for (int w = u; w < leaf_ptr[l + 1]; ++w) {
+        // Sorted neighbours keep the compact indices ascending: (u, w) is upper.
+        pattern.emplace_back(compact[static_cast<std::size_t>(neighbours[u])],
+                             compact[static_cast<std::size_t>(neighbours[w])], 1.0);
       }
     }
   }
   const int kept = static_cast<int>(node.size());
   SparseMatrix reduced(kept, kept);
   reduced.setFromTriplets(pattern.begin(), pattern.end());
-  const SparseMatrix full = reduced.selfadjointView<Eigen::Upper>();
   Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_inv;
   Eigen::AMDOrdering<int> amd;
-  amd(full, p_inv);
+  amd(reduced, p_inv);
   std::vector<int> order;
   order.reserve(static_cast<std::size_t>(dim));
-  for (const Leaf& leaf : leaves) {
-    for (int r = 0; r < leaf.rows; ++r) order.push_back(leaf.first + r);
+  for (std::size_t l = 0; l < leaf_first.size(); ++l) {
+    for (int r = 0; r < leaf_rows[l]; ++r) order.push_back(leaf_first[l] + r);
   }
   for (int k = 0; k < kept; ++k) order.push_back(node[static_cast<std::size_t>(p_inv.indices()[k])]);
   return order;

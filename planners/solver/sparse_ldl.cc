@@ -23,11 +23,11 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper, const std::vector<int
       new_index_[i] = k;
     }
   } else {
-    // Fill-reducing order on the pattern of the full symmetric matrix.
-    SparseMatrix full = upper.selfadjointView<Eigen::Upper>();
+    // Fill-reducing order on the pattern of the full symmetric matrix
+    // (AMD symmetrizes the upper triangle itself).
     Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p_inv;
     Eigen::AMDOrdering<int> amd;
-    amd(full, p_inv);
+    amd(upper, p_inv);
     const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> p = p_inv.inverse();
     new_index_.assign(p.indices().data(), p.indices().data() + n_);
   }
