@@ -252,7 +252,10 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     v.c = pb.AddVariables(K + 1);
     v.d = pb.AddVariables(K);
   }
-  std::vector<std::vector<Affine>> mid_accel;  // representative acceleration per cell, in order
+  // Representative acceleration per cell, in order (for the bounds on its
+  // changes, eq. 6.45-6.50, when there are any).
+  const bool lambda_bounded = std::isfinite(o.lambda_a_mps2);
+  std::vector<std::vector<Affine>> mid_accel;
   for (int i = 0; i < m; ++i) {
     const PieceVars& v = vars[i];
     CellBounder bounder(pieces[i]);
@@ -260,8 +263,8 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     std::vector<double> speed2(static_cast<std::size_t>(K + 1), 0.0);
     for (int k = 0; k < K; ++k) {
       pb.AddLinearCost(v.d + k, 2 * ds);                                                       // eq. 6.37
-      pb.AddRotatedCone({Affine::Variable(v.d + k), Affine::Variable(v.c + k).Add(v.c + k + 1, 1),
-                         Affine::Constant(std::sqrt(2.0))});                                    // eq. 6.34
+      pb.AddRotatedCone(solver::Exprs(Affine::Variable(v.d + k), Affine::Variable(v.c + k).Add(v.c + k + 1, 1),
+                                      Affine::Constant(std::sqrt(2.0))));                      // eq. 6.34
       // Acceleration (eq. 6.45) and speed (eq. 6.42) certified over the
       // whole cell (see CellBounds): both ends of the cell within the
       // tightened limit, |a_k| <= u_k.
@@ -281,7 +284,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
           Affine head = Affine::Constant(amax);
           if (cell.alpha_norm > 0) head.Add(u, -cell.alpha_norm / 8);
           if (cell.beta_norm > 0) head.Add(v.b + k, -cell.beta_norm / 8);
-          pb.AddSecondOrderCone({head, acc[0], acc[1], acc[2]});
+          pb.AddSecondOrderCone(solver::Exprs(std::move(head), std::move(acc[0]), std::move(acc[1]), std::move(acc[2])));
         } else {
           for (int axis = 0; axis < 3; ++axis) {
             Affine slack;
@@ -295,7 +298,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       const double cell_speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();
       speed2[k] = std::max(speed2[k], cell_speed2);
       speed2[k + 1] = std::max(speed2[k + 1], cell_speed2);
-      mid_accel.push_back(MidAcceleration(Sample(pieces[i], s0 + 0.5 * ds), v, k, ds));
+      if (lambda_bounded) mid_accel.push_back(MidAcceleration(Sample(pieces[i], s0 + 0.5 * ds), v, k, ds));
     }
     // b at both ends of each cell (b is linear in between) within the
     // speed bound of the cells either side: one row per grid point.
@@ -311,8 +314,8 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
         pb.AddEquality(Affine::Variable(v.c + k).Plus(-std::sqrt(fixed_b)));
         continue;
       }
-      pb.AddSecondOrderCone({Affine::Variable(v.b + k).Plus(1), Affine::Variable(v.b + k).Plus(-1),
-                             Affine::Variable(v.c + k, 2)});                                    // eq. 6.36
+      pb.AddSecondOrderCone(solver::Exprs(Affine::Variable(v.b + k).Plus(1), Affine::Variable(v.b + k).Plus(-1),
+                                          Affine::Variable(v.c + k, 2)));                      // eq. 6.36
     }
     if (i + 1 < m) {
       // Velocity continuity across pieces (eq. 6.44) for f_i(s) = p_i(T_i s).
@@ -321,7 +324,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     }
   }
   // Acceleration changes between consecutive cells and at the ends (eq. 6.45-6.50).
-  if (std::isfinite(o.lambda_a_mps2)) {
+  if (lambda_bounded) {
     const double lam = o.lambda_a_mps2;
     const auto bound = [&](const Affine& e) {
       pb.AddLessEqual(e + Affine::Constant(-lam));
@@ -345,7 +348,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     for (const auto& v : vars) {
       for (int k = 0; k < K; ++k) cone.push_back(AddA(Affine(), v, k, ds, 1.0));
     }
-    pb.AddRotatedCone(cone);
+    pb.AddRotatedCone(std::move(cone));
   }
 
   ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem problem, pb.Build());

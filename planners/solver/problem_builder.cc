@@ -45,25 +45,17 @@ void ProblemBuilder::AddQuadraticCost(int i, int j, double value) {
 
 void ProblemBuilder::AddLinearCost(int i, double value) { linear_.emplace_back(i, value); }
 
-int ProblemBuilder::AddEquality(const Affine& e) {
-  constraints_.push_back({Kind::kEquality, {e}});
+// The expressions are taken by value and moved in: a temporary costs no
+// copy (programs add thousands of them).
+int ProblemBuilder::Add(Kind kind, std::vector<Affine> rows) {
+  constraints_.push_back({kind, std::move(rows)});
   return static_cast<int>(constraints_.size()) - 1;
 }
 
-int ProblemBuilder::AddLessEqual(const Affine& e) {
-  constraints_.push_back({Kind::kLessEqual, {e}});
-  return static_cast<int>(constraints_.size()) - 1;
-}
-
-int ProblemBuilder::AddSecondOrderCone(const std::vector<Affine>& e) {
-  constraints_.push_back({Kind::kSoc, e});
-  return static_cast<int>(constraints_.size()) - 1;
-}
-
-int ProblemBuilder::AddRotatedCone(const std::vector<Affine>& e) {
-  constraints_.push_back({Kind::kRotated, e});
-  return static_cast<int>(constraints_.size()) - 1;
-}
+int ProblemBuilder::AddEquality(Affine e) { return Add(Kind::kEquality, Exprs(std::move(e))); }
+int ProblemBuilder::AddLessEqual(Affine e) { return Add(Kind::kLessEqual, Exprs(std::move(e))); }
+int ProblemBuilder::AddSecondOrderCone(std::vector<Affine> e) { return Add(Kind::kSoc, std::move(e)); }
+int ProblemBuilder::AddRotatedCone(std::vector<Affine> e) { return Add(Kind::kRotated, std::move(e)); }
 
 // Equalities first (one zero cone), then inequalities (one orthant), then
 // each cone in order.
@@ -127,19 +119,20 @@ absl::StatusOr<ConicProblem> ProblemBuilder::Build() const {
       return absl::InvalidArgumentError(absl::StrFormat("constraint %d: cone needs more expressions", c));
     }
     // s = e (cone rows) as -a x + s = const; e <= 0 as s = -e >= 0.
-    std::vector<Affine> rows = con.rows;
+    const double sign = con.kind == Kind::kLessEqual ? 1.0 : -1.0;
+    const auto emit = [&](std::size_t k, const Affine& e) {
+      const int row = place[c].row + static_cast<int>(k);
+      for (const auto& t : e.terms) a.emplace_back(row, t.var, sign * t.coeff);
+      problem.b[row] = -sign * e.constant;
+    };
+    std::size_t first = 0;
     if (con.kind == Kind::kRotated) {
       // (u, v, w) in Q_r  <=>  ((u+v)/sqrt2, (u-v)/sqrt2, w) in Q.
-      const Affine u = rows[0], v = rows[1];
-      rows[0] = (u + v) * r;
-      rows[1] = (u - v) * r;
+      emit(0, (con.rows[0] + con.rows[1]) * r);
+      emit(1, (con.rows[0] - con.rows[1]) * r);
+      first = 2;
     }
-    const double sign = con.kind == Kind::kLessEqual ? 1.0 : -1.0;
-    for (std::size_t k = 0; k < rows.size(); ++k) {
-      const int row = place[c].row + static_cast<int>(k);
-      for (const auto& t : rows[k].terms) a.emplace_back(row, t.var, sign * t.coeff);
-      problem.b[row] = -sign * rows[k].constant;
-    }
+    for (std::size_t k = first; k < con.rows.size(); ++k) emit(k, con.rows[k]);
   }
   problem.A.resize(m, n);
   problem.A.setFromTriplets(a.begin(), a.end());

@@ -39,6 +39,15 @@ struct Affine {
   double Evaluate(const Eigen::VectorXd& x) const;
 };
 
+// A list of expressions, each moved in (a braced list would copy them).
+template <typename... E>
+std::vector<Affine> Exprs(E&&... e) {
+  std::vector<Affine> out;
+  out.reserve(sizeof...(e));
+  (out.push_back(std::forward<E>(e)), ...);
+  return out;
+}
+
 class ProblemBuilder {
  public:
   // Returns the index of the first new variable.
@@ -51,14 +60,16 @@ class ProblemBuilder {
   void AddQuadraticCost(int i, int j, double value);
   void AddLinearCost(int i, double value);
 
-  // Constraint handles index the constraints in the order added.
-  int AddEquality(const Affine& e);        // e == 0
-  int AddLessEqual(const Affine& e);       // e <= 0
+  // Constraint handles index the constraints in the order added. The
+  // expressions are moved in when passed as temporaries (Exprs below builds
+  // a list of them without copies).
+  int AddEquality(Affine e);        // e == 0
+  int AddLessEqual(Affine e);       // e <= 0
   int AddGreaterEqual(const Affine& e) { return AddLessEqual(-e); }
   // ||(e[1], ..., e[k])|| <= e[0]   (k >= 0)
-  int AddSecondOrderCone(const std::vector<Affine>& e);
+  int AddSecondOrderCone(std::vector<Affine> e);
   // 2 e[0] e[1] >= ||(e[2], ..., e[k])||^2, e[0] >= 0, e[1] >= 0   (k >= 1)
-  int AddRotatedCone(const std::vector<Affine>& e);
+  int AddRotatedCone(std::vector<Affine> e);
 
   // INVALID_ARGUMENT for unknown variables, non-finite numbers or cones
   // with too few expressions.
@@ -82,6 +93,7 @@ class ProblemBuilder {
     int dim = 0;
   };
   std::vector<Placement> Placements() const;
+  int Add(Kind kind, std::vector<Affine> rows);
 
   int num_variables_ = 0;
   std::vector<Eigen::Triplet<double, int>> quadratic_;
