@@ -29,9 +29,16 @@ constexpr double kProportionalRegularization = 4.93e-32;
 // Iterations without halving the distance to "solved" before a stagnating
 // solve that is already accurate to the reduced tolerances ends.
 constexpr int kStagnationIterations = 8;
-// Bounds of the accumulated Ruiz scaling of each row and column.
+// Bounds of the accumulated Ruiz scaling of each row and column. Rows of
+// tiny coefficients are nearly vacuous constraints (the time-optimal
+// SOCP's speed rows where the curve is at rest: |f'|^2 ~ 1e-8); scaling
+// them up by as much as 1e4 put their right-hand sides at ~1e4 and cost
+// the starting point. Capped at 3e2: the re-timing at K = 30 and 100 takes
+// 1.8 fewer iterations (19.5 -> 17.7, 21.3 -> 19.5), the random sweep
+// 9.64 -> 9.62 with 2 reduced-accuracy endings instead of 3, and the curve
+// programs are unchanged (docs/benchmarks.md).
 constexpr double kMinScaling = 1e-4;
-constexpr double kMaxScaling = 1e4;
+constexpr double kMaxScaling = 3e2;
 // Second-order cones above this dimension enter the KKT matrix through the
 // sparse expansion of W^2 (two extra rows) instead of a dense block.
 constexpr int kDenseSocMaxDim = 16;
