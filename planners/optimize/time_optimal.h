@@ -28,10 +28,9 @@ namespace aloft {
 // The conic solver's options for the re-timing: its defaults with
 // feasibility and gap tolerances of 1e-7 instead of 1e-8. The trajectory
 // verifier's relative tolerance is 1e-6. On the bench's 20 curves the worst
-// excess over the limits anywhere on the trajectory is 3.4e-7 with 1e-8
-// and none with 1e-7 (the iterate stops further inside), with the same
-// durations to six digits; K = 30 takes 19.5 iterations instead of 20.7
-// (docs/benchmarks.md).
+// excess over the limits anywhere on the trajectory is 3.5e-7 with 1e-8
+// and 2.7e-7 with 1e-7, with the same durations to six digits; K = 30
+// takes 17.7 iterations instead of 19.5 (docs/benchmarks.md).
 solver::ConicOptions TimeOptimalSolverOptions();
 
 struct TimeOptimalOptions {
