@@ -1,6 +1,7 @@
 #include "planners/optimize/time_optimal.h"
 
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -63,6 +64,38 @@ struct CellBounds {
   Vec3 speed2_axis = Vec3::Zero();
   double speed2_norm = 0.0;
 };
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Largest share of a_max the cell tightening may spend on a constant bound
+// of |a_k| instead of a variable. On the bench's curves at K = 30, 1e-2
+// leaves the variable in ~20 % of the cells (near rest ends, where the
+// tangent vanishes and the bound grows), lengthens the optimum by 0.03 %
+// and takes 12 % off the solve (docs/benchmarks.md); 1e-3 leaves it in
+// 80-95 % of them.
+constexpr double kFixedTightening = 1e-2;
+
+// An upper bound on |a_k| that every feasible point of the program obeys:
+// at each end of the cell A = g_a a_k + g_b b_k is within a_max (as a
+// norm, or per axis), so |g_a| |a_k| <= a_max + |g_b| b_k, with b_k <=
+// b_max from the cell's speed bound. Infinite where the tangent vanishes.
+// The bound holds with the constant tightening too, since that program's
+// cells are only tighter.
+double SddotBound(const CellBounds& c, bool norm, double amax, double b_max) {
+  double bound = kInf;
+  for (int end = 0; end < 2; ++end) {
+    if (norm) {
+      const double ga = c.a_ends.col(end).norm();
+      if (ga > 0) bound = std::min(bound, (amax + c.b_ends.col(end).norm() * b_max) / ga);
+    } else {
+      for (int axis = 0; axis < 3; ++axis) {
+        const double ga = std::abs(c.a_ends(axis, end));
+        if (ga > 0) bound = std::min(bound, (amax + std::abs(c.b_ends(axis, end)) * b_max) / ga);
+      }
+    }
+  }
+  return bound;
+}
 
 // CellBounds of every cell of one piece. The piece's derivative
 // polynomials, the monomial-to-Bernstein matrices and the work space are
@@ -270,9 +303,20 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       // tightened limit, |a_k| <= u_k.
       const double s0 = k * ds;
       const CellBounds cell = bounder.Of(s0, ds);
-      const int u = pb.AddVariable();
-      pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, 1.0));
-      pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, -1.0));
+      const double cell_speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();
+      // |a_k| enters the tightening through a variable u_k >= |a_k|, or,
+      // where an a-priori bound U >= |a_k| (SddotBound) keeps alpha U / 8
+      // within kFixedTightening of a_max, as that constant: no variable and
+      // no rows for the cell.
+      const double a_bound = SddotBound(cell, norm, amax, cell_speed2 > 0 ? vmax * vmax / cell_speed2 : kInf);
+      const double alpha_max = norm ? cell.alpha_norm : cell.alpha_axis.maxCoeff();
+      const bool fixed = alpha_max * a_bound / 8 <= kFixedTightening * amax;
+      int u = -1;
+      if (!fixed) {
+        u = pb.AddVariable();
+        pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, 1.0));
+        pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, -1.0));
+      }
       for (int end = 0; end < 2; ++end) {
         std::vector<Affine> acc(3);
         for (int axis = 0; axis < 3; ++axis) {
@@ -282,20 +326,27 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
         if (norm) {
           // a_max - (alpha u + beta b_k) / 8 >= |A(end)|.
           Affine head = Affine::Constant(amax);
-          if (cell.alpha_norm > 0) head.Add(u, -cell.alpha_norm / 8);
+          if (fixed) {
+            head.Plus(-cell.alpha_norm * a_bound / 8);
+          } else if (cell.alpha_norm > 0) {
+            head.Add(u, -cell.alpha_norm / 8);
+          }
           if (cell.beta_norm > 0) head.Add(v.b + k, -cell.beta_norm / 8);
           pb.AddSecondOrderCone(solver::Exprs(std::move(head), std::move(acc[0]), std::move(acc[1]), std::move(acc[2])));
         } else {
           for (int axis = 0; axis < 3; ++axis) {
             Affine slack;
-            if (cell.alpha_axis[axis] > 0) slack.Add(u, cell.alpha_axis[axis] / 8);
+            if (fixed) {
+              slack.Plus(cell.alpha_axis[axis] * a_bound / 8);
+            } else if (cell.alpha_axis[axis] > 0) {
+              slack.Add(u, cell.alpha_axis[axis] / 8);
+            }
             if (cell.beta_axis[axis] > 0) slack.Add(v.b + k, cell.beta_axis[axis] / 8);
             pb.AddLessEqual(acc[axis] + slack + Affine::Constant(-amax));
             pb.AddLessEqual(-acc[axis] + slack + Affine::Constant(-amax));
           }
         }
       }
-      const double cell_speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();
       speed2[k] = std::max(speed2[k], cell_speed2);
       speed2[k + 1] = std::max(speed2[k + 1], cell_speed2);
       if (lambda_bounded) mid_accel.push_back(MidAcceleration(Sample(pieces[i], s0 + 0.5 * ds), v, k, ds));
