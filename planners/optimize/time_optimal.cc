@@ -300,7 +300,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
                                       Affine::Constant(std::sqrt(2.0))));                      // eq. 6.34
       // Acceleration (eq. 6.45) and speed (eq. 6.42) certified over the
       // whole cell (see CellBounds): both ends of the cell within the
-      // tightened limit, |a_k| <= u_k.
+      // tightened limit.
       const double s0 = k * ds;
       const CellBounds cell = bounder.Of(s0, ds);
       const double cell_speed2 = norm ? cell.speed2_norm : cell.speed2_axis.maxCoeff();

@@ -29,8 +29,9 @@ namespace aloft {
 // feasibility and gap tolerances of 1e-7 instead of 1e-8. The trajectory
 // verifier's relative tolerance is 1e-6. On the bench's 20 curves the worst
 // excess over the limits anywhere on the trajectory is 3.5e-7 with 1e-8
-// and 2.7e-7 with 1e-7, with the same durations to six digits; K = 30
-// takes 17.7 iterations instead of 19.0 (docs/benchmarks.md).
+// and 2.7e-7 with 1e-7 (3.3e-7 with the constant tightening of most
+// cells), with the same durations to six digits; K = 30 takes 17.7
+// iterations instead of 19.0 (docs/benchmarks.md).
 solver::ConicOptions TimeOptimalSolverOptions();
 
 struct TimeOptimalOptions {
