@@ -118,11 +118,12 @@ struct ConicSolver::Impl {
   void ComputeScalings();
   // lambda o lambda (the affine step's complementarity term).
   void LambdaSquared(Vec* out) const;
-  // The KKT right-hand side's cone rows: W (lambda \ ds) - dz (-dz on
-  // equality rows).
-  void ConeRhs(const Vec& ds, const Vec& dz, double* out) const;
-  // Ds = -W (lambda \ ds + W Dz) (0 on equality rows).
-  void SlackDirection(const Vec& ds, const Vec& Dz, Vec* Ds) const;
+  // The KKT right-hand side's cone rows, W (lambda \ ds) - dz (-dz on
+  // equality rows), and w_ds = W (lambda \ ds) (0 on equality rows) for
+  // the slack direction after the solve.
+  void ConeRhs(const Vec& ds, const Vec& dz, double* out, Vec* w_ds) const;
+  // Ds = -(w_ds + W^2 Dz) = -W (lambda \ ds + W Dz) (0 on equality rows).
+  void SlackDirection(const Vec& w_ds, const Vec& Dz, Vec* Ds) const;
   // ds += (W^-1 Dsa) o (W Dza) - shift e: Mehrotra's second-order term and
   // the centring shift.
   void AddCorrector(const Vec& dsa, const Vec& dza, double shift, Vec* ds) const;
@@ -144,9 +145,12 @@ struct ConicSolver::Impl {
   SparseLdl::RefineOptions Refinement(const ConicOptions& o, int max_rounds) const;
   // Both return a buffer of the Impl, overwritten by the next call.
   const Vec& SolveKkt(const Vec& rhs, const ConicOptions& o, int max_rounds) const;
+  // The direction's right-hand side, and W (lambda \ ds) for its
+  // FinishDirection (in rhs_w_ds).
   const Vec& DirectionRhs(const Vec& dx, const Vec& dz, const Vec& ds) const;
+  mutable Vec rhs_w_ds;
   mutable Vec kkt_rhs, kkt_sol;
-  void FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& ds, double dkappa,
+  void FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& w_ds, double dkappa,
                        Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau, double* Dkappa) const;
   void Direction(const ConicOptions& o, int refinement_rounds, const Vec& x1, const Vec& z1,
                  const Vec& dx, const Vec& dz, double dtau, const Vec& ds, double dkappa, Vec* Dx,
@@ -533,14 +537,15 @@ const Vec& ConicSolver::Impl::DirectionRhs(const Vec& dx, const Vec& dz, const V
   Vec& rhs = kkt_rhs;
   rhs.resize(kkt_dim);
   rhs.head(n) = -dx;
-  ConeRhs(ds, dz, rhs.data() + n);
+  ConeRhs(ds, dz, rhs.data() + n, &rhs_w_ds);
   rhs.tail(kkt_dim - n - m).setZero();
   return rhs;
 }
 
 // The Newton direction of the homogeneous embedding from the KKT solution
-// `sol` of DirectionRhs, given [x1; z1] = K^-1 [-q; b].
-void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& ds,
+// `sol` of DirectionRhs and the W (lambda \ ds) it computed (w_ds), given
+// [x1; z1] = K^-1 [-q; b].
+void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec& z1, double dtau, const Vec& w_ds,
                                         double dkappa, Vec* Dx, Vec* Ds, Vec* Dz, double* Dtau,
                                         double* Dkappa) const {
   const auto x2 = sol.head(n);
@@ -549,7 +554,7 @@ void ConicSolver::Impl::FinishDirection(const Vec& sol, const Vec& x1, const Vec
   *Dtau = num / tau_row_denom;
   *Dx = x2 + *Dtau * x1;
   *Dz = z2 + *Dtau * z1;
-  SlackDirection(ds, *Dz, Ds);
+  SlackDirection(w_ds, *Dz, Ds);
   *Dkappa = -(dkappa + kappa * *Dtau) / tau;
 }
 
@@ -573,7 +578,7 @@ void ConicSolver::Impl::Direction(const ConicOptions& o, int refinement_rounds, 
                                   const Vec& ds, double dkappa, Vec* Dx, Vec* Ds, Vec* Dz,
                                   double* Dtau, double* Dkappa) const {
   const Vec& sol = SolveKkt(DirectionRhs(dx, dz, ds), o, refinement_rounds);
-  FinishDirection(sol, x1, z1, dtau, ds, dkappa, Dx, Ds, Dz, Dtau, Dkappa);
+  FinishDirection(sol, x1, z1, dtau, rhs_w_ds, dkappa, Dx, Ds, Dz, Dtau, Dkappa);
 }
 
 double ConicSolver::Impl::MaxStep(const Vec& Ds, const Vec& Dz, double Dtau, double Dkappa,
@@ -630,41 +635,47 @@ void ConicSolver::Impl::LambdaSquared(Vec* out) const {
               [&](std::size_t, int r0, auto dim) { soc::JordanProduct(dim, l + r0, l + r0, o + r0); });
 }
 
-void ConicSolver::Impl::ConeRhs(const Vec& ds, const Vec& dz, double* out) const {
+void ConicSolver::Impl::ConeRhs(const Vec& ds, const Vec& dz, double* out, Vec* w_ds_out) const {
+  w_ds_out->resize(m);
+  double* wd = w_ds_out->data();
   const double* w = nt_w.data();
   const double* l = nt_lambda.data();
   double* t = work1.data();
   ForEachCone(
       [&](int r0, int dim) {
-        for (int i = r0; i < r0 + dim; ++i) out[i] = -dz[i];
+        for (int i = r0; i < r0 + dim; ++i) {
+          wd[i] = 0.0;
+          out[i] = -dz[i];
+        }
       },
       [&](int r0, int dim) {
-        for (int i = r0; i < r0 + dim; ++i) out[i] = w[i] * (ds[i] / l[i]) - dz[i];
+        for (int i = r0; i < r0 + dim; ++i) {
+          wd[i] = w[i] * (ds[i] / l[i]);
+          out[i] = wd[i] - dz[i];
+        }
       },
       [&](std::size_t k, int r0, auto dim) {
         soc::JordanDivide(dim, l + r0, ds.data() + r0, t + r0);
-        soc::MulW(dim, w + r0, nt_eta[k], t + r0, out + r0);
-        for (int i = r0; i < r0 + dim; ++i) out[i] -= dz[i];
+        soc::MulW(dim, w + r0, nt_eta[k], t + r0, wd + r0);
+        for (int i = r0; i < r0 + dim; ++i) out[i] = wd[i] - dz[i];
       });
 }
 
-void ConicSolver::Impl::SlackDirection(const Vec& ds, const Vec& Dz, Vec* Ds) const {
+void ConicSolver::Impl::SlackDirection(const Vec& w_ds_in, const Vec& Dz, Vec* Ds) const {
   Ds->resize(m);
   double* out = Ds->data();
+  const double* wd = w_ds_in.data();
   const double* w = nt_w.data();
-  const double* l = nt_lambda.data();
   double* t1 = work1.data();
   double* t2 = work2.data();
   ForEachCone([&](int r0, int dim) { std::fill(out + r0, out + r0 + dim, 0.0); },
               [&](int r0, int dim) {
-                for (int i = r0; i < r0 + dim; ++i) out[i] = -w[i] * (ds[i] / l[i] + w[i] * Dz[i]);
+                for (int i = r0; i < r0 + dim; ++i) out[i] = -(wd[i] + w[i] * w[i] * Dz[i]);
               },
               [&](std::size_t k, int r0, auto dim) {
-                soc::JordanDivide(dim, l + r0, ds.data() + r0, t1 + r0);
-                soc::MulW(dim, w + r0, nt_eta[k], Dz.data() + r0, t2 + r0);
-                for (int i = r0; i < r0 + dim; ++i) t1[i] += t2[i];
-                soc::MulW(dim, w + r0, nt_eta[k], t1 + r0, out + r0);
-                for (int i = r0; i < r0 + dim; ++i) out[i] = -out[i];
+                soc::MulW(dim, w + r0, nt_eta[k], Dz.data() + r0, t1 + r0);
+                soc::MulW(dim, w + r0, nt_eta[k], t1 + r0, t2 + r0);
+                for (int i = r0; i < r0 + dim; ++i) out[i] = -(wd[i] + t2[i]);
               });
 }
 
@@ -999,7 +1010,7 @@ ConicSolution ConicSolver::Solve() {
     z1 = sol1.segment(n, m);
     I.PrepareTauRow(px, x1, z1);
     double dtaua = 0, dkappaa = 0;
-    I.FinishDirection(sol_affine, x1, z1, rtau, ds, I.tau * I.kappa, &dxa, &dsa, &dza, &dtaua, &dkappaa);
+    I.FinishDirection(sol_affine, x1, z1, rtau, I.rhs_w_ds, I.tau * I.kappa, &dxa, &dsa, &dza, &dtaua, &dkappaa);
     const double alpha_aff = I.MaxStep(dsa, dza, dtaua, dkappaa, 1.0);
     const double sigma = std::pow(1.0 - alpha_aff, 3);
 
