@@ -112,9 +112,9 @@ class CellBounder {
     ga2_.resize(3, std::max<Eigen::Index>(ga_.cols() - 2, 1));
     gb2_.resize(3, std::max(n2 - 2, 1));
     v2_.resize(3, 2 * n1 - 1);
-    to_bernstein_a_ = ToBernstein(static_cast<int>(ga2_.cols()) - 1);
-    to_bernstein_b_ = ToBernstein(static_cast<int>(gb2_.cols()) - 1);
-    to_bernstein_v_ = ToBernstein(static_cast<int>(v2_.cols()) - 1);
+    to_bernstein_a_ = MonomialToBernsteinMatrix(static_cast<int>(ga2_.cols()) - 1);
+    to_bernstein_b_ = MonomialToBernsteinMatrix(static_cast<int>(gb2_.cols()) - 1);
+    to_bernstein_v_ = MonomialToBernsteinMatrix(static_cast<int>(v2_.cols()) - 1);
   }
 
   CellBounds Of(double s0, double ds) {
@@ -154,15 +154,6 @@ class CellBounder {
   }
 
  private:
-  // Row i of M maps monomial coefficients to Bernstein coefficient i of
-  // degree n: b_i = sum_{k <= i} C(i, k) / C(n, k) a_k.
-  static Eigen::MatrixXd ToBernstein(int n) {
-    Eigen::MatrixXd m = Eigen::MatrixXd::Zero(n + 1, n + 1);
-    for (int i = 0; i <= n; ++i) {
-      for (int k = 0; k <= i; ++k) m(i, k) = Binomial(i, k) / Binomial(n, k);
-    }
-    return m;
-  }
   // out(sigma) = scale q(alpha + beta sigma), coefficients lowest first: a
   // Taylor shift by alpha (repeated synthetic division), then the powers
   // of beta.

@@ -16,12 +16,21 @@ double Binomial(int n, int k) {
   return r;
 }
 
+Eigen::MatrixXd MonomialToBernsteinMatrix(int n) {
+  // b_i = sum_{k<=i} C(i,k)/C(n,k) a_k
+  Eigen::MatrixXd m = Eigen::MatrixXd::Zero(n + 1, n + 1);
+  for (int i = 0; i <= n; ++i) {
+    for (int k = 0; k <= i; ++k) m(i, k) = Binomial(i, k) / Binomial(n, k);
+  }
+  return m;
+}
+
 Eigen::MatrixXd MonomialToBernstein(const Eigen::MatrixXd& monomial) {
   const int n = static_cast<int>(monomial.cols()) - 1;
-  // b_i = sum_{k<=i} C(i,k)/C(n,k) a_k
+  const Eigen::MatrixXd m = MonomialToBernsteinMatrix(n);
   Eigen::MatrixXd b = Eigen::MatrixXd::Zero(monomial.rows(), n + 1);
   for (int i = 0; i <= n; ++i) {
-    for (int k = 0; k <= i; ++k) b.col(i) += Binomial(i, k) / Binomial(n, k) * monomial.col(k);
+    for (int k = 0; k <= i; ++k) b.col(i) += m(i, k) * monomial.col(k);
   }
   return b;
 }

@@ -22,6 +22,10 @@ double Binomial(int n, int k);
 // Control points (columns) of the curve sum_k a_k s^k, s in [0, 1].
 // `monomial` is dim x (n+1), lowest order first.
 Eigen::MatrixXd MonomialToBernstein(const Eigen::MatrixXd& monomial);
+// Its matrix for degree n: Bernstein coefficient i is sum_k M(i, k) a_k,
+// M(i, k) = C(i, k) / C(n, k) for k <= i (for callers converting many
+// polynomials of one degree).
+Eigen::MatrixXd MonomialToBernsteinMatrix(int n);
 // Inverse of MonomialToBernstein.
 Eigen::MatrixXd BernsteinToMonomial(const Eigen::MatrixXd& control_points);
 
