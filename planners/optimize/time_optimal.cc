@@ -179,6 +179,25 @@ class CellBounder {
   Eigen::MatrixXd f1_, f2_, ga_, ga2_, gb2_, v2_, a2_, b2_, v2b_;
 };
 
+// R = [r11 r12; 0 r22] with [g_a g_b] = Q R, Q orthonormal (3x2): for all
+// y, |g_a y_0 + g_b y_1| = |R y|. Gram-Schmidt on two columns; r11 = 0
+// where the tangent vanishes (then r12 = 0 and r22 = |g_b|).
+struct PlaneTriangle {
+  double r11 = 0.0, r12 = 0.0, r22 = 0.0;
+};
+PlaneTriangle Triangle(const Vec3& ga, const Vec3& gb) {
+  PlaneTriangle r;
+  r.r11 = ga.norm();
+  if (r.r11 == 0) {
+    r.r22 = gb.norm();
+    return r;
+  }
+  const Vec3 q1 = ga / r.r11;
+  r.r12 = q1.dot(gb);
+  r.r22 = (gb - r.r12 * q1).norm();
+  return r;
+}
+
 // f'(s) a_k + f''(s) b(s) per axis at the middle of cell k, where
 // b(s) = (b_k + b_k+1) / 2.
 std::vector<Affine> MidAcceleration(const CurveSample& f, const PieceVars& v, int k, double ds) {
@@ -309,13 +328,12 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
         pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, -1.0));
       }
       for (int end = 0; end < 2; ++end) {
-        std::vector<Affine> acc(3);
-        for (int axis = 0; axis < 3; ++axis) {
-          acc[axis] = AddA(acc[axis], v, k, ds, cell.a_ends(axis, end));
-          if (cell.b_ends(axis, end) != 0) acc[axis].Add(v.b + k, cell.b_ends(axis, end));
-        }
         if (norm) {
-          // a_max - (alpha u + beta b_k) / 8 >= |A(end)|.
+          // a_max - (alpha u + beta b_k) / 8 >= |A(end)|, with
+          // A(end) = g_a a_k + g_b b_k in the plane of g_a and g_b: its norm
+          // is that of R (a_k, b_k), R the 2x2 triangle of the QR
+          // factorization of [g_a g_b]. The same constraint, as a cone of
+          // dimension 3 instead of 4.
           Affine head = Affine::Constant(amax);
           if (fixed) {
             head.Plus(-cell.alpha_norm * a_bound / 8);
@@ -323,8 +341,23 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
             head.Add(u, -cell.alpha_norm / 8);
           }
           if (cell.beta_norm > 0) head.Add(v.b + k, -cell.beta_norm / 8);
-          pb.AddSecondOrderCone(solver::Exprs(std::move(head), std::move(acc[0]), std::move(acc[1]), std::move(acc[2])));
+          std::vector<Affine> cone = solver::Exprs(std::move(head));
+          const PlaneTriangle r = Triangle(cell.a_ends.col(end), cell.b_ends.col(end));
+          Affine first = AddA(Affine(), v, k, ds, r.r11);
+          if (r.r12 != 0) first.Add(v.b + k, r.r12);
+          if (!first.terms.empty()) cone.push_back(std::move(first));
+          if (r.r22 != 0) cone.push_back(Affine::Variable(v.b + k, r.r22));
+          if (cone.size() == 1) {  // no acceleration at this end: a_max - tightening >= 0
+            pb.AddLessEqual(-cone[0]);
+          } else {
+            pb.AddSecondOrderCone(std::move(cone));
+          }
         } else {
+          std::vector<Affine> acc(3);
+          for (int axis = 0; axis < 3; ++axis) {
+            acc[axis] = AddA(acc[axis], v, k, ds, cell.a_ends(axis, end));
+            if (cell.b_ends(axis, end) != 0) acc[axis].Add(v.b + k, cell.b_ends(axis, end));
+          }
           for (int axis = 0; axis < 3; ++axis) {
             Affine slack;
             if (fixed) {

@@ -59,21 +59,26 @@ TEST(ComposeWithQuadraticTest, MatchesDirectEvaluation) {
 }
 
 TEST(TimeOptimalTest, StraightLineRestToRestApproachesTheBangBangTime) {
-  // 10 m, 2 m/s, 1 m/s^2, per axis: L / v + v / a = 7 s.
-  double previous_error = 1e9;
-  for (int k : {10, 30, 80}) {
-    const auto r = OptimizeTime(StraightLine(10), Options(Kind::kPerAxis, 2, 1, k));
-    ASSERT_TRUE(r.ok()) << r.status();
-    ASSERT_TRUE(r->solved) << r->solver.BriefReport();
-    EXPECT_EQ(r->solver.status, solver::ConicStatus::kSolved) << r->solver.BriefReport();
-    const double error = std::abs(r->total_time_s - 7.0);
-    EXPECT_LT(error, 0.6 / k + 5e-3) << "K = " << k << ": " << r->total_time_s;
-    if (k == 10) previous_error = error;
-    if (k == 80) {
-      EXPECT_LE(error, previous_error + 1e-3);
+  // 10 m, 2 m/s, 1 m/s^2: L / v + v / a = 7 s, per axis and as norms (the
+  // line runs along x). With f'' = 0 the norm form's acceleration cones
+  // are of dimension 2 (|f'| |a_k| <= a_max).
+  for (const Kind kind : {Kind::kPerAxis, Kind::kNorm}) {
+    SCOPED_TRACE(kind == Kind::kNorm ? "norm" : "axis");
+    double previous_error = 1e9;
+    for (int k : {10, 30, 80}) {
+      const auto r = OptimizeTime(StraightLine(10), Options(kind, 2, 1, k));
+      ASSERT_TRUE(r.ok()) << r.status();
+      ASSERT_TRUE(r->solved) << r->solver.BriefReport();
+      EXPECT_EQ(r->solver.status, solver::ConicStatus::kSolved) << r->solver.BriefReport();
+      const double error = std::abs(r->total_time_s - 7.0);
+      EXPECT_LT(error, 0.6 / k + 5e-3) << "K = " << k << ": " << r->total_time_s;
+      if (k == 10) previous_error = error;
+      if (k == 80) {
+        EXPECT_LE(error, previous_error + 1e-3);
+      }
+      EXPECT_NEAR(r->trajectory.Duration(), r->total_time_s, 1e-9);
+      EXPECT_LT((r->trajectory.Evaluate(r->total_time_s) - Vec3(10, 0, 0)).norm(), 1e-6);
     }
-    EXPECT_NEAR(r->trajectory.Duration(), r->total_time_s, 1e-9);
-    EXPECT_LT((r->trajectory.Evaluate(r->total_time_s) - Vec3(10, 0, 0)).norm(), 1e-6);
   }
 }
 
