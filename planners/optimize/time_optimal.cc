@@ -67,6 +67,14 @@ struct CellBounds {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
+// The program's limits are the user's tightened by this multiple of the
+// solver's tolerance: the solver ends with constraint residuals up to about
+// its tolerance relative to the problem's scale, and the margin keeps those
+// inside the user's limits (docs/benchmarks.md: the worst excess over 20
+// curves, K = 10-150, both limit kinds). It lengthens the optimum by about
+// half the margin.
+constexpr double kResidualMargin = 4.0;
+
 // Largest share of a_max the cell tightening may spend on a constant bound
 // of |a_k| instead of a variable. On the bench's curves at K = 30, 1e-2
 // leaves the variable in ~20 % of the cells (near rest ends, where the
@@ -254,7 +262,7 @@ Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, dou
 
 solver::ConicOptions TimeOptimalSolverOptions() {
   solver::ConicOptions o;
-  o.eps_abs = o.eps_rel = 1e-7;
+  o.eps_abs = o.eps_rel = 1e-6;
   return o;
 }
 
@@ -271,7 +279,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   int K = o.cells_per_piece;
   if (o.cell_ds > 0) K = static_cast<int>(std::ceil(1.0 / o.cell_ds));
   if (K < 1 || K > 10000) return absl::InvalidArgumentError(absl::StrFormat("cells per piece must be in [1, 10000], got %d", K));
-  const double vmax = o.limits.max_speed_mps, amax = o.limits.max_acceleration_mps2;
+  const double vmax = o.limits.max_speed_mps;
   const bool norm = o.limit_kind == TimeOptimalOptions::LimitKind::kNorm;
   for (const auto& [what, v] : {std::pair<const char*, Vec3>{"start", o.start_velocity_mps}, {"goal", o.goal_velocity_mps}}) {
     const double speed = norm ? v.norm() : v.cwiseAbs().maxCoeff();
@@ -280,6 +288,9 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
           "%s speed %.4f m/s exceeds the limit %.4f m/s", what, speed, vmax));
     }
   }
+  const double margin = kResidualMargin * std::max(o.solver.eps_abs, o.solver.eps_rel);
+  const double amax = o.limits.max_acceleration_mps2 * (1 - margin);
+  const double vmax2 = vmax * vmax * (1 - margin);
   const auto& pieces = curve.pieces();
   const int m = static_cast<int>(pieces.size());
   const double ds = 1.0 / K;
@@ -376,9 +387,12 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       if (lambda_bounded) mid_accel.push_back(MidAcceleration(Sample(pieces[i], s0 + 0.5 * ds), v, k, ds));
     }
     // b at both ends of each cell (b is linear in between) within the
-    // speed bound of the cells either side: one row per grid point.
+    // speed bound of the cells either side: one row per grid point. A b
+    // fixed by a boundary velocity keeps the user's limit (no residual to
+    // cover: the velocity is the caller's).
     for (int k = 0; k <= K; ++k) {
-      if (speed2[k] > 0) pb.AddLessEqual(Affine::Variable(v.b + k, speed2[k]).Plus(-vmax * vmax));
+      const bool fixed_end = (i == 0 && k == 0 && b_start >= 0) || (i == m - 1 && k == K && b_goal >= 0);
+      if (speed2[k] > 0) pb.AddLessEqual(Affine::Variable(v.b + k, speed2[k]).Plus(fixed_end ? -vmax * vmax : -vmax2));
     }
     for (int k = 0; k <= K; ++k) {
       // A boundary b fixed to beta makes c <= sqrt(beta) tight at the optimum;

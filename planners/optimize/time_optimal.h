@@ -26,12 +26,14 @@
 namespace aloft {
 
 // The conic solver's options for the re-timing: its defaults with
-// feasibility and gap tolerances of 1e-7 instead of 1e-8. The trajectory
-// verifier's relative tolerance is 1e-6. On the bench's 20 curves the worst
-// excess over the limits anywhere on the trajectory is 3.5e-7 with 1e-8
-// and 2.7e-7 with 1e-7 (3.3e-7 with the constant tightening of most
-// cells), with the same durations to six digits; K = 30 takes 17.7
-// iterations instead of 19.0 (docs/benchmarks.md).
+// feasibility and gap tolerances of 1e-6 (the trajectory verifier's relative
+// tolerance) instead of 1e-8. The program's limits are the caller's tightened
+// by 4x the tolerance, so that the solver's residuals stay inside them: over
+// 20 bench curves, K = 10-150, norm and per-axis limits, the trajectory
+// stays 7e-7 or more below the limits everywhere, and the durations are
+// 2e-6 (relative) above those of a 1e-7 solve (docs/benchmarks.md). With
+// 1e-7 and no margin the excess reached 6e-7 (K = 80) and 8 of 20 solves at
+// K = 150 ended at reduced accuracy.
 solver::ConicOptions TimeOptimalSolverOptions();
 
 struct TimeOptimalOptions {

@@ -96,13 +96,14 @@ TEST(TimeOptimalTest, LimitsHoldBetweenGridPointsAndJointsAreContinuous) {
           kind == Kind::kNorm ? rep.max_acceleration_mps2 : rep.max_abs_acceleration_mps2.maxCoeff();
       // The verifier's certified maxima over the whole trajectory, between
       // grid points included: the Bernstein constraints make the limits hold
-      // everywhere, to the solver's tolerance.
+      // everywhere, and the program's margin keeps the solver's residuals
+      // inside them.
       const double excess = std::max(speed / 2.0, accel / 2.0) - 1.0;
       RecordProperty("excess_K" + std::to_string(k), std::to_string(excess));
-      std::printf("%s K=%d: T=%.3f s, speed %.4f, accel %.4f, excess %.4f, C0 %.1e C1 %.1e C2 %.2f\n",
+      std::printf("%s K=%d: T=%.3f s, speed %.4f, accel %.4f, excess %.2e, C0 %.1e C1 %.1e C2 %.2f\n",
                   kind == Kind::kNorm ? "norm" : "axis", k, r->total_time_s, speed, accel, excess,
                   rep.continuity_error[0], rep.continuity_error[1], rep.continuity_error[2]);
-      EXPECT_LT(excess, 1e-5) << "K = " << k;
+      EXPECT_LE(excess, 0.0) << "K = " << k;
       // Finer grids are never slower beyond the discretization error.
       EXPECT_LE(r->total_time_s, previous * (1 + 1e-3));
       previous = r->total_time_s;
@@ -169,6 +170,16 @@ TEST(TimeOptimalTest, BoundaryVelocitiesAreExactAndChecked) {
   ASSERT_TRUE(r->solved);
   EXPECT_LT((r->trajectory.Evaluate(0, 1) - Vec3(1.0, 0, 0)).norm(), 1e-6);
   EXPECT_LT((r->trajectory.Evaluate(r->total_time_s, 1) - Vec3(0.5, 0, 0)).norm(), 1e-6);
+  // At the limit, at both ends: feasible (the program's margin applies to
+  // the speeds it chooses, not to the caller's).
+  o.start_velocity_mps = Vec3(2.0, 0, 0);
+  o.goal_velocity_mps = Vec3(2.0, 0, 0);
+  const auto at_limit = OptimizeTime(StraightLine(10), o);
+  ASSERT_TRUE(at_limit.ok()) << at_limit.status();
+  ASSERT_TRUE(at_limit->solved) << at_limit->solver.BriefReport();
+  EXPECT_NEAR(at_limit->total_time_s, 5.0, 1e-3);
+  EXPECT_LT((at_limit->trajectory.Evaluate(0, 1) - Vec3(2.0, 0, 0)).norm(), 1e-6);
+  o.goal_velocity_mps = Vec3(0.5, 0, 0);
   o.start_velocity_mps = Vec3(3, 0, 0);  // above the limit
   EXPECT_THAT(OptimizeTime(StraightLine(10), o).status().message(), ::testing::HasSubstr("exceeds"));
   o.start_velocity_mps = Vec3(0, 1, 0);  // not along the tangent
