@@ -8,6 +8,7 @@
 
 #include <Eigen/Core>
 
+#include "absl/container/inlined_vector.h"
 #include "absl/status/statusor.h"
 #include "planners/solver/conic_solver.h"
 
@@ -19,7 +20,9 @@ struct Affine {
     int var;
     double coeff;
   };
-  std::vector<Term> terms;
+  // Inline up to four terms: the thesis programs' rows have one to four,
+  // and a program has thousands of them (no allocation per row).
+  absl::InlinedVector<Term, 4> terms;
   double constant = 0.0;
 
   static Affine Variable(int var, double coeff = 1.0) { return Affine{{{var, coeff}}, 0.0}; }

@@ -137,7 +137,8 @@ inline ProblemBuilder BuildTimeOptimalProblem(const TimeOptimalShape& s, Affine*
   const double L = s.length_m;
   const int b = p.AddVariables(K + 1), a = p.AddVariables(K), c = p.AddVariables(K + 1), d = p.AddVariables(K);
   const int t = p.AddVariable();
-  *time_terms = Affine{};
+  time_terms->terms.clear();
+  time_terms->constant = 0.0;
   for (int k = 0; k < K; ++k) {
     p.AddLinearCost(d + k, 2 * ds);                                                   // eq. 6.37
     time_terms->Add(d + k, 2 * ds);
