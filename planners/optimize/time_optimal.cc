@@ -238,25 +238,33 @@ absl::StatusOr<double> BoundaryB(const char* what, const Vec3& v, const Vec3& ta
   return std::max(sigma, 0.0) * std::max(sigma, 0.0);
 }
 
-}  // namespace
-
-Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, double beta, double gamma) {
-  // Horner: r = (((c_n) u + c_n-1) u + ...) with u = alpha + beta t + gamma t^2.
+// r(t) = p(alpha + beta t + gamma t^2), coefficients lowest first, r of
+// size 2 deg(p) + 1. Horner in place: r <- r u + p_j, where multiplying by
+// u = alpha + beta t + gamma t^2 runs from the highest coefficient down so
+// that each r_k is read before it is overwritten.
+template <typename In, typename Out>
+void ComposeInto(const In& p, double alpha, double beta, double gamma, Out&& r) {
   const Eigen::Index n = p.size() - 1;
-  Eigen::VectorXd r = Eigen::VectorXd::Zero(2 * n + 1);
+  r.setZero();
   r[0] = p[n];
   Eigen::Index deg = 0;
   for (Eigen::Index j = n - 1; j >= 0; --j) {
-    Eigen::VectorXd next = Eigen::VectorXd::Zero(2 * n + 1);
-    for (Eigen::Index k = 0; k <= deg; ++k) {
-      next[k] += alpha * r[k];
-      next[k + 1] += beta * r[k];
-      next[k + 2] += gamma * r[k];
+    for (Eigen::Index k = deg; k >= 0; --k) {
+      const double v = r[k];
+      r[k] = alpha * v;
+      r[k + 1] += beta * v;
+      r[k + 2] += gamma * v;
     }
-    next[0] += p[j];
-    r = next;
+    r[0] += p[j];
     deg += 2;
   }
+}
+
+}  // namespace
+
+Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, double beta, double gamma) {
+  Eigen::VectorXd r(2 * p.size() - 1);
+  ComposeInto(p, alpha, beta, gamma, r);
   return r;
 }
 
@@ -474,8 +482,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       q.duration_s = dt;
       q.coeffs = CoeffMatrix(3, 2 * p.degree() + 1);
       for (int axis = 0; axis < 3; ++axis) {
-        q.coeffs.row(axis) =
-            ComposeWithQuadratic(p.coeffs.row(axis).transpose(), T * cell.s0, T * sd0, 0.5 * T * sdd).transpose();
+        ComposeInto(p.coeffs.row(axis), T * cell.s0, T * sd0, 0.5 * T * sdd, q.coeffs.row(axis));
       }
       out.push_back(std::move(q));
     }
