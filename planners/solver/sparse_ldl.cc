@@ -13,6 +13,7 @@ absl::Status SparseLdl::Analyze(const SparseMatrix& upper, const std::vector<int
   if (upper.rows() != upper.cols()) return absl::InvalidArgumentError("LDL: matrix is not square");
   if (!upper.isCompressed()) return absl::InvalidArgumentError("LDL: matrix is not compressed");
   n_ = static_cast<int>(upper.rows());
+  ref_shift_source_ = nullptr;
 
   if (order != nullptr) {
     if (static_cast<int>(order->size()) != n_) return absl::InvalidArgumentError("LDL: order has the wrong size");
@@ -167,6 +168,7 @@ int SparseLdl::Factor(const double* values, const std::vector<int>& signs, doubl
     d_inv_[k] = 1.0 / diag;
   }
   last_dynamic_ = regularized;
+  ++factorizations_;
   return regularized;
 }
 
@@ -251,13 +253,14 @@ void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& o
   // The state's vectors keep their size from call to call: no allocation
   // once the first solve has run.
   s->b.resize(n_);
+  s->x.resize(n_);
   double b_norm = 0.0;
   for (int i = 0; i < n_; ++i) {
-    s->b[new_index_[i]] = b[i];
+    const int p = new_index_[i];
+    s->b[p] = b[i];
+    s->x[p] = b[i];
     b_norm = std::max(b_norm, std::abs(b[i]));
   }
-  s->x.resize(n_);
-  s->x = s->b;
   s->r.resize(n_);
   s->dx.resize(n_);
   s->x_new.resize(n_);
@@ -268,6 +271,14 @@ void SparseLdl::StartRefinement(const Eigen::VectorXd& b, const RefineOptions& o
 }
 
 void SparseLdl::ShiftFrom(const RefineOptions& options) const {
+  // The callers' shift is that of the factorization (the KKT matrix's
+  // regularization): permuted once per factorization, not per solve.
+  if (options.regularization == ref_shift_source_ && ref_shift_factorization_ == factorizations_ &&
+      ref_shift_.size() == n_) {
+    return;
+  }
+  ref_shift_source_ = options.regularization;
+  ref_shift_factorization_ = factorizations_;
   ref_shift_.setZero(n_);
   ref_has_shift_ = options.regularization != nullptr;
   if (options.regularization != nullptr) {

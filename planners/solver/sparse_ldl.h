@@ -51,7 +51,9 @@ class SparseLdl {
   // Works in the permuted ordering throughout; returns the triangular
   // solves made.
   struct RefineOptions {
-    const Eigen::VectorXd* regularization = nullptr;  // none when null
+    // None when null. Read once per factorization: the shift that
+    // factorization was given, unchanged until the next Factor.
+    const Eigen::VectorXd* regularization = nullptr;
     int max_rounds = 0;
     double tolerance = 0.0;
     double floor = 0.0;  // absolute
@@ -98,6 +100,11 @@ class SparseLdl {
   // Solve and refinement work space (permuted ordering).
   mutable Eigen::VectorXd work_, work2_, ref_shift_;
   mutable bool ref_has_shift_ = false;
+  // ref_shift_ is the permuted copy of this vector as of this
+  // factorization (Factor counts them).
+  mutable const Eigen::VectorXd* ref_shift_source_ = nullptr;
+  mutable long ref_shift_factorization_ = -1;
+  long factorizations_ = 0;
   mutable Refinement refinement_[2];
 
   // The triangular solves, in place, and the residuals
