@@ -271,6 +271,7 @@ Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, dou
 solver::ConicOptions TimeOptimalSolverOptions() {
   solver::ConicOptions o;
   o.eps_abs = o.eps_rel = 1e-6;
+  o.refinement_mu_fraction = 1e-2;
   return o;
 }
 

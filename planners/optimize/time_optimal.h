@@ -33,7 +33,10 @@ namespace aloft {
 // stays 7e-7 or more below the limits everywhere, and the durations are
 // 2e-6 (relative) above those of a 1e-7 solve (docs/benchmarks.md). With
 // 1e-7 and no margin the excess reached 6e-7 (K = 80) and 8 of 20 solves at
-// K = 150 ended at reduced accuracy.
+// K = 150 ended at reduced accuracy. Directions are refined to 1e-2 mu
+// instead of 1e-3 mu: the same iterations at K = 10-80, 13 % fewer
+// triangular solves at K = 30 (K = 150: 17.2 -> 17.8 iterations with
+// norm limits).
 solver::ConicOptions TimeOptimalSolverOptions();
 
 struct TimeOptimalOptions {
