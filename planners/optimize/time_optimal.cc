@@ -67,13 +67,16 @@ struct CellBounds {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// The program's limits are the user's tightened by this multiple of the
+// The program's limits are the caller's tightened by this multiple of the
 // solver's tolerance: the solver ends with constraint residuals up to about
-// its tolerance relative to the problem's scale, and the margin keeps those
-// inside the user's limits (docs/benchmarks.md: the worst excess over 20
-// curves, K = 10-150, both limit kinds). It lengthens the optimum by about
-// half the margin.
-constexpr double kResidualMargin = 4.0;
+// its tolerance relative to the problem's scale, and the margin keeps the
+// answer inside the caller's limits. The answer is checked against them
+// (OptimizeTime's profile_of) and solved again at a tenth of the tolerance
+// when it is not. Over 20 bench curves at K = 10-80, both limit kinds, 10x
+// needs no second solve (4x needed one in 1 of 4 programs); at K = 150,
+// 14 of 40. It lengthens the optimum by about half the margin
+// (docs/benchmarks.md).
+constexpr double kResidualMargin = 10.0;
 
 // Largest share of a_max the cell tightening may spend on a constant bound
 // of |a_k| instead of a variable. On the bench's curves at K = 30, 1e-2
@@ -310,6 +313,20 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
 
   ProblemBuilder pb;
   std::vector<PieceVars> vars(m);
+  // The speed and acceleration constraints, for the check of the answer
+  // against the caller's limits: each one's tightening by the margin and
+  // the limit it is relative to.
+  struct LimitRow {
+    int handle;
+    double margin, limit;
+  };
+  std::vector<LimitRow> limit_rows;
+  const double amax_user = o.limits.max_acceleration_mps2;
+  // Cells with a variable u >= |a_k|: (u, piece, cell).
+  struct BoundVar {
+    int u, piece, k;
+  };
+  std::vector<BoundVar> bound_vars;
   for (auto& v : vars) {
     v.b = pb.AddVariables(K + 1);
     v.c = pb.AddVariables(K + 1);
@@ -344,6 +361,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       int u = -1;
       if (!fixed) {
         u = pb.AddVariable();
+        bound_vars.push_back({u, i, k});
         pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, 1.0));
         pb.AddLessEqual(AddA(Affine::Variable(u, -1), v, k, ds, -1.0));
       }
@@ -367,11 +385,9 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
           if (r.r12 != 0) first.Add(v.b + k, r.r12);
           if (!first.terms.empty()) cone.push_back(std::move(first));
           if (r.r22 != 0) cone.push_back(Affine::Variable(v.b + k, r.r22));
-          if (cone.size() == 1) {  // no acceleration at this end: a_max - tightening >= 0
-            pb.AddLessEqual(-cone[0]);
-          } else {
-            pb.AddSecondOrderCone(std::move(cone));
-          }
+          const int handle = cone.size() == 1 ? pb.AddLessEqual(-cone[0])  // no acceleration at this end
+                                              : pb.AddSecondOrderCone(std::move(cone));
+          limit_rows.push_back({handle, amax_user - amax, amax_user});
         } else {
           std::vector<Affine> acc(3);
           for (int axis = 0; axis < 3; ++axis) {
@@ -386,8 +402,8 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
               slack.Add(u, cell.alpha_axis[axis] / 8);
             }
             if (cell.beta_axis[axis] > 0) slack.Add(v.b + k, cell.beta_axis[axis] / 8);
-            pb.AddLessEqual(acc[axis] + slack + Affine::Constant(-amax));
-            pb.AddLessEqual(-acc[axis] + slack + Affine::Constant(-amax));
+            limit_rows.push_back({pb.AddLessEqual(acc[axis] + slack + Affine::Constant(-amax)), amax_user - amax, amax_user});
+            limit_rows.push_back({pb.AddLessEqual(-acc[axis] + slack + Affine::Constant(-amax)), amax_user - amax, amax_user});
           }
         }
       }
@@ -401,7 +417,10 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     // cover: the velocity is the caller's).
     for (int k = 0; k <= K; ++k) {
       const bool fixed_end = (i == 0 && k == 0 && b_start >= 0) || (i == m - 1 && k == K && b_goal >= 0);
-      if (speed2[k] > 0) pb.AddLessEqual(Affine::Variable(v.b + k, speed2[k]).Plus(fixed_end ? -vmax * vmax : -vmax2));
+      if (speed2[k] > 0) {
+        const double limit = fixed_end ? vmax * vmax : vmax2;
+        limit_rows.push_back({pb.AddLessEqual(Affine::Variable(v.b + k, speed2[k]).Plus(-limit)), vmax * vmax - limit, vmax * vmax});
+      }
     }
     for (int k = 0; k <= K; ++k) {
       // A boundary b fixed to beta makes c <= sqrt(beta) tight at the optimum;
@@ -450,14 +469,51 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   }
 
   ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem problem, pb.Build());
-  const auto solution = solver::SolveConic(problem, o.solver);
+  const auto answered = [](const solver::ConicSummary& s) {
+    return s.status == solver::ConicStatus::kSolved || s.status == solver::ConicStatus::kSolvedInaccurate;
+  };
+  // The profile the answer x stands for: the caller's boundary b exactly
+  // (the solver meets equalities only to its tolerance, and sqrt(b) turns
+  // a residual of 1e-8 into a speed of 1e-4), b >= 0, and u >= |a_k| so
+  // that the cell bounds it enters hold; and its largest excess over the
+  // caller's limits.
+  const auto profile_of = [&](Eigen::VectorXd x) {
+    for (int i = 0; i < m; ++i) {
+      for (int k = 0; k <= K; ++k) x[vars[i].b + k] = std::max(0.0, x[vars[i].b + k]);
+    }
+    if (b_start >= 0) x[vars.front().b] = b_start;
+    if (b_goal >= 0) x[vars.back().b + K] = b_goal;
+    for (const BoundVar& u : bound_vars) {
+      const int b = vars[static_cast<std::size_t>(u.piece)].b + u.k;
+      x[u.u] = std::max(x[u.u], std::abs(x[b + 1] - x[b]) / (2 * ds));
+    }
+    double excess = -kInf;
+    for (const LimitRow& r : limit_rows) excess = std::max(excess, (pb.Violation(r.handle, x) - r.margin) / r.limit);
+    return std::pair<Eigen::VectorXd, double>(std::move(x), excess);
+  };
+  auto solution = solver::SolveConic(problem, o.solver);
   if (!solution.ok()) return solution.status();
   TimeOptimalResult result;
   result.solver = solution->summary;
-  if (solution->summary.status != solver::ConicStatus::kSolved &&
-      solution->summary.status != solver::ConicStatus::kSolvedInaccurate) {
-    return result;
+  if (!answered(solution->summary)) return result;
+  auto [x, excess] = profile_of(solution->x);
+  if (excess > 0) {
+    solver::ConicOptions tighter = o.solver;
+    tighter.eps_abs /= 10;
+    tighter.eps_rel /= 10;
+    const auto again = solver::SolveConic(problem, tighter);
+    if (again.ok() && answered(again->summary)) {
+      auto [x2, excess2] = profile_of(again->x);
+      if (excess2 < excess) {
+        const std::string why = absl::StrFormat("re-solved at a tenth of the tolerance: the first answer exceeded the limits by %.2g", excess);
+        result.solver = again->summary;
+        result.solver.message = result.solver.message.empty() ? why : result.solver.message + "; " + why;
+        x = std::move(x2);
+        excess = excess2;
+      }
+    }
   }
+  result.limit_excess = excess;
 
   // The profile: sdot from b, cell times by constant sddot (exact: the mean
   // speed of a cell is the mean of its end speeds), and the consistent sddot.
@@ -467,8 +523,8 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     const PolynomialPiece& p = pieces[i];
     const double T = p.duration_s;
     for (int k = 0; k < K; ++k) {
-      const double sd0 = std::sqrt(std::max(0.0, solution->x[vars[i].b + k]));
-      const double sd1 = std::sqrt(std::max(0.0, solution->x[vars[i].b + k + 1]));
+      const double sd0 = std::sqrt(x[vars[i].b + k]);
+      const double sd1 = std::sqrt(x[vars[i].b + k + 1]);
       if (sd0 + sd1 <= 1e-12) {
         result.solver.message = absl::StrFormat("piece %d cell %d has zero speed at both ends", i, k);
         return result;

@@ -27,16 +27,15 @@ namespace aloft {
 
 // The conic solver's options for the re-timing: its defaults with
 // feasibility and gap tolerances of 1e-6 (the trajectory verifier's relative
-// tolerance) instead of 1e-8. The program's limits are the caller's tightened
-// by 4x the tolerance, so that the solver's residuals stay inside them: over
+// tolerance) instead of 1e-8, and directions refined to 1e-2 mu instead of
+// 1e-3 mu. The program's limits are the caller's tightened by 10x the
+// tolerance, so that the solver's residuals stay inside them, and the
+// answer is checked against the caller's limits (limit_excess below). Over
 // 20 bench curves, K = 10-150, norm and per-axis limits, the trajectory
-// stays 7e-7 or more below the limits everywhere, and the durations are
-// 2e-6 (relative) above those of a 1e-7 solve (docs/benchmarks.md). With
-// 1e-7 and no margin the excess reached 6e-7 (K = 80) and 8 of 20 solves at
-// K = 150 ended at reduced accuracy. Directions are refined to 1e-2 mu
-// instead of 1e-3 mu: the same iterations at K = 10-80, 13 % fewer
-// triangular solves at K = 30 (K = 150: 17.2 -> 17.8 iterations with
-// norm limits).
+// stays below the limits everywhere, and the durations are 5e-6 (relative)
+// above those of a 1e-7 solve; with 1e-7 and no margin the excess reached
+// 6e-7 (K = 80) and 8 of 20 solves at K = 150 ended at reduced accuracy
+// (docs/benchmarks.md).
 solver::ConicOptions TimeOptimalSolverOptions();
 
 struct TimeOptimalOptions {
@@ -78,6 +77,12 @@ struct TimeOptimalResult {
   PiecewisePolynomial trajectory;
   std::vector<TimeOptimalCell> profile;
   double total_time_s = 0.0;
+  // The largest excess over the caller's speed and acceleration limits that
+  // the program's cell bounds allow for this profile, relative to the limit
+  // (speed: of its square); <= 0 when they hold everywhere. The solver's
+  // residuals are what could make it positive: then the program is solved
+  // once more at a tenth of the tolerance, and this is the better answer's.
+  double limit_excess = 0.0;
   solver::ConicSummary solver;
 };
 

@@ -10,7 +10,7 @@ Affine Affine::operator-() const { return *this * -1.0; }
 
 Affine Affine::operator+(const Affine& other) const {
   Affine out = *this;
-  out.terms.insert(out.terms.end(), other.terms.begin(), other.terms.end());
+  for (const Term& t : other.terms) out.terms.push_back(t);
   out.constant += other.constant;
   return out;
 }
@@ -167,31 +167,33 @@ Eigen::VectorXd ProblemBuilder::Dual(const ConicSolution& solution, int handle) 
   return z;
 }
 
+double ProblemBuilder::Violation(int handle, const Eigen::VectorXd& x) const {
+  const Constraint& con = constraints_[static_cast<std::size_t>(handle)];
+  const auto value = [&](std::size_t k) { return con.rows[k].Evaluate(x); };
+  const auto norm_from = [&](std::size_t first) {
+    double w = 0.0;
+    for (std::size_t k = first; k < con.rows.size(); ++k) {
+      const double e = value(k);
+      w += e * e;
+    }
+    return std::sqrt(w);
+  };
+  switch (con.kind) {
+    case Kind::kEquality: return std::abs(value(0));
+    case Kind::kLessEqual: return value(0);
+    case Kind::kSoc: return norm_from(1) - value(0);
+    case Kind::kRotated: {
+      // Distance-like measure: violation of sqrt(2 u v) >= |w| and u, v >= 0.
+      const double u = value(0), v = value(1);
+      return std::max({-u, -v, norm_from(2) - std::sqrt(std::max(0.0, 2 * u * v))});
+    }
+  }
+  return 0.0;
+}
+
 double ProblemBuilder::MaxViolation(const Eigen::VectorXd& x) const {
   double worst = 0.0;
-  for (const auto& con : constraints_) {
-    std::vector<double> v;
-    for (const Affine& e : con.rows) v.push_back(e.Evaluate(x));
-    double viol = 0.0;
-    switch (con.kind) {
-      case Kind::kEquality: viol = std::abs(v[0]); break;
-      case Kind::kLessEqual: viol = std::max(0.0, v[0]); break;
-      case Kind::kSoc: {
-        double w = 0.0;
-        for (std::size_t k = 1; k < v.size(); ++k) w += v[k] * v[k];
-        viol = std::max(0.0, std::sqrt(w) - v[0]);
-        break;
-      }
-      case Kind::kRotated: {
-        double w = 0.0;
-        for (std::size_t k = 2; k < v.size(); ++k) w += v[k] * v[k];
-        // Distance-like measure: violation of sqrt(2 u v) >= |w| and u, v >= 0.
-        viol = std::max({0.0, -v[0], -v[1], std::sqrt(w) - std::sqrt(std::max(0.0, 2 * v[0] * v[1]))});
-        break;
-      }
-    }
-    worst = std::max(worst, viol);
-  }
+  for (std::size_t c = 0; c < constraints_.size(); ++c) worst = std::max(worst, Violation(static_cast<int>(c), x));
   return worst;
 }
 

@@ -4,29 +4,74 @@
 // cones over lists of expressions — instead of hand-assembled matrices.
 #pragma once
 
+#include <array>
+#include <initializer_list>
 #include <vector>
 
 #include <Eigen/Core>
 
-#include "absl/container/inlined_vector.h"
 #include "absl/status/statusor.h"
 #include "planners/solver/conic_solver.h"
 
 namespace aloft::solver {
 
+struct Term {
+  int var = 0;
+  double coeff = 0.0;
+};
+
+// The terms of one expression: up to four inline, more on the heap. The
+// thesis programs' rows have one to four terms and a program has thousands
+// of rows: no allocation per row.
+class TermList {
+ public:
+  TermList() = default;
+  TermList(std::initializer_list<Term> terms) {
+    for (const Term& t : terms) push_back(t);
+  }
+  void push_back(const Term& t) {
+    if (size_ < kInline) {
+      inline_[static_cast<std::size_t>(size_)] = t;
+    } else {
+      if (size_ == kInline) heap_.assign(inline_.begin(), inline_.end());
+      heap_.push_back(t);
+    }
+    ++size_;
+  }
+  void clear() {
+    size_ = 0;
+    heap_.clear();
+  }
+  int size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  Term* begin() { return size_ > kInline ? heap_.data() : inline_.data(); }
+  Term* end() { return begin() + size_; }
+  const Term* begin() const { return size_ > kInline ? heap_.data() : inline_.data(); }
+  const Term* end() const { return begin() + size_; }
+
+ private:
+  static constexpr int kInline = 4;
+  std::array<Term, kInline> inline_{};
+  std::vector<Term> heap_;
+  int size_ = 0;
+};
+
 // sum_k coeff_k x_{var_k} + constant
 struct Affine {
-  struct Term {
-    int var;
-    double coeff;
-  };
-  // Inline up to four terms: the thesis programs' rows have one to four,
-  // and a program has thousands of them (no allocation per row).
-  absl::InlinedVector<Term, 4> terms;
+  using Term = solver::Term;
+  TermList terms;
   double constant = 0.0;
 
-  static Affine Variable(int var, double coeff = 1.0) { return Affine{{{var, coeff}}, 0.0}; }
-  static Affine Constant(double value) { return Affine{{}, value}; }
+  static Affine Variable(int var, double coeff = 1.0) {
+    Affine e;
+    e.terms.push_back({var, coeff});
+    return e;
+  }
+  static Affine Constant(double value) {
+    Affine e;
+    e.constant = value;
+    return e;
+  }
   Affine& Add(int var, double coeff) {
     terms.push_back({var, coeff});
     return *this;
@@ -81,6 +126,10 @@ class ProblemBuilder {
   // The dual variable of constraint `handle` in the constraint's own terms
   // (for a rotated cone, in the rotated coordinates; for e <= 0 it is >= 0).
   Eigen::VectorXd Dual(const ConicSolution& solution, int handle) const;
+  // Signed violation of constraint `handle` at x: > 0 by how much it is
+  // violated, <= 0 satisfied (then minus its slack where the constraint
+  // has one: -e for e <= 0, e[0] - |e[1..]| for a second-order cone).
+  double Violation(int handle, const Eigen::VectorXd& x) const;
   // Largest violation of any constraint at x (0 when feasible).
   double MaxViolation(const Eigen::VectorXd& x) const;
 

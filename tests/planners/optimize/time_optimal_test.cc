@@ -70,6 +70,11 @@ TEST(TimeOptimalTest, StraightLineRestToRestApproachesTheBangBangTime) {
       ASSERT_TRUE(r.ok()) << r.status();
       ASSERT_TRUE(r->solved) << r->solver.BriefReport();
       EXPECT_EQ(r->solver.status, solver::ConicStatus::kSolved) << r->solver.BriefReport();
+      // Never faster than the bang-bang time: that would take a limit
+      // exceeded somewhere (or a boundary speed that is not the caller's:
+      // b = 1e-8 where it should be 0 is a start at 1e-3 m/s here).
+      EXPECT_GE(r->total_time_s, 7.0 - 1e-9) << "K = " << k;
+      EXPECT_LE(r->limit_excess, 0.0) << "K = " << k;
       const double error = std::abs(r->total_time_s - 7.0);
       EXPECT_LT(error, 0.6 / k + 5e-3) << "K = " << k << ": " << r->total_time_s;
       if (k == 10) previous_error = error;
@@ -104,6 +109,7 @@ TEST(TimeOptimalTest, LimitsHoldBetweenGridPointsAndJointsAreContinuous) {
                   kind == Kind::kNorm ? "norm" : "axis", k, r->total_time_s, speed, accel, excess,
                   rep.continuity_error[0], rep.continuity_error[1], rep.continuity_error[2]);
       EXPECT_LE(excess, 0.0) << "K = " << k;
+      EXPECT_LE(r->limit_excess, 0.0) << "K = " << k;
       // Finer grids are never slower beyond the discretization error.
       EXPECT_LE(r->total_time_s, previous * (1 + 1e-3));
       previous = r->total_time_s;

@@ -278,6 +278,29 @@ TEST(ProblemBuilderTest, RotatedConeAndDualsInTheConstraintsTerms) {
   EXPECT_EQ(bad.Build().status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+TEST(ProblemBuilderTest, SignedViolationsAndManyTerms) {
+  ProblemBuilder b;
+  const int x = b.AddVariables(6);
+  // An expression of six terms (more than the inline four) keeps them all.
+  Affine sum;
+  for (int i = 0; i < 6; ++i) sum.Add(x + i, i + 1.0);
+  const int row = b.AddLessEqual(sum + Affine::Constant(-10));  // sum (i+1) x_i <= 10
+  const int eq = b.AddEquality(Affine::Variable(x).Plus(-1));   // x_0 == 1
+  const int soc = b.AddSecondOrderCone({Affine::Variable(x + 1), Affine::Variable(x + 2), Affine::Variable(x + 3)});
+  Eigen::VectorXd v = Eigen::VectorXd::Zero(6);
+  v << 1, 5, 3, 4, 0, 0;
+  EXPECT_DOUBLE_EQ(b.Violation(row, v), 1 + 10 + 9 + 16 - 10.0);  // violated by 26
+  EXPECT_DOUBLE_EQ(b.Violation(eq, v), 0.0);
+  EXPECT_DOUBLE_EQ(b.Violation(soc, v), 0.0);  // on the boundary: |(3, 4)| = 5
+  v[1] = 6;                                      // inside by 1
+  EXPECT_DOUBLE_EQ(b.Violation(soc, v), -1.0);
+  v[5] = -10;                                    // the row: 1 + 12 + 9 + 16 - 60 - 10 = -32
+  EXPECT_DOUBLE_EQ(b.Violation(row, v), -32.0);
+  EXPECT_DOUBLE_EQ(b.MaxViolation(v), 0.0);
+  v[0] = 0.5;
+  EXPECT_DOUBLE_EQ(b.MaxViolation(v), 0.5);
+}
+
 TEST(ConesTest, NesterovToddScalingAndStepLengths) {
   Rng rng(4);
   for (int trial = 0; trial < 200; ++trial) {
