@@ -73,8 +73,8 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // answer inside the caller's limits. The answer is checked against them
 // (OptimizeTime's profile_of) and solved again at a tenth of the tolerance
 // when it is not. Over 20 bench curves at K = 10-80, both limit kinds, 10x
-// needs no second solve (4x needed one in 1 of 4 programs); at K = 150,
-// 14 of 40. It lengthens the optimum by about half the margin
+// needs no second solve (at 1e-6, 4x needed one in 1 of 4 programs); at
+// K = 150, 10 of 40 do. It lengthens the optimum by about half the margin
 // (docs/benchmarks.md).
 constexpr double kResidualMargin = 10.0;
 
@@ -273,7 +273,7 @@ Eigen::VectorXd ComposeWithQuadratic(const Eigen::VectorXd& p, double alpha, dou
 
 solver::ConicOptions TimeOptimalSolverOptions() {
   solver::ConicOptions o;
-  o.eps_abs = o.eps_rel = 1e-6;
+  o.eps_abs = o.eps_rel = 1e-5;
   o.refinement_mu_fraction = 1e-2;
   return o;
 }

@@ -26,16 +26,16 @@
 namespace aloft {
 
 // The conic solver's options for the re-timing: its defaults with
-// feasibility and gap tolerances of 1e-6 (the trajectory verifier's relative
-// tolerance) instead of 1e-8, and directions refined to 1e-2 mu instead of
-// 1e-3 mu. The program's limits are the caller's tightened by 10x the
-// tolerance, so that the solver's residuals stay inside them, and the
-// answer is checked against the caller's limits (limit_excess below). Over
-// 20 bench curves, K = 10-150, norm and per-axis limits, the trajectory
-// stays below the limits everywhere, and the durations are 5e-6 (relative)
-// above those of a 1e-7 solve; with 1e-7 and no margin the excess reached
-// 6e-7 (K = 80) and 8 of 20 solves at K = 150 ended at reduced accuracy
-// (docs/benchmarks.md).
+// feasibility and gap tolerances of 1e-5 instead of 1e-8, and directions
+// refined to 1e-2 mu instead of 1e-3 mu. The program's limits are the
+// caller's tightened by 10x the tolerance, so that the solver's residuals
+// stay inside them, and the answer is checked against the caller's limits
+// (limit_excess below). Over 20 bench curves, K = 10-150, norm and per-axis
+// limits, the trajectory stays 2.9e-5 or more below the limits everywhere,
+// and the durations are 5e-5 (relative) above those of a 1e-7 solve without
+// the margin. That 1e-7 solve exceeded the limits by up to 6e-7 (K = 80),
+// took 17.4 iterations at K = 30 against 15.1, and ended at reduced
+// accuracy on 8 of 20 curves at K = 150 (docs/benchmarks.md).
 solver::ConicOptions TimeOptimalSolverOptions();
 
 struct TimeOptimalOptions {
