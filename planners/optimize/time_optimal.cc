@@ -73,7 +73,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // answer inside the caller's limits. The answer is checked against them
 // (OptimizeTime's profile_of) and solved again at a tenth of the tolerance
 // when it is not. Over 20 bench curves at K = 10-80, both limit kinds, 10x
-// needs no second solve (at 1e-6, 4x needed one in 1 of 4 programs); at
+// needs no second solve (at 1e-6, 4x needed one in 1 of 5 programs); at
 // K = 150, 10 of 40 do. It lengthens the optimum by about half the margin
 // (docs/benchmarks.md).
 constexpr double kResidualMargin = 10.0;
