@@ -472,14 +472,21 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   const auto answered = [](const solver::ConicSummary& s) {
     return s.status == solver::ConicStatus::kSolved || s.status == solver::ConicStatus::kSolvedInaccurate;
   };
-  // The profile the answer x stands for: the caller's boundary b exactly
-  // (the solver meets equalities only to its tolerance, and sqrt(b) turns
-  // a residual of 1e-8 into a speed of 1e-4), b >= 0, and u >= |a_k| so
-  // that the cell bounds it enters hold; and its largest excess over the
-  // caller's limits.
+  // The profile the answer x stands for, with its equalities made exact
+  // (the solver meets them only to its tolerance): the same speed on both
+  // sides of each joint (eq. 6.44, the mean of the two) and the caller's
+  // boundary b (sqrt(b) turns a residual of 1e-8 into a speed of 1e-4);
+  // b >= 0, and u >= |a_k| so that the cell bounds it enters hold. Returns
+  // it with its largest excess over the caller's limits.
   const auto profile_of = [&](Eigen::VectorXd x) {
     for (int i = 0; i < m; ++i) {
       for (int k = 0; k <= K; ++k) x[vars[i].b + k] = std::max(0.0, x[vars[i].b + k]);
+    }
+    for (int i = 0; i + 1 < m; ++i) {
+      const double t0 = pieces[i].duration_s, t1 = pieces[i + 1].duration_s;
+      const double speed2 = 0.5 * (x[vars[i].b + K] * t0 * t0 + x[vars[i + 1].b] * t1 * t1);
+      x[vars[i].b + K] = speed2 / (t0 * t0);
+      x[vars[i + 1].b] = speed2 / (t1 * t1);
     }
     if (b_start >= 0) x[vars.front().b] = b_start;
     if (b_goal >= 0) x[vars.back().b + K] = b_goal;

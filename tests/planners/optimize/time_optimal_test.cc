@@ -121,7 +121,7 @@ TEST(TimeOptimalTest, LimitsHoldBetweenGridPointsAndJointsAreContinuous) {
                   r->solver.status == solver::ConicStatus::kSolvedInaccurate)
           << r->solver.BriefReport();
       EXPECT_LT(rep.continuity_error[0], 1e-6);
-      EXPECT_LT(rep.continuity_error[1], 1e-5);
+      EXPECT_LT(rep.continuity_error[1], 1e-9);  // the joint speeds are made equal, not left to the solver
       EXPECT_LT((r->trajectory.Evaluate(r->total_time_s) - Vec3(20, 0, 1)).norm(), 1e-6);
     }
   }
