@@ -87,6 +87,36 @@ TEST(TimeOptimalTest, StraightLineRestToRestApproachesTheBangBangTime) {
   }
 }
 
+TEST(TimeOptimalTest, TheAnswerIsCheckedAgainstTheCallersLimits) {
+  // At loose solver tolerances the residuals are large enough to matter:
+  // the margin scales with the tolerance, and an answer the cell bounds
+  // find over the caller's limits is solved again at a tenth of it (on this
+  // line, norm limits at K = 80 and 1e-4 need that). Whichever path was
+  // taken, the answer is never over the limits and never faster than the
+  // bang-bang time.
+  int resolved = 0;
+  for (const double eps : {1e-3, 1e-4, 1e-5}) {
+    for (const Kind kind : {Kind::kPerAxis, Kind::kNorm}) {
+      for (int k : {10, 30, 80}) {
+        auto o = Options(kind, 2, 1, k);
+        o.solver.eps_abs = o.solver.eps_rel = eps;
+        const auto r = OptimizeTime(StraightLine(10), o);
+        ASSERT_TRUE(r.ok()) << r.status();
+        ASSERT_TRUE(r->solved) << r->solver.BriefReport();
+        EXPECT_LE(r->limit_excess, 0.0) << "eps " << eps << " K " << k;
+        EXPECT_GE(r->total_time_s, 7.0 - 1e-9) << "eps " << eps << " K " << k;
+        const VerificationReport rep = Check(r->trajectory);
+        const double speed = kind == Kind::kNorm ? rep.max_speed_mps : rep.max_abs_velocity_mps.maxCoeff();
+        const double accel = kind == Kind::kNorm ? rep.max_acceleration_mps2 : rep.max_abs_acceleration_mps2.maxCoeff();
+        EXPECT_LE(speed, 2.0 * (1 + 1e-9)) << "eps " << eps << " K " << k;
+        EXPECT_LE(accel, 1.0 * (1 + 1e-9)) << "eps " << eps << " K " << k;
+        resolved += r->solver.message.find("re-solved") != std::string::npos;
+      }
+    }
+  }
+  EXPECT_GE(resolved, 1) << "the second solve was not exercised";
+}
+
 TEST(TimeOptimalTest, LimitsHoldBetweenGridPointsAndJointsAreContinuous) {
   const PiecewisePolynomial curve = ZigZag();
   for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
