@@ -310,6 +310,10 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   // Boundary speeds, exact (eq. 6.47-6.48).
   ALOFT_ASSIGN_OR_RETURN(const double b_start, BoundaryB("start", o.start_velocity_mps, Sample(pieces.front(), 0).d1));
   ALOFT_ASSIGN_OR_RETURN(const double b_goal, BoundaryB("goal", o.goal_velocity_mps, Sample(pieces.back(), 1).d1));
+  // b at grid point k of piece i where a boundary velocity fixes it, else -1.
+  const auto fixed_b = [&](int i, int k) {
+    return (i == 0 && k == 0) ? b_start : (i == m - 1 && k == K) ? b_goal : -1.0;
+  };
 
   ProblemBuilder pb;
   std::vector<PieceVars> vars(m);
@@ -416,9 +420,8 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     // fixed by a boundary velocity keeps the user's limit (no residual to
     // cover: the velocity is the caller's).
     for (int k = 0; k <= K; ++k) {
-      const bool fixed_end = (i == 0 && k == 0 && b_start >= 0) || (i == m - 1 && k == K && b_goal >= 0);
       if (speed2[k] > 0) {
-        const double limit = fixed_end ? vmax * vmax : vmax2;
+        const double limit = fixed_b(i, k) >= 0 ? vmax * vmax : vmax2;
         limit_rows.push_back({pb.AddLessEqual(Affine::Variable(v.b + k, speed2[k]).Plus(-limit)), vmax * vmax - limit, vmax * vmax});
       }
     }
@@ -426,9 +429,9 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
       // A boundary b fixed to beta makes c <= sqrt(beta) tight at the optimum;
       // writing c = sqrt(beta) instead of the cone keeps a strictly feasible
       // point (for beta = 0 the cone would be pinned to its apex).
-      const double fixed_b = (i == 0 && k == 0) ? b_start : (i == m - 1 && k == K) ? b_goal : -1.0;
-      if (fixed_b >= 0) {
-        pb.AddEquality(Affine::Variable(v.c + k).Plus(-std::sqrt(fixed_b)));
+      const double b_fixed = fixed_b(i, k);
+      if (b_fixed >= 0) {
+        pb.AddEquality(Affine::Variable(v.c + k).Plus(-std::sqrt(b_fixed)));
         continue;
       }
       pb.AddSecondOrderCone(solver::Exprs(Affine::Variable(v.b + k).Plus(1), Affine::Variable(v.b + k).Plus(-1),
@@ -498,22 +501,24 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     for (const LimitRow& r : limit_rows) excess = std::max(excess, (pb.Violation(r.handle, x) - r.margin) / r.limit);
     return std::pair<Eigen::VectorXd, double>(std::move(x), excess);
   };
-  auto solution = solver::SolveConic(problem, o.solver);
-  if (!solution.ok()) return solution.status();
+  solver::ConicSolver conic(o.solver);
+  ALOFT_RETURN_IF_ERROR(conic.Setup(problem));
+  const solver::ConicSolution solution = conic.Solve();
   TimeOptimalResult result;
-  result.solver = solution->summary;
-  if (!answered(solution->summary)) return result;
-  auto [x, excess] = profile_of(solution->x);
+  result.solver = solution.summary;
+  if (!answered(solution.summary)) return result;
+  auto [x, excess] = profile_of(solution.x);
   if (excess > 0) {
-    solver::ConicOptions tighter = o.solver;
-    tighter.eps_abs /= 10;
-    tighter.eps_rel /= 10;
-    const auto again = solver::SolveConic(problem, tighter);
-    if (again.ok() && answered(again->summary)) {
-      auto [x2, excess2] = profile_of(again->x);
+    // The same program at a tenth of the tolerance, on the same symbolic
+    // analysis.
+    conic.mutable_options().eps_abs /= 10;
+    conic.mutable_options().eps_rel /= 10;
+    const solver::ConicSolution again = conic.Solve();
+    if (answered(again.summary)) {
+      auto [x2, excess2] = profile_of(again.x);
       if (excess2 < excess) {
         const std::string why = absl::StrFormat("re-solved at a tenth of the tolerance: the first answer exceeded the limits by %.2g", excess);
-        result.solver = again->summary;
+        result.solver = again.summary;
         result.solver.message = result.solver.message.empty() ? why : result.solver.message + "; " + why;
         x = std::move(x2);
         excess = excess2;

@@ -90,6 +90,7 @@ struct ConicSolver::Impl {
   // Per cone: index of its expansion pair, or -1 (dense or diagonal block).
   std::vector<int> expansion;
   int kkt_dim = 0;  // n + m + 2 * (number of expanded cones)
+  double setup_seconds = 0.0;  // of the last Setup or Update
 
   // KKT matrix (upper triangle) and where each piece's values go.
   SparseMatrix kkt;
@@ -721,6 +722,7 @@ ConicSolver::ConicSolver(ConicSolver&&) noexcept = default;
 ConicSolver& ConicSolver::operator=(ConicSolver&&) noexcept = default;
 
 absl::Status ConicSolver::Setup(const ConicProblem& problem) {
+  const auto t0 = Clock::now();
   auto impl = std::make_unique<Impl>();
   if (absl::Status s = impl->Validate(problem); !s.ok()) return s;
   impl->original = problem;
@@ -737,11 +739,13 @@ absl::Status ConicSolver::Setup(const ConicProblem& problem) {
   }
   impl->Equilibrate(options_);
   if (absl::Status s = impl->BuildKkt(); !s.ok()) return s;
+  impl->setup_seconds = Seconds(t0);
   impl_ = std::move(impl);
   return absl::OkStatus();
 }
 
 absl::Status ConicSolver::Update(const ConicProblem& problem) {
+  const auto t0 = Clock::now();
   if (!impl_) return absl::FailedPreconditionError("Update before Setup");
   if (absl::Status s = impl_->Validate(problem); !s.ok()) return s;
   SparseMatrix p_upper = problem.P.triangularView<Eigen::Upper>();
@@ -761,6 +765,7 @@ absl::Status ConicSolver::Update(const ConicProblem& problem) {
   impl_->original.q = problem.q;
   impl_->original.b = problem.b;
   impl_->Equilibrate(options_);  // same pattern: the KKT positions stay valid
+  impl_->setup_seconds = Seconds(t0);
   return absl::OkStatus();
 }
 
@@ -776,6 +781,7 @@ ConicSolution ConicSolver::Solve() {
   Impl& I = *impl_;
   const ConicOptions& o = options_;
   const int n = I.n, m = I.m;
+  sum.setup_seconds = I.setup_seconds;
   const auto& cones = I.original.cones;
   I.static_base = o.static_regularization;
   I.solves = 0;
@@ -1070,12 +1076,8 @@ ConicSolution ConicSolver::Solve() {
 
 absl::StatusOr<ConicSolution> SolveConic(const ConicProblem& problem, const ConicOptions& options) {
   ConicSolver solver(options);
-  const auto t0 = Clock::now();
   if (absl::Status s = solver.Setup(problem); !s.ok()) return s;
-  const double setup_s = Seconds(t0);
-  ConicSolution solution = solver.Solve();
-  solution.summary.setup_seconds = setup_s;
-  return solution;
+  return solver.Solve();
 }
 
 }  // namespace aloft::solver

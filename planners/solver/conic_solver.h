@@ -115,7 +115,7 @@ struct ConicSummary {
   int kkt_dimension = 0;          // rows of the KKT system
   int factor_nonzeros = 0;        // strictly lower nonzeros of its LDL^T factor
   int triangular_solves = 0;      // LDL^T solves, refinement included
-  double setup_seconds = 0.0;    // equilibration, KKT assembly, symbolic analysis
+  double setup_seconds = 0.0;    // equilibration, KKT assembly, symbolic analysis (the Setup or Update it used)
   double factor_seconds = 0.0;   // numeric factorizations
   double solve_seconds = 0.0;    // whole Solve()
   std::string BriefReport() const;
