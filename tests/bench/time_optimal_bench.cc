@@ -85,5 +85,40 @@ void BM_DurationSummary(benchmark::State& state) {
 }
 BENCHMARK(BM_DurationSummary)->Iterations(1)->Unit(benchmark::kSecond);
 
+// The margin and the check against the caller's limits, over the same 20
+// curves, per K and limit kind (0 norm, 1 per axis): the verifier's worst
+// excess over the limits anywhere on the trajectory, the check's own
+// (limit_excess, from the cell bounds), how many programs needed the second
+// solve, how many ended at reduced accuracy, and the mean iterations.
+void BM_LimitCheck(benchmark::State& state) {
+  const int k = static_cast<int>(state.range(0));
+  const bool per_axis = state.range(1) != 0;
+  const auto kind = per_axis ? TimeOptimalOptions::LimitKind::kPerAxis : TimeOptimalOptions::LimitKind::kNorm;
+  for (auto _ : state) {
+    double verifier_excess = -1, check_excess = -1, iterations = 0;
+    int second_solves = 0, inaccurate = 0;
+    const int curves = 20;
+    for (int c = 0; c < curves; ++c) {
+      const auto r = OptimizeTime(Curve(100 + static_cast<std::uint64_t>(c)), Options(k, kind)).value();
+      VerifyOptions v;
+      v.check_limits = false;
+      const auto rep = Verify(r.trajectory, v);
+      const double speed = per_axis ? rep.max_abs_velocity_mps.maxCoeff() : rep.max_speed_mps;
+      const double accel = per_axis ? rep.max_abs_acceleration_mps2.maxCoeff() : rep.max_acceleration_mps2;
+      verifier_excess = std::max({verifier_excess, speed / 2 - 1, accel / 2 - 1});
+      check_excess = std::max(check_excess, r.limit_excess);
+      second_solves += r.solver.message.find("re-solved") != std::string::npos;
+      inaccurate += r.solver.status != solver::ConicStatus::kSolved;
+      iterations += r.solver.iterations;
+    }
+    state.counters["verifier_excess"] = verifier_excess;
+    state.counters["check_excess"] = check_excess;
+    state.counters["second_solves"] = second_solves;
+    state.counters["not_fully_solved"] = inaccurate;
+    state.counters["mean_iterations"] = iterations / curves;
+  }
+}
+BENCHMARK(BM_LimitCheck)->ArgsProduct({{10, 30, 50, 80, 150}, {0, 1}})->Iterations(1)->Unit(benchmark::kSecond);
+
 }  // namespace
 }  // namespace aloft
