@@ -108,6 +108,30 @@ double SddotBound(const CellBounds& c, bool norm, double amax, double b_max) {
   return bound;
 }
 
+// r(t) = p(alpha + beta t + gamma t^2), coefficients lowest first, r of
+// size 2 deg(p) + 1, or deg(p) + 1 when gamma = 0 (a linear map). Horner in
+// place: r <- r u + p_j, where multiplying by u = alpha + beta t + gamma t^2
+// runs from the highest coefficient down so that each r_k is read before
+// it is overwritten.
+template <typename In, typename Out>
+void ComposeInto(const In& p, double alpha, double beta, double gamma, Out&& r) {
+  const Eigen::Index n = p.size() - 1;
+  const Eigen::Index step = gamma != 0 ? 2 : 1;  // the degree u adds
+  r.setZero();
+  r[0] = p[n];
+  Eigen::Index deg = 0;
+  for (Eigen::Index j = n - 1; j >= 0; --j) {
+    for (Eigen::Index k = deg; k >= 0; --k) {
+      const double v = r[k];
+      r[k] = alpha * v;
+      r[k + 1] += beta * v;
+      if (step == 2) r[k + 2] += gamma * v;
+    }
+    r[0] += p[j];
+    deg += step;
+  }
+}
+
 // CellBounds of every cell of one piece. The piece's derivative
 // polynomials, the monomial-to-Bernstein matrices and the work space are
 // shared by its cells, so a cell costs a few small products and no
@@ -132,9 +156,11 @@ class CellBounder {
     CellBounds c;
     for (int axis = 0; axis < 3; ++axis) {
       // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma.
-      ShiftScale(d1_.row(axis), T_ * s0, T_ * ds, T_, f1_.row(axis));
-      ShiftScale(d2_.row(axis), T_ * s0, T_ * ds, T_ * T_, f2_.row(axis));
+      ComposeInto(d1_.row(axis), T_ * s0, T_ * ds, 0.0, f1_.row(axis));
+      ComposeInto(d2_.row(axis), T_ * s0, T_ * ds, 0.0, f2_.row(axis));
     }
+    f1_ *= T_;
+    f2_ *= T_ * T_;
     // g_a = f' + 2 ds sigma f''.
     ga_.setZero();
     ga_.leftCols(f1_.cols()) = f1_;
@@ -165,19 +191,6 @@ class CellBounder {
   }
 
  private:
-  // out(sigma) = scale q(alpha + beta sigma), coefficients lowest first: a
-  // Taylor shift by alpha (repeated synthetic division), then the powers
-  // of beta.
-  template <typename In, typename Out>
-  static void ShiftScale(const In& q, double alpha, double beta, double scale, Out&& out) {
-    out = q;
-    const Eigen::Index n = q.size() - 1;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      for (Eigen::Index j = n - 1; j >= i; --j) out[j] += alpha * out[j + 1];
-    }
-    double power = scale;
-    for (Eigen::Index j = 0; j <= n; ++j, power *= beta) out[j] *= power;
-  }
   // Second derivative in sigma, per row (0 for a polynomial of degree < 2).
   static void SecondDerivative(const Eigen::MatrixXd& p, Eigen::MatrixXd* out) {
     out->setZero();
@@ -239,28 +252,6 @@ absl::StatusOr<double> BoundaryB(const char* what, const Vec3& v, const Vec3& ta
         v.y(), v.z(), tangent.x(), tangent.y(), tangent.z()));
   }
   return std::max(sigma, 0.0) * std::max(sigma, 0.0);
-}
-
-// r(t) = p(alpha + beta t + gamma t^2), coefficients lowest first, r of
-// size 2 deg(p) + 1. Horner in place: r <- r u + p_j, where multiplying by
-// u = alpha + beta t + gamma t^2 runs from the highest coefficient down so
-// that each r_k is read before it is overwritten.
-template <typename In, typename Out>
-void ComposeInto(const In& p, double alpha, double beta, double gamma, Out&& r) {
-  const Eigen::Index n = p.size() - 1;
-  r.setZero();
-  r[0] = p[n];
-  Eigen::Index deg = 0;
-  for (Eigen::Index j = n - 1; j >= 0; --j) {
-    for (Eigen::Index k = deg; k >= 0; --k) {
-      const double v = r[k];
-      r[k] = alpha * v;
-      r[k + 1] += beta * v;
-      r[k + 2] += gamma * v;
-    }
-    r[0] += p[j];
-    deg += 2;
-  }
 }
 
 }  // namespace
