@@ -27,12 +27,7 @@ Eigen::MatrixXd MonomialToBernsteinMatrix(int n) {
 
 Eigen::MatrixXd MonomialToBernstein(const Eigen::MatrixXd& monomial) {
   const int n = static_cast<int>(monomial.cols()) - 1;
-  const Eigen::MatrixXd m = MonomialToBernsteinMatrix(n);
-  Eigen::MatrixXd b = Eigen::MatrixXd::Zero(monomial.rows(), n + 1);
-  for (int i = 0; i <= n; ++i) {
-    for (int k = 0; k <= i; ++k) b.col(i) += m(i, k) * monomial.col(k);
-  }
-  return b;
+  return monomial * MonomialToBernsteinMatrix(n).transpose();
 }
 
 Eigen::MatrixXd BernsteinToMonomial(const Eigen::MatrixXd& control_points) {
