@@ -46,15 +46,22 @@ TEST(ComposeWithQuadraticTest, MatchesDirectEvaluation) {
   Rng rng(3);
   Eigen::VectorXd p(6);
   for (int i = 0; i < 6; ++i) p[i] = rng.Normal();
-  const double a = 0.3, b = -1.2, c = 0.7;
-  const Eigen::VectorXd r = ComposeWithQuadratic(p, a, b, c);
-  ASSERT_EQ(r.size(), 11);
-  for (double t = -1; t <= 1; t += 0.25) {
-    const double u = a + b * t + c * t * t;
-    double direct = 0, composed = 0;
-    for (int j = 5; j >= 0; --j) direct = direct * u + p[j];
-    for (int j = 10; j >= 0; --j) composed = composed * t + r[j];
-    EXPECT_NEAR(composed, direct, 1e-10 * (1 + std::abs(direct)));
+  const double a = 0.3, b = -1.2;
+  // c = 0 is a linear map (the cell bounds' case): degree 5, the top
+  // coefficients zero.
+  for (const double c : {0.7, 0.0}) {
+    const Eigen::VectorXd r = ComposeWithQuadratic(p, a, b, c);
+    ASSERT_EQ(r.size(), 11);
+    if (c == 0) {
+      EXPECT_EQ(r.tail(5).norm(), 0.0);
+    }
+    for (double t = -1; t <= 1; t += 0.25) {
+      const double u = a + b * t + c * t * t;
+      double direct = 0, composed = 0;
+      for (int j = 5; j >= 0; --j) direct = direct * u + p[j];
+      for (int j = 10; j >= 0; --j) composed = composed * t + r[j];
+      EXPECT_NEAR(composed, direct, 1e-10 * (1 + std::abs(direct))) << "c = " << c;
+    }
   }
 }
 
