@@ -31,7 +31,10 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
     return absl::UnavailableError(
         absl::StrFormat("cannot listen on '%s' (address in use or invalid)", config.listen_address));
   }
+  // The overall status ("") and the service's own name: orchestrators and
+  // grpc_health_probe --service ask for either.
   s->server_->GetHealthCheckService()->SetServingStatus(true);
+  s->server_->GetHealthCheckService()->SetServingStatus(v1::Planner::service_full_name(), true);
   auto* raw_log = s->log_.get();
   s->sessions_.StartReaper([raw_log](const std::string& id) {
     raw_log->info("session {} expired after its idle TTL", id);
@@ -47,6 +50,7 @@ void AloftServer::Shutdown(std::chrono::duration<double> grace) {
   log_->info("draining: refusing new calls, {:.1f} s grace for in-flight ones", grace.count());
   service_.SetDraining();
   server_->GetHealthCheckService()->SetServingStatus(false);
+  server_->GetHealthCheckService()->SetServingStatus(v1::Planner::service_full_name(), false);
   server_->Shutdown(std::chrono::system_clock::now() +
                     std::chrono::duration_cast<std::chrono::system_clock::duration>(grace));
   pool_.Shutdown();

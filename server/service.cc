@@ -643,13 +643,117 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   return absl::OkStatus();
 }
 
-// A streaming call that is answered at once (unimplemented capabilities).
-template <typename Base>
-class FinishNowReactor : public Base {
+// The response as raw bytes for gRPC; INTERNAL when it does not serialize.
+absl::Status SerializeMessage(const google::protobuf::Message& message, grpc::ByteBuffer* out) {
+  bool own_buffer = false;
+  out->Clear();  // the writer asserts an empty buffer (Navigate reuses one)
+  const grpc::Status s = grpc::SerializationTraits<google::protobuf::Message>::Serialize(message, out, &own_buffer);
+  if (s.ok()) return absl::OkStatus();
+  return absl::InternalError(absl::StrFormat("cannot serialize %s: %s", message.GetDescriptor()->full_name(),
+                                             s.error_message()));
+}
+
+// Planning responses carry the call's request id in their envelope.
+void StampEnvelope(const std::string& request_id, google::protobuf::Message* response) {
+  const google::protobuf::FieldDescriptor* field = response->GetDescriptor()->FindFieldByName("envelope");
+  if (field == nullptr || field->message_type() != v1::PlanResponseEnvelope::descriptor()) return;
+  const google::protobuf::Reflection* reflection = response->GetReflection();
+  if (!reflection->HasField(*response, field)) return;
+  static_cast<v1::PlanResponseEnvelope*>(reflection->MutableMessage(response, field))->set_request_id(request_id);
+}
+
+// One unary call: the request parsed from its bytes, the typed response,
+// and the log line written at OnDone with what the client saw.
+template <typename Request, typename Response>
+class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
-  explicit FinishNowReactor(const grpc::Status& status) { this->Finish(status); }
-  void OnDone() override { delete this; }
+  UnaryCall(PlannerService& service, grpc::CallbackServerContext* ctx, grpc::ByteBuffer* raw_response,
+            const char* rpc)
+      : service_(service), ctx_(ctx), raw_response_(raw_response), log_(service.BeginCall(ctx, rpc, "-")) {}
+
+  // False, with the call answered INVALID_ARGUMENT, when the body does not
+  // decode as a Request.
+  bool Parse(const grpc::ByteBuffer* raw_request) {
+    if (absl::Status s = ParseMessage(*raw_request, &request_); !s.ok()) {
+      Reply(s);
+      return false;
+    }
+    return true;
+  }
+
+  const Request& request() const { return request_; }
+  Response* response() { return &response_; }
+  grpc::CallbackServerContext* context() const { return ctx_; }
+  PlannerService::CallLog& log() { return log_; }
+
+  // Answers the call once, from any thread.
+  void Reply(absl::Status status, std::string detail = "") {
+    if (status.ok()) {
+      StampEnvelope(log_.request_id, &response_);
+      status = SerializeMessage(response_, raw_response_);
+    }
+    answered_ = status;
+    detail_ = std::move(detail);
+    Finish(ToGrpc(status));
+  }
+
+  void OnDone() override {
+    service_.EndCall(ctx_, log_, answered_, detail_);
+    delete this;
+  }
+
+ private:
+  PlannerService& service_;
+  grpc::CallbackServerContext* ctx_;
+  grpc::ByteBuffer* raw_response_;
+  PlannerService::CallLog log_;
+  Request request_;
+  Response response_;
+  absl::Status answered_;
+  std::string detail_;
 };
+
+// Starts a unary call: nullptr-free, the reactor answers INVALID_ARGUMENT
+// itself when the body does not decode; otherwise `handle(call)` runs on
+// the reactor thread and must answer the call (now or from a worker).
+template <typename Request, typename Response, typename Handle>
+grpc::ServerUnaryReactor* Unary(PlannerService& service, grpc::CallbackServerContext* ctx,
+                                const grpc::ByteBuffer* raw_request, grpc::ByteBuffer* raw_response, const char* rpc,
+                                Handle handle) {
+  auto* call = new UnaryCall<Request, Response>(service, ctx, raw_response, rpc);
+  if (call->Parse(raw_request)) handle(*call);
+  return call;
+}
+
+// Runs `work(session, maps, rng, stop, request, response)` on the
+// session's strand and answers the call with its status. A request whose
+// deadline passes or whose client cancels while it waits is answered
+// without running.
+template <typename Request, typename Response, typename Work>
+void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, const std::string& session_id,
+                  Work work) {
+  call.log().session_id = session_id;
+  if (service.draining()) return call.Reply(absl::UnavailableError("aloftd is shutting down"));
+  auto session = service.sessions().Get(session_id);
+  if (!session.ok()) return call.Reply(session.status());
+  grpc::CallbackServerContext* ctx = call.context();
+  const StopCondition stop = StopFromContext(ctx);
+  const auto deadline = ctx->deadline();
+  const absl::Status queued = (*session)->Schedule(
+      service.pool(), static_cast<std::size_t>(service.sessions().config().max_queued_requests),
+      [&call, ctx, stop, deadline, s = *session, work = std::move(work)](SessionMaps& maps, Rng& rng) mutable {
+        // The deadline first: gRPC cancels a call whose deadline passed, so
+        // a cancelled call past its deadline is a deadline, not a cancel.
+        if (std::chrono::system_clock::now() >= deadline) {
+          call.Reply(absl::DeadlineExceededError("the deadline passed while the request waited in its session's queue"));
+        } else if (ctx->IsCancelled()) {
+          call.Reply(absl::CancelledError("the client cancelled the call before it ran"));
+        } else {
+          call.Reply(work(*s, maps, rng, stop, call.request(), call.response()));
+        }
+      });
+  if (!queued.ok()) call.Reply(queued);
+}
 
 }  // namespace
 
@@ -659,13 +763,30 @@ grpc::Status ToGrpc(const absl::Status& status) {
   return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
 }
 
+absl::Status ParseMessage(const grpc::ByteBuffer& bytes, google::protobuf::Message* out) {
+  grpc::ByteBuffer copy(bytes);  // Deserialize consumes its buffer; the copy shares the slices
+  const std::size_t size = copy.Length();
+  const grpc::Status s = grpc::SerializationTraits<google::protobuf::Message>::Deserialize(&copy, out);
+  if (s.ok()) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "the message (%d bytes) does not decode as %s: it is not the protobuf encoding of that type", size,
+      out->GetDescriptor()->full_name()));
+}
+
+std::chrono::nanoseconds AnswerReserve(std::chrono::nanoseconds budget) {
+  using namespace std::chrono_literals;
+  const auto tenth = std::chrono::duration_cast<std::chrono::nanoseconds>(budget / 10);
+  return std::min<std::chrono::nanoseconds>(budget / 2, std::clamp<std::chrono::nanoseconds>(tenth, 20ms, 500ms));
+}
+
 StopCondition StopFromContext(grpc::CallbackServerContext* ctx) {
   StopCondition stop = StopCondition::Cancelled([ctx] { return ctx->IsCancelled(); });
   const auto deadline = ctx->deadline();
   const auto now = std::chrono::system_clock::now();
   // An unset deadline reads as the far future.
   if (deadline < now + std::chrono::hours(24 * 365)) {
-    stop = stop | StopCondition::Deadline(Clock::now() + (deadline - now));
+    const auto budget = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - now);
+    stop = stop | StopCondition::Deadline(Clock::now() + budget - AnswerReserve(budget));
   }
   return stop;
 }
@@ -688,101 +809,83 @@ PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* c
   return call;
 }
 
-void PlannerService::EndCall(const CallLog& call, const absl::Status& status,
+void PlannerService::EndCall(grpc::CallbackServerContext* ctx, const CallLog& call, const absl::Status& answered,
                              const std::string& detail) {
   const double ms = MsSince(call.start);
-  if (status.ok()) {
-    log_->info("[{}] {} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, call.session_id,
-               ms, detail.empty() ? "" : " ", detail);
-  } else {
-    log_->warn("[{}] {} session={} {} {:.2f} ms: {}", call.request_id, call.rpc, call.session_id,
-               absl::StatusCodeToString(status.code()), ms, std::string(status.message()));
+  absl::Status seen = answered;
+  if (ctx->IsCancelled()) {
+    // The answer did not reach the client: say what the client got instead.
+    const std::string what = answered.ok() ? std::string("OK") : absl::StatusCodeToString(answered.code());
+    if (std::chrono::system_clock::now() >= ctx->deadline()) {
+      seen = absl::DeadlineExceededError(absl::StrFormat(
+          "the call's deadline passed before the answer reached the client (the server answered %s%s%s)", what,
+          answered.ok() ? "" : ": ", answered.message()));
+    } else {
+      seen = absl::CancelledError(absl::StrFormat(
+          "the client cancelled the call or its connection closed (the server answered %s%s%s)", what,
+          answered.ok() ? "" : ": ", answered.message()));
+    }
   }
-}
-
-grpc::ServerUnaryReactor* PlannerService::FinishNow(grpc::CallbackServerContext* ctx,
-                                                    const CallLog& call,
-                                                    const absl::Status& status) {
-  EndCall(call, status);
-  auto* reactor = ctx->DefaultReactor();
-  reactor->Finish(ToGrpc(status));
-  return reactor;
-}
-
-template <typename Work>
-grpc::ServerUnaryReactor* PlannerService::OnSession(grpc::CallbackServerContext* ctx,
-                                                    const char* rpc, const std::string& session_id,
-                                                    Work work) {
-  CallLog call = BeginCall(ctx, rpc, session_id);
-  if (draining_) return FinishNow(ctx, call, absl::UnavailableError("aloftd is shutting down"));
-  auto session = sessions_.Get(session_id);
-  if (!session.ok()) return FinishNow(ctx, call, session.status());
-  auto* reactor = ctx->DefaultReactor();
-  const StopCondition stop = StopFromContext(ctx);
-  const absl::Status queued = (*session)->Schedule(
-      pool_, static_cast<std::size_t>(sessions_.config().max_queued_requests),
-      [this, ctx, reactor, call, stop, s = *session, work = std::move(work)](SessionMaps& maps,
-                                                                             Rng& rng) mutable {
-        absl::Status status;
-        if (ctx->IsCancelled()) {
-          status = absl::CancelledError("the client cancelled the call before it ran");
-        } else if (stop.Check() == StopCondition::Reason::kDeadline) {
-          status = absl::DeadlineExceededError(
-              "the deadline passed while the request waited in its session's queue");
-        } else {
-          status = work(*s, maps, rng, stop);
-        }
-        EndCall(call, status);
-        reactor->Finish(ToGrpc(status));
-      });
-  if (!queued.ok()) return FinishNow(ctx, call, queued);
-  return reactor;
+  if (seen.ok()) {
+    log_->info("[{}] {} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, call.session_id, ms,
+               detail.empty() ? "" : " ", detail);
+  } else {
+    log_->warn("[{}] {} session={} {} {:.2f} ms: {}{}{}", call.request_id, call.rpc, call.session_id,
+               absl::StatusCodeToString(seen.code()), ms, std::string(seen.message()), detail.empty() ? "" : "; ",
+               detail);
+  }
 }
 
 // ---------------------------------------------------------------- sessions
 
 grpc::ServerUnaryReactor* PlannerService::CreateSession(grpc::CallbackServerContext* ctx,
-                                                        const v1::CreateSessionRequest* req,
-                                                        v1::CreateSessionResponse* resp) {
-  CallLog call = BeginCall(ctx, "CreateSession", "-");
-  if (draining_) return FinishNow(ctx, call, absl::UnavailableError("aloftd is shutting down"));
-  if (!req->has_params()) {
-    return FinishNow(ctx, call, absl::InvalidArgumentError("CreateSessionRequest.params is required"));
-  }
-  auto params = ParamsFromProto(req->params());
-  if (!params.ok()) return FinishNow(ctx, call, params.status());
-  auto session = sessions_.Create(*std::move(params));
-  if (!session.ok()) return FinishNow(ctx, call, session.status());
-  call.session_id = (*session)->id();
-  InfoToProto(**session, sessions_.config().idle_ttl_s, resp->mutable_session());
-  return FinishNow(ctx, call, absl::OkStatus());
+                                                        const grpc::ByteBuffer* raw_req, grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::CreateSessionRequest, v1::CreateSessionResponse>(
+      *this, ctx, raw_req, raw_resp, "CreateSession", [this](auto& call) {
+        if (draining_) return call.Reply(absl::UnavailableError("aloftd is shutting down"));
+        if (!call.request().has_params()) {
+          return call.Reply(absl::InvalidArgumentError("CreateSessionRequest.params is required"));
+        }
+        auto params = ParamsFromProto(call.request().params());
+        if (!params.ok()) return call.Reply(params.status());
+        auto session = sessions_.Create(*std::move(params));
+        if (!session.ok()) return call.Reply(session.status());
+        call.log().session_id = (*session)->id();
+        InfoToProto(**session, sessions_.config().idle_ttl_s, call.response()->mutable_session());
+        call.Reply(absl::OkStatus());
+      });
 }
 
-grpc::ServerUnaryReactor* PlannerService::GetSession(grpc::CallbackServerContext* ctx,
-                                                     const v1::GetSessionRequest* req,
-                                                     v1::GetSessionResponse* resp) {
-  CallLog call = BeginCall(ctx, "GetSession", req->session_id());
-  auto session = sessions_.Get(req->session_id());
-  if (!session.ok()) return FinishNow(ctx, call, session.status());
-  InfoToProto(**session, sessions_.config().idle_ttl_s, resp->mutable_session());
-  return FinishNow(ctx, call, absl::OkStatus());
+grpc::ServerUnaryReactor* PlannerService::GetSession(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                     grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::GetSessionRequest, v1::GetSessionResponse>(
+      *this, ctx, raw_req, raw_resp, "GetSession", [this](auto& call) {
+        call.log().session_id = call.request().session_id();
+        auto session = sessions_.Get(call.request().session_id());
+        if (!session.ok()) return call.Reply(session.status());
+        InfoToProto(**session, sessions_.config().idle_ttl_s, call.response()->mutable_session());
+        call.Reply(absl::OkStatus());
+      });
 }
 
-grpc::ServerUnaryReactor* PlannerService::ListSessions(grpc::CallbackServerContext* ctx,
-                                                       const v1::ListSessionsRequest*,
-                                                       v1::ListSessionsResponse* resp) {
-  CallLog call = BeginCall(ctx, "ListSessions", "-");
-  for (const auto& s : sessions_.List()) {
-    InfoToProto(*s, sessions_.config().idle_ttl_s, resp->add_sessions());
-  }
-  return FinishNow(ctx, call, absl::OkStatus());
+grpc::ServerUnaryReactor* PlannerService::ListSessions(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                       grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::ListSessionsRequest, v1::ListSessionsResponse>(
+      *this, ctx, raw_req, raw_resp, "ListSessions", [this](auto& call) {
+        for (const auto& s : sessions_.List()) {
+          InfoToProto(*s, sessions_.config().idle_ttl_s, call.response()->add_sessions());
+        }
+        call.Reply(absl::OkStatus());
+      });
 }
 
 grpc::ServerUnaryReactor* PlannerService::DeleteSession(grpc::CallbackServerContext* ctx,
-                                                        const v1::DeleteSessionRequest* req,
-                                                        v1::DeleteSessionResponse*) {
-  CallLog call = BeginCall(ctx, "DeleteSession", req->session_id());
-  return FinishNow(ctx, call, sessions_.Delete(req->session_id()));
+                                                        const grpc::ByteBuffer* raw_req, grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::DeleteSessionRequest, v1::DeleteSessionResponse>(
+      *this, ctx, raw_req, raw_resp, "DeleteSession", [this](auto& call) {
+        call.log().session_id = call.request().session_id();
+        call.Reply(sessions_.Delete(call.request().session_id()));
+      });
 }
 
 // ---------------------------------------------------------------- maps
@@ -885,16 +988,22 @@ void DecodePoints(const std::string& bytes, const std::optional<Eigen::Isometry3
   }
 }
 
-class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> {
+// A client stream ends, for the reader, in OnReadDone(false) whether the
+// client half-closed it or it broke (a cancel, a closed connection): gRPC
+// does not tell the two apart there. Sending the initial metadata does: on
+// a stream the transport has closed it fails. A broken stream is closed
+// before its read fails, so an upload commits only after that send
+// succeeded, and a cancelled upload leaves every layer as it was.
+class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
  public:
-  UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx,
-                v1::UploadPointCloudResponse* resp)
-      : service_(service), ctx_(ctx), resp_(resp), call_(service->BeginCall(ctx, "UploadPointCloud", "-")) {
+  UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx, grpc::ByteBuffer* raw_response)
+      : service_(service), ctx_(ctx), raw_response_(raw_response),
+        call_(service->BeginCall(ctx, "UploadPointCloud", "-")) {
     if (service_->draining()) {
       Done(absl::UnavailableError("aloftd is shutting down"));
       return;
     }
-    StartRead(&chunk_);
+    StartRead(&raw_chunk_);
   }
 
   void OnReadDone(bool ok) override {
@@ -906,11 +1015,22 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
       Done(s);
       return;
     }
-    chunk_.Clear();
-    StartRead(&chunk_);
+    StartRead(&raw_chunk_);
   }
 
-  void OnDone() override { delete this; }
+  void OnSendInitialMetadataDone(bool ok) override {
+    if (!ok) {
+      Done(absl::CancelledError(
+          "the upload stream broke (cancelled or disconnected) before the client half-closed it; the map is unchanged"));
+      return;
+    }
+    Commit();
+  }
+
+  void OnDone() override {
+    service_->EndCall(ctx_, call_, answered_, detail_);
+    delete this;
+  }
 
  private:
   std::uint64_t Quota() const { return static_cast<std::uint64_t>(service_->sessions().config().max_points); }
@@ -925,6 +1045,10 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
 
   absl::Status Consume() {
     ++chunks_;
+    if (absl::Status s = ParseMessage(raw_chunk_, &chunk_); !s.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("chunk %d: %s; the map is unchanged", chunks_, s.message()));
+    }
     if (!session_) {
       if (!chunk_.has_header()) {
         return absl::InvalidArgumentError(
@@ -969,6 +1093,10 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           header_.expected_points(), counts_.received)));
       return;
     }
+    StartSendInitialMetadata();  // OnSendInitialMetadataDone tells a half-close from a break
+  }
+
+  void Commit() {
     const auto t0 = std::chrono::steady_clock::now();
     const absl::Status queued = session_->Schedule(
         service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
@@ -987,34 +1115,40 @@ class UploadReactor final : public grpc::ServerReadReactor<v1::PointCloudChunk> 
           session_->PublishPointCount(maps.raw.size());
           maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           UpdateDerivedLayers(session_->params(), header_, points_, maps);
-          resp_->set_points_received(counts_.received);
-          resp_->set_points_accepted(points_.size());
-          resp_->set_points_dropped_non_finite(counts_.non_finite);
-          resp_->set_points_dropped_out_of_bounds(counts_.out_of_bounds);
-          resp_->set_session_point_count(maps.raw.size());
-          resp_->set_ingest_s(maps.last_upload_s);
-          Done(absl::OkStatus(), absl::StrFormat("seq=%d points=%d accepted=%d", header_.sequence(),
-                                                 counts_.received, points_.size()));
+          resp_.set_points_received(counts_.received);
+          resp_.set_points_accepted(points_.size());
+          resp_.set_points_dropped_non_finite(counts_.non_finite);
+          resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
+          resp_.set_session_point_count(maps.raw.size());
+          resp_.set_ingest_s(maps.last_upload_s);
+          Done(SerializeMessage(resp_, raw_response_), absl::StrFormat("seq=%d points=%d accepted=%d",
+                                                                      header_.sequence(), counts_.received,
+                                                                      points_.size()));
         });
     if (!queued.ok()) Done(queued);
   }
 
-  void Done(const absl::Status& status, const std::string& detail = "") {
-    service_->EndCall(call_, status, detail);
+  void Done(const absl::Status& status, std::string detail = "") {
+    answered_ = status;
+    detail_ = std::move(detail);
     Finish(ToGrpc(status));
   }
 
   PlannerService* service_;
   grpc::CallbackServerContext* ctx_;
-  v1::UploadPointCloudResponse* resp_;
+  grpc::ByteBuffer* raw_response_;
   PlannerService::CallLog call_;
+  grpc::ByteBuffer raw_chunk_;
   v1::PointCloudChunk chunk_;
+  v1::UploadPointCloudResponse resp_;
   v1::PointCloudChunk::Header header_;
   std::optional<Eigen::Isometry3d> to_world_;  // sensor frame -> world, when the points are in it
   std::shared_ptr<Session> session_;
   std::vector<Point3f> points_;
   int chunks_ = 0;
   PointCounts counts_;
+  absl::Status answered_;
+  std::string detail_;
 };
 
 v1::HorizonDecision ToProto(HorizonDecision d) {
@@ -1033,7 +1167,7 @@ v1::HorizonDecision ToProto(HorizonDecision d) {
 // off the strand, then committed to the maps and answered on the session's
 // strand; the next read starts only after the answer is written, so at most
 // one task or one write is outstanding and the reactor outlives both.
-class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse> {
+class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   NavigateReactor(PlannerService* service, grpc::CallbackServerContext* ctx)
       : service_(service), ctx_(ctx), call_(service->BeginCall(ctx, "Navigate", "-")),
@@ -1042,12 +1176,17 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
       Done(absl::UnavailableError("aloftd is shutting down"));
       return;
     }
-    StartRead(&req_);
+    StartRead(&raw_req_);
   }
 
   void OnReadDone(bool ok) override {
-    if (!ok) {  // the client closed its side
+    if (!ok) {  // the client closed its side, or the stream broke (OnDone logs which)
       Done(absl::OkStatus());
+      return;
+    }
+    if (absl::Status s = ParseMessage(raw_req_, &req_); !s.ok()) {
+      Done(absl::InvalidArgumentError(absl::StrFormat("message %d: %s; its scan is not committed", steps_ + 1,
+                                                      s.message())));
       return;
     }
     if (absl::Status s = Receive(); !s.ok()) {
@@ -1057,15 +1196,22 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
     const absl::Status queued = session_->Schedule(
         service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
         [this](SessionMaps& maps, Rng& rng) {
+          // A message still queued when the stream broke is dropped with
+          // its scan: only messages of a live stream change the maps.
           if (ctx_->IsCancelled()) {
-            Done(absl::CancelledError("the client cancelled the stream"));
+            Done(absl::CancelledError("the stream broke; its unanswered scans are not committed"));
             return;
           }
           if (absl::Status s = Step(maps, rng); !s.ok()) {
             Done(s);
             return;
           }
-          StartWrite(&resp_);
+          StampEnvelope(call_.request_id, &resp_);
+          if (absl::Status s = SerializeMessage(resp_, &raw_resp_); !s.ok()) {
+            Done(s);
+            return;
+          }
+          StartWrite(&raw_resp_);
         });
     if (!queued.ok()) Done(queued);
   }
@@ -1078,10 +1224,13 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
     ++steps_;
     req_.Clear();
     resp_.Clear();
-    StartRead(&req_);
+    StartRead(&raw_req_);
   }
 
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    service_->EndCall(ctx_, call_, answered_, absl::StrFormat("steps=%d", steps_));
+    delete this;
+  }
 
  private:
   // Off the strand: the session (first message) and the scan's points.
@@ -1178,7 +1327,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
   }
 
   void Done(const absl::Status& status) {
-    service_->EndCall(call_, status, absl::StrFormat("steps=%d", steps_));
+    answered_ = status;
     Finish(ToGrpc(status));
   }
 
@@ -1187,8 +1336,10 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
   PlannerService::CallLog call_;
   std::chrono::steady_clock::time_point t0_;
   std::shared_ptr<Session> session_;
+  grpc::ByteBuffer raw_req_, raw_resp_;
   v1::NavigateRequest req_;
   v1::NavigateResponse resp_;
+  absl::Status answered_;
   std::vector<Point3f> points_;
   PointCounts counts_;
   int steps_ = 0;
@@ -1196,188 +1347,233 @@ class NavigateReactor final : public grpc::ServerBidiReactor<v1::NavigateRequest
 
 }  // namespace
 
-grpc::ServerReadReactor<v1::PointCloudChunk>* PlannerService::UploadPointCloud(
-    grpc::CallbackServerContext* ctx, v1::UploadPointCloudResponse* resp) {
-  return new UploadReactor(this, ctx, resp);
+grpc::ServerReadReactor<grpc::ByteBuffer>* PlannerService::UploadPointCloud(grpc::CallbackServerContext* ctx,
+                                                                            grpc::ByteBuffer* raw_resp) {
+  return new UploadReactor(this, ctx, raw_resp);
 }
 
-grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerContext* ctx,
-                                                        const v1::LoadOccupancyRequest* req,
-                                                        v1::LoadOccupancyResponse* resp) {
-  return OnSession(
-      ctx, "LoadOccupancy", req->session_id(),
-      [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition&) -> absl::Status {
-        if (!maps.occupancy) {
-          return absl::FailedPreconditionError(
-              "session has no OCCUPANCY layer; create it with params.layers including OCCUPANCY");
-        }
-        const auto t0 = std::chrono::steady_clock::now();
-        // Parsed in full before anything is replaced: a refused file leaves
-        // the session's maps as they were.
-        absl::StatusOr<OccupancyMap> loaded = OccupancyMap::FromBinary(req->octomap_bt());
-        if (!loaded.ok()) {
-          return absl::InvalidArgumentError(
-              absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
-        }
-        maps.occupancy = *std::move(loaded);
-        maps.last_occupancy_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        if (maps.esdf) {
-          // The ESDF follows the loaded map over the session bounds.
-          const auto t1 = std::chrono::steady_clock::now();
-          *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
-          maps.occupancy->ExportTo(*maps.esdf);
-          maps.esdf->Update();
-          maps.last_esdf_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-        }
-        resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
-        return absl::OkStatus();
+grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                        grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::LoadOccupancyRequest, v1::LoadOccupancyResponse>(
+      *this, ctx, raw_req, raw_resp, "LoadOccupancy", [this](auto& call) {
+        RunOnSession(*this, call, call.request().session_id(),
+                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition&,
+                        const v1::LoadOccupancyRequest& req, v1::LoadOccupancyResponse* resp) -> absl::Status {
+                       if (!maps.occupancy) {
+                         return absl::FailedPreconditionError(
+                             "session has no OCCUPANCY layer; create it with params.layers including OCCUPANCY");
+                       }
+                       const auto t0 = std::chrono::steady_clock::now();
+                       // Parsed in full before anything is replaced: a refused file leaves
+                       // the session's maps as they were.
+                       absl::StatusOr<OccupancyMap> loaded = OccupancyMap::FromBinary(req.octomap_bt());
+                       if (!loaded.ok()) {
+                         return absl::InvalidArgumentError(
+                             absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
+                       }
+                       maps.occupancy = *std::move(loaded);
+                       maps.last_occupancy_s =
+                           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+                       if (maps.esdf) {
+                         // The ESDF follows the loaded map over the session bounds.
+                         const auto t1 = std::chrono::steady_clock::now();
+                         *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
+                         maps.occupancy->ExportTo(*maps.esdf);
+                         maps.esdf->Update();
+                         maps.last_esdf_s =
+                             std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+                       }
+                       resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
+                       return absl::OkStatus();
+                     });
       });
 }
 
-grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerContext* ctx,
-                                                        const v1::QueryDistanceRequest* req,
-                                                        v1::QueryDistanceResponse* resp) {
-  return OnSession(ctx, "QueryDistance", req->session_id(),
-                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition&) -> absl::Status {
-                     if (!maps.esdf) {
-                       return absl::FailedPreconditionError(
-                           "session has no ESDF layer; create it with params.layers including ESDF");
-                     }
-                     constexpr int kMaxPoints = 1'000'000;
-                     if (req->points_m_size() > kMaxPoints) {
-                       return absl::InvalidArgumentError(absl::StrFormat(
-                           "%d points in one QueryDistance; at most %d", req->points_m_size(), kMaxPoints));
-                     }
-                     const double radius_m = session.params().robot_radius_m;
-                     for (int i = 0; i < req->points_m_size(); ++i) {
-                       const Vec3 p = convert::FromProto(req->points_m(i));
-                       ALOFT_RETURN_IF_ERROR(CheckFinite(absl::StrFormat("points_m[%d]", i), p));
-                       const std::optional<DistanceSample> d = maps.esdf->Query(p);
-                       if (!d) {
-                         return CheckInBounds(absl::StrFormat("points_m[%d]", i).c_str(), p,
-                                              maps.esdf->WindowBounds());
+grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                        grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::QueryDistanceRequest, v1::QueryDistanceResponse>(
+      *this, ctx, raw_req, raw_resp, "QueryDistance", [this](auto& call) {
+        RunOnSession(*this, call, call.request().session_id(),
+                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition&,
+                        const v1::QueryDistanceRequest& req, v1::QueryDistanceResponse* resp) -> absl::Status {
+                       if (!maps.esdf) {
+                         return absl::FailedPreconditionError(
+                             "session has no ESDF layer; create it with params.layers including ESDF");
                        }
-                       // Robot-radius inflation is an offset on the one field.
-                       resp->add_distance_m(d->distance_m - radius_m);
-                       convert::ToProto(d->gradient, resp->add_gradient());
-                     }
-                     return absl::OkStatus();
-                   });
+                       constexpr int kMaxPoints = 1'000'000;
+                       if (req.points_m_size() > kMaxPoints) {
+                         return absl::InvalidArgumentError(absl::StrFormat(
+                             "%d points in one QueryDistance; at most %d", req.points_m_size(), kMaxPoints));
+                       }
+                       const double radius_m = session.params().robot_radius_m;
+                       for (int i = 0; i < req.points_m_size(); ++i) {
+                         const Vec3 p = convert::FromProto(req.points_m(i));
+                         const std::string name = absl::StrFormat("points_m[%d]", i);
+                         ALOFT_RETURN_IF_ERROR(CheckFinite(name, p));
+                         // The session's bounds, not the grid's box: the grid
+                         // rounds the bounds up to whole voxels.
+                         ALOFT_RETURN_IF_ERROR(CheckInBounds(name.c_str(), p, session.params().bounds));
+                         const std::optional<DistanceSample> d = maps.esdf->Query(p);
+                         if (!d) return absl::InternalError(name + " is inside the bounds but outside the ESDF grid");
+                         // Robot-radius inflation is an offset on the one field.
+                         resp->add_distance_m(d->distance_m - radius_m);
+                         convert::ToProto(d->gradient, resp->add_gradient());
+                       }
+                       return absl::OkStatus();
+                     });
+      });
 }
 
-grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext* ctx,
-                                                     const v1::GetMapInfoRequest* req,
-                                                     v1::GetMapInfoResponse* resp) {
-  return OnSession(ctx, "GetMapInfo", req->session_id(),
-                   [resp](Session&, SessionMaps& maps, Rng&, const StopCondition&) {
-                     AddLayerInfo(v1::MAP_LAYER_RAW_POINTS, maps.raw.size(), maps.raw.MemoryBytes(),
-                                  maps.last_upload_s, maps.raw.ContentBounds(), resp);
-                     if (maps.point_map) {
-                       AddLayerInfo(v1::MAP_LAYER_POINT_CLOUD, maps.point_map->size(), maps.point_map->MemoryBytes(),
-                                    maps.last_point_map_s, maps.point_map->ContentBounds(), resp);
-                     }
-                     if (maps.occupancy) {
-                       AddLayerInfo(v1::MAP_LAYER_OCCUPANCY, maps.occupancy->LeafCount(), maps.occupancy->MemoryBytes(),
-                                    maps.last_occupancy_s, maps.occupancy->ContentBounds(), resp);
-                     }
-                     if (maps.esdf) {
-                       AddLayerInfo(v1::MAP_LAYER_ESDF, maps.esdf->ObstacleCount(), maps.esdf->MemoryBytes(),
-                                    maps.last_esdf_s, maps.esdf->WindowBounds(), resp);
-                     }
-                     return absl::OkStatus();
-                   });
+grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                     grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::GetMapInfoRequest, v1::GetMapInfoResponse>(
+      *this, ctx, raw_req, raw_resp, "GetMapInfo", [this](auto& call) {
+        RunOnSession(*this, call, call.request().session_id(),
+                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition&, const v1::GetMapInfoRequest&,
+                        v1::GetMapInfoResponse* resp) {
+                       AddLayerInfo(v1::MAP_LAYER_RAW_POINTS, maps.raw.size(), maps.raw.MemoryBytes(),
+                                    maps.last_upload_s, maps.raw.ContentBounds(), resp);
+                       if (maps.point_map) {
+                         AddLayerInfo(v1::MAP_LAYER_POINT_CLOUD, maps.point_map->size(),
+                                      maps.point_map->MemoryBytes(), maps.last_point_map_s,
+                                      maps.point_map->ContentBounds(), resp);
+                       }
+                       if (maps.occupancy) {
+                         AddLayerInfo(v1::MAP_LAYER_OCCUPANCY, maps.occupancy->LeafCount(),
+                                      maps.occupancy->MemoryBytes(), maps.last_occupancy_s,
+                                      maps.occupancy->ContentBounds(), resp);
+                       }
+                       if (maps.esdf) {
+                         // The grid covers the session bounds (rounded up to
+                         // whole voxels); its content is reported within them.
+                         AddLayerInfo(v1::MAP_LAYER_ESDF, maps.esdf->ObstacleCount(), maps.esdf->MemoryBytes(),
+                                      maps.last_esdf_s, session.params().bounds, resp);
+                       }
+                       return absl::OkStatus();
+                     });
+      });
 }
 
 // ---------------------------------------------------------------- planning
 
-grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerContext* ctx,
-                                                       const v1::FindCorridorRequest* req,
-                                                       v1::FindCorridorResponse* resp) {
-  switch (req->method()) {
-    case v1::CUBES:
-      return OnSession(ctx, "FindCorridor", req->session_id(),
-                       [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                         return FindCubeCorridorTask(*req, session, maps, stop, resp);
-                       });
-    case v1::SPHERES:
-      return OnSession(ctx, "FindCorridor", req->session_id(),
-                       [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
-                         return FindSphereCorridorTask(*req, session, maps, rng, stop, resp);
-                       });
-    case v1::POLYTOPES:
-      return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
-                       Unimplemented("corridor method POLYTOPES (thesis ch. 7)"));
-    default:
-      return FinishNow(ctx, BeginCall(ctx, "FindCorridor", req->session_id()),
-                       absl::InvalidArgumentError(
-                           absl::StrFormat("unknown corridor method %d; available: CUBES, SPHERES", req->method())));
-  }
+grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                       grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::FindCorridorRequest, v1::FindCorridorResponse>(
+      *this, ctx, raw_req, raw_resp, "FindCorridor", [this](auto& call) {
+        const v1::FindCorridorRequest& r = call.request();
+        call.log().session_id = r.session_id();
+        switch (r.method()) {
+          case v1::CUBES:
+            return RunOnSession(*this, call, r.session_id(),
+                                [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+                                   const v1::FindCorridorRequest& req, v1::FindCorridorResponse* out) {
+                                  return FindCubeCorridorTask(req, session, maps, stop, out);
+                                });
+          case v1::SPHERES:
+            return RunOnSession(*this, call, r.session_id(),
+                                [](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop,
+                                   const v1::FindCorridorRequest& req, v1::FindCorridorResponse* out) {
+                                  return FindSphereCorridorTask(req, session, maps, rng, stop, out);
+                                });
+          case v1::POLYTOPES:
+            return call.Reply(Unimplemented("corridor method POLYTOPES (thesis ch. 7)"));
+          default:
+            return call.Reply(absl::InvalidArgumentError(
+                absl::StrFormat("unknown corridor method %d; available: CUBES, SPHERES", r.method())));
+        }
+      });
 }
 
 grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerContext* ctx,
-                                                         const v1::PlanTrajectoryRequest* req,
-                                                         v1::PlanTrajectoryResponse* resp) {
-  switch (req->planner()) {
-    case v1::MIN_SNAP_WAYPOINTS:
-      break;
-    case v1::FMM_BEZIER:
-      return OnSession(ctx, "PlanTrajectory", req->session_id(),
-                       [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                         return PlanFmmBezierTask(*req, session, maps, stop, resp);
-                       });
-    case v1::GRADIENT:
-      return OnSession(ctx, "PlanTrajectory", req->session_id(),
-                       [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                         return PlanGradientTask(*req, session, maps, stop, resp);
-                       });
-    case v1::POINT_CLOUD_RRT:
-      return OnSession(ctx, "PlanTrajectory", req->session_id(),
-                       [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
-                         return PlanPointCloudRrtTask(*req, session, maps, rng, stop, resp);
-                       });
-    default:
-      return FinishNow(ctx, BeginCall(ctx, "PlanTrajectory", req->session_id()),
-                       absl::InvalidArgumentError(absl::StrFormat(
-                           "unknown planner %d; available: MIN_SNAP_WAYPOINTS, GRADIENT, FMM_BEZIER, POINT_CLOUD_RRT", req->planner())));
+                                                         const grpc::ByteBuffer* raw_req, grpc::ByteBuffer* raw_resp) {
+  using Request = v1::PlanTrajectoryRequest;
+  using Response = v1::PlanTrajectoryResponse;
+  return Unary<Request, Response>(*this, ctx, raw_req, raw_resp, "PlanTrajectory", [this](auto& call) {
+    const Request& r = call.request();
+    call.log().session_id = r.session_id();
+    switch (r.planner()) {
+      case v1::MIN_SNAP_WAYPOINTS:
+        return RunOnSession(*this, call, r.session_id(),
+                            [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+                               const Request& q, Response* out) { return PlanMinSnapWaypoints(q, session, maps, stop, out); });
+      case v1::FMM_BEZIER:
+        return RunOnSession(*this, call, r.session_id(),
+                            [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+                               const Request& q, Response* out) { return PlanFmmBezierTask(q, session, maps, stop, out); });
+      case v1::GRADIENT:
+        return RunOnSession(*this, call, r.session_id(),
+                            [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+                               const Request& q, Response* out) { return PlanGradientTask(q, session, maps, stop, out); });
+      case v1::POINT_CLOUD_RRT:
+        return RunOnSession(*this, call, r.session_id(),
+                            [](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop,
+                               const Request& q, Response* out) {
+                              return PlanPointCloudRrtTask(q, session, maps, rng, stop, out);
+                            });
+      default:
+        return call.Reply(absl::InvalidArgumentError(absl::StrFormat(
+            "unknown planner %d; available: MIN_SNAP_WAYPOINTS, GRADIENT, FMM_BEZIER, POINT_CLOUD_RRT", r.planner())));
+    }
+  });
+}
+
+grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                       grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::OptimizeTimeRequest, v1::OptimizeTimeResponse>(
+      *this, ctx, raw_req, raw_resp, "OptimizeTime", [this](auto& call) {
+        RunOnSession(*this, call, call.request().session_id(),
+                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+                        const v1::OptimizeTimeRequest& q, v1::OptimizeTimeResponse* out) {
+                       return OptimizeTimeTask(q, session, maps, stop, out);
+                     });
+      });
+}
+
+// Teach is not in this build: the stream is answered at once, before any
+// message is read.
+class UnimplementedReadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
+ public:
+  UnimplementedReadReactor(PlannerService& service, grpc::CallbackServerContext* ctx, const char* rpc,
+                           absl::Status status)
+      : service_(service), ctx_(ctx), call_(service.BeginCall(ctx, rpc, "-")), status_(std::move(status)) {
+    Finish(ToGrpc(status_));
   }
-  return OnSession(ctx, "PlanTrajectory", req->session_id(),
-                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                     return PlanMinSnapWaypoints(*req, session, maps, stop, resp);
-                   });
+  void OnDone() override {
+    service_.EndCall(ctx_, call_, status_);
+    delete this;
+  }
+
+ private:
+  PlannerService& service_;
+  grpc::CallbackServerContext* ctx_;
+  PlannerService::CallLog call_;
+  absl::Status status_;
+};
+
+grpc::ServerReadReactor<grpc::ByteBuffer>* PlannerService::Teach(grpc::CallbackServerContext* ctx, grpc::ByteBuffer*) {
+  return new UnimplementedReadReactor(*this, ctx, "Teach", Unimplemented("teach-and-repeat corridors (thesis ch. 7)"));
 }
 
-grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerContext* ctx,
-                                                       const v1::OptimizeTimeRequest* req,
-                                                       v1::OptimizeTimeResponse* resp) {
-  return OnSession(ctx, "OptimizeTime", req->session_id(),
-                   [req, resp](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop) {
-                     return OptimizeTimeTask(*req, session, maps, stop, resp);
-                   });
+grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                     grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::PlanRepeatRequest, v1::PlanRepeatResponse>(*this, ctx, raw_req, raw_resp, "PlanRepeat", [](auto& call) {
+    call.log().session_id = call.request().session_id();
+    call.Reply(Unimplemented("teach-and-repeat planning (thesis ch. 7)"));
+  });
 }
 
-grpc::ServerReadReactor<v1::TeachChunk>* PlannerService::Teach(grpc::CallbackServerContext* ctx,
-                                                               v1::TeachResponse*) {
-  const absl::Status s = Unimplemented("teach-and-repeat corridors (thesis ch. 7)");
-  EndCall(BeginCall(ctx, "Teach", "-"), s);
-  return new FinishNowReactor<grpc::ServerReadReactor<v1::TeachChunk>>(ToGrpc(s));
+grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
+                                                 grpc::ByteBuffer* raw_resp) {
+  return Unary<v1::ReplanRequest, v1::ReplanResponse>(*this, ctx, raw_req, raw_resp, "Replan", [this](auto& call) {
+    RunOnSession(*this, call, call.request().session_id(),
+                 [](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop,
+                    const v1::ReplanRequest& q, v1::ReplanResponse* out) {
+                   return ReplanTask(q, session, maps, rng, stop, out);
+                 });
+  });
 }
 
-grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext* ctx,
-                                                     const v1::PlanRepeatRequest* req,
-                                                     v1::PlanRepeatResponse*) {
-  return FinishNow(ctx, BeginCall(ctx, "PlanRepeat", req->session_id()),
-                   Unimplemented("teach-and-repeat planning (thesis ch. 7)"));
-}
-
-grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx,
-                                                 const v1::ReplanRequest* req, v1::ReplanResponse* resp) {
-  return OnSession(ctx, "Replan", req->session_id(),
-                   [req, resp](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop) {
-                     return ReplanTask(*req, session, maps, rng, stop, resp);
-                   });
-}
-
-grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse>* PlannerService::Navigate(
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* PlannerService::Navigate(
     grpc::CallbackServerContext* ctx) {
   return new NavigateReactor(this, ctx);
 }

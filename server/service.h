@@ -22,9 +22,38 @@ namespace aloft::server {
 grpc::Status ToGrpc(const absl::Status& status);
 
 // Deadline and cancellation of a call as a StopCondition for the planners.
+// The planners' deadline is the call's less AnswerReserve of the time the
+// call had when it arrived, so that the stages after a stopped loop (the
+// best result's verification, serialization, the transport) still answer
+// inside the client's deadline.
 StopCondition StopFromContext(grpc::CallbackServerContext* ctx);
+// The reserve for a call with `budget` to its deadline: 10 % of it, at least
+// 20 ms and at most 500 ms, and never more than half of it.
+std::chrono::nanoseconds AnswerReserve(std::chrono::nanoseconds budget);
 
-class PlannerService final : public v1::Planner::CallbackService {
+// Parses a request or stream message from raw bytes. INVALID_ARGUMENT,
+// naming the message type and its size, when the bytes do not decode.
+absl::Status ParseMessage(const grpc::ByteBuffer& bytes, google::protobuf::Message* out);
+
+using RawPlannerService =
+    v1::Planner::WithRawCallbackMethod_CreateSession<
+    v1::Planner::WithRawCallbackMethod_GetSession<
+    v1::Planner::WithRawCallbackMethod_ListSessions<
+    v1::Planner::WithRawCallbackMethod_DeleteSession<
+    v1::Planner::WithRawCallbackMethod_UploadPointCloud<
+    v1::Planner::WithRawCallbackMethod_LoadOccupancy<
+    v1::Planner::WithRawCallbackMethod_QueryDistance<
+    v1::Planner::WithRawCallbackMethod_GetMapInfo<
+    v1::Planner::WithRawCallbackMethod_FindCorridor<
+    v1::Planner::WithRawCallbackMethod_PlanTrajectory<
+    v1::Planner::WithRawCallbackMethod_OptimizeTime<
+    v1::Planner::WithRawCallbackMethod_Teach<
+    v1::Planner::WithRawCallbackMethod_PlanRepeat<
+    v1::Planner::WithRawCallbackMethod_Replan<
+    v1::Planner::WithRawCallbackMethod_Navigate<
+    v1::Planner::Service>>>>>>>>>>>>>>>;
+
+class PlannerService final : public RawPlannerService {
  public:
   PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool,
                  std::shared_ptr<spdlog::logger> log);
@@ -32,48 +61,34 @@ class PlannerService final : public v1::Planner::CallbackService {
   // New calls are refused with UNAVAILABLE once draining.
   void SetDraining() { draining_ = true; }
 
-  grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* ctx,
-                                          const v1::CreateSessionRequest* req,
-                                          v1::CreateSessionResponse* resp) override;
-  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* ctx,
-                                       const v1::GetSessionRequest* req,
-                                       v1::GetSessionResponse* resp) override;
-  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* ctx,
-                                         const v1::ListSessionsRequest* req,
-                                         v1::ListSessionsResponse* resp) override;
-  grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* ctx,
-                                          const v1::DeleteSessionRequest* req,
-                                          v1::DeleteSessionResponse* resp) override;
-  grpc::ServerReadReactor<v1::PointCloudChunk>* UploadPointCloud(
-      grpc::CallbackServerContext* ctx, v1::UploadPointCloudResponse* resp) override;
-  grpc::ServerUnaryReactor* LoadOccupancy(grpc::CallbackServerContext* ctx,
-                                          const v1::LoadOccupancyRequest* req,
-                                          v1::LoadOccupancyResponse* resp) override;
-  grpc::ServerUnaryReactor* QueryDistance(grpc::CallbackServerContext* ctx,
-                                          const v1::QueryDistanceRequest* req,
-                                          v1::QueryDistanceResponse* resp) override;
-  grpc::ServerUnaryReactor* GetMapInfo(grpc::CallbackServerContext* ctx,
-                                       const v1::GetMapInfoRequest* req,
-                                       v1::GetMapInfoResponse* resp) override;
-  grpc::ServerUnaryReactor* FindCorridor(grpc::CallbackServerContext* ctx,
-                                         const v1::FindCorridorRequest* req,
-                                         v1::FindCorridorResponse* resp) override;
-  grpc::ServerUnaryReactor* PlanTrajectory(grpc::CallbackServerContext* ctx,
-                                           const v1::PlanTrajectoryRequest* req,
-                                           v1::PlanTrajectoryResponse* resp) override;
-  grpc::ServerUnaryReactor* OptimizeTime(grpc::CallbackServerContext* ctx,
-                                         const v1::OptimizeTimeRequest* req,
-                                         v1::OptimizeTimeResponse* resp) override;
-  grpc::ServerReadReactor<v1::TeachChunk>* Teach(grpc::CallbackServerContext* ctx,
-                                                 v1::TeachResponse* resp) override;
-  grpc::ServerUnaryReactor* PlanRepeat(grpc::CallbackServerContext* ctx,
-                                       const v1::PlanRepeatRequest* req,
-                                       v1::PlanRepeatResponse* resp) override;
-  grpc::ServerUnaryReactor* Replan(grpc::CallbackServerContext* ctx,
-                                   const v1::ReplanRequest* req,
-                                   v1::ReplanResponse* resp) override;
-  grpc::ServerBidiReactor<v1::NavigateRequest, v1::NavigateResponse>* Navigate(
-      grpc::CallbackServerContext* ctx) override;
+  grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                       grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                    grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                      grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                       grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* LoadOccupancy(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                       grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* QueryDistance(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                       grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* GetMapInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                    grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* FindCorridor(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                      grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* PlanTrajectory(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                        grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* OptimizeTime(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                      grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* PlanRepeat(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                    grpc::ByteBuffer* resp) override;
+  grpc::ServerUnaryReactor* Replan(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* req,
+                                grpc::ByteBuffer* resp) override;
+  grpc::ServerReadReactor<grpc::ByteBuffer>* UploadPointCloud(grpc::CallbackServerContext* ctx,
+                                                              grpc::ByteBuffer* resp) override;
+  grpc::ServerReadReactor<grpc::ByteBuffer>* Teach(grpc::CallbackServerContext* ctx, grpc::ByteBuffer* resp) override;
+  grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* Navigate(grpc::CallbackServerContext* ctx) override;
 
   // Shared by the reactors of this service.
   struct CallLog {
@@ -83,7 +98,13 @@ class PlannerService final : public v1::Planner::CallbackService {
     std::chrono::steady_clock::time_point start;
   };
   CallLog BeginCall(grpc::CallbackServerContext* ctx, const char* rpc, std::string session_id);
-  void EndCall(const CallLog& call, const absl::Status& status, const std::string& detail = "");
+  // Logs a finished call, once, from its reactor's OnDone: by then gRPC
+  // knows whether the answer reached the client. A call that the client
+  // cancelled, or whose deadline passed before the answer left, is logged
+  // CANCELLED or DEADLINE_EXCEEDED (what the client saw) with what the
+  // server had answered.
+  void EndCall(grpc::CallbackServerContext* ctx, const CallLog& call, const absl::Status& answered,
+               const std::string& detail = "");
 
   const Config& config() const { return config_; }
   SessionManager& sessions() { return sessions_; }
@@ -91,15 +112,6 @@ class PlannerService final : public v1::Planner::CallbackService {
   bool draining() const { return draining_; }
 
  private:
-  // Runs `work(session, maps, stop, call)` on the session's strand and
-  // finishes the call with its status.
-  template <typename Work>
-  grpc::ServerUnaryReactor* OnSession(grpc::CallbackServerContext* ctx, const char* rpc,
-                                      const std::string& session_id, Work work);
-  // Finishes at once (unimplemented capabilities, draining, inline RPCs).
-  grpc::ServerUnaryReactor* FinishNow(grpc::CallbackServerContext* ctx, const CallLog& call,
-                                      const absl::Status& status);
-
   const Config config_;
   SessionManager& sessions_;
   WorkerPool& pool_;
