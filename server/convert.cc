@@ -107,6 +107,7 @@ void ToProto(const VerificationReport& r, v1::VerificationReport* out) {
   out->set_min_clearance_m(r.min_clearance_m);
   out->set_corridor_checked(r.corridor_checked);
   out->set_max_corridor_violation_m(r.max_corridor_violation_m);
+  out->set_tolerance(r.tolerance);
 }
 
 v1::Outcome ToProto(Outcome o) {

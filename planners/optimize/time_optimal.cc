@@ -306,6 +306,18 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     return (i == 0 && k == 0) ? b_start : (i == m - 1 && k == K) ? b_goal : -1.0;
   };
 
+  // The program for a fine grid takes as long to build as to solve, so the
+  // caller's stop condition is checked while it is built and between the
+  // solves, not only in the solver's iterations: a deadline is then met on
+  // any grid.
+  const StopCondition& stop = o.solver.stop;
+  const auto stopped = [&stop](const char* where) {
+    TimeOptimalResult r;
+    r.solver.status = solver::ConicStatus::kStopped;
+    r.solver.message = absl::StrFormat("stopped by %s %s", aloft::ToString(stop.Check()), where);
+    return r;
+  };
+
   ProblemBuilder pb;
   std::vector<PieceVars> vars(m);
   // The speed and acceleration constraints, for the check of the answer
@@ -337,6 +349,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     // Largest |f'|^2 bound of the cells on either side of each grid point.
     std::vector<double> speed2(static_cast<std::size_t>(K + 1), 0.0);
     for (int k = 0; k < K; ++k) {
+      if (stop.ShouldStop()) return stopped("while the program was built");
       pb.AddLinearCost(v.d + k, 2 * ds);                                                       // eq. 6.37
       pb.AddRotatedCone(solver::Exprs(Affine::Variable(v.d + k), Affine::Variable(v.c + k).Add(v.c + k + 1, 1),
                                       Affine::Constant(std::sqrt(2.0))));                      // eq. 6.34
@@ -492,6 +505,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
     for (const LimitRow& r : limit_rows) excess = std::max(excess, (pb.Violation(r.handle, x) - r.margin) / r.limit);
     return std::pair<Eigen::VectorXd, double>(std::move(x), excess);
   };
+  if (stop.ShouldStop()) return stopped("before the solver's set-up");
   solver::ConicSolver conic(o.solver);
   ALOFT_RETURN_IF_ERROR(conic.Setup(problem));
   const solver::ConicSolution solution = conic.Solve();
@@ -523,6 +537,11 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   std::vector<PolynomialPiece> out;
   out.reserve(static_cast<std::size_t>(m * K));
   for (int i = 0; i < m; ++i) {
+    if (stop.ShouldStop()) {
+      TimeOptimalResult r = stopped("while the profile was composed");
+      r.solver.iterations = result.solver.iterations;
+      return r;
+    }
     const PolynomialPiece& p = pieces[i];
     const double T = p.duration_s;
     for (int k = 0; k < K; ++k) {

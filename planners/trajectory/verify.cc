@@ -80,6 +80,7 @@ double CertifiedMaxDerivativeNorm(const PiecewisePolynomial& trajectory, int ord
 
 VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOptions& options) {
   VerificationReport report;
+  report.tolerance = options.tolerance;
   if (const absl::Status valid = trajectory.Validate(); !valid.ok()) {
     Fail(&report, std::string(valid.message()));
     return report;

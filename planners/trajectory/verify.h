@@ -41,6 +41,9 @@ struct VerifyOptions {
 struct VerificationReport {
   bool passed = true;
   std::vector<std::string> violations;
+  // VerifyOptions::tolerance: each certified maximum m below is an upper
+  // bound of the true maximum with m - tolerance * max(1, m) <= true <= m.
+  double tolerance = 0.0;
 
   double duration_s = 0.0;
   double length_m = 0.0;

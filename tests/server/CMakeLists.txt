@@ -17,6 +17,8 @@ target_compile_definitions(config_test PRIVATE ALOFT_SOURCE_DIR="${PROJECT_SOURC
 aloft_add_test(session_test session_test.cc DEPS aloft::server_core)
 aloft_add_test(contract_test contract_test.cc DEPS aloft::server_core aloft::client aloft::map aloft_test_health
                TIMEOUT 300)
+aloft_add_test(call_contract_test call_contract_test.cc DEPS aloft::server_core aloft::client aloft::map
+               aloft_test_health TIMEOUT 300)
 aloft_add_test(aloftd_process_test aloftd_process_test.cc DEPS aloft::client)
 target_compile_definitions(aloftd_process_test PRIVATE ALOFTD_PATH="$<TARGET_FILE:aloftd>")
 add_dependencies(aloftd_process_test aloftd)

@@ -9,124 +9,17 @@
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
-#include <spdlog/sinks/null_sink.h>
 #include <spdlog/spdlog.h>
 
-#include "clients/cpp/client.h"
 #include "health.grpc.pb.h"
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
 #include "planners/map/occupancy.h"
 #include "server/convert.h"
-#include "server/server.h"
+#include "tests/server/contract_fixture.h"
 
 namespace aloft {
 namespace {
-
-using ::testing::HasSubstr;
-using namespace std::chrono_literals;
-
-// A 20 x 20 x 4 m session at 0.2 m, robot radius 0.3 m, 2 m/s and 2 m/s^2.
-v1::SessionParams BaseParams() {
-  v1::SessionParams p;
-  p.set_vehicle("test");
-  p.mutable_bounds()->mutable_max_m()->set_x(20);
-  p.mutable_bounds()->mutable_max_m()->set_y(20);
-  p.mutable_bounds()->mutable_max_m()->set_z(4);
-  p.set_resolution_m(0.2);
-  p.set_robot_radius_m(0.3);
-  p.mutable_limits()->set_max_speed_mps(2.0);
-  p.mutable_limits()->set_max_acceleration_mps2(2.0);
-  return p;
-}
-
-class ContractTest : public ::testing::Test {
- protected:
-  void StartServer(std::vector<std::string> overrides = {}) {
-    overrides.push_back("listen_address=127.0.0.1:0");
-    auto config = server::ParseConfig("", overrides);
-    ASSERT_TRUE(config.ok()) << config.status();
-    auto log = std::make_shared<spdlog::logger>("test", std::make_shared<spdlog::sinks::null_sink_mt>());
-    auto s = server::AloftServer::Start(*config, log);
-    ASSERT_TRUE(s.ok()) << s.status();
-    server_ = *std::move(s);
-    address_ = "127.0.0.1:" + std::to_string(server_->port());
-    channel_ = grpc::CreateChannel(address_, grpc::InsecureChannelCredentials());
-    stub_ = v1::Planner::NewStub(channel_);
-    client_ = std::make_unique<client::Client>(channel_);
-  }
-  void SetUp() override { StartServer(); }
-
-  static v1::SessionParams Params() { return BaseParams(); }
-
-  std::string NewSession() {
-    auto info = client_->CreateSession(Params());
-    EXPECT_TRUE(info.ok()) << info.status();
-    return info.ok() ? info->session_id() : "";
-  }
-
-  static void Set(v1::Vec3* v, double x, double y, double z) {
-    v->set_x(x);
-    v->set_y(y);
-    v->set_z(z);
-  }
-
-  v1::PlanTrajectoryRequest PlanRequest(const std::string& id) {
-    v1::PlanTrajectoryRequest req;
-    req.set_session_id(id);
-    req.set_planner(v1::MIN_SNAP_WAYPOINTS);
-    Set(req.mutable_start()->mutable_position_m(), 2, 10, 1.5);
-    Set(req.mutable_goal()->mutable_position_m(), 18, 10, 1.5);
-    Set(req.add_waypoints_m(), 10, 12, 2.0);
-    return req;
-  }
-
-  // A deadline-bounded context for stub calls.
-  static void Deadline(grpc::ClientContext* ctx, std::chrono::milliseconds in = 10s) {
-    ctx->set_deadline(std::chrono::system_clock::now() + in);
-  }
-
-  grpc::Status Upload(const std::vector<v1::PointCloudChunk>& chunks, v1::UploadPointCloudResponse* resp) {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
-    auto writer = stub_->UploadPointCloud(&ctx, resp);
-    for (const auto& c : chunks) {
-      if (!writer->Write(c)) break;
-    }
-    writer->WritesDone();
-    return writer->Finish();
-  }
-
-  static v1::PointCloudChunk Chunk(const std::string& id, const std::vector<Point3f>& points,
-                                   std::uint64_t expected = 0) {
-    v1::PointCloudChunk c;
-    if (!id.empty()) {
-      c.mutable_header()->set_session_id(id);
-      c.mutable_header()->set_expected_points(expected);
-    }
-    c.set_xyz_f32(client::PackXyzF32(points.data(), points.size()));
-    return c;
-  }
-
-  std::uint64_t PointCount(const std::string& id) {
-    auto info = client_->GetMapInfo(id);
-    EXPECT_TRUE(info.ok()) << info.status();
-    return info.ok() ? info->layers(0).element_count() : 0;
-  }
-
-  std::unique_ptr<server::AloftServer> server_;
-  std::string address_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::Planner::Stub> stub_;
-  std::unique_ptr<client::Client> client_;
-};
-
-#define EXPECT_CODE(status, code_, substring)                                      \
-  do {                                                                            \
-    const auto& st_ = (status);                                                   \
-    EXPECT_EQ(st_.code(), absl::StatusCode::code_) << st_;                        \
-    EXPECT_THAT(std::string(st_.message()), HasSubstr(substring));                \
-  } while (false)
 
 TEST_F(ContractTest, HealthIsServing) {
   auto health = grpc::health::v1::Health::NewStub(channel_);
@@ -669,51 +562,6 @@ TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
   for (int k = 0; k < d.distance_m_size(); ++k) EXPECT_GE(d.distance_m(k), 0.0) << k;  // ESDF minus radius
 }
 
-// Params of a 20 x 20 x 4 m session with raw points and an ESDF at 0.2 m,
-// robot radius 0.25 m, 2 m/s and 2 m/s^2.
-v1::SessionParams ForestParams(const std::string& vehicle) {
-  v1::SessionParams params = BaseParams();
-  params.set_vehicle(vehicle);
-  params.set_robot_radius_m(0.25);
-  params.add_layers(v1::MAP_LAYER_RAW_POINTS);
-  params.add_layers(v1::MAP_LAYER_ESDF);
-  return params;
-}
-
-// 60 pillars over those bounds, a lane kept clear_m clear along y = 10.
-Forest LaneForest(std::uint64_t seed, double clear_m) {
-  ForestOptions fo;
-  fo.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 4)};
-  fo.pillar_count = 60;
-  fo.max_height_m = 4.0;
-  fo.keep_clear_path_m = {Vec3(1, 10, 1.5), Vec3(19, 10, 1.5)};
-  fo.keep_clear_m = clear_m;
-  Rng rng(seed);
-  return GenerateForest(fo, rng);
-}
-
-// A session of ForestParams with a LaneForest (1 m lane) uploaded.
-std::string ForestSession(client::Client& client, std::uint64_t seed, Forest* forest_out = nullptr) {
-  auto info = client.CreateSession(ForestParams("fmm"));
-  EXPECT_TRUE(info.ok()) << info.status();
-  Forest forest = LaneForest(seed, 1.0);
-  auto up = client.UploadPoints(info->session_id(), forest.cloud);
-  EXPECT_TRUE(up.ok()) << up.status();
-  if (forest_out != nullptr) *forest_out = std::move(forest);
-  return info->session_id();
-}
-
-// A start-to-goal request along the forest session's lane, native form on.
-v1::PlanTrajectoryRequest LaneRequest(const std::string& id, v1::PlannerKind planner) {
-  v1::PlanTrajectoryRequest req;
-  req.set_session_id(id);
-  req.set_planner(planner);
-  req.set_include_native(true);
-  convert::ToProto(Vec3(1, 10, 1.5), req.mutable_start()->mutable_position_m());
-  convert::ToProto(Vec3(19, 10, 1.5), req.mutable_goal()->mutable_position_m());
-  return req;
-}
-
 // A successful corridor plan: verified, clear of the points, within the
 // session's 2 m/s and 2 m/s^2 (norms, the default), native form included.
 void ExpectVerifiedPlan(const v1::PlanTrajectoryResponse& resp) {
@@ -1153,24 +1001,7 @@ TEST_F(ContractTest, OneSessionsQueueIsBounded) {
   server_.reset();
   StartServer({"worker_threads=1", "sessions.max_queued_requests=1"});
   const std::string id = NewSession();
-  auto plan = client_->PlanTrajectory(PlanRequest(id));
-  ASSERT_TRUE(plan.ok());
-  // A long job: re-timing on a grid of 8 000 cells keeps the session's
-  // strand busy for seconds; it is cancelled once the queue has been
-  // probed, so the test does not depend on how fast the solver is.
-  grpc::ClientContext long_ctx;
-  Deadline(&long_ctx, 120s);
-  std::thread long_job([&] {
-    v1::OptimizeTimeRequest req;
-    req.set_session_id(id);
-    *req.mutable_trajectory() = plan->trajectory();
-    req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
-    v1::OptimizeTimeResponse resp;
-    const grpc::Status status = stub_->OptimizeTime(&long_ctx, req, &resp);
-    EXPECT_TRUE(status.ok() || status.error_code() == grpc::StatusCode::CANCELLED) << status.error_message();
-  });
-  // Give it time to start, then queue behind it.
-  std::this_thread::sleep_for(300ms);
+  LongJob long_job(*stub_, *client_, id);
   std::vector<std::thread> threads;
   std::atomic<int> ok{0}, exhausted{0};
   for (int i = 0; i < 5; ++i) {
@@ -1184,8 +1015,7 @@ TEST_F(ContractTest, OneSessionsQueueIsBounded) {
     });
   }
   for (auto& t : threads) t.join();
-  long_ctx.TryCancel();
-  long_job.join();
+  long_job.Cancel();
   // One request fits in the queue behind the running one; the rest are refused.
   EXPECT_EQ(ok.load(), 1);
   EXPECT_EQ(exhausted.load(), 4);

@@ -1,0 +1,436 @@
+// How a call ends, through a real channel: streams that break before the
+// client's half-close commit nothing, undecodable bodies are refused by name,
+// deadlines are told from cancels in the log, planners answer before the
+// deadline, and the small promises of the API (request ids in envelopes,
+// health by service name, the verifier's tolerance, one definition of the
+// session's bounds).
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <mutex>
+#include <thread>
+
+#include <grpcpp/generic/generic_stub.h>
+
+#include "health.grpc.pb.h"
+#include "planners/map/forest.h"
+#include "server/service.h"
+#include "tests/server/contract_fixture.h"
+
+namespace aloft {
+namespace {
+
+using ::testing::Not;
+
+// A loopback TCP relay in front of aloftd whose connections can be cut
+// mid-stream: what a vehicle's link does when it drops.
+class Relay {
+ public:
+  explicit Relay(int upstream_port) : upstream_port_(upstream_port) {
+    listen_fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    addr.sin_port = 0;
+    EXPECT_EQ(::bind(listen_fd_, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    EXPECT_EQ(::listen(listen_fd_, 4), 0);
+    socklen_t len = sizeof addr;
+    ::getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&addr), &len);
+    port_ = ntohs(addr.sin_port);
+    acceptor_ = std::thread([this] { Accept(); });
+  }
+  ~Relay() {
+    stop_ = true;
+    ::shutdown(listen_fd_, SHUT_RDWR);
+    Cut();
+    acceptor_.join();
+    for (auto& t : pumps_) t.join();
+    ::close(listen_fd_);
+  }
+  int port() const { return port_; }
+  // Closes both ends of every relayed connection.
+  void Cut() {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (int fd : fds_) ::shutdown(fd, SHUT_RDWR);
+  }
+
+ private:
+  void Accept() {
+    while (!stop_) {
+      const int client = ::accept(listen_fd_, nullptr, nullptr);
+      if (client < 0) return;
+      const int server = ::socket(AF_INET, SOCK_STREAM, 0);
+      sockaddr_in addr{};
+      addr.sin_family = AF_INET;
+      addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+      addr.sin_port = htons(static_cast<std::uint16_t>(upstream_port_));
+      if (::connect(server, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+        ::close(client);
+        ::close(server);
+        continue;
+      }
+      std::lock_guard<std::mutex> lock(mu_);
+      fds_.push_back(client);
+      fds_.push_back(server);
+      pumps_.emplace_back([client, server] { Pump(client, server); });
+    }
+  }
+  // Copies bytes both ways until either side closes, then closes both.
+  static void Pump(int a, int b) {
+    char buf[16384];
+    pollfd fds[2] = {{a, POLLIN, 0}, {b, POLLIN, 0}};
+    for (;;) {
+      if (::poll(fds, 2, 1000) < 0) break;
+      bool done = false;
+      for (int i = 0; i < 2 && !done; ++i) {
+        if (!(fds[i].revents & (POLLIN | POLLHUP | POLLERR))) continue;
+        const ssize_t n = ::read(fds[i].fd, buf, sizeof buf);
+        if (n <= 0 || ::write(fds[1 - i].fd, buf, static_cast<std::size_t>(n)) != n) done = true;
+      }
+      if (done) break;
+    }
+    ::shutdown(a, SHUT_RDWR);
+    ::shutdown(b, SHUT_RDWR);
+    ::close(a);
+    ::close(b);
+  }
+
+  const int upstream_port_;
+  int listen_fd_ = -1;
+  int port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::thread acceptor_;
+  std::mutex mu_;
+  std::vector<int> fds_;
+  std::vector<std::thread> pumps_;
+};
+
+// Sends raw message bodies on `method` as a stream (a unary method takes
+// one) through the generic stub, half-closes, and returns the status.
+grpc::Status RawCall(const std::shared_ptr<grpc::Channel>& channel, const std::string& method,
+                     const std::vector<std::string>& bodies) {
+  grpc::GenericStub stub(channel);
+  grpc::CompletionQueue cq;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  auto call = stub.PrepareCall(&ctx, method, &cq);
+  auto await = [&cq] {
+    void* tag = nullptr;
+    bool ok = false;
+    EXPECT_TRUE(cq.Next(&tag, &ok));
+    return ok;
+  };
+  int tag = 0;
+  call->StartCall(&tag);
+  await();
+  for (const std::string& body : bodies) {
+    grpc::Slice slice(body);
+    grpc::ByteBuffer buffer(&slice, 1);
+    call->Write(buffer, &tag);
+    if (!await()) break;
+  }
+  call->WritesDone(&tag);
+  await();
+  grpc::ByteBuffer response;
+  call->Read(&response, &tag);
+  await();
+  grpc::Status status;
+  call->Finish(&status, &tag);
+  await();
+  cq.Shutdown();
+  void* ignored_tag;
+  bool ignored_ok;
+  while (cq.Next(&ignored_tag, &ignored_ok)) {
+  }
+  return status;
+}
+
+// Bytes that are no protobuf message: a length-delimited field 1 that
+// promises 5 bytes and holds 2.
+const std::string kTruncatedField("\x0a\x05" "ab", 4);
+
+class CallContractTest : public ContractTest {
+ protected:
+  // A session with every layer and a wall of points at x = 10.
+  std::string MappedSession() {
+    v1::SessionParams params = Params();
+    for (auto layer : {v1::MAP_LAYER_RAW_POINTS, v1::MAP_LAYER_POINT_CLOUD, v1::MAP_LAYER_OCCUPANCY,
+                       v1::MAP_LAYER_ESDF}) {
+      params.add_layers(layer);
+    }
+    auto info = client_->CreateSession(params);
+    EXPECT_TRUE(info.ok()) << info.status();
+    std::vector<Point3f> wall;
+    for (int i = 0; i < 40; ++i) {
+      for (int k = 0; k < 10; ++k) wall.emplace_back(10.0f, 0.5f * static_cast<float>(i), 0.4f * static_cast<float>(k));
+    }
+    EXPECT_TRUE(client_->UploadPoints(info->session_id(), wall).ok());
+    return info->session_id();
+  }
+
+  // Every layer's element count and the ESDF at a few points.
+  struct MapState {
+    std::vector<std::uint64_t> elements;
+    std::vector<double> distances_m;
+    bool operator==(const MapState& o) const { return elements == o.elements && distances_m == o.distances_m; }
+  };
+  MapState State(const std::string& id) {
+    MapState s;
+    auto info = client_->GetMapInfo(id);
+    EXPECT_TRUE(info.ok()) << info.status();
+    for (const auto& layer : info->layers()) s.elements.push_back(layer.element_count());
+    auto d = client_->QueryDistance(id, {Vec3(5, 5, 1), Vec3(9, 10, 2), Vec3(15, 3, 3)});
+    EXPECT_TRUE(d.ok()) << d.status();
+    for (double x : d->distance_m()) s.distances_m.push_back(x);
+    return s;
+  }
+
+  // The first chunk of an upload that would replace the whole map with two
+  // points, and a second chunk.
+  static std::vector<v1::PointCloudChunk> ReplacingUpload(const std::string& id) {
+    v1::PointCloudChunk first;
+    first.mutable_header()->set_session_id(id);
+    first.mutable_header()->set_replace(true);
+    const Point3f two[2] = {Point3f(1, 1, 1), Point3f(2, 2, 2)};
+    first.set_xyz_f32(client::PackXyzF32(two, 2));
+    v1::PointCloudChunk second;
+    second.set_xyz_f32(client::PackXyzF32(two, 2));
+    return {first, second};
+  }
+
+  // The log lines of one request id.
+  std::string LogOf(const std::string& request_id) {
+    std::string out;
+    std::istringstream lines(Log());
+    for (std::string line; std::getline(lines, line);) {
+      if (line.find("[" + request_id + "]") != std::string::npos) out += line + "\n";
+    }
+    return out;
+  }
+  // Waits (up to 5 s) for the request's final log line.
+  std::string FinalLogOf(const std::string& request_id) {
+    for (int i = 0; i < 500; ++i) {
+      const std::string lines = LogOf(request_id);
+      if (lines.find(" ms") != std::string::npos) return lines;
+      std::this_thread::sleep_for(10ms);
+    }
+    return LogOf(request_id);
+  }
+};
+
+TEST_F(CallContractTest, AnUploadCancelledBeforeItsHalfCloseChangesNoLayer) {
+  const std::string id = MappedSession();
+  const MapState before = State(id);
+  for (int round = 0; round < 12; ++round) {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    const std::string rid = "cancelled-upload-" + std::to_string(round);
+    ctx.AddMetadata("x-request-id", rid);
+    v1::UploadPointCloudResponse resp;
+    auto writer = stub_->UploadPointCloud(&ctx, &resp);
+    for (const auto& chunk : ReplacingUpload(id)) ASSERT_TRUE(writer->Write(chunk));
+    // Let the server read both chunks, then cancel without half-closing.
+    std::this_thread::sleep_for(std::chrono::milliseconds(10 + 5 * round));
+    ctx.TryCancel();
+    EXPECT_EQ(writer->Finish().error_code(), grpc::StatusCode::CANCELLED);
+    const std::string log = FinalLogOf(rid);
+    EXPECT_THAT(log, HasSubstr("CANCELLED")) << log;
+    EXPECT_THAT(log, Not(HasSubstr(" OK "))) << log;
+  }
+  EXPECT_TRUE(State(id) == before) << "a cancelled upload changed the map";
+}
+
+TEST_F(CallContractTest, AnUploadWhoseConnectionDropsMidStreamChangesNoLayer) {
+  const std::string id = MappedSession();
+  const MapState before = State(id);
+  for (int round = 0; round < 4; ++round) {
+    Relay relay(server_->port());
+    auto link = grpc::CreateChannel("127.0.0.1:" + std::to_string(relay.port()), grpc::InsecureChannelCredentials());
+    auto stub = v1::Planner::NewStub(link);
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::UploadPointCloudResponse resp;
+    auto writer = stub->UploadPointCloud(&ctx, &resp);
+    for (const auto& chunk : ReplacingUpload(id)) ASSERT_TRUE(writer->Write(chunk));
+    std::this_thread::sleep_for(std::chrono::milliseconds(20 + 10 * round));
+    relay.Cut();
+    EXPECT_FALSE(writer->Finish().ok());
+  }
+  EXPECT_TRUE(State(id) == before) << "a dropped upload changed the map";
+  // A whole upload still commits.
+  auto up = client_->UploadPoints(id, {Point3f(3, 3, 3)});
+  ASSERT_TRUE(up.ok()) << up.status();
+  EXPECT_EQ(up->session_point_count(), 401u);
+}
+
+TEST_F(CallContractTest, AnUndecodableBodyIsInvalidArgumentByNameAndLogged) {
+  const std::string id = NewSession();
+  const grpc::Status unary = RawCall(channel_, "/aloft.v1.Planner/GetSession", {kTruncatedField});
+  EXPECT_EQ(unary.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(unary.error_message(), HasSubstr("aloft.v1.GetSessionRequest"));
+  EXPECT_THAT(Log(), HasSubstr("GetSession session=- INVALID_ARGUMENT"));
+
+  // In a stream: a good header chunk, then bytes that are no chunk. The
+  // upload is refused and the map unchanged.
+  v1::PointCloudChunk header = Chunk(id, {Point3f(1, 1, 1)});
+  const grpc::Status upload =
+      RawCall(channel_, "/aloft.v1.Planner/UploadPointCloud", {header.SerializeAsString(), kTruncatedField});
+  EXPECT_EQ(upload.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(upload.error_message(), HasSubstr("chunk 2"));
+  EXPECT_THAT(upload.error_message(), HasSubstr("aloft.v1.PointCloudChunk"));
+  EXPECT_EQ(PointCount(id), 0u);
+
+  // Navigate: the message is refused by name and its scan never committed.
+  const grpc::Status navigate = RawCall(channel_, "/aloft.v1.Planner/Navigate", {kTruncatedField});
+  EXPECT_EQ(navigate.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(navigate.error_message(), HasSubstr("aloft.v1.NavigateRequest"));
+}
+
+TEST_F(CallContractTest, AQueuedRequestPastItsDeadlineIsLoggedAsADeadlineNotACancel) {
+  server_.reset();
+  StartServer({"worker_threads=1"});
+  const std::string id = NewSession();
+  {
+    LongJob long_job(*stub_, *client_, id);
+    grpc::ClientContext ctx;
+    ctx.AddMetadata("x-request-id", "queued-past-deadline");
+    Deadline(&ctx, 100ms);
+    v1::GetMapInfoRequest req;
+    req.set_session_id(id);
+    v1::GetMapInfoResponse resp;
+    EXPECT_EQ(stub_->GetMapInfo(&ctx, req, &resp).error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  }  // the long job is cancelled; the queued request then runs and is answered
+  const std::string log = FinalLogOf("queued-past-deadline");
+  EXPECT_THAT(log, HasSubstr("GetMapInfo session=" + id + " DEADLINE_EXCEEDED")) << log;
+  EXPECT_THAT(log, Not(HasSubstr("CANCELLED"))) << log;
+  EXPECT_THAT(log, HasSubstr("waited in its session's queue")) << log;
+}
+
+TEST(AnswerReserveTest, IsATenthOfTheBudgetWithinItsBounds) {
+  using server::AnswerReserve;
+  EXPECT_EQ(AnswerReserve(2s), 200ms);
+  EXPECT_EQ(AnswerReserve(100ms), 20ms);  // at least 20 ms
+  EXPECT_EQ(AnswerReserve(30ms), 15ms);   // never more than half
+  EXPECT_EQ(AnswerReserve(60s), 500ms);   // at most 500 ms
+}
+
+TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
+  // A re-timing on 8 000 cells takes seconds: stopped by a 1 s deadline, it
+  // must still reach the client, as BEST_EFFORT_TIMEOUT, and the log must
+  // say OK (what the client saw).
+  const std::string id = NewSession();
+  auto plan = client_->PlanTrajectory(PlanRequest(id));
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  for (int round = 0; round < 2; ++round) {
+    grpc::ClientContext ctx;
+    const std::string rid = "retime-deadline-" + std::to_string(round);
+    ctx.AddMetadata("x-request-id", rid);
+    Deadline(&ctx, 1s);
+    v1::OptimizeTimeRequest req;
+    req.set_session_id(id);
+    *req.mutable_trajectory() = plan->trajectory();
+    req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
+    v1::OptimizeTimeResponse resp;
+    const grpc::Status status = stub_->OptimizeTime(&ctx, req, &resp);
+    ASSERT_TRUE(status.ok()) << status.error_code() << " " << status.error_message() << FinalLogOf(rid);
+    EXPECT_EQ(resp.envelope().outcome(), v1::BEST_EFFORT_TIMEOUT) << resp.envelope().reason();
+    EXPECT_EQ(resp.envelope().request_id(), rid);
+    EXPECT_THAT(FinalLogOf(rid), HasSubstr("OptimizeTime session=" + id + " OK"));
+  }
+  // The gradient planner on a forest with tight deadlines: answered in time,
+  // verified when it says SUCCESS.
+  const std::string forest = ForestSession(*client_, 5);
+  for (const auto deadline : {40ms, 80ms, 160ms}) {
+    grpc::ClientContext ctx;
+    Deadline(&ctx, deadline);
+    v1::PlanTrajectoryRequest req = LaneRequest(forest, v1::GRADIENT);
+    req.mutable_gradient()->set_max_iterations(10000);
+    v1::PlanTrajectoryResponse resp;
+    const grpc::Status status = stub_->PlanTrajectory(&ctx, req, &resp);
+    ASSERT_TRUE(status.ok()) << deadline.count() << " ms: " << status.error_message();
+    const v1::Outcome outcome = resp.envelope().outcome();
+    EXPECT_TRUE(outcome == v1::SUCCESS || outcome == v1::BEST_EFFORT_TIMEOUT) << resp.envelope().reason();
+    if (outcome == v1::SUCCESS) {
+      EXPECT_TRUE(resp.envelope().verification().passed());
+    }
+  }
+}
+
+TEST_F(CallContractTest, EnvelopesCarryTheRequestId) {
+  const std::string id = NewSession();
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    ctx.AddMetadata("x-request-id", "mission-42");
+    v1::PlanTrajectoryResponse resp;
+    ASSERT_TRUE(stub_->PlanTrajectory(&ctx, PlanRequest(id), &resp).ok());
+    EXPECT_EQ(resp.envelope().request_id(), "mission-42");
+  }
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::PlanTrajectoryResponse resp;
+  ASSERT_TRUE(stub_->PlanTrajectory(&ctx, PlanRequest(id), &resp).ok());
+  const auto& md = ctx.GetServerInitialMetadata();
+  const auto it = md.find("x-request-id");
+  ASSERT_NE(it, md.end());
+  EXPECT_FALSE(resp.envelope().request_id().empty());
+  EXPECT_EQ(resp.envelope().request_id(), std::string(it->second.data(), it->second.size()));
+}
+
+TEST_F(CallContractTest, HealthAnswersForTheServiceByName) {
+  auto health = grpc::health::v1::Health::NewStub(channel_);
+  for (const std::string service : {"", "aloft.v1.Planner"}) {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    grpc::health::v1::HealthCheckRequest req;
+    req.set_service(service);
+    grpc::health::v1::HealthCheckResponse resp;
+    ASSERT_TRUE(health->Check(&ctx, req, &resp).ok()) << "service '" << service << "'";
+    EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+  }
+  server_->Shutdown(std::chrono::seconds(0));
+}
+
+TEST_F(CallContractTest, TheReportStatesItsTolerance) {
+  const std::string id = NewSession();
+  auto plan = client_->PlanTrajectory(PlanRequest(id));
+  ASSERT_TRUE(plan.ok()) << plan.status();
+  EXPECT_EQ(plan->envelope().verification().tolerance(), 1e-6);
+  v1::OptimizeTimeRequest req;
+  req.set_session_id(id);
+  *req.mutable_trajectory() = plan->trajectory();
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::OptimizeTimeResponse resp;
+  ASSERT_TRUE(stub_->OptimizeTime(&ctx, req, &resp).ok());
+  // The re-timing is verified at its solver's accuracy, and says so.
+  EXPECT_EQ(resp.envelope().verification().tolerance(), 1e-5);
+}
+
+TEST_F(CallContractTest, QueryDistanceKeepsToTheSessionBounds) {
+  // 20.1 m at 0.2 m: the grid holds 101 voxels, to 20.2 m; the session ends
+  // at 20.1 m, and so do the queries.
+  v1::SessionParams params = Params();
+  params.mutable_bounds()->mutable_max_m()->set_x(20.1);
+  params.add_layers(v1::MAP_LAYER_ESDF);
+  auto info = client_->CreateSession(params);
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_TRUE(client_->QueryDistance(info->session_id(), {Vec3(20.05, 10, 2)}).ok());
+  const auto outside = client_->QueryDistance(info->session_id(), {Vec3(20.15, 10, 2)});
+  EXPECT_CODE(outside.status(), kOutOfRange, "[0, 20.1]");
+  auto map = client_->GetMapInfo(info->session_id());
+  ASSERT_TRUE(map.ok());
+  for (const auto& layer : map->layers()) {
+    if (layer.layer() == v1::MAP_LAYER_ESDF) {
+      EXPECT_LE(layer.bounds().max_m().x(), 20.1);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace aloft
