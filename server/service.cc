@@ -1,7 +1,10 @@
 #include "server/service.h"
 
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
+#include <future>
 #include <limits>
 #include <optional>
 
@@ -809,23 +812,20 @@ PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* c
   return call;
 }
 
-void PlannerService::EndCall(grpc::CallbackServerContext* ctx, const CallLog& call, const absl::Status& answered,
-                             const std::string& detail) {
-  const double ms = MsSince(call.start);
-  absl::Status seen = answered;
-  if (ctx->IsCancelled()) {
-    // The answer did not reach the client: say what the client got instead.
-    const std::string what = answered.ok() ? std::string("OK") : absl::StatusCodeToString(answered.code());
-    if (std::chrono::system_clock::now() >= ctx->deadline()) {
-      seen = absl::DeadlineExceededError(absl::StrFormat(
-          "the call's deadline passed before the answer reached the client (the server answered %s%s%s)", what,
-          answered.ok() ? "" : ": ", answered.message()));
-    } else {
-      seen = absl::CancelledError(absl::StrFormat(
-          "the client cancelled the call or its connection closed (the server answered %s%s%s)", what,
-          answered.ok() ? "" : ": ", answered.message()));
-    }
+absl::Status PlannerService::ClientView(grpc::CallbackServerContext* ctx, const absl::Status& answered) {
+  if (!ctx->IsCancelled()) return answered;
+  // The answer did not reach the client: say what the client got instead.
+  const std::string what = answered.ok() ? std::string("OK") : absl::StatusCodeToString(answered.code());
+  const std::string how = absl::StrFormat("(the server answered %s%s%s)", what, answered.ok() ? "" : ": ",
+                                          answered.message());
+  if (std::chrono::system_clock::now() >= ctx->deadline()) {
+    return absl::DeadlineExceededError("the call's deadline passed before the answer reached the client " + how);
   }
+  return absl::CancelledError("the client cancelled the call or its connection closed " + how);
+}
+
+void PlannerService::LogCall(const CallLog& call, const absl::Status& seen, const std::string& detail) {
+  const double ms = MsSince(call.start);
   if (seen.ok()) {
     log_->info("[{}] {} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, call.session_id, ms,
                detail.empty() ? "" : " ", detail);
@@ -834,6 +834,11 @@ void PlannerService::EndCall(grpc::CallbackServerContext* ctx, const CallLog& ca
                absl::StatusCodeToString(seen.code()), ms, std::string(seen.message()), detail.empty() ? "" : "; ",
                detail);
   }
+}
+
+void PlannerService::EndCall(grpc::CallbackServerContext* ctx, const CallLog& call, const absl::Status& answered,
+                             const std::string& detail) {
+  LogCall(call, ClientView(ctx, answered), detail);
 }
 
 // ---------------------------------------------------------------- sessions
@@ -988,12 +993,19 @@ void DecodePoints(const std::string& bytes, const std::optional<Eigen::Isometry3
   }
 }
 
-// A client stream ends, for the reader, in OnReadDone(false) whether the
-// client half-closed it or it broke (a cancel, a closed connection): gRPC
-// does not tell the two apart there. Sending the initial metadata does: on
-// a stream the transport has closed it fails. A broken stream is closed
-// before its read fails, so an upload commits only after that send
-// succeeded, and a cancelled upload leaves every layer as it was.
+// UploadPointCloud commits a stream only when it ended with the client's
+// half-close and the server's answer reached the client:
+// - A stream ends, for the reader, in OnReadDone(false) whether the client
+//   half-closed it or it broke (a cancel, a closed connection); gRPC does not
+//   tell the two apart there. Sending the initial metadata does: on a stream
+//   the transport has closed it fails, and a broken stream is closed before
+//   its read fails.
+// - A client may still cancel after its half-close. So the answer is sent
+//   first, from the session's strand, and the points are committed on the
+//   same strand task only once OnDone reports that the answer went out
+//   (not cancelled); the session's next request runs after that. The count
+//   the answer reports is published before it is sent, and taken back if the
+//   answer did not go out.
 class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
  public:
   UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx, grpc::ByteBuffer* raw_response)
@@ -1028,6 +1040,12 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   }
 
   void OnDone() override {
+    if (awaiting_delivery_) {
+      // The strand task waits for this, then commits or not, logs and
+      // deletes the reactor; the context is gone once OnDone returns.
+      delivered_.set_value(PlannerService::ClientView(ctx_, answered_));
+      return;
+    }
     service_->EndCall(ctx_, call_, answered_, detail_);
     delete this;
   }
@@ -1109,21 +1127,40 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
             Done(s);
             return;
           }
-          if (header_.replace()) maps.raw.Clear();
-          maps.raw.Append(points_);
-          maps.tree.Build(maps.raw.points());
-          session_->PublishPointCount(maps.raw.size());
-          maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          UpdateDerivedLayers(session_->params(), header_, points_, maps);
+          const std::uint64_t count_before = maps.raw.size();
+          const std::uint64_t count_after = (header_.replace() ? 0 : count_before) + points_.size();
           resp_.set_points_received(counts_.received);
           resp_.set_points_accepted(points_.size());
           resp_.set_points_dropped_non_finite(counts_.non_finite);
           resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
-          resp_.set_session_point_count(maps.raw.size());
-          resp_.set_ingest_s(maps.last_upload_s);
-          Done(SerializeMessage(resp_, raw_response_), absl::StrFormat("seq=%d points=%d accepted=%d",
-                                                                      header_.sequence(), counts_.received,
-                                                                      points_.size()));
+          resp_.set_session_point_count(count_after);
+          resp_.set_ingest_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+          const absl::Status serialized = SerializeMessage(resp_, raw_response_);
+          if (!serialized.ok()) {
+            Done(serialized);
+            return;
+          }
+          session_->PublishPointCount(count_after);
+          std::future<absl::Status> delivered = delivered_.get_future();
+          awaiting_delivery_ = true;
+          Done(absl::OkStatus());
+          const absl::Status seen = delivered.get();  // OnDone: the answer went out, or not
+          std::string detail = absl::StrFormat("seq=%d points=%d accepted=%d", header_.sequence(), counts_.received,
+                                               points_.size());
+          if (seen.ok()) {
+            const auto t1 = std::chrono::steady_clock::now();
+            if (header_.replace()) maps.raw.Clear();
+            maps.raw.Append(points_);
+            maps.tree.Build(maps.raw.points());
+            UpdateDerivedLayers(session_->params(), header_, points_, maps);
+            maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+            detail += " committed";
+          } else {
+            session_->PublishPointCount(count_before);
+            detail += "; not committed: the map is unchanged";
+          }
+          service_->LogCall(call_, seen, detail);
+          delete this;
         });
     if (!queued.ok()) Done(queued);
   }
@@ -1149,6 +1186,9 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   PointCounts counts_;
   absl::Status answered_;
   std::string detail_;
+  // Set, before the answer, by the strand task that waits for its delivery.
+  std::atomic<bool> awaiting_delivery_{false};
+  std::promise<absl::Status> delivered_;
 };
 
 v1::HorizonDecision ToProto(HorizonDecision d) {

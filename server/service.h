@@ -105,6 +105,10 @@ class PlannerService final : public RawPlannerService {
   // server had answered.
   void EndCall(grpc::CallbackServerContext* ctx, const CallLog& call, const absl::Status& answered,
                const std::string& detail = "");
+  // EndCall in two steps, for a reactor that logs after OnDone (when its
+  // context is gone): what the client saw, read in OnDone, then the line.
+  static absl::Status ClientView(grpc::CallbackServerContext* ctx, const absl::Status& answered);
+  void LogCall(const CallLog& call, const absl::Status& seen, const std::string& detail = "");
 
   const Config& config() const { return config_; }
   SessionManager& sessions() { return sessions_; }

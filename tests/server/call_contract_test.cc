@@ -245,6 +245,29 @@ TEST_F(CallContractTest, AnUploadCancelledBeforeItsHalfCloseChangesNoLayer) {
   EXPECT_TRUE(State(id) == before) << "a cancelled upload changed the map";
 }
 
+TEST_F(CallContractTest, AnUploadCancelledAfterItsHalfCloseButBeforeItsAnswerChangesNoLayer) {
+  // The session's strand is busy, so the half-closed upload waits; the
+  // client cancels before it is answered.
+  const std::string id = MappedSession();
+  const MapState before = State(id);
+  {
+    LongJob long_job(*stub_, *client_, id);
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    ctx.AddMetadata("x-request-id", "cancelled-after-half-close");
+    v1::UploadPointCloudResponse resp;
+    auto writer = stub_->UploadPointCloud(&ctx, &resp);
+    for (const auto& chunk : ReplacingUpload(id)) ASSERT_TRUE(writer->Write(chunk));
+    writer->WritesDone();
+    std::this_thread::sleep_for(50ms);
+    ctx.TryCancel();
+    EXPECT_EQ(writer->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  const std::string log = FinalLogOf("cancelled-after-half-close");
+  EXPECT_THAT(log, HasSubstr("CANCELLED")) << log;
+  EXPECT_TRUE(State(id) == before) << "an upload cancelled before its answer changed the map";
+}
+
 TEST_F(CallContractTest, AnUploadWhoseConnectionDropsMidStreamChangesNoLayer) {
   const std::string id = MappedSession();
   const MapState before = State(id);
@@ -266,6 +289,31 @@ TEST_F(CallContractTest, AnUploadWhoseConnectionDropsMidStreamChangesNoLayer) {
   auto up = client_->UploadPoints(id, {Point3f(3, 3, 3)});
   ASSERT_TRUE(up.ok()) << up.status();
   EXPECT_EQ(up->session_point_count(), 401u);
+}
+
+TEST_F(CallContractTest, ANavigateScanWhoseStreamBreaksBeforeItsStepIsNotCommitted) {
+  const std::string id = MappedSession();
+  const MapState before = State(id);
+  {
+    LongJob long_job(*stub_, *client_, id);
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    auto stream = stub_->Navigate(&ctx);
+    v1::NavigateRequest req;
+    req.set_session_id(id);
+    convert::ToProto(Vec3(18, 10, 1.5), req.mutable_goal_m());
+    convert::ToProto(Vec3(2, 10, 1.5), req.mutable_odometry()->mutable_position_m());
+    const Point3f scan[3] = {Point3f(5, 5, 1), Point3f(5, 6, 1), Point3f(5, 7, 1)};
+    req.mutable_scan()->set_xyz_f32(client::PackXyzF32(scan, 3));
+    ASSERT_TRUE(stream->Write(req));
+    std::this_thread::sleep_for(50ms);  // read, and queued behind the long job
+    ctx.TryCancel();
+    v1::NavigateResponse ignored;
+    while (stream->Read(&ignored)) {
+    }
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  EXPECT_TRUE(State(id) == before) << "a scan of a broken stream changed the map";
 }
 
 TEST_F(CallContractTest, AnUndecodableBodyIsInvalidArgumentByNameAndLogged) {
