@@ -108,6 +108,8 @@ void ToProto(const VerificationReport& r, v1::VerificationReport* out) {
   out->set_corridor_checked(r.corridor_checked);
   out->set_max_corridor_violation_m(r.max_corridor_violation_m);
   out->set_tolerance(r.tolerance);
+  out->set_bounds_checked(r.bounds_checked);
+  out->set_max_bounds_violation_m(r.max_bounds_violation_m);
 }
 
 v1::Outcome ToProto(Outcome o) {

@@ -177,6 +177,7 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   MinSnapPlannerOptions options;
   options.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(options.limits));
+  options.verify.bounds = params.bounds;
   if (!maps.raw.points().empty()) {
     const double radius_m = params.robot_radius_m;
     options.verify.clearance_m = ClearanceFunction(maps, radius_m);
@@ -231,6 +232,7 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
     o.max_time_stretches = req.max_time_stretches();
   }
   if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  o.bounds = params.bounds;
   return o;
 }
 
@@ -449,6 +451,7 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
   }
   o.search.robot_radius_m = params.robot_radius_m;
   if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  o.bounds = params.bounds;
   o.stop = stop;
 
   ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
@@ -478,6 +481,7 @@ RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits&
   RecedingHorizonOptions o;
   o.local.limits = limits;
   o.local.search.robot_radius_m = params.robot_radius_m;
+  o.local.bounds = params.bounds;
   return o;
 }
 
@@ -621,6 +625,10 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
     verify.clearance_m = ClearanceFunction(maps, session.params().robot_radius_m);
     verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's
   }
+  // Containment in the map bounds is reported, not enforced, for the same
+  // reason.
+  verify.bounds = session.params().bounds;
+  verify.allowed_bounds_violation_m = std::numeric_limits<double>::infinity();
   // Velocity continuity is exact; acceleration may step between cells
   // (bounded by lambda_a when set), so continuity is required to order 1.
   verify.continuity_order = 1;

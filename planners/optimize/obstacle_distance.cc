@@ -97,6 +97,22 @@ ObstacleProbe PointCloudDistance::Probe(const Vec3& p_m) {
   return probe;
 }
 
+ObstacleProbe BoundedDistance::Probe(const Vec3& p_m) {
+  ObstacleProbe probe = inner_.Probe(p_m);
+  for (int axis = 0; axis < 3; ++axis) {
+    for (const double sign : {1.0, -1.0}) {
+      // Distance inside the face: p - min (sign +1) or max - p (sign -1).
+      const double d = sign > 0 ? p_m[axis] - bounds_.min_m[axis] : bounds_.max_m[axis] - p_m[axis];
+      if (d < probe.clearance_m) {
+        probe.clearance_m = d;
+        probe.gradient = Vec3::Unit(axis) * sign;
+        probe.hessian.setZero();
+      }
+    }
+  }
+  return probe;
+}
+
 ObstacleProbe EsdfDistance::Probe(const Vec3& p_m) {
   ObstacleProbe probe;
   const auto sample = esdf_.Query(p_m);

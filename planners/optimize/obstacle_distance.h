@@ -101,4 +101,22 @@ class EsdfDistance : public ObstacleDistance {
   double robot_radius_m_;
 };
 
+// The map bounds as walls for the robot's centre: the clearance is the
+// smaller of `inner`'s and the centre's distance to the nearest face of
+// `bounds` (negative outside; no radius: the bounds confine the centre, the
+// obstacles the body). Beyond the bounds nothing is known, so a curve
+// pushed away from the obstacles must not be pushed out of the map. Both
+// are 1-Lipschitz, and so is their minimum; derivatives are those of the
+// smaller (a face's: its unit normal inward, no curvature).
+class BoundedDistance : public ObstacleDistance {
+ public:
+  // `inner` must outlive this object.
+  BoundedDistance(ObstacleDistance& inner, const Box& bounds) : inner_(inner), bounds_(bounds) {}
+  ObstacleProbe Probe(const Vec3& p_m) override;
+
+ private:
+  ObstacleDistance& inner_;
+  Box bounds_;
+};
+
 }  // namespace aloft

@@ -68,6 +68,7 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
       std::min(bo.continuity_order < 0 ? bo.minimize_derivative - 1 : bo.continuity_order, bo.order - 1);
   v.corridor = problem.regions;
   v.clearance_m = o.clearance_m;
+  v.bounds = o.bounds;
   r.verification = Verify(r.trajectory, v);
   r.timings.push_back({"verify", SecondsSince(t0)});
   if (r.verification.passed) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,7 @@ struct CorridorTrajectoryOptions {
   int max_time_stretches = 3;
   double stretch_factor = 1.5;
   std::function<double(const Vec3&)> clearance_m;  // unset: not verified
+  std::optional<Box> bounds;  // the map bounds, verified for the centre; unset: not verified
   StopCondition stop;
 };
 

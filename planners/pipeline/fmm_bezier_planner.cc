@@ -51,6 +51,16 @@ absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& 
   co.robot_radius_m = o.robot_radius_m;
   co.margin_m = o.search.margin_m;
   ALOFT_ASSIGN_OR_RETURN(plan.corridor, BuildCubeCorridor(esdf, plan.path, co));
+  if (o.bounds) {
+    // The grid rounds the bounds up to whole voxels: what lies beyond them
+    // is outside the map, so the boxes end at the bounds. Each box still
+    // holds its path nodes' parts inside the bounds, so consecutive boxes
+    // still overlap there.
+    for (Box& b : plan.corridor.boxes) {
+      b.min_m = b.min_m.cwiseMax(o.bounds->min_m);
+      b.max_m = b.max_m.cwiseMin(o.bounds->max_m);
+    }
+  }
   r.timings.push_back({"corridor", SecondsSince(t0)});
   r.outcome = Outcome::kSuccess;
   r.reason = absl::StrFormat("%d boxes along a %d-voxel path", plan.corridor.boxes.size(), plan.path.size());
@@ -100,6 +110,7 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
   to.max_time_stretches = o.max_time_stretches;
   to.stretch_factor = o.stretch_factor;
   to.clearance_m = o.clearance_m;
+  to.bounds = o.bounds;
   to.stop = o.stop;
   ALOFT_ASSIGN_OR_RETURN(plan.bezier,
                          SolveAndVerifyCorridor(std::move(problem), to, absl::StrFormat("%d boxes", c.boxes.size()), &r));

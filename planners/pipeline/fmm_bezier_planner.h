@@ -3,6 +3,7 @@
 // curve in the cubes; the result is checked by the independent verifier.
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -47,6 +48,9 @@ struct FmmBezierPlannerOptions {
   // Clearance for the verifier (distance to the map's points minus the
   // robot radius); unset: clearance is not verified.
   std::function<double(const Vec3&)> clearance_m;
+  // The map bounds (the session's): boxes are clipped to them and the curve
+  // is verified inside them. Unset: the ESDF window, not verified.
+  std::optional<Box> bounds;
   StopCondition stop;
 };
 

@@ -82,7 +82,12 @@ std::vector<Vec3> ShortcutGridPath(const EsdfMap& esdf, const std::vector<GridPa
 }
 
 absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const EsdfMap* esdf,
-                                          ObstacleDistance& distance, const GradientPlannerOptions& o) {
+                                          ObstacleDistance& map_distance, const GradientPlannerOptions& o) {
+  // The map bounds are walls for the centre: the costs keep the curve in
+  // the map, and the verifier checks that they did.
+  std::optional<BoundedDistance> bounded;
+  if (o.bounds) bounded.emplace(map_distance, *o.bounds);
+  ObstacleDistance& distance = bounded ? static_cast<ObstacleDistance&>(*bounded) : map_distance;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", input.start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", input.goal));
@@ -117,27 +122,27 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
     so.stop = o.stop;
     // A shortest traversable path by default (the thesis' front end): the
     // optimization, not the search, buys the clearance. With one speed the
-    // A* heuristic is tight; eq. 4.2's field would make it loose and slow.
+    // wave's heuristic is tight; eq. 4.2's field would make it loose and slow.
     if (!so.speed_of_clearance) {
       const double v = so.max_speed_mps;
       so.speed_of_clearance = [v](double) { return v; };
     }
-    auto searched = AStar(*esdf, input.start.position_m, input.goal.position_m, so);
+    auto searched = FastMarch(*esdf, input.start.position_m, input.goal.position_m, so);
     if (searched.status().code() == absl::StatusCode::kFailedPrecondition && EffectiveMargin(*esdf, so.margin_m) > 0) {
       // A start (or goal) within the margin (a vehicle replanning in
       // flight near an obstacle) is searched from with the robot radius
       // alone; the optimization then pushes the curve out.
       so.margin_m = 0.0;
-      searched = AStar(*esdf, input.start.position_m, input.goal.position_m, so);
+      searched = FastMarch(*esdf, input.start.position_m, input.goal.position_m, so);
     }
     if (!searched.ok()) return searched.status();
     GridSearchResult search = *std::move(searched);
-    r.timings.push_back({"a_star", SecondsSince(t0)});
+    r.timings.push_back({"fast_marching", SecondsSince(t0)});
     if (search.status != GridSearchStatus::kReached) {
       r.outcome = search.status == GridSearchStatus::kStopped ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
-      r.reason = absl::StrFormat("A* %s after expanding %d voxels (robot radius %.2f m plus a %.2f m margin)",
-                                 ToString(search.status), search.expanded, so.robot_radius_m,
-                                 EffectiveMargin(*esdf, so.margin_m));
+      r.reason = absl::StrFormat(
+          "the front end's wave %s after expanding %d voxels (robot radius %.2f m plus a %.2f m margin)",
+          ToString(search.status), search.expanded, so.robot_radius_m, EffectiveMargin(*esdf, so.margin_m));
       return plan;
     }
     corners = ShortcutGridPath(*esdf, search.path, so.robot_radius_m, so.margin_m);
@@ -224,10 +229,18 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
   vo.continuity_order = 3;
   vo.clearance_m = o.clearance_m;
   vo.min_clearance_m = o.safety_margin_m;
+  vo.bounds = o.bounds;
   r.verification = Verify(r.trajectory, vo);
   r.timings.push_back({"verify", SecondsSince(t0)});
   const bool stopped = o.stop.ShouldStop();
-  if (r.verification.passed) {
+  if (r.verification.passed && stopped) {
+    // The best curve when the deadline came: verified, but not the
+    // optimum the iterations were heading to.
+    r.outcome = Outcome::kBestEffortTimeout;
+    r.reason = absl::StrFormat(
+        "stopped by the deadline after %d + %d iterations; the curve so far passed verification",
+        plan.first_stage.iterations, plan.second_stage.iterations);
+  } else if (r.verification.passed) {
     r.outcome = Outcome::kSuccess;
     r.reason = absl::StrFormat(
         "%d pieces from a %d-corner path; collision cost %.3g -> %.3g (stage 1), total %.3g -> %.3g (stage 2)",

@@ -1,5 +1,6 @@
 // GRADIENT: the planner of thesis ch. 3. A collision-free initial path
-// (given by the caller, or A* on the ESDF), then the two-step schedule of
+// (given by the caller, or the coarse-to-fine wave of fast marching on the
+// ESDF at one uniform speed: a shortest traversable path), then the two-step schedule of
 // §3.2.4 on the piecewise polynomial of optimize/gradient_trajectory:
 //   1. collision cost only, on the joint positions of the rest-to-rest
 //      polyline (waypoints pushed away from the obstacles); a small share of
@@ -17,6 +18,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -47,24 +49,35 @@ struct GradientPlannerOptions {
   // Initial path pieces longer than this are split, so that every stretch
   // of the curve has joints to bend with.
   double max_segment_length_m = 1.5;
-  // A* (when no path is given): robot radius and margin as the other grid
-  // planners; max_speed_mps is taken from the limits. Without a
-  // speed_of_clearance the speed is uniform: a shortest traversable path.
-  // A start or goal that is clear of the radius but within the margin is
-  // searched again with margin 0.
-  GridSearchOptions search;
+  // The front end (when no path is given): fast marching with the robot
+  // radius and margin of the other grid planners; max_speed_mps is taken
+  // from the limits. Without a speed_of_clearance the speed is uniform, so
+  // the wave's path is a shortest traversable one and its heuristic tight.
+  // The first wave runs on blocks of 4 voxels, as FMM_BEZIER's, halved
+  // while the blocks find no way (A* over the 26-neighbour grid took 1.6 s
+  // median on 50 x 50 x 5 m forests at 0.1 m). A start or goal that is
+  // clear of the radius but within the margin is searched again with
+  // margin 0.
+  GridSearchOptions search = [] {
+    GridSearchOptions s;
+    s.coarsening = 4;
+    return s;
+  }();
   bool fit_time_to_limits = true;
   // Clearance for the verifier (1-Lipschitz: distance to the map minus the
   // robot radius); unset: clearance is not verified.
   std::function<double(const Vec3&)> clearance_m;
+  // The map bounds: walls for the robot's centre in the collision cost
+  // (BoundedDistance) and verified. Unset: neither.
+  std::optional<Box> bounds;
   StopCondition stop;
 };
 
 struct GradientPlanInput {
   State start;
   State goal;
-  // Intermediate points of a collision-free initial path; empty: A* on the
-  // ESDF finds one.
+  // Intermediate points of a collision-free initial path; empty: the front
+  // end finds one on the ESDF.
   std::vector<Vec3> path_m;
 };
 

@@ -103,6 +103,9 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   to.stretch_factor = o.stretch_factor;
   const double radius_m = o.robot_radius_m;
   to.clearance_m = [&map, radius_m](const Vec3& p) { return map.NearestDistance(p) - radius_m; };
+  // The spheres end at the bounds' faces (SafeRegionRadius), so the curve
+  // keeps to them by the convex hull property; the verifier checks it.
+  to.bounds = o.rrt.bounds;
   to.stop = o.stop;
   plan.corridor = spheres;
   ALOFT_ASSIGN_OR_RETURN(plan.bezier, SolveAndVerifyCorridor(std::move(problem), to,

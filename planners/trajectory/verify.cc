@@ -62,6 +62,26 @@ double RegionViolation(const PolynomialPiece& piece, const Region& region, doubl
       .upper;
 }
 
+// Coordinates are compared to the bounds' own scale (as a polytope
+// corridor's faces are, above).
+double BoundsTol(const Box& bounds, double tolerance) {
+  return Tol(tolerance, std::max(bounds.min_m.cwiseAbs().maxCoeff(), bounds.max_m.cwiseAbs().maxCoeff()));
+}
+
+// Largest signed distance of the piece outside `bounds` (<= 0: inside): the
+// max over the six faces of the distance beyond each, convex in p.
+double BoundsViolation(const PolynomialPiece& piece, const Box& bounds, double tolerance) {
+  const Eigen::MatrixXd points = DerivativeControlPoints(piece, 0);
+  return MaxOfConvexOnCurve(
+             points,
+             [&](const Eigen::VectorXd& p) {
+               const Vec3 x = p.head<3>();
+               return std::max((bounds.min_m - x).maxCoeff(), (x - bounds.max_m).maxCoeff());
+             },
+             BoundsTol(bounds, tolerance))
+      .upper;
+}
+
 void Fail(VerificationReport* report, std::string message) {
   report->passed = false;
   report->violations.push_back(std::move(message));
@@ -186,6 +206,18 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
       if (worst > Tol(tol, 1.0)) {
         Fail(&report, absl::StrFormat("trajectory leaves its corridor by %.3g m", worst));
       }
+    }
+  }
+  if (options.bounds) {
+    report.bounds_checked = true;
+    double worst = -std::numeric_limits<double>::infinity();
+    for (const auto& piece : pieces) worst = std::max(worst, BoundsViolation(piece, *options.bounds, tol));
+    report.max_bounds_violation_m = worst;
+    if (worst > options.allowed_bounds_violation_m + BoundsTol(*options.bounds, tol)) {
+      const Box& b = *options.bounds;
+      Fail(&report, absl::StrFormat("trajectory leaves the map bounds [%g, %g] x [%g, %g] x [%g, %g] by %.3g m",
+                                    b.min_m.x(), b.max_m.x(), b.min_m.y(), b.max_m.y(), b.min_m.z(), b.max_m.z(),
+                                    worst));
     }
   }
   return report;

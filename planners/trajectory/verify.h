@@ -5,6 +5,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,12 @@ struct VerifyOptions {
   double clearance_spacing_m = 0.05;
   // Corridor: one region per piece, or empty for no corridor check.
   std::vector<Region> corridor;
+  // The session's map bounds: the robot's centre must stay inside them (the
+  // only volume the map knows anything about). Unset: not checked.
+  std::optional<Box> bounds;
+  // How far outside the bounds still passes (a re-timing keeps its input's
+  // geometry and only reports containment: +infinity).
+  double allowed_bounds_violation_m = 0.0;
 };
 
 struct VerificationReport {
@@ -64,6 +71,11 @@ struct VerificationReport {
 
   bool corridor_checked = false;
   double max_corridor_violation_m = 0.0;  // <= 0: inside
+
+  bool bounds_checked = false;
+  // Certified largest distance of the centre outside the bounds (<= 0:
+  // inside, by at least its magnitude from the nearest face).
+  double max_bounds_violation_m = 0.0;
 };
 
 // An invalid trajectory (see PiecewisePolynomial::Validate) fails with one

@@ -168,7 +168,7 @@ void BM_Fig37_38(benchmark::State& state) {
         ++cases;
         double opt_s = 0.0;
         for (const StageTiming& t : r.timings) {
-          if (t.stage == "a_star") path_ms.push_back(1e3 * t.seconds);
+          if (t.stage == "fast_marching") path_ms.push_back(1e3 * t.seconds);
           if (t.stage.rfind("gradient_stage", 0) == 0) opt_s += t.seconds;
         }
         opt_ms.push_back(1e3 * opt_s);

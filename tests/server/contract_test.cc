@@ -574,6 +574,9 @@ void ExpectVerifiedPlan(const v1::PlanTrajectoryResponse& resp) {
   EXPECT_GE(rep.min_clearance_m(), 0.0);
   EXPECT_LE(rep.max_speed_mps(), 2.0 * (1 + 1e-6));
   EXPECT_LE(rep.max_acceleration_mps2(), 2.0 * (1 + 1e-6));
+  EXPECT_TRUE(rep.bounds_checked());
+  EXPECT_LE(rep.max_bounds_violation_m(), 1e-6 * 20);  // the map's scale
+  EXPECT_EQ(rep.tolerance(), 1e-6);
   EXPECT_GT(resp.trajectory().pieces_size(), 1);
   EXPECT_EQ(resp.trajectory().bezier_size(), resp.trajectory().pieces_size());
 }
@@ -646,24 +649,24 @@ TEST_F(ContractTest, GradientPlansAVerifiedTrajectoryAndReportsBadInput) {
   Forest forest;
   const std::string id = ForestSession(*client_, 14, &forest);
   v1::PlanTrajectoryRequest req = LaneRequest(id, v1::GRADIENT);
-  // Off the lane, so that A* has pillars to go around.
+  // Off the lane, so that the front end has pillars to go around.
   Set(req.mutable_goal()->mutable_position_m(), 19, 10, 3.5);
   auto resp = client_->PlanTrajectory(req);
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
   EXPECT_GE(resp->envelope().verification().min_clearance_m(), 0.1);  // the default safety margin
   EXPECT_THAT(StageNames(resp->envelope()),
-              ::testing::IsSupersetOf({"a_star", "gradient_stage_1", "gradient_stage_2", "verify"}));
+              ::testing::IsSupersetOf({"fast_marching", "gradient_stage_1", "gradient_stage_2", "verify"}));
   ASSERT_EQ(resp->envelope().solver_size(), 2);
 
-  // A given initial path replaces A*; L-BFGS behind the same request.
+  // A given initial path replaces the front end; L-BFGS behind the same request.
   req.mutable_gradient()->set_backend(v1::LBFGS);
   req.mutable_gradient()->set_max_iterations(300);
   Set(req.add_waypoints_m(), 10, 10, 2.5);
   resp = client_->PlanTrajectory(req);
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
-  EXPECT_THAT(StageNames(resp->envelope()), ::testing::Not(::testing::Contains("a_star")));
+  EXPECT_THAT(StageNames(resp->envelope()), ::testing::Not(::testing::Contains("fast_marching")));
 
   v1::PlanTrajectoryRequest bad = req;
   bad.mutable_gradient()->set_collision_weight(-1);

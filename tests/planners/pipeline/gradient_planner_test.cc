@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
@@ -159,7 +160,10 @@ TEST(GradientPlannerTest, AnExpiredDeadlineReturnsTheBestSoFarAsAnOutcome) {
   EXPECT_EQ(stopped->second_stage.status, "STOPPED");
   EXPECT_EQ(stopped->second_stage.iterations, 0);
   ASSERT_FALSE(stopped->result.trajectory.empty());
-  EXPECT_EQ(stopped->result.outcome == Outcome::kSuccess, stopped->result.verification.passed);
+  // Stopped is never SUCCESS; the report says whether the curve so far holds.
+  EXPECT_EQ(stopped->result.outcome, Outcome::kBestEffortTimeout);
+  EXPECT_THAT(stopped->result.reason, ::testing::HasSubstr(stopped->result.verification.passed ? "passed verification"
+                                                                                                  : "fails verification"));
 }
 
 TEST(GradientPlannerTest, UsesAGivenPathAndReportsBadInput) {
