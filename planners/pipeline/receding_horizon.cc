@@ -128,25 +128,21 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
     const double tau = t_s - start_s_;
     const double flown = ArcLengthAt(tau);
     const double duration = trajectory_.Duration();
-    // The rest of the execution horizon: up to where Psi_e is flown.
-    double tau_end = duration;
-    for (std::size_t i = 0; i < arc_table_m_.size(); ++i) {
-      if (arc_table_m_[i] >= options_.execution_horizon_m) {
-        tau_end = std::min(duration, static_cast<double>(i) * kArcStep_s);
-        break;
-      }
-    }
     const bool ends_at_goal = (trajectory_.Evaluate(duration) - goal).norm() <= options_.goal_tolerance_m;
     if (flown >= options_.execution_horizon_m || (tau >= duration && !ends_at_goal)) {
       step.decision = HorizonDecision::kExecutionHorizon;
       step.reason = absl::StrFormat("%.2f m of the execution horizon flown", flown);
     } else {
-      // The part still to be executed against the updated map.
-      const double ahead_m = ArcLengthAt(tau_end) - flown;
+      // Everything still to fly against the updated map, not only the
+      // execution horizon: the vehicle flies this trajectory to its end
+      // (at rest) unless a later plan replaces it, and a later plan can
+      // fail. Samples every collision_check_spacing_m of arc: a trigger for
+      // replanning, not a certificate (each new plan is verified).
+      const double ahead_m = ArcLengthAt(duration) - flown;
       const int n = std::max(1, static_cast<int>(std::ceil(ahead_m / options_.collision_check_spacing_m)));
       const double margin = options_.local.safety_margin_m;
-      for (int k = 0; k <= n && tau < tau_end; ++k) {
-        const double tk = tau + (tau_end - tau) * k / n;
+      for (int k = 0; k <= n && tau < duration; ++k) {
+        const double tk = tau + (duration - tau) * k / n;
         const Vec3 p = trajectory_.Evaluate(tk);
         const double c = clearance_m(p);
         if (c < margin) {

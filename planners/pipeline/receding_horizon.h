@@ -5,7 +5,7 @@
 // global path at the planning horizon Psi_p, and the vehicle flies only the
 // first Psi_e (execution horizon) of each local trajectory before the next
 // plan. The local planner runs early when the updated map shows a collision
-// on the part still to be executed, and moves the local target to a nearby
+// anywhere on the rest of the current trajectory, and moves the local target to a nearby
 // free point when the global path's point there is occupied.
 //
 // The object keeps one mission's state (global path, current trajectory,
@@ -34,7 +34,8 @@ struct RecedingHorizonOptions {
   double target_clearance_m = 0.4;
   double target_search_radius_m = 2.0;
   double target_search_step_m = 0.2;
-  // The part still to be executed is checked against the map this densely.
+  // The rest of the current trajectory (all of it still to fly, not only
+  // Psi_e) is checked against the map at this spacing of arc length.
   double collision_check_spacing_m = 0.05;
   // The local planner; its stop condition is replaced per update.
   GradientPlannerOptions local;
@@ -44,7 +45,7 @@ enum class HorizonDecision {
   kFirstPlan,         // no trajectory yet
   kKeep,              // the current trajectory stays
   kExecutionHorizon,  // Psi_e flown (or the trajectory ended short of the goal)
-  kCollision,         // the map shows a collision ahead within Psi_e
+  kCollision,         // the map shows a collision anywhere on the rest of the trajectory
   kGoalReached,
   kRequested,         // Replan: the caller asked for a plan now
 };

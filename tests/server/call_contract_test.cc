@@ -460,6 +460,40 @@ TEST_F(CallContractTest, TheReportStatesItsTolerance) {
   EXPECT_EQ(resp.envelope().verification().tolerance(), 1e-5);
 }
 
+TEST_F(CallContractTest, EveryPlannerKeepsToTheSessionBounds) {
+  // Flights near the top of a 4 m forest whose pillars reach it: above the
+  // map nothing is known. A SUCCESS stays inside, densely sampled, and its
+  // report certifies it.
+  int successes = 0;
+  for (const std::uint64_t seed : {31, 32, 33}) {
+    const std::string id = ForestSession(*client_, seed);
+    for (const v1::PlannerKind planner : {v1::GRADIENT, v1::FMM_BEZIER, v1::POINT_CLOUD_RRT, v1::MIN_SNAP_WAYPOINTS}) {
+      SCOPED_TRACE(v1::PlannerKind_Name(planner));
+      v1::PlanTrajectoryRequest req = LaneRequest(id, planner);
+      convert::ToProto(Vec3(1, 10, 3.6), req.mutable_start()->mutable_position_m());
+      convert::ToProto(Vec3(19, 10, 3.7), req.mutable_goal()->mutable_position_m());
+      if (planner == v1::MIN_SNAP_WAYPOINTS) convert::ToProto(Vec3(10, 10, 3.9), req.add_waypoints_m());
+      auto resp = client_->PlanTrajectory(req);
+      ASSERT_TRUE(resp.ok()) << resp.status();
+      const v1::VerificationReport& rep = resp->envelope().verification();
+      if (resp->trajectory().pieces_size() == 0) continue;
+      EXPECT_TRUE(rep.bounds_checked());
+      auto curve = client::ToTrajectory(resp->trajectory());
+      ASSERT_TRUE(curve.ok());
+      double top_m = -1e9;
+      for (int k = 0; k <= 2000; ++k) top_m = std::max(top_m, curve->Evaluate(curve->Duration() * k / 2000).z());
+      EXPECT_GE(rep.max_bounds_violation_m(), top_m - 4.0 - 1e-9);  // certified >= sampled
+      if (resp->envelope().outcome() == v1::SUCCESS) {
+        ++successes;
+        EXPECT_LE(top_m, 4.0 + 1e-6) << "seed " << seed;
+      } else if (top_m > 4.0 + 1e-4) {
+        EXPECT_THAT(resp->envelope().reason(), HasSubstr("map bounds"));
+      }
+    }
+  }
+  EXPECT_GE(successes, 6);
+}
+
 TEST_F(CallContractTest, QueryDistanceKeepsToTheSessionBounds) {
   // 20.1 m at 0.2 m: the grid holds 101 voxels, to 20.2 m; the session ends
   // at 20.1 m, and so do the queries.

@@ -120,6 +120,68 @@ TEST(GradientPlannerTest, SeededClutterCasesPassTheVerifierAndFailuresAreOutcome
   std::printf("gradient planner: %d of %d verified, worst clearance %.3f m\n", successes, cases, worst_clearance);
 }
 
+// Largest distance of the centre outside `bounds` over dense samples (a
+// lower bound of the true maximum; <= 0 inside).
+double SampledBoundsViolation(const PiecewisePolynomial& t, const Box& bounds) {
+  double worst = -1e9;
+  for (int k = 0; k <= 4000; ++k) {
+    const Vec3 p = t.Evaluate(t.Duration() * k / 4000);
+    worst = std::max(worst, std::max((bounds.min_m - p).maxCoeff(), (p - bounds.max_m).maxCoeff()));
+  }
+  return worst;
+}
+
+TEST(GradientPlannerTest, KeepsToTheMapBoundsWhichTheVerifierCertifies) {
+  // Pillars reach the 5 m top of these maps; pairs up to 4.5 m high. Above
+  // the map nothing is known: the curve's centre must stay inside it.
+  const Box bounds{Vec3::Zero(), Vec3(20, 20, 5)};
+  int cases = 0, successes = 0, left_without_walls = 0;
+  for (const std::uint64_t seed : {1, 2, 3, 4, 5, 6}) {
+    const Scene s = MakeClutter(seed);
+    Rng rng(300 + seed);
+    for (int k = 0; k < 8; ++k) {
+      auto [a, b] = FreePair(s, rng, 0.4, 8.0);
+      a.z() = 3.5 + 0.125 * k;  // high flights, near the top
+      b.z() = 4.5 - 0.125 * k;
+      if (s.Clearance(a) < 0.4 || s.Clearance(b) < 0.4) continue;
+      ++cases;
+      GradientPlannerOptions o = Options(s);
+      {
+        PointCloudDistance distance = Distance(s);
+        const auto free = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, o);
+        ASSERT_TRUE(free.ok()) << free.status();
+        if (!free->result.trajectory.empty() && SampledBoundsViolation(free->result.trajectory, bounds) > 1e-3) {
+          ++left_without_walls;
+        }
+      }
+      o.bounds = bounds;
+      PointCloudDistance distance = Distance(s);
+      const auto plan = PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, o);
+      ASSERT_TRUE(plan.ok()) << plan.status();
+      const PlanResult& r = plan->result;
+      if (r.trajectory.empty()) continue;
+      const VerificationReport& v = r.verification;
+      ASSERT_TRUE(v.bounds_checked);
+      // Certified: never below what dense samples see, and tight.
+      const double sampled = SampledBoundsViolation(r.trajectory, bounds);
+      EXPECT_GE(v.max_bounds_violation_m, sampled - 1e-9);
+      EXPECT_LE(v.max_bounds_violation_m, sampled + 1e-3);
+      if (r.outcome == Outcome::kSuccess) {
+        ++successes;
+        EXPECT_LE(v.max_bounds_violation_m, 1e-6 * 20) << "seed " << seed << " case " << k;
+      }
+      // A curve outside the bounds is never a success.
+      if (v.max_bounds_violation_m > 1e-4) {
+        EXPECT_NE(r.outcome, Outcome::kSuccess);
+      }
+    }
+  }
+  std::cout << "near the top: " << successes << " of " << cases << " verified inside the bounds; "
+            << left_without_walls << " left the map without the walls\n";
+  EXPECT_GE(successes, cases * 8 / 10);
+  EXPECT_GT(left_without_walls, 0);  // a scenario where the walls matter
+}
+
 TEST(GradientPlannerTest, TheOptimizationImprovesClearanceAndSmoothnessOverTheInitialPath) {
   const Scene s = MakeClutter(7);
   Rng rng(7);

@@ -184,6 +184,52 @@ TEST(RecedingHorizonTest, AnObstacleOnTheExecutedPartTriggersAnImmediateReplan) 
   EXPECT_EQ(planner->trajectory_start_s(), 0.5);
 }
 
+TEST(RecedingHorizonTest, AWallOnTheTrajectoryBeyondTheExecutionHorizonTriggersAReplan) {
+  // The wall crosses the current trajectory 3 m ahead of the vehicle, past
+  // the 2 m execution horizon: still a collision, planned around at once.
+  EsdfOptions eo;
+  eo.dims = Index3(100, 60, 40);
+  eo.resolution_m = 0.1;
+  const std::vector<Point3f> nothing;
+  KnownMap known(nothing, eo);
+  known.Add({Point3f(9.5f, 5.5f, 3.5f)});
+  auto planner = RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)}, Options());
+  ASSERT_TRUE(planner.ok());
+  State current;
+  current.position_m = Vec3(1, 3, 2);
+  auto distance = known.Distance();
+  auto first = planner->Update(0.0, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  ASSERT_TRUE(first.ok());
+  ASSERT_TRUE(planner->has_trajectory());
+  current = StateOf(*planner, 0.3);
+  // The trajectory's point 3 m of arc ahead (it runs 5 m to its target).
+  const PiecewisePolynomial& traj = planner->trajectory();
+  double s = 0.0, t_hit = 0.0;
+  Vec3 prev = current.position_m;
+  for (double t = 0.3; t <= traj.Duration(); t += 1e-3) {
+    s += (traj.Evaluate(t) - prev).norm();
+    prev = traj.Evaluate(t);
+    if (s >= 3.0) {
+      t_hit = t;
+      break;
+    }
+  }
+  ASSERT_GT(t_hit, 0.0) << "the trajectory is shorter than 3 m";
+  const Vec3 hit = traj.Evaluate(t_hit);
+  std::vector<Point3f> wall;  // a thin wall through that point, across the path
+  for (double y = hit.y() - 1.0; y <= hit.y() + 1.0; y += 0.05) {
+    for (double z = hit.z() - 1.0; z <= hit.z() + 1.0; z += 0.05) {
+      wall.emplace_back(static_cast<float>(hit.x() + 0.002), static_cast<float>(y), static_cast<float>(z));
+    }
+  }
+  known.Add(wall);
+  distance = known.Distance();
+  auto step = planner->Update(0.3, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  ASSERT_TRUE(step.ok()) << step.status();
+  EXPECT_EQ(step->decision, HorizonDecision::kCollision) << step->reason;
+  ASSERT_TRUE(step->plan.has_value());
+}
+
 TEST(RecedingHorizonTest, LocalTargetMovesOffObstaclesAndBadInputIsRefused) {
   auto planner = RecedingHorizonPlanner::Create({Vec3(0, 0, 1), Vec3(10, 0, 1)}, Options());
   ASSERT_TRUE(planner.ok());

@@ -1,5 +1,8 @@
 #include "planners/trajectory/verify.h"
 
+#include <limits>
+
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
@@ -11,6 +14,7 @@ namespace {
 struct Sampled {
   double speed = 0, accel = 0, jerk = 0;
   Vec3 abs_v = Vec3::Zero();
+  Vec3 max_position_m = Vec3::Constant(-1e300);
 };
 
 // Slow obvious reference: evaluate on a very dense grid.
@@ -24,6 +28,7 @@ Sampled DenseSample(const PiecewisePolynomial& traj, int per_piece = 20000) {
       s.accel = std::max(s.accel, piece.Evaluate(t, 2).norm());
       s.jerk = std::max(s.jerk, piece.Evaluate(t, 3).norm());
       s.abs_v = s.abs_v.cwiseMax(v.cwiseAbs());
+      s.max_position_m = s.max_position_m.cwiseMax(piece.Evaluate(t));
     }
   }
   return s;
@@ -155,6 +160,39 @@ TEST(VerifyTest, CorridorContainmentForBoxesAndSpheres) {
   EXPECT_NEAR(r.max_corridor_violation_m, -0.2, 1e-6);
   options.corridor = {Sphere{Vec3(1, 0, 0), 1.0}, Sphere{Vec3(1, 0, 0), 1.0}};
   EXPECT_FALSE(Verify(traj, options).passed);  // region count != piece count
+}
+
+TEST(VerifyTest, BoundsContainmentIsCertifiedAgainstDenseSampling) {
+  // A parabola that rises to z = 1 at mid-time and comes back: inside a
+  // 1.2 m tall map, 0.3 m out of a 0.7 m one.
+  PolynomialPiece arc{2.0, CoeffMatrix::Zero(3, 4)};
+  arc.coeffs.col(1) = Vec3(1, 0, 2);
+  arc.coeffs.col(2) = Vec3(0, 0, -1);
+  const PiecewisePolynomial traj({arc});
+  const double top = DenseSample(traj).max_position_m.z();
+  VerifyOptions options;
+  options.check_limits = false;
+  options.bounds = Box{Vec3(-1, -1, -0.5), Vec3(3, 1, 1.2)};
+  VerificationReport r = Verify(traj, options);
+  EXPECT_TRUE(r.passed);
+  EXPECT_TRUE(r.bounds_checked);
+  // Inside by 0.2 m at the top (and at the start, 0.5 above the floor).
+  EXPECT_NEAR(r.max_bounds_violation_m, -(1.2 - top), 1e-5);
+  EXPECT_GE(r.max_bounds_violation_m, -(1.2 - top) - 1e-12);
+  options.bounds = Box{Vec3(-1, -1, -0.5), Vec3(3, 1, 0.7)};
+  r = Verify(traj, options);
+  EXPECT_FALSE(r.passed);
+  EXPECT_GE(r.max_bounds_violation_m, top - 0.7 - 1e-12);
+  EXPECT_NEAR(r.max_bounds_violation_m, 0.3, 1e-5);
+  EXPECT_THAT(r.violations.front(), ::testing::HasSubstr("leaves the map bounds"));
+  // Reported but allowed (a re-timing keeps its input's geometry).
+  options.allowed_bounds_violation_m = std::numeric_limits<double>::infinity();
+  r = Verify(traj, options);
+  EXPECT_TRUE(r.passed);
+  EXPECT_NEAR(r.max_bounds_violation_m, 0.3, 1e-5);
+  // Unset: not checked.
+  options.bounds.reset();
+  EXPECT_FALSE(Verify(traj, options).bounds_checked);
 }
 
 TEST(VerifyTest, PerAxisLimitsCheckEachAxis) {
