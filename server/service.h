@@ -1,6 +1,12 @@
 // aloft.v1.Planner on gRPC's callback API. Reactor threads only parse,
 // validate and enqueue; planning runs on the worker pool through each
 // session's strand, and the worker finishes the call.
+//
+// Every method is registered on raw bytes (RawPlannerService) and aloftd
+// parses the messages itself: gRPC's typed callback handlers answer a body
+// that does not decode with UNIMPLEMENTED and an empty message, unlogged,
+// and a stream's undecodable message reads as its end. Here it is
+// INVALID_ARGUMENT naming the type, and logged.
 #pragma once
 
 #include <atomic>

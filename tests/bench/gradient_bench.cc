@@ -11,6 +11,12 @@
 //   Success: collision-free (clearance >= 0 beyond the robot radius,
 //   sampled every 2 cm on the curve or the CHOMP polyline); ours also
 //   counts verified plans (margin 0.1 m and the limits certified).
+// - BM_ForestBtrajFrontEnd: the front end on realistic maps: forest-btraj
+//   (50 x 50 x 5 m, 500 pillars) on a 0.1 m ESDF, start and goal at least
+//   40 m apart; the coarse-to-fine fast-marching wave the planner uses,
+//   against A* over the 26-neighbour grid (its former front end) on the
+//   same pairs, in the same run; the gradient stages' time; the plans kept
+//   to the map bounds.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/gradient_bench
 #include <benchmark/benchmark.h>
 
@@ -189,7 +195,7 @@ void BM_Fig37_38(benchmark::State& state) {
   state.counters["ours_free_pct"] = 100.0 * ours_free / std::max(1, cases);
   state.counters["ours_verified_pct"] = 100.0 * ours_verified / std::max(1, cases);
   state.counters["chomp_free_pct"] = 100.0 * chomp_free / std::max(1, cases);
-  state.counters["astar_ms_p50"] = Percentile(path_ms, 0.5);
+  state.counters["front_end_ms_p50"] = Percentile(path_ms, 0.5);
   state.counters["opt_ms_p50"] = Percentile(opt_ms, 0.5);
   state.counters["opt_ms_p90"] = Percentile(opt_ms, 0.9);
   state.counters["chomp_ms_p50"] = Percentile(chomp_ms, 0.5);
@@ -199,6 +205,108 @@ BENCHMARK(BM_Fig37_38)
     ->ArgsProduct({{1, 0}, {25, 50, 100, 200}})
     ->Unit(benchmark::kSecond)
     ->Iterations(1);
+
+void BM_ForestBtrajFrontEnd(benchmark::State& state) {
+  constexpr int kMaps = 3, kPairs = 10;
+  const Box bounds{Vec3::Zero(), Vec3(50, 50, 5)};
+  std::vector<double> wave_ms, astar_ms, opt_ms, opt_from_astar_ms, wave_length_m, astar_length_m;
+  int cases = 0, verified = 0, inside = 0, no_path = 0;
+  for (auto _ : state) {
+    for (int m = 0; m < kMaps; ++m) {
+      ForestOptions fo;  // forest-btraj, as fmm_bezier_bench
+      fo.surface_spacing_m = 0.1;
+      Rng rng(static_cast<std::uint64_t>(100 + m));
+      const Forest forest = GenerateForest(fo, rng);
+      const KdTree tree(forest.cloud);
+      EsdfOptions eo;
+      eo.resolution_m = 0.1;
+      eo.dims = Index3(500, 500, 50);
+      EsdfMap esdf = *EsdfMap::Create(eo, Vec3::Zero());
+      esdf.InsertHits(forest.cloud);
+      esdf.Rebuild();
+      auto free_point = [&] {
+        for (;;) {
+          const Vec3 p = rng.UniformInBox({Vec3(1, 1, 1), Vec3(49, 49, 3)});
+          if (tree.NearestDistance(p) - kRadius >= 0.5) return p;
+        }
+      };
+      for (int k = 0; k < kPairs; ++k) {
+        Vec3 a = free_point(), b = free_point();
+        while ((a - b).norm() < 40.0) b = free_point();
+        GradientPlannerOptions o;
+        o.limits = {2.0, 2.0, 0.0};
+        o.search.robot_radius_m = kRadius;
+        o.clearance_m = [&tree](const Vec3& p) { return tree.NearestDistance(p) - kRadius; };
+        o.bounds = bounds;
+        PointCloudDistanceOptions po;
+        po.robot_radius_m = kRadius;
+        PointCloudDistance distance(tree, po);
+        auto plan = PlanGradient({At(a), At(b), {}}, &esdf, distance, o);
+        if (!plan.ok()) continue;
+        const PlanResult& r = plan->result;
+        if (r.outcome == Outcome::kNoPath) {
+          ++no_path;
+          continue;
+        }
+        ++cases;
+        double opt_s = 0.0;
+        for (const StageTiming& t : r.timings) {
+          if (t.stage == "fast_marching") wave_ms.push_back(1e3 * t.seconds);
+          if (t.stage.rfind("gradient_stage", 0) == 0) opt_s += t.seconds;
+        }
+        opt_ms.push_back(1e3 * opt_s);
+        if (r.outcome == Outcome::kSuccess) ++verified;
+        if (r.verification.bounds_checked && r.verification.max_bounds_violation_m <= 0.0) ++inside;
+        double length = 0.0;
+        for (std::size_t i = 1; i < plan->initial_path_m.size(); ++i) {
+          length += (plan->initial_path_m[i] - plan->initial_path_m[i - 1]).norm();
+        }
+        wave_length_m.push_back(length);
+        // The former front end on the same pair: A* at one speed, shortcut.
+        GridSearchOptions so = o.search;
+        so.coarsening = 1;
+        so.max_speed_mps = 2.0;
+        so.speed_of_clearance = [](double) { return 2.0; };
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto astar = AStar(esdf, a, b, so);
+        astar_ms.push_back(1e3 * SecondsSince(t0));
+        if (astar.ok() && astar->status == GridSearchStatus::kReached) {
+          const std::vector<Vec3> corners = ShortcutGridPath(esdf, astar->path, kRadius, so.margin_m);
+          double l = (corners.front() - a).norm() + (corners.back() - b).norm();
+          for (std::size_t i = 1; i < corners.size(); ++i) l += (corners[i] - corners[i - 1]).norm();
+          astar_length_m.push_back(l);
+          // The gradient stages from A*'s path, for their time on the
+          // former front end's output.
+          PointCloudDistance fresh(tree, po);
+          const auto from_astar = PlanGradient(
+              {At(a), At(b), std::vector<Vec3>(corners.begin() + 1, corners.end() - 1)}, &esdf, fresh, o);
+          if (from_astar.ok()) {
+            double s_opt = 0.0;
+            for (const StageTiming& t : from_astar->result.timings) {
+              if (t.stage.rfind("gradient_stage", 0) == 0) s_opt += t.seconds;
+            }
+            opt_from_astar_ms.push_back(1e3 * s_opt);
+          }
+        }
+      }
+    }
+  }
+  state.counters["cases"] = cases;
+  state.counters["no_path"] = no_path;
+  state.counters["verified_pct"] = 100.0 * verified / std::max(1, cases);
+  state.counters["inside_bounds_pct"] = 100.0 * inside / std::max(1, cases);
+  state.counters["wave_ms_p50"] = Percentile(wave_ms, 0.5);
+  state.counters["wave_ms_p90"] = Percentile(wave_ms, 0.9);
+  state.counters["astar_ms_p50"] = Percentile(astar_ms, 0.5);
+  state.counters["astar_ms_p90"] = Percentile(astar_ms, 0.9);
+  state.counters["opt_ms_p50"] = Percentile(opt_ms, 0.5);
+  state.counters["opt_ms_p90"] = Percentile(opt_ms, 0.9);
+  state.counters["opt_from_astar_ms_p50"] = Percentile(opt_from_astar_ms, 0.5);
+  state.counters["opt_from_astar_ms_p90"] = Percentile(opt_from_astar_ms, 0.9);
+  state.counters["wave_path_m_p50"] = Percentile(wave_length_m, 0.5);
+  state.counters["astar_path_m_p50"] = Percentile(astar_length_m, 0.5);
+}
+BENCHMARK(BM_ForestBtrajFrontEnd)->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace
 }  // namespace aloft
