@@ -82,6 +82,21 @@ double TrajectoryClearance(const KdTree& tree, const PiecewisePolynomial& traj) 
   return bench::PolylineClearance(tree, samples, kRadius);
 }
 
+// Milliseconds spent in the stages whose names start with `prefix`.
+double StageMs(const PlanResult& r, const std::string& prefix) {
+  double s = 0.0;
+  for (const StageTiming& t : r.timings) {
+    if (t.stage.rfind(prefix, 0) == 0) s += t.seconds;
+  }
+  return 1e3 * s;
+}
+
+// p50 and p90 of `values` as counters name_p50 and name_p90.
+void Percentiles(benchmark::State& state, const std::string& name, const std::vector<double>& values) {
+  state.counters[name + "_p50"] = Percentile(values, 0.5);
+  state.counters[name + "_p90"] = Percentile(values, 0.9);
+}
+
 void BM_Horizon5m(benchmark::State& state) {
   // A 6 x 6 x 3 m local map, 12 pillars, the path 5 m across it.
   const Map map = MakeMap(Vec3(6, 6, 3), 12, false, 0.15, 5);
@@ -172,12 +187,8 @@ void BM_Fig37_38(benchmark::State& state) {
           continue;
         }
         ++cases;
-        double opt_s = 0.0;
-        for (const StageTiming& t : r.timings) {
-          if (t.stage == "fast_marching") path_ms.push_back(1e3 * t.seconds);
-          if (t.stage.rfind("gradient_stage", 0) == 0) opt_s += t.seconds;
-        }
-        opt_ms.push_back(1e3 * opt_s);
+        path_ms.push_back(StageMs(r, "fast_marching"));
+        opt_ms.push_back(StageMs(r, "gradient_stage"));
         if (!r.trajectory.empty() && TrajectoryClearance(map.tree, r.trajectory) >= 0.0) ++ours_free;
         if (r.outcome == Outcome::kSuccess) ++ours_verified;
 
@@ -249,12 +260,8 @@ void BM_ForestBtrajFrontEnd(benchmark::State& state) {
           continue;
         }
         ++cases;
-        double opt_s = 0.0;
-        for (const StageTiming& t : r.timings) {
-          if (t.stage == "fast_marching") wave_ms.push_back(1e3 * t.seconds);
-          if (t.stage.rfind("gradient_stage", 0) == 0) opt_s += t.seconds;
-        }
-        opt_ms.push_back(1e3 * opt_s);
+        wave_ms.push_back(StageMs(r, "fast_marching"));
+        opt_ms.push_back(StageMs(r, "gradient_stage"));
         if (r.outcome == Outcome::kSuccess) ++verified;
         if (r.verification.bounds_checked && r.verification.max_bounds_violation_m <= 0.0) ++inside;
         double length = 0.0;
@@ -280,13 +287,7 @@ void BM_ForestBtrajFrontEnd(benchmark::State& state) {
           PointCloudDistance fresh(tree, po);
           const auto from_astar = PlanGradient(
               {At(a), At(b), std::vector<Vec3>(corners.begin() + 1, corners.end() - 1)}, &esdf, fresh, o);
-          if (from_astar.ok()) {
-            double s_opt = 0.0;
-            for (const StageTiming& t : from_astar->result.timings) {
-              if (t.stage.rfind("gradient_stage", 0) == 0) s_opt += t.seconds;
-            }
-            opt_from_astar_ms.push_back(1e3 * s_opt);
-          }
+          if (from_astar.ok()) opt_from_astar_ms.push_back(StageMs(from_astar->result, "gradient_stage"));
         }
       }
     }
@@ -295,14 +296,10 @@ void BM_ForestBtrajFrontEnd(benchmark::State& state) {
   state.counters["no_path"] = no_path;
   state.counters["verified_pct"] = 100.0 * verified / std::max(1, cases);
   state.counters["inside_bounds_pct"] = 100.0 * inside / std::max(1, cases);
-  state.counters["wave_ms_p50"] = Percentile(wave_ms, 0.5);
-  state.counters["wave_ms_p90"] = Percentile(wave_ms, 0.9);
-  state.counters["astar_ms_p50"] = Percentile(astar_ms, 0.5);
-  state.counters["astar_ms_p90"] = Percentile(astar_ms, 0.9);
-  state.counters["opt_ms_p50"] = Percentile(opt_ms, 0.5);
-  state.counters["opt_ms_p90"] = Percentile(opt_ms, 0.9);
-  state.counters["opt_from_astar_ms_p50"] = Percentile(opt_from_astar_ms, 0.5);
-  state.counters["opt_from_astar_ms_p90"] = Percentile(opt_from_astar_ms, 0.9);
+  Percentiles(state, "wave_ms", wave_ms);
+  Percentiles(state, "astar_ms", astar_ms);
+  Percentiles(state, "opt_ms", opt_ms);
+  Percentiles(state, "opt_from_astar_ms", opt_from_astar_ms);
   state.counters["wave_path_m_p50"] = Percentile(wave_length_m, 0.5);
   state.counters["astar_path_m_p50"] = Percentile(astar_length_m, 0.5);
 }

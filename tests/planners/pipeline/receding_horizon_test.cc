@@ -145,22 +145,41 @@ TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
   }
 }
 
-TEST(RecedingHorizonTest, AnObstacleOnTheExecutedPartTriggersAnImmediateReplan) {
-  EsdfOptions eo;
-  eo.dims = Index3(100, 60, 40);
-  eo.resolution_m = 0.1;
+// An open 10 x 6 x 4 m map at 0.1 m (one far point, so the tree is not
+// empty) and a mission across it from (1, 3, 2) to (9, 3, 2).
+struct OpenMission {
+  static EsdfOptions Grid() {
+    EsdfOptions eo;
+    eo.dims = Index3(100, 60, 40);
+    eo.resolution_m = 0.1;
+    return eo;
+  }
+  OpenMission() : known(nothing, Grid()), planner(*RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)},
+                                                                                  Options())) {
+    known.Add({Point3f(9.5f, 5.5f, 3.5f)});
+  }
+  // The first plan, from rest at the mission's start.
+  absl::StatusOr<HorizonStep> FirstPlan() {
+    State start;
+    start.position_m = Vec3(1, 3, 2);
+    auto distance = known.Distance();
+    return planner.Update(0.0, start, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  }
   const std::vector<Point3f> nothing;
-  KnownMap known(nothing, eo);
-  known.Add({Point3f(9.5f, 5.5f, 3.5f)});  // one far point, so the tree is not empty
-  auto planner = RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)}, Options());
-  ASSERT_TRUE(planner.ok());
-  State current;
-  current.position_m = Vec3(1, 3, 2);
-  auto distance = known.Distance();
-  auto first = planner->Update(0.0, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  KnownMap known;
+  RecedingHorizonPlanner planner;
+};
+
+TEST(RecedingHorizonTest, AnObstacleOnTheExecutedPartTriggersAnImmediateReplan) {
+  OpenMission mission;
+  KnownMap& known = mission.known;
+  RecedingHorizonPlanner* planner = &mission.planner;
+  auto first = mission.FirstPlan();
   ASSERT_TRUE(first.ok());
   ASSERT_EQ(first->decision, HorizonDecision::kFirstPlan);
   ASSERT_TRUE(planner->has_trajectory());
+  State current;
+  auto distance = known.Distance();
   // Nothing changed: the trajectory is kept.
   current = StateOf(*planner, 0.5);
   auto keep = planner->Update(0.5, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
@@ -187,21 +206,12 @@ TEST(RecedingHorizonTest, AnObstacleOnTheExecutedPartTriggersAnImmediateReplan) 
 TEST(RecedingHorizonTest, AWallOnTheTrajectoryBeyondTheExecutionHorizonTriggersAReplan) {
   // The wall crosses the current trajectory 3 m ahead of the vehicle, past
   // the 2 m execution horizon: still a collision, planned around at once.
-  EsdfOptions eo;
-  eo.dims = Index3(100, 60, 40);
-  eo.resolution_m = 0.1;
-  const std::vector<Point3f> nothing;
-  KnownMap known(nothing, eo);
-  known.Add({Point3f(9.5f, 5.5f, 3.5f)});
-  auto planner = RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)}, Options());
-  ASSERT_TRUE(planner.ok());
-  State current;
-  current.position_m = Vec3(1, 3, 2);
-  auto distance = known.Distance();
-  auto first = planner->Update(0.0, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
-  ASSERT_TRUE(first.ok());
+  OpenMission mission;
+  KnownMap& known = mission.known;
+  RecedingHorizonPlanner* planner = &mission.planner;
+  ASSERT_TRUE(mission.FirstPlan().ok());
   ASSERT_TRUE(planner->has_trajectory());
-  current = StateOf(*planner, 0.3);
+  const State current = StateOf(*planner, 0.3);
   // The trajectory's point 3 m of arc ahead (it runs 5 m to its target).
   const PiecewisePolynomial& traj = planner->trajectory();
   double s = 0.0, t_hit = 0.0;
@@ -223,7 +233,7 @@ TEST(RecedingHorizonTest, AWallOnTheTrajectoryBeyondTheExecutionHorizonTriggersA
     }
   }
   known.Add(wall);
-  distance = known.Distance();
+  auto distance = known.Distance();
   auto step = planner->Update(0.3, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
   ASSERT_TRUE(step.ok()) << step.status();
   EXPECT_EQ(step->decision, HorizonDecision::kCollision) << step->reason;
