@@ -654,6 +654,25 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   return absl::OkStatus();
 }
 
+// Runs a task's body, turning an exception into its answer: a task must end
+// in a status, whatever it meets. std::bad_alloc (a request larger than
+// the memory left) is RESOURCE_EXHAUSTED; anything else INTERNAL with its
+// reason. The session's strand goes on either way.
+template <typename Body>
+absl::Status Guarded(Body&& body) {
+  try {
+    return body();
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(
+        "the server ran out of memory for this request; retry with a smaller one (fewer points, cells or "
+        "iterations)");
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat("the request failed inside the server: ", e.what()));
+  } catch (...) {
+    return absl::InternalError("the request failed inside the server (an unknown exception)");
+  }
+}
+
 // The response as raw bytes for gRPC; INTERNAL when it does not serialize.
 absl::Status SerializeMessage(const google::protobuf::Message& message, grpc::ByteBuffer* out) {
   bool own_buffer = false;
@@ -760,7 +779,7 @@ void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, c
         } else if (ctx->IsCancelled()) {
           call.Reply(absl::CancelledError("the client cancelled the call before it ran"));
         } else {
-          call.Reply(work(*s, maps, rng, stop, call.request(), call.response()));
+          call.Reply(Guarded([&] { return work(*s, maps, rng, stop, call.request(), call.response()); }));
         }
       });
   if (!queued.ok()) call.Reply(queued);
@@ -1127,27 +1146,13 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
     const absl::Status queued = session_->Schedule(
         service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
         [this, t0](SessionMaps& maps, Rng&) {
-          if (ctx_->IsCancelled()) {
-            Done(absl::CancelledError("the client cancelled the upload; the map is unchanged"));
-            return;
-          }
-          if (absl::Status s = CheckQuota(header_.replace() ? 0 : maps.raw.size()); !s.ok()) {
-            Done(s);
+          const absl::Status ready = Guarded([&] { return Prepare(maps, t0); });
+          if (!ready.ok()) {
+            Done(ready);
             return;
           }
           const std::uint64_t count_before = maps.raw.size();
-          const std::uint64_t count_after = (header_.replace() ? 0 : count_before) + points_.size();
-          resp_.set_points_received(counts_.received);
-          resp_.set_points_accepted(points_.size());
-          resp_.set_points_dropped_non_finite(counts_.non_finite);
-          resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
-          resp_.set_session_point_count(count_after);
-          resp_.set_ingest_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-          const absl::Status serialized = SerializeMessage(resp_, raw_response_);
-          if (!serialized.ok()) {
-            Done(serialized);
-            return;
-          }
+          const std::uint64_t count_after = resp_.session_point_count();
           session_->PublishPointCount(count_after);
           std::future<absl::Status> delivered = delivered_.get_future();
           awaiting_delivery_ = true;
@@ -1156,13 +1161,18 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           std::string detail = absl::StrFormat("seq=%d points=%d accepted=%d", header_.sequence(), counts_.received,
                                                points_.size());
           if (seen.ok()) {
-            const auto t1 = std::chrono::steady_clock::now();
-            if (header_.replace()) maps.raw.Clear();
-            maps.raw.Append(points_);
-            maps.tree.Build(maps.raw.points());
-            UpdateDerivedLayers(session_->params(), header_, points_, maps);
-            maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-            detail += " committed";
+            const absl::Status applied = Guarded([&] {
+              const auto t1 = std::chrono::steady_clock::now();
+              if (header_.replace()) maps.raw.Clear();
+              maps.raw.Append(points_);  // capacity reserved by Prepare: cannot throw
+              maps.tree.Build(maps.raw.points());
+              UpdateDerivedLayers(session_->params(), header_, points_, maps);
+              maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+              return absl::OkStatus();
+            });
+            detail += applied.ok() ? " committed"
+                                   : absl::StrCat(" committed to the raw points; a derived layer failed to update: ",
+                                                  applied.message());
           } else {
             session_->PublishPointCount(count_before);
             detail += "; not committed: the map is unchanged";
@@ -1171,6 +1181,24 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           delete this;
         });
     if (!queued.ok()) Done(queued);
+  }
+
+  // On the strand, before the answer: every check, the answer itself, and
+  // the raw layer's room for the points, so that what can be refused is
+  // refused before anything is promised.
+  absl::Status Prepare(SessionMaps& maps, std::chrono::steady_clock::time_point t0) {
+    if (ctx_->IsCancelled()) return absl::CancelledError("the client cancelled the upload; the map is unchanged");
+    ALOFT_RETURN_IF_ERROR(CheckQuota(header_.replace() ? 0 : maps.raw.size()));
+    const std::uint64_t count_before = maps.raw.size();
+    const std::uint64_t count_after = (header_.replace() ? 0 : count_before) + points_.size();
+    resp_.set_points_received(counts_.received);
+    resp_.set_points_accepted(points_.size());
+    resp_.set_points_dropped_non_finite(counts_.non_finite);
+    resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
+    resp_.set_session_point_count(count_after);
+    resp_.set_ingest_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    maps.raw.Reserve(count_after);
+    return SerializeMessage(resp_, raw_response_);
   }
 
   void Done(const absl::Status& status, std::string detail = "") {
@@ -1250,7 +1278,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
             Done(absl::CancelledError("the stream broke; its unanswered scans are not committed"));
             return;
           }
-          if (absl::Status s = Step(maps, rng); !s.ok()) {
+          if (absl::Status s = Guarded([&] { return Step(maps, rng); }); !s.ok()) {
             Done(s);
             return;
           }

@@ -130,42 +130,67 @@ bool Session::busy() const {
 
 absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
                                std::function<void(SessionMaps&, Rng&)> task) {
-  Touch();
   std::lock_guard<std::mutex> lock(mu_);
+  if (closed_) {
+    return absl::NotFoundError(absl::StrFormat(
+        "session '%s' was deleted or expired before the request could be queued; create one with CreateSession",
+        id_));
+  }
+  Touch();
   if (pending_.size() >= max_queued) {
     return absl::ResourceExhaustedError(absl::StrFormat(
         "session %s already has %d requests queued; wait for them to finish", id_, pending_.size()));
   }
+  if (!pool.TryReserve()) {
+    return absl::ResourceExhaustedError(
+        "the server's queue is full (queue_capacity requests wait for a worker); retry with backoff");
+  }
   pending_.push_back(std::move(task));
   if (running_) return absl::OkStatus();
-  // No task of this session is running: start a drainer on the pool. It
-  // holds the session alive even if the session is deleted meanwhile.
-  if (!pool.TrySubmit([self = shared_from_this()] { self->Drain(); })) {
-    pending_.pop_back();
-    return absl::ResourceExhaustedError(
-        "the server's work queue is full; retry with backoff");
-  }
+  // No job of this session is on the pool: queue one. It holds the session
+  // alive even if the session is deleted meanwhile.
   running_ = true;
+  pool.Submit([self = shared_from_this(), &pool] { self->RunOne(pool); });
   return absl::OkStatus();
 }
 
-void Session::Drain() {
-  for (;;) {
-    std::function<void(SessionMaps&, Rng&)> task;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      if (pending_.empty()) {
-        running_ = false;
-        return;
-      }
-      task = std::move(pending_.front());
-      pending_.pop_front();
-    }
-    task(maps_, rng_);
-    point_count_ = maps_.raw.size();
-    ++requests_served_;
-    Touch();
+void Session::RunOne(WorkerPool& pool) {
+  std::function<void(SessionMaps&, Rng&)> task;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    task = std::move(pending_.front());  // running_ implies a pending task
+    pending_.pop_front();
   }
+  pool.Release();  // the request no longer waits
+  try {
+    task(maps_, rng_);
+  } catch (...) {
+    // The service's tasks turn exceptions into answers themselves; one that
+    // escapes is counted, and the strand goes on, so the session stays usable.
+    ++failed_tasks_;
+  }
+  point_count_ = maps_.raw.size();
+  ++requests_served_;
+  Touch();
+  std::lock_guard<std::mutex> lock(mu_);
+  if (pending_.empty()) {
+    running_ = false;
+    return;
+  }
+  // More work: behind the other sessions' jobs, so that workers rotate.
+  pool.Submit([self = shared_from_this(), &pool] { self->RunOne(pool); });
+}
+
+void Session::Close() {
+  std::lock_guard<std::mutex> lock(mu_);
+  closed_ = true;
+}
+
+bool Session::CloseIfIdle(Clock::time_point now, Clock::duration ttl) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (closed_ || running_ || !pending_.empty() || now - last_used() <= ttl) return false;
+  closed_ = true;
+  return true;
 }
 
 SessionManager::SessionManager(SessionConfig config, std::uint64_t seed)
@@ -218,10 +243,11 @@ std::vector<std::shared_ptr<Session>> SessionManager::List() const {
 
 absl::Status SessionManager::Delete(const std::string& id) {
   std::lock_guard<std::mutex> lock(mu_);
-  if (sessions_.erase(id) == 0) {
-    return absl::NotFoundError(absl::StrFormat("no session '%s' to delete", id));
-  }
-  return absl::OkStatus();  // queued tasks keep their shared_ptr and finish
+  const auto it = sessions_.find(id);
+  if (it == sessions_.end()) return absl::NotFoundError(absl::StrFormat("no session '%s' to delete", id));
+  it->second->Close();  // queued tasks keep their shared_ptr and finish; new ones are refused
+  sessions_.erase(it);
+  return absl::OkStatus();
 }
 
 std::vector<std::string> SessionManager::ExpireIdle(Session::Clock::time_point now) {
@@ -230,7 +256,10 @@ std::vector<std::string> SessionManager::ExpireIdle(Session::Clock::time_point n
   std::vector<std::string> expired;
   std::lock_guard<std::mutex> lock(mu_);
   for (auto it = sessions_.begin(); it != sessions_.end();) {
-    if (now - it->second->last_used() > ttl && !it->second->busy()) {
+    // Closed under the session's own lock: a request that found the session
+    // before this either queued first (and the session is busy) or is
+    // refused by Schedule (NOT_FOUND), never run on a session that is gone.
+    if (it->second->CloseIfIdle(now, ttl)) {
       expired.push_back(it->first);
       it = sessions_.erase(it);
     } else {

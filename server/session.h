@@ -1,6 +1,10 @@
 // Sessions: one per vehicle or simulator. A session owns its maps and planner
 // state and runs its requests one at a time, in arrival order (a strand over
-// the shared worker pool); different sessions run in parallel.
+// the shared worker pool); different sessions run in parallel. The strand
+// runs one request per pool job and then queues itself again behind the
+// other sessions' jobs, so workers rotate fairly among sessions with work:
+// a session flooding requests delays another session's request by at most
+// one of its own.
 #pragma once
 
 #include <atomic>
@@ -93,15 +97,28 @@ class Session : public std::enable_shared_from_this<Session> {
   void PublishPointCount(std::uint64_t n) { point_count_ = n; }
   std::uint64_t requests_served() const { return requests_served_.load(); }
   bool busy() const;
+  // Tasks that ended in an exception (the service's tasks answer their call
+  // first; the strand catches what escapes, and stays usable).
+  std::uint64_t failed_tasks() const { return failed_tasks_.load(); }
 
   // Queues `task` behind this session's earlier tasks. RESOURCE_EXHAUSTED when
-  // the session's queue or the pool is full. The task gets exclusive access
-  // to the session's maps and RNG.
+  // the session's queue (max_queued behind the running one) or the
+  // server's (queue_capacity waiting requests) is full; NOT_FOUND once the
+  // session was closed (deleted or expired), so that no request runs on a
+  // session nobody can reach. The task gets exclusive access to the
+  // session's maps and RNG.
   absl::Status Schedule(WorkerPool& pool, std::size_t max_queued,
                         std::function<void(SessionMaps&, Rng&)> task);
 
+  // Refuses new tasks from now on; queued ones still run (DeleteSession).
+  void Close();
+  // Closes the session if it has been idle longer than `ttl` at `now` and
+  // has no queued or running task, atomically with Schedule. True if closed.
+  bool CloseIfIdle(Clock::time_point now, Clock::duration ttl);
+
  private:
-  void Drain();
+  // Runs the next task, then queues the strand again if more wait.
+  void RunOne(WorkerPool& pool);
 
   const std::string id_;
   const SessionParams params_;
@@ -110,10 +127,12 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<std::int64_t> last_used_unix_ns_;
   std::atomic<std::uint64_t> point_count_{0};
   std::atomic<std::uint64_t> requests_served_{0};
+  std::atomic<std::uint64_t> failed_tasks_{0};
 
   mutable std::mutex mu_;
   std::deque<std::function<void(SessionMaps&, Rng&)>> pending_;
-  bool running_ = false;
+  bool running_ = false;  // a job of this strand is queued in or running on the pool
+  bool closed_ = false;
 
   // Touched only by the task that holds the strand.
   SessionMaps maps_;

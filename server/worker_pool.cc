@@ -8,14 +8,24 @@ WorkerPool::WorkerPool(int threads, std::size_t queue_capacity) : capacity_(queu
 
 WorkerPool::~WorkerPool() { Shutdown(); }
 
-bool WorkerPool::TrySubmit(std::function<void()> task) {
+bool WorkerPool::TryReserve() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (stopping_ || reserved_ >= capacity_) return false;
+  ++reserved_;
+  return true;
+}
+
+void WorkerPool::Release() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (reserved_ > 0) --reserved_;
+}
+
+void WorkerPool::Submit(std::function<void()> job) {
   {
     std::lock_guard<std::mutex> lock(mu_);
-    if (stopping_ || queue_.size() >= capacity_) return false;
-    queue_.push_back(std::move(task));
+    queue_.push_back(std::move(job));
   }
   cv_.notify_one();
-  return true;
 }
 
 void WorkerPool::Shutdown() {
@@ -31,22 +41,34 @@ void WorkerPool::Shutdown() {
   threads_.clear();
 }
 
-std::size_t WorkerPool::queued() const {
+std::size_t WorkerPool::waiting() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return queue_.size();
+  return reserved_;
+}
+
+std::uint64_t WorkerPool::failed_jobs() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return failed_jobs_;
 }
 
 void WorkerPool::Run() {
   for (;;) {
-    std::function<void()> task;
+    std::function<void()> job;
     {
       std::unique_lock<std::mutex> lock(mu_);
       cv_.wait(lock, [this] { return stopping_ || !queue_.empty(); });
       if (queue_.empty()) return;  // stopping and drained
-      task = std::move(queue_.front());
+      job = std::move(queue_.front());
       queue_.pop_front();
     }
-    task();
+    try {
+      job();
+    } catch (...) {
+      // A job answers its own call (Session and the service catch first);
+      // what still escapes must not end the process and every session.
+      std::lock_guard<std::mutex> lock(mu_);
+      ++failed_jobs_;
+    }
   }
 }
 

@@ -18,6 +18,8 @@ class RawPointStore {
  public:
   void Append(const std::vector<Point3f>& points);
   void Clear() { points_.clear(); bounds_valid_ = false; }
+  // Room for n points, so that appending up to n cannot allocate.
+  void Reserve(std::size_t n) { points_.reserve(n); }
 
   const std::vector<Point3f>& points() const { return points_; }
   std::size_t size() const { return points_.size(); }

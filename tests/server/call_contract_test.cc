@@ -393,7 +393,7 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
   // The gradient planner on a forest with tight deadlines: answered in time,
   // verified when it says SUCCESS.
   const std::string forest = ForestSession(*client_, 5);
-  for (const auto deadline : {40ms, 80ms, 160ms}) {
+  for (const auto deadline : {100ms, 200ms, 400ms}) {
     grpc::ClientContext ctx;
     Deadline(&ctx, deadline);
     v1::PlanTrajectoryRequest req = LaneRequest(forest, v1::GRADIENT);

@@ -2,7 +2,12 @@
 
 #include <atomic>
 #include <chrono>
+#include <mutex>
+#include <new>
+#include <stdexcept>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -189,6 +194,113 @@ TEST(SessionManagerTest, IdleSessionsExpireButBusyOnesDoNot) {
   release = true;
   WaitIdle(**busy);
   EXPECT_EQ(manager.ExpireIdle(later).size(), 1u);
+}
+
+TEST(SessionTest, WorkersRotateAmongSessionsOneRequestAtATime) {
+  // One worker; session a floods ten requests, then b sends one. b runs
+  // right after the request of a's that was running, not after all ten.
+  WorkerPool pool(1, 100);
+  SessionManager manager(SessionConfig{}, 1);
+  auto a = manager.Create(ValidParams());
+  auto b = manager.Create(ValidParams());
+  ASSERT_TRUE(a.ok() && b.ok());
+  std::mutex mu;
+  std::vector<std::string> starts;
+  const auto task = [&](const std::string& name) {
+    return [&, name](SessionMaps&, Rng&) {
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        starts.push_back(name);
+      }
+      std::this_thread::sleep_for(10ms);
+    };
+  };
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE((*a)->Schedule(pool, 100, task("a" + std::to_string(i))).ok());
+  for (int i = 0; i < 200; ++i) {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      if (!starts.empty()) break;
+    }
+    std::this_thread::sleep_for(1ms);
+  }
+  ASSERT_TRUE((*b)->Schedule(pool, 100, task("b")).ok());
+  WaitIdle(**a);
+  WaitIdle(**b);
+  ASSERT_EQ(starts.size(), 11u);
+  EXPECT_EQ(starts[0], "a0");
+  EXPECT_EQ(starts[1], "b") << "b waited behind more than one of a's requests";
+}
+
+TEST(SessionTest, QueueCapacityCountsWaitingRequestsServerWide) {
+  // queue_capacity 2: two requests of one session waiting fill it, and a
+  // third from another session is refused.
+  WorkerPool pool(1, 2);
+  SessionManager manager(SessionConfig{}, 1);
+  auto a = manager.Create(ValidParams());
+  auto b = manager.Create(ValidParams());
+  std::atomic<bool> release{false};
+  std::atomic<int> started{0};
+  const auto blocker = [&](SessionMaps&, Rng&) {
+    ++started;
+    while (!release) std::this_thread::sleep_for(1ms);
+  };
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker).ok());
+  for (int i = 0; i < 2000 && started == 0; ++i) std::this_thread::sleep_for(1ms);
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker).ok());
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker).ok());
+  EXPECT_EQ(pool.waiting(), 2u);
+  const absl::Status full = (*b)->Schedule(pool, 8, blocker);
+  EXPECT_EQ(full.code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(full.message(), HasSubstr("queue_capacity"));
+  release = true;
+  WaitIdle(**a);
+  EXPECT_EQ(pool.waiting(), 0u);
+  EXPECT_TRUE((*b)->Schedule(pool, 8, blocker).ok());
+  WaitIdle(**b);
+}
+
+TEST(SessionTest, AThrowingTaskLeavesTheSessionUsable) {
+  WorkerPool pool(1, 10);
+  SessionManager manager(SessionConfig{}, 1);
+  auto s = manager.Create(ValidParams());
+  std::atomic<int> ran{0};
+  ASSERT_TRUE((*s)->Schedule(pool, 4, [](SessionMaps&, Rng&) { throw std::bad_alloc(); }).ok());
+  ASSERT_TRUE((*s)->Schedule(pool, 4, [&](SessionMaps&, Rng&) { ++ran; }).ok());
+  WaitIdle(**s);
+  EXPECT_EQ(ran.load(), 1);
+  EXPECT_EQ((*s)->failed_tasks(), 1u);
+  EXPECT_EQ((*s)->requests_served(), 2u);
+  // And the pool survives a job that throws past everything.
+  pool.Submit([] { throw std::runtime_error("escaped"); });
+  ASSERT_TRUE((*s)->Schedule(pool, 4, [&](SessionMaps&, Rng&) { ++ran; }).ok());
+  WaitIdle(**s);
+  EXPECT_EQ(ran.load(), 2);
+  EXPECT_EQ(pool.failed_jobs(), 1u);
+}
+
+TEST(SessionManagerTest, ASessionThatExpiresAfterItsLookupRefusesTheRequest) {
+  // The window between SessionManager::Get and Session::Schedule: the
+  // reaper expires the session there. The request must not run on the
+  // orphan (an upload would be lost behind an OK).
+  SessionConfig config;
+  config.idle_ttl_s = 1;
+  SessionManager manager(config, 3);
+  WorkerPool pool(1, 10);
+  auto created = manager.Create(ValidParams());
+  ASSERT_TRUE(created.ok());
+  auto found = manager.Get((*created)->id());
+  ASSERT_TRUE(found.ok());
+  ASSERT_EQ(manager.ExpireIdle(Session::Clock::now() + 2s).size(), 1u);
+  bool ran = false;
+  const absl::Status late = (*found)->Schedule(pool, 4, [&](SessionMaps&, Rng&) { ran = true; });
+  EXPECT_EQ(late.code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(late.message(), HasSubstr("expired"));
+  // A deleted session refuses new work too.
+  auto other = manager.Create(ValidParams());
+  ASSERT_TRUE(manager.Delete((*other)->id()).ok());
+  EXPECT_EQ((*other)->Schedule(pool, 4, [&](SessionMaps&, Rng&) { ran = true; }).code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_FALSE(ran);
 }
 
 TEST(SessionManagerTest, SameSeedSameIds) {
