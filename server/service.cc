@@ -348,7 +348,7 @@ absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::P
         "point_cloud_rrt: average_speed_mps and safety_margin_m must be >= 0, max_iterations in [0, 1000000]");
   }
   if (ro.average_speed_mps() > 0) o.average_speed_mps = ro.average_speed_mps();
-  if (ro.safety_margin_m() > 0) o.safety_margin_m = ro.safety_margin_m();
+  if (ro.has_safety_margin_m()) o.safety_margin_m = ro.safety_margin_m();
   if (ro.max_iterations() > 0) o.rrt.max_iterations = ro.max_iterations();
   o.bezier.per_axis_limits = ro.per_axis_limits();
   o.bezier.norm_limits = !ro.per_axis_limits();
@@ -437,10 +437,11 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
     return absl::InvalidArgumentError("gradient.max_iterations must be in [0, 10000]");
   }
   if (go.max_iterations() > 0) o.max_iterations = go.max_iterations();
-  if (go.safety_margin_m() > 0) o.safety_margin_m = go.safety_margin_m();
-  if (go.smoothness_weight() > 0) o.cost.smoothness_weight = go.smoothness_weight();
-  if (go.collision_weight() > 0) o.cost.collision_weight = go.collision_weight();
-  if (go.feasibility_weight() > 0) o.cost.feasibility_weight = go.feasibility_weight();
+  // Unset fields keep GradientPlannerOptions' defaults; a set 0 is a 0.
+  if (go.has_safety_margin_m()) o.safety_margin_m = go.safety_margin_m();
+  if (go.has_smoothness_weight()) o.cost.smoothness_weight = go.smoothness_weight();
+  if (go.has_collision_weight()) o.cost.collision_weight = go.collision_weight();
+  if (go.has_feasibility_weight()) o.cost.feasibility_weight = go.feasibility_weight();
   switch (go.backend()) {
     case v1::GRADIENT_BACKEND_UNSPECIFIED:
     case v1::NEWTON_TRUST_REGION: o.backend = GradientBackend::kNewtonTrustRegion; break;

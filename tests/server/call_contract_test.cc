@@ -494,6 +494,34 @@ TEST_F(CallContractTest, EveryPlannerKeepsToTheSessionBounds) {
   EXPECT_GE(successes, 6);
 }
 
+TEST_F(CallContractTest, ASafetyMarginOfZeroCanBeAskedFor) {
+  // A slot between two walls leaves the robot 5 cm of clearance at best:
+  // too little for the default 0.1 m margin, enough for a margin of 0.
+  const std::string id = NewSession();  // raw points, robot radius 0.3 m
+  std::vector<Point3f> walls;
+  for (float x = 8.0f; x <= 12.0f; x += 0.05f) {
+    for (float z = 0.0f; z <= 4.0f; z += 0.05f) {
+      walls.emplace_back(x, 9.65f, z);
+      walls.emplace_back(x, 10.35f, z);
+    }
+  }
+  ASSERT_TRUE(client_->UploadPoints(id, walls).ok());
+  v1::PlanTrajectoryRequest req = LaneRequest(id, v1::GRADIENT);
+  convert::ToProto(Vec3(2, 10, 2), req.mutable_start()->mutable_position_m());
+  convert::ToProto(Vec3(18, 10, 2), req.mutable_goal()->mutable_position_m());
+  convert::ToProto(Vec3(10, 10, 2), req.add_waypoints_m());
+  auto by_default = client_->PlanTrajectory(req);
+  ASSERT_TRUE(by_default.ok()) << by_default.status();
+  EXPECT_EQ(by_default->envelope().outcome(), v1::VERIFICATION_FAILED) << by_default->envelope().reason();
+  EXPECT_THAT(by_default->envelope().reason(), HasSubstr("required 0.100 m"));
+  req.mutable_gradient()->set_safety_margin_m(0.0);
+  auto zero = client_->PlanTrajectory(req);
+  ASSERT_TRUE(zero.ok()) << zero.status();
+  ASSERT_EQ(zero->envelope().outcome(), v1::SUCCESS) << zero->envelope().reason();
+  EXPECT_GE(zero->envelope().verification().min_clearance_m(), 0.0);
+  EXPECT_LT(zero->envelope().verification().min_clearance_m(), 0.1);
+}
+
 TEST_F(CallContractTest, QueryDistanceKeepsToTheSessionBounds) {
   // 20.1 m at 0.2 m: the grid holds 101 voxels, to 20.2 m; the session ends
   // at 20.1 m, and so do the queries.
