@@ -573,6 +573,9 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   ALOFT_ASSIGN_OR_RETURN(const PiecewisePolynomial curve, convert::FromProto(req.trajectory()));
   TimeOptimalOptions options;
   options.limits = req.has_limits() ? convert::FromProto(req.limits()) : session.params().limits;
+  // The program bounds speed and acceleration; the jerk limit, which it
+  // cannot hold (the acceleration steps between cells), is checked below.
+  const Limits requested_limits = options.limits;
   options.limits.max_jerk_mps3 = 0.0;
   switch (req.limit_kind()) {
     case v1::TIME_LIMIT_KIND_UNSPECIFIED:
@@ -620,8 +623,11 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   // axis), continuity, and clearance against the session's points.
   VerifyOptions verify;
   verify.per_axis_limits = options.limit_kind == TimeOptimalOptions::LimitKind::kPerAxis;
-  verify.limits = options.limits;
-  verify.tolerance = 1e-5;  // the solver's accuracy
+  // Every limit asked for, jerk included, at the planners' tolerance: the
+  // program's limits are tightened by ten times its solver's tolerance, so
+  // its answer meets them to 1e-6 as well. Jerk is bounded inside each
+  // cell; between cells the acceleration steps (continuity to order 1).
+  verify.limits = requested_limits;
   if (!maps.raw.points().empty()) {
     verify.clearance_m = ClearanceFunction(maps, session.params().robot_radius_m);
     verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's

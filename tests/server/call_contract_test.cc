@@ -456,8 +456,19 @@ TEST_F(CallContractTest, TheReportStatesItsTolerance) {
   Deadline(&ctx);
   v1::OptimizeTimeResponse resp;
   ASSERT_TRUE(stub_->OptimizeTime(&ctx, req, &resp).ok());
-  // The re-timing is verified at its solver's accuracy, and says so.
-  EXPECT_EQ(resp.envelope().verification().tolerance(), 1e-5);
+  EXPECT_EQ(resp.envelope().verification().tolerance(), 1e-6);
+  EXPECT_EQ(resp.envelope().outcome(), v1::SUCCESS) << resp.envelope().reason();
+
+  // A jerk limit is checked too: the program holds speed and acceleration
+  // only, so a tight one fails verification, by name.
+  *req.mutable_limits() = Params().limits();
+  req.mutable_limits()->set_max_jerk_mps3(1.0);
+  grpc::ClientContext jerk_ctx;
+  Deadline(&jerk_ctx);
+  ASSERT_TRUE(stub_->OptimizeTime(&jerk_ctx, req, &resp).ok());
+  EXPECT_EQ(resp.envelope().outcome(), v1::VERIFICATION_FAILED);
+  EXPECT_THAT(resp.envelope().reason(), HasSubstr("jerk"));
+  EXPECT_GT(resp.envelope().verification().max_jerk_mps3(), 1.0);
 }
 
 TEST_F(CallContractTest, EveryPlannerKeepsToTheSessionBounds) {
