@@ -110,6 +110,7 @@ void ToProto(const VerificationReport& r, v1::VerificationReport* out) {
   out->set_tolerance(r.tolerance);
   out->set_bounds_checked(r.bounds_checked);
   out->set_max_bounds_violation_m(r.max_bounds_violation_m);
+  out->set_loose_bounds(static_cast<std::uint32_t>(r.loose_bounds));
 }
 
 v1::Outcome ToProto(Outcome o) {

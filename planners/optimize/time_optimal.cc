@@ -507,7 +507,12 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   };
   if (stop.ShouldStop()) return stopped("before the solver's set-up");
   solver::ConicSolver conic(o.solver);
-  ALOFT_RETURN_IF_ERROR(conic.Setup(problem));
+  if (absl::Status s = conic.Setup(problem); !s.ok()) {
+    if (s.code() == absl::StatusCode::kDeadlineExceeded || s.code() == absl::StatusCode::kCancelled) {
+      return stopped("during the solver's set-up");
+    }
+    return s;
+  }
   const solver::ConicSolution solution = conic.Solve();
   TimeOptimalResult result;
   result.solver = solution.summary;

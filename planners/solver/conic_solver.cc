@@ -138,7 +138,9 @@ struct ConicSolver::Impl {
   mutable Vec work1, work2;  // per-cone intermediate results, at the cone's rows
 
   absl::Status Validate(const ConicProblem& p) const;
-  void Equilibrate(const ConicOptions& o);
+  // False when o.stop fired between two passes (the scaling is then that
+  // of the passes done, still valid).
+  bool Equilibrate(const ConicOptions& o);
   absl::Status BuildKkt();
   std::vector<int> KktOrder() const;
   void FillKkt(bool initial);
@@ -192,7 +194,7 @@ absl::Status ConicSolver::Impl::Validate(const ConicProblem& p) const {
   return absl::OkStatus();
 }
 
-void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
+bool ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
   P = original.P;
   A = original.A;
   D = Vec::Ones(n);
@@ -202,7 +204,13 @@ void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
     if (norm < 1e-8) return 1.0;
     return 1.0 / std::sqrt(std::clamp(norm, 1e-8, 1e8));
   };
+  bool finished = true;
   for (int it = 0; o.equilibrate && it < o.equilibrate_iterations; ++it) {
+    const StopCondition::Reason why = o.stop.Check();
+    if (why == StopCondition::Reason::kDeadline || why == StopCondition::Reason::kCancelled) {
+      finished = false;
+      break;
+    }
     Vec col = Vec::Zero(n), row = Vec::Zero(m);
     for (int j = 0; j < n; ++j) {
       for (SparseMatrix::InnerIterator e(P, j); e; ++e) {
@@ -254,6 +262,7 @@ void ConicSolver::Impl::Equilibrate(const ConicOptions& o) {
   At = A.transpose();
   D_inv = D.cwiseInverse();
   E_inv = E.cwiseInverse();
+  return finished;
 }
 
 absl::Status ConicSolver::Impl::BuildKkt() {
@@ -737,7 +746,20 @@ absl::Status ConicSolver::Setup(const ConicProblem& problem) {
     start += cone.dim;
     impl->degree += cone::Degree(cone);
   }
-  impl->Equilibrate(options_);
+  // A deadline or cancel (not an iteration cap: that counts iterations)
+  // stops the set-up between its stages.
+  const auto fired = [this] {
+    const StopCondition::Reason why = options_.stop.Check();
+    return why == StopCondition::Reason::kDeadline || why == StopCondition::Reason::kCancelled;
+  };
+  const auto stopped = [this](const char* stage) {
+    const StopCondition::Reason why = options_.stop.Check();
+    const std::string message = absl::StrFormat("stopped by %s %s", aloft::ToString(why), stage);
+    return why == StopCondition::Reason::kCancelled ? absl::CancelledError(message)
+                                                    : absl::DeadlineExceededError(message);
+  };
+  if (fired() || !impl->Equilibrate(options_)) return stopped("during the solver's set-up (equilibration)");
+  if (fired()) return stopped("during the solver's set-up (before the KKT analysis)");
   if (absl::Status s = impl->BuildKkt(); !s.ok()) return s;
   impl->setup_seconds = Seconds(t0);
   impl_ = std::move(impl);
@@ -764,7 +786,7 @@ absl::Status ConicSolver::Update(const ConicProblem& problem) {
   impl_->original.A = std::move(a);
   impl_->original.q = problem.q;
   impl_->original.b = problem.b;
-  impl_->Equilibrate(options_);  // same pattern: the KKT positions stay valid
+  (void)impl_->Equilibrate(options_);  // same pattern: the KKT positions stay valid
   impl_->setup_seconds = Seconds(t0);
   return absl::OkStatus();
 }

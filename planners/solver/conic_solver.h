@@ -139,6 +139,9 @@ class ConicSolver {
 
   // Validates the problem and does the symbolic work. INVALID_ARGUMENT for
   // mismatched sizes, non-finite data or cone dims that do not add up.
+  // Checks options().stop between its stages (the equilibration's passes,
+  // the KKT system's analysis): DEADLINE_EXCEEDED or CANCELLED, naming
+  // the stage, when it fired (large programs take a while to set up).
   absl::Status Setup(const ConicProblem& problem);
   // New numbers in the same sparsity pattern (P, A with identical
   // structure); symbolic work is reused. FAILED_PRECONDITION before Setup,

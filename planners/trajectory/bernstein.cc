@@ -95,6 +95,7 @@ CertifiedMax MaxOfConvexOnCurve(const Eigen::MatrixXd& control_points,
     const Span& top = open.top();
     if (top.upper - result.lower <= tolerance || splits >= max_splits) {
       result.upper = std::max(result.lower, top.upper);
+      result.capped = top.upper - result.lower > tolerance;
       return result;
     }
     Span span = top;

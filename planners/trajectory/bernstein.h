@@ -40,6 +40,9 @@ struct CertifiedMax {
   double lower = 0.0;
   double upper = 0.0;
   double s_at_lower = 0.0;  // curve parameter in [0, 1] where `lower` is attained
+  // max_splits was reached with upper - lower above the tolerance: upper is
+  // still an upper bound, only a looser one.
+  bool capped = false;
 };
 CertifiedMax MaxOfConvexOnCurve(const Eigen::MatrixXd& control_points,
                                 const std::function<double(const Eigen::VectorXd&)>& f,

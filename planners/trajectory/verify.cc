@@ -15,51 +15,84 @@ double Tol(double tolerance, double value) { return tolerance * std::max(1.0, st
 
 double NormOf(const Eigen::VectorXd& v) { return v.norm(); }
 
-// Certified max of the Euclidean norm along a curve given by control points.
-double MaxNorm(const Eigen::MatrixXd& control_points, double tolerance) {
+// The certified maxima of one Verify call. Each bound is the subdivision's
+// upper bound plus the floating-point error of the control points it
+// starts from: a piece's derivative in unit time has monomial coefficients
+// u_k = d_k T^k, and each Bernstein coefficient is a sum of at most n + 1
+// of them with weights in [0, 1], so its error is below 2 (n + 2) eps
+// sum_k |u_k| on each axis (the powers of T and the weights rounded too);
+// the curve's points move by at most sqrt(3) times that, and the functions
+// bounded here are 1-Lipschitz in them. (A few hundred eps of the
+// coefficients' size: small against any tolerance the verifier is given,
+// and added anyway.) A search stopped by its split cap before the
+// tolerance is counted: its bound holds, but is looser than stated.
+struct Certifier {
+  int capped = 0;
+
+  double Max(const PolynomialPiece& piece, int order, const std::function<double(const Eigen::VectorXd&)>& f,
+             double tolerance_abs, const Eigen::MatrixXd& control_points) {
+    const CertifiedMax m = MaxOfConvexOnCurve(control_points, f, tolerance_abs);
+    if (m.capped) ++capped;
+    return m.upper + Rounding(piece, order, control_points.rows());
+  }
+
+  static double Rounding(const PolynomialPiece& piece, int order, Eigen::Index rows) {
+    const CoeffMatrix d = piece.DerivativeCoeffs(order);
+    double worst_sum = 0.0;
+    for (Eigen::Index axis = 0; axis < d.rows(); ++axis) {
+      double sum = 0.0, power = 1.0;
+      for (Eigen::Index k = 0; k < d.cols(); ++k, power *= piece.duration_s) sum += std::abs(d(axis, k)) * power;
+      worst_sum = std::max(worst_sum, sum);
+    }
+    const double n = static_cast<double>(d.cols());
+    return std::sqrt(static_cast<double>(rows)) * 2.0 * (n + 1.0) * std::numeric_limits<double>::epsilon() *
+           worst_sum;
+  }
+};
+
+// Certified max of the Euclidean norm of a derivative of the piece.
+double MaxNorm(Certifier& c, const PolynomialPiece& piece, int order, double tolerance) {
+  const Eigen::MatrixXd control_points = DerivativeControlPoints(piece, order);
   const double scale = control_points.colwise().norm().maxCoeff();
-  return MaxOfConvexOnCurve(control_points, NormOf, Tol(tolerance, scale)).upper;
+  return c.Max(piece, order, NormOf, Tol(tolerance, scale), control_points);
 }
 
-// Certified max of |axis component| of the derivative, per axis.
-Vec3 MaxAbsPerAxis(const Eigen::MatrixXd& control_points, double tolerance) {
+// Certified max of |axis component| of a derivative, per axis.
+Vec3 MaxAbsPerAxis(Certifier& c, const PolynomialPiece& piece, int order, double tolerance) {
+  const Eigen::MatrixXd control_points = DerivativeControlPoints(piece, order);
   Vec3 out;
   for (int axis = 0; axis < 3; ++axis) {
     const Eigen::MatrixXd row = control_points.row(axis);
     const double scale = row.cwiseAbs().maxCoeff();
-    out[axis] = MaxOfConvexOnCurve(row, [](const Eigen::VectorXd& c) { return std::abs(c[0]); },
-                                   Tol(tolerance, scale))
-                    .upper;
+    out[axis] = c.Max(piece, order, [](const Eigen::VectorXd& x) { return std::abs(x[0]); }, Tol(tolerance, scale),
+                      row);
   }
   return out;
 }
 
 // Largest signed distance outside `region` along the piece (<= 0: inside).
-double RegionViolation(const PolynomialPiece& piece, const Region& region, double tolerance) {
+double RegionViolation(Certifier& c, const PolynomialPiece& piece, const Region& region, double tolerance) {
   const Eigen::MatrixXd points = DerivativeControlPoints(piece, 0);
   if (const auto* sphere = std::get_if<Sphere>(&region)) {
-    const Vec3 c = sphere->center_m;
+    const Vec3 centre = sphere->center_m;
     const double r = sphere->radius_m;
-    return MaxOfConvexOnCurve(
-               points, [&](const Eigen::VectorXd& p) { return (p - c).norm() - r; },
-               Tol(tolerance, r))
-        .upper;
+    return c.Max(
+        piece, 0, [&](const Eigen::VectorXd& p) { return (p - centre).norm() - r; }, Tol(tolerance, r), points);
   }
   const auto& poly = std::get<Polytope>(region);
   const Eigen::VectorXd norms = poly.normals.rowwise().norm();
   // Max over faces of the normalized signed distance: convex in p.
-  return MaxOfConvexOnCurve(
-             points,
-             [&](const Eigen::VectorXd& p) {
-               double worst = -std::numeric_limits<double>::infinity();
-               for (Eigen::Index i = 0; i < poly.normals.rows(); ++i) {
-                 const double n = norms[i] > 0 ? norms[i] : 1.0;
-                 worst = std::max(worst, (poly.normals.row(i).dot(p.head<3>()) - poly.offsets_m[i]) / n);
-               }
-               return worst;
-             },
-             Tol(tolerance, points.cwiseAbs().maxCoeff()))
-      .upper;
+  return c.Max(
+      piece, 0,
+      [&](const Eigen::VectorXd& p) {
+        double worst = -std::numeric_limits<double>::infinity();
+        for (Eigen::Index i = 0; i < poly.normals.rows(); ++i) {
+          const double n = norms[i] > 0 ? norms[i] : 1.0;
+          worst = std::max(worst, (poly.normals.row(i).dot(p.head<3>()) - poly.offsets_m[i]) / n);
+        }
+        return worst;
+      },
+      Tol(tolerance, points.cwiseAbs().maxCoeff()), points);
 }
 
 // Coordinates are compared to the bounds' own scale (as a polytope
@@ -70,16 +103,14 @@ double BoundsTol(const Box& bounds, double tolerance) {
 
 // Largest signed distance of the piece outside `bounds` (<= 0: inside): the
 // max over the six faces of the distance beyond each, convex in p.
-double BoundsViolation(const PolynomialPiece& piece, const Box& bounds, double tolerance) {
-  const Eigen::MatrixXd points = DerivativeControlPoints(piece, 0);
-  return MaxOfConvexOnCurve(
-             points,
-             [&](const Eigen::VectorXd& p) {
-               const Vec3 x = p.head<3>();
-               return std::max((bounds.min_m - x).maxCoeff(), (x - bounds.max_m).maxCoeff());
-             },
-             BoundsTol(bounds, tolerance))
-      .upper;
+double BoundsViolation(Certifier& c, const PolynomialPiece& piece, const Box& bounds, double tolerance) {
+  return c.Max(
+      piece, 0,
+      [&](const Eigen::VectorXd& p) {
+        const Vec3 x = p.head<3>();
+        return std::max((bounds.min_m - x).maxCoeff(), (x - bounds.max_m).maxCoeff());
+      },
+      BoundsTol(bounds, tolerance), DerivativeControlPoints(piece, 0));
 }
 
 void Fail(VerificationReport* report, std::string message) {
@@ -91,10 +122,9 @@ void Fail(VerificationReport* report, std::string message) {
 
 double CertifiedMaxDerivativeNorm(const PiecewisePolynomial& trajectory, int order,
                                   double tolerance) {
+  Certifier c;
   double best = 0.0;
-  for (const auto& piece : trajectory.pieces()) {
-    best = std::max(best, MaxNorm(DerivativeControlPoints(piece, order), tolerance));
-  }
+  for (const auto& piece : trajectory.pieces()) best = std::max(best, MaxNorm(c, piece, order, tolerance));
   return best;
 }
 
@@ -111,16 +141,14 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
   report.jerk_energy = trajectory.JerkEnergy();
 
   // Certified maxima of the derivatives, piece by piece.
+  Certifier certifier;
   for (const auto& piece : trajectory.pieces()) {
-    const Eigen::MatrixXd vel = DerivativeControlPoints(piece, 1);
-    const Eigen::MatrixXd acc = DerivativeControlPoints(piece, 2);
-    const Eigen::MatrixXd jerk = DerivativeControlPoints(piece, 3);
-    report.max_speed_mps = std::max(report.max_speed_mps, MaxNorm(vel, tol));
-    report.max_acceleration_mps2 = std::max(report.max_acceleration_mps2, MaxNorm(acc, tol));
-    report.max_jerk_mps3 = std::max(report.max_jerk_mps3, MaxNorm(jerk, tol));
-    report.max_abs_velocity_mps = report.max_abs_velocity_mps.cwiseMax(MaxAbsPerAxis(vel, tol));
+    report.max_speed_mps = std::max(report.max_speed_mps, MaxNorm(certifier, piece, 1, tol));
+    report.max_acceleration_mps2 = std::max(report.max_acceleration_mps2, MaxNorm(certifier, piece, 2, tol));
+    report.max_jerk_mps3 = std::max(report.max_jerk_mps3, MaxNorm(certifier, piece, 3, tol));
+    report.max_abs_velocity_mps = report.max_abs_velocity_mps.cwiseMax(MaxAbsPerAxis(certifier, piece, 1, tol));
     report.max_abs_acceleration_mps2 =
-        report.max_abs_acceleration_mps2.cwiseMax(MaxAbsPerAxis(acc, tol));
+        report.max_abs_acceleration_mps2.cwiseMax(MaxAbsPerAxis(certifier, piece, 2, tol));
   }
 
   if (options.check_limits) {
@@ -200,7 +228,7 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
     } else {
       double worst = -std::numeric_limits<double>::infinity();
       for (std::size_t i = 0; i < pieces.size(); ++i) {
-        worst = std::max(worst, RegionViolation(pieces[i], options.corridor[i], tol));
+        worst = std::max(worst, RegionViolation(certifier, pieces[i], options.corridor[i], tol));
       }
       report.max_corridor_violation_m = worst;
       if (worst > Tol(tol, 1.0)) {
@@ -211,7 +239,7 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
   if (options.bounds) {
     report.bounds_checked = true;
     double worst = -std::numeric_limits<double>::infinity();
-    for (const auto& piece : pieces) worst = std::max(worst, BoundsViolation(piece, *options.bounds, tol));
+    for (const auto& piece : pieces) worst = std::max(worst, BoundsViolation(certifier, piece, *options.bounds, tol));
     report.max_bounds_violation_m = worst;
     if (worst > options.allowed_bounds_violation_m + BoundsTol(*options.bounds, tol)) {
       const Box& b = *options.bounds;
@@ -220,6 +248,7 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
                                     worst));
     }
   }
+  report.loose_bounds = certifier.capped;
   return report;
 }
 

@@ -72,6 +72,10 @@ struct VerificationReport {
   bool corridor_checked = false;
   double max_corridor_violation_m = 0.0;  // <= 0: inside
 
+  // Certified bounds whose subdivision stopped at its split cap before the
+  // tolerance: still upper bounds, only looser than `tolerance` says.
+  int loose_bounds = 0;
+
   bool bounds_checked = false;
   // Certified largest distance of the centre outside the bounds (<= 0:
   // inside, by at least its magnitude from the nearest face).

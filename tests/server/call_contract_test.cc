@@ -17,6 +17,8 @@
 
 #include <grpcpp/generic/generic_stub.h>
 
+#include "absl/strings/str_format.h"
+
 #include "health.grpc.pb.h"
 #include "planners/map/forest.h"
 #include "server/service.h"
@@ -368,39 +370,50 @@ TEST(AnswerReserveTest, IsATenthOfTheBudgetWithinItsBounds) {
 }
 
 TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
-  // A re-timing on 8 000 cells takes seconds: stopped by a 1 s deadline, it
-  // must still reach the client, as BEST_EFFORT_TIMEOUT, and the log must
-  // say OK (what the client saw).
+  // A re-timing on 8 000 cells takes most of a second, its solver's
+  // iterations the last third of it. Stopped there by its deadline, it must
+  // still reach the client (as BEST_EFFORT_TIMEOUT, or done if this run was
+  // quicker), and the log must say OK: what the client saw. The deadlines
+  // are placed from a first, unhurried run, so that the planners' stop (the
+  // deadline less its 10 % reserve) falls among the iterations.
   const std::string id = NewSession();
   auto plan = client_->PlanTrajectory(PlanRequest(id));
   ASSERT_TRUE(plan.ok()) << plan.status();
-  for (int round = 0; round < 2; ++round) {
+  v1::OptimizeTimeRequest req;
+  req.set_session_id(id);
+  *req.mutable_trajectory() = plan->trajectory();
+  req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
+  auto unhurried = client_->OptimizeTime(req);
+  ASSERT_TRUE(unhurried.ok()) << unhurried.status();
+  const double total_s = unhurried->envelope().timings(0).seconds();
+  int stopped = 0;
+  for (const double share : {0.80, 0.87, 0.95}) {
     grpc::ClientContext ctx;
-    const std::string rid = "retime-deadline-" + std::to_string(round);
+    const std::string rid = absl::StrFormat("retime-deadline-%.2f", share);
     ctx.AddMetadata("x-request-id", rid);
-    Deadline(&ctx, 1s);
-    v1::OptimizeTimeRequest req;
-    req.set_session_id(id);
-    *req.mutable_trajectory() = plan->trajectory();
-    req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
+    Deadline(&ctx, std::chrono::milliseconds(static_cast<int>(1e3 * share * total_s / 0.9)));
     v1::OptimizeTimeResponse resp;
     const grpc::Status status = stub_->OptimizeTime(&ctx, req, &resp);
     ASSERT_TRUE(status.ok()) << status.error_code() << " " << status.error_message() << FinalLogOf(rid);
-    EXPECT_EQ(resp.envelope().outcome(), v1::BEST_EFFORT_TIMEOUT) << resp.envelope().reason();
+    if (resp.envelope().outcome() == v1::BEST_EFFORT_TIMEOUT) {
+      ++stopped;
+      EXPECT_THAT(resp.envelope().reason(), HasSubstr("stopped by deadline"));
+    }
     EXPECT_EQ(resp.envelope().request_id(), rid);
     EXPECT_THAT(FinalLogOf(rid), HasSubstr("OptimizeTime session=" + id + " OK"));
   }
+  EXPECT_GE(stopped, 1);
   // The gradient planner on a forest with tight deadlines: answered in time,
   // verified when it says SUCCESS.
   const std::string forest = ForestSession(*client_, 5);
-  for (const auto deadline : {100ms, 200ms, 400ms}) {
+  for (const auto gradient_deadline : {100ms, 200ms, 400ms}) {
     grpc::ClientContext ctx;
-    Deadline(&ctx, deadline);
-    v1::PlanTrajectoryRequest req = LaneRequest(forest, v1::GRADIENT);
-    req.mutable_gradient()->set_max_iterations(10000);
+    Deadline(&ctx, gradient_deadline);
+    v1::PlanTrajectoryRequest lane = LaneRequest(forest, v1::GRADIENT);
+    lane.mutable_gradient()->set_max_iterations(10000);
     v1::PlanTrajectoryResponse resp;
-    const grpc::Status status = stub_->PlanTrajectory(&ctx, req, &resp);
-    ASSERT_TRUE(status.ok()) << deadline.count() << " ms: " << status.error_message();
+    const grpc::Status status = stub_->PlanTrajectory(&ctx, lane, &resp);
+    ASSERT_TRUE(status.ok()) << gradient_deadline.count() << " ms: " << status.error_message();
     const v1::Outcome outcome = resp.envelope().outcome();
     EXPECT_TRUE(outcome == v1::SUCCESS || outcome == v1::BEST_EFFORT_TIMEOUT) << resp.envelope().reason();
     if (outcome == v1::SUCCESS) {

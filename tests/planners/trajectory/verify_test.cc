@@ -195,6 +195,33 @@ TEST(VerifyTest, BoundsContainmentIsCertifiedAgainstDenseSampling) {
   EXPECT_FALSE(Verify(traj, options).bounds_checked);
 }
 
+TEST(VerifyTest, ABoundStoppedAtTheSplitCapIsReportedAndStillABound) {
+  // Nearly a circle at 1 m/s (the Taylor polynomials of sin and cos to
+  // degree 11): the speed is 1 to within 1e-4 all along, so a tolerance of
+  // 1e-15 asks the subdivision to resolve it everywhere, more than its cap
+  // of splits allows. The bounds are reported loose and still bound the
+  // dense samples from above.
+  PolynomialPiece arc{2.0, CoeffMatrix::Zero(3, 12)};
+  for (int k = 0; k < 12; ++k) {
+    const double c = 1.0 / std::tgamma(k + 1.0);
+    const double sign = (k / 2) % 2 == 0 ? 1.0 : -1.0;
+    if (k % 2 == 1) arc.coeffs(0, k) = sign * c;  // sin t
+    if (k % 2 == 0) arc.coeffs(1, k) = -sign * c;  // -cos t
+  }
+  const PiecewisePolynomial traj({arc});
+  VerifyOptions options;
+  options.check_limits = false;
+  options.tolerance = 1e-6;
+  EXPECT_EQ(Verify(traj, options).loose_bounds, 0);
+  options.tolerance = 1e-15;
+  const VerificationReport r = Verify(traj, options);
+  EXPECT_GT(r.loose_bounds, 0);
+  const Sampled dense = DenseSample(traj);
+  EXPECT_GE(r.max_speed_mps, dense.speed);
+  EXPECT_GE(r.max_acceleration_mps2, dense.accel);
+  EXPECT_NEAR(r.max_speed_mps, dense.speed, 1e-6);
+}
+
 TEST(VerifyTest, PerAxisLimitsCheckEachAxis) {
   // A diagonal line at 1 m/s per axis: sqrt(2) m/s in norm.
   PolynomialPiece line{2.0, CoeffMatrix::Zero(3, 2)};
