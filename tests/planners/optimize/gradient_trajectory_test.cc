@@ -285,6 +285,14 @@ TEST(GradientOptimizerTest, NewtonNeverRaisesTheCostAndPushesThePathAwayFromObst
   const auto lbfgs = OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, options, &distance);
   ASSERT_TRUE(lbfgs.ok());
   EXPECT_LT(lbfgs->final.total, lbfgs->initial.total);
+  // And MMA (the API's third backend): the cost falls, the ends stay.
+  options.backend = GradientBackend::kMma;
+  const auto mma = OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, options, &distance);
+  ASSERT_TRUE(mma.ok());
+  EXPECT_LT(mma->final.total, mma->initial.total);
+  EXPECT_LT(mma->final.collision, mma->initial.collision);
+  EXPECT_LT((mma->trajectory.Evaluate(0.0) - path.front()).norm(), 1e-9);
+  EXPECT_LT((mma->trajectory.Evaluate(mma->trajectory.Duration()) - path.back()).norm(), 1e-8);
 }
 
 TEST(GradientTrajectoryCostTest, RejectsBadInput) {
