@@ -149,9 +149,20 @@ void AddLayerInfo(v1::MapLayer layer, std::uint64_t elements, std::uint64_t memo
   convert::ToProto(bounds, info->mutable_bounds());
 }
 
-// Clearance from the robot's surface to the session's points (the kd-tree).
+// Clearance from the robot's surface to the session's map, for the
+// verifier and the receding-horizon checks: the raw points (the kd-tree)
+// when the session has any, else a lower bound from the ESDF (its obstacle
+// voxels as whole cubes: EsdfMap::ClearanceLowerBound), so that an
+// occupancy- or ESDF-only session is certified too. Unset (nullptr) when
+// the session has neither.
 std::function<double(const Vec3&)> ClearanceFunction(const SessionMaps& maps, double robot_radius_m) {
-  return [&maps, robot_radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - robot_radius_m; };
+  if (!maps.raw.points().empty()) {
+    return [&maps, robot_radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - robot_radius_m; };
+  }
+  if (maps.esdf) {
+    return [&maps, robot_radius_m](const Vec3& p) { return maps.esdf->ClearanceLowerBound(p) - robot_radius_m; };
+  }
+  return nullptr;
 }
 
 // The request's waypoints_m, each finite and inside the session bounds.
@@ -178,15 +189,15 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   options.limits = req.has_limits() ? convert::FromProto(req.limits()) : params.limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(options.limits));
   options.verify.bounds = params.bounds;
-  if (!maps.raw.points().empty()) {
+  options.verify.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  if (options.verify.clearance_m) {
     const double radius_m = params.robot_radius_m;
-    options.verify.clearance_m = ClearanceFunction(maps, radius_m);
     for (const auto& [what, p] : {std::pair<const char*, Vec3>{"start", input.start.position_m},
                                   {"goal", input.goal.position_m}}) {
       const double c = options.verify.clearance_m(p);
       if (c < 0) {
         return absl::FailedPreconditionError(absl::StrFormat(
-            "%s (%g, %g, %g) is in collision: nearest map point %.3f m away, robot radius %.3f m",
+            "%s (%g, %g, %g) is in collision: nearest obstacle %.3f m away, robot radius %.3f m",
             what, p.x(), p.y(), p.z(), c + radius_m, radius_m));
       }
     }
@@ -231,7 +242,7 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
     }
     o.max_time_stretches = req.max_time_stretches();
   }
-  if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
   o.bounds = params.bounds;
   return o;
 }
@@ -399,14 +410,11 @@ absl::StatusOr<std::unique_ptr<ObstacleDistance>> SessionDistance(const SessionM
       absl::StrFormat("%s needs a map: upload points or keep the ESDF layer", what));
 }
 
-// Clearance for checks outside the verifier (Replan, Navigate): the raw
-// points when there are any, else the ESDF (outside its window: -radius).
+// Clearance for checks outside the verifier (Replan, Navigate) and their
+// plans' verification: ClearanceFunction, which these callers' ESDF layer
+// always provides.
 std::function<double(const Vec3&)> SessionClearance(const SessionMaps& maps, double robot_radius_m) {
-  if (!maps.raw.points().empty()) return ClearanceFunction(maps, robot_radius_m);
-  return [&maps, robot_radius_m](const Vec3& p) {
-    const auto sample = maps.esdf ? maps.esdf->Query(p) : std::nullopt;
-    return sample ? sample->distance_m - robot_radius_m : -robot_radius_m;
-  };
+  return ClearanceFunction(maps, robot_radius_m);
 }
 
 RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits& limits);
@@ -451,7 +459,7 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
       return absl::InvalidArgumentError(absl::StrFormat("unknown gradient.backend %d", go.backend()));
   }
   o.search.robot_radius_m = params.robot_radius_m;
-  if (!maps.raw.points().empty()) o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
   o.bounds = params.bounds;
   o.stop = stop;
 
@@ -628,10 +636,8 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   // its answer meets them to 1e-6 as well. Jerk is bounded inside each
   // cell; between cells the acceleration steps (continuity to order 1).
   verify.limits = requested_limits;
-  if (!maps.raw.points().empty()) {
-    verify.clearance_m = ClearanceFunction(maps, session.params().robot_radius_m);
-    verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's
-  }
+  verify.clearance_m = ClearanceFunction(maps, session.params().robot_radius_m);
+  verify.min_clearance_m = -std::numeric_limits<double>::infinity();  // geometry is the client's
   // Containment in the map bounds is reported, not enforced, for the same
   // reason.
   verify.bounds = session.params().bounds;

@@ -530,6 +530,23 @@ EsdfUpdateStats EsdfMap::Run(bool everything) {
 
 double EsdfMap::DistanceAt(const Index3& g) const { return Metres(SignedSquaredDistanceVoxels(g)); }
 
+double EsdfMap::ClearanceLowerBound(const Vec3& p) const {
+  if (!WindowBounds().Contains(p)) return -std::numeric_limits<double>::infinity();
+  const double h = 0.5 * std::sqrt(3.0) * options_.resolution_m;
+  // The centres around p: those of the dual cell holding it.
+  const Index3 base = ((p - options_.anchor_m) / options_.resolution_m - Vec3::Constant(0.5))
+                          .array()
+                          .floor()
+                          .cast<int>();
+  double best = -std::numeric_limits<double>::infinity();
+  for (int corner = 0; corner < 8; ++corner) {
+    const Index3 g = base + Index3(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+    if (!InWindow(g)) continue;
+    best = std::max(best, DistanceAt(g) - (p - CenterOf(g)).norm() - h);
+  }
+  return best;
+}
+
 double EsdfMap::Metres(std::int32_t signed_squared) const {
   const bool inside = signed_squared < 0;
   const std::int32_t a = inside ? -signed_squared : signed_squared;

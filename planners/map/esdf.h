@@ -161,6 +161,16 @@ class EsdfMap {
   std::int32_t SquaredThreshold(double distance_m) const;
   // The largest DistanceAt over the window (a scan of the window).
   double MaxDistance() const;
+  // A lower bound of the distance from p to every obstacle voxel, taken as
+  // its whole cube (what is in an occupied voxel may lie anywhere in it):
+  // for a window centre c and an obstacle cube around c_q, the distance is
+  // at least |c - c_q| - |p - c| - h >= D(c) - |p - c| - h, with D the
+  // field (exact: centre to nearest obstacle centre) and h half a voxel
+  // diagonal. The largest of these over the up to 8 centres around p.
+  // -infinity outside the window (nothing is known there). Unlike the
+  // trilinear interpolant (slopes up to sqrt(3) near obstacles), a bound of
+  // a true distance: what a clearance certificate may rest on.
+  double ClearanceLowerBound(const Vec3& p) const;
   // Trilinear distance and gradient at p; nullopt outside WindowBounds().
   // Between the window face and the outermost centres the coordinate is
   // clamped to the centres (gradient 0 across that axis).

@@ -13,6 +13,10 @@ namespace {
 
 double Tol(double tolerance, double value) { return tolerance * std::max(1.0, std::abs(value)); }
 
+// Halvings of a clearance interval whose bound falls short (2^-8 of the
+// sample spacing at the deepest: 0.2 mm at the default 5 cm).
+constexpr int kClearanceBisections = 8;
+
 double NormOf(const Eigen::VectorXd& v) { return v.norm(); }
 
 // The certified maxima of one Verify call. Each bound is the subdivision's
@@ -194,8 +198,12 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
   }
 
   // Clearance: samples spaced so that the vehicle moves at most
-  // clearance_spacing_m between them; between samples t_k, t_k+1 a
-  // 1-Lipschitz distance d obeys d(p(t)) >= (d_k + d_k+1 - v_max dt) / 2.
+  // clearance_spacing_m between them; between samples t_k, t_k+1 the true
+  // distance d, 1-Lipschitz, obeys d(p(t)) >= (c_k + c_k+1 - v_max dt) / 2
+  // for any lower bounds c of it at the samples (the clearance function may
+  // be a bound, as the ESDF's is). Where that falls below the requirement,
+  // the interval is halved, up to kClearanceBisections times, so that the
+  // certificate is tight where it matters.
   if (options.clearance_m) {
     report.clearance_checked = true;
     double certified = std::numeric_limits<double>::infinity();
@@ -205,13 +213,22 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
       const int steps = std::max(
           1, static_cast<int>(std::ceil(v_bound * piece.duration_s / options.clearance_spacing_m)));
       const double dt = piece.duration_s / steps;
-      double prev = options.clearance_m(piece.Evaluate(0.0));
+      const auto at = [&](double t) { return options.clearance_m(piece.Evaluate(t)); };
+      // The certified lower bound over [t0, t1] with c0, c1 at its ends.
+      const std::function<double(double, double, double, double, int)> over = [&](double t0, double t1, double c0,
+                                                                                   double c1, int depth) {
+        const double bound = std::min({c0, c1, 0.5 * (c0 + c1 - v_bound * (t1 - t0))});
+        if (bound >= options.min_clearance_m || depth >= kClearanceBisections) return bound;
+        const double tm = 0.5 * (t0 + t1);
+        const double cm = at(tm);
+        return std::min(over(t0, tm, c0, cm, depth + 1), over(tm, t1, cm, c1, depth + 1));
+      };
+      double prev = at(0.0);
       for (int s = 1; s <= steps; ++s) {
-        const double next = options.clearance_m(piece.Evaluate(s * dt));
-        certified = std::min(certified, 0.5 * (prev + next - v_bound * dt));
+        const double next = at(s * dt);
+        certified = std::min(certified, over((s - 1) * dt, s * dt, prev, next, 0));
         prev = next;
       }
-      certified = std::min(certified, prev);
     }
     report.min_clearance_m = certified;
     if (certified < options.min_clearance_m) {

@@ -28,8 +28,10 @@ struct VerifyOptions {
   // Check continuity of derivatives 0..continuity_order at joints.
   int continuity_order = 2;
   // Clearance: distance from a point to the nearest obstacle minus the robot
-  // radius (negative inside). Must be 1-Lipschitz (true of any distance to a
-  // set). Unset means clearance is not checked.
+  // radius (negative inside), or any lower bound of it (the ESDF's
+  // EsdfMap::ClearanceLowerBound): the certificate rests on the true
+  // distance being 1-Lipschitz, not on this function. Unset means clearance
+  // is not checked.
   std::function<double(const Vec3&)> clearance_m;
   // Required clearance (>= this passes).
   double min_clearance_m = 0.0;

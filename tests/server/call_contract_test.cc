@@ -385,24 +385,29 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
   req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
   auto unhurried = client_->OptimizeTime(req);
   ASSERT_TRUE(unhurried.ok()) << unhurried.status();
-  const double total_s = unhurried->envelope().timings(0).seconds();
+  // The machine's speed varies from run to run (other tests run beside
+  // this one): a run that finished before its stop sets the next one's
+  // reference, until two runs were stopped.
+  double total_s = unhurried->envelope().timings(0).seconds();
   int stopped = 0;
-  for (const double share : {0.80, 0.87, 0.95}) {
+  for (int round = 0; round < 8 && stopped < 2; ++round) {
     grpc::ClientContext ctx;
-    const std::string rid = absl::StrFormat("retime-deadline-%.2f", share);
+    const std::string rid = absl::StrFormat("retime-deadline-%d", round);
     ctx.AddMetadata("x-request-id", rid);
-    Deadline(&ctx, std::chrono::milliseconds(static_cast<int>(1e3 * share * total_s / 0.9)));
+    Deadline(&ctx, std::chrono::milliseconds(static_cast<int>(1e3 * 0.85 * total_s / 0.9)));
     v1::OptimizeTimeResponse resp;
     const grpc::Status status = stub_->OptimizeTime(&ctx, req, &resp);
     ASSERT_TRUE(status.ok()) << status.error_code() << " " << status.error_message() << FinalLogOf(rid);
     if (resp.envelope().outcome() == v1::BEST_EFFORT_TIMEOUT) {
       ++stopped;
       EXPECT_THAT(resp.envelope().reason(), HasSubstr("stopped by deadline"));
+    } else {
+      total_s = resp.envelope().timings(0).seconds();
     }
     EXPECT_EQ(resp.envelope().request_id(), rid);
     EXPECT_THAT(FinalLogOf(rid), HasSubstr("OptimizeTime session=" + id + " OK"));
   }
-  EXPECT_GE(stopped, 1);
+  EXPECT_GE(stopped, 2);
   // The gradient planner on a forest with tight deadlines: answered in time,
   // verified when it says SUCCESS.
   const std::string forest = ForestSession(*client_, 5);

@@ -551,15 +551,32 @@ TEST_F(ContractTest, LoadOccupancyReplacesTheOccupancyAndTheEsdfFollows) {
   req.set_planner(v1::GRADIENT);
   Set(req.mutable_start()->mutable_position_m(), 6, 10, 2);
   Set(req.mutable_goal()->mutable_position_m(), 14, 10, 2);
-  auto plan = client_->PlanTrajectory(req);
-  ASSERT_TRUE(plan.ok()) << plan.status();
-  ASSERT_EQ(plan->envelope().outcome(), v1::SUCCESS) << plan->envelope().reason();
-  EXPECT_FALSE(plan->envelope().verification().clearance_checked());  // no points to check against
-  const PiecewisePolynomial curve = *convert::FromProto(plan->trajectory());
-  std::vector<Vec3> samples;
-  for (int k = 0; k <= 200; ++k) samples.push_back(curve.Evaluate(curve.Duration() * k / 200));
-  ASSERT_TRUE(QueryDistance(*stub_, id, samples, &d).ok());
-  for (int k = 0; k < d.distance_m_size(); ++k) EXPECT_GE(d.distance_m(k), 0.0) << k;  // ESDF minus radius
+  // Without points, clearance is certified against the ESDF's obstacle
+  // voxels as whole cubes, and the certificate must hold against them,
+  // brute force: the distance of each sample to every wall cell's cube.
+  const auto cube_clearance = [&cells](const Vec3& p) {
+    double best = std::numeric_limits<double>::infinity();
+    for (const Point3f& c : cells) {
+      const Vec3 lo = c.cast<double>() - Vec3::Constant(0.1), hi = c.cast<double>() + Vec3::Constant(0.1);
+      best = std::min(best, (p.cwiseMax(lo).cwiseMin(hi) - p).norm());
+    }
+    return best - 0.3;  // the robot radius
+  };
+  for (const v1::PlannerKind planner : {v1::GRADIENT, v1::FMM_BEZIER}) {
+    SCOPED_TRACE(v1::PlannerKind_Name(planner));
+    req.set_planner(planner);
+    auto plan = client_->PlanTrajectory(req);
+    ASSERT_TRUE(plan.ok()) << plan.status();
+    ASSERT_EQ(plan->envelope().outcome(), v1::SUCCESS) << plan->envelope().reason();
+    const v1::VerificationReport& rep = plan->envelope().verification();
+    EXPECT_TRUE(rep.clearance_checked());
+    EXPECT_GE(rep.min_clearance_m(), planner == v1::GRADIENT ? 0.1 : 0.0);
+    const PiecewisePolynomial curve = *convert::FromProto(plan->trajectory());
+    double sampled = std::numeric_limits<double>::infinity();
+    for (int k = 0; k <= 400; ++k) sampled = std::min(sampled, cube_clearance(curve.Evaluate(curve.Duration() * k / 400)));
+    EXPECT_GE(sampled, rep.min_clearance_m() - 1e-9);  // the certificate is a lower bound
+    EXPECT_LE(rep.min_clearance_m(), sampled);
+  }
 }
 
 // A successful corridor plan: verified, clear of the points, within the

@@ -286,6 +286,38 @@ TEST(EsdfTest, ScanInsertionRayCastsHitsAndMisses) {
   EXPECT_EQ(Field(map), BatchReference(map));
 }
 
+TEST(EsdfTest, ClearanceLowerBoundIsBelowTheBruteForceDistanceToObstacleCubesAndClose) {
+  // Random sparse obstacles; at random points anywhere in the window the
+  // bound never exceeds the distance to the nearest obstacle voxel's cube
+  // (brute force over every obstacle), and stays within two voxel
+  // diagonals of it.
+  std::mt19937 rng(7);
+  EsdfMap map = MakeMap(Index3(14, 12, 10), UnknownAs::kFree, Index3(3, -2, 1), 0.1);
+  RandomStates(map, 0.03, 0.0, rng);
+  map.Rebuild();
+  std::vector<Box> cubes;
+  ForEachVoxel(map, [&](const Index3& g) {
+    if (!map.IsObstacle(g)) return;
+    const Vec3 c = map.CenterOf(g);
+    cubes.push_back({c - Vec3::Constant(0.05), c + Vec3::Constant(0.05)});
+  });
+  ASSERT_GT(cubes.size(), 10u);
+  const Box window = map.WindowBounds();
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  double worst_gap = 0.0;
+  for (int k = 0; k < 3000; ++k) {
+    const Vec3 p = window.min_m + (window.max_m - window.min_m).cwiseProduct(Vec3(u(rng), u(rng), u(rng)));
+    double exact = std::numeric_limits<double>::infinity();
+    for (const Box& b : cubes) exact = std::min(exact, (p.cwiseMax(b.min_m).cwiseMin(b.max_m) - p).norm());
+    const double bound = map.ClearanceLowerBound(p);
+    ASSERT_LE(bound, exact + 1e-12) << p.transpose();
+    worst_gap = std::max(worst_gap, exact - bound);
+  }
+  EXPECT_LE(worst_gap, 2 * std::sqrt(3.0) * 0.1);
+  // Outside the window nothing is known.
+  EXPECT_EQ(map.ClearanceLowerBound(window.max_m + Vec3::Constant(0.01)), -std::numeric_limits<double>::infinity());
+}
+
 TEST(EsdfTest, RejectsBadOptions) {
   EsdfOptions options;
   options.resolution_m = 0.0;
