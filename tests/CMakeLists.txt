@@ -1,6 +1,7 @@
 add_subdirectory(planners)
 add_subdirectory(server)
 add_subdirectory(clients)
+add_subdirectory(deploy)
 if(ALOFT_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
