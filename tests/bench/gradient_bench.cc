@@ -22,6 +22,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -89,6 +90,33 @@ double StageMs(const PlanResult& r, const std::string& prefix) {
     if (t.stage.rfind(prefix, 0) == 0) s += t.seconds;
   }
   return 1e3 * s;
+}
+
+// The options every benchmark here plans with: 2 m/s, 2 m/s^2, the robot
+// radius, clearance verified against the points.
+GradientPlannerOptions BenchOptions(const KdTree& tree) {
+  GradientPlannerOptions o;
+  o.limits = {2.0, 2.0, 0.0};
+  o.search.robot_radius_m = kRadius;
+  o.clearance_m = [&tree](const Vec3& p) { return tree.NearestDistance(p) - kRadius; };
+  return o;
+}
+
+// A plan from a to b on the points (a fresh distance cache); nullopt when
+// the planner refuses the pair, or finds no path (counted in *no_path).
+// `path`: the corners of a given initial path (empty: the front end's).
+std::optional<GradientPlan> PlanPair(const KdTree& tree, const EsdfMap& esdf, const Vec3& a, const Vec3& b,
+                                     const GradientPlannerOptions& o, int* no_path, std::vector<Vec3> path = {}) {
+  PointCloudDistanceOptions po;
+  po.robot_radius_m = kRadius;
+  PointCloudDistance distance(tree, po);
+  auto plan = PlanGradient({At(a), At(b), std::move(path)}, &esdf, distance, o);
+  if (!plan.ok()) return std::nullopt;
+  if (plan->result.outcome == Outcome::kNoPath) {
+    ++*no_path;
+    return std::nullopt;
+  }
+  return *std::move(plan);
 }
 
 // p50 and p90 of `values` as counters name_p50 and name_p90.
@@ -172,20 +200,9 @@ void BM_Fig37_38(benchmark::State& state) {
         Vec3 a = free_point(1.0, full_height ? 1.0 : 6.0), b = free_point(1.0, full_height ? 1.0 : 6.0);
         while ((b - a).norm() < 10.0) b = free_point(1.0, full_height ? 1.0 : 6.0);
         if (full_height) b.z() = a.z();
-        GradientPlannerOptions o;
-        o.limits = {2.0, 2.0, 0.0};
-        o.search.robot_radius_m = kRadius;
-        o.clearance_m = [&map](const Vec3& p) { return map.tree.NearestDistance(p) - kRadius; };
-        PointCloudDistanceOptions po;
-        po.robot_radius_m = kRadius;
-        PointCloudDistance distance(map.tree, po);
-        auto plan = PlanGradient({At(a), At(b), {}}, &map.esdf, distance, o);
-        if (!plan.ok()) continue;
+        const auto plan = PlanPair(map.tree, map.esdf, a, b, BenchOptions(map.tree), &no_path);
+        if (!plan) continue;
         const PlanResult& r = plan->result;
-        if (r.outcome == Outcome::kNoPath) {
-          ++no_path;
-          continue;
-        }
         ++cases;
         path_ms.push_back(StageMs(r, "fast_marching"));
         opt_ms.push_back(StageMs(r, "gradient_stage"));
@@ -244,21 +261,11 @@ void BM_ForestBtrajFrontEnd(benchmark::State& state) {
       for (int k = 0; k < kPairs; ++k) {
         Vec3 a = free_point(), b = free_point();
         while ((a - b).norm() < 40.0) b = free_point();
-        GradientPlannerOptions o;
-        o.limits = {2.0, 2.0, 0.0};
-        o.search.robot_radius_m = kRadius;
-        o.clearance_m = [&tree](const Vec3& p) { return tree.NearestDistance(p) - kRadius; };
+        GradientPlannerOptions o = BenchOptions(tree);
         o.bounds = bounds;
-        PointCloudDistanceOptions po;
-        po.robot_radius_m = kRadius;
-        PointCloudDistance distance(tree, po);
-        auto plan = PlanGradient({At(a), At(b), {}}, &esdf, distance, o);
-        if (!plan.ok()) continue;
+        const auto plan = PlanPair(tree, esdf, a, b, o, &no_path);
+        if (!plan) continue;
         const PlanResult& r = plan->result;
-        if (r.outcome == Outcome::kNoPath) {
-          ++no_path;
-          continue;
-        }
         ++cases;
         wave_ms.push_back(StageMs(r, "fast_marching"));
         opt_ms.push_back(StageMs(r, "gradient_stage"));
@@ -284,10 +291,10 @@ void BM_ForestBtrajFrontEnd(benchmark::State& state) {
           astar_length_m.push_back(l);
           // The gradient stages from A*'s path, for their time on the
           // former front end's output.
-          PointCloudDistance fresh(tree, po);
-          const auto from_astar = PlanGradient(
-              {At(a), At(b), std::vector<Vec3>(corners.begin() + 1, corners.end() - 1)}, &esdf, fresh, o);
-          if (from_astar.ok()) opt_from_astar_ms.push_back(StageMs(from_astar->result, "gradient_stage"));
+          int ignored = 0;
+          const auto from_astar =
+              PlanPair(tree, esdf, a, b, o, &ignored, std::vector<Vec3>(corners.begin() + 1, corners.end() - 1));
+          if (from_astar) opt_from_astar_ms.push_back(StageMs(from_astar->result, "gradient_stage"));
         }
       }
     }
