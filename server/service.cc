@@ -729,8 +729,9 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   grpc::CallbackServerContext* context() const { return ctx_; }
   PlannerService::CallLog& log() { return log_; }
 
-  // Answers the call once, from any thread.
+  // Answers the call, from any thread; only the first answer counts.
   void Reply(absl::Status status, std::string detail = "") {
+    if (replied_.exchange(true)) return;
     if (status.ok()) {
       StampEnvelope(log_.request_id, &response_);
       status = SerializeMessage(response_, raw_response_);
@@ -754,6 +755,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   Response response_;
   absl::Status answered_;
   std::string detail_;
+  std::atomic<bool> replied_{false};
 };
 
 // Starts a unary call: nullptr-free, the reactor answers INVALID_ARGUMENT
@@ -764,7 +766,15 @@ grpc::ServerUnaryReactor* Unary(PlannerService& service, grpc::CallbackServerCon
                                 const grpc::ByteBuffer* raw_request, grpc::ByteBuffer* raw_response, const char* rpc,
                                 Handle handle) {
   auto* call = new UnaryCall<Request, Response>(service, ctx, raw_response, rpc);
-  if (call->Parse(raw_request)) handle(*call);
+  if (call->Parse(raw_request)) {
+    // What throws on the reactor thread is answered too (Reply ignores a
+    // second answer, should the handler have given one).
+    const absl::Status handled = Guarded([&] {
+      handle(*call);
+      return absl::OkStatus();
+    });
+    if (!handled.ok()) call->Reply(handled);
+  }
   return call;
 }
 
