@@ -645,10 +645,16 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   // Velocity continuity is exact; acceleration may step between cells
   // (bounded by lambda_a when set), so continuity is required to order 1.
   verify.continuity_order = 1;
+  // A fine grid's thousands of pieces take a while to verify: the check
+  // stops with the planners' stop too, so the answer still comes before
+  // the deadline, as BEST_EFFORT_TIMEOUT and never claimed verified.
+  verify.stop = stop;
   const auto t1 = std::chrono::steady_clock::now();
   result.verification = Verify(r.trajectory, verify);
   result.timings.push_back({"verify", std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count()});
-  result.outcome = result.verification.passed ? Outcome::kSuccess : Outcome::kVerificationFailed;
+  result.outcome = result.verification.passed     ? Outcome::kSuccess
+                   : !result.verification.complete ? Outcome::kBestEffortTimeout
+                                                   : Outcome::kVerificationFailed;
   result.reason = result.verification.passed
                       ? absl::StrFormat("re-timed to %.3f s (%s)", r.total_time_s, solver::ToString(r.solver.status))
                       : result.verification.violations.front();

@@ -146,7 +146,16 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
 
   // Certified maxima of the derivatives, piece by piece.
   Certifier certifier;
+  const auto stopped = [&options, &report] {
+    const StopCondition::Reason why = options.stop.Check();
+    if (why != StopCondition::Reason::kDeadline && why != StopCondition::Reason::kCancelled) return false;
+    report.complete = false;
+    Fail(&report, absl::StrFormat("verification stopped by %s before it finished: the trajectory is not verified",
+                                  ToString(why)));
+    return true;
+  };
   for (const auto& piece : trajectory.pieces()) {
+    if (stopped()) return report;
     report.max_speed_mps = std::max(report.max_speed_mps, MaxNorm(certifier, piece, 1, tol));
     report.max_acceleration_mps2 = std::max(report.max_acceleration_mps2, MaxNorm(certifier, piece, 2, tol));
     report.max_jerk_mps3 = std::max(report.max_jerk_mps3, MaxNorm(certifier, piece, 3, tol));
@@ -208,6 +217,7 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
     report.clearance_checked = true;
     double certified = std::numeric_limits<double>::infinity();
     for (const auto& piece : pieces) {
+      if (stopped()) return report;
       const Eigen::MatrixXd vel = DerivativeControlPoints(piece, 1);
       const double v_bound = vel.colwise().norm().maxCoeff();  // hull bound, no subdivision needed
       const int steps = std::max(

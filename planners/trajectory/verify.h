@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "planners/common/regions.h"
+#include "planners/common/stop_condition.h"
 #include "planners/common/types.h"
 #include "planners/trajectory/polynomial.h"
 
@@ -45,11 +46,18 @@ struct VerifyOptions {
   // How far outside the bounds still passes (a re-timing keeps its input's
   // geometry and only reports containment: +infinity).
   double allowed_bounds_violation_m = 0.0;
+  // Checked between pieces: when it fires the check is left unfinished, and
+  // the report fails (complete = false) — an answer due at a deadline is
+  // then never claimed verified. Unset: never stops.
+  StopCondition stop;
 };
 
 struct VerificationReport {
   bool passed = true;
   std::vector<std::string> violations;
+  // False when VerifyOptions::stop ended the check before every piece was
+  // bounded (passed is then false too).
+  bool complete = true;
   // VerifyOptions::tolerance: each certified maximum m below is an upper
   // bound of the true maximum with m - tolerance * max(1, m) <= true <= m.
   double tolerance = 0.0;

@@ -1,5 +1,6 @@
 #include "planners/trajectory/verify.h"
 
+#include <chrono>
 #include <limits>
 
 #include <gmock/gmock.h>
@@ -220,6 +221,19 @@ TEST(VerifyTest, ABoundStoppedAtTheSplitCapIsReportedAndStillABound) {
   EXPECT_GE(r.max_speed_mps, dense.speed);
   EXPECT_GE(r.max_acceleration_mps2, dense.accel);
   EXPECT_NEAR(r.max_speed_mps, dense.speed, 1e-6);
+}
+
+TEST(VerifyTest, AStoppedCheckIsIncompleteAndNeverPasses) {
+  PolynomialPiece line{2.0, CoeffMatrix::Zero(3, 4)};
+  line.coeffs.col(1) = Vec3(1, 0, 0);
+  const PiecewisePolynomial traj({line, line});
+  VerifyOptions options;
+  EXPECT_TRUE(Verify(traj, options).complete);
+  options.stop = StopCondition::Timeout(std::chrono::nanoseconds(0));
+  const VerificationReport r = Verify(traj, options);
+  EXPECT_FALSE(r.complete);
+  EXPECT_FALSE(r.passed);
+  EXPECT_THAT(r.violations.front(), ::testing::HasSubstr("not verified"));
 }
 
 TEST(VerifyTest, PerAxisLimitsCheckEachAxis) {
