@@ -152,6 +152,12 @@ grpc::Status RawCall(const std::shared_ptr<grpc::Channel>& channel, const std::s
   return status;
 }
 
+#if defined(__SANITIZE_ADDRESS__)
+constexpr int kSlowdown = 6;
+#else
+constexpr int kSlowdown = 1;
+#endif
+
 // Bytes that are no protobuf message: a length-delimited field 1 that
 // promises 5 bytes and holds 2.
 const std::string kTruncatedField("\x0a\x05" "ab", 4);
@@ -413,7 +419,9 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
   const std::string forest = ForestSession(*client_, 5);
   for (const auto gradient_deadline : {100ms, 200ms, 400ms}) {
     grpc::ClientContext ctx;
-    Deadline(&ctx, gradient_deadline);
+    // A sanitizer build runs several times slower, and so does the work
+    // after a stop that the reserve must cover.
+    Deadline(&ctx, gradient_deadline * kSlowdown);
     v1::PlanTrajectoryRequest lane = LaneRequest(forest, v1::GRADIENT);
     lane.mutable_gradient()->set_max_iterations(10000);
     v1::PlanTrajectoryResponse resp;
