@@ -19,28 +19,16 @@ constexpr int kClearanceBisections = 8;
 
 double NormOf(const Eigen::VectorXd& v) { return v.norm(); }
 
-// The certified maxima of one Verify call. Each bound is the subdivision's
-// upper bound plus the floating-point error of the control points it
-// starts from: a piece's derivative in unit time has monomial coefficients
-// u_k = d_k T^k, and each Bernstein coefficient is a sum of at most n + 1
-// of them with weights in [0, 1], so its error is below 2 (n + 2) eps
-// sum_k |u_k| on each axis (the powers of T and the weights rounded too);
-// the curve's points move by at most sqrt(3) times that, and the functions
-// bounded here are 1-Lipschitz in them. (A few hundred eps of the
-// coefficients' size: small against any tolerance the verifier is given,
-// and added anyway.) A search stopped by its split cap before the
-// tolerance is counted: its bound holds, but is looser than stated.
-struct Certifier {
-  int capped = 0;
-
-  double Max(const PolynomialPiece& piece, int order, const std::function<double(const Eigen::VectorXd&)>& f,
-             double tolerance_abs, const Eigen::MatrixXd& control_points) {
-    const CertifiedMax m = MaxOfConvexOnCurve(control_points, f, tolerance_abs);
-    if (m.capped) ++capped;
-    return m.upper + Rounding(piece, order, control_points.rows());
-  }
-
-  static double Rounding(const PolynomialPiece& piece, int order, Eigen::Index rows) {
+// A derivative of a piece as Bernstein control points (one column each),
+// computed once for every bound taken on it, with the floating-point error
+// of their computation: in unit time the derivative has monomial
+// coefficients u_k = d_k T^k, and each Bernstein coefficient is a sum of at
+// most n + 1 of them with weights in [0, 1], so its error is below
+// 2 (n + 2) eps sum_k |u_k| on each axis (the powers of T and the weights
+// rounded too). A few hundred eps of the coefficients' size: small against
+// any tolerance the verifier is given, and added anyway.
+struct ControlPoints {
+  ControlPoints(const PolynomialPiece& piece, int order) : points(DerivativeControlPoints(piece, order)) {
     const CoeffMatrix d = piece.DerivativeCoeffs(order);
     double worst_sum = 0.0;
     for (Eigen::Index axis = 0; axis < d.rows(); ++axis) {
@@ -48,46 +36,62 @@ struct Certifier {
       for (Eigen::Index k = 0; k < d.cols(); ++k, power *= piece.duration_s) sum += std::abs(d(axis, k)) * power;
       worst_sum = std::max(worst_sum, sum);
     }
-    const double n = static_cast<double>(d.cols());
-    return std::sqrt(static_cast<double>(rows)) * 2.0 * (n + 1.0) * std::numeric_limits<double>::epsilon() *
-           worst_sum;
+    axis_rounding = 2.0 * (static_cast<double>(d.cols()) + 1.0) * std::numeric_limits<double>::epsilon() * worst_sum;
+  }
+  Eigen::MatrixXd points;
+  double axis_rounding = 0.0;  // bound of each coordinate's error
+};
+
+// The certified maxima of one Verify call: each bound is the subdivision's
+// upper bound plus the rounding of its control points (the functions
+// bounded here are 1-Lipschitz in the points, which move by at most
+// sqrt(dimension) times the per-coordinate error). A search stopped by its
+// split cap before the tolerance is counted: its bound holds, but is
+// looser than stated.
+struct Certifier {
+  int capped = 0;
+
+  double Max(const Eigen::MatrixXd& points, double axis_rounding,
+             const std::function<double(const Eigen::VectorXd&)>& f, double tolerance_abs) {
+    const CertifiedMax m = MaxOfConvexOnCurve(points, f, tolerance_abs);
+    if (m.capped) ++capped;
+    return m.upper + std::sqrt(static_cast<double>(points.rows())) * axis_rounding;
   }
 };
 
-// Certified max of the Euclidean norm of a derivative of the piece.
-double MaxNorm(Certifier& c, const PolynomialPiece& piece, int order, double tolerance) {
-  const Eigen::MatrixXd control_points = DerivativeControlPoints(piece, order);
-  const double scale = control_points.colwise().norm().maxCoeff();
-  return c.Max(piece, order, NormOf, Tol(tolerance, scale), control_points);
+// Certified max of the Euclidean norm of a derivative.
+double MaxNorm(Certifier& c, const ControlPoints& cp, double tolerance) {
+  const double scale = cp.points.colwise().norm().maxCoeff();
+  return c.Max(cp.points, cp.axis_rounding, NormOf, Tol(tolerance, scale));
 }
 
 // Certified max of |axis component| of a derivative, per axis.
-Vec3 MaxAbsPerAxis(Certifier& c, const PolynomialPiece& piece, int order, double tolerance) {
-  const Eigen::MatrixXd control_points = DerivativeControlPoints(piece, order);
+Vec3 MaxAbsPerAxis(Certifier& c, const ControlPoints& cp, double tolerance) {
   Vec3 out;
   for (int axis = 0; axis < 3; ++axis) {
-    const Eigen::MatrixXd row = control_points.row(axis);
+    const Eigen::MatrixXd row = cp.points.row(axis);
     const double scale = row.cwiseAbs().maxCoeff();
-    out[axis] = c.Max(piece, order, [](const Eigen::VectorXd& x) { return std::abs(x[0]); }, Tol(tolerance, scale),
-                      row);
+    out[axis] = c.Max(row, cp.axis_rounding, [](const Eigen::VectorXd& x) { return std::abs(x[0]); },
+                      Tol(tolerance, scale));
   }
   return out;
 }
 
 // Largest signed distance outside `region` along the piece (<= 0: inside).
 double RegionViolation(Certifier& c, const PolynomialPiece& piece, const Region& region, double tolerance) {
-  const Eigen::MatrixXd points = DerivativeControlPoints(piece, 0);
+  const ControlPoints cp(piece, 0);
   if (const auto* sphere = std::get_if<Sphere>(&region)) {
     const Vec3 centre = sphere->center_m;
     const double r = sphere->radius_m;
     return c.Max(
-        piece, 0, [&](const Eigen::VectorXd& p) { return (p - centre).norm() - r; }, Tol(tolerance, r), points);
+        cp.points, cp.axis_rounding, [&](const Eigen::VectorXd& p) { return (p - centre).norm() - r; },
+        Tol(tolerance, r));
   }
   const auto& poly = std::get<Polytope>(region);
   const Eigen::VectorXd norms = poly.normals.rowwise().norm();
   // Max over faces of the normalized signed distance: convex in p.
   return c.Max(
-      piece, 0,
+      cp.points, cp.axis_rounding,
       [&](const Eigen::VectorXd& p) {
         double worst = -std::numeric_limits<double>::infinity();
         for (Eigen::Index i = 0; i < poly.normals.rows(); ++i) {
@@ -96,7 +100,7 @@ double RegionViolation(Certifier& c, const PolynomialPiece& piece, const Region&
         }
         return worst;
       },
-      Tol(tolerance, points.cwiseAbs().maxCoeff()), points);
+      Tol(tolerance, cp.points.cwiseAbs().maxCoeff()));
 }
 
 // Coordinates are compared to the bounds' own scale (as a polytope
@@ -108,13 +112,14 @@ double BoundsTol(const Box& bounds, double tolerance) {
 // Largest signed distance of the piece outside `bounds` (<= 0: inside): the
 // max over the six faces of the distance beyond each, convex in p.
 double BoundsViolation(Certifier& c, const PolynomialPiece& piece, const Box& bounds, double tolerance) {
+  const ControlPoints cp(piece, 0);
   return c.Max(
-      piece, 0,
+      cp.points, cp.axis_rounding,
       [&](const Eigen::VectorXd& p) {
         const Vec3 x = p.head<3>();
         return std::max((bounds.min_m - x).maxCoeff(), (x - bounds.max_m).maxCoeff());
       },
-      BoundsTol(bounds, tolerance), DerivativeControlPoints(piece, 0));
+      BoundsTol(bounds, tolerance));
 }
 
 void Fail(VerificationReport* report, std::string message) {
@@ -128,7 +133,7 @@ double CertifiedMaxDerivativeNorm(const PiecewisePolynomial& trajectory, int ord
                                   double tolerance) {
   Certifier c;
   double best = 0.0;
-  for (const auto& piece : trajectory.pieces()) best = std::max(best, MaxNorm(c, piece, order, tolerance));
+  for (const auto& piece : trajectory.pieces()) best = std::max(best, MaxNorm(c, ControlPoints(piece, order), tolerance));
   return best;
 }
 
@@ -156,12 +161,12 @@ VerificationReport Verify(const PiecewisePolynomial& trajectory, const VerifyOpt
   };
   for (const auto& piece : trajectory.pieces()) {
     if (stopped()) return report;
-    report.max_speed_mps = std::max(report.max_speed_mps, MaxNorm(certifier, piece, 1, tol));
-    report.max_acceleration_mps2 = std::max(report.max_acceleration_mps2, MaxNorm(certifier, piece, 2, tol));
-    report.max_jerk_mps3 = std::max(report.max_jerk_mps3, MaxNorm(certifier, piece, 3, tol));
-    report.max_abs_velocity_mps = report.max_abs_velocity_mps.cwiseMax(MaxAbsPerAxis(certifier, piece, 1, tol));
-    report.max_abs_acceleration_mps2 =
-        report.max_abs_acceleration_mps2.cwiseMax(MaxAbsPerAxis(certifier, piece, 2, tol));
+    const ControlPoints vel(piece, 1), acc(piece, 2), jerk(piece, 3);
+    report.max_speed_mps = std::max(report.max_speed_mps, MaxNorm(certifier, vel, tol));
+    report.max_acceleration_mps2 = std::max(report.max_acceleration_mps2, MaxNorm(certifier, acc, tol));
+    report.max_jerk_mps3 = std::max(report.max_jerk_mps3, MaxNorm(certifier, jerk, tol));
+    report.max_abs_velocity_mps = report.max_abs_velocity_mps.cwiseMax(MaxAbsPerAxis(certifier, vel, tol));
+    report.max_abs_acceleration_mps2 = report.max_abs_acceleration_mps2.cwiseMax(MaxAbsPerAxis(certifier, acc, tol));
   }
 
   if (options.check_limits) {
