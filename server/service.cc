@@ -410,13 +410,6 @@ absl::StatusOr<std::unique_ptr<ObstacleDistance>> SessionDistance(const SessionM
       absl::StrFormat("%s needs a map: upload points or keep the ESDF layer", what));
 }
 
-// Clearance for checks outside the verifier (Replan, Navigate) and their
-// plans' verification: ClearanceFunction, which these callers' ESDF layer
-// always provides.
-std::function<double(const Vec3&)> SessionClearance(const SessionMaps& maps, double robot_radius_m) {
-  return ClearanceFunction(maps, robot_radius_m);
-}
-
 RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits& limits);
 
 // GRADIENT (ch. 3): distances from the session's points when it has any
@@ -545,7 +538,7 @@ absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, Se
   const double horizon_m = req.horizon_s() * params.limits.max_speed_mps;
   ALOFT_ASSIGN_OR_RETURN(HorizonStep step,
                          maps.mission->Replan(0.0, current, *maps.esdf, *distance,
-                                              SessionClearance(maps, params.robot_radius_m), stop, horizon_m));
+                                              ClearanceFunction(maps, params.robot_radius_m), stop, horizon_m));
   if (!step.plan) return absl::FailedPreconditionError("Replan: " + step.reason);
   convert::ToProto(*step.plan, resp->mutable_envelope());
   if (!step.plan->trajectory.empty()) convert::ToProto(step.plan->trajectory, resp->mutable_trajectory());
@@ -812,6 +805,17 @@ void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, c
         }
       });
   if (!queued.ok()) call.Reply(queued);
+}
+
+// A unary RPC whose whole work runs on the session its request names.
+template <typename Request, typename Response, typename Work>
+grpc::ServerUnaryReactor* UnaryOnSession(PlannerService& service, grpc::CallbackServerContext* ctx,
+                                         const grpc::ByteBuffer* raw_request, grpc::ByteBuffer* raw_response,
+                                         const char* rpc, Work work) {
+  return Unary<Request, Response>(service, ctx, raw_request, raw_response, rpc,
+                                  [&service, work = std::move(work)](auto& call) mutable {
+                                    RunOnSession(service, call, call.request().session_id(), std::move(work));
+                                  });
 }
 
 }  // namespace
@@ -1416,7 +1420,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
                            SessionDistance(maps, params.robot_radius_m, "Navigate"));
     ALOFT_ASSIGN_OR_RETURN(HorizonStep step,
                            maps.mission->Update(t_s, odometry, *maps.esdf, *distance,
-                                                SessionClearance(maps, params.robot_radius_m), StopFromContext(ctx_)));
+                                                ClearanceFunction(maps, params.robot_radius_m), StopFromContext(ctx_)));
     resp_.set_decision(ToProto(step.decision));
     resp_.set_reason(step.reason);
     resp_.set_scan_points_accepted(points_.size());
@@ -1459,103 +1463,97 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* PlannerService::UploadPointCloud(grpc
 
 grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                         grpc::ByteBuffer* raw_resp) {
-  return Unary<v1::LoadOccupancyRequest, v1::LoadOccupancyResponse>(
-      *this, ctx, raw_req, raw_resp, "LoadOccupancy", [this](auto& call) {
-        RunOnSession(*this, call, call.request().session_id(),
-                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition&,
-                        const v1::LoadOccupancyRequest& req, v1::LoadOccupancyResponse* resp) -> absl::Status {
-                       if (!maps.occupancy) {
-                         return absl::FailedPreconditionError(
-                             "session has no OCCUPANCY layer; create it with params.layers including OCCUPANCY");
-                       }
-                       const auto t0 = std::chrono::steady_clock::now();
-                       // Parsed in full before anything is replaced: a refused file leaves
-                       // the session's maps as they were.
-                       absl::StatusOr<OccupancyMap> loaded = OccupancyMap::FromBinary(req.octomap_bt());
-                       if (!loaded.ok()) {
-                         return absl::InvalidArgumentError(
-                             absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
-                       }
-                       maps.occupancy = *std::move(loaded);
-                       maps.last_occupancy_s =
-                           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-                       if (maps.esdf) {
-                         // The ESDF follows the loaded map over the session bounds.
-                         const auto t1 = std::chrono::steady_clock::now();
-                         *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
-                         maps.occupancy->ExportTo(*maps.esdf);
-                         maps.esdf->Update();
-                         maps.last_esdf_s =
-                             std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-                       }
-                       resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
-                       return absl::OkStatus();
-                     });
+  return UnaryOnSession<v1::LoadOccupancyRequest, v1::LoadOccupancyResponse>(
+      *this, ctx, raw_req, raw_resp, "LoadOccupancy",
+      [](Session& session, SessionMaps& maps, Rng&, const StopCondition&,
+         const v1::LoadOccupancyRequest& req, v1::LoadOccupancyResponse* resp) -> absl::Status {
+        if (!maps.occupancy) {
+          return absl::FailedPreconditionError(
+              "session has no OCCUPANCY layer; create it with params.layers including OCCUPANCY");
+        }
+        const auto t0 = std::chrono::steady_clock::now();
+        // Parsed in full before anything is replaced: a refused file leaves
+        // the session's maps as they were.
+        absl::StatusOr<OccupancyMap> loaded = OccupancyMap::FromBinary(req.octomap_bt());
+        if (!loaded.ok()) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
+        }
+        maps.occupancy = *std::move(loaded);
+        maps.last_occupancy_s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (maps.esdf) {
+          // The ESDF follows the loaded map over the session bounds.
+          const auto t1 = std::chrono::steady_clock::now();
+          *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
+          maps.occupancy->ExportTo(*maps.esdf);
+          maps.esdf->Update();
+          maps.last_esdf_s =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+        }
+        resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
+        return absl::OkStatus();
       });
 }
 
 grpc::ServerUnaryReactor* PlannerService::QueryDistance(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                         grpc::ByteBuffer* raw_resp) {
-  return Unary<v1::QueryDistanceRequest, v1::QueryDistanceResponse>(
-      *this, ctx, raw_req, raw_resp, "QueryDistance", [this](auto& call) {
-        RunOnSession(*this, call, call.request().session_id(),
-                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition&,
-                        const v1::QueryDistanceRequest& req, v1::QueryDistanceResponse* resp) -> absl::Status {
-                       if (!maps.esdf) {
-                         return absl::FailedPreconditionError(
-                             "session has no ESDF layer; create it with params.layers including ESDF");
-                       }
-                       constexpr int kMaxPoints = 1'000'000;
-                       if (req.points_m_size() > kMaxPoints) {
-                         return absl::InvalidArgumentError(absl::StrFormat(
-                             "%d points in one QueryDistance; at most %d", req.points_m_size(), kMaxPoints));
-                       }
-                       const double radius_m = session.params().robot_radius_m;
-                       for (int i = 0; i < req.points_m_size(); ++i) {
-                         const Vec3 p = convert::FromProto(req.points_m(i));
-                         const std::string name = absl::StrFormat("points_m[%d]", i);
-                         ALOFT_RETURN_IF_ERROR(CheckFinite(name, p));
-                         // The session's bounds, not the grid's box: the grid
-                         // rounds the bounds up to whole voxels.
-                         ALOFT_RETURN_IF_ERROR(CheckInBounds(name.c_str(), p, session.params().bounds));
-                         const std::optional<DistanceSample> d = maps.esdf->Query(p);
-                         if (!d) return absl::InternalError(name + " is inside the bounds but outside the ESDF grid");
-                         // Robot-radius inflation is an offset on the one field.
-                         resp->add_distance_m(d->distance_m - radius_m);
-                         convert::ToProto(d->gradient, resp->add_gradient());
-                       }
-                       return absl::OkStatus();
-                     });
+  return UnaryOnSession<v1::QueryDistanceRequest, v1::QueryDistanceResponse>(
+      *this, ctx, raw_req, raw_resp, "QueryDistance",
+      [](Session& session, SessionMaps& maps, Rng&, const StopCondition&,
+         const v1::QueryDistanceRequest& req, v1::QueryDistanceResponse* resp) -> absl::Status {
+        if (!maps.esdf) {
+          return absl::FailedPreconditionError(
+              "session has no ESDF layer; create it with params.layers including ESDF");
+        }
+        constexpr int kMaxPoints = 1'000'000;
+        if (req.points_m_size() > kMaxPoints) {
+          return absl::InvalidArgumentError(absl::StrFormat(
+              "%d points in one QueryDistance; at most %d", req.points_m_size(), kMaxPoints));
+        }
+        const double radius_m = session.params().robot_radius_m;
+        for (int i = 0; i < req.points_m_size(); ++i) {
+          const Vec3 p = convert::FromProto(req.points_m(i));
+          const std::string name = absl::StrFormat("points_m[%d]", i);
+          ALOFT_RETURN_IF_ERROR(CheckFinite(name, p));
+          // The session's bounds, not the grid's box: the grid
+          // rounds the bounds up to whole voxels.
+          ALOFT_RETURN_IF_ERROR(CheckInBounds(name.c_str(), p, session.params().bounds));
+          const std::optional<DistanceSample> d = maps.esdf->Query(p);
+          if (!d) return absl::InternalError(name + " is inside the bounds but outside the ESDF grid");
+          // Robot-radius inflation is an offset on the one field.
+          resp->add_distance_m(d->distance_m - radius_m);
+          convert::ToProto(d->gradient, resp->add_gradient());
+        }
+        return absl::OkStatus();
       });
 }
 
 grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                      grpc::ByteBuffer* raw_resp) {
-  return Unary<v1::GetMapInfoRequest, v1::GetMapInfoResponse>(
-      *this, ctx, raw_req, raw_resp, "GetMapInfo", [this](auto& call) {
-        RunOnSession(*this, call, call.request().session_id(),
-                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition&, const v1::GetMapInfoRequest&,
-                        v1::GetMapInfoResponse* resp) {
-                       AddLayerInfo(v1::MAP_LAYER_RAW_POINTS, maps.raw.size(), maps.raw.MemoryBytes(),
-                                    maps.last_upload_s, maps.raw.ContentBounds(), resp);
-                       if (maps.point_map) {
-                         AddLayerInfo(v1::MAP_LAYER_POINT_CLOUD, maps.point_map->size(),
-                                      maps.point_map->MemoryBytes(), maps.last_point_map_s,
-                                      maps.point_map->ContentBounds(), resp);
-                       }
-                       if (maps.occupancy) {
-                         AddLayerInfo(v1::MAP_LAYER_OCCUPANCY, maps.occupancy->LeafCount(),
-                                      maps.occupancy->MemoryBytes(), maps.last_occupancy_s,
-                                      maps.occupancy->ContentBounds(), resp);
-                       }
-                       if (maps.esdf) {
-                         // The grid covers the session bounds (rounded up to
-                         // whole voxels); its content is reported within them.
-                         AddLayerInfo(v1::MAP_LAYER_ESDF, maps.esdf->ObstacleCount(), maps.esdf->MemoryBytes(),
-                                      maps.last_esdf_s, session.params().bounds, resp);
-                       }
-                       return absl::OkStatus();
-                     });
+  return UnaryOnSession<v1::GetMapInfoRequest, v1::GetMapInfoResponse>(
+      *this, ctx, raw_req, raw_resp, "GetMapInfo",
+      [](Session& session, SessionMaps& maps, Rng&, const StopCondition&, const v1::GetMapInfoRequest&,
+         v1::GetMapInfoResponse* resp) {
+        AddLayerInfo(v1::MAP_LAYER_RAW_POINTS, maps.raw.size(), maps.raw.MemoryBytes(),
+                     maps.last_upload_s, maps.raw.ContentBounds(), resp);
+        if (maps.point_map) {
+          AddLayerInfo(v1::MAP_LAYER_POINT_CLOUD, maps.point_map->size(),
+                       maps.point_map->MemoryBytes(), maps.last_point_map_s,
+                       maps.point_map->ContentBounds(), resp);
+        }
+        if (maps.occupancy) {
+          AddLayerInfo(v1::MAP_LAYER_OCCUPANCY, maps.occupancy->LeafCount(),
+                       maps.occupancy->MemoryBytes(), maps.last_occupancy_s,
+                       maps.occupancy->ContentBounds(), resp);
+        }
+        if (maps.esdf) {
+          // The grid covers the session bounds (rounded up to
+          // whole voxels); its content is reported within them.
+          AddLayerInfo(v1::MAP_LAYER_ESDF, maps.esdf->ObstacleCount(), maps.esdf->MemoryBytes(),
+                       maps.last_esdf_s, session.params().bounds, resp);
+        }
+        return absl::OkStatus();
       });
 }
 
@@ -1624,13 +1622,11 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
 
 grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                        grpc::ByteBuffer* raw_resp) {
-  return Unary<v1::OptimizeTimeRequest, v1::OptimizeTimeResponse>(
-      *this, ctx, raw_req, raw_resp, "OptimizeTime", [this](auto& call) {
-        RunOnSession(*this, call, call.request().session_id(),
-                     [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
-                        const v1::OptimizeTimeRequest& q, v1::OptimizeTimeResponse* out) {
-                       return OptimizeTimeTask(q, session, maps, stop, out);
-                     });
+  return UnaryOnSession<v1::OptimizeTimeRequest, v1::OptimizeTimeResponse>(
+      *this, ctx, raw_req, raw_resp, "OptimizeTime",
+      [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+         const v1::OptimizeTimeRequest& q, v1::OptimizeTimeResponse* out) {
+        return OptimizeTimeTask(q, session, maps, stop, out);
       });
 }
 
@@ -1669,13 +1665,10 @@ grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext
 
 grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                  grpc::ByteBuffer* raw_resp) {
-  return Unary<v1::ReplanRequest, v1::ReplanResponse>(*this, ctx, raw_req, raw_resp, "Replan", [this](auto& call) {
-    RunOnSession(*this, call, call.request().session_id(),
-                 [](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop,
-                    const v1::ReplanRequest& q, v1::ReplanResponse* out) {
-                   return ReplanTask(q, session, maps, rng, stop, out);
-                 });
-  });
+  return UnaryOnSession<v1::ReplanRequest, v1::ReplanResponse>(
+      *this, ctx, raw_req, raw_resp, "Replan",
+      [](Session& session, SessionMaps& maps, Rng& rng, const StopCondition& stop, const v1::ReplanRequest& q,
+         v1::ReplanResponse* out) { return ReplanTask(q, session, maps, rng, stop, out); });
 }
 
 grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* PlannerService::Navigate(
