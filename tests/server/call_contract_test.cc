@@ -220,6 +220,13 @@ class CallContractTest : public ContractTest {
     }
     return out;
   }
+  // The log once it holds `text`, waiting up to 5 s: a call's line is
+  // written when gRPC reports it done, which may be after the client has
+  // its answer.
+  std::string LogOnce(const std::string& text) {
+    for (int i = 0; i < 500 && Log().find(text) == std::string::npos; ++i) std::this_thread::sleep_for(10ms);
+    return Log();
+  }
   // Waits (up to 5 s) for the request's final log line.
   std::string FinalLogOf(const std::string& request_id) {
     for (int i = 0; i < 500; ++i) {
@@ -329,7 +336,7 @@ TEST_F(CallContractTest, AnUndecodableBodyIsInvalidArgumentByNameAndLogged) {
   const grpc::Status unary = RawCall(channel_, "/aloft.v1.Planner/GetSession", {kTruncatedField});
   EXPECT_EQ(unary.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(unary.error_message(), HasSubstr("aloft.v1.GetSessionRequest"));
-  EXPECT_THAT(Log(), HasSubstr("GetSession session=- INVALID_ARGUMENT"));
+  EXPECT_THAT(LogOnce("GetSession session=- INVALID_ARGUMENT"), HasSubstr("GetSession session=- INVALID_ARGUMENT"));
 
   // In a stream: a good header chunk, then bytes that are no chunk. The
   // upload is refused and the map unchanged.
