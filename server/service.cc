@@ -85,6 +85,7 @@ absl::StatusOr<SessionParams> ParamsFromProto(const v1::SessionParams& p) {
     ALOFT_ASSIGN_OR_RETURN(Layer l, LayerFromProto(layer));
     out.layers.push_back(l);
   }
+  if (p.has_raw_point_spacing_m()) out.raw_point_spacing_m = p.raw_point_spacing_m();
   return out;
 }
 
@@ -97,11 +98,22 @@ void InfoToProto(const Session& s, double idle_ttl_s, v1::SessionInfo* out) {
   p->set_robot_radius_m(s.params().robot_radius_m);
   convert::ToProto(s.params().limits, p->mutable_limits());
   for (Layer l : s.params().layers) p->add_layers(LayerToProto(l));
+  p->set_raw_point_spacing_m(RawPointSpacing(s.params()));
   out->set_created_unix_s(s.created_unix_s());
   out->set_last_used_unix_s(s.last_used_unix_s());
   out->set_idle_ttl_s(idle_ttl_s);
   out->set_point_count(s.point_count());
   out->set_requests_served(s.requests_served());
+}
+
+// RESOURCE_EXHAUSTED when a commit would leave a session with more raw
+// points than sessions.max_points.
+absl::Status CheckPointQuota(std::uint64_t count_after, const SessionConfig& config) {
+  if (count_after <= static_cast<std::uint64_t>(config.max_points)) return absl::OkStatus();
+  return absl::ResourceExhaustedError(
+      absl::StrFormat("the points would bring the session to %d raw points; the quota is %d (sessions.max_points); "
+                      "the map is unchanged",
+                      count_after, config.max_points));
 }
 
 absl::Status CheckInBounds(const char* what, const Vec3& p, const Box& bounds) {
@@ -150,14 +162,15 @@ void AddLayerInfo(v1::MapLayer layer, std::uint64_t elements, std::uint64_t memo
 }
 
 // Clearance from the robot's surface to the session's map, for the
-// verifier and the receding-horizon checks: the raw points (the kd-tree)
-// when the session has any, else a lower bound from the ESDF (its obstacle
+// verifier and the receding-horizon checks: the raw points when the session
+// has any (RawPointStore::ClearanceLowerBound: the kept points, less what
+// merging moved a point), else a lower bound from the ESDF (its obstacle
 // voxels as whole cubes: EsdfMap::ClearanceLowerBound), so that an
 // occupancy- or ESDF-only session is certified too. Unset (nullptr) when
 // the session has neither.
 std::function<double(const Vec3&)> ClearanceFunction(const SessionMaps& maps, double robot_radius_m) {
   if (!maps.raw.points().empty()) {
-    return [&maps, robot_radius_m](const Vec3& p) { return maps.tree.NearestDistance(p) - robot_radius_m; };
+    return [&maps, robot_radius_m](const Vec3& p) { return maps.raw.ClearanceLowerBound(p) - robot_radius_m; };
   }
   if (maps.esdf) {
     return [&maps, robot_radius_m](const Vec3& p) { return maps.esdf->ClearanceLowerBound(p) - robot_radius_m; };
@@ -273,26 +286,39 @@ absl::Status PlanFmmBezierTask(const v1::PlanTrajectoryRequest& req, const Sessi
   return absl::OkStatus();
 }
 
-// The kd-tree the point-cloud planners search: the POINT_CLOUD layer's when
-// it holds points, else the raw points'. FAILED_PRECONDITION when empty.
-absl::StatusOr<const KdTree*> SessionPointTree(const SessionMaps& maps, const char* what) {
-  const KdTree* map = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
-  if (map->empty()) return absl::FailedPreconditionError(absl::StrFormat("%s needs points: upload a cloud first", what));
-  return map;
+// The points the point-cloud planners search: the POINT_CLOUD layer's when
+// it holds any, else the raw layer's, whose points stand for the points
+// merged into them (RawPointStore): the planners keep their robot radius
+// plus that offset from them.
+struct SessionPoints {
+  const KdTree* tree = nullptr;
+  double inflation_m = 0.0;  // added to the robot radius
+};
+SessionPoints SessionPointSet(const SessionMaps& maps) {
+  if (maps.point_map && maps.point_map->size() > 0) return {&maps.point_map->tree(), 0.0};
+  return {&maps.raw.tree(), maps.raw.max_offset_m()};
+}
+// The same; FAILED_PRECONDITION when there are none.
+absl::StatusOr<SessionPoints> SessionPointTree(const SessionMaps& maps, const char* what) {
+  const SessionPoints points = SessionPointSet(maps);
+  if (points.tree->empty()) {
+    return absl::FailedPreconditionError(absl::StrFormat("%s needs points: upload a cloud first", what));
+  }
+  return points;
 }
 
 absl::Status FindSphereCorridorTask(const v1::FindCorridorRequest& req, const Session& session, const SessionMaps& maps,
                                     Rng& rng, const StopCondition& stop, v1::FindCorridorResponse* resp) {
-  ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "FindCorridor(SPHERES)"));
+  ALOFT_ASSIGN_OR_RETURN(const SessionPoints map, SessionPointTree(maps, "FindCorridor(SPHERES)"));
   const SessionParams& params = session.params();
   const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
   ALOFT_RETURN_IF_ERROR(CheckEndpoints("start_m", start, "goal_m", goal, params.bounds));
   SafeRegionRrtOptions o;
   o.bounds = params.bounds;
-  o.margin_m = params.robot_radius_m + PointCloudRrtPlannerOptions{}.safety_margin_m;
+  o.margin_m = params.robot_radius_m + map.inflation_m + PointCloudRrtPlannerOptions{}.safety_margin_m;
   o.stop = stop;
   const auto t0 = std::chrono::steady_clock::now();
-  ALOFT_ASSIGN_OR_RETURN(const SafeRegionRrtResult tree, PlanSafeRegionRrt(*map, start, goal, o, rng));
+  ALOFT_ASSIGN_OR_RETURN(const SafeRegionRrtResult tree, PlanSafeRegionRrt(*map.tree, start, goal, o, rng));
   PlanResult r;
   r.timings.push_back({"safe_region_rrt", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
   if (tree.reached) {
@@ -316,23 +342,24 @@ absl::Status FindSphereCorridorTask(const v1::FindCorridorRequest& req, const Se
 }
 
 absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::PointCloudRrtOptions& ro,
-                                                                     const Limits& limits,
-                                                                     const SessionParams& params);
+                                                                     const Limits& limits, const SessionParams& params,
+                                                                     const SessionPoints& map);
 void ToProto(const PointCloudRrtPlan& plan, v1::PointCloudRrtReport* report);
 
 absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
                                   Rng& rng, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
-  ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
+  ALOFT_ASSIGN_OR_RETURN(const SessionPoints map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
   State start, goal;
   ALOFT_RETURN_IF_ERROR(ReadEndpoints(req, params.bounds, &start, &goal));
   const v1::PointCloudRrtOptions& ro = req.point_cloud_rrt();
   ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o,
                          PointCloudRrtOptionsFrom(ro, req.has_limits() ? convert::FromProto(req.limits()) : params.limits,
-                                                  params));
+                                                  params, map));
   o.stop = stop;
   if (ro.new_tree()) maps.rrt_tree.reset();
-  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, start, goal, o, rng, &maps.rrt_tree));
+  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan,
+                         PlanPointCloudRrt(*map.tree, start, goal, o, rng, &maps.rrt_tree));
   ToProto(plan, resp->mutable_point_cloud_rrt());
   convert::ToProto(plan.result, resp->mutable_envelope());
   if (!plan.result.trajectory.empty()) {
@@ -342,14 +369,15 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
   return absl::OkStatus();
 }
 
-// The ch. 5 planner's options from a request's and the session's.
+// The ch. 5 planner's options from a request's and the session's, for
+// planning on `map`.
 absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::PointCloudRrtOptions& ro,
-                                                                     const Limits& limits,
-                                                                     const SessionParams& params) {
+                                                                     const Limits& limits, const SessionParams& params,
+                                                                     const SessionPoints& map) {
   PointCloudRrtPlannerOptions o;
   o.limits = limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
-  o.robot_radius_m = params.robot_radius_m;
+  o.robot_radius_m = params.robot_radius_m + map.inflation_m;
   ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(ro.order(), "point_cloud_rrt.order"));
   ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.average_speed_mps", ro.average_speed_mps()));
   ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.safety_margin_m", ro.safety_margin_m()));
@@ -385,12 +413,13 @@ void ToProto(const PointCloudRrtPlan& plan, v1::PointCloudRrtReport* report) {
 LocalPlanner RrtLocalPlanner(SessionMaps& maps, Rng& rng, const SessionParams& params) {
   return [&maps, &rng, &params](const State& current, const Vec3& target_m,
                                 const StopCondition& stop) -> absl::StatusOr<PlanResult> {
-    ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
-    ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params));
+    ALOFT_ASSIGN_OR_RETURN(const SessionPoints map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
+    ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params, map));
     o.stop = stop;
     State goal;
     goal.position_m = target_m;
-    ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlan plan, PlanPointCloudRrt(*map, current, goal, o, rng, &maps.rrt_tree));
+    ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlan plan,
+                           PlanPointCloudRrt(*map.tree, current, goal, o, rng, &maps.rrt_tree));
     return std::move(plan.result);
   };
 }
@@ -399,11 +428,11 @@ LocalPlanner RrtLocalPlanner(SessionMaps& maps, Rng& rng, const SessionParams& p
 // layer when it holds any, else the raw points), else the ESDF.
 absl::StatusOr<std::unique_ptr<ObstacleDistance>> SessionDistance(const SessionMaps& maps, double robot_radius_m,
                                                                   const char* what) {
-  const KdTree* tree = maps.point_map && maps.point_map->size() > 0 ? &maps.point_map->tree() : &maps.tree;
-  if (!tree->empty()) {
+  const SessionPoints points = SessionPointSet(maps);
+  if (!points.tree->empty()) {
     PointCloudDistanceOptions po;
-    po.robot_radius_m = robot_radius_m;
-    return std::make_unique<PointCloudDistance>(*tree, po);
+    po.robot_radius_m = robot_radius_m + points.inflation_m;
+    return std::make_unique<PointCloudDistance>(*points.tree, po);
   }
   if (maps.esdf) return std::make_unique<EsdfDistance>(*maps.esdf, robot_radius_m);
   return absl::FailedPreconditionError(
@@ -499,12 +528,13 @@ absl::Status ReplanRrtTask(const v1::ReplanRequest& req, const Session& session,
   const State current = convert::FromProto(req.current());
   ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
   ALOFT_RETURN_IF_ERROR(CheckInBounds("current", current.position_m, params.bounds));
-  ALOFT_ASSIGN_OR_RETURN(const KdTree* map, SessionPointTree(maps, "Replan(POINT_CLOUD_RRT)"));
-  ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params));
+  ALOFT_ASSIGN_OR_RETURN(const SessionPoints map, SessionPointTree(maps, "Replan(POINT_CLOUD_RRT)"));
+  ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params, map));
   o.stop = stop;
   State goal;
   goal.position_m = maps.rrt_tree->goal_m();
-  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan, PlanPointCloudRrt(*map, current, goal, o, rng, &maps.rrt_tree));
+  ALOFT_ASSIGN_OR_RETURN(const PointCloudRrtPlan plan,
+                         PlanPointCloudRrt(*map.tree, current, goal, o, rng, &maps.rrt_tree));
   convert::ToProto(plan.result, resp->mutable_envelope());
   if (!plan.result.trajectory.empty()) convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
   convert::ToProto(goal.position_m, resp->mutable_local_target_m());
@@ -960,46 +990,6 @@ namespace {
 // UploadPointCloud: decodes chunks as they arrive (cheap), keeps the points
 // aside, and commits them on the session's strand only once the whole stream
 // arrived intact, so a refused upload leaves the map as it was.
-// Feeds a committed upload to the session's derived layers. An upload with a
-// sensor origin is a scan: the point map weighs it by eq. 5.1 and the ESDF's
-// occupancy ray-casts it; without one the points are a prior map, permanent
-// in the point map and hits in the occupancy.
-void UpdateDerivedLayers(const SessionParams& params, const v1::PointCloudChunk::Header& header,
-                         const std::vector<Point3f>& points, SessionMaps& maps) {
-  const bool scan = header.has_sensor_origin_m();
-  const Vec3 origin_m = scan ? convert::FromProto(header.sensor_origin_m()) : Vec3::Zero();
-  if (maps.point_map) {
-    if (header.replace()) maps.point_map->Clear();
-    maps.last_point_map_s =
-        (scan ? maps.point_map->InsertScan(origin_m, points) : maps.point_map->InsertPermanent(points)).seconds;
-  }
-  const double ray_length_m = (params.bounds.max_m - params.bounds.min_m).norm();
-  if (maps.occupancy) {
-    const auto t0 = std::chrono::steady_clock::now();
-    if (header.replace()) *maps.occupancy = *OccupancyMap::Create(maps.occupancy->resolution_m());
-    if (scan) {
-      maps.occupancy->InsertScan(origin_m, points, ray_length_m);
-    } else {
-      maps.occupancy->InsertHits(points);
-    }
-    maps.last_occupancy_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  }
-  if (maps.esdf) {
-    const auto t0 = std::chrono::steady_clock::now();
-    if (header.replace()) {
-      // Same options and window as at CreateSession, so this cannot fail.
-      *maps.esdf = *EsdfMap::Create(maps.esdf->options(), params.bounds.min_m);
-    }
-    if (scan) {
-      maps.esdf->InsertScan(origin_m, points, ray_length_m);
-    } else {
-      maps.esdf->InsertHits(points);
-    }
-    maps.esdf->Update();
-    maps.last_esdf_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  }
-}
-
 // The transform of an upload's points to the world frame: none for "world"
 // (or empty), the sensor pose for "sensor". INVALID_ARGUMENT otherwise.
 absl::StatusOr<std::optional<Eigen::Isometry3d>> SensorToWorld(const v1::PointCloudChunk::Header& h) {
@@ -1111,14 +1101,14 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   }
 
  private:
-  std::uint64_t Quota() const { return static_cast<std::uint64_t>(service_->sessions().config().max_points); }
-
-  absl::Status CheckQuota(std::uint64_t already) const {
-    if (already + points_.size() <= Quota()) return absl::OkStatus();
+  // While the stream arrives: one upload holds at most a session's quota
+  // (the exact check, after merging, is Prepare's).
+  absl::Status CheckUploadSize() const {
+    const auto quota = static_cast<std::uint64_t>(service_->sessions().config().max_points);
+    if (points_.size() <= quota) return absl::OkStatus();
     return absl::ResourceExhaustedError(absl::StrFormat(
-        "upload would bring session %s to %d points; the quota is %d points per session "
-        "(sessions.max_points); the map is unchanged",
-        call_.session_id, already + points_.size(), Quota()));
+        "the upload holds more than %d points, the quota per session (sessions.max_points); the map is unchanged",
+        quota));
   }
 
   absl::Status Consume() {
@@ -1152,7 +1142,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           chunks_, bytes.size()));
     }
     DecodePoints(bytes, to_world_, session_->params().bounds, &points_, &counts_);
-    return CheckQuota(header_.replace() ? 0 : session_->point_count());
+    return CheckUploadSize();
   }
 
   void EndOfStream() {
@@ -1195,12 +1185,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
                                                points_.size());
           if (seen.ok()) {
             const absl::Status applied = Guarded([&] {
-              const auto t1 = std::chrono::steady_clock::now();
-              if (header_.replace()) maps.raw.Clear();
-              maps.raw.Append(points_);  // capacity reserved by Prepare: cannot throw
-              maps.tree.Build(maps.raw.points());
-              UpdateDerivedLayers(session_->params(), header_, points_, maps);
-              maps.last_upload_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+              CommitPoints(session_->params(), Batch(), std::move(admission_), maps);
               return absl::OkStatus();
             });
             detail += applied.ok() ? " committed"
@@ -1221,17 +1206,27 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   // refused before anything is promised.
   absl::Status Prepare(SessionMaps& maps, std::chrono::steady_clock::time_point t0) {
     if (ctx_->IsCancelled()) return absl::CancelledError("the client cancelled the upload; the map is unchanged");
-    ALOFT_RETURN_IF_ERROR(CheckQuota(header_.replace() ? 0 : maps.raw.size()));
+    admission_ = AdmitPoints(maps, Batch());
     const std::uint64_t count_before = maps.raw.size();
-    const std::uint64_t count_after = (header_.replace() ? 0 : count_before) + points_.size();
+    const std::uint64_t count_after = (header_.replace() ? 0 : count_before) + admission_.fresh.size();
+    ALOFT_RETURN_IF_ERROR(CheckPointQuota(count_after, service_->sessions().config()));
     resp_.set_points_received(counts_.received);
     resp_.set_points_accepted(points_.size());
     resp_.set_points_dropped_non_finite(counts_.non_finite);
     resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
+    resp_.set_points_merged(admission_.dropped);
     resp_.set_session_point_count(count_after);
     resp_.set_ingest_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-    maps.raw.Reserve(count_after);
+    maps.raw.Reserve(admission_.fresh.size());
     return SerializeMessage(resp_, raw_response_);
+  }
+
+  PointBatch Batch() const {
+    PointBatch b;
+    b.points = &points_;
+    if (header_.has_sensor_origin_m()) b.sensor_origin_m = convert::FromProto(header_.sensor_origin_m());
+    b.replace = header_.replace();
+    return b;
   }
 
   void Done(const absl::Status& status, std::string detail = "") {
@@ -1251,6 +1246,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   std::optional<Eigen::Isometry3d> to_world_;  // sensor frame -> world, when the points are in it
   std::shared_ptr<Session> session_;
   std::vector<Point3f> points_;
+  RawAdmission admission_;  // what points_ add to the raw layer, set by Prepare
   int chunks_ = 0;
   PointCounts counts_;
   absl::Status answered_;
@@ -1380,16 +1376,17 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
     ALOFT_RETURN_IF_ERROR(CheckInBounds("odometry", odometry.position_m, params.bounds));
     ALOFT_RETURN_IF_ERROR(CheckFinite("stamp_s", req_.stamp_s()));
     if (!points_.empty()) {
-      const auto quota = static_cast<std::uint64_t>(service_->sessions().config().max_points);
-      if (maps.raw.size() + points_.size() > quota) {
-        return absl::ResourceExhaustedError(absl::StrFormat(
-            "the scan would bring the session to %d points; the quota is %d (sessions.max_points)",
-            maps.raw.size() + points_.size(), quota));
-      }
-      maps.raw.Append(points_);
-      maps.tree.Build(maps.raw.points());
+      PointBatch batch;
+      batch.points = &points_;
+      const v1::PointCloudChunk::Header& h = req_.scan().header();
+      if (h.has_sensor_origin_m()) batch.sensor_origin_m = convert::FromProto(h.sensor_origin_m());
+      batch.replace = h.replace();
+      RawAdmission admission = AdmitPoints(maps, batch);
+      const std::uint64_t count_after = (batch.replace ? 0 : maps.raw.size()) + admission.fresh.size();
+      ALOFT_RETURN_IF_ERROR(CheckPointQuota(count_after, service_->sessions().config()));
+      resp_.set_scan_points_merged(admission.dropped);
+      CommitPoints(params, batch, std::move(admission), maps);
       session_->PublishPointCount(maps.raw.size());
-      UpdateDerivedLayers(params, req_.scan().header(), points_, maps);
     }
     if (req_.has_goal_m()) {
       const Vec3 goal = convert::FromProto(req_.goal_m());
@@ -1537,6 +1534,7 @@ grpc::ServerUnaryReactor* PlannerService::GetMapInfo(grpc::CallbackServerContext
          v1::GetMapInfoResponse* resp) {
         AddLayerInfo(v1::MAP_LAYER_RAW_POINTS, maps.raw.size(), maps.raw.MemoryBytes(),
                      maps.last_upload_s, maps.raw.ContentBounds(), resp);
+        resp->mutable_layers(0)->set_merge_offset_m(maps.raw.max_offset_m());
         if (maps.point_map) {
           AddLayerInfo(v1::MAP_LAYER_POINT_CLOUD, maps.point_map->size(),
                        maps.point_map->MemoryBytes(), maps.last_point_map_s,

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/common/timing.h"
 
 namespace aloft::server {
 
@@ -52,6 +53,12 @@ absl::Status ValidateSessionParams(const SessionParams& p, const SessionConfig& 
         "robot_radius_m must be in [0, %g], got %g", kMaxRobotRadius_m, p.robot_radius_m));
   }
   ALOFT_RETURN_IF_ERROR(ValidateLimits(p.limits));
+  if (p.raw_point_spacing_m &&
+      !(std::isfinite(*p.raw_point_spacing_m) && *p.raw_point_spacing_m >= 0 &&
+        *p.raw_point_spacing_m <= p.resolution_m)) {
+    return absl::InvalidArgumentError(absl::StrFormat("raw_point_spacing_m must be in [0, resolution_m = %g], got %g",
+                                                      p.resolution_m, *p.raw_point_spacing_m));
+  }
   for (Layer layer : p.layers) {
     if (layer == Layer::kEsdf) {
       const Index3 dims = GridDims(p);
@@ -67,6 +74,50 @@ absl::Status ValidateSessionParams(const SessionParams& p, const SessionConfig& 
   return absl::OkStatus();
 }
 
+RawAdmission AdmitPoints(const SessionMaps& maps, const PointBatch& batch) {
+  return batch.replace ? RawPointStore(maps.raw.spacing_m()).Admit(*batch.points) : maps.raw.Admit(*batch.points);
+}
+
+void CommitPoints(const SessionParams& params, const PointBatch& batch, RawAdmission admission, SessionMaps& maps) {
+  const std::vector<Point3f>& points = *batch.points;
+  const auto t0 = std::chrono::steady_clock::now();
+  if (batch.replace) maps.raw.Clear();
+  maps.raw.Commit(std::move(admission));
+  maps.last_upload_s = SecondsSince(t0);
+  const bool scan = batch.sensor_origin_m.has_value();
+  const Vec3 origin_m = batch.sensor_origin_m.value_or(Vec3::Zero());
+  if (maps.point_map) {
+    if (batch.replace) maps.point_map->Clear();
+    maps.last_point_map_s =
+        (scan ? maps.point_map->InsertScan(origin_m, points) : maps.point_map->InsertPermanent(points)).seconds;
+  }
+  const double ray_length_m = (params.bounds.max_m - params.bounds.min_m).norm();
+  if (maps.occupancy) {
+    const auto t1 = std::chrono::steady_clock::now();
+    if (batch.replace) *maps.occupancy = *OccupancyMap::Create(maps.occupancy->resolution_m());
+    if (scan) {
+      maps.occupancy->InsertScan(origin_m, points, ray_length_m);
+    } else {
+      maps.occupancy->InsertHits(points);
+    }
+    maps.last_occupancy_s = SecondsSince(t1);
+  }
+  if (maps.esdf) {
+    const auto t1 = std::chrono::steady_clock::now();
+    if (batch.replace) {
+      // Same options and window as at CreateSession, so this cannot fail.
+      *maps.esdf = *EsdfMap::Create(maps.esdf->options(), params.bounds.min_m);
+    }
+    if (scan) {
+      maps.esdf->InsertScan(origin_m, points, ray_length_m);
+    } else {
+      maps.esdf->InsertHits(points);
+    }
+    maps.esdf->Update();
+    maps.last_esdf_s = SecondsSince(t1);
+  }
+}
+
 Index3 GridDims(const SessionParams& params) {
   const Vec3 extent = (params.bounds.max_m - params.bounds.min_m) / params.resolution_m;
   // A hair below an integer count is that count (0.3 / 0.1 = 2.9999999999999996).
@@ -74,8 +125,15 @@ Index3 GridDims(const SessionParams& params) {
   return cells.cast<int>();
 }
 
+double RawPointSpacing(const SessionParams& params) {
+  // A quarter voxel: the certified clearance loses at most that to merging,
+  // a small part of what the voxel layers already give up.
+  return params.raw_point_spacing_m.value_or(0.25 * params.resolution_m);
+}
+
 absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params) {
   SessionMaps maps;
+  maps.raw = RawPointStore(RawPointSpacing(params));
   for (Layer layer : params.layers) {
     if (layer == Layer::kPointCloud && !maps.point_map) {
       PointMapOptions o;

@@ -45,7 +45,12 @@ struct SessionParams {
   double robot_radius_m = 0.3;
   Limits limits;
   std::vector<Layer> layers = {Layer::kRawPoints};
+  // The raw layer's density limit (RawPointStore); unset: resolution_m / 4.
+  std::optional<double> raw_point_spacing_m;
 };
+
+// The raw layer's density limit in force for these params.
+double RawPointSpacing(const SessionParams& params);
 
 // INVALID_ARGUMENT naming the first bad field; RESOURCE_EXHAUSTED when the
 // grid layers would exceed the configured voxel limit.
@@ -54,8 +59,7 @@ absl::Status ValidateSessionParams(const SessionParams& params, const SessionCon
 // State only the session's strand touches (no lock needed inside a task).
 // The optional layers exist when the session's params ask for them.
 struct SessionMaps {
-  RawPointStore raw;
-  KdTree tree;  // over raw, rebuilt after each committed upload
+  RawPointStore raw;  // with its kd-tree, grown by each committed upload
   double last_upload_s = 0.0;
   std::optional<PointMap> point_map;  // POINT_CLOUD
   double last_point_map_s = 0.0;
@@ -70,6 +74,24 @@ struct SessionMaps {
   // The safe-region tree of POINT_CLOUD_RRT, refined across calls (§5.3.2).
   std::optional<SafeRegionTree> rrt_tree;
 };
+
+// One batch of accepted points (finite, inside the bounds, world frame):
+// an upload or a Navigate scan. With a sensor origin it is a scan: the point
+// map weighs it by eq. 5.1 and the occupancy layers ray-cast it; without one
+// the points are a prior map (permanent points, hits only). `replace` drops
+// every layer's content first.
+struct PointBatch {
+  const std::vector<Point3f>* points = nullptr;
+  std::optional<Vec3> sensor_origin_m;
+  bool replace = false;
+};
+// What the raw layer would add for the batch (changes nothing), so that a
+// caller can check the point quota and answer before it commits.
+RawAdmission AdmitPoints(const SessionMaps& maps, const PointBatch& batch);
+// Commits the batch to every layer; `admission` is AdmitPoints' for it on
+// these maps. The raw layer is all or nothing; an exception from a derived
+// layer's update leaves the raw layer committed.
+void CommitPoints(const SessionParams& params, const PointBatch& batch, RawAdmission admission, SessionMaps& maps);
 
 // Voxels per axis of the session's grid layers: ceil(extent / resolution).
 Index3 GridDims(const SessionParams& params);

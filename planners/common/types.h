@@ -6,6 +6,8 @@
 namespace aloft {
 
 using Vec3 = Eigen::Vector3d;
+// Map points are stored in single precision (12 bytes a point).
+using Point3f = Eigen::Vector3f;
 
 // Position and its first three derivatives, world frame.
 struct State {

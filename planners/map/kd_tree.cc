@@ -20,9 +20,55 @@ float BoxDistance2(const Eigen::Vector3f& q, const Eigen::Vector3f& lo, const Ei
 void KdTree::Build(std::vector<Point3f> points) {
   points_ = std::move(points);
   nodes_.clear();
-  original_.clear();
+  levels_.clear();
+  original_.resize(points_.size());
+  for (std::size_t i = 0; i < original_.size(); ++i) original_[i] = static_cast<std::uint32_t>(i);
   if (points_.empty()) return;
-  const std::size_t n = points_.size();
+  nodes_.reserve(2 * points_.size() / kLeafSize + 64);
+  BuildLevel(0, static_cast<std::uint32_t>(points_.size()), 0);
+}
+
+void KdTree::Insert(const std::vector<Point3f>& points) {
+  if (points.empty()) return;
+  const std::size_t old_size = points_.size();
+  Reserve(old_size + points.size());
+  const auto end = static_cast<std::uint32_t>(old_size + points.size());
+  auto begin = static_cast<std::uint32_t>(old_size);
+  // Merge with the newest trees while the new one is at least half as big:
+  // afterwards every tree holds more than twice the points of the next.
+  std::size_t merged = 0;
+  while (merged < levels_.size()) {
+    const Level& newest = levels_[levels_.size() - 1 - merged];
+    if (2 * (end - begin) < newest.end - newest.begin) break;
+    begin = newest.begin;
+    ++merged;
+  }
+  // Within the reserved capacity: cannot throw.
+  for (std::size_t i = 0; i < points.size(); ++i) original_.push_back(static_cast<std::uint32_t>(old_size + i));
+  points_.insert(points_.end(), points.begin(), points.end());
+  try {
+    BuildLevel(begin, end, merged);
+  } catch (...) {
+    // BuildLevel left the trees as they were: drop the new points again.
+    points_.resize(old_size);
+    original_.resize(old_size);
+    throw;
+  }
+}
+
+void KdTree::Reserve(std::size_t n) {
+  points_.reserve(n);
+  original_.reserve(n);
+}
+
+std::size_t KdTree::MemoryBytes() const {
+  return points_.capacity() * sizeof(Point3f) + original_.capacity() * sizeof(std::uint32_t) +
+         nodes_.capacity() * sizeof(Node) + levels_.capacity() * sizeof(Level);
+}
+
+void KdTree::BuildLevel(std::uint32_t begin, std::uint32_t end, std::size_t merged) {
+  const std::size_t n = end - begin;
+  const auto first = points_.cbegin() + begin;
 
   // Quantize to cubic cells, 16 bits on the widest axis and as many on the
   // others as their extent needs, and interleave the bits most significant
@@ -31,10 +77,10 @@ void KdTree::Build(std::vector<Point3f> points) {
   // the tree is one bit of it, i.e. a cut across the widest side of the
   // node's cell. A linear-time radix sort replaces the median selection per
   // level (O(n log n)) of a median-split build.
-  Eigen::Vector3f lo = points_.front(), hi = points_.front();
-  for (const Point3f& p : points_) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
+  Eigen::Vector3f lo = *first, hi = *first;
+  for (std::size_t i = 0; i < n; ++i) {
+    lo = lo.cwiseMin(first[i]);
+    hi = hi.cwiseMax(first[i]);
   }
   const Eigen::Vector3d extent = (hi - lo).cast<double>();
   const double cell = std::max(extent.maxCoeff(), 1e-9) / 65536.0;
@@ -42,9 +88,14 @@ void KdTree::Build(std::vector<Point3f> points) {
   for (int a = 0; a < 3; ++a) {
     bits[a] = std::clamp(static_cast<int>(std::ceil(std::log2(extent[a] / cell + 1.0))), 0, 16);
   }
-  // schedule_[pos]: the axis of key bit pos; its bit within that axis.
+  // The new tree is built beside the old ones and replaces the merged ones
+  // only once it is complete, so that an allocation failure leaves every
+  // point indexed as before.
+  BuildScratch b;
+  b.base = begin;
+  // b.schedule[pos]: the axis of key bit pos; its bit within that axis.
   const int total_bits = bits[0] + bits[1] + bits[2];
-  schedule_.assign(static_cast<std::size_t>(total_bits), 0);
+  b.schedule.assign(static_cast<std::size_t>(total_bits), 0);
   std::uint64_t spread[3][2][256] = {};  // key bits of each byte value of each axis' quantized value
   int left[3] = {bits[0], bits[1], bits[2]};
   for (int pos = total_bits - 1; pos >= 0; --pos) {
@@ -53,7 +104,7 @@ void KdTree::Build(std::vector<Point3f> points) {
       if (left[a] > left[axis]) axis = a;
     }
     const int bit = --left[axis];
-    schedule_[static_cast<std::size_t>(pos)] = static_cast<std::uint8_t>(axis);
+    b.schedule[static_cast<std::size_t>(pos)] = static_cast<std::uint8_t>(axis);
     for (int v = 0; v < 256; ++v) {
       if (v & (1 << (bit % 8))) spread[axis][bit / 8][v] |= std::uint64_t{1} << pos;
     }
@@ -62,38 +113,68 @@ void KdTree::Build(std::vector<Point3f> points) {
   for (std::size_t i = 0; i < n; ++i) {
     std::uint64_t key = 0;
     for (int a = 0; a < 3; ++a) {
-      const double u = (static_cast<double>(points_[i][a]) - lo[a]) / cell;
+      const double u = (static_cast<double>(first[i][a]) - lo[a]) / cell;
       const auto q = static_cast<std::uint32_t>(std::clamp(u, 0.0, static_cast<double>((1u << bits[a]) - 1)));
       key |= spread[a][0][q & 0xff] | spread[a][1][(q >> 8) & 0xff];
     }
     keys[i] = key;
   }
-  // LSD radix sort of (key, index), 16 bits a pass.
-  std::vector<std::uint32_t> order(n), scratch(n);
+  // LSD radix sort of (key, index), 16 bits a pass; a comparison sort for
+  // batches too small to pay for the passes' 2^16 counters.
+  std::vector<std::uint32_t> order(n);
   for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<std::uint32_t>(i);
-  std::vector<std::uint32_t> count(65537);
-  for (int shift = 0; shift < total_bits; shift += 16) {
+  if (n < kComparisonSortBelow) {
+    std::sort(order.begin(), order.end(),
+              [&keys](std::uint32_t i, std::uint32_t j) { return keys[i] < keys[j] || (keys[i] == keys[j] && i < j); });
+  }
+  std::vector<std::uint32_t> scratch(n);
+  std::vector<std::uint32_t> count(n < kComparisonSortBelow ? 0 : 65537);
+  for (int shift = 0; n >= kComparisonSortBelow && shift < total_bits; shift += 16) {
     std::fill(count.begin(), count.end(), 0u);
     for (std::size_t i = 0; i < n; ++i) ++count[((keys[order[i]] >> shift) & 0xffff) + 1];
     for (std::size_t d = 1; d < count.size(); ++d) count[d] += count[d - 1];
     for (std::size_t i = 0; i < n; ++i) scratch[count[(keys[order[i]] >> shift) & 0xffff]++] = order[i];
     order.swap(scratch);
   }
-  std::vector<Point3f> sorted(n);
-  sorted_keys_.resize(n);
+  b.points.resize(n);
+  b.keys.resize(n);
+  std::vector<std::uint32_t> sorted_original(n);
   for (std::size_t i = 0; i < n; ++i) {
-    sorted[i] = points_[order[i]];
-    sorted_keys_[i] = keys[order[i]];
+    b.points[i] = first[order[i]];
+    sorted_original[i] = original_[begin + order[i]];
+    b.keys[i] = keys[order[i]];
   }
-  points_ = std::move(sorted);
-  original_ = std::move(order);
-  nodes_.reserve(2 * n / kLeafSize + 64);
-  BuildNode(0, static_cast<std::uint32_t>(n), total_bits - 1);
-  sorted_keys_.clear();
-  sorted_keys_.shrink_to_fit();
+  levels_.reserve(levels_.size() + 1);
+  const std::size_t root = nodes_.size();
+  try {
+    BuildNode(b, begin, end, total_bits - 1);
+  } catch (...) {
+    nodes_.resize(root);
+    throw;
+  }
+  // Nothing below allocates.
+  std::copy(b.points.begin(), b.points.end(), points_.begin() + begin);
+  std::copy(sorted_original.begin(), sorted_original.end(), original_.begin() + begin);
+  std::size_t first_root = root;
+  if (merged > 0) {
+    // Move the new nodes down over those of the trees they replace.
+    first_root = static_cast<std::size_t>(levels_[levels_.size() - merged].root);
+    const auto shift = static_cast<std::int32_t>(root - first_root);
+    for (std::size_t i = root; i < nodes_.size(); ++i) {
+      Node node = nodes_[i];
+      if (node.left >= 0) {
+        node.left -= shift;
+        node.right -= shift;
+      }
+      nodes_[i - static_cast<std::size_t>(shift)] = node;
+    }
+    nodes_.resize(nodes_.size() - static_cast<std::size_t>(shift));
+    levels_.resize(levels_.size() - merged);
+  }
+  levels_.push_back(Level{begin, end, static_cast<std::int32_t>(first_root)});
 }
 
-std::int32_t KdTree::BuildNode(std::uint32_t begin, std::uint32_t end, int pos) {
+std::int32_t KdTree::BuildNode(const BuildScratch& b, std::uint32_t begin, std::uint32_t end, int pos) {
   // Skip the bits that do not separate this range (all its keys agree).
   std::uint32_t mid = end;
   while (end - begin > kLeafSize && pos >= 0) {
@@ -101,9 +182,9 @@ std::int32_t KdTree::BuildNode(std::uint32_t begin, std::uint32_t end, int pos) 
     // Keys are sorted and share every bit above pos: the first key with bit
     // pos set splits the range.
     mid = static_cast<std::uint32_t>(
-        std::partition_point(sorted_keys_.begin() + begin, sorted_keys_.begin() + end,
+        std::partition_point(b.keys.begin() + (begin - b.base), b.keys.begin() + (end - b.base),
                              [mask](std::uint64_t k) { return (k & mask) == 0; }) -
-        sorted_keys_.begin());
+        b.keys.begin()) + b.base;
     if (mid != begin && mid != end) break;
     --pos;
   }
@@ -113,18 +194,18 @@ std::int32_t KdTree::BuildNode(std::uint32_t begin, std::uint32_t end, int pos) 
   node.end = end;
   nodes_.push_back(node);
   if (end - begin <= kLeafSize || pos < 0) {
-    Eigen::Vector3f lo = points_[begin], hi = points_[begin];
+    Eigen::Vector3f lo = b.points[begin - b.base], hi = lo;
     for (std::uint32_t i = begin + 1; i < end; ++i) {
-      lo = lo.cwiseMin(points_[i]);
-      hi = hi.cwiseMax(points_[i]);
+      lo = lo.cwiseMin(b.points[i - b.base]);
+      hi = hi.cwiseMax(b.points[i - b.base]);
     }
     nodes_[id].lo = lo;
     nodes_[id].hi = hi;
     return id;
   }
-  const std::uint8_t axis = schedule_[static_cast<std::size_t>(pos)];
-  const std::int32_t left = BuildNode(begin, mid, pos - 1);
-  const std::int32_t right = BuildNode(mid, end, pos - 1);
+  const std::uint8_t axis = b.schedule[static_cast<std::size_t>(pos)];
+  const std::int32_t left = BuildNode(b, begin, mid, pos - 1);
+  const std::int32_t right = BuildNode(b, mid, end, pos - 1);
   // Boxes bottom-up; every left point lies below every right one on the
   // split axis, so the right box's lower face separates them.
   nodes_[id].lo = nodes_[left].lo.cwiseMin(nodes_[right].lo);
@@ -140,24 +221,25 @@ std::int32_t KdTree::BuildNode(std::uint32_t begin, std::uint32_t end, int pos) 
 // shrink bound2, the squared radius beyond which nothing is visited.
 template <typename Visit>
 void KdTree::Search(const Eigen::Vector3f& q, float& bound2, Visit&& visit) const {
-  if (nodes_.empty()) return;
   std::int32_t stack[128];
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const Node& node = nodes_[stack[--top]];
-    if (BoxDistance2(q, node.lo, node.hi) > bound2) continue;
-    if (node.left < 0) {
-      for (std::uint32_t i = node.begin; i < node.end; ++i) {
-        const float d2 = (points_[i] - q).squaredNorm();
-        if (d2 <= bound2) visit(static_cast<std::int64_t>(i), d2);
+  for (const Level& level : levels_) {
+    int top = 0;
+    stack[top++] = level.root;
+    while (top > 0) {
+      const Node& node = nodes_[stack[--top]];
+      if (BoxDistance2(q, node.lo, node.hi) > bound2) continue;
+      if (node.left < 0) {
+        for (std::uint32_t i = node.begin; i < node.end; ++i) {
+          const float d2 = (points_[i] - q).squaredNorm();
+          if (d2 <= bound2) visit(static_cast<std::int64_t>(i), d2);
+        }
+        continue;
       }
-      continue;
+      // Push the far child first so the near one is searched first.
+      const bool left_first = q[node.axis] < node.split;
+      stack[top++] = left_first ? node.right : node.left;
+      stack[top++] = left_first ? node.left : node.right;
     }
-    // Push the far child first so the near one is searched first.
-    const bool left_first = q[node.axis] < node.split;
-    stack[top++] = left_first ? node.right : node.left;
-    stack[top++] = left_first ? node.left : node.right;
   }
 }
 

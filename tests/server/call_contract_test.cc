@@ -540,8 +540,14 @@ TEST_F(CallContractTest, EveryPlannerKeepsToTheSessionBounds) {
 
 TEST_F(CallContractTest, ASafetyMarginOfZeroCanBeAskedFor) {
   // A slot between two walls leaves the robot 5 cm of clearance at best:
-  // too little for the default 0.1 m margin, enough for a margin of 0.
-  const std::string id = NewSession();  // raw points, robot radius 0.3 m
+  // too little for the default 0.1 m margin, enough for a margin of 0. The
+  // walls' points are 5 cm apart, as wide as the slot's spare room: the
+  // session keeps every point (no merging may cost clearance).
+  v1::SessionParams params = Params();  // raw points, robot radius 0.3 m
+  params.set_raw_point_spacing_m(0.0);
+  auto created = client_->CreateSession(params);
+  ASSERT_TRUE(created.ok()) << created.status();
+  const std::string id = created->session_id();
   std::vector<Point3f> walls;
   for (float x = 8.0f; x <= 12.0f; x += 0.05f) {
     for (float z = 0.0f; z <= 4.0f; z += 0.05f) {

@@ -142,6 +142,16 @@ class ContractTest : public ::testing::Test {
     return info.ok() ? info->session_id() : "";
   }
 
+  // n distinct points 0.1 m apart (four times the raw layer's default
+  // spacing at 0.1 m resolution: none is merged), 100 to a row at height z.
+  static std::vector<Point3f> Grid(std::size_t n, float z = 1.0f) {
+    std::vector<Point3f> out;
+    for (std::size_t i = 0; i < n; ++i) {
+      out.emplace_back(0.05f + 0.1f * static_cast<float>(i % 100), 0.05f + 0.1f * static_cast<float>(i / 100), z);
+    }
+    return out;
+  }
+
   static void Set(v1::Vec3* v, double x, double y, double z) {
     v->set_x(x);
     v->set_y(y);

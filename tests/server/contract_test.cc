@@ -73,6 +73,11 @@ TEST_F(ContractTest, BadSessionParamsAreInvalidArgument) {
   p.clear_limits();
   EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "limits");
   p = Params();
+  p.set_raw_point_spacing_m(0.3);  // above the 0.2 m resolution
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "raw_point_spacing_m");
+  p.set_raw_point_spacing_m(-0.01);
+  EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "raw_point_spacing_m");
+  p = Params();
   p.add_layers(static_cast<v1::MapLayer>(77));
   EXPECT_CODE(client_->CreateSession(p).status(), kInvalidArgument, "unknown map layer");
   grpc::ClientContext ctx;
@@ -94,9 +99,26 @@ TEST_F(ContractTest, UploadCountsAndDropsBadPoints) {
   EXPECT_EQ(resp.session_point_count(), 2u);
 
   // Several chunks, appended; then replaced.
-  auto more = client_->UploadPoints(id, std::vector<Point3f>(1000, Point3f(5, 5, 1)));
+  auto more = client_->UploadPoints(id, Grid(1000));
   ASSERT_TRUE(more.ok()) << more.status();
   EXPECT_EQ(more->session_point_count(), 1002u);
+  EXPECT_EQ(more->points_merged(), 0u);
+  // The same point 1000 times, and points within the raw layer's spacing
+  // (a quarter of the 0.2 m resolution) of one already kept, are merged:
+  // the layer keeps one, and reports how far a merged point lay from it.
+  const double spacing_m = client_->GetSession(id)->params().raw_point_spacing_m();
+  EXPECT_NEAR(spacing_m, 0.05, 1e-12);
+  std::vector<Point3f> repeated(1000, Point3f(5, 5, 3));
+  repeated.emplace_back(0.05f, 0.05f, 1.04f);  // 0.04 m from the first grid point: merged
+  repeated.emplace_back(0.05f, 0.05f, 0.94f);  // 0.06 m: kept
+  more = client_->UploadPoints(id, repeated);
+  ASSERT_TRUE(more.ok()) << more.status();
+  EXPECT_EQ(more->points_accepted(), 1002u);
+  EXPECT_EQ(more->points_merged(), 1000u);
+  EXPECT_EQ(more->session_point_count(), 1004u);
+  auto merged_info = client_->GetMapInfo(id);
+  ASSERT_TRUE(merged_info.ok());
+  EXPECT_NEAR(merged_info->layers(0).merge_offset_m(), 0.04, 1e-6);
   client::UploadOptions replace;
   replace.replace = true;
   more = client_->UploadPoints(id, {Point3f(3, 3, 3)}, replace);
@@ -139,13 +161,18 @@ TEST_F(ContractTest, QuotaIsResourceExhaustedAndMapIntact) {
   server_.reset();
   StartServer({"sessions.max_points=100"});
   const std::string id = NewSession();
-  ASSERT_TRUE(client_->UploadPoints(id, std::vector<Point3f>(60, Point3f(1, 1, 1))).ok());
-  EXPECT_CODE(client_->UploadPoints(id, std::vector<Point3f>(60, Point3f(2, 2, 2))).status(), kResourceExhausted,
-              "quota");
+  ASSERT_TRUE(client_->UploadPoints(id, Grid(60, 1.0f)).ok());
+  EXPECT_CODE(client_->UploadPoints(id, Grid(60, 2.0f)).status(), kResourceExhausted, "quota");
   EXPECT_EQ(PointCount(id), 60u);
+  // The quota counts the points kept: the same 60 again merge into those.
+  EXPECT_TRUE(client_->UploadPoints(id, Grid(60, 1.0f)).ok());
+  EXPECT_EQ(PointCount(id), 60u);
+  // One upload may not hold more than the quota, merged or not.
+  EXPECT_CODE(client_->UploadPoints(id, std::vector<Point3f>(101, Point3f(1, 1, 1))).status(), kResourceExhausted,
+              "quota");
   client::UploadOptions replace;
   replace.replace = true;
-  EXPECT_TRUE(client_->UploadPoints(id, std::vector<Point3f>(90, Point3f(2, 2, 2)), replace).ok());
+  EXPECT_TRUE(client_->UploadPoints(id, Grid(90, 2.0f), replace).ok());
   EXPECT_EQ(PointCount(id), 90u);
 }
 
@@ -153,7 +180,7 @@ TEST_F(ContractTest, OversizeMessageIsRefused) {
   server_.reset();
   StartServer({"max_receive_message_bytes=65536"});
   const std::string id = NewSession();
-  const std::vector<Point3f> big(10000, Point3f(1, 1, 1));  // 120 kB in one message
+  const std::vector<Point3f> big = Grid(10000);  // 120 kB in one message
   client::ClientOptions options;
   options.upload_chunk_bytes = 1 << 20;
   client::Client one_chunk(channel_, options);

@@ -1,6 +1,11 @@
 #include "planners/map/forest.h"
 
+#include <limits>
+
 #include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "planners/map/raw_points.h"
 
 namespace aloft {
 namespace {
@@ -54,6 +59,60 @@ TEST(ForestTest, InsideAnyPillarSeesThroughHollowSurfaces) {
   for (const Pillar& p : generated.pillars) {
     EXPECT_TRUE(InsideAnyPillar(generated, p.center_m + Vec3(0, 0, 0.5 * p.height_m)));
   }
+}
+
+// Under a density limit, the store keeps points more than spacing_m apart,
+// and its clearance bound holds for every point ever appended: below the
+// brute-force distance to all of them, and within the recorded offset
+// (<= spacing_m) of it.
+TEST(RawPointStoreTest, DensityLimitKeepsACertifiedBound) {
+  const double spacing_m = 0.05;
+  RawPointStore store(spacing_m);
+  RawPointStore everything;
+  Rng rng(11);
+  // The same noisy patches scanned again and again: the store saturates.
+  std::vector<std::size_t> sizes;
+  for (int scan = 0; scan < 200; ++scan) {
+    std::vector<Point3f> points;
+    for (int i = 0; i < 300; ++i) {
+      const Vec3 centre(static_cast<double>(i % 3), 0.0, 1.0);
+      points.push_back((centre + Vec3(rng.Uniform(-0.3, 0.3), rng.Uniform(-0.3, 0.3), rng.Normal() * 0.01)).cast<float>());
+    }
+    store.Append(points);
+    everything.Append(points);
+    sizes.push_back(store.size());
+  }
+  EXPECT_EQ(everything.size(), 200u * 300u);
+  EXPECT_LT(store.size(), 3000u);  // 3 patches of 0.36 m^2, points > 5 cm apart
+  // Saturating: the last 100 scans (30 000 points) add a few percent, as
+  // a random packing of 5 cm gaps closes its last holes.
+  EXPECT_LE(sizes[199] - sizes[99], sizes[99] / 5) << sizes[99] << " then " << sizes[199];
+  EXPECT_GT(store.max_offset_m(), 0.0);
+  EXPECT_LE(store.max_offset_m(), spacing_m);
+  const auto& kept = store.points();
+  for (std::size_t i = 0; i < kept.size(); i += 7) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (std::size_t j = 0; j < kept.size(); ++j) {
+      if (j != i) nearest = std::min(nearest, (kept[i] - kept[j]).cast<double>().norm());
+    }
+    ASSERT_GT(nearest, spacing_m - 1e-6) << i;
+  }
+  for (int q = 0; q < 300; ++q) {
+    const Vec3 p(rng.Uniform(-1, 3), rng.Uniform(-1, 1), rng.Uniform(0, 2));
+    const double truth = everything.NearestDistanceBruteForce(p);
+    const double bound = store.ClearanceLowerBound(p);
+    EXPECT_LE(bound, truth + 1e-6) << q;
+    EXPECT_GE(bound, truth - store.max_offset_m() - 1e-6) << q;
+  }
+  // Admit decides without changing anything; Commit is what adds.
+  const std::size_t before = store.size();
+  const RawAdmission admission = store.Admit({Point3f(10, 10, 10), Point3f(10, 10, 10.01f)});
+  EXPECT_EQ(admission.fresh.size(), 1u);
+  EXPECT_EQ(admission.dropped, 1u);
+  EXPECT_EQ(store.size(), before);
+  store.Commit(admission);
+  EXPECT_EQ(store.size(), before + 1);
+  EXPECT_EQ(store.ContentBounds().max_m, Vec3(10, 10, 10));
 }
 
 TEST(RawPointStoreTest, BruteForceDistanceAndBounds) {

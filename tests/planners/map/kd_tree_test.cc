@@ -100,6 +100,52 @@ TEST(KdTreeTest, KNearestAndRadiusMatchLinearScan) {
   EXPECT_EQ(tree.KNearest(Vec3::Zero(), 5000).size(), 3000u);
 }
 
+// Points inserted scan by scan are indexed as if built at once: the same
+// nearest distances, k nearest and radius sets as a linear scan over all of
+// them, at most log2(n / batch) + 1 trees, and OriginalIndex in arrival order.
+TEST(KdTreeTest, InsertedBatchesMatchLinearScan) {
+  Rng rng(5);
+  KdTree tree;
+  std::vector<Point3f> all;
+  for (int batch = 0; batch < 60; ++batch) {
+    // Mostly scan-sized batches, some tiny, one large.
+    const std::size_t n = batch == 30 ? 4000 : (batch % 7 == 0 ? 1 : static_cast<std::size_t>(rng.UniformInt(20, 200)));
+    const std::vector<Point3f> points = RandomPoints(rng, n);
+    all.insert(all.end(), points.begin(), points.end());
+    tree.Insert(points);
+    ASSERT_EQ(tree.size(), all.size());
+    EXPECT_LE(tree.tree_count(), static_cast<std::size_t>(std::log2(static_cast<double>(all.size()))) + 1);
+    RawPointStore brute;
+    brute.Append(all);
+    for (int q = 0; q < 20; ++q) {
+      const Vec3 query(rng.Uniform(-12, 12), rng.Uniform(-12, 12), rng.Uniform(-1, 6));
+      const double d = tree.NearestDistance(query);
+      EXPECT_NEAR(d, brute.NearestDistanceBruteForce(query), 1e-5 * (1 + d));
+      std::vector<double> dists;
+      for (const Point3f& p : all) dists.push_back((p.cast<double>() - query).norm());
+      std::sort(dists.begin(), dists.end());
+      const auto knn = tree.KNearest(query, 5);
+      ASSERT_EQ(knn.size(), std::min<std::size_t>(5, all.size()));
+      for (std::size_t j = 0; j < knn.size(); ++j) {
+        EXPECT_NEAR((tree.points()[knn[j]].cast<double>() - query).norm(), dists[j], 1e-5);
+      }
+      const double r = 1.5;
+      const auto within = tree.Radius(query, r);
+      const auto clearly_inside = std::count_if(dists.begin(), dists.end(), [&](double x) { return x <= r - 1e-5; });
+      const auto maybe_inside = std::count_if(dists.begin(), dists.end(), [&](double x) { return x <= r + 1e-5; });
+      EXPECT_GE(static_cast<std::ptrdiff_t>(within.size()), clearly_inside);
+      EXPECT_LE(static_cast<std::ptrdiff_t>(within.size()), maybe_inside);
+    }
+  }
+  for (std::size_t i = 0; i < tree.size(); ++i) {
+    ASSERT_EQ(tree.points()[i], all[tree.OriginalIndex(i)]) << i;
+  }
+  // Build replaces everything with one tree.
+  tree.Build(RandomPoints(rng, 10));
+  EXPECT_EQ(tree.size(), 10u);
+  EXPECT_EQ(tree.tree_count(), 1u);
+}
+
 TEST(KdTreeTest, ForestCloud) {
   ForestOptions fo;
   fo.pillar_count = 100;
