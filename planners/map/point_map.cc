@@ -97,6 +97,7 @@ PointMapUpdateStats PointMap::InsertScan(const Vec3& origin_m, const std::vector
       ++i;
     }
   }
+  const std::size_t kept = points_.size();
   for (const Point3f& p : finite) {
     if (TryAdd(p, options_.initial_weight)) {
       ++stats.added;
@@ -104,14 +105,26 @@ PointMapUpdateStats PointMap::InsertScan(const Vec3& origin_m, const std::vector
       ++stats.rejected_density;
     }
   }
-  RebuildTree();
+  UpdateTree(kept, stats.removed > 0);
   stats.seconds = SecondsSince(t0);
   return stats;
+}
+
+void PointMap::UpdateTree(std::size_t kept, bool removed) {
+  // A removal moves points within points_ (RemoveAt): rebuild. Additions
+  // only append: index them alone (KdTree::Insert), keeping the tree's
+  // OriginalIndex equal to the position in points_.
+  if (removed) {
+    RebuildTree();
+  } else if (points_.size() > kept) {
+    tree_.Insert(std::vector<Point3f>(points_.begin() + static_cast<std::ptrdiff_t>(kept), points_.end()));
+  }
 }
 
 PointMapUpdateStats PointMap::InsertPermanent(const std::vector<Point3f>& points) {
   const auto t0 = std::chrono::steady_clock::now();
   PointMapUpdateStats stats;
+  const std::size_t kept = points_.size();
   for (const Point3f& p : points) {
     if (!p.allFinite()) {
       ++stats.rejected_non_finite;
@@ -121,7 +134,7 @@ PointMapUpdateStats PointMap::InsertPermanent(const std::vector<Point3f>& points
       ++stats.rejected_density;
     }
   }
-  RebuildTree();
+  UpdateTree(kept, false);
   stats.seconds = SecondsSince(t0);
   return stats;
 }
@@ -150,10 +163,10 @@ void PointMap::Clear() {
 
 std::size_t PointMap::MemoryBytes() const {
   // Points, weights and keys, the hash (about two words per entry plus a
-  // bucket pointer) and the tree's copy of the points with its nodes.
+  // bucket pointer) and the tree (its copy of the points, and its nodes).
   return points_.capacity() * sizeof(Point3f) + weights_.capacity() * sizeof(double) +
          keys_.capacity() * sizeof(std::uint64_t) + voxel_to_point_.size() * 4 * sizeof(void*) +
-         voxel_to_point_.bucket_count() * sizeof(void*) + tree_.size() * (sizeof(Point3f) + 16);
+         voxel_to_point_.bucket_count() * sizeof(void*) + tree_.MemoryBytes();
 }
 
 Box PointMap::ContentBounds() const {

@@ -12,7 +12,8 @@
 //   the sensor cannot see is no evidence against it.
 // * A bounded volume that slides with the vehicle: Crop() drops everything
 //   outside a box.
-// * The kd-tree is rebuilt after each change.
+// * The kd-tree grows with the points a scan adds (KdTree::Insert) and is
+//   rebuilt when a scan removes points.
 #pragma once
 
 #include <cstddef>
@@ -77,6 +78,9 @@ class PointMap {
   bool TryAdd(const Point3f& p, double weight);
   void RemoveAt(std::size_t i);
   void RebuildTree();
+  // After an update that kept points_[0, kept) in place and appended the
+  // rest, unless `removed`.
+  void UpdateTree(std::size_t kept, bool removed);
 
   PointMapOptions options_;
   std::vector<Point3f> points_;

@@ -25,3 +25,4 @@ add_dependencies(aloftd_process_test aloftd)
 
 aloft_add_test(api_doc_test api_doc_test.cc DEPS aloft::proto)
 target_compile_definitions(api_doc_test PRIVATE API_DOC_PATH="${PROJECT_SOURCE_DIR}/docs/api.md")
+aloft_add_test(map_growth_test map_growth_test.cc DEPS aloft::server_core aloft::map TIMEOUT 300)
