@@ -849,6 +849,51 @@ NavigateFlight FlyNavigate(v1::Planner::Stub& stub, const std::string& id, const
   return flight;
 }
 
+// A vehicle hovering in front of the same surfaces sends the same points
+// with every scan: the raw layer keeps them once.
+TEST_F(ContractTest, NavigateScansOfTheSameSurfacesDoNotGrowTheRawLayer) {
+  const Forest world = LaneForest(16, 0.6);
+  auto info = client_->CreateSession(ForestParams("hover"));
+  ASSERT_TRUE(info.ok()) << info.status();
+  const std::string id = info->session_id();
+  State hover;
+  hover.position_m = Vec3(1, 10, 1.5);
+  const Box bounds{Vec3(0, 0, 0), Vec3(20, 20, 4)};  // the session's
+  std::vector<Point3f> scan;
+  for (const Point3f& p : world.cloud) {
+    if ((p.cast<double>() - hover.position_m).norm() <= 5.0 && bounds.Contains(p.cast<double>())) scan.push_back(p);
+  }
+  ASSERT_GT(scan.size(), 50u);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 60s);
+  auto stream = stub_->Navigate(&ctx);
+  std::uint64_t first_count = 0;
+  for (int k = 0; k < 20; ++k) {
+    v1::NavigateRequest req;
+    if (k == 0) {
+      req.set_session_id(id);
+      convert::ToProto(Vec3(19, 10, 1.5), req.mutable_goal_m());
+    }
+    convert::ToProto(hover, req.mutable_odometry());
+    req.set_stamp_s(0.1 * (k + 1));
+    req.mutable_scan()->set_xyz_f32(client::PackXyzF32(scan.data(), scan.size()));
+    ASSERT_TRUE(stream->Write(req));
+    v1::NavigateResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    EXPECT_EQ(resp.scan_points_accepted(), scan.size());
+    const std::uint64_t count = client_->GetSession(id)->point_count();
+    if (k == 0) {
+      first_count = count;
+      EXPECT_EQ(count + resp.scan_points_merged(), scan.size());
+    } else {
+      EXPECT_EQ(resp.scan_points_merged(), scan.size()) << k;
+      EXPECT_EQ(count, first_count) << k;
+    }
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+}
+
 TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
   const Forest world = LaneForest(16, 0.6);
   for (const v1::PlannerKind planner : {v1::GRADIENT, v1::POINT_CLOUD_RRT}) {
