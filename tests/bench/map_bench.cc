@@ -13,6 +13,7 @@
 #include "planners/map/kd_tree.h"
 #include "planners/map/occupancy.h"
 #include "planners/map/point_map.h"
+#include "planners/map/raw_points.h"
 #include "tests/bench/percentile.h"
 
 namespace aloft {
@@ -48,6 +49,45 @@ void BM_KdTreeNearest(benchmark::State& state) {
   state.counters["points"] = static_cast<double>(tree.size());
 }
 BENCHMARK(BM_KdTreeNearest)->Unit(benchmark::kMicrosecond);
+
+// The raw layer taking scans (RawPointStore: density limit, then the
+// kd-tree's logarithmic-method insertion) on top of the 894 k-point forest
+// of BM_KdTreeBuild/20: 2000 scans of 2000 points each, half of them new
+// (uniform in the volume), half repeats of points already kept (merged).
+// Before the layer grew its tree, every scan rebuilt it over all points
+// (BM_KdTreeBuild: 65 ms at this size).
+void BM_RawLayerScans(benchmark::State& state) {
+  const std::vector<Point3f> cloud = Cloud(0.2);
+  Rng rng(3);
+  std::vector<double> scan_ms;
+  std::size_t points = 0, trees = 0;
+  for (auto _ : state) {
+    RawPointStore raw(0.025);
+    raw.Append(cloud);
+    scan_ms.clear();
+    for (int k = 0; k < 2000; ++k) {
+      std::vector<Point3f> scan;
+      for (int i = 0; i < 1000; ++i) {
+        scan.push_back(rng.UniformInBox({Vec3(0, 0, 0), Vec3(100, 100, 5)}).cast<float>());
+        scan.push_back(cloud[static_cast<std::size_t>(rng.UniformInt(0, static_cast<std::int64_t>(cloud.size()) - 1))]);
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      raw.Commit(raw.Admit(scan));
+      scan_ms.push_back(1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+    points = raw.size();
+    trees = raw.tree().tree_count();
+  }
+  state.counters["scan_ms_p50"] = Percentile(scan_ms, 0.5);
+  state.counters["scan_ms_p99"] = Percentile(scan_ms, 0.99);
+  state.counters["scan_ms_max"] = *std::max_element(scan_ms.begin(), scan_ms.end());
+  double total = 0;
+  for (double t : scan_ms) total += t;
+  state.counters["scan_ms_mean"] = total / static_cast<double>(scan_ms.size());
+  state.counters["points_after"] = static_cast<double>(points);
+  state.counters["trees_after"] = static_cast<double>(trees);
+}
+BENCHMARK(BM_RawLayerScans)->Iterations(1)->Unit(benchmark::kSecond);
 
 // The kd-tree rebuild the point map does after each scan (thesis §5.3.1:
 // 8-10 ms for a 100 x 100 x 5 m map on an i7-5500U). The map: the
