@@ -17,6 +17,8 @@ namespace {
 
 constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S] COMMAND ...
 
+Server
+  health [SERVICE]                          (exit status 0 only when SERVING)
 Sessions
   session create [--vehicle NAME] [--bounds X0,Y0,Z0,X1,Y1,Z1] [--resolution M]
                  [--radius M] [--max-speed MPS] [--max-accel MPS2] [--max-jerk MPS3]
@@ -257,6 +259,13 @@ int Main(int argc, char** argv) {
 
   const std::string& command = args->positional[0];
   if (command == "session") return SessionCommand(client, *args);
+  if (command == "health") {
+    const std::string service = args->positional.size() > 1 ? args->positional[1] : "";
+    auto status = client.CheckHealth(service);
+    if (!status.ok()) return Fail(status.status());
+    std::cout << "{\"service\": \"" << service << "\", \"status\": \"" << *status << "\"}\n";
+    return *status == "SERVING" ? 0 : 1;
+  }
   if (command == "upload") {
     if (args->positional.size() < 2) return Fail(absl::InvalidArgumentError("upload needs a FILE"));
     client::UploadOptions upload;

@@ -3,6 +3,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "server/convert.h"
 
 namespace aloft::client {
@@ -103,6 +104,18 @@ absl::StatusOr<v1::UploadPointCloudResponse> Client::UploadFile(const std::strin
   auto points = ReadPointCloudFile(path);
   if (!points.ok()) return points.status();
   return UploadPoints(session_id, *points, options);
+}
+
+absl::StatusOr<std::string> Client::CheckHealth(const std::string& service) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
+  grpc::health::v1::HealthCheckResponse resp;
+  if (absl::Status s = FromGrpc(grpc::health::v1::Health::NewStub(channel_)->Check(&ctx, req, &resp)); !s.ok()) {
+    return s;
+  }
+  return grpc::health::v1::HealthCheckResponse::ServingStatus_Name(resp.status());
 }
 
 absl::StatusOr<v1::GetMapInfoResponse> Client::GetMapInfo(const std::string& session_id) {

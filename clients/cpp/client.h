@@ -59,6 +59,10 @@ class Client {
   absl::StatusOr<v1::PlanTrajectoryResponse> PlanTrajectory(const v1::PlanTrajectoryRequest& request);
   absl::StatusOr<v1::OptimizeTimeResponse> OptimizeTime(const v1::OptimizeTimeRequest& request);
 
+  // The standard gRPC health check of `service` ("": the server as a
+  // whole): the status's name, "SERVING" when aloftd takes requests.
+  absl::StatusOr<std::string> CheckHealth(const std::string& service = "");
+
   v1::Planner::Stub& stub() { return *stub_; }
 
  private:

@@ -1,5 +1,6 @@
 // The aloftd binary itself: start-up on a free port, a call through a real
-// channel, graceful exit 0 on SIGTERM, and refusal of bad configuration.
+// channel, the CLI's health check, graceful exit 0 on SIGTERM, and refusal
+// of bad configuration.
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -59,6 +60,18 @@ TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
   params.mutable_limits()->set_max_speed_mps(1);
   params.mutable_limits()->set_max_acceleration_mps2(1);
   EXPECT_TRUE(client.CreateSession(params).ok());
+
+  // The CLI's health check, as a container's probe runs it.
+  const std::string server = " --server 127.0.0.1:" + std::to_string(port);
+  int code = -1;
+  std::string out = RunCommand(std::string(ALOFT_CLI_PATH) + server + " health", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("\"status\": \"SERVING\""));
+  out = RunCommand(std::string(ALOFT_CLI_PATH) + server + " health aloft.v1.Planner", &code);
+  EXPECT_EQ(code, 0) << out;
+  out = RunCommand(std::string(ALOFT_CLI_PATH) + server + " health no.such.Service", &code);
+  EXPECT_NE(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("NOT_FOUND"));
 
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   int status = 0;

@@ -19,7 +19,7 @@
 
 #include "absl/strings/str_format.h"
 
-#include "health.grpc.pb.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "planners/map/forest.h"
 #include "server/service.h"
 #include "tests/server/contract_fixture.h"

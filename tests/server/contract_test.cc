@@ -11,7 +11,7 @@
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
 
-#include "health.grpc.pb.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
 #include "planners/map/occupancy.h"
