@@ -341,7 +341,11 @@ TEST_F(ContractTest, AnObstacleOnTheRouteIsReportedNotHidden) {
   EXPECT_THAT(resp->envelope().reason(), HasSubstr("clearance"));
 }
 
-TEST_F(ContractTest, ExpiredDeadlineIsDeadlineExceeded) {
+// A deadline already past when the call starts ends it on the client's side
+// (gRPC's own check). The server's path, a deadline that passes while the
+// request waits in its session's queue, is call_contract_test's
+// AQueuedRequestPastItsDeadlineIsLoggedAsADeadlineNotACancel.
+TEST_F(ContractTest, AnAlreadyExpiredDeadlineFailsTheCallOnTheClient) {
   const std::string id = NewSession();
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() - 1s);
