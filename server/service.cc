@@ -1184,13 +1184,20 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           std::string detail = absl::StrFormat("seq=%d points=%d accepted=%d", header_.sequence(), counts_.received,
                                                points_.size());
           if (seen.ok()) {
+            bool raw_committed = false;
             const absl::Status applied = Guarded([&] {
-              CommitPoints(session_->params(), Batch(), std::move(admission_), maps);
+              CommitRawPoints(Batch(), std::move(admission_), maps);  // all or nothing
+              raw_committed = true;
+              UpdateDerivedLayers(session_->params(), Batch(), maps);
               return absl::OkStatus();
             });
-            detail += applied.ok() ? " committed"
-                                   : absl::StrCat(" committed to the raw points; a derived layer failed to update: ",
-                                                  applied.message());
+            if (!raw_committed) session_->PublishPointCount(count_before);
+            detail += absl::StrFormat(" merged=%d", resp_.points_merged());
+            detail += applied.ok()      ? " committed"
+                      : raw_committed ? absl::StrCat(" committed to the raw points; a derived layer failed to update: ",
+                                                     applied.message())
+                                      : absl::StrCat(" not committed after the answer: the raw layer could not grow (",
+                                                     applied.message(), "); the map is unchanged");
           } else {
             session_->PublishPointCount(count_before);
             detail += "; not committed: the map is unchanged";

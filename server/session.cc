@@ -79,11 +79,24 @@ RawAdmission AdmitPoints(const SessionMaps& maps, const PointBatch& batch) {
 }
 
 void CommitPoints(const SessionParams& params, const PointBatch& batch, RawAdmission admission, SessionMaps& maps) {
-  const std::vector<Point3f>& points = *batch.points;
+  CommitRawPoints(batch, std::move(admission), maps);
+  UpdateDerivedLayers(params, batch, maps);
+}
+
+void CommitRawPoints(const PointBatch& batch, RawAdmission admission, SessionMaps& maps) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (batch.replace) maps.raw.Clear();
-  maps.raw.Commit(std::move(admission));
+  if (batch.replace) {
+    RawPointStore replacement(maps.raw.spacing_m());
+    replacement.Commit(std::move(admission));
+    maps.raw = std::move(replacement);
+  } else {
+    maps.raw.Commit(std::move(admission));
+  }
   maps.last_upload_s = SecondsSince(t0);
+}
+
+void UpdateDerivedLayers(const SessionParams& params, const PointBatch& batch, SessionMaps& maps) {
+  const std::vector<Point3f>& points = *batch.points;
   const bool scan = batch.sensor_origin_m.has_value();
   const Vec3 origin_m = batch.sensor_origin_m.value_or(Vec3::Zero());
   if (maps.point_map) {

@@ -88,10 +88,14 @@ struct PointBatch {
 // What the raw layer would add for the batch (changes nothing), so that a
 // caller can check the point quota and answer before it commits.
 RawAdmission AdmitPoints(const SessionMaps& maps, const PointBatch& batch);
-// Commits the batch to every layer; `admission` is AdmitPoints' for it on
-// these maps. The raw layer is all or nothing; an exception from a derived
-// layer's update leaves the raw layer committed.
+// Commits the batch to every layer: CommitRawPoints, then
+// UpdateDerivedLayers. `admission` is AdmitPoints' for it on these maps.
 void CommitPoints(const SessionParams& params, const PointBatch& batch, RawAdmission admission, SessionMaps& maps);
+// The raw layer's part: all or nothing (an exception leaves it as it was,
+// a replacing batch included).
+void CommitRawPoints(const PointBatch& batch, RawAdmission admission, SessionMaps& maps);
+// The point map, occupancy and ESDF layers' part.
+void UpdateDerivedLayers(const SessionParams& params, const PointBatch& batch, SessionMaps& maps);
 
 // Voxels per axis of the session's grid layers: ceil(extent / resolution).
 Index3 GridDims(const SessionParams& params);
