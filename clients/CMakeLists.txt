@@ -6,3 +6,6 @@ aloft_library(client
 add_executable(aloft cli/main.cc cli/mission.cc cli/args.cc)
 target_link_libraries(aloft PRIVATE aloft::client aloft::map)
 aloft_warnings(aloft)
+
+# The onboard bridge's pieces (aloft-bridge): the MAVLink codec so far.
+aloft_library(bridge SOURCES bridge/mavlink.cc DEPS Eigen3::Eigen)
