@@ -136,6 +136,7 @@ class Encoder {
   Encoder(std::uint8_t system_id, std::uint8_t component_id) : system_id_(system_id), component_id_(component_id) {}
   std::vector<std::uint8_t> Encode(const Message& message);
   std::uint8_t next_sequence() const { return sequence_; }
+  void set_next_sequence(std::uint8_t sequence) { sequence_ = sequence; }
 
  private:
   std::uint8_t system_id_;

@@ -1,2 +1,9 @@
 aloft_add_test(cloud_io_test cloud_io_test.cc DEPS aloft::client)
 aloft_add_test(mavlink_test mavlink_test.cc DEPS aloft::bridge)
+add_executable(mavlink_crosscheck_tool mavlink_crosscheck_tool.cc)
+target_link_libraries(mavlink_crosscheck_tool PRIVATE aloft::bridge)
+aloft_warnings(mavlink_crosscheck_tool)
+add_test(NAME mavlink_crosscheck_test
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mavlink_crosscheck_test.sh $<TARGET_FILE:mavlink_crosscheck_tool>
+                 ${CMAKE_CURRENT_SOURCE_DIR}/node)
+set_tests_properties(mavlink_crosscheck_test PROPERTIES TIMEOUT 120)
