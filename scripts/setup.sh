@@ -12,12 +12,14 @@ node_packages=()
 command -v node >/dev/null || node_packages+=(nodejs)
 command -v npm >/dev/null || node_packages+=(npm)
 
+# npm ci once per lockfile: node_modules keeps a copy of the lockfile it was
+# installed from.
 npm_install() {
   local dir=tests/clients/node
-  if [ ! -f "$dir/node_modules/.package-lock.json" ] || ! cmp -s "$dir/package-lock.json" "$dir/node_modules/.package-lock.json.installed" 2>/dev/null; then
-    echo "setup: npm ci in $dir"
-    (cd "$dir" && npm ci --silent --no-audit --no-fund) && cp "$dir/package-lock.json" "$dir/node_modules/.package-lock.json.installed"
-  fi
+  cmp -s "$dir/package-lock.json" "$dir/node_modules/.installed-from.json" && return
+  echo "setup: npm ci in $dir"
+  (cd "$dir" && npm ci --silent --no-audit --no-fund)
+  cp "$dir/package-lock.json" "$dir/node_modules/.installed-from.json"
 }
 
 mapfile -t packages < <(grep -vE '^\s*(#|$)' deploy/apt-packages.txt)

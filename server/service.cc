@@ -320,7 +320,7 @@ absl::Status FindSphereCorridorTask(const v1::FindCorridorRequest& req, const Se
   const auto t0 = std::chrono::steady_clock::now();
   ALOFT_ASSIGN_OR_RETURN(const SafeRegionRrtResult tree, PlanSafeRegionRrt(*map.tree, start, goal, o, rng));
   PlanResult r;
-  r.timings.push_back({"safe_region_rrt", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+  r.timings.push_back({"safe_region_rrt", SecondsSince(t0)});
   if (tree.reached) {
     r.outcome = Outcome::kSuccess;
     r.reason = absl::StrFormat("%d spheres, %.2f m through their centres", tree.corridor.size(), tree.path_cost_m);
@@ -639,7 +639,7 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   const auto t0 = std::chrono::steady_clock::now();
   ALOFT_ASSIGN_OR_RETURN(const TimeOptimalResult r, aloft::OptimizeTime(curve, options));
   PlanResult result;
-  result.timings.push_back({"time_optimal_socp", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+  result.timings.push_back({"time_optimal_socp", SecondsSince(t0)});
   result.solver.push_back({"aloft conic IPM", solver::ToString(r.solver.status), r.solver.iterations,
                            r.solver.primal_objective, r.solver.solve_seconds});
   if (!r.solved) {
@@ -674,7 +674,7 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
   verify.stop = stop;
   const auto t1 = std::chrono::steady_clock::now();
   result.verification = Verify(r.trajectory, verify);
-  result.timings.push_back({"verify", std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count()});
+  result.timings.push_back({"verify", SecondsSince(t1)});
   result.outcome = result.verification.passed     ? Outcome::kSuccess
                    : !result.verification.complete ? Outcome::kBestEffortTimeout
                                                    : Outcome::kVerificationFailed;
@@ -990,6 +990,16 @@ namespace {
 // UploadPointCloud: decodes chunks as they arrive (cheap), keeps the points
 // aside, and commits them on the session's strand only once the whole stream
 // arrived intact, so a refused upload leaves the map as it was.
+// The batch an upload's or a scan's decoded points make, as its header
+// says (a scan when it has a sensor origin; replacing or not).
+PointBatch BatchOf(const v1::PointCloudChunk::Header& header, const std::vector<Point3f>& points) {
+  PointBatch batch;
+  batch.points = &points;
+  if (header.has_sensor_origin_m()) batch.sensor_origin_m = convert::FromProto(header.sensor_origin_m());
+  batch.replace = header.replace();
+  return batch;
+}
+
 // The transform of an upload's points to the world frame: none for "world"
 // (or empty), the sensor pose for "sensor". INVALID_ARGUMENT otherwise.
 absl::StatusOr<std::optional<Eigen::Isometry3d>> SensorToWorld(const v1::PointCloudChunk::Header& h) {
@@ -1223,18 +1233,12 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
     resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
     resp_.set_points_merged(admission_.dropped);
     resp_.set_session_point_count(count_after);
-    resp_.set_ingest_s(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    resp_.set_ingest_s(SecondsSince(t0));
     maps.raw.Reserve(admission_.fresh.size());
     return SerializeMessage(resp_, raw_response_);
   }
 
-  PointBatch Batch() const {
-    PointBatch b;
-    b.points = &points_;
-    if (header_.has_sensor_origin_m()) b.sensor_origin_m = convert::FromProto(header_.sensor_origin_m());
-    b.replace = header_.replace();
-    return b;
-  }
+  PointBatch Batch() const { return BatchOf(header_, points_); }
 
   void Done(const absl::Status& status, std::string detail = "") {
     answered_ = status;
@@ -1383,11 +1387,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
     ALOFT_RETURN_IF_ERROR(CheckInBounds("odometry", odometry.position_m, params.bounds));
     ALOFT_RETURN_IF_ERROR(CheckFinite("stamp_s", req_.stamp_s()));
     if (!points_.empty()) {
-      PointBatch batch;
-      batch.points = &points_;
-      const v1::PointCloudChunk::Header& h = req_.scan().header();
-      if (h.has_sensor_origin_m()) batch.sensor_origin_m = convert::FromProto(h.sensor_origin_m());
-      batch.replace = h.replace();
+      const PointBatch batch = BatchOf(req_.scan().header(), points_);
       RawAdmission admission = AdmitPoints(maps, batch);
       const std::uint64_t count_after = (batch.replace ? 0 : maps.raw.size()) + admission.fresh.size();
       ALOFT_RETURN_IF_ERROR(CheckPointQuota(count_after, service_->sessions().config()));
@@ -1484,16 +1484,14 @@ grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerCont
               absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
         }
         maps.occupancy = *std::move(loaded);
-        maps.last_occupancy_s =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        maps.last_occupancy_s = SecondsSince(t0);
         if (maps.esdf) {
           // The ESDF follows the loaded map over the session bounds.
           const auto t1 = std::chrono::steady_clock::now();
           *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
           maps.occupancy->ExportTo(*maps.esdf);
           maps.esdf->Update();
-          maps.last_esdf_s =
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+          maps.last_esdf_s = SecondsSince(t1);
         }
         resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
         return absl::OkStatus();

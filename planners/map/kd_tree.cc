@@ -57,8 +57,12 @@ void KdTree::Insert(const std::vector<Point3f>& points) {
 }
 
 void KdTree::Reserve(std::size_t n) {
-  points_.reserve(n);
-  original_.reserve(n);
+  // Geometric growth: a reserve of the exact size at every scan would copy
+  // every point at every scan.
+  if (n > points_.capacity()) {
+    points_.reserve(std::max(n, 2 * points_.capacity()));
+    original_.reserve(points_.capacity());
+  }
 }
 
 std::size_t KdTree::MemoryBytes() const {
@@ -255,6 +259,19 @@ std::pair<double, std::int64_t> KdTree::Nearest(const Vec3& q) const {
   if (best < 0) return {std::numeric_limits<double>::infinity(), -1};
   // Distance in double from the stored point, as a linear scan computes it.
   return {(points_[best].cast<double>() - q).norm(), best};
+}
+
+double KdTree::NearestWithin(const Vec3& q, double radius_m) const {
+  // The search starts with the radius as its bound, so it visits only the
+  // cells that reach within it (a far query costs no walk to the nearest).
+  float bound2 = static_cast<float>(radius_m * radius_m);
+  std::int64_t best = -1;
+  Search(q.cast<float>(), bound2, [&](std::int64_t i, float d2) {
+    bound2 = d2;
+    best = i;
+  });
+  if (best < 0) return std::numeric_limits<double>::infinity();
+  return (points_[best].cast<double>() - q).norm();
 }
 
 std::vector<std::int64_t> KdTree::KNearest(const Vec3& q, std::size_t k) const {

@@ -48,6 +48,9 @@ class KdTree {
   // {+infinity, -1} when empty.
   std::pair<double, std::int64_t> Nearest(const Vec3& q) const;
   double NearestDistance(const Vec3& q) const { return Nearest(q).first; }
+  // The nearest distance when some point lies within radius_m (inclusive,
+  // to float rounding), else +infinity; cheaper than Nearest far from points.
+  double NearestWithin(const Vec3& q, double radius_m) const;
   // Indices of the k nearest points, nearest first.
   std::vector<std::int64_t> KNearest(const Vec3& q, std::size_t k) const;
   // Indices of the points within radius_m (inclusive), unordered.

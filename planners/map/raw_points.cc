@@ -22,7 +22,7 @@ RawAdmission RawPointStore::Admit(const std::vector<Point3f>& points) const {
   const double s = spacing_m_;
   for (const Point3f& p : points) {
     const Vec3 q = p.cast<double>();
-    double nearest = tree_.NearestDistance(q);
+    double nearest = tree_.NearestWithin(q, s);
     if (nearest > s) {
       for (int dx = -1; dx <= 1 && nearest > s; ++dx) {
         for (int dy = -1; dy <= 1 && nearest > s; ++dy) {
@@ -47,9 +47,12 @@ RawAdmission RawPointStore::Admit(const std::vector<Point3f>& points) const {
 }
 
 void RawPointStore::Commit(RawAdmission admission) {
-  if (admission.fresh.empty() && admission.dropped == 0) return;
-  Eigen::Vector3f lo = tree_.empty() && !admission.fresh.empty() ? admission.fresh.front() : min_;
-  Eigen::Vector3f hi = tree_.empty() && !admission.fresh.empty() ? admission.fresh.front() : max_;
+  if (admission.fresh.empty()) {
+    max_offset_m_ = std::max(max_offset_m_, admission.max_offset_m);
+    return;
+  }
+  Eigen::Vector3f lo = tree_.empty() ? admission.fresh.front() : min_;
+  Eigen::Vector3f hi = tree_.empty() ? admission.fresh.front() : max_;
   for (const Point3f& p : admission.fresh) {
     lo = lo.cwiseMin(p);
     hi = hi.cwiseMax(p);

@@ -1,6 +1,7 @@
 #include "planners/map/kd_tree.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include <gtest/gtest.h>
 
@@ -121,6 +122,12 @@ TEST(KdTreeTest, InsertedBatchesMatchLinearScan) {
       const Vec3 query(rng.Uniform(-12, 12), rng.Uniform(-12, 12), rng.Uniform(-1, 6));
       const double d = tree.NearestDistance(query);
       EXPECT_NEAR(d, brute.NearestDistanceBruteForce(query), 1e-5 * (1 + d));
+      const double bounded = tree.NearestWithin(query, 1.0);
+      if (d <= 1.0 - 1e-5) {
+        EXPECT_NEAR(bounded, d, 1e-5 * (1 + d));
+      } else if (d >= 1.0 + 1e-5) {
+        EXPECT_TRUE(std::isinf(bounded));
+      }
       std::vector<double> dists;
       for (const Point3f& p : all) dists.push_back((p.cast<double>() - query).norm());
       std::sort(dists.begin(), dists.end());
