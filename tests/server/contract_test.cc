@@ -872,6 +872,7 @@ TEST_F(ContractTest, NavigateScansOfTheSameSurfacesDoNotGrowTheRawLayer) {
   ctx.set_deadline(std::chrono::system_clock::now() + 60s);
   auto stream = stub_->Navigate(&ctx);
   std::uint64_t first_count = 0;
+  int plans = 0;
   for (int k = 0; k < 20; ++k) {
     v1::NavigateRequest req;
     if (k == 0) {
@@ -885,6 +886,14 @@ TEST_F(ContractTest, NavigateScansOfTheSameSurfacesDoNotGrowTheRawLayer) {
     v1::NavigateResponse resp;
     ASSERT_TRUE(stream->Read(&resp));
     EXPECT_EQ(resp.scan_points_accepted(), scan.size());
+    // Plans made on the merged layer are certified on it (clearance less
+    // the merge offset).
+    if (resp.has_envelope() && resp.envelope().outcome() == v1::SUCCESS) {
+      EXPECT_TRUE(resp.envelope().verification().passed());
+      EXPECT_TRUE(resp.envelope().verification().clearance_checked());
+      EXPECT_GE(resp.envelope().verification().min_clearance_m(), 0.0);
+      ++plans;
+    }
     const std::uint64_t count = client_->GetSession(id)->point_count();
     if (k == 0) {
       first_count = count;
@@ -896,6 +905,7 @@ TEST_F(ContractTest, NavigateScansOfTheSameSurfacesDoNotGrowTheRawLayer) {
   }
   stream->WritesDone();
   EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_GE(plans, 1);
 }
 
 TEST_F(ContractTest, NavigateFliesAMissionThroughScansOfAnUnknownForest) {
