@@ -27,6 +27,18 @@ find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
 find_package(NLopt REQUIRED)
 find_package(Ceres REQUIRED)
+# PCL for the point clouds files and sensors bring (io: PCD/PLY, filters:
+# CropBox/VoxelGrid). Only these three libraries are linked: PCL_LIBRARIES
+# would add VTK, Qt and OpenNI to every binary. (PCL's config looks for MPI
+# through VTK's and reports it missing; nothing here needs it.)
+find_package(PCL 1.13 REQUIRED COMPONENTS common io filters)
+# /usr/include as a system directory would break libstdc++'s #include_next.
+set(ALOFT_PCL_INCLUDE_DIRS ${PCL_INCLUDE_DIRS})
+list(REMOVE_ITEM ALOFT_PCL_INCLUDE_DIRS /usr/include)
+add_library(aloft_pcl INTERFACE)
+target_include_directories(aloft_pcl SYSTEM INTERFACE ${ALOFT_PCL_INCLUDE_DIRS})
+target_compile_definitions(aloft_pcl INTERFACE ${PCL_DEFINITIONS})
+target_link_libraries(aloft_pcl INTERFACE ${PCL_IO_LIBRARY} ${PCL_FILTERS_LIBRARY} ${PCL_COMMON_LIBRARY})
 
 include(cmake/aloft.cmake)
 

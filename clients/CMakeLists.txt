@@ -1,7 +1,8 @@
 # Clients depend on the generated API and the trajectory evaluator only.
 aloft_library(client
   SOURCES cpp/client.cc cpp/cloud_io.cc
-  DEPS aloft::proto aloft::convert aloft::trajectory gRPC::grpc++)
+  DEPS aloft::proto aloft::convert aloft::trajectory gRPC::grpc++
+  PRIVATE_DEPS aloft_pcl)
 
 add_executable(aloft cli/main.cc cli/mission.cc cli/args.cc)
 target_link_libraries(aloft PRIVATE aloft::client aloft::map)

@@ -37,7 +37,7 @@ Planning
         fmm: fast marching + cubes + Bezier, needs the esdf layer;
         rrt: safe-region RRT* spheres + Bezier on the point cloud)
 Scenarios and demo
-  forest --out FILE.ply [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
+  forest --out FILE.{ply,pcd} [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
   mission [--seed N] [--keep-session]       (create, upload a forest, plan, verify)
 
 Results are printed as JSON. --server defaults to 127.0.0.1:50051.
@@ -167,10 +167,10 @@ int ForestCommand(const Args& args) {
       options.keep_clear_path_m.push_back(*v);
     }
   }
-  if (!args.Has("out")) return Fail(absl::InvalidArgumentError("forest needs --out FILE.ply"));
+  if (!args.Has("out")) return Fail(absl::InvalidArgumentError("forest needs --out FILE.ply or FILE.pcd"));
   Rng rng(static_cast<std::uint64_t>(*seed));
   const Forest forest = GenerateForest(options, rng);
-  if (absl::Status s = client::WritePly(args.Get("out"), forest.cloud); !s.ok()) return Fail(s);
+  if (absl::Status s = client::WritePointCloudFile(args.Get("out"), forest.cloud); !s.ok()) return Fail(s);
   std::cout << absl::StrFormat("{\"file\": \"%s\", \"pillars\": %d, \"points\": %d}\n", args.Get("out"),
                                forest.pillars.size(), forest.cloud.size());
   return 0;
