@@ -8,5 +8,7 @@ add_executable(aloft cli/main.cc cli/mission.cc cli/args.cc)
 target_link_libraries(aloft PRIVATE aloft::client aloft::map)
 aloft_warnings(aloft)
 
-# The onboard bridge's pieces (aloft-bridge): the MAVLink codec so far.
-aloft_library(bridge SOURCES bridge/mavlink.cc DEPS Eigen3::Eigen)
+# The onboard bridge's pieces (aloft-bridge). PCL stays inside sensors.cc.
+aloft_library(bridge SOURCES bridge/mavlink.cc bridge/sensors.cc
+  DEPS Eigen3::Eigen absl::status absl::statusor
+  PRIVATE_DEPS aloft_pcl)
