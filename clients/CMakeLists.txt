@@ -9,6 +9,6 @@ target_link_libraries(aloft PRIVATE aloft::client aloft::map)
 aloft_warnings(aloft)
 
 # The onboard bridge's pieces (aloft-bridge). PCL stays inside sensors.cc.
-aloft_library(bridge SOURCES bridge/mavlink.cc bridge/sensors.cc
-  DEPS Eigen3::Eigen absl::status absl::statusor
+aloft_library(bridge SOURCES bridge/mavlink.cc bridge/sensors.cc bridge/trajectory_server.cc
+  DEPS Eigen3::Eigen absl::status absl::statusor aloft::trajectory
   PRIVATE_DEPS aloft_pcl)

@@ -1,6 +1,7 @@
 aloft_add_test(cloud_io_test cloud_io_test.cc DEPS aloft::client)
 aloft_add_test(mavlink_test mavlink_test.cc DEPS aloft::bridge)
 aloft_add_test(sensors_test sensors_test.cc DEPS aloft::bridge)
+aloft_add_test(trajectory_server_test trajectory_server_test.cc DEPS aloft::bridge aloft::optimize)
 add_executable(mavlink_crosscheck_tool mavlink_crosscheck_tool.cc)
 target_link_libraries(mavlink_crosscheck_tool PRIVATE aloft::bridge)
 aloft_warnings(mavlink_crosscheck_tool)
