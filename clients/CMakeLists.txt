@@ -12,3 +12,7 @@ aloft_warnings(aloft)
 aloft_library(bridge SOURCES bridge/mavlink.cc bridge/sensors.cc bridge/trajectory_server.cc
   DEPS Eigen3::Eigen absl::status absl::statusor aloft::trajectory
   PRIVATE_DEPS aloft_pcl)
+
+# The quadrotor simulator's pieces (aloft-sim).
+aloft_library(sim SOURCES sim/quadrotor.cc sim/se3_controller.cc sim/vehicle.cc
+  DEPS Eigen3::Eigen absl::status aloft::common)
