@@ -14,5 +14,5 @@ aloft_library(bridge SOURCES bridge/mavlink.cc bridge/sensors.cc bridge/trajecto
   PRIVATE_DEPS aloft_pcl)
 
 # The quadrotor simulator's pieces (aloft-sim).
-aloft_library(sim SOURCES sim/quadrotor.cc sim/se3_controller.cc sim/vehicle.cc
-  DEPS Eigen3::Eigen absl::status aloft::common)
+aloft_library(sim SOURCES sim/quadrotor.cc sim/se3_controller.cc sim/vehicle.cc sim/world.cc sim/sensors.cc
+  DEPS Eigen3::Eigen absl::status aloft::common aloft::map aloft::bridge)

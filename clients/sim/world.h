@@ -1,0 +1,49 @@
+// The simulator's true geometry: solid axis-aligned boxes (a forest's
+// pillars) and the ground plane z = 0. Sensors ray-cast against it and the
+// vehicle's sphere is checked against it at every physics step; the
+// planner never sees it, only what the sensors return.
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "planners/common/types.h"
+#include "planners/map/forest.h"
+
+namespace aloft::sim {
+
+class World {
+ public:
+  // Solids are indexed on a horizontal grid of cell_m cells.
+  World(Box bounds, std::vector<Box> solids, bool ground = true, double cell_m = 2.0);
+  static World FromForest(const Forest& forest, const Box& bounds, bool ground = true);
+
+  const Box& bounds() const { return bounds_; }
+  const std::vector<Box>& solids() const { return solids_; }
+  bool ground() const { return ground_; }
+
+  // The solids whose footprint comes within radius_m of p horizontally
+  // (a superset: whole grid cells), for many rays from one place.
+  std::vector<int> Near(const Vec3& p, double radius_m) const;
+  // Distance along the unit direction to the first surface hit within
+  // max_range_m, among `candidates` (from Near) and the ground.
+  std::optional<double> RayCast(const Vec3& origin, const Vec3& direction, double max_range_m,
+                                const std::vector<int>& candidates) const;
+  // Distance from p to the nearest solid or the ground (0 inside one).
+  double Distance(const Vec3& p) const;
+
+ private:
+  Box bounds_;
+  std::vector<Box> solids_;
+  bool ground_;
+  double cell_m_;
+  int nx_ = 0, ny_ = 0;
+  std::vector<std::vector<int>> cells_;  // solid indices per cell, row-major
+};
+
+// Distance from p to the box (0 inside); ray-box entry distance (slabs),
+// nullopt when the ray misses it or it lies behind.
+double DistanceToBox(const Box& box, const Vec3& p);
+std::optional<double> RayBox(const Box& box, const Vec3& origin, const Vec3& direction);
+
+}  // namespace aloft::sim
