@@ -11,3 +11,4 @@ add_test(NAME mavlink_crosscheck_test
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mavlink_crosscheck_test.sh $<TARGET_FILE:mavlink_crosscheck_tool>
                  ${CMAKE_CURRENT_SOURCE_DIR}/node)
 set_tests_properties(mavlink_crosscheck_test PROPERTIES TIMEOUT 120)
+aloft_add_test(closed_loop_test closed_loop_test.cc DEPS aloft::sim aloft::server_core TIMEOUT 300)
