@@ -78,7 +78,10 @@ Bridge::~Bridge() {
   if (link_.joinable()) link_.join();
 }
 
-void Bridge::Advance(double stamp_s) { clock_s_ = std::max(clock_s_, stamp_s); }
+void Bridge::Advance(double stamp_s) {
+  clock_s_ = std::max(clock_s_, stamp_s);
+  if (!stats_.connected && clock_s_ >= retry_at_s_) cv_.notify_all();  // a retry is due
+}
 
 void Bridge::OnOdometry(const State& measured, double yaw_rad, double stamp_s) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -97,9 +100,15 @@ absl::Status Bridge::OnScan(const std::vector<Point3f>& cloud_sensor, const Eige
   ++stats_.scans;
   stats_.points_in += filtered->input_points;
   stats_.points_sent += filtered->points_world.size();
-  Scan scan{std::move(filtered->points_world), filtered->sensor_origin_m, stamp_s};
-  recent_.push_back(scan);
-  while (recent_.size() > static_cast<std::size_t>(options_.resend_scans)) recent_.pop_front();
+  Scan scan{std::move(filtered->points_world), filtered->sensor_origin_m, stamp_s,
+            Eigen::Quaterniond(world_from_sensor.rotation())};
+  const bool new_view = recent_.empty() ||
+                        (recent_.back().origin_m - scan.origin_m).norm() > options_.resend_min_move_m ||
+                        recent_.back().orientation.angularDistance(scan.orientation) > options_.resend_min_turn_rad;
+  if (new_view && options_.resend_scans > 0) {
+    recent_.push_back(scan);
+    while (recent_.size() > static_cast<std::size_t>(options_.resend_scans)) recent_.pop_front();
+  }
   QueueScanLocked(std::move(scan));
   cv_.notify_all();
   return absl::OkStatus();
@@ -145,8 +154,10 @@ bool Bridge::Flush(std::chrono::duration<double> timeout) {
   return cv_.wait_for(lock, timeout, [&] {
     // Before the first connection a frame waits for it; once the link has
     // been up, a link that is down does not hold the vehicle back.
-    const bool down = !stats_.connected && ever_connected_;
-    return stopping_ || down || (stats_.connected && !pending_ && in_flight_.empty());
+    // While down, a frame waits only for a reconnection attempt that is due.
+    const bool down = !stats_.connected && ever_connected_ && clock_s_ < retry_at_s_;
+    // Nothing goes up before the first odometry.
+    return stopping_ || down || (stats_.connected && (!pending_ || !have_odometry_) && in_flight_.empty());
   });
 }
 
@@ -185,9 +196,15 @@ void Bridge::Run() {
     }
     if (was_connected) backoff_s = options_.reconnect_initial_s;
     // Exponential backoff with jitter in [0.5, 1) of the step.
+    // The wait is on the vehicle's clock, so that a lockstep flight retries
+    // at the same sim time whatever the wall clock does; a vehicle clock
+    // that stops (no odometry) falls back on the wall clock, much later.
     const double wait_s = backoff_s * rng_.Uniform(0.5, 1.0);
     backoff_s = std::min(options_.reconnect_max_s, 2.0 * backoff_s);
-    cv_.wait_for(lock, Seconds(wait_s), [&] { return stopping_; });
+    retry_at_s_ = clock_s_ + wait_s;
+    cv_.notify_all();
+    cv_.wait_for(lock, Seconds(20.0 * options_.reconnect_max_s),
+                 [&] { return stopping_ || clock_s_ >= retry_at_s_; });
     ++stats_.reconnects;
   }
 }
@@ -279,6 +296,11 @@ void Bridge::DeliverLocked(const v1::NavigateResponse& resp) {
   } else if (resp.has_envelope()) {
     log_->warn("bridge: plan failed ({}): {}", v1::HorizonDecision_Name(resp.decision()), resp.envelope().reason());
   }
+  if (resp.decision() == v1::COLLISION && !success) {
+    // Known to collide, nothing to fly instead: brake along it now.
+    if (trajectory_.state() == FlightState::kFollowing) log_->warn("bridge: HOLD: {}", resp.reason());
+    trajectory_.CollisionAhead(clock_s_);
+  }
   if (resp.decision() == v1::GOAL_REACHED && !stats_.goal_reached) {
     stats_.goal_reached = true;
     log_->info("bridge: goal reached");
@@ -318,6 +340,7 @@ absl::Status Bridge::RunStream(client::Client& client) {
     stats_.connected = true;
     ever_connected_ = true;
   }
+  cv_.notify_all();
   log_->info("bridge: Navigate stream open to {}", options_.server_address);
   std::thread reader([&] {
     v1::NavigateResponse resp;
@@ -356,7 +379,12 @@ absl::Status Bridge::RunStream(client::Client& client) {
     lock.unlock();
     if (!stream->Write(req)) break;
   }
-  ctx.TryCancel();
+  {
+    // A stream the server ended keeps its status for Finish; one this
+    // side gives up on is cancelled.
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!reader_done) ctx.TryCancel();
+  }
   reader.join();
   const grpc::Status finished = stream->Finish();
   if (!why.empty()) return absl::DeadlineExceededError(why);

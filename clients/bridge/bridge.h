@@ -23,6 +23,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -63,8 +64,14 @@ struct BridgeOptions {
   double reconnect_initial_s = 0.1;
   double reconnect_max_s = 2.0;
   int max_in_flight = 2;
-  // Recent filtered scans kept to re-upload into a re-created session.
+  // Recent filtered scans kept to re-upload into a re-created session: the
+  // last resend_scans taken from distinct viewpoints (a scan from within
+  // resend_min_move_m and resend_min_turn_rad of the last one kept is not
+  // kept: a vehicle hovering in HOLD would otherwise fill the buffer with
+  // one view).
   int resend_scans = 300;
+  double resend_min_move_m = 0.25;
+  double resend_min_turn_rad = 0.15;
   // Points a waiting request may gather while the link is down; the
   // oldest beyond this are dropped (counted).
   std::size_t max_pending_points = 500'000;
@@ -126,6 +133,7 @@ class Bridge {
     std::vector<Point3f> points_world;
     Vec3 origin_m = Vec3::Zero();
     double stamp_s = 0.0;
+    Eigen::Quaterniond orientation = Eigen::Quaterniond::Identity();
   };
   struct InFlight {
     Scan scan;
@@ -160,6 +168,8 @@ class Bridge {
   std::deque<Scan> recent_;
   bool recreate_ = false;
   bool ever_connected_ = false;
+  // Vehicle time of the next reconnection attempt while the link is down.
+  double retry_at_s_ = std::numeric_limits<double>::infinity();
   double last_request_clock_s_ = -1e9;
   BridgeStats stats_;
   Rng rng_;

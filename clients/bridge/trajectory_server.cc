@@ -22,6 +22,7 @@ const char* ToString(HoldReason reason) {
     case HoldReason::kTrajectoryEnded: return "trajectory ended";
     case HoldReason::kNotEndorsed: return "no endorsement from the server in time";
     case HoldReason::kLinkLost: return "link lost";
+    case HoldReason::kCollisionAhead: return "collision ahead and no replacement";
   }
   return "?";
 }
@@ -71,6 +72,10 @@ void TrajectoryServer::Endorse(double now_s) { endorsed_s_ = std::max(endorsed_s
 void TrajectoryServer::LinkLost(double now_s) {
   pending_.reset();
   if (state_ == FlightState::kFollowing) StartHold(now_s, HoldReason::kLinkLost);
+}
+
+void TrajectoryServer::CollisionAhead(double now_s) {
+  if (state_ == FlightState::kFollowing) StartHold(now_s, HoldReason::kCollisionAhead);
 }
 
 void TrajectoryServer::Activate(double /*now_s*/) {

@@ -34,7 +34,7 @@
 namespace aloft::bridge {
 
 enum class FlightState { kIdle, kFollowing, kHold };
-enum class HoldReason { kNone, kTrajectoryEnded, kNotEndorsed, kLinkLost };
+enum class HoldReason { kNone, kTrajectoryEnded, kNotEndorsed, kLinkLost, kCollisionAhead };
 const char* ToString(FlightState state);
 const char* ToString(HoldReason reason);
 
@@ -78,6 +78,10 @@ class TrajectoryServer {
   void Endorse(double now_s);
   // The stream or the server went away.
   void LinkLost(double now_s);
+  // The server found the rest of the trajectory in collision with the
+  // updated map and had no replacement: brake now, do not wait for the
+  // endorsement timeout.
+  void CollisionAhead(double now_s);
 
   // The setpoint for now. The first call's position and yaw are where IDLE
   // hovers until a trajectory arrives.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 
 #include "absl/strings/str_format.h"
 #include "server/convert.h"
@@ -87,6 +88,10 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
   const int steps_per_frame = std::max(1, static_cast<int>(std::lround(1.0 / (options.camera.rate_hz * dt))));
   const auto max_steps = static_cast<long>(std::ceil(options.max_flight_s / dt));
 
+  // The autopilot link's delay lines (sim time of delivery, message).
+  std::deque<std::pair<double, RigidBodyState>> odometry_line;
+  std::deque<std::pair<double, TrackingReference>> setpoint_line;
+
   FlightReport report;
   report.min_clearance_m = std::numeric_limits<double>::infinity();
   std::vector<double> tracking;
@@ -96,12 +101,17 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
   for (long step = 0; step < max_steps; ++step) {
     const double t = vehicle.time_s();
     if (step % steps_per_tick == 0) {
-      const RigidBodyState est = vehicle.Estimate();
-      State measured;
-      measured.position_m = est.position_m;
-      measured.velocity_mps = est.velocity_mps;
-      const Vec3 heading = est.attitude * Vec3::UnitX();
-      bridge.OnOdometry(measured, std::atan2(heading.y(), heading.x()), t);
+      odometry_line.emplace_back(t + options.link_delay_s, vehicle.Estimate());
+      while (!odometry_line.empty() && odometry_line.front().first <= t + 1e-9) {
+        // Stamped when it was measured, arriving late.
+        const RigidBodyState& est = odometry_line.front().second;
+        State measured;
+        measured.position_m = est.position_m;
+        measured.velocity_mps = est.velocity_mps;
+        const Vec3 heading = est.attitude * Vec3::UnitX();
+        bridge.OnOdometry(measured, std::atan2(heading.y(), heading.x()), odometry_line.front().first - options.link_delay_s);
+        odometry_line.pop_front();
+      }
       if (options.on_tick) options.on_tick(t, bridge);
       const bridge::Setpoint sp = bridge.Tick(t);
       TrackingReference ref;
@@ -109,7 +119,12 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
       ref.velocity_mps = sp.velocity_mps;
       ref.acceleration_mps2 = sp.acceleration_mps2;
       ref.yaw_rad = sp.yaw_rad;
-      vehicle.SetSetpoint(ref, t);
+      setpoint_line.emplace_back(t + options.link_delay_s, ref);
+      while (!setpoint_line.empty() && setpoint_line.front().first <= t + 1e-9) {
+        // Taken as of its arrival, as PX4 does (it ignores the sender's stamp).
+        vehicle.SetSetpoint(setpoint_line.front().second, t);
+        setpoint_line.pop_front();
+      }
       report.t_s.push_back(t);
       report.position_m.push_back(vehicle.truth().position_m);
       report.state.push_back(sp.state);
@@ -164,6 +179,7 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
   report.uplink_points_sent_per_s = static_cast<double>(stats.points_sent) / std::max(report.flight_s, 1e-9);
   report.reconnects = stats.reconnects;
   report.sessions_created = stats.sessions_created;
+  report.scans_resent = stats.scans_resent;
   report.trajectories_refused = stats.trajectories_refused;
   return report;
 }

@@ -43,6 +43,9 @@ struct FlightOptions {
   double max_flight_s = 90.0;
   double goal_tolerance_m = 0.3;  // reached: this close and below 0.2 m/s
   double flush_timeout_s = 10.0;  // wall time a camera frame may wait for its answer
+  // Added to the autopilot link both ways: odometry reaches the bridge and
+  // setpoints reach the vehicle this much later (sim time).
+  double link_delay_s = 0.0;
   std::uint64_t seed = 1;
   // Faults, in sim time: a hook called at every setpoint tick (for killing
   // and restarting the server in a test, say).
@@ -67,6 +70,7 @@ struct FlightReport {
   int failsafes = 0;
   std::uint64_t reconnects = 0;
   std::uint64_t sessions_created = 0;
+  std::uint64_t scans_resent = 0;
   std::uint64_t trajectories_refused = 0;
   std::string end;  // why the flight ended
   // Sampled at every setpoint tick: sim time, true position, bridge state.

@@ -81,5 +81,89 @@ TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
   EXPECT_GT(report->mean_speed_mps, 0.2);
 }
 
+// aloftd goes away mid-flight (the server object shut down with no grace:
+// its connections drop, as when the process dies) and stays away.
+TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
+  const ForestScenario scenario = ShortScenario();
+  const World world = BuildWorld(scenario, 3);
+  FlightOptions options;
+  options.max_flight_s = 12.0;
+  const double kill_s = 6.0;
+  double hold_s = -1.0;
+  options.on_tick = [&](double t, const bridge::Bridge& bridge) {
+    if (t >= kill_s && server_) {
+      server_->Shutdown(std::chrono::seconds(0));
+      server_.reset();
+    }
+    if (t >= kill_s && hold_s < 0 && bridge.flight_state() == bridge::FlightState::kHold) hold_s = t;
+  };
+  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  ASSERT_TRUE(report.ok()) << report.status();
+  std::printf("%s\n", Summary(*report).c_str());
+  EXPECT_EQ(report->collisions, 0);
+  EXPECT_EQ(report->failsafes, 0) << "setpoints kept coming while the server was gone";
+  ASSERT_GE(hold_s, kill_s) << "HOLD after the kill";
+  EXPECT_LE(hold_s - kill_s, 1.0) << "HOLD within 1 s of sim time";
+  // Where it was at the kill, how far it went while braking, and how still
+  // it hovered after.
+  std::size_t k = 0;
+  while (report->t_s[k] < kill_s) ++k;
+  const Vec3 at_kill = report->position_m[k];
+  std::size_t rest = k;
+  while (rest + 1 < report->t_s.size() && report->t_s[rest] < hold_s + 1.0) ++rest;  // braked by then
+  double travel = 0.0, hover = 0.0;
+  for (std::size_t i = k; i < report->t_s.size(); ++i) {
+    travel = std::max(travel, (report->position_m[i] - at_kill).norm());
+    if (i >= rest) hover = std::max(hover, (report->position_m[i] - report->position_m[rest]).norm());
+    EXPECT_NE(report->state[i], bridge::FlightState::kFollowing) << "t = " << report->t_s[i];
+  }
+  std::printf("HOLD %.2f s after the kill; %.3f m from where it was at the kill; hovered within %.3f m\n",
+              hold_s - kill_s, travel, hover);
+  EXPECT_LT(hover, 0.3);
+  EXPECT_LT(travel, 0.5);
+  EXPECT_FALSE(report->reached);
+}
+
+// aloftd comes back (empty: the session is gone): the bridge re-creates
+// the session, re-uploads its recent scans and finishes the mission.
+TEST_F(ClosedLoopTest, ServerRestartedMidFlightTheMissionFinishes) {
+  const ForestScenario scenario = ShortScenario();
+  const World world = BuildWorld(scenario, 3);
+  FlightOptions options;
+  options.max_flight_s = 60.0;
+  const int port = port_;
+  bool restarted = false;
+  options.on_tick = [&](double t, const bridge::Bridge&) {
+    if (t >= 6.0 && server_ && !restarted) {
+      server_->Shutdown(std::chrono::seconds(0));
+      server_.reset();
+    }
+    if (t >= 8.0 && !restarted) {
+      StartServer(port);
+      restarted = true;
+    }
+  };
+  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  ASSERT_TRUE(report.ok()) << report.status();
+  std::printf("%s\n", Summary(*report).c_str());
+  EXPECT_TRUE(restarted);
+  EXPECT_TRUE(report->reached) << report->end;
+  EXPECT_EQ(report->collisions, 0);
+  EXPECT_EQ(report->sessions_created, 2u);
+  EXPECT_GE(report->reconnects, 1u);
+  EXPECT_GT(report->scans_resent, 0u);
+}
+
+TEST_F(ClosedLoopTest, FiftyMillisecondsOfLinkDelayStayCollisionFree) {
+  const ForestScenario scenario = ShortScenario();
+  const World world = BuildWorld(scenario, 3);
+  FlightOptions options;
+  options.max_flight_s = 40.0;
+  options.link_delay_s = 0.05;
+  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  ASSERT_TRUE(report.ok()) << report.status();
+  ExpectCleanFlight(*report);
+}
+
 }  // namespace
 }  // namespace aloft::sim

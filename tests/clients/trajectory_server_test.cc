@@ -190,6 +190,20 @@ void CheckBrakeToHold(bool link_lost) {
 TEST(TrajectoryServerTest, NoEndorsementInTimeBrakesAlongThePathToHold) { CheckBrakeToHold(false); }
 TEST(TrajectoryServerTest, ALostLinkBrakesAlongThePathToHold) { CheckBrakeToHold(true); }
 
+TEST(TrajectoryServerTest, ACollisionAheadBrakesAtOnce) {
+  TrajectoryServer server;
+  server.Sample(0.0, Vec3(0, 0, 1), 0.0);
+  ASSERT_TRUE(server.Offer(Straight(), 0.0, true, 0.0).ok());
+  const Setpoint before = server.Sample(2.0, Vec3::Zero(), 0.0);
+  server.Endorse(2.0);
+  server.CollisionAhead(2.0);
+  EXPECT_EQ(server.state(), FlightState::kHold);
+  EXPECT_EQ(server.hold_reason(), HoldReason::kCollisionAhead);
+  const Setpoint after = server.Sample(2.02, Vec3::Zero(), 0.0);
+  EXPECT_LT(after.velocity_mps.norm(), before.velocity_mps.norm()) << "braking, well before the 1 s timeout";
+  EXPECT_LT(Jump(before, after), 2e-3);
+}
+
 TEST(TrajectoryServerTest, AValidTrajectoryResumesFollowingAfterHold) {
   TrajectoryServer server;
   server.Sample(0.0, Vec3(0, 0, 1), 0.0);
