@@ -176,6 +176,7 @@ void Bridge::Run() {
   client_options.timeout = Seconds(options_.call_timeout_s);
   client::Client client = client::Client::Connect(options_.server_address, client_options);
   double backoff_s = options_.reconnect_initial_s;
+  int failures = 0;
   while (true) {
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -191,9 +192,12 @@ void Bridge::Run() {
       log_->warn("bridge: the server does not know session {} ({}); re-creating it", stats_.session_id,
                  std::string(status.message()));
       recreate_ = true;
-    } else {
-      log_->warn("bridge: link down: {} {}", absl::StatusCodeToString(status.code()), std::string(status.message()));
+    } else if (was_connected || failures % 20 == 0) {
+      // The first failure of an outage, then one line in twenty.
+      log_->warn("bridge: link down ({} attempts so far): {} {}", failures + 1, absl::StatusCodeToString(status.code()),
+                 std::string(status.message()));
     }
+    failures = was_connected ? 1 : failures + 1;
     if (was_connected) backoff_s = options_.reconnect_initial_s;
     // Exponential backoff with jitter in [0.5, 1) of the step.
     // The wait is on the vehicle's clock, so that a lockstep flight retries

@@ -194,8 +194,8 @@ TEST(TrajectoryServerTest, ACollisionAheadBrakesAtOnce) {
   TrajectoryServer server;
   server.Sample(0.0, Vec3(0, 0, 1), 0.0);
   ASSERT_TRUE(server.Offer(Straight(), 0.0, true, 0.0).ok());
-  const Setpoint before = server.Sample(2.0, Vec3::Zero(), 0.0);
   server.Endorse(2.0);
+  const Setpoint before = server.Sample(2.0, Vec3::Zero(), 0.0);
   server.CollisionAhead(2.0);
   EXPECT_EQ(server.state(), FlightState::kHold);
   EXPECT_EQ(server.hold_reason(), HoldReason::kCollisionAhead);
