@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <atomic>
 #include <deque>
+#include <thread>
 
 #include "absl/strings/str_format.h"
+#include "clients/sim/node.h"
 #include "server/convert.h"
 
 namespace aloft::sim {
@@ -67,120 +70,49 @@ double Percentile(std::vector<double> values, double q) {
 
 absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scenario, bridge::BridgeOptions bridge_options,
                                  const FlightOptions& options, std::shared_ptr<spdlog::logger> log) {
-  if (absl::Status s = Validate(options.vehicle); !s.ok()) return s;
-  if (absl::Status s = Validate(options.camera); !s.ok()) return s;
-  if (!(options.setpoint_rate_hz >= 2.0)) return absl::InvalidArgumentError("setpoint_rate_hz must be >= 2");
   bridge_options.goal_m = scenario.goal_m;
   bridge_options.filter.max_range_m = options.camera.max_range_m;
-  auto started = bridge::Bridge::Start(std::move(bridge_options), log);
-  if (!started.ok()) return started.status();
-  bridge::Bridge& bridge = **started;
+  std::vector<bridge::FlightState> states;
+  bridge::BridgeNode* bridge_node = nullptr;  // set once started, before the flight
+  SimNodeOptions sim_options;
+  sim_options.flight = options;
+  sim_options.mavlink_bind = "127.0.0.1:0";
+  sim_options.bridge_mavlink = "";  // learnt from the bridge's first heartbeat
+  sim_options.lockstep = true;
+  sim_options.on_tick = [&](double t) {
+    if (options.on_tick) options.on_tick(t, bridge_node->bridge());
+    states.push_back(bridge_node->bridge().flight_state());
+  };
+  absl::StatusOr<std::unique_ptr<SimNode>> sim = SimNode::Open(world, scenario, sim_options, log);
+  if (!sim.ok()) return sim.status();
+  bridge::BridgeNodeOptions node_options = options.node;
+  node_options.lockstep = true;
+  node_options.autopilot.bind = "127.0.0.1:0";
+  node_options.autopilot.autopilot = "127.0.0.1:" + std::to_string((*sim)->mavlink_port());
+  node_options.sensor_bind = "127.0.0.1:0";
+  absl::StatusOr<std::unique_ptr<bridge::BridgeNode>> node =
+      bridge::BridgeNode::Start(std::move(bridge_options), node_options, log);
+  if (!node.ok()) return node.status();
+  bridge_node = node->get();
+  (*sim)->set_sensor_peer({"127.0.0.1", bridge_node->sensor_port()});
 
-  Rng rng(options.seed);
-  const Vec3 to_goal = scenario.goal_m - scenario.start_m;
-  const double yaw0 = std::atan2(to_goal.y(), to_goal.x());
-  Vehicle vehicle(options.vehicle, Quadrotor::HoverAt(options.vehicle.quadrotor, scenario.start_m, yaw0), rng);
-  const bridge::PinholeIntrinsics intrinsics = IntrinsicsOf(options.camera);
-  const Eigen::Matrix3d body_from_optical = BodyFromOptical();
-
-  const double dt = options.vehicle.physics_dt_s;
-  const int steps_per_tick = std::max(1, static_cast<int>(std::lround(1.0 / (options.setpoint_rate_hz * dt))));
-  const int steps_per_frame = std::max(1, static_cast<int>(std::lround(1.0 / (options.camera.rate_hz * dt))));
-  const auto max_steps = static_cast<long>(std::ceil(options.max_flight_s / dt));
-
-  // The autopilot link's delay lines (sim time of delivery, message).
-  std::deque<std::pair<double, RigidBodyState>> odometry_line;
-  std::deque<std::pair<double, TrackingReference>> setpoint_line;
-
-  FlightReport report;
-  report.min_clearance_m = std::numeric_limits<double>::infinity();
-  std::vector<double> tracking;
-  Vec3 last_p = vehicle.truth().position_m;
-  bool in_collision = false;
-  report.end = absl::StrFormat("time limit (%.0f s)", options.max_flight_s);
-  for (long step = 0; step < max_steps; ++step) {
-    const double t = vehicle.time_s();
-    if (step % steps_per_tick == 0) {
-      odometry_line.emplace_back(t + options.link_delay_s, vehicle.Estimate());
-      while (!odometry_line.empty() && odometry_line.front().first <= t + 1e-9) {
-        // Stamped when it was measured, arriving late.
-        const RigidBodyState& est = odometry_line.front().second;
-        State measured;
-        measured.position_m = est.position_m;
-        measured.velocity_mps = est.velocity_mps;
-        const Vec3 heading = est.attitude * Vec3::UnitX();
-        bridge.OnOdometry(measured, std::atan2(heading.y(), heading.x()), odometry_line.front().first - options.link_delay_s);
-        odometry_line.pop_front();
-      }
-      if (options.on_tick) options.on_tick(t, bridge);
-      const bridge::Setpoint sp = bridge.Tick(t);
-      TrackingReference ref;
-      ref.position_m = sp.position_m;
-      ref.velocity_mps = sp.velocity_mps;
-      ref.acceleration_mps2 = sp.acceleration_mps2;
-      ref.yaw_rad = sp.yaw_rad;
-      setpoint_line.emplace_back(t + options.link_delay_s, ref);
-      while (!setpoint_line.empty() && setpoint_line.front().first <= t + 1e-9) {
-        // Taken as of its arrival, as PX4 does (it ignores the sender's stamp).
-        vehicle.SetSetpoint(setpoint_line.front().second, t);
-        setpoint_line.pop_front();
-      }
-      report.t_s.push_back(t);
-      report.position_m.push_back(vehicle.truth().position_m);
-      report.state.push_back(sp.state);
-      if (sp.state != bridge::FlightState::kIdle) {
-        tracking.push_back((vehicle.truth().position_m - sp.position_m).norm());
-      }
-      const bool at_goal = (vehicle.truth().position_m - scenario.goal_m).norm() <= options.goal_tolerance_m &&
-                           vehicle.truth().velocity_mps.norm() < 0.2;
-      if (at_goal) {
-        report.reached = true;
-        report.end = "goal reached";
-        break;
-      }
-    }
-    if (step % steps_per_frame == 0) {
-      const RigidBodyState est = vehicle.Estimate();  // the pose the driver stamps the frame with
-      Eigen::Isometry3d world_from_optical = Eigen::Isometry3d::Identity();
-      world_from_optical.linear() = est.attitude.toRotationMatrix() * body_from_optical;
-      world_from_optical.translation() = est.position_m;
-      Eigen::Isometry3d true_pose = world_from_optical;
-      true_pose.linear() = vehicle.truth().attitude.toRotationMatrix() * body_from_optical;
-      true_pose.translation() = vehicle.truth().position_m;
-      const bridge::DepthImage image = RenderDepth(world, true_pose, options.camera, rng);
-      if (absl::Status s = bridge.OnDepth(image, intrinsics, world_from_optical, t); !s.ok()) return s;
-      if (!bridge.Flush(std::chrono::duration<double>(options.flush_timeout_s))) {
-        log->warn("flight: a camera frame waited {:.1f} s for its answer", options.flush_timeout_s);
-      }
-    }
-    vehicle.Step();
-    const Vec3 p = vehicle.truth().position_m;
-    const double clearance = world.Distance(p) - options.vehicle_radius_m;
-    report.min_clearance_m = std::min(report.min_clearance_m, clearance);
-    if (clearance < 0.0) {
-      ++report.collisions;
-      if (!in_collision) log->error("flight: collision at ({:.2f}, {:.2f}, {:.2f}), t = {:.2f} s", p.x(), p.y(), p.z(), t);
-    }
-    in_collision = clearance < 0.0;
-    report.path_m += (p - last_p).norm();
-    report.max_speed_mps = std::max(report.max_speed_mps, vehicle.truth().velocity_mps.norm());
-    last_p = p;
-  }
-  report.flight_s = vehicle.time_s();
-  report.mean_speed_mps = report.flight_s > 0 ? report.path_m / report.flight_s : 0.0;
-  report.tracking_p50_m = Percentile(tracking, 0.5);
-  report.tracking_p95_m = Percentile(tracking, 0.95);
-  report.failsafes = vehicle.failsafe_entries();
-  const bridge::BridgeStats stats = bridge.Stats();
-  report.replans = stats.plans;
-  report.replan_latency_p50_s = Percentile(stats.plan_latency_s, 0.5);
-  report.replan_latency_p99_s = Percentile(stats.plan_latency_s, 0.99);
-  report.uplink_points_in_per_s = static_cast<double>(stats.points_in) / std::max(report.flight_s, 1e-9);
-  report.uplink_points_sent_per_s = static_cast<double>(stats.points_sent) / std::max(report.flight_s, 1e-9);
-  report.reconnects = stats.reconnects;
-  report.sessions_created = stats.sessions_created;
-  report.scans_resent = stats.scans_resent;
-  report.trajectories_refused = stats.trajectories_refused;
+  std::atomic<bool> done{false};
+  std::thread bridge_thread([&] { bridge_node->Run([&] { return done.load(); }); });
+  absl::StatusOr<FlightReport> report = (*sim)->Run();
+  done = true;
+  bridge_thread.join();
+  if (!report.ok()) return report;
+  report->state = std::move(states);
+  const bridge::BridgeStats stats = bridge_node->bridge().Stats();
+  report->replans = stats.plans;
+  report->replan_latency_p50_s = Percentile(stats.plan_latency_s, 0.5);
+  report->replan_latency_p99_s = Percentile(stats.plan_latency_s, 0.99);
+  report->uplink_points_in_per_s = static_cast<double>(stats.points_in) / std::max(report->flight_s, 1e-9);
+  report->uplink_points_sent_per_s = static_cast<double>(stats.points_sent) / std::max(report->flight_s, 1e-9);
+  report->reconnects = stats.reconnects;
+  report->sessions_created = stats.sessions_created;
+  report->scans_resent = stats.scans_resent;
+  report->trajectories_refused = stats.trajectories_refused;
   return report;
 }
 

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "clients/bridge/bridge.h"
+#include "clients/bridge/node.h"
 #include "clients/sim/sensors.h"
 #include "clients/sim/vehicle.h"
 #include "clients/sim/world.h"
@@ -47,9 +48,11 @@ struct FlightOptions {
   // setpoints reach the vehicle this much later (sim time).
   double link_delay_s = 0.0;
   std::uint64_t seed = 1;
-  // Faults, in sim time: a hook called at every setpoint tick (for killing
+  // Faults, in sim time: a hook called at every odometry tick (for killing
   // and restarting the server in a test, say).
   std::function<void(double sim_time_s, const bridge::Bridge&)> on_tick;
+  // The bridge's loop (lockstep is forced on here).
+  bridge::BridgeNodeOptions node;
 };
 
 struct FlightReport {
@@ -67,7 +70,10 @@ struct FlightReport {
   double replan_latency_p99_s = 0.0;
   double uplink_points_in_per_s = 0.0;    // returns before the PCL filter
   double uplink_points_sent_per_s = 0.0;  // after it
-  int failsafes = 0;
+  int failsafes = 0;            // the vehicle left offboard control for want of setpoints
+  int offboard_entries = 0;
+  std::uint64_t setpoints_received = 0;
+  double max_setpoint_gap_s = 0.0;  // sim time between setpoints reaching the vehicle
   std::uint64_t reconnects = 0;
   std::uint64_t sessions_created = 0;
   std::uint64_t scans_resent = 0;
@@ -80,7 +86,10 @@ struct FlightReport {
 };
 
 // Flies from the scenario's start (hovering, facing the goal) until the
-// goal is reached or max_flight_s. The bridge options' goal is set here.
+// goal is reached or max_flight_s: aloft-sim's loop and aloft-bridge's
+// loop in one process, in lockstep, over loopback UDP (MAVLink and the
+// sensor stream), the bridge talking to the aloftd at its
+// server_address. The bridge options' goal is set here.
 absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scenario, bridge::BridgeOptions bridge,
                                  const FlightOptions& options, std::shared_ptr<spdlog::logger> log);
 
