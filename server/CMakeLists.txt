@@ -3,9 +3,15 @@ aloft_library(convert
   SOURCES convert.cc
   DEPS aloft::proto aloft::trajectory aloft::pipeline)
 
+# Keyed configuration (defaults, YAML, overrides), for aloftd and the
+# vehicle-side binaries.
+aloft_library(config
+  SOURCES config_keys.cc
+  DEPS absl::status absl::statusor absl::strings yaml-cpp)
+
 aloft_library(server_core
   SOURCES config.cc worker_pool.cc session.cc service.cc server.cc
-  DEPS aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
+  DEPS aloft::config aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
        gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads)
 
 add_executable(aloftd main.cc)

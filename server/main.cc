@@ -16,6 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include "server/config.h"
+#include "server/config_keys.h"
 #include "server/server.h"
 
 namespace {
@@ -29,33 +30,17 @@ void Usage(std::ostream& out) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string config_path;
-  std::vector<std::string> overrides;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      Usage(std::cout);
-      return 0;
-    }
-    if (arg == "--config") {
-      if (i + 1 >= argc) {
-        std::cerr << "aloftd: --config needs a file\n";
-        return 2;
-      }
-      config_path = argv[++i];
-    } else if (arg.rfind("--config=", 0) == 0) {
-      config_path = arg.substr(9);
-    } else if (arg.rfind("--", 0) == 0 && arg.find('=') != std::string::npos) {
-      overrides.push_back(arg.substr(2));
-    } else if (arg.rfind("--", 0) == 0 && i + 1 < argc) {
-      overrides.push_back(arg.substr(2) + "=" + argv[++i]);
-    } else {
-      std::cerr << "aloftd: unexpected argument '" << arg << "'\n\n";
-      Usage(std::cerr);
-      return 2;
-    }
+  const auto command_line = aloft::config::ParseCommandLine(argc, argv);
+  if (!command_line.ok()) {
+    std::cerr << "aloftd: " << command_line.status().message() << "\n\n";
+    Usage(std::cerr);
+    return 2;
   }
-  const auto config = aloft::server::LoadConfig(config_path, overrides);
+  if (command_line->help) {
+    Usage(std::cout);
+    return 0;
+  }
+  const auto config = aloft::server::LoadConfig(command_line->config_path, command_line->overrides);
   if (!config.ok()) {
     std::cerr << "aloftd: " << config.status().message() << "\n";
     return 2;

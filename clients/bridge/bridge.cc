@@ -19,6 +19,12 @@ std::chrono::duration<double> Seconds(double s) { return std::chrono::duration<d
 
 }  // namespace
 
+void AddNavigateLayers(v1::PlannerKind planner, v1::SessionParams* params) {
+  params->clear_layers();
+  if (planner == v1::POINT_CLOUD_RRT) params->add_layers(v1::MAP_LAYER_RAW_POINTS);
+  params->add_layers(v1::MAP_LAYER_ESDF);
+}
+
 absl::Status Validate(const BridgeOptions& o) {
   if (o.server_address.empty()) return absl::InvalidArgumentError("bridge: server_address is empty");
   if (o.planner != v1::GRADIENT && o.planner != v1::POINT_CLOUD_RRT) {
@@ -48,7 +54,6 @@ absl::Status Validate(const BridgeOptions& o) {
 }
 
 absl::StatusOr<std::unique_ptr<Bridge>> Bridge::Start(BridgeOptions options, std::shared_ptr<spdlog::logger> log) {
-  if (options.filter.leaf_m == ScanFilterOptions{}.leaf_m) options.filter.leaf_m = options.session.resolution_m();
   if (absl::Status s = Validate(options); !s.ok()) return s;
   std::unique_ptr<Bridge> bridge(new Bridge(std::move(options), std::move(log)));
   bridge->link_ = std::thread([b = bridge.get()] { b->Run(); });

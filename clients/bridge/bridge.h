@@ -81,6 +81,10 @@ struct BridgeOptions {
 };
 absl::Status Validate(const BridgeOptions& options);
 
+// The layers a Navigate mission with `planner` needs: the ESDF, and the
+// raw points for POINT_CLOUD_RRT.
+void AddNavigateLayers(v1::PlannerKind planner, v1::SessionParams* params);
+
 struct BridgeStats {
   std::uint64_t scans = 0;
   std::uint64_t points_in = 0;    // finite returns handed in

@@ -110,7 +110,14 @@ void BridgeNode::Run(const std::function<bool()>& stop) {
   std::optional<double> odometry_s;
   Clock::time_point odometry_wall = Clock::now();
   (void)link_.SendHeartbeat();  // the autopilot learns where the bridge is
+  Clock::time_point last_hello = Clock::now();
   while (!stop()) {
+    if (!odometry_s && Clock::now() - last_hello > std::chrono::milliseconds(200)) {
+      // Until the autopilot answers, say hello on the wall clock (an
+      // autopilot started after the bridge missed the first one).
+      (void)link_.SendHeartbeat();
+      last_hello = Clock::now();
+    }
     HandleSensors();
     const auto timeout = options_.lockstep ? std::chrono::duration<double>(0.002)
                                            : std::max(std::chrono::duration<double>(0),

@@ -11,6 +11,10 @@ v1::SessionParams SessionParamsFromArgs(const Args& args, absl::Status* status);
 // `aloft mission`: the end-to-end demo against a running aloftd.
 int RunMission(client::Client& client, const Args& args);
 
+// `aloft fly`: a closed-loop flight (simulator + bridge in-process) against
+// the server; 0 when the goal was reached without a collision.
+int RunFly(const Args& args, int (*fail)(const absl::Status&));
+
 // Prints a proto as JSON on stdout.
 void PrintJson(const google::protobuf::Message& message);
 

@@ -39,6 +39,9 @@ Planning
 Scenarios and demo
   forest --out FILE.{ply,pcd} [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
   mission [--seed N] [--keep-session]       (create, upload a forest, plan, verify)
+  fly [--world short|corridor] [--seed N] [--planner gradient|rrt] [--goal X,Y,Z] [--max-flight-s S] [--verbose]
+       (a closed-loop flight: the simulator and the bridge in this process, over loopback
+        MAVLink, through an unknown forest; prints the mission summary)
 
 Results are printed as JSON. --server defaults to 127.0.0.1:50051.
 )";
@@ -245,7 +248,7 @@ int Main(int argc, char** argv) {
     std::cout << kUsage;
     return tokens.empty() ? 2 : 0;
   }
-  auto args = ParseArgs(tokens, {"replace", "native", "keep-session", "per-axis"});
+  auto args = ParseArgs(tokens, {"replace", "native", "keep-session", "per-axis", "verbose"});
   if (!args.ok()) return Fail(args.status());
   if (args->positional.empty()) {
     std::cerr << kUsage;
@@ -304,6 +307,7 @@ int Main(int argc, char** argv) {
   if (command == "plan") return PlanCommand(client, *args);
   if (command == "forest") return ForestCommand(*args);
   if (command == "mission") return RunMission(client, *args);
+  if (command == "fly") return RunFly(*args, &Fail);
   std::cerr << "aloft: unknown command '" << command << "'\n\n" << kUsage;
   return 2;
 }

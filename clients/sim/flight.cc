@@ -56,22 +56,15 @@ v1::SessionParams ScenarioSession(const ForestScenario& scenario, v1::PlannerKin
   p.set_robot_radius_m(robot_radius_m);
   p.mutable_limits()->set_max_speed_mps(max_speed_mps);
   p.mutable_limits()->set_max_acceleration_mps2(max_acceleration_mps2);
-  if (planner == v1::POINT_CLOUD_RRT) p.add_layers(v1::MAP_LAYER_RAW_POINTS);
-  p.add_layers(v1::MAP_LAYER_ESDF);
+  bridge::AddNavigateLayers(planner, &p);
   return p;
-}
-
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const auto i = static_cast<std::size_t>(std::clamp(q, 0.0, 1.0) * static_cast<double>(values.size() - 1) + 0.5);
-  return values[std::min(i, values.size() - 1)];
 }
 
 absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scenario, bridge::BridgeOptions bridge_options,
                                  const FlightOptions& options, std::shared_ptr<spdlog::logger> log) {
   bridge_options.goal_m = scenario.goal_m;
   bridge_options.filter.max_range_m = options.camera.max_range_m;
+  bridge_options.filter.leaf_m = bridge_options.session.resolution_m();  // the map's voxels
   std::vector<bridge::FlightState> states;
   bridge::BridgeNode* bridge_node = nullptr;  // set once started, before the flight
   SimNodeOptions sim_options;
@@ -117,6 +110,16 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
 }
 
 std::string Summary(const FlightReport& r) {
+  if (r.sessions_created == 0) {
+    // The simulator's own report (aloft-sim): ground truth only; the
+    // bridge reports the link's side.
+    return absl::StrFormat(
+        "{\"reached\": %s, \"end\": \"%s\", \"collisions\": %d, \"min_clearance_m\": %.3f, \"flight_s\": %.2f, "
+        "\"path_m\": %.2f, \"mean_speed_mps\": %.2f, \"max_speed_mps\": %.2f, \"tracking_p50_m\": %.3f, "
+        "\"tracking_p95_m\": %.3f, \"failsafes\": %d, \"offboard_entries\": %d, \"max_setpoint_gap_s\": %.3f}",
+        r.reached ? "true" : "false", r.end, r.collisions, r.min_clearance_m, r.flight_s, r.path_m, r.mean_speed_mps,
+        r.max_speed_mps, r.tracking_p50_m, r.tracking_p95_m, r.failsafes, r.offboard_entries, r.max_setpoint_gap_s);
+  }
   return absl::StrFormat(
       "{\"reached\": %s, \"end\": \"%s\", \"collisions\": %d, \"min_clearance_m\": %.3f, \"flight_s\": %.2f, "
       "\"path_m\": %.2f, \"mean_speed_mps\": %.2f, \"max_speed_mps\": %.2f, \"replans\": %d, "

@@ -19,6 +19,7 @@
 #include "clients/sim/sensors.h"
 #include "clients/sim/vehicle.h"
 #include "clients/sim/world.h"
+#include "planners/common/percentile.h"
 
 namespace aloft::sim {
 
@@ -100,7 +101,5 @@ std::string Summary(const FlightReport& report);
 // radius and limits, and the layers its planner needs.
 v1::SessionParams ScenarioSession(const ForestScenario& scenario, v1::PlannerKind planner, double resolution_m,
                                   double robot_radius_m, double max_speed_mps, double max_acceleration_mps2);
-
-double Percentile(std::vector<double> values, double q);
 
 }  // namespace aloft::sim

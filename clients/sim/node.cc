@@ -110,18 +110,35 @@ absl::StatusOr<FlightReport> SimNode::Run(const std::function<bool()>& stop) {
   bool in_collision = false, bridge_lost = false;
   double last_delivery_s = -1.0;
   std::uint32_t frame_number = 0;
-  const auto wall0 = std::chrono::steady_clock::now();
   report.end = absl::StrFormat("time limit (%.0f s)", fo.max_flight_s);
+  if (options_.lockstep) {
+    // Lockstep starts when the bridge is there: its first datagram (a
+    // heartbeat, repeated until answered) says so.
+    log_->info("sim: waiting for the bridge");
+    const auto deadline = std::chrono::steady_clock::now() + lockstep_timeout;
+    bool heard = false;
+    while (!heard && std::chrono::steady_clock::now() < deadline && !(stop && stop())) {
+      bridge::UdpPeer from;
+      if (auto d = mavlink_.Receive(std::chrono::duration<double>(0.05), &from)) {
+        parser_.Push(*d);
+        if (!bridge_peer_) bridge_peer_ = from;
+        heard = true;
+      }
+    }
+    if (!heard) return absl::DeadlineExceededError("no datagram from the bridge: is aloft-bridge running (lockstep)?");
+  }
+  auto paced_from = std::chrono::steady_clock::now();
+  double paced_from_s = 0.0;
   for (long step = 0; step < max_steps; ++step) {
     const double t = vehicle.time_s();
     if (stop && stop()) {
       report.end = "stopped";
       break;
     }
-    if (!options_.lockstep) {
-      // Real time: keep pace with the wall clock.
-      std::this_thread::sleep_until(wall0 + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                                std::chrono::duration<double>(t)));
+    if (!options_.lockstep || bridge_lost) {
+      // Real time (or lockstep given up): keep pace with the wall clock.
+      std::this_thread::sleep_until(paced_from + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                     std::chrono::duration<double>(t - paced_from_s)));
     }
     if (step % steps_per_heartbeat == 0) {
       mav::Heartbeat h;
@@ -154,9 +171,11 @@ absl::StatusOr<FlightReport> SimNode::Run(const std::function<bool()>& stop) {
           if (auto d = sensors_.Receive(std::chrono::duration<double>(0.05))) acked = bridge::DecodeSensorAck(*d) == frame.frame;
         }
         if (!acked) {
-          log_->error("sim: no acknowledgement of frame {} in {:.0f} s; flying on without lockstep", frame.frame,
+          log_->error("sim: no acknowledgement of frame {} in {:.0f} s; flying on in real time", frame.frame,
                       options_.lockstep_timeout_s);
           bridge_lost = true;
+          paced_from = std::chrono::steady_clock::now();
+          paced_from_s = t;
         }
       }
     }
@@ -197,9 +216,11 @@ absl::StatusOr<FlightReport> SimNode::Run(const std::function<bool()>& stop) {
         }
       } while (!answered_last && std::chrono::steady_clock::now() < deadline);
       if (!answered_last) {
-        log_->error("sim: no setpoint answered odometry in {:.0f} s; flying on without lockstep",
+        log_->error("sim: no setpoint answered odometry in {:.0f} s; flying on in real time",
                     options_.lockstep_timeout_s);
         bridge_lost = true;
+        paced_from = std::chrono::steady_clock::now();
+        paced_from_s = t;
       }
       while (!setpoint_line_.empty() && setpoint_line_.front().first <= t + 1e-9) {
         if (offboard_) {

@@ -27,3 +27,8 @@ aloft_warnings(point_cloud_rrt_bench)
 add_executable(gradient_bench gradient_bench.cc)
 target_link_libraries(gradient_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
 aloft_warnings(gradient_bench)
+
+# Closed-loop flights (minutes): flight_bench --missions N --planners gradient,rrt
+add_executable(flight_bench flight_bench.cc)
+target_link_libraries(flight_bench PRIVATE aloft::sim aloft::server_core)
+aloft_warnings(flight_bench)

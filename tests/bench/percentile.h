@@ -1,17 +1,8 @@
-// Nearest-rank percentile of a sample, for the benchmarks' p50/p90 counters.
+// The benchmarks' p50/p90 counters use aloft's nearest-rank percentile.
 #pragma once
 
-#include <algorithm>
-#include <cmath>
-#include <vector>
+#include "planners/common/percentile.h"
 
 namespace aloft::bench {
-
-inline double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
-  return v[std::min(i, v.size() - 1)];
-}
-
+using aloft::Percentile;
 }  // namespace aloft::bench

@@ -5,6 +5,7 @@ aloft_add_test(trajectory_server_test trajectory_server_test.cc DEPS aloft::brid
 aloft_add_test(sim_test sim_test.cc DEPS aloft::sim aloft::optimize)
 aloft_add_test(sim_world_test sim_world_test.cc DEPS aloft::sim)
 aloft_add_test(bridge_link_test bridge_link_test.cc DEPS aloft::bridge)
+aloft_add_test(bridge_config_test bridge_config_test.cc DEPS aloft::bridge)
 add_executable(mavlink_crosscheck_tool mavlink_crosscheck_tool.cc)
 target_link_libraries(mavlink_crosscheck_tool PRIVATE aloft::bridge)
 aloft_warnings(mavlink_crosscheck_tool)

@@ -1,0 +1,93 @@
+// aloft-bridge: the onboard bridge between a vehicle's autopilot (MAVLink
+// over UDP), its sensors and aloftd.
+//
+//   aloft-bridge [--config FILE] [--KEY=VALUE ...]
+//
+// Keys are those of the YAML file, dotted for nested ones
+// (--session.resolution_m=0.1). SIGTERM or SIGINT stops it; it then prints
+// its statistics as one JSON line (and writes them to stats_file).
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <thread>
+
+#include <pthread.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "absl/strings/str_format.h"
+#include "clients/bridge/config.h"
+#include "planners/common/percentile.h"
+#include "server/config_keys.h"
+
+namespace {
+
+void Usage(std::ostream& out) {
+  out << "usage: aloft-bridge [--config FILE] [--KEY=VALUE ...]\n\n"
+         "Bridges an autopilot (MAVLink v2 over UDP) and a sensor stream to aloftd's Navigate stream.\n"
+         "Configuration keys (YAML file or flags):\n"
+      << aloft::bridge::BridgeConfigHelp();
+}
+
+std::string StatsJson(const aloft::bridge::BridgeStats& s, const aloft::bridge::BridgeNodeStats& n) {
+  return absl::StrFormat(
+      "{\"session_id\": \"%s\", \"goal_reached\": %s, \"scans\": %d, \"uplink_points_in\": %d, "
+      "\"uplink_points_sent\": %d, \"requests\": %d, \"plans\": %d, \"replan_latency_p50_ms\": %.1f, "
+      "\"replan_latency_p99_ms\": %.1f, \"trajectories_flown\": %d, \"trajectories_refused\": %d, \"reconnects\": %d, "
+      "\"sessions_created\": %d, \"scans_resent\": %d, \"setpoints_sent\": %d, \"odometry_received\": %d, "
+      "\"frames_received\": %d, \"mode_requests\": %d}",
+      s.session_id, s.goal_reached ? "true" : "false", s.scans, s.points_in, s.points_sent, s.requests, s.plans,
+      1e3 * aloft::Percentile(s.plan_latency_s, 0.5), 1e3 * aloft::Percentile(s.plan_latency_s, 0.99),
+      s.trajectories_flown, s.trajectories_refused, s.reconnects, s.sessions_created, s.scans_resent, n.setpoints_sent,
+      n.odometry_received, n.frames_received, n.mode_requests);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const auto command_line = aloft::config::ParseCommandLine(argc, argv);
+  if (!command_line.ok()) {
+    std::cerr << "aloft-bridge: " << command_line.status().message() << "\n\n";
+    Usage(std::cerr);
+    return 2;
+  }
+  if (command_line->help) {
+    Usage(std::cout);
+    return 0;
+  }
+  const auto config = aloft::bridge::LoadBridgeConfig(command_line->config_path, command_line->overrides);
+  if (!config.ok()) {
+    std::cerr << "aloft-bridge: " << config.status().message() << "\n";
+    return 2;
+  }
+  auto log = spdlog::stderr_color_mt("aloft-bridge");
+  log->set_level(spdlog::level::from_str(config->log_level));
+  log->set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+
+  auto node = aloft::bridge::BridgeNode::Start(aloft::bridge::ToBridgeOptions(*config),
+                                               aloft::bridge::ToNodeOptions(*config), log);
+  if (!node.ok()) {
+    log->error("{}", std::string(node.status().message()));
+    return 1;
+  }
+  log->info("aloft-bridge: autopilot {} (listening on {}), sensors on {}, aloftd at {}{}", config->autopilot_address,
+            config->autopilot_bind, config->sensor_bind, config->server_address, config->lockstep ? ", lockstep" : "");
+  std::atomic<bool> done{false};
+  std::thread loop([&] { (*node)->Run([&] { return done.load(); }); });
+  int signal_number = 0;
+  sigwait(&stop_signals, &signal_number);
+  log->info("received {}", signal_number == SIGTERM ? "SIGTERM" : "SIGINT");
+  done = true;
+  loop.join();
+  const std::string stats = StatsJson((*node)->bridge().Stats(), (*node)->Stats());
+  std::cout << stats << std::endl;
+  if (!config->stats_file.empty()) std::ofstream(config->stats_file) << stats << "\n";
+  return 0;
+}

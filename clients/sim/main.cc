@@ -1,0 +1,150 @@
+// aloft-sim: a quadrotor simulator that stands where PX4 SITL would, for
+// aloft-bridge to fly against: MAVLink over UDP, a depth camera on a
+// sensor stream, a seeded unknown forest, ground truth checked at every
+// physics step.
+//
+//   aloft-sim [--config FILE] [--KEY=VALUE ...]
+//
+// It flies until the vehicle rests at the scenario's goal or the time
+// limit, then prints the flight report as one JSON line. SIGTERM or SIGINT
+// ends the flight early (and still prints it).
+#include <csignal>
+#include <ctime>
+#include <iostream>
+
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include "clients/sim/node.h"
+#include "server/config_keys.h"
+
+namespace {
+
+using namespace aloft;
+
+struct SimConfig {
+  std::string world = "short";
+  int seed = 3;
+  bool lockstep = true;
+  std::string mavlink_bind = "127.0.0.1:14580";
+  std::string bridge_address = "127.0.0.1:14540";
+  std::string sensor_address = "127.0.0.1:14600";
+  double max_flight_s = 90.0;
+  double link_delay_s = 0.0;
+  double position_noise_m = sim::EstimatorNoise{}.position_m;
+  double velocity_noise_mps = sim::EstimatorNoise{}.velocity_mps;
+  double camera_rate_hz = 30.0;
+  double camera_range_m = 5.0;
+  std::string log_level = "info";
+};
+
+std::vector<config::Key<SimConfig>> Keys() {
+  using C = SimConfig;
+  using config::BoolKey;
+  using config::DoubleKey;
+  using config::IntKey;
+  using config::StringKey;
+  return {
+      StringKey<C>("world", "scenario family: short (20 x 10 x 4 m, 30 pillars, 14 m) or corridor (50 x 20 x 5 m, "
+                            "150 pillars, 40 m)",
+                   {"short", "corridor"}, [](C& c) -> std::string& { return c.world; }),
+      IntKey<C, int>("seed", "the forest's and the noise's seed", 0, 1 << 30, [](C& c) -> int& { return c.seed; }),
+      BoolKey<C>("lockstep", "wait for the bridge at every step (deterministic) instead of real time",
+                 [](C& c) -> bool& { return c.lockstep; }),
+      StringKey<C>("mavlink.bind", "UDP host:port the simulated autopilot listens on", {},
+                   [](C& c) -> std::string& { return c.mavlink_bind; }),
+      StringKey<C>("mavlink.bridge", "UDP host:port of the bridge (empty: learnt from its first datagram)", {},
+                   [](C& c) -> std::string& { return c.bridge_address; }),
+      StringKey<C>("sensors.address", "UDP host:port the camera frames go to", {},
+                   [](C& c) -> std::string& { return c.sensor_address; }),
+      DoubleKey<C>("max_flight_s", "time limit of the flight (sim time)", 1, 1e5, [](C& c) -> double& { return c.max_flight_s; }),
+      DoubleKey<C>("link_delay_s", "added MAVLink delay each way", 0, 5, [](C& c) -> double& { return c.link_delay_s; }),
+      DoubleKey<C>("noise.position_m", "estimator position error (standard deviation)", 0, 10,
+                   [](C& c) -> double& { return c.position_noise_m; }),
+      DoubleKey<C>("noise.velocity_mps", "estimator velocity error (standard deviation)", 0, 10,
+                   [](C& c) -> double& { return c.velocity_noise_mps; }),
+      DoubleKey<C>("camera.rate_hz", "depth frames per second", 0.1, 1000, [](C& c) -> double& { return c.camera_rate_hz; }),
+      DoubleKey<C>("camera.range_m", "depth camera range", 0.1, 100, [](C& c) -> double& { return c.camera_range_m; }),
+      StringKey<C>("log_level", "log verbosity", {"trace", "debug", "info", "warn", "error", "off"},
+                   [](C& c) -> std::string& { return c.log_level; }),
+  };
+}
+
+void Usage(std::ostream& out) {
+  out << "usage: aloft-sim [--config FILE] [--KEY=VALUE ...]\n\n"
+         "Simulates a quadrotor behind a PX4-like MAVLink interface for aloft-bridge.\n"
+         "Configuration keys (YAML file or flags):\n"
+      << config::Help(Keys());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const auto command_line = config::ParseCommandLine(argc, argv);
+  if (!command_line.ok()) {
+    std::cerr << "aloft-sim: " << command_line.status().message() << "\n\n";
+    Usage(std::cerr);
+    return 2;
+  }
+  if (command_line->help) {
+    Usage(std::cout);
+    return 0;
+  }
+  std::string text;
+  if (!command_line->config_path.empty()) {
+    auto read = config::ReadConfigFile(command_line->config_path);
+    if (!read.ok()) {
+      std::cerr << "aloft-sim: " << read.status().message() << "\n";
+      return 2;
+    }
+    text = *read;
+  }
+  const auto c = config::Parse(Keys(), text, command_line->overrides);
+  if (!c.ok()) {
+    std::cerr << "aloft-sim: " << c.status().message() << "\n";
+    return 2;
+  }
+  auto log = spdlog::stderr_color_mt("aloft-sim");
+  log->set_level(spdlog::level::from_str(c->log_level));
+  log->set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+
+  const sim::ForestScenario scenario = c->world == "corridor" ? sim::CorridorScenario() : sim::ShortScenario();
+  const sim::World world = sim::BuildWorld(scenario, static_cast<std::uint64_t>(c->seed));
+  sim::SimNodeOptions options;
+  options.flight.seed = static_cast<std::uint64_t>(c->seed);
+  options.flight.max_flight_s = c->max_flight_s;
+  options.flight.link_delay_s = c->link_delay_s;
+  options.flight.vehicle.noise.position_m = c->position_noise_m;
+  options.flight.vehicle.noise.velocity_mps = c->velocity_noise_mps;
+  options.flight.camera.rate_hz = c->camera_rate_hz;
+  options.flight.camera.max_range_m = c->camera_range_m;
+  options.mavlink_bind = c->mavlink_bind;
+  options.bridge_mavlink = c->bridge_address;
+  options.sensor_peer = c->sensor_address;
+  options.lockstep = c->lockstep;
+  auto node = sim::SimNode::Open(world, scenario, options, log);
+  if (!node.ok()) {
+    log->error("{}", std::string(node.status().message()));
+    return 1;
+  }
+  log->info("aloft-sim: {} forest (seed {}), {} pillars, start ({:.1f}, {:.1f}, {:.1f}), goal ({:.1f}, {:.1f}, {:.1f}); "
+            "MAVLink on {}{}",
+            c->world, c->seed, world.solids().size(), scenario.start_m.x(), scenario.start_m.y(), scenario.start_m.z(),
+            scenario.goal_m.x(), scenario.goal_m.y(), scenario.goal_m.z(), c->mavlink_bind,
+            c->lockstep ? ", lockstep" : ", real time");
+
+  // SIGTERM / SIGINT end the flight; polled between physics steps.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGTERM);
+  sigaddset(&stop_signals, SIGINT);
+  sigprocmask(SIG_BLOCK, &stop_signals, nullptr);
+  const timespec zero{0, 0};
+  auto report = (*node)->Run([&] { return sigtimedwait(&stop_signals, nullptr, &zero) > 0; });
+  if (!report.ok()) {
+    log->error("{}", std::string(report.status().message()));
+    return 1;
+  }
+  std::cout << sim::Summary(*report) << std::endl;
+  return 0;
+}

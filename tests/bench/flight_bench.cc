@@ -1,0 +1,119 @@
+// Closed-loop flights through unknown forests (issue #20's benchmark): per
+// planner, N seeded corridor missions (50 x 20 x 5 m, 150 pillars, 40 m
+// start to goal, depth camera only, 2 m/s and 2 m/s^2), lockstep, against
+// aloftd's server object in-process on a loopback port, over the same
+// MAVLink/UDP links the binaries use. Ground truth is checked at every
+// physics step. Writes one JSON file (every mission and the summaries).
+//   build-bench/tests/bench/flight_bench [--missions N] [--planners gradient,rrt] [--out FILE]
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <spdlog/sinks/null_sink.h>
+#include <spdlog/spdlog.h>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "clients/sim/flight.h"
+#include "server/server.h"
+
+namespace {
+
+using namespace aloft;
+
+struct Summary {
+  std::string planner;
+  int missions = 0, reached = 0, collided = 0;
+  std::vector<double> mean_speed, flight_s, latency_p50, latency_p99, uplink_in, uplink_out, tracking_p95;
+  std::vector<std::string> rows;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int missions = 20;
+  std::vector<std::string> planners = {"gradient", "rrt"};
+  std::string out = "tests/bench/results/flight_bench.json";
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string flag = argv[i];
+    if (flag == "--missions") (void)absl::SimpleAtoi(argv[i + 1], &missions);
+    if (flag == "--planners") planners = absl::StrSplit(argv[i + 1], ',');
+    if (flag == "--out") out = argv[i + 1];
+  }
+  auto quiet = std::make_shared<spdlog::logger>("quiet", std::make_shared<spdlog::sinks::null_sink_mt>());
+  auto config = server::ParseConfig("", {"listen_address=127.0.0.1:0", "log_level=warn"});
+  auto srv = server::AloftServer::Start(*config, quiet);
+  if (!srv.ok()) {
+    std::fprintf(stderr, "%s\n", std::string(srv.status().message()).c_str());
+    return 1;
+  }
+  const std::string address = "127.0.0.1:" + std::to_string((*srv)->port());
+  const sim::ForestScenario scenario = sim::CorridorScenario();
+  std::vector<Summary> summaries;
+  for (const std::string& name : planners) {
+    const v1::PlannerKind planner = name == "rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
+    Summary s;
+    s.planner = name;
+    for (int m = 0; m < missions; ++m) {
+      const std::uint64_t seed = 100 + static_cast<std::uint64_t>(m);
+      const sim::World world = sim::BuildWorld(scenario, seed);
+      bridge::BridgeOptions b;
+      b.server_address = address;
+      b.planner = planner;
+      b.session = sim::ScenarioSession(scenario, planner, 0.1, 0.3, 2.0, 2.0);
+      sim::FlightOptions options;
+      options.seed = seed;
+      options.max_flight_s = 120.0;  // 40 m: 33 s at 1.2 m/s
+      auto r = sim::Fly(world, scenario, b, options, quiet);
+      if (!r.ok()) {
+        std::fprintf(stderr, "%s mission %d: %s\n", name.c_str(), m, std::string(r.status().message()).c_str());
+        return 1;
+      }
+      ++s.missions;
+      s.reached += r->reached ? 1 : 0;
+      s.collided += r->collisions > 0 ? 1 : 0;
+      if (r->reached) {
+        s.mean_speed.push_back(r->mean_speed_mps);
+        s.flight_s.push_back(r->flight_s);
+      }
+      s.latency_p50.push_back(r->replan_latency_p50_s);
+      s.latency_p99.push_back(r->replan_latency_p99_s);
+      s.uplink_in.push_back(r->uplink_points_in_per_s * 12.0);
+      s.uplink_out.push_back(r->uplink_points_sent_per_s * 12.0);
+      s.tracking_p95.push_back(r->tracking_p95_m);
+      s.rows.push_back(absl::StrFormat("{\"seed\": %d, \"summary\": %s}", seed, sim::Summary(*r)));
+      std::printf("%s seed %d: %s\n", name.c_str(), static_cast<int>(seed), sim::Summary(*r).c_str());
+      std::fflush(stdout);
+    }
+    summaries.push_back(std::move(s));
+  }
+  (*srv)->Shutdown(std::chrono::seconds(1));
+
+  std::ofstream json(out);
+  json << "{\n  \"benchmark\": \"flight_bench\",\n  \"scenario\": \"corridor 50x20x5 m, 150 pillars, 40 m, depth camera "
+          "160x120 86x58 deg 5 m 30 Hz, 2 m/s 2 m/s^2, robot radius 0.3 m, vehicle sphere 0.2 m, 0.1 m voxels\",\n"
+       << "  \"planners\": [\n";
+  for (std::size_t i = 0; i < summaries.size(); ++i) {
+    const Summary& s = summaries[i];
+    json << absl::StrFormat(
+        "    {\"planner\": \"%s\", \"missions\": %d, \"reached\": %d, \"missions_with_collisions\": %d, "
+        "\"mean_speed_mps_median\": %.3f, \"flight_s_median\": %.2f, \"replan_latency_p50_ms_median\": %.1f, "
+        "\"replan_latency_p99_ms_max\": %.1f, \"uplink_bytes_per_s_before_filter_median\": %.0f, "
+        "\"uplink_bytes_per_s_after_filter_median\": %.0f, \"tracking_p95_m_median\": %.3f,\n     \"flights\": [\n",
+        s.planner, s.missions, s.reached, s.collided, Percentile(s.mean_speed, 0.5),
+        Percentile(s.flight_s, 0.5), 1e3 * Percentile(s.latency_p50, 0.5),
+        1e3 * Percentile(s.latency_p99, 1.0), Percentile(s.uplink_in, 0.5), Percentile(s.uplink_out, 0.5),
+        Percentile(s.tracking_p95, 0.5));
+    for (std::size_t k = 0; k < s.rows.size(); ++k) json << "      " << s.rows[k] << (k + 1 < s.rows.size() ? ",\n" : "\n");
+    json << "    ]}" << (i + 1 < summaries.size() ? ",\n" : "\n");
+    std::printf("%s: %d/%d reached, %d with collisions, median mean speed %.2f m/s, replan latency p50 %.1f ms "
+                "(median), p99 %.1f ms (max), uplink %.0f -> %.0f B/s\n",
+                s.planner.c_str(), s.reached, s.missions, s.collided, Percentile(s.mean_speed, 0.5),
+                1e3 * Percentile(s.latency_p50, 0.5), 1e3 * Percentile(s.latency_p99, 1.0),
+                Percentile(s.uplink_in, 0.5), Percentile(s.uplink_out, 0.5));
+  }
+  json << "  ]\n}\n";
+  return 0;
+}
