@@ -6,8 +6,8 @@ aloft_library(convert
 # Keyed configuration (defaults, YAML, overrides), for aloftd and the
 # vehicle-side binaries.
 aloft_library(config
-  SOURCES config_keys.cc
-  DEPS absl::status absl::statusor absl::strings yaml-cpp)
+  SOURCES config_keys.cc process.cc
+  DEPS absl::status absl::statusor absl::strings yaml-cpp spdlog::spdlog Threads::Threads)
 
 aloft_library(server_core
   SOURCES config.cc worker_pool.cc session.cc service.cc server.cc

@@ -16,7 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include "server/config.h"
-#include "server/config_keys.h"
+#include "server/process.h"
 #include "server/server.h"
 
 namespace {
@@ -30,32 +30,17 @@ void Usage(std::ostream& out) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const auto command_line = aloft::config::ParseCommandLine(argc, argv);
-  if (!command_line.ok()) {
-    std::cerr << "aloftd: " << command_line.status().message() << "\n\n";
-    Usage(std::cerr);
-    return 2;
-  }
-  if (command_line->help) {
-    Usage(std::cout);
-    return 0;
-  }
-  const auto config = aloft::server::LoadConfig(command_line->config_path, command_line->overrides);
+  const auto startup = aloft::config::ReadStartup(argc, argv, "aloftd", Usage);
+  if (const int* exit_code = std::get_if<int>(&startup)) return *exit_code;
+  const auto& [command_line, config_text] = std::get<aloft::config::Startup>(startup);
+  const auto config = aloft::server::ParseConfig(config_text, command_line.overrides);
   if (!config.ok()) {
     std::cerr << "aloftd: " << config.status().message() << "\n";
     return 2;
   }
-
-  auto log = spdlog::stderr_color_mt("aloftd");
-  log->set_level(spdlog::level::from_str(config->log_level));
-  log->set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
-
+  auto log = aloft::config::StderrLogger("aloftd", config->log_level);
   // Block the stop signals in every thread; this one waits for them.
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  sigaddset(&stop_signals, SIGTERM);
-  sigaddset(&stop_signals, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  sigset_t stop_signals = aloft::config::BlockStopSignals();
 
   auto server = aloft::server::AloftServer::Start(*config, log);
   if (!server.ok()) {

@@ -79,16 +79,6 @@ absl::StatusOr<BridgeConfig> ParseBridgeConfig(const std::string& yaml_text, con
   return config::Parse(Keys(), yaml_text, overrides);
 }
 
-absl::StatusOr<BridgeConfig> LoadBridgeConfig(const std::string& yaml_path, const std::vector<std::string>& overrides) {
-  std::string text;
-  if (!yaml_path.empty()) {
-    absl::StatusOr<std::string> read = config::ReadConfigFile(yaml_path);
-    if (!read.ok()) return read.status();
-    text = *std::move(read);
-  }
-  return ParseBridgeConfig(text, overrides);
-}
-
 BridgeOptions ToBridgeOptions(const BridgeConfig& c) {
   BridgeOptions b;
   b.server_address = c.server_address;

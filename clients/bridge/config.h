@@ -45,7 +45,6 @@ struct BridgeConfig {
 
 std::string BridgeConfigHelp();
 absl::StatusOr<BridgeConfig> ParseBridgeConfig(const std::string& yaml_text, const std::vector<std::string>& overrides);
-absl::StatusOr<BridgeConfig> LoadBridgeConfig(const std::string& yaml_path, const std::vector<std::string>& overrides);
 
 // The options the configuration stands for (validated when the bridge starts).
 BridgeOptions ToBridgeOptions(const BridgeConfig& config);

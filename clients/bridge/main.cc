@@ -12,14 +12,11 @@
 #include <iostream>
 #include <thread>
 
-#include <pthread.h>
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 
 #include "absl/strings/str_format.h"
 #include "clients/bridge/config.h"
 #include "planners/common/percentile.h"
-#include "server/config_keys.h"
+#include "server/process.h"
 
 namespace {
 
@@ -46,30 +43,16 @@ std::string StatsJson(const aloft::bridge::BridgeStats& s, const aloft::bridge::
 }  // namespace
 
 int main(int argc, char** argv) {
-  const auto command_line = aloft::config::ParseCommandLine(argc, argv);
-  if (!command_line.ok()) {
-    std::cerr << "aloft-bridge: " << command_line.status().message() << "\n\n";
-    Usage(std::cerr);
-    return 2;
-  }
-  if (command_line->help) {
-    Usage(std::cout);
-    return 0;
-  }
-  const auto config = aloft::bridge::LoadBridgeConfig(command_line->config_path, command_line->overrides);
+  const auto startup = aloft::config::ReadStartup(argc, argv, "aloft-bridge", Usage);
+  if (const int* exit_code = std::get_if<int>(&startup)) return *exit_code;
+  const auto& [command_line, config_text] = std::get<aloft::config::Startup>(startup);
+  const auto config = aloft::bridge::ParseBridgeConfig(config_text, command_line.overrides);
   if (!config.ok()) {
     std::cerr << "aloft-bridge: " << config.status().message() << "\n";
     return 2;
   }
-  auto log = spdlog::stderr_color_mt("aloft-bridge");
-  log->set_level(spdlog::level::from_str(config->log_level));
-  log->set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
-
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  sigaddset(&stop_signals, SIGTERM);
-  sigaddset(&stop_signals, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  auto log = aloft::config::StderrLogger("aloft-bridge", config->log_level);
+  sigset_t stop_signals = aloft::config::BlockStopSignals();
 
   auto node = aloft::bridge::BridgeNode::Start(aloft::bridge::ToBridgeOptions(*config),
                                                aloft::bridge::ToNodeOptions(*config), log);

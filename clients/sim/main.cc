@@ -12,11 +12,9 @@
 #include <ctime>
 #include <iostream>
 
-#include <spdlog/sinks/stdout_color_sinks.h>
-#include <spdlog/spdlog.h>
 
 #include "clients/sim/node.h"
-#include "server/config_keys.h"
+#include "server/process.h"
 
 namespace {
 
@@ -80,33 +78,15 @@ void Usage(std::ostream& out) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const auto command_line = config::ParseCommandLine(argc, argv);
-  if (!command_line.ok()) {
-    std::cerr << "aloft-sim: " << command_line.status().message() << "\n\n";
-    Usage(std::cerr);
-    return 2;
-  }
-  if (command_line->help) {
-    Usage(std::cout);
-    return 0;
-  }
-  std::string text;
-  if (!command_line->config_path.empty()) {
-    auto read = config::ReadConfigFile(command_line->config_path);
-    if (!read.ok()) {
-      std::cerr << "aloft-sim: " << read.status().message() << "\n";
-      return 2;
-    }
-    text = *read;
-  }
-  const auto c = config::Parse(Keys(), text, command_line->overrides);
+  const auto startup = config::ReadStartup(argc, argv, "aloft-sim", Usage);
+  if (const int* exit_code = std::get_if<int>(&startup)) return *exit_code;
+  const auto& [command_line, config_text] = std::get<config::Startup>(startup);
+  const auto c = config::Parse(Keys(), config_text, command_line.overrides);
   if (!c.ok()) {
     std::cerr << "aloft-sim: " << c.status().message() << "\n";
     return 2;
   }
-  auto log = spdlog::stderr_color_mt("aloft-sim");
-  log->set_level(spdlog::level::from_str(c->log_level));
-  log->set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
+  auto log = config::StderrLogger("aloft-sim", c->log_level);
 
   const sim::ForestScenario scenario = c->world == "corridor" ? sim::CorridorScenario() : sim::ShortScenario();
   const sim::World world = sim::BuildWorld(scenario, static_cast<std::uint64_t>(c->seed));
@@ -134,11 +114,7 @@ int main(int argc, char** argv) {
             c->lockstep ? ", lockstep" : ", real time");
 
   // SIGTERM / SIGINT end the flight; polled between physics steps.
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  sigaddset(&stop_signals, SIGTERM);
-  sigaddset(&stop_signals, SIGINT);
-  sigprocmask(SIG_BLOCK, &stop_signals, nullptr);
+  sigset_t stop_signals = config::BlockStopSignals();
   const timespec zero{0, 0};
   auto report = (*node)->Run([&] { return sigtimedwait(&stop_signals, nullptr, &zero) > 0; });
   if (!report.ok()) {

@@ -53,12 +53,39 @@ int main(int argc, char** argv) {
   const sim::ForestScenario scenario = sim::CorridorScenario();
   std::vector<Summary> summaries;
   for (const std::string& name : planners) {
-    const v1::PlannerKind planner = name == "rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
     Summary s;
     s.planner = name;
-    for (int m = 0; m < missions; ++m) {
-      const std::uint64_t seed = 100 + static_cast<std::uint64_t>(m);
-      const sim::World world = sim::BuildWorld(scenario, seed);
+    summaries.push_back(s);
+  }
+  // The file is rewritten after every mission, so that a run cut short
+  // still leaves its missions (the count is in it).
+  auto write = [&] {
+    std::ofstream json(out);
+    json << "{\n  \"benchmark\": \"flight_bench\",\n  \"scenario\": \"corridor 50x20x5 m, 150 pillars, 40 m, depth camera "
+            "160x120 86x58 deg 5 m 30 Hz, 2 m/s 2 m/s^2, robot radius 0.3 m, vehicle sphere 0.2 m, 0.1 m voxels\",\n"
+         << "  \"planners\": [\n";
+    for (std::size_t i = 0; i < summaries.size(); ++i) {
+      const Summary& s = summaries[i];
+      json << absl::StrFormat(
+          "    {\"planner\": \"%s\", \"missions\": %d, \"reached\": %d, \"missions_with_collisions\": %d, "
+          "\"mean_speed_mps_median\": %.3f, \"flight_s_median\": %.2f, \"replan_latency_p50_ms_median\": %.1f, "
+          "\"replan_latency_p99_ms_max\": %.1f, \"uplink_bytes_per_s_before_filter_median\": %.0f, "
+          "\"uplink_bytes_per_s_after_filter_median\": %.0f, \"tracking_p95_m_median\": %.3f,\n     \"flights\": [\n",
+          s.planner, s.missions, s.reached, s.collided, Percentile(s.mean_speed, 0.5), Percentile(s.flight_s, 0.5),
+          1e3 * Percentile(s.latency_p50, 0.5), 1e3 * Percentile(s.latency_p99, 1.0), Percentile(s.uplink_in, 0.5),
+          Percentile(s.uplink_out, 0.5), Percentile(s.tracking_p95, 0.5));
+      for (std::size_t k = 0; k < s.rows.size(); ++k) json << "      " << s.rows[k] << (k + 1 < s.rows.size() ? ",\n" : "\n");
+      json << "    ]}" << (i + 1 < summaries.size() ? ",\n" : "\n");
+    }
+    json << "  ]\n}\n";
+  };
+  // Seeds outside, planners inside: every planner flies the same forests,
+  // and a run cut short has the same seeds for each.
+  for (int m = 0; m < missions; ++m) {
+    const std::uint64_t seed = 100 + static_cast<std::uint64_t>(m);
+    const sim::World world = sim::BuildWorld(scenario, seed);
+    for (Summary& s : summaries) {
+      const v1::PlannerKind planner = s.planner == "rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
       bridge::BridgeOptions b;
       b.server_address = address;
       b.planner = planner;
@@ -68,7 +95,7 @@ int main(int argc, char** argv) {
       options.max_flight_s = 120.0;  // 40 m: 33 s at 1.2 m/s
       auto r = sim::Fly(world, scenario, b, options, quiet);
       if (!r.ok()) {
-        std::fprintf(stderr, "%s mission %d: %s\n", name.c_str(), m, std::string(r.status().message()).c_str());
+        std::fprintf(stderr, "%s mission %d: %s\n", s.planner.c_str(), m, std::string(r.status().message()).c_str());
         return 1;
       }
       ++s.missions;
@@ -84,36 +111,18 @@ int main(int argc, char** argv) {
       s.uplink_out.push_back(r->uplink_points_sent_per_s * 12.0);
       s.tracking_p95.push_back(r->tracking_p95_m);
       s.rows.push_back(absl::StrFormat("{\"seed\": %d, \"summary\": %s}", seed, sim::Summary(*r)));
-      std::printf("%s seed %d: %s\n", name.c_str(), static_cast<int>(seed), sim::Summary(*r).c_str());
+      std::printf("%s seed %d: %s\n", s.planner.c_str(), static_cast<int>(seed), sim::Summary(*r).c_str());
       std::fflush(stdout);
+      write();
     }
-    summaries.push_back(std::move(s));
   }
   (*srv)->Shutdown(std::chrono::seconds(1));
-
-  std::ofstream json(out);
-  json << "{\n  \"benchmark\": \"flight_bench\",\n  \"scenario\": \"corridor 50x20x5 m, 150 pillars, 40 m, depth camera "
-          "160x120 86x58 deg 5 m 30 Hz, 2 m/s 2 m/s^2, robot radius 0.3 m, vehicle sphere 0.2 m, 0.1 m voxels\",\n"
-       << "  \"planners\": [\n";
-  for (std::size_t i = 0; i < summaries.size(); ++i) {
-    const Summary& s = summaries[i];
-    json << absl::StrFormat(
-        "    {\"planner\": \"%s\", \"missions\": %d, \"reached\": %d, \"missions_with_collisions\": %d, "
-        "\"mean_speed_mps_median\": %.3f, \"flight_s_median\": %.2f, \"replan_latency_p50_ms_median\": %.1f, "
-        "\"replan_latency_p99_ms_max\": %.1f, \"uplink_bytes_per_s_before_filter_median\": %.0f, "
-        "\"uplink_bytes_per_s_after_filter_median\": %.0f, \"tracking_p95_m_median\": %.3f,\n     \"flights\": [\n",
-        s.planner, s.missions, s.reached, s.collided, Percentile(s.mean_speed, 0.5),
-        Percentile(s.flight_s, 0.5), 1e3 * Percentile(s.latency_p50, 0.5),
-        1e3 * Percentile(s.latency_p99, 1.0), Percentile(s.uplink_in, 0.5), Percentile(s.uplink_out, 0.5),
-        Percentile(s.tracking_p95, 0.5));
-    for (std::size_t k = 0; k < s.rows.size(); ++k) json << "      " << s.rows[k] << (k + 1 < s.rows.size() ? ",\n" : "\n");
-    json << "    ]}" << (i + 1 < summaries.size() ? ",\n" : "\n");
+  for (const Summary& s : summaries) {
     std::printf("%s: %d/%d reached, %d with collisions, median mean speed %.2f m/s, replan latency p50 %.1f ms "
                 "(median), p99 %.1f ms (max), uplink %.0f -> %.0f B/s\n",
                 s.planner.c_str(), s.reached, s.missions, s.collided, Percentile(s.mean_speed, 0.5),
-                1e3 * Percentile(s.latency_p50, 0.5), 1e3 * Percentile(s.latency_p99, 1.0),
-                Percentile(s.uplink_in, 0.5), Percentile(s.uplink_out, 0.5));
+                1e3 * Percentile(s.latency_p50, 0.5), 1e3 * Percentile(s.latency_p99, 1.0), Percentile(s.uplink_in, 0.5),
+                Percentile(s.uplink_out, 0.5));
   }
-  json << "  ]\n}\n";
   return 0;
 }

@@ -40,6 +40,12 @@ class ClosedLoopTest : public ::testing::Test {
     return b;
   }
 
+  // A flight through the short forest of seed 3 against this server.
+  absl::StatusOr<FlightReport> FlyShort(v1::PlannerKind planner, const FlightOptions& options) {
+    const ForestScenario scenario = ShortScenario();
+    return Fly(BuildWorld(scenario, 3), scenario, Bridge(planner, scenario), options, log_);
+  }
+
   std::shared_ptr<spdlog::logger> server_log_, log_;
   std::unique_ptr<server::AloftServer> server_;
   int port_ = 0;
@@ -58,24 +64,20 @@ void ExpectCleanFlight(const FlightReport& r) {
 }
 
 TEST_F(ClosedLoopTest, GradientThroughAnUnknownForest) {
-  const ForestScenario scenario = ShortScenario();
-  const World world = BuildWorld(scenario, 3);
   FlightOptions options;
   options.max_flight_s = 40.0;
-  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  auto report = FlyShort(v1::GRADIENT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
   EXPECT_GT(report->mean_speed_mps, 0.5);
 }
 
 TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
-  const ForestScenario scenario = ShortScenario();
-  const World world = BuildWorld(scenario, 3);
   FlightOptions options;
   // The ch. 5 planner's trajectories are slow to fly (0.3-0.4 m/s here;
   // issue #21 is about that): it gets more time.
   options.max_flight_s = 90.0;
-  auto report = Fly(world, scenario, Bridge(v1::POINT_CLOUD_RRT, scenario), options, log_);
+  auto report = FlyShort(v1::POINT_CLOUD_RRT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
   EXPECT_GT(report->mean_speed_mps, 0.2);
@@ -84,8 +86,6 @@ TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
 // aloftd goes away mid-flight (the server object shut down with no grace:
 // its connections drop, as when the process dies) and stays away.
 TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
-  const ForestScenario scenario = ShortScenario();
-  const World world = BuildWorld(scenario, 3);
   FlightOptions options;
   options.max_flight_s = 12.0;
   const double kill_s = 6.0;
@@ -97,7 +97,7 @@ TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
     }
     if (t >= kill_s && hold_s < 0 && bridge.flight_state() == bridge::FlightState::kHold) hold_s = t;
   };
-  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  auto report = FlyShort(v1::GRADIENT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   std::printf("%s\n", Summary(*report).c_str());
   EXPECT_EQ(report->collisions, 0);
@@ -127,8 +127,6 @@ TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
 // aloftd comes back (empty: the session is gone): the bridge re-creates
 // the session, re-uploads its recent scans and finishes the mission.
 TEST_F(ClosedLoopTest, ServerRestartedMidFlightTheMissionFinishes) {
-  const ForestScenario scenario = ShortScenario();
-  const World world = BuildWorld(scenario, 3);
   FlightOptions options;
   options.max_flight_s = 60.0;
   const int port = port_;
@@ -143,7 +141,7 @@ TEST_F(ClosedLoopTest, ServerRestartedMidFlightTheMissionFinishes) {
       restarted = true;
     }
   };
-  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  auto report = FlyShort(v1::GRADIENT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   std::printf("%s\n", Summary(*report).c_str());
   EXPECT_TRUE(restarted);
@@ -155,12 +153,10 @@ TEST_F(ClosedLoopTest, ServerRestartedMidFlightTheMissionFinishes) {
 }
 
 TEST_F(ClosedLoopTest, FiftyMillisecondsOfLinkDelayStayCollisionFree) {
-  const ForestScenario scenario = ShortScenario();
-  const World world = BuildWorld(scenario, 3);
   FlightOptions options;
   options.max_flight_s = 40.0;
   options.link_delay_s = 0.05;
-  auto report = Fly(world, scenario, Bridge(v1::GRADIENT, scenario), options, log_);
+  auto report = FlyShort(v1::GRADIENT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
 }
