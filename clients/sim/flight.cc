@@ -63,7 +63,8 @@ v1::SessionParams ScenarioSession(const ForestScenario& scenario, v1::PlannerKin
 absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scenario, bridge::BridgeOptions bridge_options,
                                  const FlightOptions& options, std::shared_ptr<spdlog::logger> log) {
   bridge_options.goal_m = scenario.goal_m;
-  bridge_options.filter.max_range_m = options.camera.max_range_m;
+  bridge_options.filter.max_range_m = std::max(options.depth_camera ? options.camera.max_range_m : 0.0,
+                                               options.lidar ? options.lidar_options.max_range_m : 0.0);
   bridge_options.filter.leaf_m = bridge_options.session.resolution_m();  // the map's voxels
   std::vector<bridge::FlightState> states;
   bridge::BridgeNode* bridge_node = nullptr;  // set once started, before the flight

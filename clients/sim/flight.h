@@ -39,7 +39,10 @@ World BuildWorld(const ForestScenario& scenario, std::uint64_t seed);
 
 struct FlightOptions {
   VehicleOptions vehicle;
+  bool depth_camera = true;
   DepthCameraOptions camera;
+  bool lidar = false;
+  LidarOptions lidar_options;
   double setpoint_rate_hz = 50.0;
   double vehicle_radius_m = 0.2;  // the sphere checked against the truth
   double max_flight_s = 90.0;

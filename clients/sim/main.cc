@@ -31,6 +31,8 @@ struct SimConfig {
   double link_delay_s = 0.0;
   double position_noise_m = sim::EstimatorNoise{}.position_m;
   double velocity_noise_mps = sim::EstimatorNoise{}.velocity_mps;
+  bool depth_camera = true;
+  bool lidar = false;
   double camera_rate_hz = 30.0;
   double camera_range_m = 5.0;
   std::string log_level = "info";
@@ -61,6 +63,9 @@ std::vector<config::Key<SimConfig>> Keys() {
                    [](C& c) -> double& { return c.position_noise_m; }),
       DoubleKey<C>("noise.velocity_mps", "estimator velocity error (standard deviation)", 0, 10,
                    [](C& c) -> double& { return c.velocity_noise_mps; }),
+      BoolKey<C>("camera.enabled", "fly with the depth camera (160 x 120, 86 x 58 deg)",
+                 [](C& c) -> bool& { return c.depth_camera; }),
+      BoolKey<C>("lidar.enabled", "fly with the 16-beam LiDAR (10 Hz, 10 m)", [](C& c) -> bool& { return c.lidar; }),
       DoubleKey<C>("camera.rate_hz", "depth frames per second", 0.1, 1000, [](C& c) -> double& { return c.camera_rate_hz; }),
       DoubleKey<C>("camera.range_m", "depth camera range", 0.1, 100, [](C& c) -> double& { return c.camera_range_m; }),
       StringKey<C>("log_level", "log verbosity", {"trace", "debug", "info", "warn", "error", "off"},
@@ -96,6 +101,8 @@ int main(int argc, char** argv) {
   options.flight.link_delay_s = c->link_delay_s;
   options.flight.vehicle.noise.position_m = c->position_noise_m;
   options.flight.vehicle.noise.velocity_mps = c->velocity_noise_mps;
+  options.flight.depth_camera = c->depth_camera;
+  options.flight.lidar = c->lidar;
   options.flight.camera.rate_hz = c->camera_rate_hz;
   options.flight.camera.max_range_m = c->camera_range_m;
   options.mavlink_bind = c->mavlink_bind;

@@ -18,6 +18,8 @@ absl::StatusOr<std::unique_ptr<SimNode>> SimNode::Open(const World& world, const
                                                        SimNodeOptions options, std::shared_ptr<spdlog::logger> log) {
   if (absl::Status s = Validate(options.flight.vehicle); !s.ok()) return s;
   if (absl::Status s = Validate(options.flight.camera); !s.ok()) return s;
+  if (absl::Status s = Validate(options.flight.lidar_options); !s.ok()) return s;
+  if (!options.flight.depth_camera && !options.flight.lidar) return absl::InvalidArgumentError("no sensor: enable the depth camera or the LiDAR");
   if (!(options.flight.setpoint_rate_hz >= 2.0)) return absl::InvalidArgumentError("odometry rate must be >= 2 Hz");
   absl::StatusOr<bridge::UdpPeer> bind = bridge::ParsePeer(options.mavlink_bind, /*allow_any_port=*/true);
   if (!bind.ok()) return bind.status();
@@ -99,6 +101,7 @@ absl::StatusOr<FlightReport> SimNode::Run(const std::function<bool()>& stop) {
   const double dt = fo.vehicle.physics_dt_s;
   const int steps_per_tick = std::max(1, static_cast<int>(std::lround(1.0 / (fo.setpoint_rate_hz * dt))));
   const int steps_per_frame = std::max(1, static_cast<int>(std::lround(1.0 / (fo.camera.rate_hz * dt))));
+  const int steps_per_scan = std::max(1, static_cast<int>(std::lround(1.0 / (fo.lidar_options.rate_hz * dt))));
   const int steps_per_heartbeat = static_cast<int>(std::lround(1.0 / dt));
   const auto max_steps = static_cast<long>(std::ceil(fo.max_flight_s / dt));
   std::deque<std::pair<double, RigidBodyState>> odometry_line;  // delivery time, estimate
@@ -129,6 +132,24 @@ absl::StatusOr<FlightReport> SimNode::Run(const std::function<bool()>& stop) {
   }
   auto paced_from = std::chrono::steady_clock::now();
   double paced_from_s = 0.0;
+  // A sensor frame out on the stream; in lockstep, its acknowledgement in.
+  const auto send_frame = [&](bridge::SensorFrame frame, double t) {
+    frame.frame = ++frame_number;
+    for (const auto& d : bridge::EncodeSensorFrame(frame)) (void)sensors_.SendTo(sensor_peer, d);
+    if (!options_.lockstep || bridge_lost) return;
+    const auto deadline = std::chrono::steady_clock::now() + lockstep_timeout;
+    bool acked = false;
+    while (!acked && std::chrono::steady_clock::now() < deadline) {
+      if (auto d = sensors_.Receive(std::chrono::duration<double>(0.05))) acked = bridge::DecodeSensorAck(*d) == frame.frame;
+    }
+    if (!acked) {
+      log_->error("sim: no acknowledgement of frame {} in {:.0f} s; flying on in real time", frame.frame,
+                  options_.lockstep_timeout_s);
+      bridge_lost = true;
+      paced_from = std::chrono::steady_clock::now();
+      paced_from_s = t;
+    }
+  };
   for (long step = 0; step < max_steps; ++step) {
     const double t = vehicle.time_s();
     if (stop && stop()) {
@@ -150,34 +171,33 @@ absl::StatusOr<FlightReport> SimNode::Run(const std::function<bool()>& stop) {
       h.system_status = 4;  // MAV_STATE_ACTIVE
       SendMavlink(h);
     }
-    if (step % steps_per_frame == 0) {
+    if (fo.depth_camera && step % steps_per_frame == 0) {
       Eigen::Isometry3d true_pose = Eigen::Isometry3d::Identity();
       true_pose.linear() = vehicle.truth().attitude.toRotationMatrix() * body_from_optical;
       true_pose.translation() = vehicle.truth().position_m;
       const RigidBodyState est = vehicle.Estimate();  // the pose the driver stamps the frame with
       bridge::SensorFrame frame;
       frame.kind = bridge::SensorFrame::Kind::kDepthMillimetres;
-      frame.frame = ++frame_number;
       frame.stamp_s = t;
       frame.world_from_sensor.linear() = est.attitude.toRotationMatrix() * body_from_optical;
       frame.world_from_sensor.translation() = est.position_m;
       frame.intrinsics = intrinsics;
       frame.depth_mm = bridge::ToMillimetres(RenderDepth(world_, true_pose, fo.camera, rng));
-      for (const auto& d : bridge::EncodeSensorFrame(frame)) (void)sensors_.SendTo(sensor_peer, d);
-      if (options_.lockstep && !bridge_lost) {
-        const auto deadline = std::chrono::steady_clock::now() + lockstep_timeout;
-        bool acked = false;
-        while (!acked && std::chrono::steady_clock::now() < deadline) {
-          if (auto d = sensors_.Receive(std::chrono::duration<double>(0.05))) acked = bridge::DecodeSensorAck(*d) == frame.frame;
-        }
-        if (!acked) {
-          log_->error("sim: no acknowledgement of frame {} in {:.0f} s; flying on in real time", frame.frame,
-                      options_.lockstep_timeout_s);
-          bridge_lost = true;
-          paced_from = std::chrono::steady_clock::now();
-          paced_from_s = t;
-        }
-      }
+      send_frame(std::move(frame), t);
+    }
+    if (fo.lidar && step % steps_per_scan == 0) {
+      // Mounted at the centre, aligned with the body.
+      Eigen::Isometry3d true_pose = Eigen::Isometry3d::Identity();
+      true_pose.linear() = vehicle.truth().attitude.toRotationMatrix();
+      true_pose.translation() = vehicle.truth().position_m;
+      const RigidBodyState est = vehicle.Estimate();
+      bridge::SensorFrame frame;
+      frame.kind = bridge::SensorFrame::Kind::kPoints;
+      frame.stamp_s = t;
+      frame.world_from_sensor.linear() = est.attitude.toRotationMatrix();
+      frame.world_from_sensor.translation() = est.position_m;
+      frame.points = RenderLidar(world_, true_pose, fo.lidar_options, rng);
+      send_frame(std::move(frame), t);
     }
     if (step % steps_per_tick == 0) {
       if (options_.on_tick) options_.on_tick(t);

@@ -51,7 +51,9 @@ class ClosedLoopTest : public ::testing::Test {
   int port_ = 0;
 };
 
-void ExpectCleanFlight(const FlightReport& r) {
+// min_filter_ratio: returns per point sent (the depth camera's 19 200
+// pixels a frame shrink by more than the LiDAR's sparser returns).
+void ExpectCleanFlight(const FlightReport& r, double min_filter_ratio = 3.0) {
   std::printf("%s\n", Summary(r).c_str());
 
   EXPECT_TRUE(r.reached) << r.end;
@@ -60,7 +62,7 @@ void ExpectCleanFlight(const FlightReport& r) {
   EXPECT_EQ(r.trajectories_refused, 0u);
   EXPECT_EQ(r.failsafes, 0) << "the setpoint stream never stopped";
   EXPECT_GT(r.replans, 2u);
-  EXPECT_LT(r.uplink_points_sent_per_s * 3, r.uplink_points_in_per_s) << "the PCL filter shrinks the uplink";
+  EXPECT_LT(r.uplink_points_sent_per_s * min_filter_ratio, r.uplink_points_in_per_s) << "the PCL filter shrinks the uplink";
 }
 
 TEST_F(ClosedLoopTest, GradientThroughAnUnknownForest) {
@@ -70,6 +72,22 @@ TEST_F(ClosedLoopTest, GradientThroughAnUnknownForest) {
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
   EXPECT_GT(report->mean_speed_mps, 0.5);
+  // Lockstep: the same seed flies the same flight.
+  auto again = FlyShort(v1::GRADIENT, options);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->flight_s, report->flight_s);
+  EXPECT_EQ(again->path_m, report->path_m);
+  EXPECT_EQ(again->replans, report->replans);
+}
+
+TEST_F(ClosedLoopTest, LidarOnlyThroughAnUnknownForest) {
+  FlightOptions options;
+  options.max_flight_s = 40.0;
+  options.depth_camera = false;
+  options.lidar = true;  // 16 beams, 10 Hz, 10 m
+  auto report = FlyShort(v1::GRADIENT, options);
+  ASSERT_TRUE(report.ok()) << report.status();
+  ExpectCleanFlight(*report, 2.0);
 }
 
 TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
