@@ -1,4 +1,5 @@
 // The aloftd binary itself: start-up on a free port, a call through a real
+// channel, SIGKILL in the middle of an `aloft fly` flight,
 // channel, the CLI's health check, graceful exit 0 on SIGTERM, and refusal
 // of bad configuration.
 #include <signal.h>
@@ -81,6 +82,49 @@ TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
   }
   ASSERT_TRUE(WIFEXITED(status)) << "aloftd did not exit within 10 s of SIGTERM";
   EXPECT_EQ(WEXITSTATUS(status), 0);
+  std::remove(port_file.c_str());
+}
+
+// aloftd killed with SIGKILL in the middle of `aloft fly` (the simulator
+// and the bridge in the CLI's process, lockstep): the flight ends at its
+// time limit in HOLD, without a collision and without the vehicle ever
+// losing its setpoint stream.
+TEST(AloftdProcessTest, SigkilledMidFlightTheVehicleHolds) {
+  const std::string port_file = ::testing::TempDir() + "/aloftd_fly_port_" + std::to_string(getpid());
+  std::remove(port_file.c_str());
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string port_arg = "--port_file=" + port_file;
+    execl(ALOFTD_PATH, ALOFTD_PATH, "--listen_address=127.0.0.1:0", port_arg.c_str(), "--log_level=warn",
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  int port = 0;
+  for (int i = 0; i < 200 && port == 0; ++i) {
+    std::ifstream in(port_file);
+    if (!(in >> port)) std::this_thread::sleep_for(50ms);
+  }
+  ASSERT_GT(port, 0) << "aloftd did not write its port";
+  std::thread killer([pid] {
+    std::this_thread::sleep_for(1500ms);  // a few seconds into the flight (lockstep runs faster than real time)
+    kill(pid, SIGKILL);
+  });
+  int code = -1;
+  const std::string out = RunCommand(std::string(ALOFT_CLI_PATH) + " --server 127.0.0.1:" + std::to_string(port) +
+                                         " fly --world short --seed 3 --max-flight-s 20",
+                                     &code);
+  killer.join();
+  int status = 0;
+  waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL);
+  EXPECT_EQ(code, 1) << out;  // the goal was not reached
+  EXPECT_THAT(out, HasSubstr("\"reached\": false"));
+  EXPECT_THAT(out, HasSubstr("\"collisions\": 0,"));
+  EXPECT_THAT(out, HasSubstr("\"failsafes\": 0,"));
+  EXPECT_THAT(out, HasSubstr("\"trajectories_refused\": 0"));
+  EXPECT_THAT(out, ::testing::Not(HasSubstr("\"replans\": 0,"))) << "killed before the first plan";
+  EXPECT_THAT(out, HasSubstr("\"reconnects\": ")) << out;
   std::remove(port_file.c_str());
 }
 
