@@ -1,7 +1,6 @@
 // The aloftd binary itself: start-up on a free port, a call through a real
-// channel, SIGKILL in the middle of an `aloft fly` flight,
-// channel, the CLI's health check, graceful exit 0 on SIGTERM, and refusal
-// of bad configuration.
+// channel, the CLI's health check, graceful exit 0 on SIGTERM, SIGKILL in
+// the middle of an `aloft fly` flight, and refusal of bad configuration.
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
