@@ -10,7 +10,9 @@
 // ends the flight early (and still prints it).
 #include <csignal>
 #include <ctime>
+#include <array>
 #include <iostream>
+#include <optional>
 
 
 #include "clients/sim/node.h"
@@ -22,6 +24,10 @@ using namespace aloft;
 
 struct SimConfig {
   std::string world = "short";
+  std::string world_file;
+  double world_resolution_m = 0.1;
+  std::array<double, 3> start_m{0, 0, 1.5};
+  std::array<double, 3> goal_m{10, 0, 1.5};
   int seed = 3;
   bool lockstep = true;
   std::string mavlink_bind = "127.0.0.1:14580";
@@ -47,7 +53,14 @@ std::vector<config::Key<SimConfig>> Keys() {
   return {
       StringKey<C>("world", "scenario family: short (20 x 10 x 4 m, 30 pillars, 14 m) or corridor (50 x 20 x 5 m, "
                             "150 pillars, 40 m)",
-                   {"short", "corridor"}, [](C& c) -> std::string& { return c.world; }),
+                   {"short", "corridor", "file"}, [](C& c) -> std::string& { return c.world; }),
+      StringKey<C>("world_file", "world: file — a point cloud (.pcd, .ply, x y z text: voxelized) or an OctoMap (.bt)", {},
+                   [](C& c) -> std::string& { return c.world_file; }),
+      DoubleKey<C>("world_resolution_m", "voxel size of a point-cloud world", 0.01, 5,
+                   [](C& c) -> double& { return c.world_resolution_m; }),
+      config::Vec3Key<C>("start_m", "world: file — where the vehicle starts, hovering",
+                         [](C& c) -> std::array<double, 3>& { return c.start_m; }),
+      config::Vec3Key<C>("goal_m", "world: file — the goal", [](C& c) -> std::array<double, 3>& { return c.goal_m; }),
       IntKey<C, int>("seed", "the forest's and the noise's seed", 0, 1 << 30, [](C& c) -> int& { return c.seed; }),
       BoolKey<C>("lockstep", "wait for the bridge at every step (deterministic) instead of real time",
                  [](C& c) -> bool& { return c.lockstep; }),
@@ -93,8 +106,24 @@ int main(int argc, char** argv) {
   }
   auto log = config::StderrLogger("aloft-sim", c->log_level);
 
-  const sim::ForestScenario scenario = c->world == "corridor" ? sim::CorridorScenario() : sim::ShortScenario();
-  const sim::World world = sim::BuildWorld(scenario, static_cast<std::uint64_t>(c->seed));
+  sim::ForestScenario scenario = c->world == "corridor" ? sim::CorridorScenario() : sim::ShortScenario();
+  std::optional<sim::World> loaded;
+  if (c->world == "file") {
+    auto w = sim::World::FromFile(c->world_file, c->world_resolution_m);
+    if (!w.ok()) {
+      log->error("world_file: {}", std::string(w.status().message()));
+      return 2;
+    }
+    loaded = *std::move(w);
+    scenario.forest.bounds = loaded->bounds();
+    scenario.start_m = Vec3(c->start_m[0], c->start_m[1], c->start_m[2]);
+    scenario.goal_m = Vec3(c->goal_m[0], c->goal_m[1], c->goal_m[2]);
+    if (loaded->SolidAt(scenario.start_m) || loaded->Distance(scenario.start_m) < 0.3) {
+      log->error("start_m lies in or next to an obstacle of the world");
+      return 2;
+    }
+  }
+  const sim::World world = loaded ? *loaded : sim::BuildWorld(scenario, static_cast<std::uint64_t>(c->seed));
   sim::SimNodeOptions options;
   options.flight.seed = static_cast<std::uint64_t>(c->seed);
   options.flight.max_flight_s = c->max_flight_s;
@@ -114,9 +143,11 @@ int main(int argc, char** argv) {
     log->error("{}", std::string(node.status().message()));
     return 1;
   }
-  log->info("aloft-sim: {} forest (seed {}), {} pillars, start ({:.1f}, {:.1f}, {:.1f}), goal ({:.1f}, {:.1f}, {:.1f}); "
-            "MAVLink on {}{}",
-            c->world, c->seed, world.solids().size(), scenario.start_m.x(), scenario.start_m.y(), scenario.start_m.z(),
+  const std::string what = loaded ? "voxel world from " + c->world_file
+                                  : c->world + " forest (seed " + std::to_string(c->seed) + "), " +
+                                        std::to_string(world.solids().size()) + " pillars";
+  log->info("aloft-sim: {}, start ({:.1f}, {:.1f}, {:.1f}), goal ({:.1f}, {:.1f}, {:.1f}); MAVLink on {}{}", what,
+            scenario.start_m.x(), scenario.start_m.y(), scenario.start_m.z(),
             scenario.goal_m.x(), scenario.goal_m.y(), scenario.goal_m.z(), c->mavlink_bind,
             c->lockstep ? ", lockstep" : ", real time");
 

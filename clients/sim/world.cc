@@ -2,7 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <limits>
+
+#include "clients/cpp/cloud_io.h"
+#include "planners/map/occupancy.h"
 
 namespace aloft::sim {
 
@@ -80,18 +85,140 @@ std::optional<double> World::RayCast(const Vec3& origin, const Vec3& direction, 
     if (t && *t < best) best = *t;
   }
   if (ground_ && direction.z() < -1e-12 && origin.z() >= 0.0) best = std::min(best, -origin.z() / direction.z());
+  if (grid_) {
+    // Voxel traversal (Amanatides and Woo): the entry distance of the
+    // first occupied voxel the ray crosses, up to the nearest hit so far.
+    const double limit = std::min(best, max_range_m);
+    const double r = grid_->resolution_m();
+    Index3 g = grid_->IndexOf(origin);
+    Vec3 t_max, t_delta;
+    Index3 step;
+    for (int k = 0; k < 3; ++k) {
+      const double d = direction[k];
+      step[k] = d > 0 ? 1 : (d < 0 ? -1 : 0);
+      const double lower = grid_->options().anchor_m[k] + g[k] * r;  // face of voxel g on axis k
+      t_delta[k] = d != 0 ? r / std::abs(d) : std::numeric_limits<double>::infinity();
+      t_max[k] = d > 0 ? (lower + r - origin[k]) / d
+                       : (d < 0 ? (lower - origin[k]) / d : std::numeric_limits<double>::infinity());
+    }
+    double t = 0.0;
+    while (t <= limit) {
+      if (grid_->IsObstacle(g)) {
+        best = std::min(best, t);
+        break;
+      }
+      int k = 0;
+      if (t_max[1] < t_max[k]) k = 1;
+      if (t_max[2] < t_max[k]) k = 2;
+      t = t_max[k];
+      t_max[k] += t_delta[k];
+      g[k] += step[k];
+    }
+  }
   if (best <= max_range_m) return best;
   return std::nullopt;
 }
 
 double World::Distance(const Vec3& p) const {
   double best = ground_ ? std::max(0.0, p.z()) : std::numeric_limits<double>::infinity();
+  if (grid_) {
+    // Outside the grid nothing is solid (the bound is -infinity there).
+    const double c = grid_->ClearanceLowerBound(p);
+    if (std::isfinite(c)) best = std::min(best, std::max(0.0, c));
+  }
   // Grow the search ring until the nearest solid found cannot be beaten.
   for (double r = cell_m_;; r *= 2.0) {
     for (int i : Near(p, r)) best = std::min(best, DistanceToBox(solids_[static_cast<std::size_t>(i)], p));
     const bool covers_all = r >= (bounds_.max_m - bounds_.min_m).head<2>().norm() + DistanceToBox(bounds_, p);
     if (best <= r || covers_all) return best;
   }
+}
+
+}  // namespace aloft::sim
+
+namespace aloft::sim {
+
+namespace {
+
+// The grid over `bounds` at `resolution_m`, its distance field truncated
+// at a few metres (collision checks need only the near field).
+absl::StatusOr<EsdfMap> EmptyGrid(const Box& bounds, double resolution_m) {
+  if (!(resolution_m > 0) || bounds.IsEmpty()) {
+    return absl::InvalidArgumentError("voxel world: positive resolution and non-empty bounds needed");
+  }
+  EsdfOptions o;
+  o.resolution_m = resolution_m;
+  const Vec3 extent = bounds.max_m - bounds.min_m;
+  for (int k = 0; k < 3; ++k) o.dims[k] = static_cast<int>(std::ceil(extent[k] / resolution_m));
+  if ((o.dims.array() > 4096).any()) return absl::InvalidArgumentError("voxel world: more than 4096 voxels on an axis");
+  o.anchor_m = bounds.min_m;
+  o.max_distance_m = 3.0;
+  o.max_inside_distance_m = resolution_m;
+  return EsdfMap::Create(o, bounds.min_m);
+}
+
+}  // namespace
+
+bool World::SolidAt(const Vec3& p) const {
+  if (ground_ && p.z() < 0.0) return true;
+  if (grid_ && grid_->IsObstacle(grid_->IndexOf(p))) return true;
+  for (int i : Near(p, 0.0)) {
+    if (solids_[static_cast<std::size_t>(i)].Contains(p)) return true;
+  }
+  return false;
+}
+
+absl::StatusOr<World> World::FromPoints(const std::vector<Point3f>& points, const Box& bounds, double resolution_m,
+                                        bool ground) {
+  if (points.empty()) return absl::InvalidArgumentError("voxel world: no points");
+  absl::StatusOr<EsdfMap> grid = EmptyGrid(bounds, resolution_m);
+  if (!grid.ok()) return grid.status();
+  if (grid->InsertHits(points) == 0) return absl::InvalidArgumentError("voxel world: no point lies in the bounds");
+  grid->Rebuild();
+  World w(bounds, {}, ground);
+  w.grid_ = std::make_shared<const EsdfMap>(*std::move(grid));
+  return w;
+}
+
+absl::StatusOr<World> World::FromOctoMap(const std::string& bt_bytes, const Box& bounds, bool ground) {
+  absl::StatusOr<OccupancyMap> octomap = OccupancyMap::FromBinary(bt_bytes);
+  if (!octomap.ok()) return octomap.status();
+  absl::StatusOr<EsdfMap> grid = EmptyGrid(bounds, octomap->resolution_m());
+  if (!grid.ok()) return grid.status();
+  octomap->ExportTo(*grid);
+  if (grid->ObstacleCount() == 0) return absl::InvalidArgumentError("voxel world: the OctoMap has no occupied voxel in the bounds");
+  grid->Rebuild();
+  World w(bounds, {}, ground);
+  w.grid_ = std::make_shared<const EsdfMap>(*std::move(grid));
+  return w;
+}
+
+absl::StatusOr<World> World::FromFile(const std::string& path, double resolution_m, double margin_m, bool ground) {
+  const bool octomap = path.size() > 3 && path.compare(path.size() - 3, 3, ".bt") == 0;
+  if (octomap) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return absl::NotFoundError("cannot read '" + path + "'");
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    absl::StatusOr<OccupancyMap> map = OccupancyMap::FromBinary(bytes);
+    if (!map.ok()) return map.status();
+    Box b = map->ContentBounds();
+    b.min_m -= Vec3(margin_m, margin_m, 0);
+    b.min_m.z() = std::min(0.0, b.min_m.z());
+    b.max_m += Vec3(margin_m, margin_m, margin_m);
+    return FromOctoMap(bytes, b, ground);
+  }
+  absl::StatusOr<std::vector<Point3f>> points = client::ReadPointCloudFile(path);
+  if (!points.ok()) return points.status();
+  if (points->empty()) return absl::InvalidArgumentError("'" + path + "' holds no points");
+  Box b{Vec3::Constant(std::numeric_limits<double>::infinity()), Vec3::Constant(-std::numeric_limits<double>::infinity())};
+  for (const Point3f& p : *points) {
+    b.min_m = b.min_m.cwiseMin(p.cast<double>());
+    b.max_m = b.max_m.cwiseMax(p.cast<double>());
+  }
+  b.min_m -= Vec3(margin_m, margin_m, 0);
+  b.min_m.z() = std::min(0.0, b.min_m.z());
+  b.max_m += Vec3(margin_m, margin_m, margin_m);
+  return FromPoints(*points, b, resolution_m, ground);
 }
 
 }  // namespace aloft::sim

@@ -1,11 +1,14 @@
 #include <cmath>
+#include <fstream>
 #include <limits>
+#include <optional>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "clients/sim/sensors.h"
 #include "clients/sim/world.h"
+#include "clients/cpp/cloud_io.h"
 
 namespace aloft::sim {
 namespace {
@@ -125,6 +128,85 @@ TEST(SensorOptionsTest, AreValidated) {
   LidarOptions lidar;
   lidar.beams = 0;
   EXPECT_FALSE(Validate(lidar).ok());
+}
+
+}  // namespace
+}  // namespace aloft::sim
+
+namespace aloft::sim {
+namespace {
+
+// The voxel traversal against the slow obvious march (1 mm steps, asking
+// SolidAt), and the voxel world of a forest's surface cloud against the
+// forest's boxes: most rays hit at nearly the same distance (grazing rays
+// and pillar tops differ: surface voxels stand out of a face, and the
+// cloud is hollow), and the distance field never claims more clearance
+// than the boxes leave nor much less.
+TEST(VoxelWorldTest, APointCloudWorldMatchesTheBoxesItSamples) {
+  ForestOptions options;
+  options.bounds = {Vec3(0, 0, 0), Vec3(30, 20, 5)};
+  options.pillar_count = 60;
+  options.surface_spacing_m = 0.05;  // dense: every surface voxel holds a point
+  Rng rng(11);
+  const Forest forest = GenerateForest(options, rng);
+  const World boxes = World::FromForest(forest, options.bounds, false);
+  const double res = 0.1;
+  auto voxels = World::FromPoints(forest.cloud, options.bounds, res, false);
+  ASSERT_TRUE(voxels.ok()) << voxels.status();
+  EXPECT_TRUE(voxels->has_voxels());
+  Rng sample(12);
+  int hits = 0, close = 0, marched = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const Vec3 origin = sample.UniformInBox({Vec3(1, 1, 0.5), Vec3(29, 19, 4.5)});
+    if (boxes.Distance(origin) < 0.3 || voxels->SolidAt(origin)) continue;
+    const Vec3 dir = Vec3(sample.Normal(), sample.Normal(), 0.3 * sample.Normal()).normalized();
+    const auto b = voxels->RayCast(origin, dir, 6.0, {});
+    if (i % 10 == 0) {
+      std::optional<double> slow;
+      for (double t = 0.0; t <= 6.0 && !slow; t += 1e-3) {
+        if (voxels->SolidAt(origin + t * dir)) slow = t;
+      }
+      ASSERT_EQ(b.has_value(), slow.has_value()) << i;
+      if (b) {
+        EXPECT_NEAR(*b, *slow, 1.5e-3) << i;
+      }
+      ++marched;
+    }
+    const auto a = boxes.RayCast(origin, dir, 6.0, boxes.Near(origin, 6.0));
+    if (a && *a < 5.5) {
+      ++hits;
+      if (b && std::abs(*b - *a) <= std::sqrt(3.0) * res) ++close;
+    }
+    const double d_boxes = boxes.Distance(origin), d_voxels = voxels->Distance(origin);
+    EXPECT_LE(d_voxels, d_boxes + 1e-9) << "a lower bound, point " << i;
+    if (d_boxes < 2.5) {
+      EXPECT_GE(d_voxels, d_boxes - 2.0 * std::sqrt(3.0) * res) << i;
+    }
+  }
+  EXPECT_GT(marched, 200);
+  EXPECT_GT(hits, 500);
+  EXPECT_GT(close, 0.9 * hits) << close << " of " << hits;
+}
+
+TEST(VoxelWorldTest, FilesLoadByExtensionAndBadOnesAreRefused) {
+  ForestOptions options;
+  options.bounds = {Vec3(0, 0, 0), Vec3(10, 10, 3)};
+  options.pillar_count = 5;
+  Rng rng(13);
+  const Forest forest = GenerateForest(options, rng);
+  const std::string pcd = ::testing::TempDir() + "/sim_world_test.pcd";
+  ASSERT_TRUE(client::WritePointCloudFile(pcd, forest.cloud).ok());
+  auto world = World::FromFile(pcd, 0.1);
+  ASSERT_TRUE(world.ok()) << world.status();
+  EXPECT_TRUE(world->has_voxels());
+  EXPECT_EQ(world->bounds().min_m.z(), 0.0);
+  const Pillar& p = forest.pillars.front();
+  EXPECT_EQ(world->Distance(p.center_m + Vec3(0.5 * p.width_m, 0, 0.5 * p.height_m)), 0.0) << "on a face";
+  EXPECT_EQ(World::FromFile("/nonexistent.pcd", 0.1).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_FALSE(World::FromPoints({}, options.bounds, 0.1).ok());
+  const std::string bad = ::testing::TempDir() + "/sim_world_test.bt";
+  std::ofstream(bad) << "not an octomap";
+  EXPECT_FALSE(World::FromFile(bad, 0.1).ok());
 }
 
 }  // namespace
