@@ -32,6 +32,20 @@ ForestScenario ShortScenario() {
   return s;
 }
 
+ForestScenario RacingScenario() {
+  ForestScenario s;
+  s.forest.bounds = {Vec3(0, 0, 0), Vec3(20, 20, 3)};
+  s.forest.pillar_count = 300;
+  s.forest.min_width_m = 0.1;
+  s.forest.max_width_m = 0.7;
+  s.forest.max_height_m = 3.0;
+  s.start_m = Vec3(1, 10, 1.5);
+  s.goal_m = Vec3(19, 10, 1.5);
+  s.clear_radius_m = 1.0;
+  s.ring_count = 40;
+  return s;
+}
+
 World BuildWorld(const ForestScenario& scenario, std::uint64_t seed) {
   Rng rng(seed);
   Forest forest = GenerateForest(scenario.forest, rng);
@@ -43,7 +57,41 @@ World BuildWorld(const ForestScenario& scenario, std::uint64_t seed) {
     if (ds > scenario.clear_radius_m && dg > scenario.clear_radius_m) kept.push_back(p);
   }
   forest.pillars = std::move(kept);
-  return World::FromForest(forest, scenario.forest.bounds);
+  World world = World::FromForest(forest, scenario.forest.bounds);
+  if (scenario.ring_count > 0) {
+    // Each ring: a centre in the volume (clear of the start and the goal),
+    // an axis tilted at most 30 degrees from horizontal, the tube's surface
+    // sampled at half the voxel size.
+    std::vector<Point3f> surface;
+    const Box& b = scenario.forest.bounds;
+    for (int i = 0; i < scenario.ring_count; ++i) {
+      const double radius = rng.Uniform(scenario.ring_min_radius_m, scenario.ring_max_radius_m);
+      Vec3 centre;
+      do {
+        centre = Vec3(rng.Uniform(b.min_m.x(), b.max_m.x()), rng.Uniform(b.min_m.y(), b.max_m.y()),
+                      rng.Uniform(b.min_m.z() + 0.5, b.max_m.z() - 0.5));
+      } while ((centre - scenario.start_m).norm() < radius + scenario.clear_radius_m ||
+               (centre - scenario.goal_m).norm() < radius + scenario.clear_radius_m);
+      const double heading = rng.Uniform(0.0, 2.0 * M_PI), tilt = rng.Uniform(-M_PI / 6, M_PI / 6);
+      const Vec3 axis(std::cos(heading) * std::cos(tilt), std::sin(heading) * std::cos(tilt), std::sin(tilt));
+      const Vec3 u = axis.unitOrthogonal(), v = axis.cross(u);
+      const double step = 0.5 * scenario.ring_voxel_m;
+      const int around = static_cast<int>(std::ceil(2.0 * M_PI * radius / step));
+      const int tube = std::max(8, static_cast<int>(std::ceil(2.0 * M_PI * scenario.ring_tube_m / step)));
+      for (int a = 0; a < around; ++a) {
+        const double phi = 2.0 * M_PI * a / around;
+        const Vec3 radial = std::cos(phi) * u + std::sin(phi) * v;
+        for (int t = 0; t < tube; ++t) {
+          const double psi = 2.0 * M_PI * t / tube;
+          const Vec3 p = centre + radius * radial + scenario.ring_tube_m * (std::cos(psi) * radial + std::sin(psi) * axis);
+          surface.push_back(p.cast<float>());
+        }
+      }
+    }
+    // The rings are made in the bounds, so the voxels take them.
+    (void)world.AddVoxels(surface, scenario.ring_voxel_m);
+  }
+  return world;
 }
 
 v1::SessionParams ScenarioSession(const ForestScenario& scenario, v1::PlannerKind planner, double resolution_m,

@@ -30,11 +30,21 @@ struct ForestScenario {
   Vec3 start_m = Vec3::Zero();
   Vec3 goal_m = Vec3::Zero();
   double clear_radius_m = 1.5;  // no pillar this close (horizontally) to the start or the goal
+  // The racing family's tilted rings (tori of tube radius ring_tube_m),
+  // voxelized at ring_voxel_m; none in the forests.
+  int ring_count = 0;
+  double ring_min_radius_m = 0.6;
+  double ring_max_radius_m = 2.0;
+  double ring_tube_m = 0.05;
+  double ring_voxel_m = 0.1;
 };
 // The benchmark's corridor: 50 x 20 x 5 m, 150 pillars, 40 m start to goal.
 ForestScenario CorridorScenario();
 // A short one for the default test run: 20 x 10 x 4 m, 30 pillars, 14 m.
 ForestScenario ShortScenario();
+// DESIGN §7's racing-trr family: 20 x 20 x 3 m, 300 pillars 0.1-0.7 m wide
+// and 40 tilted rings of radius 0.6-2.0 m; 18 m start to goal.
+ForestScenario RacingScenario();
 World BuildWorld(const ForestScenario& scenario, std::uint64_t seed);
 
 struct FlightOptions {

@@ -51,9 +51,9 @@ std::vector<config::Key<SimConfig>> Keys() {
   using config::IntKey;
   using config::StringKey;
   return {
-      StringKey<C>("world", "scenario family: short (20 x 10 x 4 m, 30 pillars, 14 m) or corridor (50 x 20 x 5 m, "
-                            "150 pillars, 40 m)",
-                   {"short", "corridor", "file"}, [](C& c) -> std::string& { return c.world; }),
+      StringKey<C>("world", "scenario family: short (20 x 10 x 4 m, 30 pillars, 14 m), corridor (50 x 20 x 5 m, "
+                            "150 pillars, 40 m), racing (20 x 20 x 3 m, 300 pillars, 40 rings, 18 m) or file",
+                   {"short", "corridor", "racing", "file"}, [](C& c) -> std::string& { return c.world; }),
       StringKey<C>("world_file", "world: file — a point cloud (.pcd, .ply, x y z text: voxelized) or an OctoMap (.bt)", {},
                    [](C& c) -> std::string& { return c.world_file; }),
       DoubleKey<C>("world_resolution_m", "voxel size of a point-cloud world", 0.01, 5,
@@ -106,7 +106,9 @@ int main(int argc, char** argv) {
   }
   auto log = config::StderrLogger("aloft-sim", c->log_level);
 
-  sim::ForestScenario scenario = c->world == "corridor" ? sim::CorridorScenario() : sim::ShortScenario();
+  sim::ForestScenario scenario = c->world == "corridor" ? sim::CorridorScenario()
+                                 : c->world == "racing" ? sim::RacingScenario()
+                                                        : sim::ShortScenario();
   std::optional<sim::World> loaded;
   if (c->world == "file") {
     auto w = sim::World::FromFile(c->world_file, c->world_resolution_m);

@@ -168,15 +168,21 @@ bool World::SolidAt(const Vec3& p) const {
   return false;
 }
 
-absl::StatusOr<World> World::FromPoints(const std::vector<Point3f>& points, const Box& bounds, double resolution_m,
-                                        bool ground) {
+absl::Status World::AddVoxels(const std::vector<Point3f>& points, double resolution_m) {
+  if (grid_) return absl::InvalidArgumentError("voxel world: the world has a voxel layer already");
   if (points.empty()) return absl::InvalidArgumentError("voxel world: no points");
-  absl::StatusOr<EsdfMap> grid = EmptyGrid(bounds, resolution_m);
+  absl::StatusOr<EsdfMap> grid = EmptyGrid(bounds_, resolution_m);
   if (!grid.ok()) return grid.status();
   if (grid->InsertHits(points) == 0) return absl::InvalidArgumentError("voxel world: no point lies in the bounds");
   grid->Rebuild();
+  grid_ = std::make_shared<const EsdfMap>(*std::move(grid));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<World> World::FromPoints(const std::vector<Point3f>& points, const Box& bounds, double resolution_m,
+                                        bool ground) {
   World w(bounds, {}, ground);
-  w.grid_ = std::make_shared<const EsdfMap>(*std::move(grid));
+  if (absl::Status s = w.AddVoxels(points, resolution_m); !s.ok()) return s;
   return w;
 }
 

@@ -26,6 +26,10 @@ class World {
                                           bool ground = true);
   // The occupied voxels of an OctoMap (.bt bytes) at its resolution.
   static absl::StatusOr<World> FromOctoMap(const std::string& bt_bytes, const Box& bounds, bool ground = true);
+  // Adds the voxels of resolution_m (on the lattice of the bounds' lower
+  // corner) that hold a point to the solids (a world has one voxel layer;
+  // INVALID_ARGUMENT if it has one already, or for empty input).
+  absl::Status AddVoxels(const std::vector<Point3f>& points, double resolution_m);
   // By extension: .bt is an OctoMap, anything else a point cloud (PCD, PLY,
   // x y z text) voxelized at resolution_m; the bounds are the file's
   // content, grown by margin_m sideways and from z = 0 up.

@@ -211,3 +211,44 @@ TEST(VoxelWorldTest, FilesLoadByExtensionAndBadOnesAreRefused) {
 
 }  // namespace
 }  // namespace aloft::sim
+
+#include "clients/sim/flight.h"
+
+namespace aloft::sim {
+namespace {
+
+TEST(RacingWorldTest, RingsAreSolidAndTheCameraSeesThem) {
+  ForestScenario scenario = RacingScenario();
+  scenario.forest.pillar_count = 0;  // rings alone
+  const World world = BuildWorld(scenario, 5);
+  ASSERT_TRUE(world.has_voxels());
+  EXPECT_FALSE(world.SolidAt(scenario.start_m));
+  EXPECT_FALSE(world.SolidAt(scenario.goal_m));
+  // Looking around from the middle of the volume: every return above the
+  // camera (the ground is below it, and there is nothing else) lies on a
+  // ring.
+  DepthCameraOptions camera;
+  camera.max_range_m = 10.0;
+  camera.noise_m_per_m2 = 0.0;
+  Rng rng(6);
+  std::size_t above = 0;
+  for (int k = 0; k < 8; ++k) {
+    Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+    pose.linear() = Eigen::AngleAxisd(k * M_PI / 4, Vec3::UnitZ()).toRotationMatrix() * BodyFromOptical();
+    pose.translation() = Vec3(10, 10, 1.5);
+    const bridge::DepthImage image = RenderDepth(world, pose, camera, rng);
+    const auto points = bridge::DepthToPoints(image, IntrinsicsOf(camera));
+    ASSERT_TRUE(points.ok());
+    for (const Point3f& p : *points) {
+      const Vec3 w = pose * p.cast<double>();
+      if (w.z() > 1.6) {
+        ++above;
+        EXPECT_TRUE(world.Distance(w) < 0.2) << "a return lies on a ring";
+      }
+    }
+  }
+  EXPECT_GT(above, 100u);
+}
+
+}  // namespace
+}  // namespace aloft::sim
