@@ -10,6 +10,8 @@
 #include <fstream>
 #include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -32,23 +34,33 @@ std::string RunCommand(const std::string& command, int* exit_code) {
   return out;
 }
 
-TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
-  const std::string port_file =
-      ::testing::TempDir() + "/aloftd_port_" + std::to_string(getpid());
+// Starts aloftd on a free loopback port with `extra` flags; returns its pid
+// and the port it wrote (0 if it wrote none within 10 s).
+std::pair<pid_t, int> StartAloftd(const std::string& port_file, const std::vector<std::string>& extra) {
   std::remove(port_file.c_str());
   const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
   if (pid == 0) {
-    const std::string port_arg = "--port_file=" + port_file;
-    execl(ALOFTD_PATH, ALOFTD_PATH, "--listen_address=127.0.0.1:0", port_arg.c_str(),
-          "--log_level=warn", "--shutdown_grace_s=1", static_cast<char*>(nullptr));
+    std::vector<std::string> args = {ALOFTD_PATH, "--listen_address=127.0.0.1:0", "--port_file=" + port_file};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(ALOFTD_PATH, argv.data());
     _exit(127);
   }
   int port = 0;
-  for (int i = 0; i < 200 && port == 0; ++i) {
+  for (int i = 0; i < 200 && port == 0 && pid > 0; ++i) {
     std::ifstream in(port_file);
     if (!(in >> port)) std::this_thread::sleep_for(50ms);
   }
+  return {pid, port};
+}
+
+TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
+  const std::string port_file =
+      ::testing::TempDir() + "/aloftd_port_" + std::to_string(getpid());
+  const auto [pid, port] = StartAloftd(port_file, {"--log_level=warn", "--shutdown_grace_s=1"});
+  ASSERT_GT(pid, 0);
   ASSERT_GT(port, 0) << "aloftd did not write its port";
 
   client::Client client = client::Client::Connect("127.0.0.1:" + std::to_string(port));
@@ -90,20 +102,8 @@ TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
 // losing its setpoint stream.
 TEST(AloftdProcessTest, SigkilledMidFlightTheVehicleHolds) {
   const std::string port_file = ::testing::TempDir() + "/aloftd_fly_port_" + std::to_string(getpid());
-  std::remove(port_file.c_str());
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const std::string port_arg = "--port_file=" + port_file;
-    execl(ALOFTD_PATH, ALOFTD_PATH, "--listen_address=127.0.0.1:0", port_arg.c_str(), "--log_level=warn",
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  int port = 0;
-  for (int i = 0; i < 200 && port == 0; ++i) {
-    std::ifstream in(port_file);
-    if (!(in >> port)) std::this_thread::sleep_for(50ms);
-  }
+  const auto [pid, port] = StartAloftd(port_file, {"--log_level=warn"});
+  ASSERT_GT(pid, 0);
   ASSERT_GT(port, 0) << "aloftd did not write its port";
   std::thread killer([pid] {
     std::this_thread::sleep_for(1500ms);  // a few seconds into the flight (lockstep runs faster than real time)
