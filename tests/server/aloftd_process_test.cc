@@ -105,9 +105,10 @@ TEST(AloftdProcessTest, SigkilledMidFlightTheVehicleHolds) {
   const auto [pid, port] = StartAloftd(port_file, {"--log_level=warn"});
   ASSERT_GT(pid, 0);
   ASSERT_GT(port, 0) << "aloftd did not write its port";
-  std::thread killer([pid] {
+  const pid_t child = pid;  // a structured binding is not capturable in C++17
+  std::thread killer([child] {
     std::this_thread::sleep_for(1500ms);  // a few seconds into the flight (lockstep runs faster than real time)
-    kill(pid, SIGKILL);
+    kill(child, SIGKILL);
   });
   int code = -1;
   const std::string out = RunCommand(std::string(ALOFT_CLI_PATH) + " --server 127.0.0.1:" + std::to_string(port) +
