@@ -19,10 +19,20 @@ std::chrono::duration<double> Seconds(double s) { return std::chrono::duration<d
 
 }  // namespace
 
-void AddNavigateLayers(v1::PlannerKind planner, v1::SessionParams* params) {
-  params->clear_layers();
-  if (planner == v1::POINT_CLOUD_RRT) params->add_layers(v1::MAP_LAYER_RAW_POINTS);
-  params->add_layers(v1::MAP_LAYER_ESDF);
+v1::SessionParams NavigateSession(const std::string& vehicle, const Box& bounds, double resolution_m,
+                                  double robot_radius_m, double max_speed_mps, double max_acceleration_mps2,
+                                  v1::PlannerKind planner) {
+  v1::SessionParams p;
+  p.set_vehicle(vehicle);
+  convert::ToProto(bounds.min_m, p.mutable_bounds()->mutable_min_m());
+  convert::ToProto(bounds.max_m, p.mutable_bounds()->mutable_max_m());
+  p.set_resolution_m(resolution_m);
+  p.set_robot_radius_m(robot_radius_m);
+  p.mutable_limits()->set_max_speed_mps(max_speed_mps);
+  p.mutable_limits()->set_max_acceleration_mps2(max_acceleration_mps2);
+  if (planner == v1::POINT_CLOUD_RRT) p.add_layers(v1::MAP_LAYER_RAW_POINTS);
+  p.add_layers(v1::MAP_LAYER_ESDF);
+  return p;
 }
 
 absl::Status Validate(const BridgeOptions& o) {
@@ -319,24 +329,17 @@ void Bridge::DeliverLocked(const v1::NavigateResponse& resp) {
 void Bridge::LinkDownLocked() {
   stats_.connected = false;
   trajectory_.LinkLost(clock_s_);
-  // Unanswered scans were not committed (or may not have been): send them
-  // again, oldest first.
-  std::optional<Scan> requeue;
+  // Unanswered scans were not committed (or may not have been): queue them
+  // again, oldest first, ahead of what waited.
+  const bool waiting = pending_.has_value();
+  Scan newer;
+  if (waiting) newer = std::move(*pending_);
+  pending_.reset();
   for (InFlight& f : in_flight_) {
-    if (!f.has_scan) continue;
-    if (!requeue) {
-      requeue = std::move(f.scan);
-    } else {
-      requeue->points_world.insert(requeue->points_world.end(), f.scan.points_world.begin(), f.scan.points_world.end());
-      requeue->origin_m = f.scan.origin_m;
-    }
+    if (f.has_scan) QueueScanLocked(std::move(f.scan));
   }
   in_flight_.clear();
-  if (requeue) {
-    std::optional<Scan> newer = std::move(pending_);
-    pending_ = std::move(requeue);
-    if (newer) QueueScanLocked(std::move(*newer));
-  }
+  if (waiting) QueueScanLocked(std::move(newer));
   cv_.notify_all();
 }
 

@@ -81,9 +81,12 @@ struct BridgeOptions {
 };
 absl::Status Validate(const BridgeOptions& options);
 
-// The layers a Navigate mission with `planner` needs: the ESDF, and the
-// raw points for POINT_CLOUD_RRT.
-void AddNavigateLayers(v1::PlannerKind planner, v1::SessionParams* params);
+// A session for a Navigate mission with `planner`: the given volume,
+// voxels, radius and limits, and the layers the planner needs (the ESDF,
+// and the raw points for POINT_CLOUD_RRT).
+v1::SessionParams NavigateSession(const std::string& vehicle, const Box& bounds, double resolution_m,
+                                  double robot_radius_m, double max_speed_mps, double max_acceleration_mps2,
+                                  v1::PlannerKind planner);
 
 struct BridgeStats {
   std::uint64_t scans = 0;

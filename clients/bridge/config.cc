@@ -1,7 +1,6 @@
 #include "clients/bridge/config.h"
 
 #include "server/config_keys.h"
-#include "server/convert.h"
 
 namespace aloft::bridge {
 
@@ -84,15 +83,10 @@ BridgeOptions ToBridgeOptions(const BridgeConfig& c) {
   b.server_address = c.server_address;
   b.planner = c.planner == "point_cloud_rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
   b.goal_m = Vec3(c.goal_m[0], c.goal_m[1], c.goal_m[2]);
-  v1::SessionParams& p = b.session;
-  p.set_vehicle(c.vehicle);
-  convert::ToProto(Vec3(c.bounds_min_m[0], c.bounds_min_m[1], c.bounds_min_m[2]), p.mutable_bounds()->mutable_min_m());
-  convert::ToProto(Vec3(c.bounds_max_m[0], c.bounds_max_m[1], c.bounds_max_m[2]), p.mutable_bounds()->mutable_max_m());
-  p.set_resolution_m(c.resolution_m);
-  p.set_robot_radius_m(c.robot_radius_m);
-  p.mutable_limits()->set_max_speed_mps(c.max_speed_mps);
-  p.mutable_limits()->set_max_acceleration_mps2(c.max_acceleration_mps2);
-  AddNavigateLayers(b.planner, &p);
+  const Box bounds{Vec3(c.bounds_min_m[0], c.bounds_min_m[1], c.bounds_min_m[2]),
+                   Vec3(c.bounds_max_m[0], c.bounds_max_m[1], c.bounds_max_m[2])};
+  b.session = NavigateSession(c.vehicle, bounds, c.resolution_m, c.robot_radius_m, c.max_speed_mps,
+                              c.max_acceleration_mps2, b.planner);
   b.filter.min_range_m = c.min_range_m;
   b.filter.max_range_m = c.max_range_m;
   b.filter.leaf_m = c.leaf_m > 0 ? c.leaf_m : c.resolution_m;

@@ -24,6 +24,10 @@ T Get(const std::vector<std::uint8_t>& in, std::size_t at) {
   return v;
 }
 
+// The sender cuts a payload into equal slices (the last shorter), so that
+// the receiver places each by its index alone.
+std::size_t SliceBytes(std::size_t total, std::size_t chunks) { return chunks > 1 ? (total + chunks - 1) / chunks : total; }
+
 }  // namespace
 
 std::vector<std::uint16_t> ToMillimetres(const DepthImage& image) {
@@ -46,8 +50,7 @@ std::vector<std::vector<std::uint8_t>> EncodeSensorFrame(const SensorFrame& f, s
   }
   const std::size_t room = std::max<std::size_t>(1, max_datagram - kHeaderBytes);
   const std::size_t chunks = std::max<std::size_t>(1, (payload.size() + room - 1) / room);
-  // Equal slices (the last shorter), so that the receiver can place each.
-  const std::size_t slice = chunks > 1 ? (payload.size() + chunks - 1) / chunks : payload.size();
+  const std::size_t slice = SliceBytes(payload.size(), chunks);
   const Eigen::Quaterniond q(f.world_from_sensor.rotation());
   const Eigen::Vector3d t = f.world_from_sensor.translation();
   std::vector<std::vector<std::uint8_t>> out;
@@ -96,7 +99,6 @@ std::optional<SensorFrame> SensorFrameAssembler::Push(const std::vector<std::uin
   const std::size_t chunks = Get<std::uint16_t>(d, 6), chunk = Get<std::uint16_t>(d, 8);
   const std::uint32_t number = Get<std::uint32_t>(d, 12);
   const std::size_t total = Get<std::uint32_t>(d, 16);
-  const std::size_t room = chunks > 1 ? (total + chunks - 1) / chunks : total;
   if ((kind != 1 && kind != 2) || chunks == 0 || chunk >= chunks || total > (64u << 20)) {
     ++malformed_;
     return std::nullopt;
@@ -126,12 +128,11 @@ std::optional<SensorFrame> SensorFrameAssembler::Push(const std::vector<std::uin
     chunks_ = chunks;
     received_ = 0;
   }
-  // The sender splits the payload into equal slices (the last shorter):
-  // the slice's place follows from its index, checked against its length.
-  const std::size_t begin = chunk * (chunks > 1 ? (total + chunks - 1) / chunks : 0);
+  // The slice's place follows from its index; its length is checked.
+  const std::size_t slice = SliceBytes(total, chunks);
+  const std::size_t begin = chunk * slice;
   const std::size_t length = d.size() - kHeaderBytes;
-  const std::size_t expected = chunks == 1 ? total : std::min(room, total - std::min(total, begin));
-  if (chunks != chunks_ || begin + length > total || length != expected) {
+  if (chunks != chunks_ || begin > total || length != std::min(slice, total - begin)) {
     ++malformed_;
     return std::nullopt;
   }

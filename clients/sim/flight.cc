@@ -8,7 +8,6 @@
 
 #include "absl/strings/str_format.h"
 #include "clients/sim/node.h"
-#include "server/convert.h"
 
 namespace aloft::sim {
 
@@ -96,16 +95,8 @@ World BuildWorld(const ForestScenario& scenario, std::uint64_t seed) {
 
 v1::SessionParams ScenarioSession(const ForestScenario& scenario, v1::PlannerKind planner, double resolution_m,
                                   double robot_radius_m, double max_speed_mps, double max_acceleration_mps2) {
-  v1::SessionParams p;
-  p.set_vehicle("aloft-sim");
-  convert::ToProto(scenario.forest.bounds.min_m, p.mutable_bounds()->mutable_min_m());
-  convert::ToProto(scenario.forest.bounds.max_m, p.mutable_bounds()->mutable_max_m());
-  p.set_resolution_m(resolution_m);
-  p.set_robot_radius_m(robot_radius_m);
-  p.mutable_limits()->set_max_speed_mps(max_speed_mps);
-  p.mutable_limits()->set_max_acceleration_mps2(max_acceleration_mps2);
-  bridge::AddNavigateLayers(planner, &p);
-  return p;
+  return bridge::NavigateSession("aloft-sim", scenario.forest.bounds, resolution_m, robot_radius_m, max_speed_mps,
+                                 max_acceleration_mps2, planner);
 }
 
 absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scenario, bridge::BridgeOptions bridge_options,

@@ -189,9 +189,13 @@ absl::StatusOr<World> World::FromPoints(const std::vector<Point3f>& points, cons
 absl::StatusOr<World> World::FromOctoMap(const std::string& bt_bytes, const Box& bounds, bool ground) {
   absl::StatusOr<OccupancyMap> octomap = OccupancyMap::FromBinary(bt_bytes);
   if (!octomap.ok()) return octomap.status();
-  absl::StatusOr<EsdfMap> grid = EmptyGrid(bounds, octomap->resolution_m());
+  return FromOccupancy(*octomap, bounds, ground);
+}
+
+absl::StatusOr<World> World::FromOccupancy(const OccupancyMap& octomap, const Box& bounds, bool ground) {
+  absl::StatusOr<EsdfMap> grid = EmptyGrid(bounds, octomap.resolution_m());
   if (!grid.ok()) return grid.status();
-  octomap->ExportTo(*grid);
+  octomap.ExportTo(*grid);
   if (grid->ObstacleCount() == 0) return absl::InvalidArgumentError("voxel world: the OctoMap has no occupied voxel in the bounds");
   grid->Rebuild();
   World w(bounds, {}, ground);
@@ -200,6 +204,13 @@ absl::StatusOr<World> World::FromOctoMap(const std::string& bt_bytes, const Box&
 }
 
 absl::StatusOr<World> World::FromFile(const std::string& path, double resolution_m, double margin_m, bool ground) {
+  // The content grown by the margin sideways and up, and down to the ground.
+  const auto grown = [margin_m](Box b) {
+    b.min_m -= Vec3(margin_m, margin_m, 0);
+    b.min_m.z() = std::min(0.0, b.min_m.z());
+    b.max_m += Vec3(margin_m, margin_m, margin_m);
+    return b;
+  };
   const bool octomap = path.size() > 3 && path.compare(path.size() - 3, 3, ".bt") == 0;
   if (octomap) {
     std::ifstream in(path, std::ios::binary);
@@ -207,11 +218,7 @@ absl::StatusOr<World> World::FromFile(const std::string& path, double resolution
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     absl::StatusOr<OccupancyMap> map = OccupancyMap::FromBinary(bytes);
     if (!map.ok()) return map.status();
-    Box b = map->ContentBounds();
-    b.min_m -= Vec3(margin_m, margin_m, 0);
-    b.min_m.z() = std::min(0.0, b.min_m.z());
-    b.max_m += Vec3(margin_m, margin_m, margin_m);
-    return FromOctoMap(bytes, b, ground);
+    return FromOccupancy(*map, grown(map->ContentBounds()), ground);
   }
   absl::StatusOr<std::vector<Point3f>> points = client::ReadPointCloudFile(path);
   if (!points.ok()) return points.status();
@@ -221,10 +228,7 @@ absl::StatusOr<World> World::FromFile(const std::string& path, double resolution
     b.min_m = b.min_m.cwiseMin(p.cast<double>());
     b.max_m = b.max_m.cwiseMax(p.cast<double>());
   }
-  b.min_m -= Vec3(margin_m, margin_m, 0);
-  b.min_m.z() = std::min(0.0, b.min_m.z());
-  b.max_m += Vec3(margin_m, margin_m, margin_m);
-  return FromPoints(*points, b, resolution_m, ground);
+  return FromPoints(*points, grown(b), resolution_m, ground);
 }
 
 }  // namespace aloft::sim

@@ -13,6 +13,10 @@
 #include "planners/map/esdf.h"
 #include "planners/map/forest.h"
 
+namespace aloft {
+class OccupancyMap;
+}
+
 namespace aloft::sim {
 
 class World {
@@ -60,6 +64,8 @@ class World {
   std::vector<Box> solids_;
   bool ground_;
   double cell_m_;
+  static absl::StatusOr<World> FromOccupancy(const OccupancyMap& octomap, const Box& bounds, bool ground);
+
   int nx_ = 0, ny_ = 0;
   std::vector<std::vector<int>> cells_;  // solid indices per cell, row-major
   std::shared_ptr<const EsdfMap> grid_;   // occupied voxels and their distance field
