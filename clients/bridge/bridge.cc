@@ -303,6 +303,16 @@ void Bridge::DeliverLocked(const v1::NavigateResponse& resp) {
                                      : traj.status();
     if (offered.ok()) {
       ++stats_.trajectories_flown;
+      // What the verifier certified for what is flown.
+      const v1::VerificationReport& report = resp.envelope().verification();
+      if (report.clearance_checked()) {
+        stats_.verified_min_clearance_m = std::min(stats_.verified_min_clearance_m, report.min_clearance_m());
+      } else {
+        ++stats_.flown_without_clearance_check;
+      }
+      stats_.verified_max_speed_mps = std::max(stats_.verified_max_speed_mps, report.max_speed_mps());
+      stats_.verified_max_acceleration_mps2 =
+          std::max(stats_.verified_max_acceleration_mps2, report.max_acceleration_mps2());
     } else {
       ++stats_.trajectories_refused;
       log_->warn("bridge: trajectory refused: {}", std::string(offered.message()));

@@ -97,6 +97,14 @@ struct BridgeStats {
   std::uint64_t plans = 0;
   std::uint64_t trajectories_flown = 0;    // accepted by the trajectory server
   std::uint64_t trajectories_refused = 0;  // verification failed or malformed
+  // Over the verification reports of the trajectories flown: the smallest
+  // certified clearance (among reports that checked it), the largest
+  // certified speed and acceleration, and how many reports did not check
+  // clearance.
+  double verified_min_clearance_m = std::numeric_limits<double>::infinity();
+  double verified_max_speed_mps = 0.0;
+  double verified_max_acceleration_mps2 = 0.0;
+  std::uint64_t flown_without_clearance_check = 0;
   std::uint64_t reconnects = 0;
   std::uint64_t sessions_created = 0;
   std::uint64_t scans_resent = 0;

@@ -146,6 +146,11 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
   report->sessions_created = stats.sessions_created;
   report->scans_resent = stats.scans_resent;
   report->trajectories_refused = stats.trajectories_refused;
+  report->trajectories_flown = stats.trajectories_flown;
+  report->verified_min_clearance_m = stats.verified_min_clearance_m;
+  report->verified_max_speed_mps = stats.verified_max_speed_mps;
+  report->verified_max_acceleration_mps2 = stats.verified_max_acceleration_mps2;
+  report->flown_without_clearance_check = stats.flown_without_clearance_check;
   return report;
 }
 
@@ -165,11 +170,13 @@ std::string Summary(const FlightReport& r) {
       "\"path_m\": %.2f, \"mean_speed_mps\": %.2f, \"max_speed_mps\": %.2f, \"replans\": %d, "
       "\"replan_latency_p50_ms\": %.1f, \"replan_latency_p99_ms\": %.1f, \"tracking_p50_m\": %.3f, "
       "\"tracking_p95_m\": %.3f, \"uplink_points_per_s\": {\"before_filter\": %.0f, \"after_filter\": %.0f}, "
-      "\"failsafes\": %d, \"reconnects\": %d, \"sessions_created\": %d, \"trajectories_refused\": %d}",
+      "\"failsafes\": %d, \"reconnects\": %d, \"sessions_created\": %d, \"trajectories_refused\": %d, "
+      "\"trajectories_flown\": %d, \"verified_min_clearance_m\": %.3f, \"verified_max_speed_mps\": %.3f}",
       r.reached ? "true" : "false", r.end, r.collisions, r.min_clearance_m, r.flight_s, r.path_m, r.mean_speed_mps,
       r.max_speed_mps, r.replans, 1e3 * r.replan_latency_p50_s, 1e3 * r.replan_latency_p99_s, r.tracking_p50_m,
       r.tracking_p95_m, r.uplink_points_in_per_s, r.uplink_points_sent_per_s, r.failsafes, r.reconnects,
-      r.sessions_created, r.trajectories_refused);
+      r.sessions_created, r.trajectories_refused, r.trajectories_flown, r.verified_min_clearance_m,
+      r.verified_max_speed_mps);
 }
 
 }  // namespace aloft::sim

@@ -92,6 +92,12 @@ struct FlightReport {
   std::uint64_t sessions_created = 0;
   std::uint64_t scans_resent = 0;
   std::uint64_t trajectories_refused = 0;
+  std::uint64_t trajectories_flown = 0;
+  // From the verifier's reports of the trajectories flown (BridgeStats).
+  double verified_min_clearance_m = 0.0;
+  double verified_max_speed_mps = 0.0;
+  double verified_max_acceleration_mps2 = 0.0;
+  std::uint64_t flown_without_clearance_check = 0;
   std::string end;  // why the flight ended
   // Sampled at every setpoint tick: sim time, true position, bridge state.
   std::vector<double> t_s;

@@ -60,6 +60,14 @@ void ExpectCleanFlight(const FlightReport& r, double min_filter_ratio = 3.0) {
   EXPECT_EQ(r.collisions, 0);
   EXPECT_GT(r.min_clearance_m, 0.0);
   EXPECT_EQ(r.trajectories_refused, 0u);
+  // Every trajectory flown came with a passing verification report that
+  // certified clearance and the session's 2 m/s and 2 m/s^2 (within the
+  // verifier's relative tolerance).
+  EXPECT_GT(r.trajectories_flown, 0u);
+  EXPECT_EQ(r.flown_without_clearance_check, 0u);
+  EXPECT_GE(r.verified_min_clearance_m, 0.0);
+  EXPECT_LE(r.verified_max_speed_mps, 2.0 * (1.0 + 1e-6));
+  EXPECT_LE(r.verified_max_acceleration_mps2, 2.0 * (1.0 + 1e-6));
   EXPECT_EQ(r.failsafes, 0) << "the setpoint stream never stopped";
   EXPECT_GT(r.replans, 2u);
   EXPECT_LT(r.uplink_points_sent_per_s * min_filter_ratio, r.uplink_points_in_per_s) << "the PCL filter shrinks the uplink";
