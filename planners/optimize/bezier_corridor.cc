@@ -303,6 +303,47 @@ void MarkNearLimits(const BezierCorridorProblem& p, const BezierCorridorOptions&
   });
 }
 
+// The sensitivity of the optimal value E*(T) to the durations, by the
+// envelope theorem: at a primal-dual optimum (x, z) of
+//   min 1/2 x'P(T)x  s.t.  A(T)x + s = b, s in K,
+// dE*/dT_s = d/dT_s [1/2 x'P(T)x + z'(A(T)x - b)] at fixed (x, z), the
+// Lagrangian's partial derivative (b, the boundary states and the region
+// offsets, does not depend on T). Every coefficient of the program that
+// depends on T_s multiplies a variable of segment s: the objective is
+// block-diagonal by segment, a limit row is one segment's hodograph, and a
+// continuity or boundary row is a sum of one expression per segment, each
+// in its own variables and duration. So the Lagrangian is a sum of one term
+// per segment, and one pair of builds at T(1 +- h), all durations moved at
+// once, gives every partial: the change of x_j [1/2 (P x)_j + (A'z)_j] is
+// credited to variable j's segment. Central differences with h = 1e-5: the
+// coefficients are powers T^-l, so the error is ~h^2 relative.
+std::vector<double> DurationGradient(const BezierCorridorProblem& p, const BezierCorridorOptions& o,
+                                     const Layout& lay, const LimitMask* mask, const solver::ConicSolution& sol) {
+  constexpr double kStep = 1e-5;
+  BezierCorridorProblem moved = p;
+  const auto build = [&](double factor) {
+    for (std::size_t s = 0; s < p.durations_s.size(); ++s) moved.durations_s[s] = p.durations_s[s] * factor;
+    return BuildProgram(moved, o, lay, mask).Build();
+  };
+  const absl::StatusOr<solver::ConicProblem> up = build(1.0 + kStep), down = build(1.0 - kStep);
+  if (!up.ok() || !down.ok() || up->A.rows() != sol.z.size() || down->A.rows() != sol.z.size()) return {};
+  const Eigen::VectorXd& x = sol.x;
+  const solver::SparseMatrix dP = up->P - down->P;
+  const solver::SparseMatrix dA = up->A - down->A;
+  const Eigen::VectorXd px = dP.selfadjointView<Eigen::Upper>() * x;
+  const Eigen::VectorXd az = dA.transpose() * sol.z;
+  std::vector<double> g(p.durations_s.size(), 0.0);
+  for (std::size_t s = 0; s < g.size(); ++s) {
+    const int seg = static_cast<int>(s);
+    double change = 0.0;
+    for (int j = lay.Variable(seg, 0, 0); j < lay.Variable(seg, 0, 0) + 3 * (lay.order(seg) + 1); ++j) {
+      change += x[j] * (0.5 * px[j] + az[j]);
+    }
+    g[s] = change / (2.0 * kStep * p.durations_s[s]);
+  }
+  return g;
+}
+
 BezierCorridorResult FromSolution(const solver::ConicSolution& solution) {
   BezierCorridorResult result;
   result.summary = solution.summary;
@@ -365,7 +406,8 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   double solve_s = 0.0, setup_s = 0.0;
   for (int round = 1;; ++round) {
     const bool last = round >= max_rounds;
-    const solver::ProblemBuilder builder = BuildProgram(problem, options, lay, last ? nullptr : &mask);
+    const LimitMask held = mask;  // the rows this round's program holds
+    const solver::ProblemBuilder builder = BuildProgram(problem, options, lay, last ? nullptr : &held);
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
     iterations += solution.summary.iterations;
@@ -387,6 +429,9 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
     MarkNearLimits(problem, options, lay, solution.x, kNearLimit, tolerance, &mask, &violated);
     if (last || !violated) {
       result.pieces = Pieces(problem, lay, solution.x);
+      if (options.duration_gradient) {
+        result.objective_gradient = DurationGradient(problem, options, lay, last ? nullptr : &held, solution);
+      }
       result.objective = solution.summary.primal_objective;
       result.held_limits = std::move(mask);
       return result;

@@ -83,6 +83,9 @@ struct BezierCorridorOptions {
   // program much smaller than the full one.
   bool lazy_limits = true;
   int max_limit_rounds = 4;
+  // Fill BezierCorridorResult::objective_gradient (space-time
+  // optimization's temporal step): two more program builds, no solve.
+  bool duration_gradient = false;
   solver::ConicOptions solver = CurveSolverOptions();
 };
 
@@ -100,6 +103,10 @@ struct BezierCorridorResult {
   // The limit rows the last program held (with lazy_limits), to start a
   // re-solve of the same corridor from.
   LimitMask held_limits;
+  // With duration_gradient, when solved: d objective / d durations_s[s],
+  // the sensitivity of the optimal value to each segment's duration
+  // (DurationGradient in the .cc); empty otherwise.
+  std::vector<double> objective_gradient;
 };
 
 // The conic program, for inspection (tests check its KKT conditions).

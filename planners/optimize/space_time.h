@@ -1,0 +1,99 @@
+// Joint improvement of a corridor trajectory's shape and timing (thesis
+// §7.2.3, §7.4): coordinate descent on
+//
+//   J(T) = E*(T) + rho_T * sum_s T_s,
+//
+// E*(T) the optimal value of the Bézier program in the corridor at the
+// piece durations T (minimum-jerk energy, eq. 4.6 / 7.9, under the
+// corridor and hodograph limits of eq. 4.11-4.12). The spatial step solves
+// that program at fixed T; the temporal step moves T along the negative
+// gradient of J, whose energy part is the program's sensitivity
+// (BezierCorridorResult::objective_gradient), in log T so that every step
+// keeps the durations positive and scales with them. A step is kept only
+// when its spatial solve succeeds and J falls; otherwise it is halved. The
+// thesis' temporal step (the time-optimal profile of eq. 7.13 for the
+// current curve) re-times the curve without re-shaping it and returns a
+// re-timed curve with acceleration steps at its grid cells; here every
+// iterate, and so the answer, is the last spatial solve's polynomial at its
+// own durations: C^k at the joints as the program states, inside the
+// corridor and within the limits by construction.
+//
+// Works on any convex corridor the program takes (boxes and polytopes,
+// spheres).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/stop_condition.h"
+#include "planners/optimize/bezier_corridor.h"
+
+namespace aloft {
+
+struct SpaceTimeOptions {
+  // rho_T: the energy (m^2/s^5, int |d^k p/dt^k|^2 dt for minimum jerk) one
+  // second of flight is worth. Larger flies faster, up to the limits.
+  double time_weight = 1.0;
+  int max_iterations = 30;
+  // Converged when an iteration lowers J by less than this fraction of J.
+  double relative_tolerance = 1e-3;
+  // The first step changes the duration with the largest log-gradient by
+  // this factor's log (e^0.3 = 1.35); steps then grow by 1.5 after each
+  // kept one and halve after each rejected one.
+  double initial_log_step = 0.3;
+  double max_log_step = 1.0;
+  // Converged when the step has halved below this.
+  double min_log_step = 1e-3;
+  // A duration never goes below this.
+  double min_duration_s = 0.02;
+  // Wall-time budget and cancellation: the last kept iterate is returned
+  // when it fires (a spatial solve it interrupts is discarded).
+  StopCondition stop;
+};
+
+enum class SpaceTimeTermination { kConverged, kIterationCap, kStopped, kNotSolved };
+const char* ToString(SpaceTimeTermination termination);
+
+struct SpaceTimeResult {
+  // The last kept spatial solve (at durations_s); when the first solve
+  // failed, that solve (status not kSolved) and termination kNotSolved.
+  BezierCorridorResult curve;
+  std::vector<double> durations_s;
+  // J after the first solve and after every kept iteration: never rising.
+  std::vector<double> objectives;
+  double energy = 0.0;  // E* of the answer
+  int iterations = 0;   // temporal steps taken (kept or not)
+  int solves = 0;       // spatial programs solved, the first included
+  int solver_iterations = 0;  // interior-point iterations over all of them
+  SpaceTimeTermination termination = SpaceTimeTermination::kNotSolved;
+};
+
+// INVALID_ARGUMENT as SolveBezierCorridor, or for a negative time weight
+// or non-positive step sizes. `first`, when given, is the caller's solve of
+// `problem` at its durations with duration_gradient (skips that solve).
+absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem, const BezierCorridorOptions& bezier,
+                                                  const SpaceTimeOptions& options,
+                                                  const BezierCorridorResult* first = nullptr);
+
+// Solves `problem` at its durations and, while the program is infeasible
+// (or the solver fails for a reason other than its stop condition),
+// multiplies them all by stretch_factor and solves again, at most
+// max_stretches times; the durations solved last stay in `problem`, the
+// number of stretches in `stretches`. Each re-solve starts from the limit
+// rows the previous one held.
+absl::StatusOr<BezierCorridorResult> SolveWithStretches(BezierCorridorProblem* problem,
+                                                        const BezierCorridorOptions& options, int max_stretches,
+                                                        double stretch_factor, int* stretches);
+
+// Durations for a path of legs with the given lengths, flown along it by a
+// trapezoidal speed profile: from start_speed_mps up at max_acceleration
+// to at most max_speed, and down to goal_speed_mps at the end (each leg's
+// share of the time of a rest-to-rest flight over the whole length when
+// both speeds are 0). Speeds above max_speed are taken as max_speed. A
+// leg gets at least min_duration_s.
+std::vector<double> TrapezoidalDurations(const std::vector<double>& lengths_m, double max_speed_mps,
+                                         double max_acceleration_mps2, double start_speed_mps,
+                                         double goal_speed_mps, double min_duration_s);
+
+}  // namespace aloft
