@@ -143,8 +143,8 @@ absl::Status ReadEndpoints(const v1::PlanTrajectoryRequest& req, const Box& boun
 }
 
 // The order of a Bezier planner's pieces: 0 means 6, else 3..15.
-absl::StatusOr<int> BezierOrder(int requested, const char* field) {
-  const int order = requested == 0 ? 6 : requested;
+absl::StatusOr<int> BezierOrder(int requested, int default_order, const char* field) {
+  const int order = requested == 0 ? default_order : requested;
   if (order < 3 || order > 15) {
     return absl::InvalidArgumentError(absl::StrFormat("%s must be in [3, 15], got %d", field, requested));
   }
@@ -232,7 +232,7 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
   o.limits = limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   o.robot_radius_m = params.robot_radius_m;
-  ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(req.order(), "fmm_bezier.order"));
+  ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(req.order(), o.bezier.order, "fmm_bezier.order"));
   ALOFT_RETURN_IF_ERROR(CheckFinite("fmm_bezier.average_speed_mps", req.average_speed_mps()));
   if (req.average_speed_mps() < 0) return absl::InvalidArgumentError("fmm_bezier.average_speed_mps must be >= 0");
   o.average_speed_mps = req.average_speed_mps() == 0 ? 1.0 : req.average_speed_mps();
@@ -378,7 +378,7 @@ absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::P
   o.limits = limits;
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   o.robot_radius_m = params.robot_radius_m + map.inflation_m;
-  ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(ro.order(), "point_cloud_rrt.order"));
+  ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(ro.order(), o.bezier.order, "point_cloud_rrt.order"));
   ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.average_speed_mps", ro.average_speed_mps()));
   ALOFT_RETURN_IF_ERROR(CheckFinite("point_cloud_rrt.safety_margin_m", ro.safety_margin_m()));
   if (ro.average_speed_mps() < 0 || ro.safety_margin_m() < 0 || ro.max_iterations() < 0 ||

@@ -9,6 +9,10 @@ namespace aloft {
 
 namespace {
 
+// A face is ahead when the travel direction leaves through it at less than
+// ~72 degrees from its normal.
+constexpr double kAheadCosine = 0.3;
+
 bool Contains(const Index3& lo, const Index3& hi, const Index3& g) {
   return (g.array() >= lo.array()).all() && (g.array() <= hi.array()).all();
 }
@@ -36,29 +40,43 @@ struct FreeTest {
 };
 
 // Grows [lo, hi] face by face, round robin, while the next layer is free.
-void Inflate(const FreeTest& free, Index3& lo, Index3& hi, const CubeCorridorOptions& o) {
+// With a travel direction, the faces it points through grow first (round
+// robin among themselves), and then all faces: the box reaches ahead along
+// the path before its sides take the room, so fewer, longer boxes line it.
+void Inflate(const FreeTest& free, Index3& lo, Index3& hi, const CubeCorridorOptions& o, const Vec3& travel) {
   bool open[6] = {true, true, true, true, true, true};
   int grown[6] = {0, 0, 0, 0, 0, 0};
-  bool any = true;
-  while (any) {
-    any = false;
+  bool ahead[6] = {true, true, true, true, true, true};
+  const bool directed = travel.norm() > 0.0;
+  if (directed) {
+    const Vec3 unit = travel.normalized();
     for (int face = 0; face < 6; ++face) {
-      if (!open[face]) continue;
-      const int axis = face / 2;
-      const bool up = face % 2 == 1;
-      Index3 layer_lo = lo, layer_hi = hi;
-      if (up) {
-        layer_lo[axis] = layer_hi[axis] = hi[axis] + 1;
-      } else {
-        layer_lo[axis] = layer_hi[axis] = lo[axis] - 1;
+      const double along = face % 2 == 1 ? unit[face / 2] : -unit[face / 2];
+      ahead[face] = along > kAheadCosine;
+    }
+  }
+  for (int phase = directed ? 0 : 1; phase < 2; ++phase) {
+    bool any = true;
+    while (any) {
+      any = false;
+      for (int face = 0; face < 6; ++face) {
+        if (!open[face] || (phase == 0 && !ahead[face])) continue;
+        const int axis = face / 2;
+        const bool up = face % 2 == 1;
+        Index3 layer_lo = lo, layer_hi = hi;
+        if (up) {
+          layer_lo[axis] = layer_hi[axis] = hi[axis] + 1;
+        } else {
+          layer_lo[axis] = layer_hi[axis] = lo[axis] - 1;
+        }
+        if (grown[face] >= o.max_inflation_voxels || !free.All(layer_lo, layer_hi)) {
+          open[face] = false;
+          continue;
+        }
+        (up ? hi : lo)[axis] = layer_lo[axis];
+        ++grown[face];
+        any = true;
       }
-      if (grown[face] >= o.max_inflation_voxels || !free.All(layer_lo, layer_hi)) {
-        open[face] = false;
-        continue;
-      }
-      (up ? hi : lo)[axis] = layer_lo[axis];
-      ++grown[face];
-      any = true;
     }
   }
 }
@@ -100,7 +118,12 @@ absl::StatusOr<CubeCorridor> BuildCubeCorridor(const EsdfMap& esdf, const std::v
       lo = v.cwiseMin(path[k > 0 ? k - 1 : 0].voxel);
       hi = v.cwiseMax(path[k > 0 ? k - 1 : 0].voxel);
     }
-    Inflate(free, lo, hi, o);
+    Vec3 travel = Vec3::Zero();
+    if (o.grow_along_travel) {
+      const std::size_t ahead = std::min(path.size() - 1, k + static_cast<std::size_t>(o.travel_lookahead_voxels));
+      travel = path[ahead].position_m - path[k > 0 ? k - 1 : 0].position_m;
+    }
+    Inflate(free, lo, hi, o, travel);
     // A previous box inside the new one is redundant: the new one takes its
     // place (and its start time).
     if (!c.lo.empty() && (c.lo.back().array() >= lo.array()).all() && (c.hi.back().array() <= hi.array()).all()) {

@@ -27,6 +27,12 @@ struct CubeCorridorOptions {
   double margin_m = -1.0;  // as GridSearchOptions::margin_m
   // Inflation stops after this many layers on a face.
   int max_inflation_voxels = 40;
+  // Grow the faces that the path leaves through first (the direction from
+  // the node before a box's first node to the node travel_lookahead_voxels
+  // after it), then all faces; false: all faces round robin from the start
+  // (thesis §4.2.3).
+  bool grow_along_travel = false;
+  int travel_lookahead_voxels = 20;
 };
 
 struct CubeCorridor {

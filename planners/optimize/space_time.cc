@@ -1,6 +1,7 @@
 #include "planners/optimize/space_time.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -40,9 +41,14 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
         o.min_duration_s > 0.0)) {
     return absl::InvalidArgumentError("space-time step sizes and min_duration_s must be > 0, max >= initial");
   }
+  const StopCondition stop =
+      o.budget_s > 0.0 ? o.stop | StopCondition::Deadline(std::chrono::steady_clock::now() +
+                                                           std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                               std::chrono::duration<double>(o.budget_s)))
+                       : o.stop;
   BezierCorridorOptions bo = bezier;
   bo.duration_gradient = true;
-  bo.solver.stop = bezier.solver.stop | o.stop;
+  bo.solver.stop = bezier.solver.stop | stop;
   SpaceTimeResult r;
   if (first != nullptr && first->status == BezierCorridorStatus::kSolved &&
       first->objective_gradient.size() == problem.durations_s.size()) {
@@ -79,7 +85,7 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
   const double g_largest = g.cwiseAbs().maxCoeff();
   Eigen::MatrixXd h = Eigen::MatrixXd::Identity(N, N) * (g_largest > 0.0 ? o.initial_log_step / g_largest : 1.0);
   while (r.iterations < o.max_iterations) {
-    if (o.stop.ShouldStop()) {
+    if (stop.ShouldStop()) {
       r.termination = SpaceTimeTermination::kStopped;
       break;
     }
@@ -105,7 +111,7 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
     bool kept = false;
     double previous = r.objectives.back(), j = previous;
     for (double alpha = 1.0; alpha * d.cwiseAbs().maxCoeff() >= o.min_log_step; alpha *= 0.5) {
-      if (o.stop.ShouldStop()) break;
+      if (stop.ShouldStop()) break;
       for (std::size_t s = 0; s < n; ++s) {
         problem.durations_s[s] = std::max(o.min_duration_s, std::exp(u[static_cast<Eigen::Index>(s)] + alpha * d[static_cast<Eigen::Index>(s)]));
       }
@@ -150,7 +156,7 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
       break;
     }
   }
-  if (r.termination != SpaceTimeTermination::kConverged && o.stop.ShouldStop()) {
+  if (r.termination != SpaceTimeTermination::kConverged && stop.ShouldStop()) {
     r.termination = SpaceTimeTermination::kStopped;
   }
   r.energy = r.curve.objective;
@@ -159,10 +165,13 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
 
 absl::StatusOr<BezierCorridorResult> SolveWithStretches(BezierCorridorProblem* problem,
                                                         const BezierCorridorOptions& options, int max_stretches,
-                                                        double stretch_factor, int* stretches) {
+                                                        double stretch_factor, int* stretches,
+                                                        const StretchObserver& each) {
   *stretches = 0;
   for (;;) {
+    const auto t0 = std::chrono::steady_clock::now();
     ALOFT_ASSIGN_OR_RETURN(BezierCorridorResult curve, SolveBezierCorridor(*problem, options));
+    if (each) each(*stretches, curve, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     // A solver failure (not a stop) on a barely feasible allocation is no
     // answer for it either: stretch as for a certified infeasibility.
     const bool retry = curve.status == BezierCorridorStatus::kInfeasible ||

@@ -22,6 +22,7 @@
 // spheres).
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -47,8 +48,10 @@ struct SpaceTimeOptions {
   double min_log_step = 1e-3;
   // A duration never goes below this.
   double min_duration_s = 0.02;
-  // Wall-time budget and cancellation: the last kept iterate is returned
-  // when it fires (a spatial solve it interrupts is discarded).
+  // Wall-time budget from the call's start (<= 0: none), and cancellation
+  // or a deadline: the last kept iterate is returned when either fires (a
+  // spatial solve it interrupts is discarded).
+  double budget_s = 0.0;
   StopCondition stop;
 };
 
@@ -81,10 +84,13 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
 // multiplies them all by stretch_factor and solves again, at most
 // max_stretches times; the durations solved last stay in `problem`, the
 // number of stretches in `stretches`. Each re-solve starts from the limit
-// rows the previous one held.
+// rows the previous one held. `each`, when set, sees every solve (its
+// attempt number from 0, the result, its wall time).
+using StretchObserver = std::function<void(int attempt, const BezierCorridorResult& curve, double seconds)>;
 absl::StatusOr<BezierCorridorResult> SolveWithStretches(BezierCorridorProblem* problem,
                                                         const BezierCorridorOptions& options, int max_stretches,
-                                                        double stretch_factor, int* stretches);
+                                                        double stretch_factor, int* stretches,
+                                                        const StretchObserver& each = nullptr);
 
 // Durations for a path of legs with the given lengths, flown along it by a
 // trapezoidal speed profile: from start_speed_mps up at max_acceleration

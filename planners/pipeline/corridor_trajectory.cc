@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numeric>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -28,25 +29,17 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
   BezierCorridorOptions bo = o.bezier;
   bo.limits = o.limits;
   bo.solver.stop = o.stop;  // the deadline reaches the solver's iterations
-  BezierCorridorResult curve;
-  for (int attempt = 0;; ++attempt) {
-    const auto t0 = std::chrono::steady_clock::now();
-    ALOFT_ASSIGN_OR_RETURN(curve, SolveBezierCorridor(problem, bo));
-    r.timings.push_back({attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), SecondsSince(t0)});
-    r.solver.push_back({"conic", solver::ToString(curve.summary.status), curve.summary.iterations,
-                        curve.summary.primal_objective, curve.summary.solve_seconds});
-    // A solver failure (not a deadline) on a barely feasible allocation is
-    // no answer for it either: stretch as for a certified infeasibility.
-    const bool retry = curve.status == BezierCorridorStatus::kInfeasible ||
-                       (curve.status == BezierCorridorStatus::kSolverFailed &&
-                        curve.summary.status != solver::ConicStatus::kStopped);
-    if (!retry || attempt >= o.max_time_stretches) break;
-    if (o.stop.ShouldStop()) break;
-    for (double& d : problem.durations_s) d *= o.stretch_factor;
-    // The limits that bound this attempt likely bound the next: its
-    // constraint generation starts from them instead of from none.
-    problem.held_limits = curve.held_limits;
-  }
+  bo.duration_gradient = o.space_time.has_value();
+  int stretches = 0;
+  ALOFT_ASSIGN_OR_RETURN(
+      BezierCorridorResult curve,
+      SolveWithStretches(&problem, bo, o.max_time_stretches, o.stretch_factor, &stretches,
+                         [&r](int attempt, const BezierCorridorResult& c, double seconds) {
+                           r.timings.push_back(
+                               {attempt == 0 ? "bezier_qp" : absl::StrFormat("bezier_qp_stretch_%d", attempt), seconds});
+                           r.solver.push_back({"conic", solver::ToString(c.summary.status), c.summary.iterations,
+                                               c.summary.primal_objective, c.summary.solve_seconds});
+                         }));
   if (curve.status == BezierCorridorStatus::kInfeasible) {
     r.outcome = Outcome::kInfeasible;
     r.reason = absl::StrFormat("%s; %d time stretches of x%.2f did not help", curve.reason, o.max_time_stretches,
@@ -59,6 +52,23 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
     r.reason = curve.reason;
     return std::vector<BezierPiece>{};
   }
+  std::string space_time;
+  if (o.space_time) {
+    const auto t0 = std::chrono::steady_clock::now();
+    SpaceTimeOptions st = *o.space_time;
+    st.stop = st.stop | o.stop;
+    ALOFT_ASSIGN_OR_RETURN(SpaceTimeResult joint, OptimizeSpaceTime(problem, bo, st, &curve));
+    r.timings.push_back({"space_time", SecondsSince(t0)});
+    // Its iterations: the programs it solved.
+    r.solver.push_back({"space_time", ToString(joint.termination), joint.solves, joint.objectives.back(),
+                        SecondsSince(t0)});
+    space_time = absl::StrFormat(", space-time %d steps %.2f -> %.2f s", joint.iterations,
+                                 std::accumulate(problem.durations_s.begin(), problem.durations_s.end(), 0.0),
+                                 std::accumulate(joint.durations_s.begin(), joint.durations_s.end(), 0.0));
+    curve = std::move(joint.curve);
+    problem.durations_s = std::move(joint.durations_s);
+  }
+  if (stretches > 0) space_time = absl::StrFormat(", %d time stretches", stretches) + space_time;
   r.trajectory = ToPolynomial(curve.pieces);
   const auto t0 = std::chrono::steady_clock::now();
   VerifyOptions v;
@@ -73,8 +83,8 @@ absl::StatusOr<std::vector<BezierPiece>> SolveAndVerifyCorridor(BezierCorridorPr
   r.timings.push_back({"verify", SecondsSince(t0)});
   if (r.verification.passed) {
     r.outcome = Outcome::kSuccess;
-    r.reason = absl::StrFormat("verified: %s, %.2f s, %.2f m", what, r.verification.duration_s,
-                               r.verification.length_m);
+    r.reason = absl::StrFormat("verified: %s, %.2f s, %.2f m%s", what, r.verification.duration_s,
+                               r.verification.length_m, space_time);
   } else {
     r.outcome = Outcome::kVerificationFailed;
     r.reason = r.verification.violations.empty() ? "verification failed" : r.verification.violations.front();

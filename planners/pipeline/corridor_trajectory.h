@@ -11,15 +11,31 @@
 #include "absl/status/statusor.h"
 #include "planners/common/stop_condition.h"
 #include "planners/optimize/bezier_corridor.h"
+#include "planners/optimize/space_time.h"
 #include "planners/pipeline/planner.h"
 
 namespace aloft {
+
+// How the first program's piece durations are set.
+enum class TimeAllocation {
+  // The planner's own: the boxes' fast-marching arrival times scaled to an
+  // average speed (§4.2.3), or the spheres' legs at an average speed
+  // (§5.5.2), with the planner's floors.
+  kArrivalTimes,
+  // A trapezoidal speed profile at the limits along the corridor's
+  // waypoints (optimize/space_time's TrapezoidalDurations), from the
+  // start's speed to the goal's.
+  kTrapezoidal,
+};
 
 struct CorridorTrajectoryOptions {
   Limits limits;
   BezierCorridorOptions bezier;  // its limits are replaced by `limits`
   int max_time_stretches = 3;
   double stretch_factor = 1.5;
+  // Joint shape and timing improvement after the first feasible solve
+  // (optimize/space_time); unset: the single-shot curve.
+  std::optional<SpaceTimeOptions> space_time;
   std::function<double(const Vec3&)> clearance_m;  // unset: not verified
   std::optional<Box> bounds;  // the map bounds, verified for the centre; unset: not verified
   StopCondition stop;

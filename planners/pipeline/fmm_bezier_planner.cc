@@ -7,12 +7,16 @@
 #include "planners/common/status.h"
 #include "planners/common/timing.h"
 #include "planners/pipeline/corridor_trajectory.h"
+#include "planners/search/line_of_sight.h"
 
 namespace aloft {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// A box the path only clips still gets this long.
+constexpr double kMinPieceDuration_s = 0.05;
 
 GridSearchOptions SearchOptions(const FmmBezierPlannerOptions& o) {
   GridSearchOptions s = o.search;
@@ -23,6 +27,19 @@ GridSearchOptions SearchOptions(const FmmBezierPlannerOptions& o) {
 }
 
 }  // namespace
+
+FmmBezierPlannerOptions SingleShotFmmBezierOptions() {
+  FmmBezierPlannerOptions o;
+  o.search.tanh_shift_m = GridSearchOptions{}.tanh_shift_m;
+  o.shorten_path = false;
+  o.corridor = CubeCorridorOptions{};
+  o.bezier = BezierCorridorOptions{};
+  o.allocation = TimeAllocation::kArrivalTimes;
+  o.max_time_stretches = 3;
+  o.stretch_factor = 1.5;
+  o.space_time.reset();
+  return o;
+}
 
 absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
                                                const FmmBezierPlannerOptions& o) {
@@ -46,6 +63,12 @@ absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& 
     return plan;
   }
   plan.path = std::move(search.path);
+  if (o.shorten_path) {
+    t0 = Clock::now();
+    plan.path = ShortenGridPath(esdf, plan.path, o.robot_radius_m, o.search.margin_m,
+                                o.search.max_speed_mps > 0.0 ? o.search.max_speed_mps : o.limits.max_speed_mps);
+    r.timings.push_back({"shorten_path", SecondsSince(t0)});
+  }
   t0 = Clock::now();
   CubeCorridorOptions co = o.corridor;
   co.robot_radius_m = o.robot_radius_m;
@@ -76,8 +99,6 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
   if (r.outcome != Outcome::kSuccess) return plan;
   const CubeCorridor& c = plan.corridor;
 
-  // Time allocation from the arrival times (§4.2.3), scaled to the average
-  // speed over the path through the box entries.
   BezierCorridorProblem problem;
   problem.start = start;
   problem.goal = goal;
@@ -96,19 +117,28 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
     previous = entry;
   }
   segment_m.push_back((goal.position_m - previous).norm());
-  if (o.average_speed_mps > 0.0) {
-    double length_m = 0.0;
-    for (const double l : segment_m) length_m += l;
-    const double scale = (length_m / o.average_speed_mps) / arrival_total_s;
-    for (double& d : problem.durations_s) d *= scale;
+  if (o.allocation == TimeAllocation::kTrapezoidal) {
+    problem.durations_s = TrapezoidalDurations(segment_m, o.allocation_speed_fraction * o.limits.max_speed_mps,
+                                               o.allocation_acceleration_fraction * o.limits.max_acceleration_mps2,
+                                               start.velocity_mps.norm(), goal.velocity_mps.norm(), kMinPieceDuration_s);
+  } else {
+    // The arrival times (§4.2.3), scaled to the average speed over the path
+    // through the box entries.
+    if (o.average_speed_mps > 0.0) {
+      double length_m = 0.0;
+      for (const double l : segment_m) length_m += l;
+      const double scale = (length_m / o.average_speed_mps) / arrival_total_s;
+      for (double& d : problem.durations_s) d *= scale;
+    }
+    FloorSegmentTimes(segment_m, o.limits, o.max_segment_speed_fraction, 0.0, &problem.durations_s);
   }
-  FloorSegmentTimes(segment_m, o.limits, o.max_segment_speed_fraction, 0.0, &problem.durations_s);
 
   CorridorTrajectoryOptions to;
   to.limits = o.limits;
   to.bezier = o.bezier;
   to.max_time_stretches = o.max_time_stretches;
   to.stretch_factor = o.stretch_factor;
+  to.space_time = o.space_time;
   to.clearance_m = o.clearance_m;
   to.bounds = o.bounds;
   to.stop = o.stop;

@@ -10,6 +10,17 @@
 
 namespace aloft {
 
+PointCloudRrtPlannerOptions SingleShotPointCloudRrtOptions() {
+  PointCloudRrtPlannerOptions o;
+  o.shortcut_radius_m = 0.0;
+  o.bezier = BezierCorridorOptions{};
+  o.allocation = TimeAllocation::kArrivalTimes;
+  o.max_time_stretches = 3;
+  o.stretch_factor = 1.5;
+  o.space_time.reset();
+  return o;
+}
+
 absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const State& start, const State& goal,
                                                     const PointCloudRrtPlannerOptions& o, Rng& rng,
                                                     std::optional<SafeRegionTree>* kept) {
@@ -58,7 +69,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   const std::vector<Sphere> spheres =
       o.resample_step_m > 0.0
           ? ResampleCorridor(map, plan.tree.corridor, start.position_m, goal.position_m, ro, o.min_overlap_m,
-                             o.resample_step_m)
+                             o.resample_step_m, o.shortcut_radius_m)
           : plan.tree.corridor;
   // Waypoints: the start, the middle of each overlap (on the centre line,
   // at the plane where the two sphere surfaces meet), the goal.
@@ -81,9 +92,15 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
     // Average-speed allocation (§5.5.2), with a floor for very short legs.
     problem.durations_s.push_back(std::max(lengths.back() / o.average_speed_mps, 0.1));
   }
-  // Sphere chains zig-zag: each leg also gets its rest-to-rest time.
-  FloorSegmentTimes(lengths, o.limits, o.max_segment_speed_fraction, o.segment_acceleration_fraction,
-                    &problem.durations_s);
+  if (o.allocation == TimeAllocation::kTrapezoidal) {
+    problem.durations_s = TrapezoidalDurations(lengths, o.allocation_speed_fraction * o.limits.max_speed_mps,
+                                               o.allocation_acceleration_fraction * o.limits.max_acceleration_mps2,
+                                               start.velocity_mps.norm(), goal.velocity_mps.norm(), 0.05);
+  } else {
+    // Sphere chains zig-zag: each leg also gets its rest-to-rest time.
+    FloorSegmentTimes(lengths, o.limits, o.max_segment_speed_fraction, o.segment_acceleration_fraction,
+                      &problem.durations_s);
+  }
   if (o.min_order > 0) {
     // §5.4.3: long legs get the freedom of high orders, short ones few
     // variables.
@@ -101,6 +118,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   to.bezier = o.bezier;
   to.max_time_stretches = o.max_time_stretches;
   to.stretch_factor = o.stretch_factor;
+  to.space_time = o.space_time;
   const double radius_m = o.robot_radius_m;
   to.clearance_m = [&map, radius_m](const Vec3& p) { return map.NearestDistance(p) - radius_m; };
   // The spheres end at the bounds' faces (SafeRegionRadius), so the curve

@@ -12,6 +12,8 @@
 #include "planners/common/rng.h"
 #include "planners/map/kd_tree.h"
 #include "planners/optimize/bezier_corridor.h"
+#include "planners/optimize/space_time.h"
+#include "planners/pipeline/corridor_trajectory.h"
 #include "planners/pipeline/planner.h"
 #include "planners/search/safe_region_rrt.h"
 
@@ -31,7 +33,16 @@ struct PointCloudRrtPlannerOptions {
   // least min_overlap_m deep (ResampleCorridor). 0: the tree's chain.
   double min_overlap_m = 0.2;
   double resample_step_m = 0.1;
-  BezierCorridorOptions bezier;
+  // Shortcut the chain's centre line first, where a straight way keeps
+  // spheres of this radius (ResampleCorridor); 0: the centre line as grown.
+  double shortcut_radius_m = 0.4;
+  // C^3 joints (jerk continuous), pieces up to order 7.
+  BezierCorridorOptions bezier = [] {
+    BezierCorridorOptions b;
+    b.order = 7;
+    b.continuity_order = 3;
+    return b;
+  }();
   // Per-segment order by the leg's length (§5.4.3): min_order plus one per
   // order_step_m of leg, at most bezier.order; the first and last segments
   // at least 5 (they carry the boundary accelerations). 0: every piece at
@@ -41,15 +52,28 @@ struct PointCloudRrtPlannerOptions {
   // more.
   int min_order = 4;
   double order_step_m = 1.0;
+  // kTrapezoidal: at the limits along the waypoints (start, the overlaps'
+  // middles, goal). kArrivalTimes: average_speed_mps over each leg
+  // (§5.5.2) with the floors below.
+  TimeAllocation allocation = TimeAllocation::kTrapezoidal;
+  double allocation_speed_fraction = 0.8;  // as in FmmBezierPlannerOptions
+  double allocation_acceleration_fraction = 0.6;
   double average_speed_mps = 1.0;
   double max_segment_speed_fraction = 0.6;  // as in FmmBezierPlannerOptions
   // Each leg also gets at least 2 sqrt(length / (fraction a_max)): the time
   // to cover it from rest to rest at that acceleration. <= 0: no floor.
   double segment_acceleration_fraction = 0.5;
-  int max_time_stretches = 3;
-  double stretch_factor = 1.5;
+  int max_time_stretches = 6;
+  double stretch_factor = 1.25;
+  // As in FmmBezierPlannerOptions; unset: the single-shot curve of ch. 5.
+  std::optional<SpaceTimeOptions> space_time = SpaceTimeOptions{};
   StopCondition stop;
 };
+
+// The planner as ch. 5 states it: the chain resampled but not shortcut,
+// average-speed allocation at 1 m/s, three x1.5 stretches, order 6 C^2
+// single-shot curve (the benchmark runs both).
+PointCloudRrtPlannerOptions SingleShotPointCloudRrtOptions();
 
 struct PointCloudRrtPlan {
   PlanResult result;

@@ -72,7 +72,7 @@ double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& o, const 
 
 std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
                                      const Vec3& goal_m, const SafeRegionRrtOptions& o, double min_overlap_m,
-                                     double step_m) {
+                                     double step_m, double shortcut_radius_m) {
   if (chain.empty() || !(step_m > 0.0)) return chain;
   // Candidates, in order along the line start, chain centres, goal: the
   // chain's own spheres at its centres (the first as it is, it holds the
@@ -85,11 +85,40 @@ std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere
   };
   std::vector<Candidate> nodes;
   std::vector<Vec3> line = {start_m};
-  for (std::size_t k = 1; k < chain.size(); ++k) line.push_back(chain[k].center_m);
+  std::vector<int> vertex = {0};  // chain index of each line point (-1: the goal)
+  for (std::size_t k = 1; k < chain.size(); ++k) {
+    line.push_back(chain[k].center_m);
+    vertex.push_back(static_cast<int>(k));
+  }
   line.push_back(goal_m);
+  vertex.push_back(-1);
+  if (shortcut_radius_m > 0.0) {
+    // The line shortened: from each kept point, the farthest later one whose
+    // straight way keeps spheres of shortcut_radius_m at every step_m
+    // (those candidates then overlap each other 2 r - step deep, so the
+    // shortened line is always a way through).
+    const auto roomy = [&](const Vec3& a, const Vec3& b) {
+      const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / step_m)));
+      for (int i = 0; i <= steps; ++i) {
+        if (SafeRegionRadius(map, o, a + (b - a) * (static_cast<double>(i) / steps)) < shortcut_radius_m) return false;
+      }
+      return true;
+    };
+    std::vector<Vec3> short_line = {line.front()};
+    std::vector<int> short_vertex = {vertex.front()};
+    for (std::size_t k = 0; k + 1 < line.size();) {
+      std::size_t next = k + 1;  // the chain's own link
+      while (next + 1 < line.size() && roomy(line[k], line[next + 1])) ++next;
+      short_line.push_back(line[next]);
+      short_vertex.push_back(vertex[next]);
+      k = next;
+    }
+    line = std::move(short_line);
+    vertex = std::move(short_vertex);
+  }
   double arc_m = 0.0;
   for (std::size_t k = 0; k + 1 < line.size(); ++k) {
-    if (k < chain.size()) nodes.push_back({chain[k], static_cast<int>(k), arc_m});
+    if (vertex[k] >= 0) nodes.push_back({chain[static_cast<std::size_t>(vertex[k])], vertex[k], arc_m});
     const double length_m = (line[k + 1] - line[k]).norm();
     const int steps = std::max(1, static_cast<int>(std::ceil(length_m / step_m)));
     for (int i = 1; i < steps; ++i) {

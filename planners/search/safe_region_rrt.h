@@ -92,9 +92,13 @@ double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& options, 
 // sphere (each centre lies on its parent's surface); this one by up to two.
 // Every sphere is safe by SafeRegionRadius. Returns `chain` itself where no
 // candidate continues the corridor, or when it is not shorter.
+// shortcut_radius_m > 0 first shortens the line: from each of its points to
+// the farthest later one in reach by a straight way along which every
+// step_m holds a sphere of at least that radius (the tree's chain bends at
+// every centre; the shortened line only where it must).
 std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
                                      const Vec3& goal_m, const SafeRegionRrtOptions& options, double min_overlap_m,
-                                     double step_m);
+                                     double step_m, double shortcut_radius_m = 0.0);
 
 struct SafeRegionRevalidation {
   int checked = 0;  // nodes re-measured

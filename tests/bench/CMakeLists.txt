@@ -32,3 +32,7 @@ aloft_warnings(gradient_bench)
 add_executable(flight_bench flight_bench.cc)
 target_link_libraries(flight_bench PRIVATE aloft::sim aloft::server_core)
 aloft_warnings(flight_bench)
+
+add_executable(limits_bench limits_bench.cc)
+target_link_libraries(limits_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
+aloft_warnings(limits_bench)

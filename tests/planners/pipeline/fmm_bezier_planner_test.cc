@@ -25,8 +25,10 @@ Scene MakeScene(std::uint64_t seed, int pillars = 90) {
   return {std::move(scene), std::move(tree)};
 }
 
-FmmBezierPlannerOptions Options(const Scene& s, double radius_m) {
-  FmmBezierPlannerOptions o;
+// The defaults, or the single-shot ones of ch. 4 (arrival-time allocation,
+// the tests of its floors and stretches).
+FmmBezierPlannerOptions Options(const Scene& s, double radius_m, bool single_shot = false) {
+  FmmBezierPlannerOptions o = single_shot ? SingleShotFmmBezierOptions() : FmmBezierPlannerOptions{};
   o.limits.max_speed_mps = 2.0;
   o.limits.max_acceleration_mps2 = 2.0;
   o.robot_radius_m = radius_m;
@@ -59,11 +61,12 @@ TEST(FmmBezierPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
       } else {
         EXPECT_LE(r.verification.max_abs_velocity_mps.maxCoeff(), 2.0 * (1 + 1e-6));
       }
-      for (int d = 0; d <= 2; ++d) EXPECT_LE(r.verification.continuity_error[static_cast<std::size_t>(d)], 1e-6);
+      // C^3: jerk continuous at the joints.
+      for (int d = 0; d <= 3; ++d) EXPECT_LE(r.verification.continuity_error[static_cast<std::size_t>(d)], 1e-5);
       EXPECT_EQ(plan->bezier.size(), plan->corridor.boxes.size());
-      // The time allocation follows the average speed (1 m/s over the
-      // box entries, stretched by 1.5 at most three times when infeasible).
-      EXPECT_GT(r.verification.length_m / r.verification.duration_s, 1.0 / (1.5 * 1.5 * 1.5));
+      // Space-time optimization flies it well above the 1 m/s the
+      // single-shot allocation asks for.
+      EXPECT_GT(r.verification.length_m / r.verification.duration_s, 1.2);
       ++planned;
     }
   }
@@ -72,7 +75,7 @@ TEST(FmmBezierPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
 
 TEST(FmmBezierPlannerTest, InfeasibleTimesAreStretchedAndReported) {
   const Scene s = MakeScene(2);
-  FmmBezierPlannerOptions o = Options(s, 0.25);
+  FmmBezierPlannerOptions o = Options(s, 0.25, true);
   o.average_speed_mps = 3.0;  // above the 2 m/s limit: the first QP must fail
   o.max_segment_speed_fraction = 0.0;  // no per-segment floor on the times
   auto plan = PlanFmmBezier(s.esdf(), At(Vec3(1, 6, 1.5)), At(Vec3(29, 6, 1.5)), o);
@@ -112,7 +115,7 @@ TEST(FmmBezierPlannerTest, SegmentTimeFloorSavesStretches) {
   // 0.6 v_max) takes the segments that the scaled arrival times make too
   // fast down to a feasible speed, so fewer uniform stretches are needed.
   const Scene s = MakeScene(2);
-  FmmBezierPlannerOptions o = Options(s, 0.25);
+  FmmBezierPlannerOptions o = Options(s, 0.25, true);
   o.average_speed_mps = 3.0;
   FmmBezierPlannerOptions no_floor = o;
   no_floor.max_segment_speed_fraction = 0.0;
@@ -122,6 +125,30 @@ TEST(FmmBezierPlannerTest, SegmentTimeFloorSavesStretches) {
   ASSERT_EQ(with->result.outcome, Outcome::kSuccess) << with->result.reason;
   ASSERT_EQ(without->result.outcome, Outcome::kSuccess) << without->result.reason;
   EXPECT_LT(with->result.solver.size(), without->result.solver.size());
+}
+
+// The defaults against the single-shot planner on the same maps: shorter
+// paths (line of sight, a small clearance shift), faster flights (space-time
+// optimization from a trapezoidal allocation), both verified.
+TEST(FmmBezierPlannerTest, DefaultsFlyShorterAndFasterThanTheSingleShotPlanner) {
+  for (const std::uint64_t seed : {1, 3}) {
+    const Scene s = MakeScene(seed, 150);
+    const Vec3 a(1, 6, 1.5), b(29, 6, 1.5);  // the ends of the clear lane
+    auto fast = PlanFmmBezier(s.esdf(), At(a), At(b), Options(s, 0.25));
+    auto old = PlanFmmBezier(s.esdf(), At(a), At(b), Options(s, 0.25, true));
+    ASSERT_TRUE(fast.ok() && old.ok());
+    ASSERT_EQ(fast->result.outcome, Outcome::kSuccess) << fast->result.reason;
+    ASSERT_EQ(old->result.outcome, Outcome::kSuccess) << old->result.reason;
+    testing::ExpectVerifiedCorridorPlan(fast->result);
+    EXPECT_LT(fast->result.verification.length_m, old->result.verification.length_m) << seed;
+    EXPECT_LT(fast->result.verification.duration_s, 0.7 * old->result.verification.duration_s) << seed;
+    bool joint = false;
+    for (const StageTiming& t : fast->result.timings) joint |= t.stage == "space_time";
+    EXPECT_TRUE(joint);
+    std::printf("seed %d: %.1f m in %.1f s (single-shot %.1f m in %.1f s)\n", static_cast<int>(seed),
+                fast->result.verification.length_m, fast->result.verification.duration_s,
+                old->result.verification.length_m, old->result.verification.duration_s);
+  }
 }
 
 TEST(FmmBezierPlannerTest, UnreachableGoalIsNoPathAndBadEndpointsAreErrors) {
