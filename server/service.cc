@@ -225,6 +225,32 @@ absl::Status PlanMinSnapWaypoints(const v1::PlanTrajectoryRequest& req, const Se
   return absl::OkStatus();
 }
 
+// The corridor planners' joint optimization from a request (unset fields:
+// the library's defaults); nullopt for single_shot.
+absl::StatusOr<std::optional<SpaceTimeOptions>> SpaceTimeFrom(const v1::SpaceTimeOptions& req, const char* planner) {
+  if (req.single_shot()) return std::optional<SpaceTimeOptions>{};
+  SpaceTimeOptions st;
+  if (req.has_time_weight()) {
+    if (!std::isfinite(req.time_weight()) || req.time_weight() < 0) {
+      return absl::InvalidArgumentError(absl::StrFormat("%s.space_time.time_weight must be finite and >= 0", planner));
+    }
+    st.time_weight = req.time_weight();
+  }
+  if (req.has_max_iterations()) {
+    if (req.max_iterations() < 0 || req.max_iterations() > 1000) {
+      return absl::InvalidArgumentError(absl::StrFormat("%s.space_time.max_iterations must be in [0, 1000]", planner));
+    }
+    st.max_iterations = req.max_iterations();
+  }
+  if (req.has_budget_s()) {
+    if (!std::isfinite(req.budget_s()) || req.budget_s() < 0) {
+      return absl::InvalidArgumentError(absl::StrFormat("%s.space_time.budget_s must be finite and >= 0", planner));
+    }
+    st.budget_s = req.budget_s();
+  }
+  return std::optional<SpaceTimeOptions>(st);
+}
+
 // Options of the ch. 4 planner from a request and the session.
 absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezierOptions& req, const Limits& limits,
                                                             const SessionParams& params, const SessionMaps& maps) {
@@ -235,7 +261,18 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
   ALOFT_ASSIGN_OR_RETURN(o.bezier.order, BezierOrder(req.order(), o.bezier.order, "fmm_bezier.order"));
   ALOFT_RETURN_IF_ERROR(CheckFinite("fmm_bezier.average_speed_mps", req.average_speed_mps()));
   if (req.average_speed_mps() < 0) return absl::InvalidArgumentError("fmm_bezier.average_speed_mps must be >= 0");
-  o.average_speed_mps = req.average_speed_mps() == 0 ? 1.0 : req.average_speed_mps();
+  if (req.average_speed_mps() > 0) {
+    o.allocation = TimeAllocation::kArrivalTimes;
+    o.average_speed_mps = req.average_speed_mps();
+  }
+  ALOFT_ASSIGN_OR_RETURN(o.space_time, SpaceTimeFrom(req.space_time(), "fmm_bezier"));
+  if (req.has_clearance_shift_m()) {
+    if (!std::isfinite(req.clearance_shift_m()) || req.clearance_shift_m() < 0) {
+      return absl::InvalidArgumentError("fmm_bezier.clearance_shift_m must be finite and >= 0");
+    }
+    o.search.tanh_shift_m = req.clearance_shift_m();
+  }
+  o.shorten_path = !req.keep_path();
   o.bezier.per_axis_limits = req.per_axis_limits();
   o.bezier.norm_limits = !req.per_axis_limits();
   ALOFT_RETURN_IF_ERROR(CheckFinite("fmm_bezier.heuristic_weight", req.heuristic_weight()));
@@ -386,7 +423,11 @@ absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::P
     return absl::InvalidArgumentError(
         "point_cloud_rrt: average_speed_mps and safety_margin_m must be >= 0, max_iterations in [0, 1000000]");
   }
-  if (ro.average_speed_mps() > 0) o.average_speed_mps = ro.average_speed_mps();
+  if (ro.average_speed_mps() > 0) {
+    o.allocation = TimeAllocation::kArrivalTimes;
+    o.average_speed_mps = ro.average_speed_mps();
+  }
+  ALOFT_ASSIGN_OR_RETURN(o.space_time, SpaceTimeFrom(ro.space_time(), "point_cloud_rrt"));
   if (ro.has_safety_margin_m()) o.safety_margin_m = ro.safety_margin_m();
   if (ro.max_iterations() > 0) o.rrt.max_iterations = ro.max_iterations();
   o.bezier.per_axis_limits = ro.per_axis_limits();

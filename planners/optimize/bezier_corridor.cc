@@ -373,6 +373,7 @@ solver::ConicOptions CurveSolverOptions() {
   o.eps_abs = 1e-7;
   o.eps_rel = 1e-7;
   o.refinement_steps = 3;
+  o.static_regularization = 1e-9;
   return o;
 }
 

@@ -60,6 +60,12 @@ struct BezierCorridorProblem {
 //   programs take the same iterations (17.3) and verdicts with 39 % fewer
 //   solves, 31 % less time. The termination tests use the true residuals,
 //   so this never loosens the answer. (docs/benchmarks.md)
+// - static regularization 1e-9 instead of 1e-7. A corridor flown at the
+//   limits has pieces from 0.4 to 5 s, so the jerk Hessian's diagonal
+//   spans 1 to 4e6 (T^-5); 1e-7 on that diagonal left a dual residual
+//   floor of ~5e-2 that the iterations could not get under: 45-160
+//   iterations ending at reduced accuracy. With 1e-9 the same programs
+//   solve to full accuracy in 15-20 (limits_bench, docs/benchmarks.md).
 solver::ConicOptions CurveSolverOptions();
 
 struct BezierCorridorOptions {

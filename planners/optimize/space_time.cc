@@ -115,7 +115,16 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
       for (std::size_t s = 0; s < n; ++s) {
         problem.durations_s[s] = std::max(o.min_duration_s, std::exp(u[static_cast<Eigen::Index>(s)] + alpha * d[static_cast<Eigen::Index>(s)]));
       }
-      ALOFT_ASSIGN_OR_RETURN(BezierCorridorResult trial, SolveBezierCorridor(problem, bo));
+      absl::StatusOr<BezierCorridorResult> solved = SolveBezierCorridor(problem, bo);
+      if (!solved.ok()) {
+        // The budget or the caller's stop can fire inside the solver's
+        // set-up, which reports it as an error: the last kept iterate stands.
+        if (stop.ShouldStop() && (absl::IsDeadlineExceeded(solved.status()) || absl::IsCancelled(solved.status()))) {
+          break;
+        }
+        return solved.status();
+      }
+      BezierCorridorResult trial = *std::move(solved);
       ++r.solves;
       r.solver_iterations += trial.summary.iterations;
       if (trial.status != BezierCorridorStatus::kSolved || trial.objective_gradient.size() != n) continue;

@@ -34,8 +34,10 @@ namespace aloft {
 
 struct SpaceTimeOptions {
   // rho_T: the energy (m^2/s^5, int |d^k p/dt^k|^2 dt for minimum jerk) one
-  // second of flight is worth. Larger flies faster, up to the limits.
-  double time_weight = 1.0;
+  // second of flight is worth. Larger flies faster, up to the limits. On
+  // the forest benchmark (docs/benchmarks.md) 5 takes the median flight
+  // from 33.0 s (rho_T = 1) to 29.8 s for a jerk energy of 9.5 (3.0).
+  double time_weight = 5.0;
   int max_iterations = 30;
   // Converged when an iteration lowers J by less than this fraction of J.
   double relative_tolerance = 1e-3;
@@ -51,7 +53,7 @@ struct SpaceTimeOptions {
   // Wall-time budget from the call's start (<= 0: none), and cancellation
   // or a deadline: the last kept iterate is returned when either fires (a
   // spatial solve it interrupts is discarded).
-  double budget_s = 0.0;
+  double budget_s = 0.1;
   StopCondition stop;
 };
 

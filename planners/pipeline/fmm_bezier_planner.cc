@@ -65,7 +65,7 @@ absl::StatusOr<FmmBezierPlan> FindCubeCorridor(const EsdfMap& esdf, const Vec3& 
   plan.path = std::move(search.path);
   if (o.shorten_path) {
     t0 = Clock::now();
-    plan.path = ShortenGridPath(esdf, plan.path, o.robot_radius_m, o.search.margin_m,
+    plan.path = ShortenGridPath(esdf, plan.path, o.robot_radius_m + o.shortcut_clearance_m, o.search.margin_m,
                                 o.search.max_speed_mps > 0.0 ? o.search.max_speed_mps : o.limits.max_speed_mps);
     r.timings.push_back({"shorten_path", SecondsSince(t0)});
   }

@@ -40,6 +40,12 @@ struct FmmBezierPlannerOptions {
   // Replace the fast-marching path by straight voxel lines in line of sight
   // (search/line_of_sight) before the corridor: same clearance rule, shorter.
   bool shorten_path = true;
+  // Clearance the straight lines keep beyond the search's (robot radius plus
+  // margin): a line that grazes obstacles seeds boxes too small to carry
+  // speed, and many short pieces that condition the program badly.
+  // On the forest benchmark 0.4 m: 20 pieces instead of 28 at a length
+  // 1.6 % longer, 3x less planning time.
+  double shortcut_clearance_m = 0.4;
   CubeCorridorOptions corridor = [] {
     CubeCorridorOptions c;
     c.grow_along_travel = true;

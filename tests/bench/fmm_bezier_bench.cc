@@ -81,7 +81,7 @@ void BM_Table41(benchmark::State& state) {
     for (const Scenario& s : scenarios) {
       esdf_ms.push_back(1e3 * s.esdf_build_s);
       for (const auto& [a, b] : s.pairs) {
-        FmmBezierPlannerOptions o;
+        FmmBezierPlannerOptions o = SingleShotFmmBezierOptions();  // the thesis' planner (limits_bench: the defaults)
         o.limits.max_speed_mps = 2.0;
         o.limits.max_acceleration_mps2 = 2.0;
         o.robot_radius_m = kRadius_m;

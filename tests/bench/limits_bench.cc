@@ -92,14 +92,6 @@ absl::StatusOr<PlanResult> PlanFmm(const Scenario& s, const State& start, const 
   o.bezier.norm_limits = true;
   o.clearance_m = [&s](const Vec3& p) { return s.tree.NearestDistance(p) - kRadius_m; };
   o.bounds = kBounds;
-  if (defaults && std::getenv("ORDER")) o.bezier.order = std::atoi(std::getenv("ORDER"));
-  if (defaults && std::getenv("CONT")) o.bezier.continuity_order = std::atoi(std::getenv("CONT"));
-  if (defaults && std::getenv("SF")) o.allocation_speed_fraction = std::atof(std::getenv("SF"));
-  if (defaults && std::getenv("AF")) o.allocation_acceleration_fraction = std::atof(std::getenv("AF"));
-  if (defaults && std::getenv("BUDGET")) o.space_time->budget_s = std::atof(std::getenv("BUDGET"));
-  if (defaults && std::getenv("ITER")) o.space_time->max_iterations = std::atoi(std::getenv("ITER"));
-  if (defaults && std::getenv("RHO")) o.space_time->time_weight = std::atof(std::getenv("RHO"));
-  if (defaults && std::getenv("SHIFT")) o.search.tanh_shift_m = std::atof(std::getenv("SHIFT"));
   ALOFT_ASSIGN_OR_RETURN(FmmBezierPlan plan, PlanFmmBezier(s.esdf, start, goal, o));
   return std::move(plan.result);
 }
@@ -163,10 +155,6 @@ void BM_Limits(benchmark::State& state) {
         }
         solves.push_back(solve_count);
         if (!r.trajectory.empty()) pieces.push_back(static_cast<double>(r.trajectory.size()));
-        if (std::getenv("PRINT")) {
-          for (const SolverReport& sr : r.solver) std::fprintf(stderr, "%s %s it %d %.1f ms | ", sr.solver.c_str(), sr.status.c_str(), sr.iterations, 1e3 * sr.seconds);
-          std::fprintf(stderr, "%s\n", r.reason.c_str());
-        }
         stretches.push_back(stretch_count);
         stretched += stretch_count > 0;
         if (!r.trajectory.empty() && !r.verification.passed) ++violations;

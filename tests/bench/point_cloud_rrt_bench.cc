@@ -132,7 +132,7 @@ void BM_Tables51to52(benchmark::State& state) {
       for (int k = 0; k < 40; ++k) {
         Vec3 goal = free_point();
         while ((goal - start).norm() < 40.0) goal = free_point();
-        PointCloudRrtPlannerOptions o;
+        PointCloudRrtPlannerOptions o = SingleShotPointCloudRrtOptions();  // the thesis' planner (limits_bench: the defaults)
         o.limits.max_speed_mps = 2.0;
         o.limits.max_acceleration_mps2 = 2.0;
         o.robot_radius_m = 0.3;

@@ -654,7 +654,27 @@ TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
   auto resp = client_->PlanTrajectory(LaneRequest(id, v1::FMM_BEZIER));
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
-  EXPECT_THAT(StageNames(resp->envelope()), ::testing::IsSupersetOf({"fast_marching", "corridor", "bezier_qp", "verify"}));
+  EXPECT_THAT(StageNames(resp->envelope()),
+              ::testing::IsSupersetOf({"fast_marching", "shorten_path", "corridor", "bezier_qp", "space_time", "verify"}));
+  // The single-shot planner of ch. 4 on request: no joint optimization, and
+  // a slower flight along the path as marched.
+  v1::PlanTrajectoryRequest single = LaneRequest(id, v1::FMM_BEZIER);
+  single.mutable_fmm_bezier()->mutable_space_time()->set_single_shot(true);
+  single.mutable_fmm_bezier()->set_keep_path(true);
+  single.mutable_fmm_bezier()->set_clearance_shift_m(2.718);
+  auto once = client_->PlanTrajectory(single);
+  ASSERT_TRUE(once.ok()) << once.status();
+  ExpectVerifiedPlan(*once);
+  EXPECT_THAT(StageNames(once->envelope()), ::testing::Not(::testing::Contains("space_time")));
+  EXPECT_THAT(StageNames(once->envelope()), ::testing::Not(::testing::Contains("shorten_path")));
+  EXPECT_LT(resp->envelope().verification().duration_s(), once->envelope().verification().duration_s());
+  for (const auto& [field, bad] : {std::pair<const char*, double>{"time_weight", -1.0}, {"budget_s", std::nan("")}}) {
+    v1::PlanTrajectoryRequest wrong = LaneRequest(id, v1::FMM_BEZIER);
+    v1::SpaceTimeOptions* st = wrong.mutable_fmm_bezier()->mutable_space_time();
+    if (std::string(field) == "time_weight") st->set_time_weight(bad);
+    else st->set_budget_s(bad);
+    EXPECT_CODE(client_->PlanTrajectory(wrong).status(), kInvalidArgument, field);
+  }
   // The wave on voxels alone (no blocks first) plans a verified curve too.
   v1::PlanTrajectoryRequest voxels = LaneRequest(id, v1::FMM_BEZIER);
   voxels.mutable_fmm_bezier()->set_coarsening(1);
@@ -677,6 +697,10 @@ TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   auto resp = client_->PlanTrajectory(req);
   ASSERT_TRUE(resp.ok()) << resp.status();
   ExpectVerifiedPlan(*resp);
+  EXPECT_THAT(StageNames(resp->envelope()), ::testing::Contains("space_time"));
+  v1::PlanTrajectoryRequest bad = req;
+  bad.mutable_point_cloud_rrt()->mutable_space_time()->set_max_iterations(-1);
+  EXPECT_CODE(client_->PlanTrajectory(bad).status(), kInvalidArgument, "max_iterations");
   // The sphere corridor alone: overlapping spheres from start to goal.
   v1::FindCorridorResponse cresp;
   ASSERT_TRUE(LaneCorridor(*stub_, id, v1::SPHERES, &cresp).ok());

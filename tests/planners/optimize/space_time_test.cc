@@ -1,5 +1,6 @@
 #include "planners/optimize/space_time.h"
 
+#include <chrono>
 #include <cmath>
 #include <numeric>
 #include <vector>
@@ -123,6 +124,7 @@ TEST(SpaceTimeTest, ObjectiveNeverRisesAndTheAnswerVerifies) {
     const BezierCorridorOptions o = Options(true);
     SpaceTimeOptions st;
     st.time_weight = 5.0;
+    st.budget_s = 0.0;  // deterministic: no wall clock
     auto r = OptimizeSpaceTime(p, o, st);
     ASSERT_TRUE(r.ok()) << r.status();
     ASSERT_EQ(r->curve.status, BezierCorridorStatus::kSolved);
@@ -149,6 +151,7 @@ TEST(SpaceTimeTest, MoreIterationsNeverEndWorse) {
     st.time_weight = 5.0;
     st.max_iterations = cap;
     st.relative_tolerance = 0.0;
+    st.budget_s = 0.0;
     auto r = OptimizeSpaceTime(p, o, st);
     ASSERT_TRUE(r.ok());
     EXPECT_LE(r->objectives.back(), previous) << cap;
@@ -183,6 +186,7 @@ TEST(SpaceTimeTest, StraightCorridorApproachesTheBangBangTime) {
   st.time_weight = 1e4;
   st.max_iterations = 200;
   st.relative_tolerance = 1e-6;
+  st.budget_s = 0.0;
   auto r = OptimizeSpaceTime(p, o, st);
   ASSERT_TRUE(r.ok());
   ASSERT_EQ(r->curve.status, BezierCorridorStatus::kSolved);
@@ -216,6 +220,24 @@ TEST(SpaceTimeTest, AFiredStopReturnsTheFirstSolve) {
   EXPECT_EQ(r->solves, 0);
   EXPECT_EQ(r->durations_s, p.durations_s);
   EXPECT_EQ(r->curve.status, BezierCorridorStatus::kSolved);
+}
+
+TEST(SpaceTimeTest, TheWallBudgetIsHonoured) {
+  const BezierCorridorProblem p = ZigZag(12, 4.0);
+  const BezierCorridorOptions o = Options(true);
+  SpaceTimeOptions st;
+  st.max_iterations = 1000;
+  st.relative_tolerance = 0.0;
+  st.budget_s = 0.01;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto r = OptimizeSpaceTime(p, o, st);
+  const double took_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->termination, SpaceTimeTermination::kStopped);
+  EXPECT_EQ(r->curve.status, BezierCorridorStatus::kSolved);
+  // One program past the budget at most (a solve stops at its next check).
+  EXPECT_LT(took_s, 0.01 + 0.05);
+  EXPECT_TRUE(VerifyResult(p, *r, o).passed);
 }
 
 TEST(SpaceTimeTest, RejectsBadOptions) {
