@@ -410,7 +410,21 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
     const LimitMask held = mask;  // the rows this round's program holds
     const solver::ProblemBuilder builder = BuildProgram(problem, options, lay, last ? nullptr : &held);
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
-    ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program, options.solver));
+    ALOFT_ASSIGN_OR_RETURN(solver::ConicSolution solution, solver::SolveConic(program, options.solver));
+    // The light regularization of CurveSolverOptions suits tight programs;
+    // on a slack one it can leave the KKT system too close to singular:
+    // then the round is solved again at the solver's default.
+    const double default_regularization = solver::ConicOptions{}.static_regularization;
+    if (solution.summary.status == solver::ConicStatus::kNumericalError &&
+        options.solver.static_regularization < default_regularization) {
+      solver::ConicOptions heavier = options.solver;
+      heavier.static_regularization = default_regularization;
+      const int first_iterations = solution.summary.iterations;
+      const double first_s = solution.summary.solve_seconds;
+      ALOFT_ASSIGN_OR_RETURN(solution, solver::SolveConic(program, heavier));
+      solution.summary.iterations += first_iterations;
+      solution.summary.solve_seconds += first_s;
+    }
     iterations += solution.summary.iterations;
     solve_s += solution.summary.solve_seconds;
     setup_s += solution.summary.setup_seconds;

@@ -66,6 +66,9 @@ struct BezierCorridorProblem {
 //   floor of ~5e-2 that the iterations could not get under: 45-160
 //   iterations ending at reduced accuracy. With 1e-9 the same programs
 //   solve to full accuracy in 15-20 (limits_bench, docs/benchmarks.md).
+//   A round that ends in NUMERICAL_ERROR (slack programs, whose KKT
+//   system 1e-9 leaves nearly singular: 4 of 100 forest plans) is solved
+//   again at the solver's default.
 solver::ConicOptions CurveSolverOptions();
 
 struct BezierCorridorOptions {

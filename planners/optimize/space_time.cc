@@ -194,39 +194,4 @@ absl::StatusOr<BezierCorridorResult> SolveWithStretches(BezierCorridorProblem* p
   }
 }
 
-std::vector<double> TrapezoidalDurations(const std::vector<double>& lengths_m, double max_speed_mps,
-                                         double max_acceleration_mps2, double start_speed_mps,
-                                         double goal_speed_mps, double min_duration_s) {
-  double total_m = 0.0;
-  for (const double l : lengths_m) total_m += std::max(0.0, l);
-  std::vector<double> out(lengths_m.size(), min_duration_s);
-  if (!(total_m > 0.0) || !(max_speed_mps > 0.0) || !(max_acceleration_mps2 > 0.0)) return out;
-  const double v = max_speed_mps;
-  double v0 = std::clamp(start_speed_mps, 0.0, v), v1 = std::clamp(goal_speed_mps, 0.0, v);
-  double a = max_acceleration_mps2;
-  // Peak speed: where the rise from v0 and the fall to v1 meet, capped.
-  const double peak = std::min(v, std::sqrt((2.0 * a * total_m + v0 * v0 + v1 * v1) / 2.0));
-  v0 = std::min(v0, peak);
-  v1 = std::min(v1, peak);
-  // An end speed too high to shed over the length: a harder ramp.
-  a = std::max(a, (2.0 * peak * peak - v0 * v0 - v1 * v1) / (2.0 * total_m));
-  const double s1 = (peak * peak - v0 * v0) / (2.0 * a);
-  const double s2 = total_m - (peak * peak - v1 * v1) / (2.0 * a);
-  const double t1 = (peak - v0) / a;
-  const double t2 = t1 + (s2 - s1) / peak;
-  const auto time_at = [&](double s) {
-    s = std::clamp(s, 0.0, total_m);
-    if (s <= s1) return (std::sqrt(v0 * v0 + 2.0 * a * s) - v0) / a;
-    if (s <= s2) return t1 + (s - s1) / peak;
-    return t2 + (peak - std::sqrt(std::max(0.0, v1 * v1 + 2.0 * a * (total_m - s)))) / a;
-  };
-  double s = 0.0;
-  for (std::size_t j = 0; j < lengths_m.size(); ++j) {
-    const double next = s + std::max(0.0, lengths_m[j]);
-    out[j] = std::max(min_duration_s, time_at(next) - time_at(s));
-    s = next;
-  }
-  return out;
-}
-
 }  // namespace aloft

@@ -29,6 +29,7 @@
 #include "absl/status/statusor.h"
 #include "planners/common/stop_condition.h"
 #include "planners/optimize/bezier_corridor.h"
+#include "planners/optimize/time_heuristic.h"
 
 namespace aloft {
 
@@ -93,15 +94,5 @@ absl::StatusOr<BezierCorridorResult> SolveWithStretches(BezierCorridorProblem* p
                                                         const BezierCorridorOptions& options, int max_stretches,
                                                         double stretch_factor, int* stretches,
                                                         const StretchObserver& each = nullptr);
-
-// Durations for a path of legs with the given lengths, flown along it by a
-// trapezoidal speed profile: from start_speed_mps up at max_acceleration
-// to at most max_speed, and down to goal_speed_mps at the end (each leg's
-// share of the time of a rest-to-rest flight over the whole length when
-// both speeds are 0). Speeds above max_speed are taken as max_speed. A
-// leg gets at least min_duration_s.
-std::vector<double> TrapezoidalDurations(const std::vector<double>& lengths_m, double max_speed_mps,
-                                         double max_acceleration_mps2, double start_speed_mps,
-                                         double goal_speed_mps, double min_duration_s);
 
 }  // namespace aloft

@@ -11,6 +11,13 @@
 
 namespace aloft {
 
+Limits ScaledLimits(const Limits& limits, double speed_fraction, double acceleration_fraction) {
+  Limits scaled = limits;
+  scaled.max_speed_mps *= speed_fraction;
+  scaled.max_acceleration_mps2 *= acceleration_fraction;
+  return scaled;
+}
+
 void FloorSegmentTimes(const std::vector<double>& lengths_m, const Limits& limits, double speed_fraction,
                        double accel_fraction, std::vector<double>* durations_s) {
   for (std::size_t j = 0; j < durations_s->size() && j < lengths_m.size(); ++j) {

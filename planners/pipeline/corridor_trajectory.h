@@ -41,6 +41,10 @@ struct CorridorTrajectoryOptions {
   StopCondition stop;
 };
 
+// `limits` with speed and acceleration scaled by the fractions (the
+// allocation profiles' limits).
+Limits ScaledLimits(const Limits& limits, double speed_fraction, double acceleration_fraction);
+
 // Raises each duration to at least length / (speed_fraction * v_max) (no
 // segment is asked to go faster than that on its straight length) and to
 // 2 sqrt(length / (accel_fraction * a_max)) (the time to cover it from rest

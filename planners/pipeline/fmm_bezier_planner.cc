@@ -118,8 +118,9 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
   }
   segment_m.push_back((goal.position_m - previous).norm());
   if (o.allocation == TimeAllocation::kTrapezoidal) {
-    problem.durations_s = TrapezoidalDurations(segment_m, o.allocation_speed_fraction * o.limits.max_speed_mps,
-                                               o.allocation_acceleration_fraction * o.limits.max_acceleration_mps2,
+    problem.durations_s = TrapezoidalDurations(segment_m,
+                                               ScaledLimits(o.limits, o.allocation_speed_fraction,
+                                                            o.allocation_acceleration_fraction),
                                                start.velocity_mps.norm(), goal.velocity_mps.norm(), kMinPieceDuration_s);
   } else {
     // The arrival times (§4.2.3), scaled to the average speed over the path

@@ -93,8 +93,9 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
     problem.durations_s.push_back(std::max(lengths.back() / o.average_speed_mps, 0.1));
   }
   if (o.allocation == TimeAllocation::kTrapezoidal) {
-    problem.durations_s = TrapezoidalDurations(lengths, o.allocation_speed_fraction * o.limits.max_speed_mps,
-                                               o.allocation_acceleration_fraction * o.limits.max_acceleration_mps2,
+    problem.durations_s = TrapezoidalDurations(lengths,
+                                               ScaledLimits(o.limits, o.allocation_speed_fraction,
+                                                            o.allocation_acceleration_fraction),
                                                start.velocity_mps.norm(), goal.velocity_mps.norm(), 0.05);
   } else {
     // Sphere chains zig-zag: each leg also gets its rest-to-rest time.

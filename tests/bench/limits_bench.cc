@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <map>
 #include <string>
@@ -117,7 +118,7 @@ void BM_Limits(benchmark::State& state) {
   for (int m = 0; m < MapCount(); ++m) scenarios.push_back(MakeScenario(static_cast<std::uint64_t>(500 + m), resolution_m));
   std::map<std::string, std::vector<double>> stage_ms;
   std::vector<double> total_ms, duration_s, length_ratio, energy, stretches, pieces, solves, conic_ms;
-  int planned = 0, success = 0, violations = 0, errors = 0, stretched = 0;
+  int planned = 0, success = 0, violations = 0, errors = 0, stretched = 0, infeasible = 0, no_path = 0;
   for (auto _ : state) {
     for (const Scenario& s : scenarios) {
       for (const auto& [a, b] : s.pairs) {
@@ -158,7 +159,12 @@ void BM_Limits(benchmark::State& state) {
         stretches.push_back(stretch_count);
         stretched += stretch_count > 0;
         if (!r.trajectory.empty() && !r.verification.passed) ++violations;
-        if (r.outcome != Outcome::kSuccess) continue;
+        infeasible += r.outcome == Outcome::kInfeasible;
+        no_path += r.outcome == Outcome::kNoPath;
+        if (r.outcome != Outcome::kSuccess) {
+          std::fprintf(stderr, "%s %.0f cm: %s\n", rrt ? "rrt" : "fmm", 100 * resolution_m, r.reason.c_str());
+          continue;
+        }
         ++success;
         duration_s.push_back(r.verification.duration_s);
         length_ratio.push_back(r.verification.length_m / (b - a).norm());
@@ -170,6 +176,8 @@ void BM_Limits(benchmark::State& state) {
   state.counters["success_pct"] = 100.0 * success / std::max(1, planned);
   state.counters["verified_violations"] = violations;
   state.counters["errors"] = errors;
+  state.counters["infeasible"] = infeasible;
+  state.counters["no_path"] = no_path;
   state.counters["stretched_plans"] = stretched;
   state.counters["duration_s_p50"] = Percentile(duration_s, 0.5);
   state.counters["duration_s_p90"] = Percentile(duration_s, 0.9);

@@ -176,7 +176,7 @@ TEST(SpaceTimeTest, StraightCorridorApproachesTheBangBangTime) {
   const BezierCorridorOptions o = Options(true);
   std::vector<double> legs(boxes, length_m / boxes);
   // The trapezoid at the limits, stretched until the program is feasible.
-  p.durations_s = TrapezoidalDurations(legs, 2.0, 2.0, 0, 0, 0.05);
+  p.durations_s = TrapezoidalDurations(legs, o.limits, 0, 0, 0.05);
   int stretches = 0;
   auto first = SolveWithStretches(&p, o, 10, 1.1, &stretches);
   ASSERT_TRUE(first.ok());
@@ -252,21 +252,28 @@ TEST(SpaceTimeTest, RejectsBadOptions) {
   EXPECT_EQ(OptimizeSpaceTime(p, Options(true), st).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+Limits TwoByTwo() {
+  Limits l;
+  l.max_speed_mps = 2.0;
+  l.max_acceleration_mps2 = 2.0;
+  return l;
+}
+
 TEST(SpaceTimeTest, TrapezoidalDurationsMatchTheClosedForm) {
   // Rest to rest over 20 m at 2 m/s, 2 m/s^2: 1 s up, 8 s cruise, 1 s down.
-  std::vector<double> d = TrapezoidalDurations({5, 5, 5, 5}, 2.0, 2.0, 0, 0, 0.01);
+  std::vector<double> d = TrapezoidalDurations({5, 5, 5, 5}, TwoByTwo(), 0, 0, 0.01);
   EXPECT_NEAR(std::accumulate(d.begin(), d.end(), 0.0), 11.0, 1e-12);
   EXPECT_NEAR(d[1], 2.5, 1e-12);  // cruising
   EXPECT_NEAR(d[0], 1.0 + 4.0 / 2.0, 1e-12);  // 1 m ramping up, 4 m cruising
   // Too short to cruise: a triangle, 2 sqrt(L / a).
-  d = TrapezoidalDurations({0.5, 0.5}, 2.0, 2.0, 0, 0, 0.01);
+  d = TrapezoidalDurations({0.5, 0.5}, TwoByTwo(), 0, 0, 0.01);
   EXPECT_NEAR(d[0] + d[1], 2.0 * std::sqrt(0.5), 1e-12);
   EXPECT_NEAR(d[0], d[1], 1e-12);
   // Arriving at full speed: 2 m cruising (1 s), then 1 m braking (1 s).
-  d = TrapezoidalDurations({3.0}, 2.0, 2.0, 2.0, 0.0, 0.01);
+  d = TrapezoidalDurations({3.0}, TwoByTwo(), 2.0, 0.0, 0.01);
   EXPECT_NEAR(d[0], 2.0, 1e-12);
   // Floors.
-  d = TrapezoidalDurations({0.0, 1e-9}, 2.0, 2.0, 0, 0, 0.05);
+  d = TrapezoidalDurations({0.0, 1e-9}, TwoByTwo(), 0, 0, 0.05);
   EXPECT_EQ(d[0], 0.05);
 }
 
