@@ -28,6 +28,28 @@ enum class TimeAllocation {
   kTrapezoidal,
 };
 
+// The curve both corridor planners fit by default: order 7, continuous to
+// jerk at the joints (C^3: the thrust's rate is continuous).
+inline BezierCorridorOptions JerkContinuousCurve() {
+  BezierCorridorOptions b;
+  b.order = 7;
+  b.continuity_order = 3;
+  return b;
+}
+
+// The back end of chs. 4-5 as the thesis states it, on a planner's options
+// (FmmBezierPlannerOptions, PointCloudRrtPlannerOptions): order 6 C^2
+// curve, the planner's own allocation, three x1.5 stretches, no space-time
+// optimization.
+template <typename PlannerOptions>
+void UseSingleShotBackEnd(PlannerOptions* o) {
+  o->bezier = BezierCorridorOptions{};
+  o->allocation = TimeAllocation::kArrivalTimes;
+  o->max_time_stretches = 3;
+  o->stretch_factor = 1.5;
+  o->space_time.reset();
+}
+
 struct CorridorTrajectoryOptions {
   Limits limits;
   BezierCorridorOptions bezier;  // its limits are replaced by `limits`

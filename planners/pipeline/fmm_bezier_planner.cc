@@ -33,11 +33,7 @@ FmmBezierPlannerOptions SingleShotFmmBezierOptions() {
   o.search.tanh_shift_m = GridSearchOptions{}.tanh_shift_m;
   o.shorten_path = false;
   o.corridor = CubeCorridorOptions{};
-  o.bezier = BezierCorridorOptions{};
-  o.allocation = TimeAllocation::kArrivalTimes;
-  o.max_time_stretches = 3;
-  o.stretch_factor = 1.5;
-  o.space_time.reset();
+  UseSingleShotBackEnd(&o);
   return o;
 }
 

@@ -52,13 +52,7 @@ struct FmmBezierPlannerOptions {
     return c;
   }();
   // Order and objective of the curve; its limits and radius come from above.
-  // C^3 at the joints (jerk continuous: the thrust's rate is), order 7.
-  BezierCorridorOptions bezier = [] {
-    BezierCorridorOptions b;
-    b.order = 7;
-    b.continuity_order = 3;
-    return b;
-  }();
+  BezierCorridorOptions bezier = JerkContinuousCurve();
   TimeAllocation allocation = TimeAllocation::kTrapezoidal;
   // kTrapezoidal's profile runs at these fractions of the limits: the
   // program's limits hold on the hodograph's control points, which bound

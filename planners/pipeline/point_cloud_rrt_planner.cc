@@ -13,11 +13,7 @@ namespace aloft {
 PointCloudRrtPlannerOptions SingleShotPointCloudRrtOptions() {
   PointCloudRrtPlannerOptions o;
   o.shortcut_radius_m = 0.0;
-  o.bezier = BezierCorridorOptions{};
-  o.allocation = TimeAllocation::kArrivalTimes;
-  o.max_time_stretches = 3;
-  o.stretch_factor = 1.5;
-  o.space_time.reset();
+  UseSingleShotBackEnd(&o);
   return o;
 }
 

@@ -36,13 +36,7 @@ struct PointCloudRrtPlannerOptions {
   // Shortcut the chain's centre line first, where a straight way keeps
   // spheres of this radius (ResampleCorridor); 0: the centre line as grown.
   double shortcut_radius_m = 0.4;
-  // C^3 joints (jerk continuous), pieces up to order 7.
-  BezierCorridorOptions bezier = [] {
-    BezierCorridorOptions b;
-    b.order = 7;
-    b.continuity_order = 3;
-    return b;
-  }();
+  BezierCorridorOptions bezier = JerkContinuousCurve();  // pieces up to its order
   // Per-segment order by the leg's length (§5.4.3): min_order plus one per
   // order_step_m of leg, at most bezier.order; the first and last segments
   // at least 5 (they carry the boundary accelerations). 0: every piece at
