@@ -336,7 +336,8 @@ std::vector<double> DurationGradient(const BezierCorridorProblem& p, const Bezie
   for (std::size_t s = 0; s < g.size(); ++s) {
     const int seg = static_cast<int>(s);
     double change = 0.0;
-    for (int j = lay.Variable(seg, 0, 0); j < lay.Variable(seg, 0, 0) + 3 * (lay.order(seg) + 1); ++j) {
+    const int first = lay.offsets[s], end = first + 3 * (lay.order(seg) + 1);  // the segment's variables
+    for (int j = first; j < end; ++j) {
       change += x[j] * (0.5 * px[j] + az[j]);
     }
     g[s] = change / (2.0 * kStep * p.durations_s[s]);
@@ -407,8 +408,7 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   double solve_s = 0.0, setup_s = 0.0;
   for (int round = 1;; ++round) {
     const bool last = round >= max_rounds;
-    const LimitMask held = mask;  // the rows this round's program holds
-    const solver::ProblemBuilder builder = BuildProgram(problem, options, lay, last ? nullptr : &held);
+    const solver::ProblemBuilder builder = BuildProgram(problem, options, lay, last ? nullptr : &mask);
     ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, builder.Build());
     ALOFT_ASSIGN_OR_RETURN(solver::ConicSolution solution, solver::SolveConic(program, options.solver));
     // The light regularization of CurveSolverOptions suits tight programs;
@@ -438,6 +438,10 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
       return result;
     }
     bool violated = false;
+    // The rows this round's program held (MarkNearLimits adds to the mask),
+    // for the sensitivity, which must see the same program.
+    LimitMask held;
+    if (options.duration_gradient && !last) held = mask;
     // The solver meets the rows it holds to its tolerance; a point it does
     // not hold must be within the limit to the same relative tolerance.
     const double tolerance = options.solver.eps_rel + options.solver.eps_abs;

@@ -42,9 +42,8 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
     return absl::InvalidArgumentError("space-time step sizes and min_duration_s must be > 0, max >= initial");
   }
   const StopCondition stop =
-      o.budget_s > 0.0 ? o.stop | StopCondition::Deadline(std::chrono::steady_clock::now() +
-                                                           std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                                               std::chrono::duration<double>(o.budget_s)))
+      o.budget_s > 0.0 ? o.stop | StopCondition::Timeout(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                      std::chrono::duration<double>(o.budget_s)))
                        : o.stop;
   BezierCorridorOptions bo = bezier;
   bo.duration_gradient = true;
@@ -79,11 +78,15 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
     for (std::size_t s = 0; s < n; ++s) g[static_cast<Eigen::Index>(s)] = durations_s[s] * (c.objective_gradient[s] + o.time_weight);
     return g;
   };
+  // The inverse Hessian a (re)start takes: a scaled identity whose step
+  // changes the steepest duration by initial_log_step.
+  const auto scaled_identity = [&](const Eigen::VectorXd& gradient) {
+    const double largest = gradient.cwiseAbs().maxCoeff();
+    return Eigen::MatrixXd(Eigen::MatrixXd::Identity(N, N) * (largest > 0.0 ? o.initial_log_step / largest : 1.0));
+  };
   Eigen::VectorXd u(N), g = log_gradient(r.curve, r.durations_s);
   for (std::size_t s = 0; s < n; ++s) u[static_cast<Eigen::Index>(s)] = std::log(r.durations_s[s]);
-  // The first direction changes the steepest duration by initial_log_step.
-  const double g_largest = g.cwiseAbs().maxCoeff();
-  Eigen::MatrixXd h = Eigen::MatrixXd::Identity(N, N) * (g_largest > 0.0 ? o.initial_log_step / g_largest : 1.0);
+  Eigen::MatrixXd h = scaled_identity(g);
   while (r.iterations < o.max_iterations) {
     if (stop.ShouldStop()) {
       r.termination = SpaceTimeTermination::kStopped;
@@ -100,7 +103,7 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
         r.termination = SpaceTimeTermination::kConverged;
         break;
       }
-      h = Eigen::MatrixXd::Identity(N, N) * (o.initial_log_step / largest);
+      h = scaled_identity(g);
       d = -h * g;
     }
     // Cap the change of any duration per step.
@@ -151,8 +154,7 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
     }
     if (!kept) {
       // No step along d helps: restart from the gradient once, then stop.
-      const double largest = g.cwiseAbs().maxCoeff();
-      const Eigen::MatrixXd fresh = Eigen::MatrixXd::Identity(N, N) * (largest > 0.0 ? o.initial_log_step / largest : 1.0);
+      const Eigen::MatrixXd fresh = scaled_identity(g);
       if (h.isApprox(fresh)) {
         r.termination = SpaceTimeTermination::kConverged;
         break;

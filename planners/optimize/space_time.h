@@ -36,18 +36,20 @@ namespace aloft {
 struct SpaceTimeOptions {
   // rho_T: the energy (m^2/s^5, int |d^k p/dt^k|^2 dt for minimum jerk) one
   // second of flight is worth. Larger flies faster, up to the limits. On
-  // the forest benchmark (docs/benchmarks.md) 5 takes the median flight
-  // from 33.0 s (rho_T = 1) to 29.8 s for a jerk energy of 9.5 (3.0).
+  // the forest benchmark's tuning runs (docs/benchmarks.md, History) 5
+  // took the median flight from 33.0 s (rho_T = 1) to 29.8 s for a jerk
+  // energy of 9.5 (3.0).
   double time_weight = 5.0;
   int max_iterations = 30;
   // Converged when an iteration lowers J by less than this fraction of J.
   double relative_tolerance = 1e-3;
-  // The first step changes the duration with the largest log-gradient by
-  // this factor's log (e^0.3 = 1.35); steps then grow by 1.5 after each
-  // kept one and halve after each rejected one.
+  // A (re)started quasi-Newton direction changes the duration with the
+  // largest log-gradient by this factor's log (e^0.3 = 1.35).
   double initial_log_step = 0.3;
+  // No step changes a duration by more than this factor's log.
   double max_log_step = 1.0;
-  // Converged when the step has halved below this.
+  // The line search halves a step until it lowers J, down to this largest
+  // log change; below it the direction is given up.
   double min_log_step = 1e-3;
   // A duration never goes below this.
   double min_duration_s = 0.02;

@@ -22,9 +22,9 @@ enum class TimeAllocation {
   // average speed (§4.2.3), or the spheres' legs at an average speed
   // (§5.5.2), with the planner's floors.
   kArrivalTimes,
-  // A trapezoidal speed profile at the limits along the corridor's
-  // waypoints (optimize/space_time's TrapezoidalDurations), from the
-  // start's speed to the goal's.
+  // A trapezoidal speed profile along the corridor's waypoints
+  // (TrapezoidalDurations in optimize/time_heuristic), at the planner's
+  // fractions of the limits, from the start's speed to the goal's.
   kTrapezoidal,
 };
 
@@ -62,6 +62,10 @@ struct CorridorTrajectoryOptions {
   std::optional<Box> bounds;  // the map bounds, verified for the centre; unset: not verified
   StopCondition stop;
 };
+
+// The shortest piece a trapezoidal allocation gives (a region the path
+// only clips).
+constexpr double kMinPieceDuration_s = 0.05;
 
 // `limits` with speed and acceleration scaled by the fractions (the
 // allocation profiles' limits).

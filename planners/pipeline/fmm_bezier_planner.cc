@@ -15,8 +15,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// A box the path only clips still gets this long.
-constexpr double kMinPieceDuration_s = 0.05;
 
 GridSearchOptions SearchOptions(const FmmBezierPlannerOptions& o) {
   GridSearchOptions s = o.search;

@@ -92,7 +92,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
     problem.durations_s = TrapezoidalDurations(lengths,
                                                ScaledLimits(o.limits, o.allocation_speed_fraction,
                                                             o.allocation_acceleration_fraction),
-                                               start.velocity_mps.norm(), goal.velocity_mps.norm(), 0.05);
+                                               start.velocity_mps.norm(), goal.velocity_mps.norm(), kMinPieceDuration_s);
   } else {
     // Sphere chains zig-zag: each leg also gets its rest-to-rest time.
     FloorSegmentTimes(lengths, o.limits, o.max_segment_speed_fraction, o.segment_acceleration_fraction,
