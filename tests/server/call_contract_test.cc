@@ -440,6 +440,35 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
       EXPECT_TRUE(resp.envelope().verification().passed());
     }
   }
+  // FMM_BEZIER's space-time optimization with no budget of its own, an
+  // iteration cap it never reaches and time weighted heavily (it goes on
+  // descending): the request's deadline stops it, and the last kept curve
+  // comes back verified, in time. On the lane it converges in ~40 ms.
+  int cut = 0;
+  for (const auto fmm_deadline : {20ms, 30ms, 45ms}) {
+    grpc::ClientContext ctx;
+    Deadline(&ctx, fmm_deadline * kSlowdown);
+    v1::PlanTrajectoryRequest lane = LaneRequest(forest, v1::FMM_BEZIER);
+    lane.mutable_fmm_bezier()->mutable_space_time()->set_budget_s(0.0);
+    lane.mutable_fmm_bezier()->mutable_space_time()->set_max_iterations(1000);
+    lane.mutable_fmm_bezier()->mutable_space_time()->set_time_weight(1000.0);
+    v1::PlanTrajectoryResponse resp;
+    const auto t0 = std::chrono::steady_clock::now();
+    const grpc::Status status = stub_->PlanTrajectory(&ctx, lane, &resp);
+    const auto took = std::chrono::steady_clock::now() - t0;
+    ASSERT_TRUE(status.ok()) << fmm_deadline.count() << " ms: " << status.error_message();
+    EXPECT_LT(took, fmm_deadline * kSlowdown);
+    for (const auto& s : resp.envelope().solver()) cut += s.solver() == "space_time" && s.status() == "stopped";
+    const v1::Outcome outcome = resp.envelope().outcome();
+    EXPECT_TRUE(outcome == v1::SUCCESS || outcome == v1::BEST_EFFORT_TIMEOUT) << resp.envelope().reason();
+    if (outcome == v1::SUCCESS) {
+      EXPECT_TRUE(resp.envelope().verification().passed());
+      EXPECT_LE(resp.envelope().verification().max_speed_mps(), 2.0 * (1 + 1e-6));
+    } else {
+      ++cut;  // stopped before space-time
+    }
+  }
+  EXPECT_GE(cut, 1) << "the deadlines should stop at least one plan";
 }
 
 TEST_F(CallContractTest, EnvelopesCarryTheRequestId) {
