@@ -7,6 +7,8 @@
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "planners/common/timing.h"
+#include "planners/optimize/time_heuristic.h"
+#include "planners/pipeline/corridor_trajectory.h"
 #include "planners/trajectory/verify.h"
 
 namespace aloft {
@@ -46,6 +48,32 @@ void RestToRestStart(const std::vector<Vec3>& points, const State& start, const 
   durations_s->clear();
   for (std::size_t i = 1; i < points.size(); ++i) {
     durations_s->push_back(RestToRestDuration((points[i] - points[i - 1]).norm(), limits));
+  }
+}
+
+// Stage 2's start for an end in motion: the durations of one trapezoidal
+// profile over the polyline (TrapezoidalDurations, at the given fractions
+// of the limits) times `stretch`, and interior joints moving along it,
+// each at the mean speed of its two legs in the direction from the
+// previous point to the next, with zero acceleration and jerk; the
+// boundary states as given.
+void TrapezoidalStart(const std::vector<Vec3>& points, const State& start, const State& goal,
+                      const GradientPlannerOptions& o, double stretch, JointDerivatives* joints,
+                      std::vector<double>* durations_s) {
+  RestToRestStart(points, start, goal, o.limits, joints, durations_s);
+  std::vector<double> lengths_m;
+  for (std::size_t i = 1; i < points.size(); ++i) lengths_m.push_back((points[i] - points[i - 1]).norm());
+  *durations_s = TrapezoidalDurations(lengths_m,
+                                      ScaledLimits(o.limits, o.moving_speed_fraction, o.moving_acceleration_fraction),
+                                      start.velocity_mps.norm(), goal.velocity_mps.norm(), kMinPieceDuration_s);
+  for (double& t : *durations_s) t *= stretch;
+  for (std::size_t j = 1; j + 1 < points.size(); ++j) {
+    const Vec3 chord = points[j + 1] - points[j - 1];
+    const double speed_mps = (lengths_m[j - 1] + lengths_m[j]) / ((*durations_s)[j - 1] + (*durations_s)[j]);
+    if (chord.norm() > 1e-9) {
+      joints->row(static_cast<Eigen::Index>(kMinSnapJointDerivatives * j) + 1) =
+          (speed_mps / chord.norm()) * chord.transpose();
+    }
   }
 }
 
@@ -94,6 +122,15 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
   for (const Vec3& p : input.path_m) ALOFT_RETURN_IF_ERROR(CheckFinite("path point", p));
   if (o.first_stage_iterations < 0 || o.max_iterations < 0) {
     return absl::InvalidArgumentError("gradient: iteration counts must be >= 0");
+  }
+  for (const double f : {o.moving_speed_fraction, o.moving_acceleration_fraction}) {
+    if (!(f > 0.0 && f <= 1.0)) {
+      return absl::InvalidArgumentError(absl::StrFormat("gradient: a moving-start limit fraction must be in (0, 1], got %g", f));
+    }
+  }
+  if (!(o.moving_stretch_factor > 1.0 && std::isfinite(o.moving_stretch_factor)) || o.moving_stretches < 0 ||
+      o.moving_stretches > 10) {
+    return absl::InvalidArgumentError("gradient: moving_stretch_factor must be > 1 and moving_stretches in [0, 10]");
   }
   for (const auto& [what, p] : {std::pair{"start", input.start.position_m}, {"goal", input.goal.position_m}}) {
     const double clearance = distance.Probe(p).clearance_m;
@@ -181,28 +218,52 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
   r.solver.push_back(Report("stage 1", plan.first_stage, o.backend));
   r.timings.push_back({"gradient_stage_1", SecondsSince(t0)});
 
-  // Stage 2: re-allocated times, pieces at rest, the full cost.
-  t0 = Clock::now();
   for (std::size_t j = 0; j < points.size(); ++j) {
     points[j] = plan.first_stage.joints.row(static_cast<Eigen::Index>(kMinSnapJointDerivatives * j)).transpose();
   }
-  RestToRestStart(points, input.start, input.goal, o.limits, &joints, &durations);
-  ALOFT_ASSIGN_OR_RETURN(cost.smoothness_reference, MinimumSmoothness(joints, durations, cost.smoothness_order));
-  opt.cost = cost;
-  opt.max_iterations = o.max_iterations;
-  plan.second_stage_start = joints;
-  plan.second_stage_durations_s = durations;
-  ALOFT_ASSIGN_OR_RETURN(plan.second_stage,
-                         OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, opt, &distance));
-  r.solver.push_back(Report("stage 2", plan.second_stage, o.backend));
-  r.timings.push_back({"gradient_stage_2", SecondsSince(t0)});
+  const bool both_at_rest = AtRest(input.start) && AtRest(input.goal);
+  const int attempts = both_at_rest ? 1 : 1 + o.moving_stretches;
+  VerifyOptions vo;
+  vo.limits = o.limits;
+  vo.per_axis_limits = o.per_axis_limits;
+  vo.continuity_order = 3;
+  vo.clearance_m = o.clearance_m;
+  vo.min_clearance_m = o.safety_margin_m;
+  vo.bounds = o.bounds;
+  int stretches = 0;
+  for (double stretch = 1.0;; stretch *= o.moving_stretch_factor) {
+    // Stage 2: re-allocated times, pieces at rest (or moving along one
+    // profile), the full cost.
+    t0 = Clock::now();
+    if (both_at_rest) {
+      RestToRestStart(points, input.start, input.goal, o.limits, &joints, &durations);
+    } else {
+      TrapezoidalStart(points, input.start, input.goal, o, stretch, &joints, &durations);
+    }
+    ALOFT_ASSIGN_OR_RETURN(cost.smoothness_reference, MinimumSmoothness(joints, durations, cost.smoothness_order));
+    opt.cost = cost;
+    opt.max_iterations = o.max_iterations;
+    plan.second_stage_start = joints;
+    plan.second_stage_durations_s = durations;
+    ALOFT_ASSIGN_OR_RETURN(plan.second_stage,
+                           OptimizeGradientTrajectory(joints, durations, kFreeAllDerivatives, opt, &distance));
+    r.solver.push_back(Report("stage 2", plan.second_stage, o.backend));
+    r.timings.push_back({"gradient_stage_2", SecondsSince(t0)});
+    if (both_at_rest) break;
+    r.trajectory = TrajectoryFromJointDerivatives(plan.second_stage.joints, durations);
+    t0 = Clock::now();
+    r.verification = Verify(r.trajectory, vo);
+    r.timings.push_back({"verify", SecondsSince(t0)});
+    if (r.verification.passed || stretches + 1 >= attempts || o.stop.ShouldStop()) break;
+    ++stretches;
+  }
 
   // Uniform re-timing to the limits (exact when both ends are at rest:
   // derivative k of every joint scales by 1 / ratio^k).
   t0 = Clock::now();
   JointDerivatives final_joints = plan.second_stage.joints;
   std::vector<double> final_durations = durations;
-  if (o.fit_time_to_limits && AtRest(input.start) && AtRest(input.goal)) {
+  if (o.fit_time_to_limits && both_at_rest) {
     VerifyOptions measure;
     measure.check_limits = false;
     measure.continuity_order = 0;
@@ -219,19 +280,13 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
       }
     }
   }
-  r.trajectory = TrajectoryFromJointDerivatives(final_joints, final_durations);
-  r.timings.push_back({"retime", SecondsSince(t0)});
-
-  t0 = Clock::now();
-  VerifyOptions vo;
-  vo.limits = o.limits;
-  vo.per_axis_limits = o.per_axis_limits;
-  vo.continuity_order = 3;
-  vo.clearance_m = o.clearance_m;
-  vo.min_clearance_m = o.safety_margin_m;
-  vo.bounds = o.bounds;
-  r.verification = Verify(r.trajectory, vo);
-  r.timings.push_back({"verify", SecondsSince(t0)});
+  if (both_at_rest) {
+    r.trajectory = TrajectoryFromJointDerivatives(final_joints, final_durations);
+    r.timings.push_back({"retime", SecondsSince(t0)});
+    t0 = Clock::now();
+    r.verification = Verify(r.trajectory, vo);
+    r.timings.push_back({"verify", SecondsSince(t0)});
+  }
   const bool stopped = o.stop.ShouldStop();
   if (r.verification.passed && stopped) {
     // The best curve when the deadline came: verified, but not the
@@ -243,9 +298,10 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
   } else if (r.verification.passed) {
     r.outcome = Outcome::kSuccess;
     r.reason = absl::StrFormat(
-        "%d pieces from a %d-corner path; collision cost %.3g -> %.3g (stage 1), total %.3g -> %.3g (stage 2)",
+        "%d pieces from a %d-corner path; collision cost %.3g -> %.3g (stage 1), total %.3g -> %.3g (stage 2)%s",
         final_durations.size(), corners.size(), plan.first_stage.initial.collision, plan.first_stage.final.collision,
-        plan.second_stage.initial.total, plan.second_stage.final.total);
+        plan.second_stage.initial.total, plan.second_stage.final.total,
+        stretches > 0 ? absl::StrFormat(" after %d time stretches of x%g", stretches, o.moving_stretch_factor) : "");
   } else {
     r.outcome = stopped ? Outcome::kBestEffortTimeout : Outcome::kVerificationFailed;
     r.reason = absl::StrFormat("the optimized curve fails verification%s: %s",

@@ -64,6 +64,22 @@ struct GradientPlannerOptions {
     return s;
   }();
   bool fit_time_to_limits = true;
+  // Stage 2 for a start or goal in motion (a vehicle replanning in
+  // flight), where a uniform re-timing would change the given end
+  // velocity: one trapezoidal profile over the whole path, from the
+  // start's speed to the goal's, at these fractions of the limits (the
+  // rest of each limit is the optimization's room to bend), with every
+  // joint moving along it. Rest-to-rest pieces would stop the vehicle at
+  // every joint of every local plan.
+  double moving_speed_fraction = 0.8;
+  double moving_acceleration_fraction = 0.6;
+  // A soft feasibility cost cannot promise the limits: a curve that fails
+  // verification is optimized again with every duration stretched by this
+  // factor (interior joint velocities shrunk by it), up to moving_stretches
+  // times. A vehicle close to its goal at speed needs the time to overshoot
+  // and come back.
+  double moving_stretch_factor = 1.5;
+  int moving_stretches = 2;
   // Clearance for the verifier (1-Lipschitz: distance to the map minus the
   // robot radius); unset: clearance is not verified.
   std::function<double(const Vec3&)> clearance_m;

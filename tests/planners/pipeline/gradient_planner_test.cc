@@ -9,6 +9,8 @@
 
 #include "planners/common/rng.h"
 #include "planners/map/kd_tree.h"
+#include "planners/optimize/time_heuristic.h"
+#include "planners/pipeline/corridor_trajectory.h"
 #include "tests/planners/forest_scene.h"
 
 namespace aloft {
@@ -228,6 +230,69 @@ TEST(GradientPlannerTest, AnExpiredDeadlineReturnsTheBestSoFarAsAnOutcome) {
                                                                                                   : "fails verification"));
 }
 
+// A vehicle replanning in flight: the start moves at 1.5 m/s toward the
+// goal. Stage 2 is timed on one trapezoidal profile from that speed to
+// rest at 0.8 / 0.6 of the limits instead of rest-to-rest pieces, which
+// stop at every 1.5 m joint (what made receding-horizon flights slow).
+TEST(GradientPlannerTest, AMovingStartIsTimedOnOneProfileNotStoppedAtEveryJoint) {
+  int cases = 0, successes = 0, stretched = 0;
+  double worst_ratio = 0.0;
+  for (const std::uint64_t seed : {1, 2}) {
+    const Scene s = MakeClutter(seed);
+    Rng rng(300 + seed);
+    for (int k = 0; k < 8; ++k) {
+      const auto [a, b] = FreePair(s, rng, 0.6, 6.0);
+      State start = At(a);
+      start.velocity_mps = 1.5 * (b - a).normalized();
+      PointCloudDistance distance = Distance(s);
+      const GradientPlannerOptions o = Options(s);
+      const auto plan = PlanGradient({start, At(b), {}}, &s.esdf(), distance, o);
+      ASSERT_TRUE(plan.ok()) << plan.status();
+      const PlanResult& r = plan->result;
+      if (r.outcome == Outcome::kNoPath) continue;
+      ++cases;
+      SCOPED_TRACE("seed " + std::to_string(seed) + " case " + std::to_string(k) + ": " + r.reason);
+      EXPECT_EQ(r.outcome == Outcome::kSuccess, r.verification.passed);
+      if (r.outcome != Outcome::kSuccess) continue;
+      ++successes;
+      EXPECT_LE(r.verification.max_speed_mps, 2.0 * (1 + 1e-6));
+      EXPECT_LE(r.verification.max_acceleration_mps2, 2.0 * (1 + 1e-6));
+      EXPECT_LT((r.trajectory.Evaluate(0.0, 1) - start.velocity_mps).norm(), 1e-9);
+      // The joints of stage 2 move, and its durations are the profile's
+      // (at most the rest-to-rest ones, summed).
+      const std::vector<double>& d = plan->second_stage_durations_s;
+      double rest_to_rest_s = 0.0, length_m = 0.0;
+      const JointDerivatives& joints = plan->second_stage_start;
+      for (std::size_t i = 0; i < d.size(); ++i) {
+        const auto row = static_cast<Eigen::Index>(kMinSnapJointDerivatives * i);
+        const double leg_m = (joints.row(row + kMinSnapJointDerivatives) - joints.row(row)).norm();
+        rest_to_rest_s += RestToRestDuration(leg_m, o.limits);
+        length_m += leg_m;
+      }
+      if (d.size() > 1) {
+        EXPECT_GT(joints.row(kMinSnapJointDerivatives + 1).norm(), 0.1);
+      }
+      const double profile_s =
+          TrapezoidalTimeAt(length_m, length_m, ScaledLimits(o.limits, 0.8, 0.6), 1.5, 0.0);
+      // The profile's time, or that stretched x1.5 per failed attempt.
+      const double total_s = r.trajectory.Duration();
+      const double stretch = total_s / profile_s;
+      const double attempts = std::log(stretch) / std::log(o.moving_stretch_factor);
+      EXPECT_NEAR(attempts, std::round(attempts), 1e-6) << total_s << " s against a profile of " << profile_s << " s";
+      EXPECT_LE(std::round(attempts), o.moving_stretches);
+      stretched += attempts > 0.5 ? 1 : 0;
+      EXPECT_LT(total_s, rest_to_rest_s);
+      worst_ratio = std::max(worst_ratio, total_s / rest_to_rest_s);
+    }
+  }
+  ASSERT_GE(cases, 12);
+  EXPECT_EQ(successes, cases);
+  EXPECT_LE(stretched, cases / 4);
+  std::printf("moving start: %d of %d verified (%d after stretches), duration at most %.2f of the rest-to-rest "
+              "allocation\n",
+              successes, cases, stretched, worst_ratio);
+}
+
 TEST(GradientPlannerTest, UsesAGivenPathAndReportsBadInput) {
   const Scene s = MakeClutter(3);
   GradientPlannerOptions o = Options(s);
@@ -254,6 +319,10 @@ TEST(GradientPlannerTest, UsesAGivenPathAndReportsBadInput) {
             absl::StatusCode::kInvalidArgument);
   GradientPlannerOptions bad = o;
   bad.limits.max_speed_mps = 0.0;
+  EXPECT_EQ(PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, bad).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  bad = o;
+  bad.moving_speed_fraction = 1.5;
   EXPECT_EQ(PlanGradient({At(a), At(b), {}}, &s.esdf(), distance, bad).status().code(),
             absl::StatusCode::kInvalidArgument);
 }

@@ -105,6 +105,7 @@ TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
     double worst_world_clearance = 1e9;
     int collisions = 0, horizons = 0;
     bool reached = false;
+    double reached_s = 0.0;
     for (double t = 0.0; t < 120.0; t += 0.1) {
       if (planner->has_trajectory()) current = StateOf(*planner, t);
       // The flown stretch since the last step, against the whole world.
@@ -120,6 +121,7 @@ TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
       ASSERT_TRUE(step.ok()) << step.status();
       if (step->decision == HorizonDecision::kGoalReached) {
         reached = true;
+        reached_s = t;
         break;
       }
       if (step->decision == HorizonDecision::kCollision) ++collisions;
@@ -140,8 +142,14 @@ TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
     EXPECT_GE(worst_world_clearance, 0.0);
     EXPECT_GE(horizons, 3);  // 18 m in 2 m execution horizons
     EXPECT_GE(planner->plans(), 4);
-    std::printf("seed %d: %d plans, %d early (collision), worst clearance %.3f m\n", static_cast<int>(seed),
-                planner->plans(), collisions, worst_world_clearance);
+    // Each local plan starts from the vehicle in motion and is timed on one
+    // profile at 0.8 of the 2 m/s limit, so the vehicle does not stop at
+    // every execution horizon: 18 m at a mean of at least 1.2 m/s.
+    const double mean_speed_mps = (goal - start).norm() / reached_s;
+    EXPECT_GE(mean_speed_mps, 1.2);
+    std::printf("seed %d: %d plans, %d early (collision), worst clearance %.3f m, %.1f s (%.2f m/s straight-line)\n",
+                static_cast<int>(seed), planner->plans(), collisions, worst_world_clearance, reached_s,
+                mean_speed_mps);
   }
 }
 
