@@ -452,10 +452,11 @@ void ToProto(const PointCloudRrtPlan& plan, v1::PointCloudRrtReport* report) {
 // from the vehicle's state. The session's maps and generator outlive the
 // mission that holds this.
 LocalPlanner RrtLocalPlanner(SessionMaps& maps, Rng& rng, const SessionParams& params) {
-  return [&maps, &rng, &params](const State& current, const Vec3& target_m,
+  return [&maps, &rng, &params](const State& current, const Vec3& target_m, const std::optional<Box>& bounds,
                                 const StopCondition& stop) -> absl::StatusOr<PlanResult> {
     ALOFT_ASSIGN_OR_RETURN(const SessionPoints map, SessionPointTree(maps, "planner POINT_CLOUD_RRT"));
     ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlannerOptions o, PointCloudRrtOptionsFrom({}, params.limits, params, map));
+    if (bounds) o.rrt.bounds = *bounds;
     o.stop = stop;
     State goal;
     goal.position_m = target_m;
@@ -1316,6 +1317,7 @@ v1::HorizonDecision ToProto(HorizonDecision d) {
     case HorizonDecision::kCollision: return v1::COLLISION;
     case HorizonDecision::kGoalReached: return v1::GOAL_REACHED;
     case HorizonDecision::kRequested: return v1::REQUESTED;
+    case HorizonDecision::kClearanceLow: return v1::CLEARANCE_LOW;
   }
   return v1::HORIZON_DECISION_UNSPECIFIED;
 }

@@ -156,6 +156,7 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
     }
     GridSearchOptions so = o.search;
     so.max_speed_mps = o.limits.max_speed_mps;
+    so.bounds = o.bounds;  // the walls of the collision cost: a path past them could not be followed
     so.stop = o.stop;
     // A shortest traversable path by default (the thesis' front end): the
     // optimization, not the search, buys the clearance. With one speed the

@@ -48,6 +48,7 @@ const char* ToString(HorizonDecision decision) {
     case HorizonDecision::kKeep: return "KEEP";
     case HorizonDecision::kExecutionHorizon: return "EXECUTION_HORIZON";
     case HorizonDecision::kCollision: return "COLLISION";
+    case HorizonDecision::kClearanceLow: return "CLEARANCE_LOW";
     case HorizonDecision::kGoalReached: return "GOAL_REACHED";
     case HorizonDecision::kRequested: return "REQUESTED";
   }
@@ -73,12 +74,15 @@ absl::StatusOr<RecedingHorizonPlanner> RecedingHorizonPlanner::Create(std::vecto
 
 std::optional<Vec3> RecedingHorizonPlanner::LocalTarget(const Vec3& p_m,
                                                         const std::function<double(const Vec3&)>& clearance_m,
-                                                        double planning_horizon_m) const {
+                                                        double planning_horizon_m,
+                                                        const std::optional<Box>& bounds) const {
   const double horizon_m = planning_horizon_m > 0.0 ? planning_horizon_m : options_.planning_horizon_m;
   const double s = ProjectOnto(global_path_m_, p_m) + horizon_m;
-  const Vec3 target = PointAlong(global_path_m_, s);
+  Vec3 target = PointAlong(global_path_m_, s);
+  if (bounds) target = target.cwiseMax(bounds->min_m).cwiseMin(bounds->max_m);
   const double need = options_.target_clearance_m;
-  if (clearance_m(target) >= need) return target;
+  auto usable = [&](const Vec3& q) { return (!bounds || bounds->Contains(q)) && clearance_m(q) >= need; };
+  if (usable(target)) return target;
   // Nearest free point on spheres of growing radius (26 directions each);
   // among one sphere's, the one nearest to the goal.
   const Vec3& goal = global_path_m_.back();
@@ -90,7 +94,7 @@ std::optional<Vec3> RecedingHorizonPlanner::LocalTarget(const Vec3& p_m,
         for (int dz = -1; dz <= 1; ++dz) {
           if (dx == 0 && dy == 0 && dz == 0) continue;
           const Vec3 q = target + r * Vec3(dx, dy, dz).normalized();
-          if (clearance_m(q) < need) continue;
+          if (!usable(q)) continue;
           if (!best || (q - goal).norm() < (*best - goal).norm()) best = q;
         }
       }
@@ -98,6 +102,20 @@ std::optional<Vec3> RecedingHorizonPlanner::LocalTarget(const Vec3& p_m,
     if (best) return best;
   }
   return std::nullopt;
+}
+
+std::optional<Box> RecedingHorizonPlanner::LocalBounds(const Vec3& p_m) const {
+  if (!(options_.altitude_band_m > 0.0)) return options_.local.bounds;
+  Box box = options_.local.bounds.value_or(Box{Vec3::Constant(-std::numeric_limits<double>::infinity()),
+                                               Vec3::Constant(std::numeric_limits<double>::infinity())});
+  double low_m = p_m.z(), high_m = p_m.z();
+  for (const Vec3& q : global_path_m_) {
+    low_m = std::min(low_m, q.z() - options_.altitude_band_m);
+    high_m = std::max(high_m, q.z() + options_.altitude_band_m);
+  }
+  box.min_m.z() = std::max(box.min_m.z(), low_m);
+  box.max_m.z() = std::min(box.max_m.z(), high_m);
+  return box;
 }
 
 double RecedingHorizonPlanner::ArcLengthAt(double tau_s) const {
@@ -116,6 +134,7 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
   ALOFT_RETURN_IF_ERROR(CheckFinite("time", t_s));
   HorizonStep step;
   const Vec3& goal = global_path_m_.back();
+  double lowest_m = std::numeric_limits<double>::infinity();  // on the rest of the trajectory
   if ((current.position_m - goal).norm() <= options_.goal_tolerance_m) {
     step.decision = HorizonDecision::kGoalReached;
     step.reason = "at the goal";
@@ -141,18 +160,29 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
       const double ahead_m = ArcLengthAt(duration) - flown;
       const int n = std::max(1, static_cast<int>(std::ceil(ahead_m / options_.collision_check_spacing_m)));
       const double margin = options_.local.safety_margin_m;
+      Vec3 lowest_at = Vec3::Zero();
+      double lowest_ahead_s = 0.0;
       for (int k = 0; k <= n && tau < duration; ++k) {
         const double tk = tau + (duration - tau) * k / n;
         const Vec3 p = trajectory_.Evaluate(tk);
         const double c = clearance_m(p);
-        if (c < margin) {
-          step.decision = HorizonDecision::kCollision;
-          step.reason = absl::StrFormat("clearance %.3f m at (%.2f, %.2f, %.2f), %.2f s ahead", c, p.x(), p.y(),
-                                        p.z(), tk - tau);
-          break;
+        if (c < lowest_m) {
+          lowest_m = c;
+          lowest_at = p;
+          lowest_ahead_s = tk - tau;
         }
+        if (c < margin) break;
       }
-      if (step.decision != HorizonDecision::kCollision) {
+      const std::string where = absl::StrFormat("clearance %.3f m at (%.2f, %.2f, %.2f), %.2f s ahead", lowest_m,
+                                                lowest_at.x(), lowest_at.y(), lowest_at.z(), lowest_ahead_s);
+      if (lowest_m < margin) {
+        step.decision = HorizonDecision::kCollision;
+        step.reason = where;
+      } else if (lowest_m < options_.early_replan_clearance_m &&
+                 lowest_m < verified_clearance_m_ - options_.early_replan_drop_m) {
+        step.decision = HorizonDecision::kClearanceLow;
+        step.reason = absl::StrFormat("%s (verified with %.3f m)", where, verified_clearance_m_);
+      } else {
         step.decision = HorizonDecision::kKeep;
         return step;
       }
@@ -160,6 +190,14 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
   }
 
   PlanNow(t_s, current, esdf, distance, clearance_m, stop, 0.0, step);
+  if (step.decision == HorizonDecision::kClearanceLow && !(step.plan && step.plan->outcome == Outcome::kSuccess)) {
+    // The early plan failed; the current trajectory is still clear by the
+    // margin and stays. Its clearance as now known is the new reference,
+    // so that only a further drop asks again.
+    verified_clearance_m_ = lowest_m;
+    step.decision = HorizonDecision::kKeep;
+    step.reason += "; the current trajectory stays";
+  }
   return step;
 }
 
@@ -180,7 +218,8 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Replan(double t_s, const Sta
 void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const EsdfMap& esdf, ObstacleDistance& distance,
                                      const std::function<double(const Vec3&)>& clearance_m, const StopCondition& stop,
                                      double planning_horizon_m, HorizonStep& step) {
-  const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m, planning_horizon_m);
+  const std::optional<Box> bounds = LocalBounds(current.position_m);
+  const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m, planning_horizon_m, bounds);
   if (!target) {
     step.reason += "; no free local target near the global path";
     return;
@@ -188,9 +227,10 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
   step.local_target_m = *target;
   absl::StatusOr<PlanResult> plan;
   if (local_planner_) {
-    plan = local_planner_(current, *target, stop);
+    plan = local_planner_(current, *target, bounds, stop);
   } else {
     GradientPlannerOptions local = options_.local;
+    local.bounds = bounds;
     local.stop = stop;
     local.clearance_m = clearance_m;
     State goal_state;
@@ -210,6 +250,8 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
   if (plan->outcome == Outcome::kSuccess) {
     trajectory_ = plan->trajectory;
     start_s_ = t_s;
+    verified_clearance_m_ = plan->verification.clearance_checked ? plan->verification.min_clearance_m
+                                                                 : std::numeric_limits<double>::infinity();
     arc_table_m_.clear();
     const double duration = trajectory_.Duration();
     const int n = static_cast<int>(std::ceil(duration / kArcStep_s));

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <functional>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -37,6 +38,25 @@ struct RecedingHorizonOptions {
   // The rest of the current trajectory (all of it still to fly, not only
   // Psi_e) is checked against the map at this spacing of arc length.
   double collision_check_spacing_m = 0.05;
+  // An early replan, before the trajectory is known to collide: a sensor
+  // reveals a pillar's flank only as the vehicle comes near, so the
+  // clearance along the rest of the trajectory can fall from its verified
+  // value to below the margin within a fraction of a second, too late to
+  // brake at speed. When it falls below early_replan_clearance_m and more
+  // than early_replan_drop_m below what the trajectory was verified with,
+  // the local planner runs at once; if that plan fails, the current
+  // trajectory (still clear by the margin) stays. 0 turns this off.
+  double early_replan_clearance_m = 0.35;
+  double early_replan_drop_m = 0.02;
+  // Local plans keep the robot's centre within this height of the global
+  // path's altitudes (and within the local planner's bounds). Unknown
+  // space counts as free, and a forward-looking sensor sees a pillar only
+  // up to the top of its field of view (a 58 deg camera 5 m away: 2.8 m
+  // above itself), so an unbounded plan climbs over the visible part of a
+  // pillar into space nobody has seen, and finds the rest of it too close
+  // to brake. A vehicle outside the band may return to it: the band
+  // always holds its current altitude. 0: unbounded.
+  double altitude_band_m = 1.0;
   // The local planner; its stop condition is replaced per update.
   GradientPlannerOptions local;
 };
@@ -46,6 +66,7 @@ enum class HorizonDecision {
   kKeep,              // the current trajectory stays
   kExecutionHorizon,  // Psi_e flown (or the trajectory ended short of the goal)
   kCollision,         // the map shows a collision anywhere on the rest of the trajectory
+  kClearanceLow,      // the rest of the trajectory came closer to the map than it was verified with (early replan)
   kGoalReached,
   kRequested,         // Replan: the caller asked for a plan now
 };
@@ -59,9 +80,10 @@ struct HorizonStep {
 };
 
 // A local planner in place of the gradient planner: a trajectory from
-// `current` to `target_m` (at rest) on the maps as they are now.
-using LocalPlanner =
-    std::function<absl::StatusOr<PlanResult>(const State& current, const Vec3& target_m, const StopCondition& stop)>;
+// `current` to `target_m` (at rest) on the maps as they are now, its
+// robot's centre within `bounds` when set (the altitude band).
+using LocalPlanner = std::function<absl::StatusOr<PlanResult>(
+    const State& current, const Vec3& target_m, const std::optional<Box>& bounds, const StopCondition& stop)>;
 
 class RecedingHorizonPlanner {
  public:
@@ -97,15 +119,19 @@ class RecedingHorizonPlanner {
   int plans() const { return plans_; }
 
   // The local target for a vehicle at p: the global path's point Psi_p
-  // ahead of p's projection onto it, moved to free space if needed; nullopt
-  // when no free point is near.
+  // ahead of p's projection onto it (into `bounds` when set), moved to free
+  // space within them if needed; nullopt when no free point is near.
   std::optional<Vec3> LocalTarget(const Vec3& p_m, const std::function<double(const Vec3&)>& clearance_m,
-                                  double planning_horizon_m = 0.0) const;
+                                  double planning_horizon_m = 0.0,
+                                  const std::optional<Box>& bounds = std::nullopt) const;
 
  private:
   RecedingHorizonPlanner() = default;
   // Arc length flown along the current trajectory by local time tau.
   double ArcLengthAt(double tau_s) const;
+  // The local planner's bounds for a vehicle at p: options_.local.bounds
+  // cut to the altitude band (unset: no bounds at all).
+  std::optional<Box> LocalBounds(const Vec3& p_m) const;
   // Plans from `current` to the local target and, on success, makes the
   // result the current trajectory; fills step's target, plan and reason.
   void PlanNow(double t_s, const State& current, const EsdfMap& esdf, ObstacleDistance& distance,
@@ -117,6 +143,9 @@ class RecedingHorizonPlanner {
   PiecewisePolynomial trajectory_;
   double start_s_ = 0.0;
   std::vector<double> arc_table_m_;  // arc length every kArcStep_s of the trajectory
+  // The current trajectory's verified minimum clearance (infinity when it
+  // was not checked).
+  double verified_clearance_m_ = std::numeric_limits<double>::infinity();
   int plans_ = 0;
   LocalPlanner local_planner_;
 };

@@ -56,7 +56,9 @@ struct Grid : GridIndex {
   mutable std::vector<float> speed_by_squared;
 
   Vec3 Center(const Index3& l) const { return esdf.CenterOf(esdf.window_min() + l); }
+  bool InBounds(const Index3& l) const { return !options.bounds || options.bounds->Contains(Center(l)); }
   double Speed(std::size_t i, const Index3& l) const {
+    if (!InBounds(l)) return 0.0;
     if (speed.empty()) return Measure(l);  // no per-voxel cache (the coarse waves)
     if (speed[i] < 0.0f) speed[i] = Measure(l);
     return speed[i];
@@ -116,6 +118,12 @@ absl::StatusOr<Endpoints> Locate(const Grid& g, const Vec3& start_m, const Vec3&
           b.min_m.x(), b.max_m.x(), b.min_m.y(), b.max_m.y(), b.min_m.z(), b.max_m.z()));
     }
     *out = global - g.esdf.window_min();
+    if (!g.InBounds(*out)) {
+      const Box& b = *o.bounds;
+      return absl::OutOfRangeError(absl::StrFormat(
+          "%s (%g, %g, %g): its voxel's centre lies outside the search bounds [%g, %g] x [%g, %g] x [%g, %g]", what,
+          p.x(), p.y(), p.z(), b.min_m.x(), b.max_m.x(), b.min_m.y(), b.max_m.y(), b.min_m.z(), b.max_m.z()));
+    }
     if (g.Speed(g.Linear(*out), *out) <= 0.0) {
       return absl::FailedPreconditionError(absl::StrFormat(
           "%s (%g, %g, %g) is in collision or too close to an obstacle: ESDF %.3f m at its voxel, robot radius "
@@ -453,7 +461,8 @@ struct CoarseGrid : GridIndex {
       Voxels(l, &lo, &hi);
       const Index3 r = Representative(l);
       const double speed_r = fine.Speed(fine.Linear(r), r);
-      bool passable = speed_r > 0.0;
+      // A box holds a block when it holds its two corner voxels.
+      bool passable = speed_r > 0.0 && fine.InBounds(lo) && fine.InBounds(hi);
       if (passable && lipschitz_pass) {
         passable = LinesPass(r, lo, hi);
       } else if (passable) {

@@ -12,6 +12,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -49,6 +50,9 @@ struct GridSearchOptions {
   // Fill GridSearchResult::arrival_s and accepted_mask (a copy of the whole
   // window's field; tests and diagnostics).
   bool keep_arrival_field = false;
+  // Voxels whose centre lies outside are not traversable (a receding
+  // horizon's altitude band, say); unset: the whole window.
+  std::optional<Box> bounds;
   StopCondition stop;
 };
 

@@ -5,12 +5,17 @@
 // MAVLink/UDP links the binaries use. Ground truth is checked at every
 // physics step. Writes one JSON file (every mission and the summaries).
 //   build-bench/tests/bench/flight_bench [--missions N] [--planners gradient,rrt] [--out FILE]
+//                                        [--seed FIRST] [--log info]
+// --seed moves the first seed (100 by default); --log sends the bridge's
+// and the simulator's log to stderr at that level, and a mission that
+// touched an obstacle prints where it first did.
 #include <cstdio>
 #include <fstream>
 #include <string>
 #include <vector>
 
 #include <spdlog/sinks/null_sink.h>
+#include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include "absl/strings/numbers.h"
@@ -36,13 +41,22 @@ int main(int argc, char** argv) {
   int missions = 20;
   std::vector<std::string> planners = {"gradient", "rrt"};
   std::string out = "tests/bench/results/flight_bench.json";
+  int first_seed = 100;
+  std::string log_level;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--missions") (void)absl::SimpleAtoi(argv[i + 1], &missions);
     if (flag == "--planners") planners = absl::StrSplit(argv[i + 1], ',');
     if (flag == "--out") out = argv[i + 1];
+    if (flag == "--seed") (void)absl::SimpleAtoi(argv[i + 1], &first_seed);
+    if (flag == "--log") log_level = argv[i + 1];
   }
   auto quiet = std::make_shared<spdlog::logger>("quiet", std::make_shared<spdlog::sinks::null_sink_mt>());
+  std::shared_ptr<spdlog::logger> flight_log = quiet;
+  if (!log_level.empty()) {
+    flight_log = std::make_shared<spdlog::logger>("flight", std::make_shared<spdlog::sinks::stderr_sink_mt>());
+    flight_log->set_level(spdlog::level::from_str(log_level));
+  }
   auto config = server::ParseConfig("", {"listen_address=127.0.0.1:0", "log_level=warn"});
   auto srv = server::AloftServer::Start(*config, quiet);
   if (!srv.ok()) {
@@ -82,7 +96,7 @@ int main(int argc, char** argv) {
   // Seeds outside, planners inside: every planner flies the same forests,
   // and a run cut short has the same seeds for each.
   for (int m = 0; m < missions; ++m) {
-    const std::uint64_t seed = 100 + static_cast<std::uint64_t>(m);
+    const std::uint64_t seed = static_cast<std::uint64_t>(first_seed + m);
     const sim::World world = sim::BuildWorld(scenario, seed);
     for (Summary& s : summaries) {
       const v1::PlannerKind planner = s.planner == "rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
@@ -93,10 +107,22 @@ int main(int argc, char** argv) {
       sim::FlightOptions options;
       options.seed = seed;
       options.max_flight_s = 120.0;  // 40 m: 33 s at 1.2 m/s
-      auto r = sim::Fly(world, scenario, b, options, quiet);
+      auto r = sim::Fly(world, scenario, b, options, flight_log);
       if (!r.ok()) {
         std::fprintf(stderr, "%s mission %d: %s\n", s.planner.c_str(), m, std::string(r.status().message()).c_str());
         return 1;
+      }
+      if (r->collisions > 0) {
+        // The setpoint-rate trace: where the sphere first touched.
+        for (std::size_t k = 0; k < r->position_m.size(); ++k) {
+          const double clearance_m = world.Distance(r->position_m[k]) - options.vehicle_radius_m;
+          if (clearance_m < 0.0) {
+            std::printf("%s seed %d: touched at t = %.2f s at (%.2f, %.2f, %.2f), clearance %.3f m\n",
+                        s.planner.c_str(), static_cast<int>(seed), r->t_s[k], r->position_m[k].x(),
+                        r->position_m[k].y(), r->position_m[k].z(), clearance_m);
+            break;
+          }
+        }
       }
       ++s.missions;
       s.reached += r->reached ? 1 : 0;

@@ -4,6 +4,7 @@
 #include <memory>
 #include <string>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
@@ -246,6 +247,106 @@ TEST(RecedingHorizonTest, AWallOnTheTrajectoryBeyondTheExecutionHorizonTriggersA
   ASSERT_TRUE(step.ok()) << step.status();
   EXPECT_EQ(step->decision, HorizonDecision::kCollision) << step->reason;
   ASSERT_TRUE(step->plan.has_value());
+}
+
+// A post comes into view beside the trajectory, 2.5 m ahead: the rest of
+// the trajectory is still clear by the margin, but closer to the map than
+// it was verified with. The first time, the early plan is stopped at once
+// (an expired budget): the trajectory stays (KEEP) and the same map does
+// not ask again; the post seen closer (a further drop) asks again, and
+// that plan flies.
+TEST(RecedingHorizonTest, APostComingIntoViewBesideTheTrajectoryReplansEarly) {
+  OpenMission mission;
+  KnownMap& known = mission.known;
+  RecedingHorizonPlanner* planner = &mission.planner;
+  ASSERT_TRUE(mission.FirstPlan().ok());
+  ASSERT_TRUE(planner->has_trajectory());
+  const State current = StateOf(*planner, 0.3);
+  const Vec3 beside = planner->trajectory().Evaluate(planner->trajectory().Duration() * 0.6);
+  auto post = [&](double clearance_m) {
+    std::vector<Point3f> points;
+    const double y = beside.y() + kRadius + clearance_m;
+    for (double z = beside.z() - 1.0; z <= beside.z() + 1.0; z += 0.05) {
+      points.emplace_back(static_cast<float>(beside.x()), static_cast<float>(y), static_cast<float>(z));
+    }
+    return points;
+  };
+  known.Add(post(0.25));
+  auto distance = known.Distance();
+  auto stopped = planner->Update(0.3, current, known.esdf(), *distance, known.ClearanceFunction(),
+                                 StopCondition::Timeout(std::chrono::nanoseconds(0)));
+  ASSERT_TRUE(stopped.ok()) << stopped.status();
+  EXPECT_EQ(stopped->decision, HorizonDecision::kKeep) << stopped->reason;
+  ASSERT_TRUE(stopped->plan.has_value());  // it did try
+  EXPECT_NE(stopped->plan->outcome, Outcome::kSuccess);
+  EXPECT_EQ(planner->trajectory_start_s(), 0.0);  // the first trajectory stays
+  EXPECT_THAT(stopped->reason, ::testing::HasSubstr("clearance 0.2"));
+  // The same map: nothing new to ask about.
+  auto same = planner->Update(0.35, StateOf(*planner, 0.35), known.esdf(), *distance, known.ClearanceFunction(),
+                              StopCondition());
+  ASSERT_TRUE(same.ok());
+  EXPECT_EQ(same->decision, HorizonDecision::kKeep);
+  EXPECT_FALSE(same->plan.has_value());
+  // Closer (0.15 m, still above the 0.1 m margin): planned, and flown.
+  known.Add(post(0.15));
+  distance = known.Distance();
+  auto early = planner->Update(0.4, StateOf(*planner, 0.4), known.esdf(), *distance, known.ClearanceFunction(),
+                               StopCondition());
+  ASSERT_TRUE(early.ok());
+  EXPECT_EQ(early->decision, HorizonDecision::kClearanceLow) << early->reason;
+  ASSERT_TRUE(early->plan.has_value());
+  ASSERT_EQ(early->plan->outcome, Outcome::kSuccess) << early->plan->reason;
+  EXPECT_EQ(planner->trajectory_start_s(), 0.4);
+  // The new plan keeps away from the post (the collision cost), further
+  // than the old trajectory came.
+  EXPECT_GT(early->plan->verification.min_clearance_m, 0.15);
+}
+
+// Local plans keep to the altitude band around the global path: the
+// target and the whole trajectory, even where a wall below the band
+// would be shortest to pass over.
+TEST(RecedingHorizonTest, LocalPlansKeepToTheAltitudeBand) {
+  OpenMission mission;
+  KnownMap& known = mission.known;
+  // A wall across the path from the floor to 2.8 m, open on one side
+  // (y > 4.5; the mission flies at y = 3, z = 2, and the band is 1 m to
+  // each side): over the top (1.1 m up) is shorter than around (1.8 m
+  // aside) but out of the band.
+  std::vector<Point3f> wall;  // 0.6 m thick, filled
+  for (double x = 3.7; x <= 4.3 + 1e-9; x += 0.05) {
+    for (double y = 0.0; y <= 4.5; y += 0.05) {
+      for (double z = 0.0; z <= 2.8; z += 0.05) {
+        wall.emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
+      }
+    }
+  }
+  known.Add(wall);
+  auto step = mission.FirstPlan();
+  ASSERT_TRUE(step.ok()) << step.status();
+  ASSERT_TRUE(step->plan.has_value()) << step->reason;
+  ASSERT_EQ(step->plan->outcome, Outcome::kSuccess)
+      << ToString(step->plan->outcome) << ": " << step->plan->reason << " target " << step->local_target_m.transpose();
+  EXPECT_LE(step->local_target_m.z(), 3.0 + 1e-9);
+  EXPECT_TRUE(step->plan->verification.bounds_checked);
+  const PiecewisePolynomial& t = step->plan->trajectory;
+  for (double s = 0.0; s <= t.Duration(); s += 0.01) EXPECT_LE(t.Evaluate(s).z(), 3.0 + 1e-6);
+  // Unbounded, the same first plan goes over.
+  RecedingHorizonOptions unbounded = Options();
+  unbounded.altitude_band_m = 0.0;
+  auto free_planner = RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)}, unbounded);
+  ASSERT_TRUE(free_planner.ok());
+  State start;
+  start.position_m = Vec3(1, 3, 2);
+  auto distance = known.Distance();
+  auto over = free_planner->Update(0.0, start, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  ASSERT_TRUE(over.ok());
+  ASSERT_TRUE(over->plan.has_value());
+  ASSERT_EQ(over->plan->outcome, Outcome::kSuccess) << over->plan->reason;
+  double top_m = 0.0;
+  for (double s = 0.0; s <= over->plan->trajectory.Duration(); s += 0.01) {
+    top_m = std::max(top_m, over->plan->trajectory.Evaluate(s).z());
+  }
+  EXPECT_GT(top_m, 3.0);
 }
 
 TEST(RecedingHorizonTest, LocalTargetMovesOffObstaclesAndBadInputIsRefused) {

@@ -156,6 +156,34 @@ TEST(FastMarchingTest, CoarseWaveFallsBackWhereBlocksCloseAGap) {
   EXPECT_EQ(FastMarch(map, start, goal, o).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
+// Search bounds: a wall from the floor to z = 1.2 m across the whole
+// width; over it is the only way. Bounds that end below its top leave no
+// way at every block size; bounds above it keep every path voxel's centre
+// inside. An end outside the bounds is OUT_OF_RANGE.
+TEST(FastMarchingTest, BoundsCloseTheWayOverAWall) {
+  EsdfMap map = testing::GridScene(Index3(40, 20, 20), 0.2, [](const Index3& g) { return g.x() == 20 && g.z() <= 6; });
+  const Vec3 start(1.0, 2.0, 0.5), goal(7.0, 2.0, 0.5);
+  for (const int c : {1, 4}) {
+    GridSearchOptions o;
+    o.robot_radius_m = 0.2;
+    o.coarsening = c;
+    auto free_way = FastMarch(map, start, goal, o);
+    ASSERT_TRUE(free_way.ok()) << free_way.status();
+    ASSERT_EQ(free_way->status, GridSearchStatus::kReached);
+    o.bounds = Box{Vec3(0, 0, 0), Vec3(8, 4, 1.5)};
+    auto low = FastMarch(map, start, goal, o);
+    ASSERT_TRUE(low.ok()) << low.status();
+    EXPECT_EQ(low->status, GridSearchStatus::kUnreachable) << "coarsening " << c;
+    o.bounds = Box{Vec3(0, 0, 0), Vec3(8, 4, 2.5)};
+    auto high = FastMarch(map, start, goal, o);
+    ASSERT_TRUE(high.ok()) << high.status();
+    ASSERT_EQ(high->status, GridSearchStatus::kReached) << "coarsening " << c;
+    for (const GridPathNode& n : high->path) EXPECT_TRUE(o.bounds->Contains(n.position_m)) << n.position_m.transpose();
+    o.bounds = Box{Vec3(0, 0, 1.0), Vec3(8, 4, 2.5)};
+    EXPECT_EQ(FastMarch(map, start, goal, o).status().code(), absl::StatusCode::kOutOfRange);
+  }
+}
+
 TEST(FastMarchingTest, HeuristicExpandsLessAndAgreesWithThePlainWave) {
   EsdfMap map = ForestMap(5);
   GridSearchOptions plain;
