@@ -1450,7 +1450,13 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
         // ch. 5 tree plans to the goal itself (its tree is the global
         // search), so its local target is the goal.
         RecedingHorizonOptions mission_options = MissionOptions(params, params.limits);
-        if (rrt) mission_options.planning_horizon_m = std::numeric_limits<double>::max() / 4;
+        if (rrt) {
+          mission_options.planning_horizon_m = std::numeric_limits<double>::max() / 4;
+          // The tree searches the whole volume to the goal; a band 2 m
+          // high caps its spheres at 1 m and makes its way around long
+          // (flight_bench seed 100: 89 m flown instead of 49 m).
+          mission_options.altitude_band_m = 0.0;
+        }
         ALOFT_ASSIGN_OR_RETURN(RecedingHorizonPlanner mission,
                                RecedingHorizonPlanner::Create({odometry.position_m, goal}, mission_options));
         if (rrt) {

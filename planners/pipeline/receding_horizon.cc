@@ -40,6 +40,16 @@ double ProjectOnto(const std::vector<Vec3>& path, const Vec3& p) {
   return best_s;
 }
 
+// A table sampled every kArcStep_s of trajectory time, interpolated
+// linearly at tau (clamped to its ends; 0 when empty).
+double TableAt(const std::vector<double>& table, double tau_s) {
+  if (table.empty()) return 0.0;
+  const double k = std::clamp(tau_s / kArcStep_s, 0.0, static_cast<double>(table.size() - 1));
+  const auto i = static_cast<std::size_t>(std::floor(k));
+  if (i + 1 >= table.size()) return table.back();
+  return table[i] + (k - static_cast<double>(i)) * (table[i + 1] - table[i]);
+}
+
 }  // namespace
 
 const char* ToString(HorizonDecision decision) {
@@ -118,13 +128,7 @@ std::optional<Box> RecedingHorizonPlanner::LocalBounds(const Vec3& p_m) const {
   return box;
 }
 
-double RecedingHorizonPlanner::ArcLengthAt(double tau_s) const {
-  if (arc_table_m_.empty()) return 0.0;
-  const double k = std::clamp(tau_s / kArcStep_s, 0.0, static_cast<double>(arc_table_m_.size() - 1));
-  const auto i = static_cast<std::size_t>(std::floor(k));
-  if (i + 1 >= arc_table_m_.size()) return arc_table_m_.back();
-  return arc_table_m_[i] + (k - static_cast<double>(i)) * (arc_table_m_[i + 1] - arc_table_m_[i]);
-}
+double RecedingHorizonPlanner::ArcLengthAt(double tau_s) const { return TableAt(arc_table_m_, tau_s); }
 
 absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const State& current, const EsdfMap& esdf,
                                                            ObstacleDistance& distance,
@@ -134,7 +138,6 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
   ALOFT_RETURN_IF_ERROR(CheckFinite("time", t_s));
   HorizonStep step;
   const Vec3& goal = global_path_m_.back();
-  double lowest_m = std::numeric_limits<double>::infinity();  // on the rest of the trajectory
   if ((current.position_m - goal).norm() <= options_.goal_tolerance_m) {
     step.decision = HorizonDecision::kGoalReached;
     step.reason = "at the goal";
@@ -160,28 +163,37 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
       const double ahead_m = ArcLengthAt(duration) - flown;
       const int n = std::max(1, static_cast<int>(std::ceil(ahead_m / options_.collision_check_spacing_m)));
       const double margin = options_.local.safety_margin_m;
-      Vec3 lowest_at = Vec3::Zero();
-      double lowest_ahead_s = 0.0;
+      // The lowest clearance on all of the rest, and on its next
+      // early_replan_ahead_m of arc.
+      struct Lowest {
+        double clearance_m = std::numeric_limits<double>::infinity();
+        Vec3 at_m = Vec3::Zero();
+        double ahead_s = 0.0;
+        std::string Where() const {
+          return absl::StrFormat("clearance %.3f m at (%.2f, %.2f, %.2f), %.2f s ahead", clearance_m, at_m.x(),
+                                 at_m.y(), at_m.z(), ahead_s);
+        }
+      } all, near;
       for (int k = 0; k <= n && tau < duration; ++k) {
         const double tk = tau + (duration - tau) * k / n;
         const Vec3 p = trajectory_.Evaluate(tk);
         const double c = clearance_m(p);
-        if (c < lowest_m) {
-          lowest_m = c;
-          lowest_at = p;
-          lowest_ahead_s = tk - tau;
+        if (c < all.clearance_m) all = {c, p, tk - tau};
+        // An early replan needs the clearance to have dropped here since
+        // the reference was taken (not a stretch that was always tight).
+        if (c < near.clearance_m && ArcLengthAt(tk) - flown <= options_.early_replan_ahead_m &&
+            c < TableAt(clearance_table_m_, tk) - options_.early_replan_drop_m) {
+          near = {c, p, tk - tau};
         }
         if (c < margin) break;
       }
-      const std::string where = absl::StrFormat("clearance %.3f m at (%.2f, %.2f, %.2f), %.2f s ahead", lowest_m,
-                                                lowest_at.x(), lowest_at.y(), lowest_at.z(), lowest_ahead_s);
-      if (lowest_m < margin) {
+      if (all.clearance_m < margin) {
         step.decision = HorizonDecision::kCollision;
-        step.reason = where;
-      } else if (lowest_m < options_.early_replan_clearance_m &&
-                 lowest_m < verified_clearance_m_ - options_.early_replan_drop_m) {
+        step.reason = all.Where();
+      } else if (near.clearance_m < options_.early_replan_clearance_m) {
         step.decision = HorizonDecision::kClearanceLow;
-        step.reason = absl::StrFormat("%s (verified with %.3f m)", where, verified_clearance_m_);
+        step.reason = absl::StrFormat("%s (%.3f m when planned)", near.Where(),
+                                      TableAt(clearance_table_m_, tau + near.ahead_s));
       } else {
         step.decision = HorizonDecision::kKeep;
         return step;
@@ -194,7 +206,10 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
     // The early plan failed; the current trajectory is still clear by the
     // margin and stays. Its clearance as now known is the new reference,
     // so that only a further drop asks again.
-    verified_clearance_m_ = lowest_m;
+    const double duration = trajectory_.Duration();
+    for (std::size_t k = 0; k < clearance_table_m_.size(); ++k) {
+      clearance_table_m_[k] = clearance_m(trajectory_.Evaluate(std::min(duration, static_cast<double>(k) * kArcStep_s)));
+    }
     step.decision = HorizonDecision::kKeep;
     step.reason += "; the current trajectory stays";
   }
@@ -250,19 +265,20 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
   if (plan->outcome == Outcome::kSuccess) {
     trajectory_ = plan->trajectory;
     start_s_ = t_s;
-    verified_clearance_m_ = plan->verification.clearance_checked ? plan->verification.min_clearance_m
-                                                                 : std::numeric_limits<double>::infinity();
     arc_table_m_.clear();
+    clearance_table_m_.clear();
     const double duration = trajectory_.Duration();
     const int n = static_cast<int>(std::ceil(duration / kArcStep_s));
     double s = 0.0;
     Vec3 prev = trajectory_.Evaluate(0.0);
     arc_table_m_.push_back(0.0);
+    clearance_table_m_.push_back(clearance_m(prev));
     for (int k = 1; k <= n; ++k) {
       const Vec3 p = trajectory_.Evaluate(std::min(duration, k * kArcStep_s));
       s += (p - prev).norm();
       prev = p;
       arc_table_m_.push_back(s);
+      clearance_table_m_.push_back(clearance_m(p));
     }
   }
   step.plan = std::move(*plan);

@@ -40,14 +40,19 @@ struct RecedingHorizonOptions {
   double collision_check_spacing_m = 0.05;
   // An early replan, before the trajectory is known to collide: a sensor
   // reveals a pillar's flank only as the vehicle comes near, so the
-  // clearance along the rest of the trajectory can fall from its verified
+  // clearance along the rest of the trajectory can fall from its planned
   // value to below the margin within a fraction of a second, too late to
-  // brake at speed. When it falls below early_replan_clearance_m and more
-  // than early_replan_drop_m below what the trajectory was verified with,
-  // the local planner runs at once; if that plan fails, the current
-  // trajectory (still clear by the margin) stays. 0 turns this off.
+  // brake at speed. When it falls below early_replan_clearance_m at a point
+  // where it is more than early_replan_drop_m below its value on the map
+  // the trajectory was planned on, the local planner runs at once; if that
+  // plan fails, the current trajectory (still clear by the margin) stays,
+  // and the map of now becomes the reference. 0 turns this off.
   double early_replan_clearance_m = 0.35;
-  double early_replan_drop_m = 0.02;
+  double early_replan_drop_m = 0.05;
+  // Only the next this much arc of the trajectory counts for it (the
+  // stretch the vehicle could not brake for later; a drop beyond is
+  // replanned for when it comes near, or as a collision).
+  double early_replan_ahead_m = 4.0;
   // Local plans keep the robot's centre within this height of the global
   // path's altitudes (and within the local planner's bounds). Unknown
   // space counts as free, and a forward-looking sensor sees a pillar only
@@ -143,9 +148,9 @@ class RecedingHorizonPlanner {
   PiecewisePolynomial trajectory_;
   double start_s_ = 0.0;
   std::vector<double> arc_table_m_;  // arc length every kArcStep_s of the trajectory
-  // The current trajectory's verified minimum clearance (infinity when it
-  // was not checked).
-  double verified_clearance_m_ = std::numeric_limits<double>::infinity();
+  // The clearance every kArcStep_s of the trajectory on the map of its
+  // plan (or of its last failed early replan): the early replan's reference.
+  std::vector<double> clearance_table_m_;
   int plans_ = 0;
   LocalPlanner local_planner_;
 };

@@ -79,7 +79,10 @@ TEST_F(ClosedLoopTest, GradientThroughAnUnknownForest) {
   auto report = FlyShort(v1::GRADIENT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
-  EXPECT_GT(report->mean_speed_mps, 0.5);
+  // Local plans from a moving vehicle on one trapezoidal profile, not
+  // stopping at every execution horizon (1.08 m/s along a detoured 24 m
+  // here, at a 2 m/s limit; 0.6 m/s before).
+  EXPECT_GT(report->mean_speed_mps, 0.8);
   // Lockstep: the same seed flies the same flight.
   auto again = FlyShort(v1::GRADIENT, options);
   ASSERT_TRUE(again.ok()) << again.status();
@@ -100,13 +103,13 @@ TEST_F(ClosedLoopTest, LidarOnlyThroughAnUnknownForest) {
 
 TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
   FlightOptions options;
-  // The ch. 5 planner's trajectories are slow to fly (0.3-0.4 m/s here;
-  // issue #21 is about that): it gets more time.
-  options.max_flight_s = 90.0;
+  // Space-time optimized sphere-corridor trajectories (1.1-1.2 m/s here;
+  // 0.3-0.4 m/s with the single-shot allocation).
+  options.max_flight_s = 60.0;
   auto report = FlyShort(v1::POINT_CLOUD_RRT, options);
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
-  EXPECT_GT(report->mean_speed_mps, 0.2);
+  EXPECT_GT(report->mean_speed_mps, 0.7);
 }
 
 // aloftd goes away mid-flight (the server object shut down with no grace:
