@@ -167,6 +167,8 @@ struct OpenMission {
                                                                                   Options())) {
     known.Add({Point3f(9.5f, 5.5f, 3.5f)});
   }
+  // The first plan made and flying: true when it gave a trajectory.
+  bool Flying() { return FirstPlan().ok() && planner.has_trajectory(); }
   // The first plan, from rest at the mission's start.
   absl::StatusOr<HorizonStep> FirstPlan() {
     State start;
@@ -216,10 +218,9 @@ TEST(RecedingHorizonTest, AWallOnTheTrajectoryBeyondTheExecutionHorizonTriggersA
   // The wall crosses the current trajectory 3 m ahead of the vehicle, past
   // the 2 m execution horizon: still a collision, planned around at once.
   OpenMission mission;
+  ASSERT_TRUE(mission.Flying());
   KnownMap& known = mission.known;
   RecedingHorizonPlanner* planner = &mission.planner;
-  ASSERT_TRUE(mission.FirstPlan().ok());
-  ASSERT_TRUE(planner->has_trajectory());
   const State current = StateOf(*planner, 0.3);
   // The trajectory's point 3 m of arc ahead (it runs 5 m to its target).
   const PiecewisePolynomial& traj = planner->trajectory();
@@ -249,18 +250,17 @@ TEST(RecedingHorizonTest, AWallOnTheTrajectoryBeyondTheExecutionHorizonTriggersA
   ASSERT_TRUE(step->plan.has_value());
 }
 
-// A post comes into view beside the trajectory, 2.5 m ahead: the rest of
+// A post comes into view beside the trajectory, 3 m ahead: the rest of
 // the trajectory is still clear by the margin, but closer to the map than
-// it was verified with. The first time, the early plan is stopped at once
+// it was planned on. The first time, the early plan is stopped at once
 // (an expired budget): the trajectory stays (KEEP) and the same map does
 // not ask again; the post seen closer (a further drop) asks again, and
 // that plan flies.
 TEST(RecedingHorizonTest, APostComingIntoViewBesideTheTrajectoryReplansEarly) {
   OpenMission mission;
+  ASSERT_TRUE(mission.Flying());
   KnownMap& known = mission.known;
   RecedingHorizonPlanner* planner = &mission.planner;
-  ASSERT_TRUE(mission.FirstPlan().ok());
-  ASSERT_TRUE(planner->has_trajectory());
   const State current = StateOf(*planner, 0.3);
   const Vec3 beside = planner->trajectory().Evaluate(planner->trajectory().Duration() * 0.6);
   auto post = [&](double clearance_m) {
