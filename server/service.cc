@@ -552,6 +552,7 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
 // the thesis' horizons (5 m planning, 2 m execution).
 RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits& limits) {
   RecedingHorizonOptions o;
+  if (getenv("ALOFT_BAND")) o.altitude_band_m = atof(getenv("ALOFT_BAND"));
   o.local.limits = limits;
   o.local.search.robot_radius_m = params.robot_radius_m;
   o.local.bounds = params.bounds;
@@ -1454,7 +1455,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
           mission_options.planning_horizon_m = std::numeric_limits<double>::max() / 4;
           // The tree searches the whole volume to the goal; a band 2 m
           // high caps its spheres at 1 m and makes its way around long
-          // (flight_bench seed 100: 89 m flown instead of 49 m).
+          // (a scratch flight_bench seed 100: 89 m flown instead of 49 m).
           mission_options.altitude_band_m = 0.0;
         }
         ALOFT_ASSIGN_OR_RETURN(RecedingHorizonPlanner mission,
