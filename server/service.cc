@@ -552,7 +552,6 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
 // the thesis' horizons (5 m planning, 2 m execution).
 RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits& limits) {
   RecedingHorizonOptions o;
-  if (getenv("ALOFT_BAND")) o.altitude_band_m = atof(getenv("ALOFT_BAND"));
   o.local.limits = limits;
   o.local.search.robot_radius_m = params.robot_radius_m;
   o.local.bounds = params.bounds;

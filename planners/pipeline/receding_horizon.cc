@@ -233,17 +233,17 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Replan(double t_s, const Sta
 void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const EsdfMap& esdf, ObstacleDistance& distance,
                                      const std::function<double(const Vec3&)>& clearance_m, const StopCondition& stop,
                                      double planning_horizon_m, HorizonStep& step) {
-  const std::optional<Box> bounds = LocalBounds(current.position_m);
-  const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m, planning_horizon_m, bounds);
-  if (!target) {
-    step.reason += "; no free local target near the global path";
-    return;
-  }
-  step.local_target_m = *target;
-  absl::StatusOr<PlanResult> plan;
-  if (local_planner_) {
-    plan = local_planner_(current, *target, bounds, stop);
-  } else {
+  absl::StatusOr<PlanResult> plan = absl::FailedPreconditionError("no free local target near the global path");
+  // A plan to the local target within `bounds`; false when there is no
+  // target.
+  auto plan_within = [&](const std::optional<Box>& bounds) {
+    const std::optional<Vec3> target = LocalTarget(current.position_m, clearance_m, planning_horizon_m, bounds);
+    if (!target) return false;
+    step.local_target_m = *target;
+    if (local_planner_) {
+      plan = local_planner_(current, *target, bounds, stop);
+      return true;
+    }
     GradientPlannerOptions local = options_.local;
     local.bounds = bounds;
     local.stop = stop;
@@ -256,6 +256,25 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
     } else {
       plan = gradient.status();
     }
+    return true;
+  };
+  const std::optional<Box> band = LocalBounds(current.position_m);
+  bool targeted = plan_within(band);
+  const bool at_rest = current.velocity_mps.norm() <= options_.band_release_speed_mps;
+  if (options_.altitude_band_m > 0.0 && at_rest && !stop.ShouldStop() &&
+      !(targeted && plan.ok() && plan->outcome == Outcome::kSuccess)) {
+    // At rest with no way in the band (a wall of pillars across it, say):
+    // the whole volume, slowly, rather than hovering for ever.
+    const std::string banded = !targeted ? "no free local target" : !plan.ok() ? std::string(plan.status().message())
+                                                                               : plan->reason;
+    if (plan_within(options_.local.bounds)) {
+      targeted = true;
+      step.reason += "; outside the altitude band (in it: " + banded + ")";
+    }
+  }
+  if (!targeted && !plan.ok()) {
+    step.reason += "; no free local target near the global path";
+    return;
   }
   if (!plan.ok()) {
     step.reason += "; local planner: " + std::string(plan.status().message());

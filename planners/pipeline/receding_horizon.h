@@ -62,6 +62,10 @@ struct RecedingHorizonOptions {
   // to brake. A vehicle outside the band may return to it: the band
   // always holds its current altitude. 0: unbounded.
   double altitude_band_m = 1.0;
+  // A vehicle at rest (at most this speed) with no plan in the band plans
+  // in the whole volume: the band is a rule for flying at speed, and a
+  // wall of pillars across it would otherwise hold the vehicle for ever.
+  double band_release_speed_mps = 0.2;
   // The local planner; its stop condition is replaced per update.
   GradientPlannerOptions local;
 };

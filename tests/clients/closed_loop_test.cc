@@ -138,6 +138,9 @@ TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
   std::size_t k = 0;
   while (report->t_s[k] < kill_s) ++k;
   const Vec3 at_kill = report->position_m[k];
+  // The speed at the kill (setpoint-rate samples), for the braking distance.
+  const double speed_mps =
+      (report->position_m[k + 1] - report->position_m[k - 1]).norm() / (report->t_s[k + 1] - report->t_s[k - 1]);
   std::size_t rest = k;
   while (rest + 1 < report->t_s.size() && report->t_s[rest] < hold_s + 1.0) ++rest;  // braked by then
   double travel = 0.0, hover = 0.0;
@@ -146,10 +149,13 @@ TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
     if (i >= rest) hover = std::max(hover, (report->position_m[i] - report->position_m[rest]).norm());
     EXPECT_NE(report->state[i], bridge::FlightState::kFollowing) << "t = " << report->t_s[i];
   }
-  std::printf("HOLD %.2f s after the kill; %.3f m from where it was at the kill; hovered within %.3f m\n",
-              hold_s - kill_s, travel, hover);
+  std::printf("HOLD %.2f s after the kill at %.2f m/s; %.3f m from where it was at the kill; hovered within %.3f m\n",
+              hold_s - kill_s, speed_mps, travel, hover);
   EXPECT_LT(hover, 0.3);
-  EXPECT_LT(travel, 0.5);
+  // Braking along the verified path at the trajectory server's 3 m/s^2
+  // from the speed it had, plus 0.3 m for the HOLD's latency and the
+  // controller's lag.
+  EXPECT_LT(travel, speed_mps * speed_mps / (2.0 * 3.0) + 0.3);
   EXPECT_FALSE(report->reached);
 }
 

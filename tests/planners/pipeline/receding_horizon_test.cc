@@ -349,6 +349,42 @@ TEST(RecedingHorizonTest, LocalPlansKeepToTheAltitudeBand) {
   EXPECT_GT(top_m, 3.0);
 }
 
+// A wall across the whole width up to 2.8 m: no way in the band. A
+// vehicle in motion gets no plan (it brakes along its trajectory); at rest
+// it plans in the whole volume, over the wall, rather than hover for ever.
+TEST(RecedingHorizonTest, AVehicleAtRestWithNoWayInTheBandLeavesIt) {
+  OpenMission mission;
+  KnownMap& known = mission.known;
+  std::vector<Point3f> wall;  // 0.6 m thick, filled, y from 0 to 6
+  for (double x = 3.7; x <= 4.3 + 1e-9; x += 0.05) {
+    for (double y = 0.0; y <= 6.0 + 1e-9; y += 0.05) {
+      for (double z = 0.0; z <= 2.8; z += 0.05) {
+        wall.emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
+      }
+    }
+  }
+  known.Add(wall);
+  auto distance = known.Distance();
+  State moving;
+  moving.position_m = Vec3(1, 3, 2);
+  moving.velocity_mps = Vec3(1.0, 0, 0);
+  auto in_motion = mission.planner.Update(0.0, moving, known.esdf(), *distance, known.ClearanceFunction(),
+                                          StopCondition());
+  ASSERT_TRUE(in_motion.ok()) << in_motion.status();
+  EXPECT_FALSE(in_motion->plan && in_motion->plan->outcome == Outcome::kSuccess) << in_motion->reason;
+  EXPECT_FALSE(mission.planner.has_trajectory());
+  auto at_rest = mission.FirstPlan();
+  ASSERT_TRUE(at_rest.ok()) << at_rest.status();
+  ASSERT_TRUE(at_rest->plan.has_value()) << at_rest->reason;
+  ASSERT_EQ(at_rest->plan->outcome, Outcome::kSuccess) << at_rest->plan->reason;
+  EXPECT_THAT(at_rest->reason, ::testing::HasSubstr("outside the altitude band"));
+  double top_m = 0.0;
+  for (double s = 0.0; s <= at_rest->plan->trajectory.Duration(); s += 0.01) {
+    top_m = std::max(top_m, at_rest->plan->trajectory.Evaluate(s).z());
+  }
+  EXPECT_GT(top_m, 3.0);
+}
+
 TEST(RecedingHorizonTest, LocalTargetMovesOffObstaclesAndBadInputIsRefused) {
   auto planner = RecedingHorizonPlanner::Create({Vec3(0, 0, 1), Vec3(10, 0, 1)}, Options());
   ASSERT_TRUE(planner.ok());
