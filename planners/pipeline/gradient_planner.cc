@@ -60,6 +60,7 @@ void RestToRestStart(const std::vector<Vec3>& points, const State& start, const 
 void TrapezoidalStart(const std::vector<Vec3>& points, const State& start, const State& goal,
                       const GradientPlannerOptions& o, double stretch, JointDerivatives* joints,
                       std::vector<double>* durations_s) {
+  // Its joints and boundary states; the durations are replaced below.
   RestToRestStart(points, start, goal, o.limits, joints, durations_s);
   std::vector<double> lengths_m;
   for (std::size_t i = 1; i < points.size(); ++i) lengths_m.push_back((points[i] - points[i - 1]).norm());

@@ -130,6 +130,15 @@ std::optional<Box> RecedingHorizonPlanner::LocalBounds(const Vec3& p_m) const {
 
 double RecedingHorizonPlanner::ArcLengthAt(double tau_s) const { return TableAt(arc_table_m_, tau_s); }
 
+void RecedingHorizonPlanner::RecordClearance(const std::function<double(const Vec3&)>& clearance_m) {
+  const double duration = trajectory_.Duration();
+  const auto n = static_cast<std::size_t>(std::ceil(duration / kArcStep_s));
+  clearance_table_m_.resize(n + 1);
+  for (std::size_t k = 0; k <= n; ++k) {
+    clearance_table_m_[k] = clearance_m(trajectory_.Evaluate(std::min(duration, static_cast<double>(k) * kArcStep_s)));
+  }
+}
+
 absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const State& current, const EsdfMap& esdf,
                                                            ObstacleDistance& distance,
                                                            const std::function<double(const Vec3&)>& clearance_m,
@@ -206,10 +215,7 @@ absl::StatusOr<HorizonStep> RecedingHorizonPlanner::Update(double t_s, const Sta
     // The early plan failed; the current trajectory is still clear by the
     // margin and stays. Its clearance as now known is the new reference,
     // so that only a further drop asks again.
-    const double duration = trajectory_.Duration();
-    for (std::size_t k = 0; k < clearance_table_m_.size(); ++k) {
-      clearance_table_m_[k] = clearance_m(trajectory_.Evaluate(std::min(duration, static_cast<double>(k) * kArcStep_s)));
-    }
+    RecordClearance(clearance_m);
     step.decision = HorizonDecision::kKeep;
     step.reason += "; the current trajectory stays";
   }
@@ -285,20 +291,18 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
     trajectory_ = plan->trajectory;
     start_s_ = t_s;
     arc_table_m_.clear();
-    clearance_table_m_.clear();
     const double duration = trajectory_.Duration();
     const int n = static_cast<int>(std::ceil(duration / kArcStep_s));
     double s = 0.0;
     Vec3 prev = trajectory_.Evaluate(0.0);
     arc_table_m_.push_back(0.0);
-    clearance_table_m_.push_back(clearance_m(prev));
     for (int k = 1; k <= n; ++k) {
       const Vec3 p = trajectory_.Evaluate(std::min(duration, k * kArcStep_s));
       s += (p - prev).norm();
       prev = p;
       arc_table_m_.push_back(s);
-      clearance_table_m_.push_back(clearance_m(p));
     }
+    RecordClearance(clearance_m);
   }
   step.plan = std::move(*plan);
 }

@@ -13,7 +13,6 @@
 #pragma once
 
 #include <functional>
-#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -75,7 +74,7 @@ enum class HorizonDecision {
   kKeep,              // the current trajectory stays
   kExecutionHorizon,  // Psi_e flown (or the trajectory ended short of the goal)
   kCollision,         // the map shows a collision anywhere on the rest of the trajectory
-  kClearanceLow,      // the rest of the trajectory came closer to the map than it was verified with (early replan)
+  kClearanceLow,      // the trajectory ahead came closer to the map than on the map it was planned on (early replan)
   kGoalReached,
   kRequested,         // Replan: the caller asked for a plan now
 };
@@ -138,6 +137,9 @@ class RecedingHorizonPlanner {
   RecedingHorizonPlanner() = default;
   // Arc length flown along the current trajectory by local time tau.
   double ArcLengthAt(double tau_s) const;
+  // Samples the current trajectory's clearance on the map as now known
+  // into clearance_table_m_ (the early replan's reference).
+  void RecordClearance(const std::function<double(const Vec3&)>& clearance_m);
   // The local planner's bounds for a vehicle at p: options_.local.bounds
   // cut to the altitude band (unset: no bounds at all).
   std::optional<Box> LocalBounds(const Vec3& p_m) const;
