@@ -1456,6 +1456,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
           // high caps its spheres at 1 m and makes its way around long
           // (a scratch flight_bench seed 100: 89 m flown instead of 49 m).
           mission_options.altitude_band_m = 0.0;
+          mission_options.global_check_ahead_m = 0.0;  // its local target is the goal itself
         }
         ALOFT_ASSIGN_OR_RETURN(RecedingHorizonPlanner mission,
                                RecedingHorizonPlanner::Create({odometry.position_m, goal}, mission_options));

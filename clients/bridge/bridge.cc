@@ -303,6 +303,10 @@ void Bridge::DeliverLocked(const v1::NavigateResponse& resp) {
                                      : traj.status();
     if (offered.ok()) {
       ++stats_.trajectories_flown;
+      log_->debug("bridge: flying a {:.2f} s trajectory ({}) to ({:.2f}, {:.2f}, {:.2f}) from t = {:.2f} s",
+                  resp.envelope().verification().duration_s(), v1::HorizonDecision_Name(resp.decision()),
+                  resp.local_target_m().x(), resp.local_target_m().y(), resp.local_target_m().z(),
+                  resp.trajectory_start_s());
       // What the verifier certified for what is flown.
       const v1::VerificationReport& report = resp.envelope().verification();
       if (report.clearance_checked()) {

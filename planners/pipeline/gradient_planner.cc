@@ -85,6 +85,36 @@ SolverReport Report(const char* stage, const GradientOptimization& o, GradientBa
 
 }  // namespace
 
+absl::StatusOr<ShortestGridPath> SearchShortestGridPath(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                                       GridSearchOptions search) {
+  // A shortest traversable path by default (the thesis' front end): the
+  // optimization, not the search, buys the clearance. With one speed the
+  // wave's heuristic is tight; eq. 4.2's field would make it loose and slow.
+  if (!search.speed_of_clearance) {
+    const double v = search.max_speed_mps;
+    search.speed_of_clearance = [v](double) { return v; };
+  }
+  absl::StatusOr<GridSearchResult> searched = FastMarch(esdf, start_m, goal_m, search);
+  if (searched.status().code() == absl::StatusCode::kFailedPrecondition && EffectiveMargin(esdf, search.margin_m) > 0) {
+    // A start (or goal) within the margin is searched from with the robot
+    // radius alone; the optimization then pushes the curve out.
+    search.margin_m = 0.0;
+    searched = FastMarch(esdf, start_m, goal_m, search);
+  }
+  if (!searched.ok()) return searched.status();
+  ShortestGridPath out;
+  out.search = *std::move(searched);
+  out.margin_m = search.margin_m;
+  if (out.search.status == GridSearchStatus::kReached) {
+    out.corners = ShortcutGridPath(esdf, out.search.path, search.robot_radius_m, search.margin_m);
+    // The grid path runs between voxel centres; a curve along it runs
+    // between the true endpoints.
+    out.corners.front() = start_m;
+    out.corners.back() = goal_m;
+  }
+  return out;
+}
+
 std::vector<Vec3> ShortcutGridPath(const EsdfMap& esdf, const std::vector<GridPathNode>& path,
                                    double robot_radius_m, double margin_m) {
   std::vector<Vec3> out;
@@ -159,36 +189,18 @@ absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const 
     so.max_speed_mps = o.limits.max_speed_mps;
     so.bounds = o.bounds;  // the walls of the collision cost: a path past them could not be followed
     so.stop = o.stop;
-    // A shortest traversable path by default (the thesis' front end): the
-    // optimization, not the search, buys the clearance. With one speed the
-    // wave's heuristic is tight; eq. 4.2's field would make it loose and slow.
-    if (!so.speed_of_clearance) {
-      const double v = so.max_speed_mps;
-      so.speed_of_clearance = [v](double) { return v; };
-    }
-    auto searched = FastMarch(*esdf, input.start.position_m, input.goal.position_m, so);
-    if (searched.status().code() == absl::StatusCode::kFailedPrecondition && EffectiveMargin(*esdf, so.margin_m) > 0) {
-      // A start (or goal) within the margin (a vehicle replanning in
-      // flight near an obstacle) is searched from with the robot radius
-      // alone; the optimization then pushes the curve out.
-      so.margin_m = 0.0;
-      searched = FastMarch(*esdf, input.start.position_m, input.goal.position_m, so);
-    }
-    if (!searched.ok()) return searched.status();
-    GridSearchResult search = *std::move(searched);
+    ALOFT_ASSIGN_OR_RETURN(ShortestGridPath searched,
+                           SearchShortestGridPath(*esdf, input.start.position_m, input.goal.position_m, so));
     r.timings.push_back({"fast_marching", SecondsSince(t0)});
+    const GridSearchResult& search = searched.search;
     if (search.status != GridSearchStatus::kReached) {
       r.outcome = search.status == GridSearchStatus::kStopped ? Outcome::kBestEffortTimeout : Outcome::kNoPath;
       r.reason = absl::StrFormat(
           "the front end's wave %s after expanding %d voxels (robot radius %.2f m plus a %.2f m margin)",
-          ToString(search.status), search.expanded, so.robot_radius_m, EffectiveMargin(*esdf, so.margin_m));
+          ToString(search.status), search.expanded, so.robot_radius_m, EffectiveMargin(*esdf, searched.margin_m));
       return plan;
     }
-    corners = ShortcutGridPath(*esdf, search.path, so.robot_radius_m, so.margin_m);
-    // The grid path runs between voxel centres; the curve runs between the
-    // true endpoints.
-    corners.front() = input.start.position_m;
-    corners.back() = input.goal.position_m;
+    corners = std::move(searched.corners);
   }
   plan.initial_path_m = corners;
   std::vector<Vec3> points = SplitLongLegs(corners, o.max_segment_length_m);

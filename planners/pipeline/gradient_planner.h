@@ -114,6 +114,21 @@ struct GradientPlan {
 absl::StatusOr<GradientPlan> PlanGradient(const GradientPlanInput& input, const EsdfMap* esdf,
                                           ObstacleDistance& distance, const GradientPlannerOptions& options);
 
+// The front end's search: fast marching from start to goal with `search`
+// (at one uniform speed, max_speed_mps, unless a speed_of_clearance is
+// given: a shortest traversable path); an end that is clear of the robot
+// radius but within the margin is searched again with margin 0 (a vehicle
+// replanning in flight beside an obstacle). When the wave reached the
+// goal, `corners` is its line-of-sight shortcut (ShortcutGridPath) with the
+// true start and goal as its ends. Errors as FastMarch's.
+struct ShortestGridPath {
+  GridSearchResult search;
+  double margin_m = 0.0;  // the margin the path was searched with
+  std::vector<Vec3> corners;
+};
+absl::StatusOr<ShortestGridPath> SearchShortestGridPath(const EsdfMap& esdf, const Vec3& start_m, const Vec3& goal_m,
+                                                       GridSearchOptions search);
+
 // Greedy line-of-sight shortcut of a grid path: from each kept corner, the
 // farthest later node whose straight segment stays on traversable voxels
 // (the search's rule), sampled every half voxel. Keeps both ends.

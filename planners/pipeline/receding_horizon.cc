@@ -23,6 +23,12 @@ Vec3 PointAlong(const std::vector<Vec3>& path, double s_m) {
   return path.back();
 }
 
+double PathLength(const std::vector<Vec3>& path) {
+  double length_m = 0.0;
+  for (std::size_t i = 0; i + 1 < path.size(); ++i) length_m += (path[i + 1] - path[i]).norm();
+  return length_m;
+}
+
 // Arc length of the point of the polyline nearest to p.
 double ProjectOnto(const std::vector<Vec3>& path, const Vec3& p) {
   double best_d2 = std::numeric_limits<double>::infinity(), best_s = 0.0, s0 = 0.0;
@@ -76,9 +82,17 @@ absl::StatusOr<RecedingHorizonPlanner> RecedingHorizonPlanner::Create(std::vecto
   if (!(options.target_search_step_m > 0.0) || !(options.collision_check_spacing_m > 0.0)) {
     return absl::InvalidArgumentError("receding horizon: search step and check spacing must be > 0");
   }
+  if (!(options.global_check_ahead_m >= 0.0)) {
+    return absl::InvalidArgumentError("receding horizon: global_check_ahead_m must be >= 0");
+  }
   RecedingHorizonPlanner planner;
   planner.global_path_m_ = std::move(global_path_m);
   planner.options_ = options;
+  planner.band_low_m_ = planner.band_high_m_ = planner.global_path_m_.front().z();
+  for (const Vec3& q : planner.global_path_m_) {
+    planner.band_low_m_ = std::min(planner.band_low_m_, q.z() - options.altitude_band_m);
+    planner.band_high_m_ = std::max(planner.band_high_m_, q.z() + options.altitude_band_m);
+  }
   return planner;
 }
 
@@ -118,14 +132,47 @@ std::optional<Box> RecedingHorizonPlanner::LocalBounds(const Vec3& p_m) const {
   if (!(options_.altitude_band_m > 0.0)) return options_.local.bounds;
   Box box = options_.local.bounds.value_or(Box{Vec3::Constant(-std::numeric_limits<double>::infinity()),
                                                Vec3::Constant(std::numeric_limits<double>::infinity())});
-  double low_m = p_m.z(), high_m = p_m.z();
-  for (const Vec3& q : global_path_m_) {
-    low_m = std::min(low_m, q.z() - options_.altitude_band_m);
-    high_m = std::max(high_m, q.z() + options_.altitude_band_m);
-  }
-  box.min_m.z() = std::max(box.min_m.z(), low_m);
-  box.max_m.z() = std::min(box.max_m.z(), high_m);
+  box.min_m.z() = std::max(box.min_m.z(), std::min(band_low_m_, p_m.z()));
+  box.max_m.z() = std::min(box.max_m.z(), std::max(band_high_m_, p_m.z()));
   return box;
+}
+
+std::string RecedingHorizonPlanner::RefreshGlobalPath(const Vec3& p_m, const EsdfMap& esdf,
+                                                      const std::function<double(const Vec3&)>& clearance_m,
+                                                      const StopCondition& stop) {
+  if (!(options_.global_check_ahead_m > 0.0)) return "";
+  const double length_m = PathLength(global_path_m_);
+  const double from_m = ProjectOnto(global_path_m_, p_m);
+  const double to_m = std::min(length_m, from_m + options_.global_check_ahead_m);
+  std::optional<Vec3> blocked;
+  for (double s = from_m;; s = std::min(to_m, s + options_.collision_check_spacing_m)) {
+    const Vec3 q = PointAlong(global_path_m_, s);
+    if (clearance_m(q) < 0.0) {
+      blocked = q;
+      break;
+    }
+    if (s >= to_m) break;
+  }
+  if (!blocked) return "";
+  const Vec3 goal = global_path_m_.back();
+  GridSearchOptions so = options_.local.search;
+  so.max_speed_mps = options_.local.limits.max_speed_mps;
+  so.stop = stop;
+  std::string why = absl::StrFormat("global path blocked at (%.2f, %.2f, %.2f)", blocked->x(), blocked->y(), blocked->z());
+  const std::optional<Box> band = LocalBounds(p_m);
+  for (int pass = 0; pass < (options_.altitude_band_m > 0.0 ? 2 : 1); ++pass) {
+    so.bounds = pass == 0 ? band : options_.local.bounds;
+    absl::StatusOr<ShortestGridPath> searched = SearchShortestGridPath(esdf, p_m, goal, so);
+    if (!searched.ok()) return why + ", no search: " + std::string(searched.status().message());
+    if (searched->search.status == GridSearchStatus::kReached && searched->corners.size() >= 2) {
+      global_path_m_ = std::move(searched->corners);
+      ++global_plans_;
+      return absl::StrFormat("%s, searched again: %d corners, %.1f m%s", why, global_path_m_.size(),
+                             PathLength(global_path_m_), pass == 0 ? "" : " outside the altitude band");
+    }
+    if (stop.ShouldStop()) break;
+  }
+  return why + ", kept: no way to the goal on the map as known";
 }
 
 double RecedingHorizonPlanner::ArcLengthAt(double tau_s) const { return TableAt(arc_table_m_, tau_s); }
@@ -264,6 +311,8 @@ void RecedingHorizonPlanner::PlanNow(double t_s, const State& current, const Esd
     }
     return true;
   };
+  const std::string global = RefreshGlobalPath(current.position_m, esdf, clearance_m, stop);
+  if (!global.empty()) step.reason += "; " + global;
   const std::optional<Box> band = LocalBounds(current.position_m);
   bool targeted = plan_within(band);
   const bool at_rest = current.velocity_mps.norm() <= options_.band_release_speed_mps;

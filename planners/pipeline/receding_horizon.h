@@ -1,6 +1,7 @@
 // Receding-horizon planning with the gradient planner (thesis §3.3.3,
 // fig. 3.6). A global path leads to the goal (planned with unknown space
-// free, or simply the straight line when nothing is known); the local
+// free, or simply the straight line when nothing is known, and planned
+// again on the map as known when that blocks it); the local
 // planner plans from the vehicle's current state to a local target on the
 // global path at the planning horizon Psi_p, and the vehicle flies only the
 // first Psi_e (execution horizon) of each local trajectory before the next
@@ -65,6 +66,17 @@ struct RecedingHorizonOptions {
   // in the whole volume: the band is a rule for flying at speed, and a
   // wall of pillars across it would otherwise hold the vehicle for ever.
   double band_release_speed_mps = 0.2;
+  // Before each local plan, the global path's next global_check_ahead_m
+  // (from the vehicle's projection onto it) is checked against the map as
+  // now known, every collision_check_spacing_m; where the robot would touch
+  // an obstacle there, the global path is searched again from the vehicle
+  // to the goal on that map, unknown space free (§3.3.3; the thesis' global
+  // planner is called again when the way is blocked, §1.2): the local
+  // front end's shortest-path search (local.search) in the altitude band,
+  // or in the whole volume when the band has no way. A local target on a
+  // blocked global path leads the vehicle to and fro in front of a wall
+  // that the local horizon cannot see around. 0: the global path is kept.
+  double global_check_ahead_m = 15.0;
   // The local planner; its stop condition is replaced per update.
   GradientPlannerOptions local;
 };
@@ -125,6 +137,7 @@ class RecedingHorizonPlanner {
   double trajectory_start_s() const { return start_s_; }
   const std::vector<Vec3>& global_path_m() const { return global_path_m_; }
   int plans() const { return plans_; }
+  int global_plans() const { return global_plans_; }  // global paths searched again
 
   // The local target for a vehicle at p: the global path's point Psi_p
   // ahead of p's projection onto it (into `bounds` when set), moved to free
@@ -143,6 +156,10 @@ class RecedingHorizonPlanner {
   // The local planner's bounds for a vehicle at p: options_.local.bounds
   // cut to the altitude band (unset: no bounds at all).
   std::optional<Box> LocalBounds(const Vec3& p_m) const;
+  // The global_check_ahead_m check, and the search when it fails; what it
+  // did, for the step's reason ("" when the global path was clear).
+  std::string RefreshGlobalPath(const Vec3& p_m, const EsdfMap& esdf,
+                                const std::function<double(const Vec3&)>& clearance_m, const StopCondition& stop);
   // Plans from `current` to the local target and, on success, makes the
   // result the current trajectory; fills step's target, plan and reason.
   void PlanNow(double t_s, const State& current, const EsdfMap& esdf, ObstacleDistance& distance,
@@ -150,6 +167,11 @@ class RecedingHorizonPlanner {
                double planning_horizon_m, HorizonStep& step);
 
   std::vector<Vec3> global_path_m_;
+  // The altitude band's floor and ceiling: the first global path's
+  // altitudes widened by altitude_band_m (a path searched again stays in
+  // this band, or the band would creep with every search).
+  double band_low_m_ = 0.0, band_high_m_ = 0.0;
+  int global_plans_ = 0;
   RecedingHorizonOptions options_;
   PiecewisePolynomial trajectory_;
   double start_s_ = 0.0;

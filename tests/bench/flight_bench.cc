@@ -5,10 +5,12 @@
 // MAVLink/UDP links the binaries use. Ground truth is checked at every
 // physics step. Writes one JSON file (every mission and the summaries).
 //   build-bench/tests/bench/flight_bench [--missions N] [--planners gradient,rrt] [--out FILE]
-//                                        [--seed FIRST] [--log info]
+//                                        [--seed FIRST] [--log info] [--trace DIR]
 // --seed moves the first seed (100 by default); --log sends the bridge's
 // and the simulator's log to stderr at that level, and a mission that
-// touched an obstacle prints where it first did.
+// touched an obstacle prints where it first did; --trace writes each
+// mission's setpoint-rate trace (t_s, x_m, y_m, z_m, bridge state) to
+// DIR/<planner>_<seed>.csv.
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -43,6 +45,7 @@ int main(int argc, char** argv) {
   std::string out = "tests/bench/results/flight_bench.json";
   int first_seed = 100;
   std::string log_level;
+  std::string trace_dir;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--missions") (void)absl::SimpleAtoi(argv[i + 1], &missions);
@@ -50,6 +53,7 @@ int main(int argc, char** argv) {
     if (flag == "--out") out = argv[i + 1];
     if (flag == "--seed") (void)absl::SimpleAtoi(argv[i + 1], &first_seed);
     if (flag == "--log") log_level = argv[i + 1];
+    if (flag == "--trace") trace_dir = argv[i + 1];
   }
   auto quiet = std::make_shared<spdlog::logger>("quiet", std::make_shared<spdlog::sinks::null_sink_mt>());
   std::shared_ptr<spdlog::logger> flight_log = quiet;
@@ -111,6 +115,14 @@ int main(int argc, char** argv) {
       if (!r.ok()) {
         std::fprintf(stderr, "%s mission %d: %s\n", s.planner.c_str(), m, std::string(r.status().message()).c_str());
         return 1;
+      }
+      if (!trace_dir.empty()) {
+        std::ofstream trace(absl::StrFormat("%s/%s_%d.csv", trace_dir, s.planner, seed));
+        trace << "t_s,x_m,y_m,z_m,state\n";
+        for (std::size_t k = 0; k < r->position_m.size(); ++k) {
+          trace << absl::StrFormat("%.3f,%.3f,%.3f,%.3f,%s\n", r->t_s[k], r->position_m[k].x(), r->position_m[k].y(),
+                                   r->position_m[k].z(), bridge::ToString(r->state[k]));
+        }
       }
       if (r->collisions > 0) {
         // The setpoint-rate trace: where the sphere first touched.

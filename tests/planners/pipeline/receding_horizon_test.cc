@@ -385,6 +385,125 @@ TEST(RecedingHorizonTest, AVehicleAtRestWithNoWayInTheBandLeavesIt) {
   EXPECT_GT(top_m, 3.0);
 }
 
+// A cup of walls open toward the start, the straight line to the goal
+// running into it (20 x 12 x 4 m at 0.1 m; walls full height): its back at
+// x = 8 m for y in [2, 10] m, its sides at y = 2 and 10 m from x = 4 m.
+struct CupMission {
+  static EsdfOptions Grid() {
+    EsdfOptions eo;
+    eo.dims = Index3(200, 120, 40);
+    eo.resolution_m = 0.1;
+    return eo;
+  }
+  static bool InCup(const Vec3& p) { return p.x() > 4.0 && p.x() < 8.0 && p.y() > 2.0 && p.y() < 10.0; }
+  explicit CupMission(const RecedingHorizonOptions& options)
+      : known(nothing, Grid()), planner(*RecedingHorizonPlanner::Create({start, goal}, options)) {
+    std::vector<Point3f> cup;
+    for (double z = 0.0; z <= 4.0 + 1e-9; z += 0.05) {
+      for (double y = 2.0; y <= 10.0 + 1e-9; y += 0.05) cup.emplace_back(8.0f, static_cast<float>(y), static_cast<float>(z));
+      for (double x = 4.0; x < 8.0; x += 0.05) {
+        cup.emplace_back(static_cast<float>(x), 2.0f, static_cast<float>(z));
+        cup.emplace_back(static_cast<float>(x), 10.0f, static_cast<float>(z));
+      }
+    }
+    known.Add(cup);
+  }
+  absl::StatusOr<HorizonStep> Step(double t_s, const State& current) {
+    auto distance = known.Distance();
+    return planner.Update(t_s, current, known.esdf(), *distance, known.ClearanceFunction(), StopCondition());
+  }
+  const Vec3 start = Vec3(1, 6, 2), goal = Vec3(19, 6, 2);
+  const std::vector<Point3f> nothing;
+  KnownMap known;
+  RecedingHorizonPlanner planner;
+};
+
+// The straight line runs into the cup: before the first local plan the
+// global path is searched again on the map as known, around the cup, and
+// the local target lies on it; the mission flies to the goal without
+// entering the cup, and the path, clear from then on, is not searched
+// again. Without the search the first local target lies in the cup.
+TEST(RecedingHorizonTest, AGlobalPathTheMapBlocksIsSearchedAgain) {
+  CupMission mission(Options());
+  State current;
+  current.position_m = mission.start;
+  auto first = mission.Step(0.0, current);
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_THAT(first->reason, ::testing::HasSubstr("global path blocked at (7.8"));
+  EXPECT_THAT(first->reason, ::testing::HasSubstr("searched again"));
+  EXPECT_EQ(mission.planner.global_plans(), 1);
+  const std::vector<Vec3>& global = mission.planner.global_path_m();
+  ASSERT_GE(global.size(), 3u);
+  EXPECT_EQ(global.front(), mission.start);
+  EXPECT_EQ(global.back(), mission.goal);
+  double length_m = 0.0;
+  for (std::size_t i = 0; i + 1 < global.size(); ++i) {
+    length_m += (global[i + 1] - global[i]).norm();
+    for (double u = 0.0; u <= 1.0; u += 0.01) {
+      const Vec3 p = global[i] + u * (global[i + 1] - global[i]);
+      EXPECT_GE(mission.known.Clearance(p), 0.0) << p.transpose();
+      EXPECT_FALSE(CupMission::InCup(p)) << p.transpose();
+    }
+  }
+  // Around a side of the cup (y = 2 or 10 m, 4 m off the line): longer
+  // than the straight 18 m, shorter than a detour of twice that.
+  EXPECT_GT(length_m, 18.5);
+  EXPECT_LT(length_m, 26.0);
+  ASSERT_TRUE(first->plan.has_value());
+  ASSERT_EQ(first->plan->outcome, Outcome::kSuccess) << first->plan->reason;
+  EXPECT_FALSE(CupMission::InCup(first->local_target_m)) << first->local_target_m.transpose();
+  const auto target = mission.planner.LocalTarget(mission.start, mission.known.ClearanceFunction(), 0.0,
+                                                  std::nullopt);
+  ASSERT_TRUE(target.has_value());
+  EXPECT_LT((*target - first->local_target_m).norm(), 1e-9);
+
+  bool reached = false, entered = false;
+  for (double t = 0.1; t < 60.0 && !reached; t += 0.1) {
+    current = StateOf(mission.planner, t);
+    entered = entered || CupMission::InCup(current.position_m);
+    auto step = mission.Step(t, current);
+    ASSERT_TRUE(step.ok()) << step.status();
+    reached = step->decision == HorizonDecision::kGoalReached;
+  }
+  EXPECT_TRUE(reached) << "at " << current.position_m.transpose();
+  EXPECT_FALSE(entered);
+  EXPECT_EQ(mission.planner.global_plans(), 1);
+
+  RecedingHorizonOptions kept = Options();
+  kept.global_check_ahead_m = 0.0;
+  CupMission straight(kept);
+  State at_start;
+  at_start.position_m = straight.start;
+  auto into = straight.Step(0.0, at_start);
+  ASSERT_TRUE(into.ok());
+  EXPECT_EQ(straight.planner.global_plans(), 0);
+  EXPECT_TRUE(CupMission::InCup(into->local_target_m)) << into->local_target_m.transpose();
+}
+
+// A goal walled in on every side: no way on the map as known, so the
+// global path stays as it was and the step says so.
+TEST(RecedingHorizonTest, AGlobalPathWithNoWayAroundIsKept) {
+  OpenMission mission;
+  std::vector<Point3f> shell;  // a closed box 1.6 m wide around the goal (9, 3, 2)
+  for (double a = -0.8; a <= 0.8 + 1e-9; a += 0.05) {
+    for (double b = -0.8; b <= 0.8 + 1e-9; b += 0.05) {
+      for (const double side : {-0.8, 0.8}) {
+        shell.emplace_back(static_cast<float>(9 + side), static_cast<float>(3 + a), static_cast<float>(2 + b));
+        shell.emplace_back(static_cast<float>(9 + a), static_cast<float>(3 + side), static_cast<float>(2 + b));
+        shell.emplace_back(static_cast<float>(9 + a), static_cast<float>(3 + b), static_cast<float>(2 + side));
+      }
+    }
+  }
+  mission.known.Add(shell);
+  auto step = mission.FirstPlan();
+  ASSERT_TRUE(step.ok()) << step.status();
+  EXPECT_THAT(step->reason, ::testing::HasSubstr("global path blocked at (8.0"));
+  EXPECT_THAT(step->reason, ::testing::HasSubstr("kept: no way to the goal"));
+  EXPECT_EQ(mission.planner.global_plans(), 0);
+  ASSERT_EQ(mission.planner.global_path_m().size(), 2u);
+  EXPECT_EQ(mission.planner.global_path_m().back(), Vec3(9, 3, 2));
+}
+
 TEST(RecedingHorizonTest, LocalTargetMovesOffObstaclesAndBadInputIsRefused) {
   auto planner = RecedingHorizonPlanner::Create({Vec3(0, 0, 1), Vec3(10, 0, 1)}, Options());
   ASSERT_TRUE(planner.ok());
@@ -404,6 +523,9 @@ TEST(RecedingHorizonTest, LocalTargetMovesOffObstaclesAndBadInputIsRefused) {
   EXPECT_FALSE(RecedingHorizonPlanner::Create({}, Options()).ok());
   RecedingHorizonOptions bad = Options();
   bad.execution_horizon_m = 6.0;  // beyond the planning horizon
+  EXPECT_FALSE(RecedingHorizonPlanner::Create({Vec3::Zero(), Vec3::Ones()}, bad).ok());
+  bad = Options();
+  bad.global_check_ahead_m = std::nan("");
   EXPECT_FALSE(RecedingHorizonPlanner::Create({Vec3::Zero(), Vec3::Ones()}, bad).ok());
 }
 
