@@ -154,16 +154,18 @@ TEST(RecedingHorizonTest, FliesThroughAnUnknownForestSeeingFiveMetresAhead) {
   }
 }
 
+// A grid of the given voxel counts at 0.1 m from the origin.
+EsdfOptions Grid(const Index3& dims) {
+  EsdfOptions eo;
+  eo.dims = dims;
+  eo.resolution_m = 0.1;
+  return eo;
+}
+
 // An open 10 x 6 x 4 m map at 0.1 m (one far point, so the tree is not
 // empty) and a mission across it from (1, 3, 2) to (9, 3, 2).
 struct OpenMission {
-  static EsdfOptions Grid() {
-    EsdfOptions eo;
-    eo.dims = Index3(100, 60, 40);
-    eo.resolution_m = 0.1;
-    return eo;
-  }
-  OpenMission() : known(nothing, Grid()), planner(*RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)},
+  OpenMission() : known(nothing, Grid(Index3(100, 60, 40))), planner(*RecedingHorizonPlanner::Create({Vec3(1, 3, 2), Vec3(9, 3, 2)},
                                                                                   Options())) {
     known.Add({Point3f(9.5f, 5.5f, 3.5f)});
   }
@@ -389,15 +391,9 @@ TEST(RecedingHorizonTest, AVehicleAtRestWithNoWayInTheBandLeavesIt) {
 // running into it (20 x 12 x 4 m at 0.1 m; walls full height): its back at
 // x = 8 m for y in [2, 10] m, its sides at y = 2 and 10 m from x = 4 m.
 struct CupMission {
-  static EsdfOptions Grid() {
-    EsdfOptions eo;
-    eo.dims = Index3(200, 120, 40);
-    eo.resolution_m = 0.1;
-    return eo;
-  }
   static bool InCup(const Vec3& p) { return p.x() > 4.0 && p.x() < 8.0 && p.y() > 2.0 && p.y() < 10.0; }
   explicit CupMission(const RecedingHorizonOptions& options)
-      : known(nothing, Grid()), planner(*RecedingHorizonPlanner::Create({start, goal}, options)) {
+      : known(nothing, Grid(Index3(200, 120, 40))), planner(*RecedingHorizonPlanner::Create({start, goal}, options)) {
     std::vector<Point3f> cup;
     for (double z = 0.0; z <= 4.0 + 1e-9; z += 0.05) {
       for (double y = 2.0; y <= 10.0 + 1e-9; y += 0.05) cup.emplace_back(8.0f, static_cast<float>(y), static_cast<float>(z));
