@@ -13,6 +13,7 @@ namespace aloft {
 PointCloudRrtPlannerOptions SingleShotPointCloudRrtOptions() {
   PointCloudRrtPlannerOptions o;
   o.shortcut_radius_m = 0.0;
+  o.resample_off_line = false;
   UseSingleShotBackEnd(&o);
   return o;
 }
@@ -65,7 +66,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   const std::vector<Sphere> spheres =
       o.resample_step_m > 0.0
           ? ResampleCorridor(map, plan.tree.corridor, start.position_m, goal.position_m, ro, o.min_overlap_m,
-                             o.resample_step_m, o.shortcut_radius_m)
+                             o.resample_step_m, o.shortcut_radius_m, o.resample_off_line)
           : plan.tree.corridor;
   // Waypoints: the start, the middle of each overlap (on the centre line,
   // at the plane where the two sphere surfaces meet), the goal.

@@ -36,6 +36,8 @@ struct PointCloudRrtPlannerOptions {
   // Shortcut the chain's centre line first, where a straight way keeps
   // spheres of this radius (ResampleCorridor); 0: the centre line as grown.
   double shortcut_radius_m = 0.4;
+  // Candidates centred off the line too (ResampleCorridor's off_line).
+  bool resample_off_line = true;
   BezierCorridorOptions bezier = JerkContinuousCurve();  // pieces up to its order
   // Per-segment order by the leg's length (§5.4.3): min_order plus one per
   // order_step_m of leg, at most bezier.order; the first and last segments

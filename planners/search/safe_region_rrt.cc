@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 
 #include <Eigen/Geometry>
 
@@ -66,13 +67,15 @@ double RadiusFromDistance(const SafeRegionRrtOptions& o, const Vec3& p, double n
 
 }  // namespace
 
+constexpr int kOffLinePushes = 4;
+
 double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
   return RadiusFromDistance(o, p, map.NearestDistance(p));
 }
 
 std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
                                      const Vec3& goal_m, const SafeRegionRrtOptions& o, double min_overlap_m,
-                                     double step_m, double shortcut_radius_m) {
+                                     double step_m, double shortcut_radius_m, bool off_line) {
   if (chain.empty() || !(step_m > 0.0)) return chain;
   // Candidates, in order along the line start, chain centres, goal: the
   // chain's own spheres at its centres (the first as it is, it holds the
@@ -124,8 +127,26 @@ std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere
     for (int i = 1; i < steps; ++i) {
       const double f = static_cast<double>(i) / steps;
       const Vec3 p = line[k] + (line[k + 1] - line[k]) * f;
-      const double r = SafeRegionRadius(map, o, p);
+      const auto [nearest_m, nearest] = map.Nearest(p);
+      const double r = RadiusFromDistance(o, p, nearest_m);
       if (r >= o.min_radius_m) nodes.push_back({{p, r}, -1, arc_m + f * length_m});
+      if (!off_line || nearest < 0 || !(nearest_m > 0.0)) continue;
+      // Off the line: the centre moved away from the nearest point by half
+      // and by all of p's own radius. Where that point is the only close
+      // one, the sphere grows by as much and still holds p; one sphere
+      // then covers what took two or three on the line.
+      Vec3 c = p;
+      double c_nearest_m = nearest_m, last_r = r;
+      std::int64_t c_index = nearest;
+      for (int push = 0; push < kOffLinePushes && c_index >= 0 && c_nearest_m > 0.0; ++push) {
+        const Vec3 away = (c - map.points()[static_cast<std::size_t>(c_index)].cast<double>()) / c_nearest_m;
+        c += away * std::max(last_r, o.min_radius_m);
+        std::tie(c_nearest_m, c_index) = map.Nearest(c);
+        const double rc = RadiusFromDistance(o, c, c_nearest_m);
+        if (!(rc > last_r + 1e-3) || !((c - p).norm() < rc)) break;
+        if (rc >= o.min_radius_m) nodes.push_back({{c, rc}, -1, arc_m + f * length_m});
+        last_r = rc;
+      }
     }
     arc_m += length_m;
   }

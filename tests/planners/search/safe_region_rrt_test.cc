@@ -82,9 +82,12 @@ TEST(SafeRegionRrtTest, TreeOfOverlappingFreeSpheresReachesTheGoal) {
 // The resampled corridor: fewer spheres than the tree's chain, each free by
 // brute force against the cloud and inside the bounds, consecutive ones
 // overlapping at least the asked depth (or half the smaller radius), the
-// first holding the start and the last the goal.
+// first holding the start and the last the goal; with candidates off the
+// line as well, each of those holds, and there are never more spheres than
+// on the line alone (and fewer on most maps).
 TEST(SafeRegionRrtTest, ResampledCorridorIsFewerSaferOverlappingSpheres) {
-  int fewer = 0;
+  int fewer = 0, fewer_off_line = 0;
+  std::size_t on_line_total = 0, off_line_total = 0;
   for (const std::uint64_t seed : {1, 2, 3, 4}) {
     const Forest forest = MakeForest(seed);
     const KdTree tree(forest.cloud);
@@ -93,24 +96,36 @@ TEST(SafeRegionRrtTest, ResampledCorridorIsFewerSaferOverlappingSpheres) {
     const SafeRegionRrtOptions o = Options();
     auto r = PlanSafeRegionRrt(tree, start, goal, o, rng);
     ASSERT_TRUE(r.ok() && r->reached) << "seed " << seed;
-    const std::vector<Sphere> c = ResampleCorridor(tree, r->corridor, start, goal, o, 0.2, 0.1);
-    ASSERT_FALSE(c.empty());
-    EXPECT_LE(c.size(), r->corridor.size());
-    fewer += c.size() < r->corridor.size();
-    EXPECT_LT((c.front().center_m - start).norm(), c.front().radius_m + 1e-9);
-    EXPECT_LT((c.back().center_m - goal).norm(), c.back().radius_m);
-    for (std::size_t j = 0; j < c.size(); ++j) {
-      EXPECT_LE(c[j].radius_m, BruteNearest(forest, c[j].center_m) - o.margin_m + 1e-5) << j;
-      EXPECT_GE(c[j].radius_m, o.min_radius_m) << j;
-      EXPECT_TRUE(((c[j].center_m.array() - c[j].radius_m) >= o.bounds.min_m.array() - 1e-9).all() &&
-                  ((c[j].center_m.array() + c[j].radius_m) <= o.bounds.max_m.array() + 1e-9).all())
-          << j;
-      if (j == 0) continue;
-      const double depth = c[j - 1].radius_m + c[j].radius_m - (c[j].center_m - c[j - 1].center_m).norm();
-      EXPECT_GT(depth, 0.0) << j;
+    const std::vector<Sphere> on_line = ResampleCorridor(tree, r->corridor, start, goal, o, 0.2, 0.1);
+    const std::vector<Sphere> off_line = ResampleCorridor(tree, r->corridor, start, goal, o, 0.2, 0.1, 0.0, true);
+    EXPECT_LE(off_line.size(), on_line.size()) << "seed " << seed;
+    fewer_off_line += off_line.size() < on_line.size();
+    on_line_total += on_line.size();
+    off_line_total += off_line.size();
+    for (const std::vector<Sphere>* corridor : {&on_line, &off_line}) {
+      const std::vector<Sphere>& c = *corridor;
+      SCOPED_TRACE(corridor == &on_line ? "on the line" : "off the line too");
+      ASSERT_FALSE(c.empty());
+      EXPECT_LE(c.size(), r->corridor.size());
+      fewer += corridor == &on_line && c.size() < r->corridor.size();
+      EXPECT_LT((c.front().center_m - start).norm(), c.front().radius_m + 1e-9);
+      EXPECT_LT((c.back().center_m - goal).norm(), c.back().radius_m);
+      for (std::size_t j = 0; j < c.size(); ++j) {
+        EXPECT_LE(c[j].radius_m, BruteNearest(forest, c[j].center_m) - o.margin_m + 1e-5) << j;
+        EXPECT_GE(c[j].radius_m, o.min_radius_m) << j;
+        EXPECT_TRUE(((c[j].center_m.array() - c[j].radius_m) >= o.bounds.min_m.array() - 1e-9).all() &&
+                    ((c[j].center_m.array() + c[j].radius_m) <= o.bounds.max_m.array() + 1e-9).all())
+            << j;
+        if (j == 0) continue;
+        const double depth = c[j - 1].radius_m + c[j].radius_m - (c[j].center_m - c[j - 1].center_m).norm();
+        EXPECT_GT(depth, 0.0) << j;
+      }
     }
   }
   EXPECT_GE(fewer, 3);
+  EXPECT_GE(fewer_off_line, 3);
+  std::printf("resampled spheres over 4 maps: %zu on the line, %zu with candidates off it\n", on_line_total,
+              off_line_total);
 }
 
 // A wall across the whole volume, pierced by a 2 m tube of 1 m square
