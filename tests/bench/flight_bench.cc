@@ -12,6 +12,7 @@
 // mission's setpoint-rate trace (t_s, x_m, y_m, z_m, bridge state) to
 // DIR/<planner>_<seed>.csv.
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -54,6 +55,10 @@ int main(int argc, char** argv) {
     if (flag == "--seed") (void)absl::SimpleAtoi(argv[i + 1], &first_seed);
     if (flag == "--log") log_level = argv[i + 1];
     if (flag == "--trace") trace_dir = argv[i + 1];
+  }
+  if (!trace_dir.empty() && !std::filesystem::is_directory(trace_dir)) {
+    std::fprintf(stderr, "--trace %s: not a directory\n", trace_dir.c_str());
+    return 1;
   }
   auto quiet = std::make_shared<spdlog::logger>("quiet", std::make_shared<spdlog::sinks::null_sink_mt>());
   std::shared_ptr<spdlog::logger> flight_log = quiet;
@@ -117,7 +122,12 @@ int main(int argc, char** argv) {
         return 1;
       }
       if (!trace_dir.empty()) {
-        std::ofstream trace(absl::StrFormat("%s/%s_%d.csv", trace_dir, s.planner, seed));
+        const std::string trace_path = absl::StrFormat("%s/%s_%d.csv", trace_dir, s.planner, seed);
+        std::ofstream trace(trace_path);
+        if (!trace) {
+          std::fprintf(stderr, "cannot write %s\n", trace_path.c_str());
+          return 1;
+        }
         trace << "t_s,x_m,y_m,z_m,state\n";
         for (std::size_t k = 0; k < r->position_m.size(); ++k) {
           trace << absl::StrFormat("%.3f,%.3f,%.3f,%.3f,%s\n", r->t_s[k], r->position_m[k].x(), r->position_m[k].y(),
