@@ -65,9 +65,13 @@ double RadiusFromDistance(const SafeRegionRrtOptions& o, const Vec3& p, double n
   return std::min({nearest_m - o.margin_m, o.max_radius_m, to_faces});
 }
 
-}  // namespace
-
+// Steps up the distance field for an off-line candidate (ResampleCorridor):
+// on limits_bench's first 3 maps at 0.1 m (scratch runs), fixed pushes of
+// 0.5 and 1 radius from the sample gave 78 pieces and 36.0 s, pushes of
+// 0.5, 1, 2 and 4 radii 58 pieces and 34.5 s, these steps 60 and 33.6 s.
 constexpr int kOffLinePushes = 4;
+
+}  // namespace
 
 double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& o, const Vec3& p) {
   return RadiusFromDistance(o, p, map.NearestDistance(p));
@@ -131,10 +135,10 @@ std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere
       const double r = RadiusFromDistance(o, p, nearest_m);
       if (r >= o.min_radius_m) nodes.push_back({{p, r}, -1, arc_m + f * length_m});
       if (!off_line || nearest < 0 || !(nearest_m > 0.0)) continue;
-      // Off the line: the centre moved away from the nearest point by half
-      // and by all of p's own radius. Where that point is the only close
-      // one, the sphere grows by as much and still holds p; one sphere
-      // then covers what took two or three on the line.
+      // Off the line: the centre climbs the distance field, each step away
+      // from its nearest point by its own radius, while the sphere grows
+      // and still holds p. Beside a lone pillar it doubles at each step;
+      // one sphere then covers what took two or three on the line.
       Vec3 c = p;
       double c_nearest_m = nearest_m, last_r = r;
       std::int64_t c_index = nearest;

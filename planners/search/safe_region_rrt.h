@@ -96,9 +96,9 @@ double SafeRegionRadius(const KdTree& map, const SafeRegionRrtOptions& options, 
 // the farthest later one in reach by a straight way along which every
 // step_m holds a sphere of at least that radius (the tree's chain bends at
 // every centre; the shortened line only where it must). off_line adds
-// candidates centred off the line: each line sample's centre moved away
-// from its nearest point by half and by all of its radius, kept where the
-// sphere is larger and still holds the sample.
+// candidates centred off the line: from each line sample, up to 4 steps up
+// the distance field (away from the nearest point, by the current radius),
+// each kept while the sphere grows and still holds the sample.
 std::vector<Sphere> ResampleCorridor(const KdTree& map, const std::vector<Sphere>& chain, const Vec3& start_m,
                                      const Vec3& goal_m, const SafeRegionRrtOptions& options, double min_overlap_m,
                                      double step_m, double shortcut_radius_m = 0.0, bool off_line = false);
