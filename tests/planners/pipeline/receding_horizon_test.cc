@@ -447,6 +447,8 @@ TEST(RecedingHorizonTest, AGlobalPathTheMapBlocksIsSearchedAgain) {
   EXPECT_LT(length_m, 26.0);
   ASSERT_TRUE(first->plan.has_value());
   ASSERT_EQ(first->plan->outcome, Outcome::kSuccess) << first->plan->reason;
+  EXPECT_TRUE(first->plan->verification.passed);
+  EXPECT_TRUE(first->plan->verification.clearance_checked);
   EXPECT_FALSE(CupMission::InCup(first->local_target_m)) << first->local_target_m.transpose();
   const auto target = mission.planner.LocalTarget(mission.start, mission.known.ClearanceFunction(), 0.0,
                                                   std::nullopt);
@@ -460,6 +462,11 @@ TEST(RecedingHorizonTest, AGlobalPathTheMapBlocksIsSearchedAgain) {
     auto step = mission.Step(t, current);
     ASSERT_TRUE(step.ok()) << step.status();
     reached = step->decision == HorizonDecision::kGoalReached;
+    if (step->plan && step->plan->outcome == Outcome::kSuccess) {
+      // Every trajectory it flies passed the verifier, clear by the margin.
+      EXPECT_TRUE(step->plan->verification.passed) << t;
+      EXPECT_GE(step->plan->verification.min_clearance_m, Options().local.safety_margin_m) << t;
+    }
   }
   EXPECT_TRUE(reached) << "at " << current.position_m.transpose();
   EXPECT_FALSE(entered);
