@@ -41,6 +41,10 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
         o.min_duration_s > 0.0)) {
     return absl::InvalidArgumentError("space-time step sizes and min_duration_s must be > 0, max >= initial");
   }
+  if (o.trial_max_solver_iterations < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("trial_max_solver_iterations must be >= 1, got %d", o.trial_max_solver_iterations));
+  }
   const StopCondition stop =
       o.budget_s > 0.0 ? o.stop | StopCondition::Timeout(std::chrono::duration_cast<std::chrono::nanoseconds>(
                                       std::chrono::duration<double>(o.budget_s)))
@@ -87,6 +91,10 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
   Eigen::VectorXd u(N), g = log_gradient(r.curve, r.durations_s);
   for (std::size_t s = 0; s < n; ++s) u[static_cast<Eigen::Index>(s)] = std::log(r.durations_s[s]);
   Eigen::MatrixXd h = scaled_identity(g);
+  // The line search's first step (a fraction of the quasi-Newton step).
+  double first_alpha = 1.0;
+  BezierCorridorOptions trial_options = bo;
+  trial_options.solver.max_iterations = std::min(bo.solver.max_iterations, o.trial_max_solver_iterations);
   while (r.iterations < o.max_iterations) {
     if (stop.ShouldStop()) {
       r.termination = SpaceTimeTermination::kStopped;
@@ -113,12 +121,12 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
     problem.held_limits = r.curve.held_limits;  // the same corridor: its limit rows carry over
     bool kept = false;
     double previous = r.objectives.back(), j = previous;
-    for (double alpha = 1.0; alpha * d.cwiseAbs().maxCoeff() >= o.min_log_step; alpha *= 0.5) {
+    for (double alpha = first_alpha; alpha * d.cwiseAbs().maxCoeff() >= o.min_log_step; alpha *= 0.5) {
       if (stop.ShouldStop()) break;
       for (std::size_t s = 0; s < n; ++s) {
         problem.durations_s[s] = std::max(o.min_duration_s, std::exp(u[static_cast<Eigen::Index>(s)] + alpha * d[static_cast<Eigen::Index>(s)]));
       }
-      absl::StatusOr<BezierCorridorResult> solved = SolveBezierCorridor(problem, bo);
+      absl::StatusOr<BezierCorridorResult> solved = SolveBezierCorridor(problem, trial_options);
       if (!solved.ok()) {
         // The budget or the caller's stop can fire inside the solver's
         // set-up, which reports it as an error: the last kept iterate stands.
@@ -149,11 +157,13 @@ absl::StatusOr<SpaceTimeResult> OptimizeSpaceTime(BezierCorridorProblem problem,
       r.curve = std::move(trial);
       r.durations_s = problem.durations_s;
       r.objectives.push_back(j);
+      first_alpha = std::min(1.0, 2.0 * alpha);
       kept = true;
       break;
     }
     if (!kept) {
       // No step along d helps: restart from the gradient once, then stop.
+      first_alpha = 1.0;
       const Eigen::MatrixXd fresh = scaled_identity(g);
       if (h.isApprox(fresh)) {
         r.termination = SpaceTimeTermination::kConverged;

@@ -10,7 +10,11 @@
 // gradient of J, whose energy part is the program's sensitivity
 // (BezierCorridorResult::objective_gradient), in log T so that every step
 // keeps the durations positive and scales with them. A step is kept only
-// when its spatial solve succeeds and J falls; otherwise it is halved. The
+// when its spatial solve succeeds and J falls; otherwise it is halved, and
+// the next iteration's line search starts at twice the step last kept (at
+// most the full step): near the edge of the feasible durations, where the
+// optimum lies when time is worth much more than energy, full steps
+// overshoot again and again. The
 // thesis' temporal step (the time-optimal profile of eq. 7.13 for the
 // current curve) re-times the curve without re-shaping it and returns a
 // re-timed curve with acceleration steps at its grid cells; here every
@@ -53,6 +57,12 @@ struct SpaceTimeOptions {
   double min_log_step = 1e-3;
   // A duration never goes below this.
   double min_duration_s = 0.02;
+  // A trial's program is given up (as infeasible: the step is halved) after
+  // this many interior-point iterations a round. On limits_bench's first 3
+  // maps at 0.2 m, trials that ended as solver failures took 99 iterations
+  // on average and up to 350 (30-60 ms each, a third of the budget), while
+  // 99 % of the solved and infeasible ones took under 50.
+  int trial_max_solver_iterations = 50;
   // Wall-time budget from the call's start (<= 0: none), and cancellation
   // or a deadline: the last kept iterate is returned when either fires (a
   // spatial solve it interrupts is discarded).

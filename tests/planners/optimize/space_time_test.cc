@@ -238,6 +238,9 @@ TEST(SpaceTimeTest, RejectsBadOptions) {
   st.time_weight = 1.0;
   st.initial_log_step = 0.0;
   EXPECT_EQ(OptimizeSpaceTime(p, Options(true), st).status().code(), absl::StatusCode::kInvalidArgument);
+  st = SpaceTimeOptions{};
+  st.trial_max_solver_iterations = 0;
+  EXPECT_EQ(OptimizeSpaceTime(p, Options(true), st).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 Limits TwoByTwo() {
