@@ -252,6 +252,15 @@ absl::StatusOr<std::optional<SpaceTimeOptions>> SpaceTimeFrom(const v1::SpaceTim
 }
 
 // Options of the ch. 4 planner from a request and the session.
+// {FmmBezier,PointCloudRrt}Options.limit_subdivisions: unset means 1.
+absl::StatusOr<int> LimitSubdivisions(bool has, int parts, const char* planner) {
+  if (!has) return 1;
+  if (parts < 1 || parts > 8) {
+    return absl::InvalidArgumentError(absl::StrFormat("%s.limit_subdivisions must be in [1, 8], got %d", planner, parts));
+  }
+  return parts;
+}
+
 absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezierOptions& req, const Limits& limits,
                                                             const SessionParams& params, const SessionMaps& maps) {
   FmmBezierPlannerOptions o;
@@ -286,6 +295,8 @@ absl::StatusOr<FmmBezierPlannerOptions> FmmBezierOptionsFrom(const v1::FmmBezier
     }
     o.search.coarsening = req.coarsening();
   }
+  ALOFT_ASSIGN_OR_RETURN(o.bezier.limit_subdivisions,
+                         LimitSubdivisions(req.has_limit_subdivisions(), req.limit_subdivisions(), "fmm_bezier"));
   if (req.has_max_time_stretches()) {
     if (req.max_time_stretches() < 0 || req.max_time_stretches() > 20) {
       return absl::InvalidArgumentError("fmm_bezier.max_time_stretches must be in [0, 20]");
@@ -432,6 +443,8 @@ absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::P
   if (ro.max_iterations() > 0) o.rrt.max_iterations = ro.max_iterations();
   o.bezier.per_axis_limits = ro.per_axis_limits();
   o.bezier.norm_limits = !ro.per_axis_limits();
+  ALOFT_ASSIGN_OR_RETURN(o.bezier.limit_subdivisions,
+                         LimitSubdivisions(ro.has_limit_subdivisions(), ro.limit_subdivisions(), "point_cloud_rrt"));
   o.rrt.bounds = params.bounds;
   return o;
 }

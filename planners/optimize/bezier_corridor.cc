@@ -19,6 +19,7 @@ using solver::Affine;
 
 constexpr int kMinOrder = 3;
 constexpr int kMaxOrder = 15;
+constexpr int kMaxLimitSubdivisions = 8;
 
 // Where each segment's control points sit among the variables: segment s
 // has orders[s] + 1 points per axis, axis-major. A variable is a control
@@ -32,10 +33,18 @@ struct Layout {
   std::vector<int> offsets;
   std::vector<Vec3> references_m;
   int total = 0;
+  // The limited points of a hodograph of degree d as combinations of its
+  // control points: SubdivisionMatrix(d, limit_subdivisions), by d.
+  std::vector<Eigen::MatrixXd> limit_weights;
   int Variable(int seg, int axis, int i) const {
     return offsets[static_cast<std::size_t>(seg)] + axis * (orders[static_cast<std::size_t>(seg)] + 1) + i;
   }
   int order(int seg) const { return orders[static_cast<std::size_t>(seg)]; }
+  // Limited points of derivative l of a segment (0 when l exceeds its order).
+  int LimitPointCount(int seg, int l) const {
+    const int d = order(seg) - l;
+    return d < 0 ? 0 : static_cast<int>(limit_weights[static_cast<std::size_t>(d)].rows());
+  }
   // Control point i of a segment, one axis, in metres.
   Affine Point(int seg, int axis, int i) const {
     return Affine::Variable(Variable(seg, axis, i)).Plus(references_m[static_cast<std::size_t>(seg)][axis]);
@@ -99,15 +108,23 @@ auto& Held(Mask& mask, int s, int l, int i) {
   return mask[static_cast<std::size_t>(s)][static_cast<std::size_t>(l)][static_cast<std::size_t>(i)];
 }
 
-// Hodograph control point i of derivative l of a segment, all three axes.
-std::array<Affine, 3> HodographPoints(const Layout& lay, int seg, int l, int i, double T) {
-  return {HodographPoint(lay, seg, 0, l, i, T), HodographPoint(lay, seg, 1, l, i, T), HodographPoint(lay, seg, 2, l, i, T)};
+// Limited point i of derivative l of a segment, all three axes: a control
+// point of one part of the subdivided hodograph (with one part, the
+// hodograph's own control point i).
+std::array<Affine, 3> LimitPoint(const Layout& lay, int seg, int l, int i, double T) {
+  const Eigen::MatrixXd& w = lay.limit_weights[static_cast<std::size_t>(lay.order(seg) - l)];
+  std::array<Affine, 3> point;
+  for (Eigen::Index k = 0; k < w.cols(); ++k) {
+    const double weight = w(i, k);
+    if (weight == 0.0) continue;
+    for (int a = 0; a < 3; ++a) point[a] = point[a] + HodographPoint(lay, seg, a, l, static_cast<int>(k), T) * weight;
+  }
+  return point;
 }
 
-// Calls f(segment, l, i, limit, T) for every hodograph control point of a
-// limited derivative l (eq. 4.12: velocity, acceleration, jerk): the
-// program's limit rows and the constraint generation's check walk the same
-// points.
+// Calls f(segment, l, i, limit, T) for every limited point of a limited
+// derivative l (eq. 4.12: velocity, acceleration, jerk): the program's
+// limit rows and the constraint generation's check walk the same points.
 template <typename F>
 void ForEachLimitedPoint(const BezierCorridorProblem& p, const BezierCorridorOptions& o, const Layout& lay, F&& f) {
   const double limit[4] = {0.0, o.limits.max_speed_mps, o.limits.max_acceleration_mps2, o.limits.max_jerk_mps3};
@@ -116,7 +133,7 @@ void ForEachLimitedPoint(const BezierCorridorProblem& p, const BezierCorridorOpt
     const int n = lay.order(s);
     for (int l = 1; l <= 3 && l <= n; ++l) {
       if (!(limit[l] > 0.0)) continue;
-      for (int i = 0; i + l <= n; ++i) f(s, l, i, limit[l], T);
+      for (int i = 0; i < lay.LimitPointCount(s, l); ++i) f(s, l, i, limit[l], T);
     }
   }
 }
@@ -143,6 +160,12 @@ absl::StatusOr<Layout> MakeLayout(const BezierCorridorProblem& p, const BezierCo
     lay.total += 3 * (n + 1);
   }
   for (const Region& region : p.regions) lay.references_m.push_back(ReferencePoint(region));
+  if (o.limit_subdivisions < 1 || o.limit_subdivisions > kMaxLimitSubdivisions) {
+    return absl::InvalidArgumentError(absl::StrFormat("limit_subdivisions must be in [1, %d], got %d",
+                                                      kMaxLimitSubdivisions, o.limit_subdivisions));
+  }
+  const int highest = *std::max_element(lay.orders.begin(), lay.orders.end());
+  for (int d = 0; d < highest; ++d) lay.limit_weights.push_back(SubdivisionMatrix(d, o.limit_subdivisions));
   if (p.durations_s.size() != p.regions.size()) {
     return absl::InvalidArgumentError(absl::StrFormat("%d regions but %d durations", segments, p.durations_s.size()));
   }
@@ -247,7 +270,7 @@ solver::ProblemBuilder BuildProgram(const BezierCorridorProblem& p, const Bezier
   ForEachLimitedPoint(p, o, lay, [&](int s, int l, int i, double limit, double T) {
     if (mask != nullptr && !Held(*mask, s, l, i)) return;
     std::vector<Affine> cone = {Affine::Constant(limit)};
-    for (const Affine& ha : HodographPoints(lay, s, l, i, T)) {
+    for (const Affine& ha : LimitPoint(lay, s, l, i, T)) {
       if (o.per_axis_limits) {
         b.AddLessEqual(ha + Affine::Constant(-limit));
         b.AddLessEqual(-ha + Affine::Constant(-limit));
@@ -293,7 +316,7 @@ void MarkNearLimits(const BezierCorridorProblem& p, const BezierCorridorOptions&
                     const Eigen::VectorXd& x, double fraction, double tolerance, LimitMask* mask, bool* violated) {
   *violated = false;
   ForEachLimitedPoint(p, o, lay, [&](int s, int l, int i, double limit, double T) {
-    const std::array<Affine, 3> h = HodographPoints(lay, s, l, i, T);
+    const std::array<Affine, 3> h = LimitPoint(lay, s, l, i, T);
     const Vec3 value(h[0].Evaluate(x), h[1].Evaluate(x), h[2].Evaluate(x));
     double size = 0.0;
     if (o.per_axis_limits) size = value.cwiseAbs().maxCoeff();
@@ -395,9 +418,8 @@ absl::StatusOr<BezierCorridorResult> SolveBezierCorridor(const BezierCorridorPro
   LimitMask mask(problem.regions.size());
   bool shaped = problem.held_limits.size() == problem.regions.size();
   for (std::size_t s = 0; s < problem.regions.size(); ++s) {
-    const int n = lay.order(static_cast<int>(s));
     for (int l = 1; l <= 3; ++l) {
-      const auto points = static_cast<std::size_t>(std::max(0, n - l + 1));
+      const auto points = static_cast<std::size_t>(lay.LimitPointCount(static_cast<int>(s), l));
       mask[s][static_cast<std::size_t>(l)].assign(points, 0);
       shaped = shaped && problem.held_limits[s][static_cast<std::size_t>(l)].size() == points;
     }

@@ -85,6 +85,12 @@ struct BezierCorridorOptions {
   // every hodograph control point, a second-order cone each (what a user
   // means by "max speed"; exact for the curve by the convex hull property).
   bool norm_limits = false;
+  // The limits hold on the control points of each hodograph split into
+  // this many equal parts (de Casteljau), in [1, 8]: still a guarantee for
+  // the curve (each part lies in its points' hull) that gives away less of
+  // the limits than the whole hodograph's points (1, eq. 4.12 as the thesis
+  // states it).
+  int limit_subdivisions = 1;
   // Constraint generation for the limits: solve without them, add the
   // hodograph points that come near or over their limit, solve again, up
   // to max_limit_rounds (the last holds every limit). The answer is the

@@ -58,6 +58,23 @@ void DeCasteljauSplit(const Eigen::MatrixXd& control_points, double at, Eigen::M
   }
 }
 
+Eigen::MatrixXd SubdivisionMatrix(int n, int pieces) {
+  Eigen::MatrixXd out(pieces * n + 1, n + 1);
+  // The curve's points as the unit vectors of R^(n+1); what is left of the
+  // curve after q parts covers the last pieces - q of them.
+  Eigen::MatrixXd rest = Eigen::MatrixXd::Identity(n + 1, n + 1), left, right;
+  for (int q = 0; q < pieces; ++q) {
+    if (q + 1 < pieces) {
+      DeCasteljauSplit(rest, 1.0 / (pieces - q), &left, &right);
+      rest = right;
+    } else {
+      left = rest;
+    }
+    out.middleRows(q * n, n + 1) = left.transpose();
+  }
+  return out;
+}
+
 namespace {
 
 struct Span {

@@ -33,6 +33,14 @@ Eigen::MatrixXd BernsteinToMonomial(const Eigen::MatrixXd& control_points);
 void DeCasteljauSplit(const Eigen::MatrixXd& control_points, double at, Eigen::MatrixXd* left,
                       Eigen::MatrixXd* right);
 
+// The control points of a degree-n Bézier curve split into `pieces` equal
+// parts, as combinations of its own: row p of the (pieces n + 1) x (n + 1)
+// result weighs the original points into point p, the parts' points in
+// order with each shared end once (part q's points are rows q n .. q n + n).
+// The parts' hulls are tighter than the curve's, so a limit on them is a
+// guarantee for the curve that gives less away (pieces = 1: the identity).
+Eigen::MatrixXd SubdivisionMatrix(int n, int pieces);
+
 // Certified maximum of a convex function f over the curve with the given
 // control points: lower is attained on the curve, upper bounds every value,
 // and upper - lower <= tolerance unless `max_splits` was reached first.

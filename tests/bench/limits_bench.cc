@@ -7,7 +7,8 @@
 //   build-bench/tests/bench/limits_bench --benchmark_out=tests/bench/results/limits_bench.json
 // range(0): voxel size in cm (FMM_BEZIER's ESDF; POINT_CLOUD_RRT's points
 // are spaced the same); range(1): 0 FMM_BEZIER, 1 POINT_CLOUD_RRT;
-// range(2): 1 the defaults, 0 the single-shot ones. ALOFT_BENCH_MAPS=N
+// range(2): 1 the defaults, 0 the single-shot ones, 2 the defaults with
+// limit_subdivisions = 2 (0.1 m only). ALOFT_BENCH_MAPS=N
 // runs the first N maps only (a quick look, not a recorded figure).
 #include <benchmark/benchmark.h>
 
@@ -85,26 +86,32 @@ Limits BenchLimits() {
 
 const Box kBounds{Vec3(0, 0, 0), Vec3(50, 50, 5)};
 
-absl::StatusOr<PlanResult> PlanFmm(const Scenario& s, const State& start, const State& goal, bool defaults) {
-  FmmBezierPlannerOptions o = defaults ? FmmBezierPlannerOptions{} : SingleShotFmmBezierOptions();
+// range(2): the planners' defaults, the single-shot planners of chs. 4-5,
+// or the defaults with the limits on the halves of each hodograph.
+constexpr int kSingleShot = 0, kDefaults = 1, kHalves = 2;
+
+absl::StatusOr<PlanResult> PlanFmm(const Scenario& s, const State& start, const State& goal, int variant) {
+  FmmBezierPlannerOptions o = variant == kSingleShot ? SingleShotFmmBezierOptions() : FmmBezierPlannerOptions{};
   o.limits = BenchLimits();
   o.robot_radius_m = kRadius_m;
   o.bezier.per_axis_limits = false;
   o.bezier.norm_limits = true;
   o.clearance_m = [&s](const Vec3& p) { return s.tree.NearestDistance(p) - kRadius_m; };
   o.bounds = kBounds;
+  o.bezier.limit_subdivisions = variant == kHalves ? 2 : 1;
   ALOFT_ASSIGN_OR_RETURN(FmmBezierPlan plan, PlanFmmBezier(s.esdf, start, goal, o));
   return std::move(plan.result);
 }
 
-absl::StatusOr<PlanResult> PlanRrt(const Scenario& s, const State& start, const State& goal, bool defaults,
+absl::StatusOr<PlanResult> PlanRrt(const Scenario& s, const State& start, const State& goal, int variant,
                                    std::uint64_t seed) {
-  PointCloudRrtPlannerOptions o = defaults ? PointCloudRrtPlannerOptions{} : SingleShotPointCloudRrtOptions();
+  PointCloudRrtPlannerOptions o = variant == kSingleShot ? SingleShotPointCloudRrtOptions() : PointCloudRrtPlannerOptions{};
   o.limits = BenchLimits();
   o.robot_radius_m = kRadius_m;
   o.bezier.per_axis_limits = false;
   o.bezier.norm_limits = true;
   o.rrt.bounds = kBounds;
+  o.bezier.limit_subdivisions = variant == kHalves ? 2 : 1;
   Rng rng(seed);
   ALOFT_ASSIGN_OR_RETURN(PointCloudRrtPlan plan, PlanPointCloudRrt(s.tree, start, goal, o, rng));
   return std::move(plan.result);
@@ -113,7 +120,7 @@ absl::StatusOr<PlanResult> PlanRrt(const Scenario& s, const State& start, const 
 void BM_Limits(benchmark::State& state) {
   const double resolution_m = static_cast<double>(state.range(0)) / 100.0;
   const bool rrt = state.range(1) == 1;
-  const bool defaults = state.range(2) == 1;
+  const int variant = static_cast<int>(state.range(2));
   std::vector<Scenario> scenarios;
   for (int m = 0; m < MapCount(); ++m) scenarios.push_back(MakeScenario(static_cast<std::uint64_t>(500 + m), resolution_m));
   std::map<std::string, std::vector<double>> stage_ms;
@@ -126,8 +133,8 @@ void BM_Limits(benchmark::State& state) {
         start.position_m = a;
         goal.position_m = b;
         const auto t0 = std::chrono::steady_clock::now();
-        auto result = rrt ? PlanRrt(s, start, goal, defaults, static_cast<std::uint64_t>(planned) + 1)
-                          : PlanFmm(s, start, goal, defaults);
+        auto result = rrt ? PlanRrt(s, start, goal, variant, static_cast<std::uint64_t>(planned) + 1)
+                          : PlanFmm(s, start, goal, variant);
         const double ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         ++planned;
         if (!result.ok()) {
@@ -192,7 +199,9 @@ void BM_Limits(benchmark::State& state) {
 }
 BENCHMARK(BM_Limits)
     ->ArgNames({"voxel_cm", "rrt", "defaults"})
-    ->ArgsProduct({{10, 20}, {0, 1}, {1, 0}})
+    ->ArgsProduct({{10, 20}, {0, 1}, {kDefaults, kSingleShot}})
+    ->Args({10, 0, kHalves})
+    ->Args({10, 1, kHalves})
     ->Unit(benchmark::kSecond)
     ->Iterations(1);
 

@@ -681,6 +681,17 @@ TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
   auto fine = client_->PlanTrajectory(voxels);
   ASSERT_TRUE(fine.ok()) << fine.status();
   ExpectVerifiedPlan(*fine);
+  // Limits on the halves of each hodograph: verified too; 0 and 9 parts
+  // are refused.
+  v1::PlanTrajectoryRequest halves = LaneRequest(id, v1::FMM_BEZIER);
+  halves.mutable_fmm_bezier()->set_limit_subdivisions(2);
+  auto halved = client_->PlanTrajectory(halves);
+  ASSERT_TRUE(halved.ok()) << halved.status();
+  ExpectVerifiedPlan(*halved);
+  for (const int bad : {0, 9}) {
+    halves.mutable_fmm_bezier()->set_limit_subdivisions(bad);
+    EXPECT_CODE(client_->PlanTrajectory(halves).status(), kInvalidArgument, "limit_subdivisions");
+  }
 
   // The corridor alone, with a time per box.
   v1::FindCorridorResponse cresp;
@@ -701,6 +712,13 @@ TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   v1::PlanTrajectoryRequest bad = req;
   bad.mutable_point_cloud_rrt()->mutable_space_time()->set_max_iterations(-1);
   EXPECT_CODE(client_->PlanTrajectory(bad).status(), kInvalidArgument, "max_iterations");
+  v1::PlanTrajectoryRequest halves = req;
+  halves.mutable_point_cloud_rrt()->set_limit_subdivisions(2);
+  auto halved = client_->PlanTrajectory(halves);
+  ASSERT_TRUE(halved.ok()) << halved.status();
+  ExpectVerifiedPlan(*halved);
+  halves.mutable_point_cloud_rrt()->set_limit_subdivisions(0);
+  EXPECT_CODE(client_->PlanTrajectory(halves).status(), kInvalidArgument, "limit_subdivisions");
   // The sphere corridor alone: overlapping spheres from start to goal.
   v1::FindCorridorResponse cresp;
   ASSERT_TRUE(LaneCorridor(*stub_, id, v1::SPHERES, &cresp).ok());

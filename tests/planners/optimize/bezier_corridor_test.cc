@@ -1,6 +1,7 @@
 #include "planners/optimize/bezier_corridor.h"
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -242,6 +243,46 @@ TEST(BezierCorridorTest, LazyLimitsGiveTheFullProgramsOptimum) {
       EXPECT_TRUE(rep.passed) << "norm " << norm << ", " << seconds << " s";
     }
   }
+}
+
+// Limits on the parts of a subdivided hodograph: each refinement's points
+// are convex combinations of the coarser ones', so its program holds every
+// coarser solution and its optimum is never worse; the curve still meets
+// the limits everywhere (the verifier samples it densely), and the tight
+// optimum gains from the room where the hodograph's inner points bind: 10 m
+// rest to rest in 9 s, where the unconstrained minimum-jerk curve would
+// peak at 1.875 x 10 / 9 = 2.08 m/s against 2.
+TEST(BezierCorridorTest, SubdividedLimitsGiveRoomAndStillHold) {
+  BezierCorridorProblem p;
+  p.regions = {Polytope::FromBox({Vec3(-0.5, -0.5, -0.5), Vec3(10.5, 0.5, 0.5)})};
+  p.durations_s = {9.0};
+  p.start.position_m = Vec3::Zero();
+  p.goal.position_m = Vec3(10, 0, 0);
+  for (const bool norm : {false, true}) {
+    double previous = std::numeric_limits<double>::infinity(), whole = 0.0;
+    for (const int parts : {1, 2, 4}) {
+      BezierCorridorOptions o;
+      o.order = 10;
+      o.limits.max_speed_mps = 2.0;
+      o.limits.max_acceleration_mps2 = 3.0;
+      o.per_axis_limits = !norm;
+      o.norm_limits = norm;
+      o.limit_subdivisions = parts;
+      const auto r = SolveBezierCorridor(p, o);
+      ASSERT_TRUE(r.ok()) << r.status();
+      ASSERT_EQ(r->status, BezierCorridorStatus::kSolved) << r->reason;
+      const VerificationReport rep = VerifyAgainst(p, *r, o);
+      EXPECT_TRUE(rep.passed) << "norm " << norm << ", " << parts << " parts: "
+                              << (rep.violations.empty() ? "" : rep.violations[0]);
+      EXPECT_LE(r->objective, previous * (1 + 1e-6)) << "norm " << norm << ", " << parts << " parts";
+      previous = r->objective;
+      if (parts == 1) whole = r->objective;
+    }
+    EXPECT_LT(previous, 0.99 * whole) << "norm " << norm << ": the active limits give way";
+  }
+  BezierCorridorOptions bad;
+  bad.limit_subdivisions = 0;
+  EXPECT_EQ(SolveBezierCorridor(ZigZag(2, 2.0), bad).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 // A re-solve that starts from the limit rows a previous solve ended with

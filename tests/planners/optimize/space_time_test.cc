@@ -150,43 +150,47 @@ TEST(SpaceTimeTest, MoreIterationsNeverEndWorse) {
 // A straight corridor flown rest to rest with time weighted heavily: the
 // answer approaches the bang-bang time L / v + v / a. The gap is what
 // smoothness (C^3 joints, a jerk-continuous curve) and the hodograph's
-// conservative limits cost.
+// conservative limits cost; limits on the halves of each hodograph
+// (limit_subdivisions = 2) give back most of the latter.
 TEST(SpaceTimeTest, StraightCorridorApproachesTheBangBangTime) {
-  BezierCorridorProblem p;
+  BezierCorridorProblem corridor;
   const double length_m = 20.0;
   const int boxes = 8;
   for (int i = 0; i < boxes; ++i) {
     const double x0 = length_m * i / boxes - 0.3, x1 = length_m * (i + 1) / boxes + 0.3;
-    p.regions.push_back(Polytope::FromBox(Box{{x0, -0.5, 0.5}, {x1, 0.5, 1.5}}));
+    corridor.regions.push_back(Polytope::FromBox(Box{{x0, -0.5, 0.5}, {x1, 0.5, 1.5}}));
   }
-  p.start.position_m = {0, 0, 1};
-  p.goal.position_m = {length_m, 0, 1};
-  const BezierCorridorOptions o = Options(true);
-  std::vector<double> legs(boxes, length_m / boxes);
-  // The trapezoid at the limits, stretched until the program is feasible.
-  p.durations_s = TrapezoidalDurations(legs, o.limits, 0, 0, 0.05);
-  int stretches = 0;
-  auto first = SolveWithStretches(&p, o, 10, 1.1, &stretches);
-  ASSERT_TRUE(first.ok());
-  ASSERT_EQ(first->status, BezierCorridorStatus::kSolved);
-  std::printf("%d stretches, %.3f s\n", stretches, std::accumulate(p.durations_s.begin(), p.durations_s.end(), 0.0));
-  SpaceTimeOptions st;
-  st.time_weight = 1e4;
-  st.max_iterations = 200;
-  st.relative_tolerance = 1e-6;
-  st.budget_s = 0.0;
-  auto r = OptimizeSpaceTime(p, o, st);
-  ASSERT_TRUE(r.ok());
-  ASSERT_EQ(r->curve.status, BezierCorridorStatus::kSolved);
+  corridor.start.position_m = {0, 0, 1};
+  corridor.goal.position_m = {length_m, 0, 1};
   const double bang_bang_s = length_m / 2.0 + 2.0 / 2.0;
-  const double total = std::accumulate(r->durations_s.begin(), r->durations_s.end(), 0.0);
-  EXPECT_GE(total, bang_bang_s * (1 - 1e-6));
-  EXPECT_LE(total, 1.15 * bang_bang_s) << "within 15 % of the bang-bang time";
-  std::printf("straight 20 m: %.3f s against bang-bang %.3f s (+%.1f %%), %d solves, %s\n", total, bang_bang_s,
-              100 * (total / bang_bang_s - 1), r->solves, ToString(r->termination));
-  for (double d : r->durations_s) std::printf(" %.3f", d);
-  std::printf("\n");
-  EXPECT_TRUE(VerifyResult(p, *r, o).passed);
+  for (const auto& [parts, gap] : {std::pair<int, double>{1, 0.15}, {2, 0.05}}) {
+    BezierCorridorProblem p = corridor;
+    BezierCorridorOptions o = Options(true);
+    o.limit_subdivisions = parts;
+    std::vector<double> legs(boxes, length_m / boxes);
+    // The trapezoid at the limits, stretched until the program is feasible.
+    p.durations_s = TrapezoidalDurations(legs, o.limits, 0, 0, 0.05);
+    int stretches = 0;
+    auto first = SolveWithStretches(&p, o, 10, 1.1, &stretches);
+    ASSERT_TRUE(first.ok());
+    ASSERT_EQ(first->status, BezierCorridorStatus::kSolved);
+    SpaceTimeOptions st;
+    st.time_weight = 1e4;
+    st.max_iterations = 200;
+    st.relative_tolerance = 1e-6;
+    st.budget_s = 0.0;
+    auto r = OptimizeSpaceTime(p, o, st);
+    ASSERT_TRUE(r.ok());
+    ASSERT_EQ(r->curve.status, BezierCorridorStatus::kSolved);
+    const double total = std::accumulate(r->durations_s.begin(), r->durations_s.end(), 0.0);
+    EXPECT_GE(total, bang_bang_s * (1 - 1e-6));
+    EXPECT_LE(total, (1 + gap) * bang_bang_s) << parts << " parts: within " << 100 * gap << " % of bang-bang";
+    std::printf("straight 20 m, limits on %d part(s) of each hodograph: %d stretches from the trapezoid, "
+                "%.3f s against bang-bang %.3f s (+%.1f %%), %d solves, %s\n",
+                parts, stretches, total, bang_bang_s, 100 * (total / bang_bang_s - 1), r->solves,
+                ToString(r->termination));
+    EXPECT_TRUE(VerifyResult(p, *r, o).passed) << parts << " parts";
+  }
 }
 
 TEST(SpaceTimeTest, AFiredStopReturnsTheFirstSolve) {

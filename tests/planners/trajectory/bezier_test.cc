@@ -83,5 +83,37 @@ TEST(BezierTest, DeCasteljauHalvesReproduceTheCurve) {
   }
 }
 
+// Each part of the subdivision is the curve on its interval (the shared
+// ends one row), and each row weighs the curve's points convexly.
+TEST(BezierTest, SubdivisionMatrixGivesThePartsOfTheCurve) {
+  Rng rng(11);
+  for (const int n : {1, 4, 6}) {
+    for (const int pieces : {1, 2, 3, 5}) {
+      Eigen::MatrixXd cp(3, n + 1);
+      for (int i = 0; i <= n; ++i) cp.col(i) = rng.UniformInBox({Vec3(-1, -1, -1), Vec3(1, 1, 1)});
+      const Eigen::MatrixXd w = SubdivisionMatrix(n, pieces);
+      ASSERT_EQ(w.rows(), pieces * n + 1);
+      ASSERT_EQ(w.cols(), n + 1);
+      const Eigen::MatrixXd points = cp * w.transpose();  // 3 x (pieces n + 1)
+      const BezierPiece whole{1.0, cp};
+      for (int q = 0; q < pieces; ++q) {
+        const BezierPiece part{1.0 / pieces, points.middleCols(q * n, n + 1)};
+        for (int k = 0; k <= 8; ++k) {
+          const double u = k / 8.0 / pieces;
+          EXPECT_LT((EvaluateBezierDirect(part, u) - EvaluateBezierDirect(whole, q / double(pieces) + u)).norm(),
+                    1e-12)
+              << "n " << n << " pieces " << pieces << " part " << q;
+        }
+      }
+      // Rows are convex weights: the parts' points stay in the curve's hull.
+      for (Eigen::Index r = 0; r < w.rows(); ++r) {
+        EXPECT_NEAR(w.row(r).sum(), 1.0, 1e-12);
+        EXPECT_GE(w.row(r).minCoeff(), -1e-15);
+      }
+    }
+  }
+  EXPECT_TRUE(SubdivisionMatrix(5, 1).isApprox(Eigen::MatrixXd::Identity(6, 6)));
+}
+
 }  // namespace
 }  // namespace aloft
