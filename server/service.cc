@@ -445,6 +445,12 @@ absl::StatusOr<PointCloudRrtPlannerOptions> PointCloudRrtOptionsFrom(const v1::P
   o.bezier.norm_limits = !ro.per_axis_limits();
   ALOFT_ASSIGN_OR_RETURN(o.bezier.limit_subdivisions,
                          LimitSubdivisions(ro.has_limit_subdivisions(), ro.limit_subdivisions(), "point_cloud_rrt"));
+  if (ro.has_trees()) {
+    if (ro.trees() < 1 || ro.trees() > 32) {
+      return absl::InvalidArgumentError(absl::StrFormat("point_cloud_rrt.trees must be in [1, 32], got %d", ro.trees()));
+    }
+    o.trees = ro.trees();
+  }
   o.rrt.bounds = params.bounds;
   return o;
 }

@@ -12,11 +12,32 @@ namespace aloft {
 
 PointCloudRrtPlannerOptions SingleShotPointCloudRrtOptions() {
   PointCloudRrtPlannerOptions o;
+  o.trees = 1;
   o.shortcut_radius_m = 0.0;
   o.resample_off_line = false;
   UseSingleShotBackEnd(&o);
   return o;
 }
+
+namespace {
+
+// `trees` independent trees grown one after another (at least the first,
+// the others while the stop condition lets them), the one with the
+// shortest path through the centres kept (PointCloudRrtPlannerOptions::trees).
+absl::StatusOr<SafeRegionTree> GrowShortestTree(const KdTree& map, const Vec3& start_m, const Vec3& goal_m,
+                                                const SafeRegionRrtOptions& ro, int trees, Rng& rng) {
+  std::optional<SafeRegionTree> best;
+  for (int t = 0; t < trees && (t == 0 || !ro.stop.ShouldStop()); ++t) {
+    ALOFT_ASSIGN_OR_RETURN(SafeRegionTree tree, SafeRegionTree::Create(map, start_m, goal_m, ro));
+    ALOFT_RETURN_IF_ERROR(tree.Grow(map, ro, rng));
+    if (!best || (tree.reached() && (!best->reached() || tree.best_cost_m() < best->best_cost_m()))) {
+      best = std::move(tree);
+    }
+  }
+  return *std::move(best);
+}
+
+}  // namespace
 
 absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const State& start, const State& goal,
                                                     const PointCloudRrtPlannerOptions& o, Rng& rng,
@@ -24,6 +45,7 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
   ALOFT_RETURN_IF_ERROR(CheckFinite("goal", goal));
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  if (o.trees < 1) return absl::InvalidArgumentError(absl::StrFormat("trees must be >= 1, got %d", o.trees));
   PointCloudRrtPlan plan;
   PlanResult& r = plan.result;
   SafeRegionRrtOptions ro = o.rrt;
@@ -31,19 +53,23 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
   ro.stop = o.rrt.stop | o.stop;  // the front end's own budget, within the call's
   const auto t0 = std::chrono::steady_clock::now();
   if (kept == nullptr) {
-    ALOFT_ASSIGN_OR_RETURN(plan.tree, PlanSafeRegionRrt(map, start.position_m, goal.position_m, ro, rng));
+    ALOFT_ASSIGN_OR_RETURN(const SafeRegionTree tree, GrowShortestTree(map, start.position_m, goal.position_m, ro,
+                                                                       o.trees, rng));
+    plan.tree = tree.Result();
   } else {
     if (*kept && ((*kept)->goal_m() - goal.position_m).norm() <= 1e-9 && (*kept)->Holds(start.position_m)) {
       plan.revalidation = (*kept)->Revalidate(map, ro);
       // Re-validation may have shrunk the start's sphere away.
       plan.refined = (*kept)->Reroot(start.position_m).ok();
     }
-    if (!plan.refined) {
+    if (plan.refined) {
+      ALOFT_RETURN_IF_ERROR((*kept)->Grow(map, ro, rng));
+    } else {
+      kept->reset();
       ALOFT_ASSIGN_OR_RETURN(SafeRegionTree planted,
-                             SafeRegionTree::Create(map, start.position_m, goal.position_m, ro));
+                             GrowShortestTree(map, start.position_m, goal.position_m, ro, o.trees, rng));
       *kept = std::move(planted);
     }
-    ALOFT_RETURN_IF_ERROR((*kept)->Grow(map, ro, rng));
     plan.pruned = (*kept)->Prune();
     plan.tree = (*kept)->Result();
   }

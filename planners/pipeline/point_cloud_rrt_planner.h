@@ -28,6 +28,16 @@ struct PointCloudRrtPlannerOptions {
   // Its margin is replaced by the two above; its stop (a front-end budget)
   // applies together with `stop` below.
   SafeRegionRrtOptions rrt;
+  // Without a kept tree: this many independent trees, one after another
+  // from the same generator, and the one whose path through the centres is
+  // shortest is kept (a stopped call keeps the best reached so far). A
+  // tree's first path fixes the way around the obstacles, and rewiring
+  // seldom changes it: on the first 3 maps of limits_bench at 0.1 m
+  // (scratch runs) 6000 instead of 500 refinement iterations shortened the
+  // flown curve by under 1 %, while 3 / 6 trees flew 1.13 / 1.10x the
+  // straight line instead of 1.23x, 31.9 / 30.9 s instead of 33.5 s, for
+  // 26 / 54 ms of tree growth instead of 4 ms. 1: the thesis' one tree.
+  int trees = 6;
   // The curve's corridor: spheres centred on the tree chain's centre line,
   // every resample_step_m, each the farthest that overlaps the previous at
   // least min_overlap_m deep (ResampleCorridor). 0: the tree's chain.
@@ -66,7 +76,7 @@ struct PointCloudRrtPlannerOptions {
   StopCondition stop;
 };
 
-// The planner as ch. 5 states it: the chain resampled but not shortcut,
+// The planner as ch. 5 states it: one tree, its chain resampled but not shortcut,
 // average-speed allocation at 1 m/s, three x1.5 stretches, order 6 C^2
 // single-shot curve (the benchmark runs both).
 PointCloudRrtPlannerOptions SingleShotPointCloudRrtOptions();

@@ -719,6 +719,16 @@ TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
   ExpectVerifiedPlan(*halved);
   halves.mutable_point_cloud_rrt()->set_limit_subdivisions(0);
   EXPECT_CODE(client_->PlanTrajectory(halves).status(), kInvalidArgument, "limit_subdivisions");
+  // One tree, planted anew (the thesis' planner), verified too; 0 refused.
+  v1::PlanTrajectoryRequest single = req;
+  single.mutable_point_cloud_rrt()->set_trees(1);
+  single.mutable_point_cloud_rrt()->set_new_tree(true);
+  auto one = client_->PlanTrajectory(single);
+  ASSERT_TRUE(one.ok()) << one.status();
+  ExpectVerifiedPlan(*one);
+  EXPECT_FALSE(one->point_cloud_rrt().refined());
+  single.mutable_point_cloud_rrt()->set_trees(0);
+  EXPECT_CODE(client_->PlanTrajectory(single).status(), kInvalidArgument, "trees");
   // The sphere corridor alone: overlapping spheres from start to goal.
   v1::FindCorridorResponse cresp;
   ASSERT_TRUE(LaneCorridor(*stub_, id, v1::SPHERES, &cresp).ok());

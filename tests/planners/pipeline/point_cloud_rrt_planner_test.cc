@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <optional>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -71,6 +72,61 @@ TEST(PointCloudRrtPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
       EXPECT_GE(nearest_m - sphere.radius_m, keep_m - 1e-6) << "sphere " << j << " of seed " << seed;
     }
   }
+}
+
+// Several trees from one generator: the first is the one tree a single-tree
+// plan grows from the same seed, so the kept path through the centres is
+// never longer, and over the seeds some are shorter, and so are the flown
+// curves. Both with and without a kept tree; 0 trees is refused.
+TEST(PointCloudRrtPlannerTest, MoreTreesKeepTheShortestPath) {
+  int shorter = 0;
+  double one_length_m = 0.0, six_length_m = 0.0;
+  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+    ForestOptions fo;
+    fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
+    fo.pillar_count = 80;
+    fo.max_height_m = 4.0;
+    fo.surface_spacing_m = 0.15;
+    fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(1.5, 6, 1.5)};
+    fo.keep_clear_m = 0.8;
+    Rng forest_rng(seed);
+    const Forest forest = GenerateForest(fo, forest_rng);
+    const KdTree map(forest.cloud);
+    Vec3 goal(29, 6, 1.5);
+    for (double y = 6; y < 12 && map.NearestDistance(goal) < 0.8; y += 0.25) goal.y() = y;
+    PointCloudRrtPlannerOptions one = Options();
+    one.trees = 1;
+    PointCloudRrtPlannerOptions six = Options();
+    six.trees = 6;
+    Rng rng_one(seed + 100), rng_six(seed + 100), rng_kept(seed + 100);
+    auto a = PlanPointCloudRrt(map, At(Vec3(1, 6, 1.5)), At(goal), one, rng_one);
+    auto b = PlanPointCloudRrt(map, At(Vec3(1, 6, 1.5)), At(goal), six, rng_six);
+    std::optional<SafeRegionTree> kept;
+    auto c = PlanPointCloudRrt(map, At(Vec3(1, 6, 1.5)), At(goal), six, rng_kept, &kept);
+    ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+    ASSERT_EQ(a->result.outcome, Outcome::kSuccess) << a->result.reason;
+    ASSERT_EQ(b->result.outcome, Outcome::kSuccess) << b->result.reason;
+    ASSERT_EQ(c->result.outcome, Outcome::kSuccess) << c->result.reason;
+    testing::ExpectVerifiedCorridorPlan(b->result);
+    testing::ExpectVerifiedCorridorPlan(c->result);
+    EXPECT_LE(b->tree.path_cost_m, a->tree.path_cost_m + 1e-9) << "seed " << seed;
+    EXPECT_LE(c->tree.path_cost_m, a->tree.path_cost_m + 1e-9) << "seed " << seed;
+    ASSERT_TRUE(kept.has_value());
+    EXPECT_NEAR(kept->best_cost_m(), c->tree.path_cost_m, 1e-9);
+    shorter += b->tree.path_cost_m < a->tree.path_cost_m - 1e-6;
+    one_length_m += a->result.verification.length_m;
+    six_length_m += b->result.verification.length_m;
+  }
+  EXPECT_GE(shorter, 2);
+  EXPECT_LT(six_length_m, one_length_m);
+  PointCloudRrtPlannerOptions none = Options();
+  none.trees = 0;
+  Rng rng(1);
+  EXPECT_EQ(PlanPointCloudRrt(KdTree(std::vector<Point3f>{Point3f(5, 5, 5)}), At(Vec3(1, 6, 1.5)), At(Vec3(2, 6, 1.5)),
+                              none, rng)
+                .status()
+                .code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST(PointCloudRrtPlannerTest, EnclosedGoalIsNoPath) {
