@@ -36,3 +36,7 @@ aloft_warnings(flight_bench)
 add_executable(limits_bench limits_bench.cc)
 target_link_libraries(limits_bench PRIVATE aloft::pipeline aloft::map benchmark::benchmark_main)
 aloft_warnings(limits_bench)
+
+add_executable(convex_cluster_bench convex_cluster_bench.cc)
+target_link_libraries(convex_cluster_bench PRIVATE aloft::sim aloft::corridor benchmark::benchmark_main)
+aloft_warnings(convex_cluster_bench)

@@ -8,6 +8,8 @@ aloft_add_test(fast_marching_test search/fast_marching_test.cc DEPS aloft::searc
 aloft_add_test(line_of_sight_test search/line_of_sight_test.cc DEPS aloft::search aloft::map)
 aloft_add_test(safe_region_rrt_test search/safe_region_rrt_test.cc DEPS aloft::search)
 aloft_add_test(cubes_test corridor/cubes_test.cc DEPS aloft::corridor)
+aloft_add_test(convex_cluster_test corridor/convex_cluster_test.cc DEPS aloft::corridor)
+aloft_add_test(taught_corridor_test corridor/taught_corridor_test.cc DEPS aloft::corridor)
 aloft_add_test(bezier_test trajectory/bezier_test.cc DEPS aloft::trajectory)
 aloft_add_test(polynomial_test trajectory/polynomial_test.cc DEPS aloft::trajectory)
 aloft_add_test(verify_test trajectory/verify_test.cc DEPS aloft::trajectory)

@@ -1,0 +1,344 @@
+#include "planners/corridor/convex_cluster.h"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <thread>
+#include <unordered_set>
+
+extern "C" {
+#include "libqhull_r/qhull_ra.h"
+}
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+#include "planners/search/fast_marching.h"
+
+namespace aloft {
+
+namespace {
+
+// Cluster membership of a region voxel.
+enum : std::uint8_t { kOut = 0, kOuter = 1, kInner = 2 };
+
+// The voxels the cluster may use: a box of the window around the seed,
+// with its traversability, membership and count of face neighbours in the
+// cluster per voxel.
+class ClusterGrid {
+ public:
+  ClusterGrid(const EsdfMap& esdf, const Index3& seed, int half_extent, const ConvexClusterOptions& o) {
+    const Index3 window_hi = esdf.window_min() + esdf.dims() - Index3::Ones();
+    lo_ = (seed - Index3::Constant(half_extent)).cwiseMax(esdf.window_min());
+    hi_ = (seed + Index3::Constant(half_extent)).cwiseMin(window_hi);
+    size_ = hi_ - lo_ + Index3::Ones();
+    const std::size_t n = static_cast<std::size_t>(size_.x()) * size_.y() * size_.z();
+    free_.assign(n, 0);
+    label_.assign(n, kOut);
+    face_neighbours_.assign(n, 0);
+    seen_.assign(n, -1);
+    const std::int32_t min_squared = esdf.SquaredThreshold(o.robot_radius_m + EffectiveMargin(esdf, o.margin_m));
+    Index3 g;
+    for (g.z() = lo_.z(); g.z() <= hi_.z(); ++g.z()) {
+      for (g.y() = lo_.y(); g.y() <= hi_.y(); ++g.y()) {
+        for (g.x() = lo_.x(); g.x() <= hi_.x(); ++g.x()) {
+          free_[Slot(g)] = esdf.SignedSquaredDistanceVoxels(g) >= min_squared ? 1 : 0;
+        }
+      }
+    }
+  }
+
+  bool Inside(const Index3& g) const { return (g.array() >= lo_.array()).all() && (g.array() <= hi_.array()).all(); }
+  std::size_t Slot(const Index3& g) const {
+    const Index3 l = g - lo_;
+    return (static_cast<std::size_t>(l.z()) * size_.y() + l.y()) * size_.x() + l.x();
+  }
+  bool Free(const Index3& g) const { return Inside(g) && free_[Slot(g)] != 0; }
+  std::uint8_t Label(const Index3& g) const { return Inside(g) ? label_[Slot(g)] : std::uint8_t{kOut}; }
+  // Marks g for round `round`; false when it already was.
+  bool MarkSeen(const Index3& g, int round) {
+    int& s = seen_[Slot(g)];
+    if (s == round) return false;
+    s = round;
+    return true;
+  }
+
+  // Adds g to the cluster and keeps the outer / inner labels: a voxel is
+  // inner once its six face neighbours are all in.
+  void Add(const Index3& g) {
+    label_[Slot(g)] = kOuter;
+    for (int axis = 0; axis < 3; ++axis) {
+      for (const int side : {-1, 1}) {
+        Index3 q = g;
+        q[axis] += side;
+        if (!Inside(q) || label_[Slot(q)] == kOut) continue;
+        Count(q);
+        Count(g);
+      }
+    }
+  }
+  const Index3& lo() const { return lo_; }
+  const Index3& hi() const { return hi_; }
+
+ private:
+  void Count(const Index3& g) {
+    const std::size_t s = Slot(g);
+    if (++face_neighbours_[s] == 6) label_[s] = kInner;
+  }
+  Index3 lo_, hi_, size_;
+  std::vector<std::uint8_t> free_, label_, face_neighbours_;
+  std::vector<int> seen_;
+};
+
+// The largest cube of free voxels around the seed: each face in turn grows
+// by one layer while the whole layer is free (§4.2.3's inflation), until
+// none can.
+void GrowCube(const ClusterGrid& region, const Index3& seed, Index3* lo, Index3* hi) {
+  *lo = *hi = seed;
+  const auto layer_free = [&](const Index3& a, const Index3& b) {
+    Index3 g;
+    for (g.z() = a.z(); g.z() <= b.z(); ++g.z()) {
+      for (g.y() = a.y(); g.y() <= b.y(); ++g.y()) {
+        for (g.x() = a.x(); g.x() <= b.x(); ++g.x()) {
+          if (!region.Free(g)) return false;
+        }
+      }
+    }
+    return true;
+  };
+  bool open[6] = {true, true, true, true, true, true};
+  for (bool grew = true; grew;) {
+    grew = false;
+    for (int face = 0; face < 6; ++face) {
+      if (!open[face]) continue;
+      const int axis = face / 2;
+      Index3 a = *lo, b = *hi;
+      if (face % 2 == 0) {
+        a[axis] = b[axis] = hi->coeff(axis) + 1;
+      } else {
+        a[axis] = b[axis] = lo->coeff(axis) - 1;
+      }
+      if (!layer_free(a, b)) {
+        open[face] = false;
+        continue;
+      }
+      if (face % 2 == 0) {
+        (*hi)[axis] += 1;
+      } else {
+        (*lo)[axis] -= 1;
+      }
+      grew = true;
+    }
+  }
+}
+
+// The hull of the cluster voxels' cubes, as { n . p <= k } with unit
+// normals, from the corners of its outer voxels: a corner of an inner voxel
+// g is never a vertex, since the face neighbours of g (all in the cluster)
+// reach past it on the three sides it faces and g's opposite corner lies
+// on the other three, so no direction separates it from the rest.
+absl::StatusOr<Polytope> HullOfVoxels(const EsdfMap& esdf, const ClusterGrid& region, const std::vector<Index3>& voxels) {
+  std::unordered_set<std::uint64_t> seen;
+  std::vector<double> points;
+  const Vec3 half = Vec3::Constant(0.5 * esdf.resolution_m());
+  for (const Index3& g : voxels) {
+    if (region.Label(g) == kInner) continue;
+    const Vec3 corner0 = esdf.CenterOf(g) - half;
+    for (int c = 0; c < 8; ++c) {
+      const Index3 corner = g + Index3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+      const std::uint64_t key = (static_cast<std::uint64_t>(corner.x() & 0x1fffff) << 42) |
+                                (static_cast<std::uint64_t>(corner.y() & 0x1fffff) << 21) |
+                                static_cast<std::uint64_t>(corner.z() & 0x1fffff);
+      if (!seen.insert(key).second) continue;
+      const Vec3 p = corner0 + esdf.resolution_m() * Vec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+      points.insert(points.end(), {p.x(), p.y(), p.z()});
+    }
+  }
+  qhT qh_storage;
+  qhT* qh = &qh_storage;
+  char* message = nullptr;
+  std::size_t message_size = 0;
+  FILE* errors = open_memstream(&message, &message_size);
+  qh_zero(qh, errors);
+  char command[] = "qhull";
+  const int exit_code = qh_new_qhull(qh, 3, static_cast<int>(points.size() / 3), points.data(), False, command,
+                                     nullptr, errors);
+  Polytope poly;
+  if (exit_code == 0) {
+    std::vector<std::array<double, 4>> rows;
+    facetT* facet;
+    FORALLfacets {
+      // Qhull's facet: normal . p + offset <= 0 inside.
+      rows.push_back({facet->normal[0], facet->normal[1], facet->normal[2], -facet->offset});
+    }
+    poly.normals.resize(static_cast<Eigen::Index>(rows.size()), 3);
+    poly.offsets_m.resize(static_cast<Eigen::Index>(rows.size()));
+    for (std::size_t r = 0; r < rows.size(); ++r) {
+      const auto i = static_cast<Eigen::Index>(r);
+      poly.normals.row(i) << rows[r][0], rows[r][1], rows[r][2];
+      poly.offsets_m(i) = rows[r][3];
+    }
+  }
+  qh_freeqhull(qh, !qh_ALL);
+  int current_long = 0, total_long = 0;
+  qh_memfreeshort(qh, &current_long, &total_long);
+  std::fclose(errors);
+  const std::string why(message != nullptr ? message : "", message_size);
+  std::free(message);
+  if (exit_code != 0) return absl::InternalError(absl::StrFormat("qhull failed (%d): %s", exit_code, why));
+  return poly;
+}
+
+}  // namespace
+
+absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Vec3& seed_m,
+                                                   const ConvexClusterOptions& o) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("seed_m", seed_m));
+  if (!(o.max_half_extent_m > 0.0) || !std::isfinite(o.max_half_extent_m) || o.max_voxels < 1 ||
+      !std::isfinite(o.robot_radius_m) || o.robot_radius_m < 0.0 || !std::isfinite(o.margin_m) || o.threads < 1 ||
+      o.threads > 64) {
+    return absl::InvalidArgumentError(
+        "convex cluster: need max_half_extent_m > 0, max_voxels >= 1, a finite robot_radius_m >= 0 and margin_m, "
+        "threads in [1, 64]");
+  }
+  const Index3 seed = esdf.IndexOf(seed_m);
+  const int half_extent = std::max(1, static_cast<int>(std::lround(o.max_half_extent_m / esdf.resolution_m())));
+  if (!esdf.InWindow(seed)) {
+    return absl::FailedPreconditionError(
+        absl::StrFormat("seed (%g, %g, %g) is outside the map's window", seed_m.x(), seed_m.y(), seed_m.z()));
+  }
+  ClusterGrid region(esdf, seed, half_extent, o);
+  if (!region.Free(seed)) {
+    return absl::FailedPreconditionError(absl::StrFormat(
+        "seed (%g, %g, %g) is not traversable (clearance under the robot radius plus margin)", seed_m.x(),
+        seed_m.y(), seed_m.z()));
+  }
+  ConvexCluster out;
+  ConvexClusterStats& stats = out.stats;
+  std::vector<Index3>& cluster = out.voxels;
+  std::vector<Index3> active;  // C*: joined in the last round
+  // The outer voxels, for outer-voxel selection: every voxel that joined,
+  // those that became inner since skipped, and dropped between rounds.
+  std::vector<Index3> outer;
+  const auto join = [&](const Index3& g) {
+    region.Add(g);
+    cluster.push_back(g);
+    active.push_back(g);
+    outer.push_back(g);
+  };
+  if (o.cube_initialization) {
+    Index3 lo, hi, g;
+    GrowCube(region, seed, &lo, &hi);
+    for (g.z() = lo.z(); g.z() <= hi.z(); ++g.z()) {
+      for (g.y() = lo.y(); g.y() <= hi.y(); ++g.y()) {
+        for (g.x() = lo.x(); g.x() <= hi.x(); ++g.x()) join(g);
+      }
+    }
+  } else {
+    join(seed);
+  }
+  stats.initial_voxels = static_cast<int>(cluster.size());
+  // Whether the segment from a to b crosses free voxels only; with
+  // `early`, a ray that reaches an inner voxel passes (Theorem 1). Reads
+  // the region only, so threads may call it between rounds' writes.
+  const auto ray_free = [&region](const Index3& a, const Index3& b, bool early, ConvexClusterStats* s) {
+    ++s->rays;
+    bool blocked = false;
+    TraverseVoxels(a, b, [&](const Index3& g) {
+      ++s->ray_voxels;
+      if (!region.Free(g)) {
+        blocked = true;
+        return false;
+      }
+      return !(early && region.Label(g) == kInner);
+    });
+    return !blocked;
+  };
+  // CHECK_CONVEXITY (Alg. 6): a ray from the candidate to each voxel of
+  // the cluster (or each outer one) crosses free voxels only.
+  const auto convex = [&](const Index3& candidate, ConvexClusterStats* s) {
+    ++s->candidates;
+    for (const Index3& q : o.outer_selection ? outer : cluster) {
+      if (o.outer_selection && region.Label(q) == kInner) continue;
+      if (!ray_free(candidate, q, o.early_termination, s)) return false;
+    }
+    return true;
+  };
+  // Alg. 7-9 on threads: every candidate of a round against the cluster as
+  // the round found it and against the candidates before it, in parallel;
+  // then, in order, a candidate joins when it passed the cluster and no
+  // candidate that joined before it blocks it. Without the techniques that
+  // is exactly the serial round: the serial check of candidate i sees the
+  // round's cluster plus the candidates before i that joined. (With them,
+  // the serial round also skips voxels that turn inner during the round.)
+  // A ray to another candidate runs to its end: that one is not in the
+  // cluster yet, so Theorem 1 does not apply.
+  const auto parallel_round = [&](const std::vector<Index3>& candidates) {
+    const std::size_t m = candidates.size();
+    std::vector<std::uint8_t> passed(m, 0);
+    std::vector<std::vector<std::size_t>> blockers(m);
+    std::vector<ConvexClusterStats> counts(static_cast<std::size_t>(o.threads));
+    std::atomic<std::size_t> next{0};
+    const auto work = [&](std::size_t t) {
+      ConvexClusterStats* s = &counts[t];
+      for (std::size_t i = next++; i < m; i = next++) {
+        if (!convex(candidates[i], s)) continue;
+        passed[i] = 1;
+        for (std::size_t j = 0; j < i; ++j) {
+          if (!ray_free(candidates[i], candidates[j], false, s)) blockers[i].push_back(j);
+        }
+      }
+    };
+    std::vector<std::thread> pool;
+    for (std::size_t t = 1; t < counts.size(); ++t) pool.emplace_back(work, t);
+    work(0);
+    for (std::thread& th : pool) th.join();
+    for (const ConvexClusterStats& c : counts) {
+      stats.rays += c.rays;
+      stats.ray_voxels += c.ray_voxels;
+      stats.candidates += c.candidates;
+    }
+    std::vector<std::uint8_t> joined(m, 0);
+    for (std::size_t i = 0; i < m && static_cast<int>(cluster.size()) < o.max_voxels; ++i) {
+      if (!passed[i]) continue;
+      bool blocked = false;
+      for (const std::size_t j : blockers[i]) blocked = blocked || joined[j] != 0;
+      if (blocked) continue;
+      joined[i] = 1;
+      join(candidates[i]);
+    }
+  };
+  for (int round = 0; !active.empty() && static_cast<int>(cluster.size()) < o.max_voxels; ++round) {
+    ++stats.rounds;
+    outer.erase(std::remove_if(outer.begin(), outer.end(), [&](const Index3& g) { return region.Label(g) == kInner; }),
+                outer.end());
+    // C+: the 26-neighbours of C*, free, not in C, in discovery order.
+    std::vector<Index3> candidates;
+    for (const Index3& a : active) {
+      for (int dz = -1; dz <= 1; ++dz) {
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            const Index3 g = a + Index3(dx, dy, dz);
+            if ((dx == 0 && dy == 0 && dz == 0) || !region.Free(g) || region.Label(g) != kOut) continue;
+            if (region.MarkSeen(g, round)) candidates.push_back(g);
+          }
+        }
+      }
+    }
+    active.clear();
+    if (o.threads > 1) {
+      parallel_round(candidates);
+      continue;
+    }
+    for (const Index3& c : candidates) {
+      if (static_cast<int>(cluster.size()) >= o.max_voxels) break;
+      if (convex(c, &stats)) join(c);
+    }
+  }
+  ALOFT_ASSIGN_OR_RETURN(out.polytope, HullOfVoxels(esdf, region, cluster));
+  return out;
+}
+
+}  // namespace aloft

@@ -1,0 +1,122 @@
+// Convex cluster inflation (thesis §7.3.1, Alg. 5-6): the largest convex
+// set of traversable voxels grown from a seed, and its convex hull as an
+// H-polytope (eq. 7.1), a corridor region for the ch. 7 planner.
+//
+// A voxel joins the cluster when the straight segment from its centre to
+// the centre of every voxel already in it crosses traversable voxels only
+// (CHECK_CONVEXITY, by exact voxel traversal). Candidates are the
+// 26-neighbours of the voxels that joined in the previous round, taken in
+// the order they are discovered; a candidate is checked against the
+// cluster as it is at that moment, so an earlier candidate can keep a
+// later one out (Fig. 7.5).
+//
+// The three CPU techniques of §7.3.2, each an option:
+// - cube initialization: the cluster starts as the largest axis-aligned
+//   cube of traversable voxels grown face by face around the seed (§4.2.3's
+//   inflation), then clusters on from its faces. The result can differ
+//   from clustering from the seed alone (the cube grows along the axes
+//   only); the thesis accepts that for the speed.
+// - early termination (Theorem 1): a ray stops, as passed, at the first
+//   inner voxel (one whose six face neighbours are all in the cluster).
+// - outer-voxel selection (Theorem 2): rays go to the outer voxels only.
+// On the discrete grid the two theorems hold up to the voxels a ray cuts
+// near an inner or outer voxel's corner; the tests measure how far.
+//
+// The parallel version (§7.3.3, Alg. 7-9) runs on CPU threads behind the
+// same call (ConvexClusterOptions::threads).
+//
+// Traversable is the corridor builders' rule (search/fast_marching.h): an
+// ESDF value of at least robot radius plus margin, a guarantee for the
+// robot's centre anywhere in the voxel. The polytope is the hull of the
+// cluster voxels' cubes (their corners), so its faces lie on voxel faces.
+// Qhull's headers stay in the .cc.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/regions.h"
+#include "planners/common/types.h"
+#include "planners/map/esdf.h"
+
+namespace aloft {
+
+struct ConvexClusterOptions {
+  double robot_radius_m = 0.0;
+  double margin_m = -1.0;  // as GridSearchOptions::margin_m (< 0: one voxel diagonal)
+  // The cluster stays within this distance of the seed on each axis (and
+  // inside the map's window).
+  double max_half_extent_m = 3.0;
+  // At most this many voxels (the round that reaches it stops there).
+  int max_voxels = 100000;
+  bool cube_initialization = true;
+  bool early_termination = true;
+  bool outer_selection = true;
+  // > 1: the parallel rounds of Alg. 7-9 on this many CPU threads (all of a
+  // round's candidates checked at once, the conflicts among them resolved
+  // in order afterwards); 1: the serial Alg. 5.
+  int threads = 1;
+};
+
+struct ConvexClusterStats {
+  std::int64_t rays = 0;         // segments traversed by CHECK_CONVEXITY
+  std::int64_t ray_voxels = 0;   // voxels those traversals visited
+  std::int64_t candidates = 0;   // CHECK_CONVEXITY calls
+  int rounds = 0;                // iterations of Alg. 5's loop
+  int initial_voxels = 0;        // the seed, or the initial cube
+};
+
+struct ConvexCluster {
+  std::vector<Index3> voxels;  // global voxel indices, in the order they joined
+  Polytope polytope;           // { p : n_i . p <= k_i } (eq. 7.1), unit normals
+  ConvexClusterStats stats;
+};
+
+// INVALID_ARGUMENT for a non-finite seed or options out of range;
+// FAILED_PRECONDITION when the seed's voxel is outside the window or not
+// traversable.
+absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Vec3& seed_m,
+                                                   const ConvexClusterOptions& options);
+
+// The voxels whose interior the segment between the centres of voxels a and
+// b crosses, in order from a to b (both included): an exact traversal with
+// integer arithmetic. Where the segment passes exactly through an edge or a
+// corner shared with voxels it does not enter, it steps across at once:
+// the point on the edge also belongs to the voxels before and after it. The
+// visitor returns false to stop; returns whether the traversal ran to b.
+template <typename Visit>
+bool TraverseVoxels(const Index3& a, const Index3& b, Visit&& visit) {
+  Index3 g = a;
+  if (!visit(g)) return false;
+  const Index3 d = b - a;
+  int step[3], length[3], crossed[3] = {0, 0, 0};
+  for (int i = 0; i < 3; ++i) {
+    step[i] = d[i] > 0 ? 1 : (d[i] < 0 ? -1 : 0);
+    length[i] = d[i] > 0 ? d[i] : -d[i];
+  }
+  // Along t in [0, 1] the segment crosses axis i's k-th voxel face at
+  // t = (2k + 1) / (2 |d_i|); the next crossing is the smallest, compared
+  // by cross-multiplication.
+  while (g != b) {
+    int first = -1;
+    for (int i = 0; i < 3; ++i) {
+      if (crossed[i] == length[i]) continue;
+      if (first < 0 || std::int64_t{2 * crossed[i] + 1} * length[first] <
+                           std::int64_t{2 * crossed[first] + 1} * length[i]) {
+        first = i;
+      }
+    }
+    const std::int64_t num = 2 * crossed[first] + 1, den = length[first];
+    for (int i = 0; i < 3; ++i) {
+      if (crossed[i] < length[i] && std::int64_t{2 * crossed[i] + 1} * den == num * length[i]) {
+        g[i] += step[i];
+        ++crossed[i];
+      }
+    }
+    if (!visit(g)) return false;
+  }
+  return true;
+}
+
+}  // namespace aloft

@@ -1,0 +1,38 @@
+#include "planners/corridor/taught_corridor.h"
+
+#include "planners/common/status.h"
+
+namespace aloft {
+
+bool PolytopeHolds(const Polytope& polytope, const Vec3& p_m, double tolerance_m) {
+  return polytope.normals.rows() == 0 || (polytope.normals * p_m - polytope.offsets_m).maxCoeff() <= tolerance_m;
+}
+
+const char* ToString(TeachStep step) {
+  switch (step) {
+    case TeachStep::kInside: return "inside";
+    case TeachStep::kPushed: return "pushed";
+    case TeachStep::kPopped: return "popped";
+  }
+  return "unknown";
+}
+
+absl::StatusOr<TeachStep> TaughtCorridor::Add(const EsdfMap& esdf, const Vec3& pose_m) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("pose_m", pose_m));
+  const std::size_t n = polytopes_.size();
+  if (n > 0 && PolytopeHolds(polytopes_.back().polytope, pose_m)) {
+    ++poses_;
+    return TeachStep::kInside;
+  }
+  if (n > 1 && PolytopeHolds(polytopes_[n - 2].polytope, pose_m)) {  // a loop (Alg. 10, line 8)
+    polytopes_.pop_back();
+    ++poses_;
+    return TeachStep::kPopped;
+  }
+  ALOFT_ASSIGN_OR_RETURN(ConvexCluster cluster, InflateConvexCluster(esdf, pose_m, options_));
+  polytopes_.push_back(std::move(cluster));
+  ++poses_;
+  return TeachStep::kPushed;
+}
+
+}  // namespace aloft

@@ -1,0 +1,153 @@
+// Convex-polytope corridors along taught paths (thesis Tables 7.1-7.2):
+// corridor time per method and resolution, and the free space the
+// polytopes capture against the cube corridor.
+//   ALOFT_BUILD_DIR=build-bench scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON
+//   build-bench/tests/bench/convex_cluster_bench --benchmark_out=tests/bench/results/convex_cluster_bench.json
+// 5 seeded maps of the racing-trr family (DESIGN §7: 20 x 20 x 3 m, 300
+// pillars 0.1-0.7 m wide, 40 tilted rings), a voxel occupied where it
+// touches a solid; a taught path per map: the fast-marching path (shift
+// 0.5 m) from the scenario's start to its goal (18 m apart), fed pose by
+// pose (every 0.05 m) to the corridor of Alg. 10. Robot radius 0.2 m.
+// range(0): voxel size in cm;
+// range(1): 0 plain Alg. 5-6, 1 + cube initialization, 2 + initialization,
+// outer-voxel selection and early termination (the default).
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "clients/sim/flight.h"
+#include "planners/corridor/cubes.h"
+#include "planners/corridor/taught_corridor.h"
+#include "planners/search/fast_marching.h"
+#include "tests/bench/percentile.h"
+
+namespace aloft {
+namespace {
+
+using bench::Percentile;
+
+constexpr int kMaps = 5;
+constexpr double kRadius_m = 0.2;
+
+struct Scene {
+  EsdfMap esdf;
+  std::vector<Vec3> taught;
+  std::vector<GridPathNode> path;
+};
+
+Scene MakeScene(std::uint64_t seed, double resolution_m) {
+  const sim::ForestScenario scenario = sim::RacingScenario();
+  const sim::World world = sim::BuildWorld(scenario, seed);
+  const Box& bounds = scenario.forest.bounds;
+  EsdfOptions eo;
+  eo.resolution_m = resolution_m;
+  eo.dims = ((bounds.max_m - bounds.min_m) / resolution_m).array().round().cast<int>();
+  EsdfMap esdf = *EsdfMap::Create(eo, bounds.min_m);
+  Index3 g;
+  const Index3 lo = esdf.window_min();
+  for (g.z() = lo.z(); g.z() < lo.z() + eo.dims.z(); ++g.z()) {
+    for (g.y() = lo.y(); g.y() < lo.y() + eo.dims.y(); ++g.y()) {
+      for (g.x() = lo.x(); g.x() < lo.x() + eo.dims.x(); ++g.x()) {
+        // Occupied where the voxel's cube touches a solid.
+        const bool solid = world.Distance(esdf.CenterOf(g)) <= 0.5 * std::sqrt(3.0) * resolution_m;
+        esdf.SetState(g, solid ? VoxelState::kOccupied : VoxelState::kFree);
+      }
+    }
+  }
+  esdf.Rebuild();
+  GridSearchOptions so;
+  so.robot_radius_m = kRadius_m;
+  so.tanh_shift_m = 0.5;
+  auto found = FastMarch(esdf, scenario.start_m, scenario.goal_m, so);
+  Scene s{std::move(esdf), {}, {}};
+  if (!found.ok() || found->status != GridSearchStatus::kReached) return s;
+  s.path = found->path;
+  // Poses every 0.05 m along the path.
+  s.taught.push_back(s.path.front().position_m);
+  for (std::size_t k = 1; k < s.path.size(); ++k) {
+    const Vec3 a = s.path[k - 1].position_m, b = s.path[k].position_m;
+    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 0.05)));
+    for (int i = 1; i <= steps; ++i) s.taught.push_back(a + (b - a) * (static_cast<double>(i) / steps));
+  }
+  return s;
+}
+
+void BM_TaughtCorridor(benchmark::State& state) {
+  const double resolution_m = static_cast<double>(state.range(0)) / 100.0;
+  const int method = static_cast<int>(state.range(1));
+  ConvexClusterOptions o;
+  o.robot_radius_m = kRadius_m;
+  o.cube_initialization = method >= 1;
+  o.outer_selection = o.early_termination = method >= 2;
+  std::vector<Scene> scenes;
+  for (int m = 0; m < kMaps; ++m) scenes.push_back(MakeScene(static_cast<std::uint64_t>(700 + m), resolution_m));
+  std::vector<double> corridor_ms, polytope_ms, polytopes, captured_m3, cubes_m3, path_m;
+  int failed = 0;
+  for (auto _ : state) {
+    for (const Scene& s : scenes) {
+      if (s.taught.empty()) {
+        ++failed;
+        continue;
+      }
+      TaughtCorridor corridor(o);
+      const auto t0 = std::chrono::steady_clock::now();
+      bool ok = true;
+      for (const Vec3& p : s.taught) ok = ok && corridor.Add(s.esdf, p).ok();
+      const double ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (!ok) {
+        ++failed;
+        continue;
+      }
+      corridor_ms.push_back(ms);
+      polytopes.push_back(static_cast<double>(corridor.polytopes().size()));
+      polytope_ms.push_back(ms / static_cast<double>(corridor.polytopes().size()));
+      // Free space captured: the clusters' voxels (Table 7.2), against the
+      // cube corridor of ch. 4 along the same path.
+      const double voxel_m3 = resolution_m * resolution_m * resolution_m;
+      double voxels = 0.0;
+      for (const ConvexCluster& c : corridor.polytopes()) voxels += static_cast<double>(c.voxels.size());
+      captured_m3.push_back(voxels * voxel_m3);
+      CubeCorridorOptions co;
+      co.robot_radius_m = kRadius_m;
+      auto cubes = BuildCubeCorridor(s.esdf, s.path, co);
+      if (cubes.ok()) {
+        double cube_voxels = 0.0;
+        for (std::size_t j = 0; j < cubes->lo.size(); ++j) {
+          cube_voxels += static_cast<double>((cubes->hi[j] - cubes->lo[j] + Index3::Ones()).prod());
+        }
+        cubes_m3.push_back(cube_voxels * voxel_m3);
+      }
+      double length = 0.0;
+      for (std::size_t k = 1; k < s.taught.size(); ++k) length += (s.taught[k] - s.taught[k - 1]).norm();
+      path_m.push_back(length);
+    }
+  }
+  state.counters["paths"] = static_cast<double>(corridor_ms.size());
+  state.counters["failed"] = failed;
+  state.counters["taught_m_p50"] = Percentile(path_m, 0.5);
+  state.counters["corridor_ms_p50"] = Percentile(corridor_ms, 0.5);
+  state.counters["corridor_ms_max"] = Percentile(corridor_ms, 1.0);
+  state.counters["polytope_ms_p50"] = Percentile(polytope_ms, 0.5);
+  state.counters["polytopes_p50"] = Percentile(polytopes, 0.5);
+  state.counters["captured_m3_p50"] = Percentile(captured_m3, 0.5);
+  state.counters["cube_corridor_m3_p50"] = Percentile(cubes_m3, 0.5);
+}
+BENCHMARK(BM_TaughtCorridor)
+    ->ArgNames({"voxel_cm", "method"})
+    ->Args({25, 0})
+    ->Args({25, 1})
+    ->Args({25, 2})
+    ->Args({20, 0})
+    ->Args({20, 1})
+    ->Args({20, 2})
+    ->Args({15, 1})
+    ->Args({15, 2})
+    ->Args({10, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
+
+}  // namespace
+}  // namespace aloft

@@ -1,0 +1,203 @@
+#include "planners/corridor/convex_cluster.h"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+#include <tuple>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "planners/search/fast_marching.h"
+#include "tests/planners/forest_scene.h"
+
+namespace aloft {
+namespace {
+
+using Key = std::tuple<int, int, int>;
+Key KeyOf(const Index3& g) { return {g.x(), g.y(), g.z()}; }
+
+// The voxels whose interior the segment between the centres of a and b
+// crosses, by sampling it `per_voxel` times per voxel of its length (points
+// within 1e-9 of a voxel face are not counted: those are the edges and
+// corners a segment only touches).
+std::set<Key> SampledVoxels(const Index3& a, const Index3& b, int per_voxel = 2000) {
+  std::set<Key> out;
+  const Vec3 pa = a.cast<double>() + Vec3::Constant(0.5), pb = b.cast<double>() + Vec3::Constant(0.5);
+  const int n = std::max(1, static_cast<int>(std::ceil(per_voxel * (pb - pa).lpNorm<1>())));
+  for (int i = 0; i <= n; ++i) {
+    const Vec3 p = pa + (pb - pa) * (static_cast<double>(i) / n);
+    const Vec3 f = p - p.array().floor().matrix();
+    if ((f.array() < 1e-9).any() || (f.array() > 1 - 1e-9).any()) continue;
+    out.insert({static_cast<int>(std::floor(p.x())), static_cast<int>(std::floor(p.y())), static_cast<int>(std::floor(p.z()))});
+  }
+  return out;
+}
+
+TEST(ConvexClusterTest, TraversalVisitsExactlyTheVoxelsTheSegmentCrosses) {
+  Rng rng(3);
+  for (int trial = 0; trial < 300; ++trial) {
+    const Index3 a(static_cast<int>(rng.Uniform(-6, 6)), static_cast<int>(rng.Uniform(-6, 6)),
+                   static_cast<int>(rng.Uniform(-6, 6)));
+    // Every fourth pair on a diagonal, where the segment meets edges and corners.
+    Index3 b(static_cast<int>(rng.Uniform(-6, 6)), static_cast<int>(rng.Uniform(-6, 6)),
+             static_cast<int>(rng.Uniform(-6, 6)));
+    if (trial % 4 == 0) b = a + Index3(3, -3, 3) * (trial % 8 == 0 ? 1 : 2);
+    std::vector<Index3> visited;
+    ASSERT_TRUE(TraverseVoxels(a, b, [&](const Index3& g) {
+      visited.push_back(g);
+      return true;
+    }));
+    ASSERT_EQ(visited.front(), a);
+    ASSERT_EQ(visited.back(), b);
+    std::set<Key> got;
+    for (std::size_t i = 0; i < visited.size(); ++i) {
+      got.insert(KeyOf(visited[i]));
+      if (i > 0) {
+        EXPECT_LE((visited[i] - visited[i - 1]).cwiseAbs().maxCoeff(), 1);
+      }
+    }
+    EXPECT_EQ(got.size(), visited.size()) << "a voxel visited twice";
+    EXPECT_EQ(got, SampledVoxels(a, b)) << "trial " << trial;
+  }
+  // The visitor stops it.
+  int seen = 0;
+  EXPECT_FALSE(TraverseVoxels(Index3(0, 0, 0), Index3(9, 0, 0), [&](const Index3&) { return ++seen < 3; }));
+  EXPECT_EQ(seen, 3);
+}
+
+// A 6 x 6 x 3 m room at 0.2 m with pillars and a beam: the seed's cluster
+// under every combination of the three techniques.
+EsdfMap Room() {
+  return testing::GridScene(Index3(30, 30, 15), 0.2, [](const Index3& g) {
+    const bool pillar_a = g.x() >= 8 && g.x() <= 10 && g.y() >= 6 && g.y() <= 9;
+    const bool pillar_b = g.x() >= 19 && g.x() <= 20 && g.y() >= 17 && g.y() <= 22;
+    const bool beam = g.z() >= 10 && g.z() <= 11 && g.y() >= 12 && g.y() <= 13;
+    const bool walls = g.x() == 0 || g.y() == 0 || g.x() == 29 || g.y() == 29 || g.z() == 0 || g.z() == 14;
+    return pillar_a || pillar_b || beam || walls;
+  });
+}
+
+ConvexClusterOptions Plain() {
+  ConvexClusterOptions o;
+  o.robot_radius_m = 0.2;
+  o.cube_initialization = false;
+  o.early_termination = false;
+  o.outer_selection = false;
+  return o;
+}
+
+std::set<Key> Voxels(const ConvexCluster& c) {
+  std::set<Key> out;
+  for (const Index3& g : c.voxels) out.insert(KeyOf(g));
+  return out;
+}
+
+// Convex and free: every cluster voxel is traversable, and the segment
+// between any two of them crosses traversable voxels only (brute force,
+// by sampling, over every pair of a subsample). The polytope holds every
+// voxel's centre.
+void ExpectConvexAndFree(const EsdfMap& esdf, const ConvexCluster& c, const ConvexClusterOptions& o) {
+  for (const Index3& g : c.voxels) ASSERT_TRUE(Traversable(esdf, g, o.robot_radius_m, o.margin_m));
+  const std::size_t stride = std::max<std::size_t>(1, c.voxels.size() / 80);
+  for (std::size_t i = 0; i < c.voxels.size(); i += stride) {
+    for (std::size_t j = i + stride; j < c.voxels.size(); j += stride) {
+      for (const Key& k : SampledVoxels(c.voxels[i], c.voxels[j], 20)) {
+        const Index3 g(std::get<0>(k), std::get<1>(k), std::get<2>(k));
+        ASSERT_TRUE(Traversable(esdf, g, o.robot_radius_m, o.margin_m))
+            << "segment " << i << "-" << j << " crosses a blocked voxel";
+      }
+    }
+  }
+  for (const Index3& g : c.voxels) {
+    const Vec3 p = esdf.CenterOf(g);
+    ASSERT_LE((c.polytope.normals * p - c.polytope.offsets_m).maxCoeff(), 1e-9);
+  }
+  for (Eigen::Index r = 0; r < c.polytope.normals.rows(); ++r) EXPECT_NEAR(c.polytope.normals.row(r).norm(), 1.0, 1e-9);
+}
+
+TEST(ConvexClusterTest, ClustersAreConvexFreeAndTheTechniquesAgreeWithThePlainAlgorithm) {
+  const EsdfMap esdf = Room();
+  for (const Vec3& seed : {Vec3(3.0, 3.0, 1.5), Vec3(1.5, 4.5, 1.0), Vec3(4.9, 1.1, 0.7)}) {
+    ConvexClusterOptions plain = Plain();
+    plain.max_half_extent_m = 1.6;
+    auto reference = InflateConvexCluster(esdf, seed, plain);
+    ASSERT_TRUE(reference.ok()) << reference.status();
+    ASSERT_GT(reference->voxels.size(), 50u);
+    ExpectConvexAndFree(esdf, *reference, plain);
+    // Early termination and outer-voxel selection, each and both, from the
+    // seed alone: the same cluster, with fewer ray voxels.
+    for (const auto& [early, outer] : {std::pair{true, false}, {false, true}, {true, true}}) {
+      ConvexClusterOptions o = plain;
+      o.early_termination = early;
+      o.outer_selection = outer;
+      auto fast = InflateConvexCluster(esdf, seed, o);
+      ASSERT_TRUE(fast.ok()) << fast.status();
+      EXPECT_EQ(Voxels(*fast), Voxels(*reference)) << "early " << early << " outer " << outer;
+      EXPECT_LT(fast->stats.ray_voxels, reference->stats.ray_voxels);
+    }
+    // From the cube: convex and free, and the three techniques together
+    // give what the plain algorithm gives from the same cube.
+    ConvexClusterOptions cube_plain = plain;
+    cube_plain.cube_initialization = true;
+    ConvexClusterOptions all_three = cube_plain;
+    all_three.early_termination = all_three.outer_selection = true;
+    auto from_cube = InflateConvexCluster(esdf, seed, cube_plain);
+    auto all = InflateConvexCluster(esdf, seed, all_three);
+    ASSERT_TRUE(from_cube.ok() && all.ok());
+    ExpectConvexAndFree(esdf, *all, cube_plain);
+    EXPECT_EQ(Voxels(*all), Voxels(*from_cube));
+    EXPECT_GT(all->stats.initial_voxels, 1);
+    std::printf("seed (%.1f, %.1f, %.1f): plain %zu voxels, %lld ray voxels; all three %zu voxels, %lld ray voxels\n",
+                seed.x(), seed.y(), seed.z(), reference->voxels.size(),
+                static_cast<long long>(reference->stats.ray_voxels), all->voxels.size(),
+                static_cast<long long>(all->stats.ray_voxels));
+  }
+}
+
+// The parallel rounds of Alg. 7-9 reproduce the serial clusters on random
+// forests: exactly without the techniques (and from the cube), and the
+// same convex, free clusters with them.
+TEST(ConvexClusterTest, TheParallelVersionEqualsTheSerialOne) {
+  for (const std::uint64_t seed : {1, 2}) {
+    const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 25, 0.8, seed);
+    for (const bool cube : {false, true}) {
+      ConvexClusterOptions serial = Plain();
+      serial.max_half_extent_m = 1.4;
+      serial.cube_initialization = cube;
+      ConvexClusterOptions parallel = serial;
+      parallel.threads = 3;
+      const Vec3 seed_m(1.5, 4.0, 1.5);  // on the kept-clear lane
+      auto a = InflateConvexCluster(scene.esdf, seed_m, serial);
+      auto b = InflateConvexCluster(scene.esdf, seed_m, parallel);
+      ASSERT_TRUE(a.ok() && b.ok()) << a.status() << " " << b.status();
+      EXPECT_EQ(a->voxels, b->voxels) << "seed " << seed << " cube " << cube;
+      EXPECT_EQ(a->polytope.normals.rows(), b->polytope.normals.rows());
+    }
+    ConvexClusterOptions fast;
+    fast.robot_radius_m = 0.2;
+    fast.threads = 3;
+    auto c = InflateConvexCluster(scene.esdf, Vec3(1.5, 4.0, 1.5), fast);
+    ASSERT_TRUE(c.ok()) << c.status();
+    ExpectConvexAndFree(scene.esdf, *c, fast);
+  }
+}
+
+TEST(ConvexClusterTest, BadSeedsAndOptionsAreRefused) {
+  const EsdfMap esdf = Room();
+  ConvexClusterOptions o;
+  o.robot_radius_m = 0.2;
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(std::nan(""), 1, 1), o).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(9, 9, 1), o).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(1.9, 1.5, 1.5), o).status().code(), absl::StatusCode::kFailedPrecondition)
+      << "inside pillar a";
+  o.max_half_extent_m = 0.0;
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(3, 3, 1.5), o).status().code(), absl::StatusCode::kInvalidArgument);
+  o.max_half_extent_m = 3.0;
+  o.threads = 0;
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(3, 3, 1.5), o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace aloft
