@@ -257,12 +257,23 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
     return !blocked;
   };
   // CHECK_CONVEXITY (Alg. 6): a ray from the candidate to each voxel of
-  // the cluster (or each outer one) crosses free voxels only.
-  const auto convex = [&](const Index3& candidate, ConvexClusterStats* s) {
+  // the cluster (or each outer one) crosses free voxels only. The voxel
+  // whose ray blocked the last candidate is tried first: neighbouring
+  // candidates tend to be blocked by the same obstacle, and the verdict
+  // does not depend on the order.
+  Index3 last_blocker = seed;
+  const auto convex = [&](const Index3& candidate, ConvexClusterStats* s, Index3* blocker) {
     ++s->candidates;
+    if (blocker != nullptr && region.Label(*blocker) != kOut && !(o.outer_selection && region.Label(*blocker) == kInner) &&
+        !ray_free(candidate, *blocker, o.early_termination, s)) {
+      return false;
+    }
     for (const Index3& q : o.outer_selection ? outer : cluster) {
       if (o.outer_selection && region.Label(q) == kInner) continue;
-      if (!ray_free(candidate, q, o.early_termination, s)) return false;
+      if (!ray_free(candidate, q, o.early_termination, s)) {
+        if (blocker != nullptr) *blocker = q;
+        return false;
+      }
     }
     return true;
   };
@@ -284,7 +295,7 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
     const auto work = [&](std::size_t t) {
       ConvexClusterStats* s = &counts[t];
       for (std::size_t i = next++; i < m; i = next++) {
-        if (!convex(candidates[i], s)) continue;
+        if (!convex(candidates[i], s, nullptr)) continue;
         passed[i] = 1;
         for (std::size_t j = 0; j < i; ++j) {
           if (!ray_free(candidates[i], candidates[j], false, s)) blockers[i].push_back(j);
@@ -334,7 +345,7 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
     }
     for (const Index3& c : candidates) {
       if (static_cast<int>(cluster.size()) >= o.max_voxels) break;
-      if (convex(c, &stats)) join(c);
+      if (convex(c, &stats, &last_blocker)) join(c);
     }
   }
   ALOFT_ASSIGN_OR_RETURN(out.polytope, HullOfVoxels(esdf, region, cluster));

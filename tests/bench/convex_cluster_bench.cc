@@ -7,10 +7,13 @@
 // pillars 0.1-0.7 m wide, 40 tilted rings), a voxel occupied where it
 // touches a solid; a taught path per map: the fast-marching path (shift
 // 0.5 m) from the scenario's start to its goal (18 m apart), fed pose by
-// pose (every 0.05 m) to the corridor of Alg. 10. Robot radius 0.2 m.
+// pose (every 0.05 m) to the corridor of Alg. 10. Robot radius 0.1 m (with
+// the traversability margin of one voxel diagonal, 0.2 m found no way
+// through on any map at 0.25 m).
 // range(0): voxel size in cm;
 // range(1): 0 plain Alg. 5-6, 1 + cube initialization, 2 + initialization,
-// outer-voxel selection and early termination (the default).
+// outer-voxel selection and early termination (the default), 3 the same in
+// the parallel rounds of Alg. 7-9 on 2 threads.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -30,7 +33,7 @@ namespace {
 using bench::Percentile;
 
 constexpr int kMaps = 5;
-constexpr double kRadius_m = 0.2;
+constexpr double kRadius_m = 0.1;
 
 struct Scene {
   EsdfMap esdf;
@@ -63,7 +66,11 @@ Scene MakeScene(std::uint64_t seed, double resolution_m) {
   so.tanh_shift_m = 0.5;
   auto found = FastMarch(esdf, scenario.start_m, scenario.goal_m, so);
   Scene s{std::move(esdf), {}, {}};
-  if (!found.ok() || found->status != GridSearchStatus::kReached) return s;
+  if (!found.ok() || found->status != GridSearchStatus::kReached) {
+    std::fprintf(stderr, "map %llu at %.2f m: no taught path (%s)\n", static_cast<unsigned long long>(seed), resolution_m,
+                 found.ok() ? "unreachable" : found.status().ToString().c_str());
+    return s;
+  }
   s.path = found->path;
   // Poses every 0.05 m along the path.
   s.taught.push_back(s.path.front().position_m);
@@ -82,6 +89,7 @@ void BM_TaughtCorridor(benchmark::State& state) {
   o.robot_radius_m = kRadius_m;
   o.cube_initialization = method >= 1;
   o.outer_selection = o.early_termination = method >= 2;
+  o.threads = method == 3 ? 2 : 1;
   std::vector<Scene> scenes;
   for (int m = 0; m < kMaps; ++m) scenes.push_back(MakeScene(static_cast<std::uint64_t>(700 + m), resolution_m));
   std::vector<double> corridor_ms, polytope_ms, polytopes, captured_m3, cubes_m3, path_m;
@@ -95,7 +103,14 @@ void BM_TaughtCorridor(benchmark::State& state) {
       TaughtCorridor corridor(o);
       const auto t0 = std::chrono::steady_clock::now();
       bool ok = true;
-      for (const Vec3& p : s.taught) ok = ok && corridor.Add(s.esdf, p).ok();
+      for (const Vec3& p : s.taught) {
+        const absl::StatusOr<TeachStep> step = corridor.Add(s.esdf, p);
+        if (!step.ok()) {
+          std::fprintf(stderr, "pose refused: %s\n", step.status().ToString().c_str());
+          ok = false;
+          break;
+        }
+      }
       const double ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       if (!ok) {
         ++failed;
@@ -143,9 +158,13 @@ BENCHMARK(BM_TaughtCorridor)
     ->Args({20, 0})
     ->Args({20, 1})
     ->Args({20, 2})
+    ->Args({25, 3})
+    ->Args({20, 3})
     ->Args({15, 1})
     ->Args({15, 2})
+    ->Args({15, 3})
     ->Args({10, 2})
+    ->Args({10, 3})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 
