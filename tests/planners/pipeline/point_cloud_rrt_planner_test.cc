@@ -30,21 +30,35 @@ PointCloudRrtPlannerOptions Options() {
   return o;
 }
 
+// A 30 x 12 x 4 m forest of 80 pillars, the start (1, 6, 1.5) kept clear,
+// and a free goal near the far end.
+struct LaneForest {
+  Forest forest;
+  KdTree map;
+  Vec3 goal;
+};
+LaneForest MakeLaneForest(std::uint64_t seed) {
+  ForestOptions fo;
+  fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
+  fo.pillar_count = 80;
+  fo.max_height_m = 4.0;
+  fo.surface_spacing_m = 0.15;
+  fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(1.5, 6, 1.5)};
+  fo.keep_clear_m = 0.8;
+  Rng forest_rng(seed);
+  Forest forest = GenerateForest(fo, forest_rng);
+  KdTree map(forest.cloud);
+  Vec3 goal(29, 6, 1.5);
+  for (double y = 6; y < 12 && map.NearestDistance(goal) < 0.8; y += 0.25) goal.y() = y;
+  return {std::move(forest), std::move(map), goal};
+}
+
 TEST(PointCloudRrtPlannerTest, EveryPlanPassesTheVerifierWithZeroViolations) {
   for (const std::uint64_t seed : {1, 2, 3, 4}) {
-    ForestOptions fo;
-    fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
-    fo.pillar_count = 80;
-    fo.max_height_m = 4.0;
-    fo.surface_spacing_m = 0.15;
-    fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(1.5, 6, 1.5)};
-    fo.keep_clear_m = 0.8;
-    Rng forest_rng(seed);
-    const Forest forest = GenerateForest(fo, forest_rng);
-    const KdTree map(forest.cloud);
-    // A free goal near the far end.
-    Vec3 goal(29, 6, 1.5);
-    for (double y = 6; y < 12 && map.NearestDistance(goal) < 0.8; y += 0.25) goal.y() = y;
+    const LaneForest lane = MakeLaneForest(seed);
+    const Forest& forest = lane.forest;
+    const KdTree& map = lane.map;
+    const Vec3& goal = lane.goal;
     Rng rng(seed + 100);
     auto plan = PlanPointCloudRrt(map, At(Vec3(1, 6, 1.5)), At(goal), Options(), rng);
     ASSERT_TRUE(plan.ok()) << plan.status();
@@ -82,18 +96,9 @@ TEST(PointCloudRrtPlannerTest, MoreTreesKeepTheShortestPath) {
   int shorter = 0;
   double one_length_m = 0.0, six_length_m = 0.0;
   for (const std::uint64_t seed : {1, 2, 3, 4}) {
-    ForestOptions fo;
-    fo.bounds = {Vec3(0, 0, 0), Vec3(30, 12, 4)};
-    fo.pillar_count = 80;
-    fo.max_height_m = 4.0;
-    fo.surface_spacing_m = 0.15;
-    fo.keep_clear_path_m = {Vec3(1, 6, 1.5), Vec3(1.5, 6, 1.5)};
-    fo.keep_clear_m = 0.8;
-    Rng forest_rng(seed);
-    const Forest forest = GenerateForest(fo, forest_rng);
-    const KdTree map(forest.cloud);
-    Vec3 goal(29, 6, 1.5);
-    for (double y = 6; y < 12 && map.NearestDistance(goal) < 0.8; y += 0.25) goal.y() = y;
+    const LaneForest lane = MakeLaneForest(seed);
+    const KdTree& map = lane.map;
+    const Vec3& goal = lane.goal;
     PointCloudRrtPlannerOptions one = Options();
     one.trees = 1;
     PointCloudRrtPlannerOptions six = Options();
