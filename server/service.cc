@@ -15,6 +15,7 @@
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "planners/common/timing.h"
+#include "planners/corridor/taught_corridor.h"
 #include "planners/optimize/time_optimal.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
 #include "planners/pipeline/gradient_planner.h"
@@ -653,6 +654,60 @@ absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Sess
     resp->mutable_corridor()->add_region_time_s(plan.corridor.durations_s[j]);
   }
   for (const GridPathNode& node : plan.path) convert::ToProto(node.position_m, resp->add_path_m());
+  return absl::OkStatus();
+}
+
+// Poses every this far along a path taught to the polytope corridor.
+constexpr double kTaughtPoseSpacing_m = 0.05;
+
+// FindCorridor(POLYTOPES): the fast-marching path of CUBES (shortened in
+// line of sight) taught pose by pose to the corridor of thesis Alg. 10,
+// one convex cluster per stretch the path leaves the last one by.
+absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const Session& session,
+                                      const SessionMaps& maps, const StopCondition& stop,
+                                      v1::FindCorridorResponse* resp) {
+  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(POLYTOPES)"));
+  const SessionParams& params = session.params();
+  const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
+  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start_m", start, "goal_m", goal, params.bounds));
+  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
+                         FmmBezierOptionsFrom(v1::FmmBezierOptions{}, params.limits, params, maps));
+  options.stop = stop;
+  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlan plan, FindCubeCorridor(*maps.esdf, start, goal, options));
+  for (const GridPathNode& node : plan.path) convert::ToProto(node.position_m, resp->add_path_m());
+  if (plan.path.empty()) {  // no way: the search's outcome and reason
+    convert::ToProto(plan.result, resp->mutable_envelope());
+    return absl::OkStatus();
+  }
+  ConvexClusterOptions co;
+  co.robot_radius_m = params.robot_radius_m;
+  co.margin_m = options.search.margin_m;  // the search's traversability rule
+  TaughtCorridor corridor(co);
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto teach = [&](const Vec3& pose) -> absl::Status {
+    if (stop.ShouldStop()) {
+      return absl::DeadlineExceededError(absl::StrFormat(
+          "stopped by %s after %d polytopes", aloft::ToString(stop.Check()), corridor.polytopes().size()));
+    }
+    return corridor.Add(*maps.esdf, pose).status();
+  };
+  ALOFT_RETURN_IF_ERROR(teach(plan.path.front().position_m));
+  for (std::size_t k = 1; k < plan.path.size(); ++k) {
+    const Vec3 a = plan.path[k - 1].position_m, b = plan.path[k].position_m;
+    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / kTaughtPoseSpacing_m)));
+    for (int i = 1; i <= steps; ++i) ALOFT_RETURN_IF_ERROR(teach(a + (b - a) * (static_cast<double>(i) / steps)));
+  }
+  plan.result.timings.push_back(
+      {"convex_clusters", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
+  plan.result.reason = absl::StrFormat("%d polytopes along a %d-node path", corridor.polytopes().size(), plan.path.size());
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  for (const ConvexCluster& c : corridor.polytopes()) {
+    v1::Polytope* out = resp->mutable_corridor()->add_polytopes();
+    for (Eigen::Index r = 0; r < c.polytope.normals.rows(); ++r) {
+      convert::ToProto(Vec3(c.polytope.normals.row(r).transpose()), out->add_normals());
+      out->add_offsets_m(c.polytope.offsets_m(r));
+    }
+  }
   return absl::OkStatus();
 }
 
@@ -1651,10 +1706,14 @@ grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerConte
                                   return FindSphereCorridorTask(req, session, maps, rng, stop, out);
                                 });
           case v1::POLYTOPES:
-            return call.Reply(Unimplemented("corridor method POLYTOPES (thesis ch. 7)"));
+            return RunOnSession(*this, call, r.session_id(),
+                                [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+                                   const v1::FindCorridorRequest& req, v1::FindCorridorResponse* out) {
+                                  return FindPolytopeCorridorTask(req, session, maps, stop, out);
+                                });
           default:
             return call.Reply(absl::InvalidArgumentError(
-                absl::StrFormat("unknown corridor method %d; available: CUBES, SPHERES", r.method())));
+                absl::StrFormat("unknown corridor method %d; available: CUBES, SPHERES, POLYTOPES", r.method())));
         }
       });
 }

@@ -1,5 +1,6 @@
 // The v1 contract through a real channel: aloftd's server object on a free
 // loopback port, driven by the generated stub and the C++ client.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -358,14 +359,6 @@ TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
   {
     grpc::ClientContext ctx;
     Deadline(&ctx);
-    v1::FindCorridorResponse resp;
-    v1::FindCorridorRequest req;
-    req.set_method(v1::POLYTOPES);
-    EXPECT_CODE(client::FromGrpc(stub_->FindCorridor(&ctx, req, &resp)), kUnimplemented, "POLYTOPES");
-  }
-  {
-    grpc::ClientContext ctx;
-    Deadline(&ctx);
     v1::PlanRepeatResponse resp;
     EXPECT_CODE(client::FromGrpc(stub_->PlanRepeat(&ctx, {}, &resp)), kUnimplemented, "repeat");
   }
@@ -700,6 +693,54 @@ TEST_F(ContractTest, FmmBezierPlansAVerifiedTrajectoryThroughTheForest) {
   EXPECT_EQ(cresp.corridor().boxes_size(), resp->trajectory().pieces_size());
   EXPECT_EQ(cresp.corridor().region_time_s_size(), cresp.corridor().boxes_size());
   EXPECT_GT(cresp.path_m_size(), 50);
+
+  // Convex polytopes along the same path (thesis §7.3): unit normals, every
+  // path node inside one, in order along the path, and none reaching into a
+  // pillar: every point of the forest's cloud lies outside every polytope
+  // (beyond one of its faces), with the smallest such margin printed.
+  Forest forest;
+  const std::string pid = ForestSession(*client_, 11, &forest);
+  v1::FindCorridorResponse presp;
+  ASSERT_TRUE(LaneCorridor(*stub_, pid, v1::POLYTOPES, &presp).ok());
+  ASSERT_EQ(presp.envelope().outcome(), v1::SUCCESS) << presp.envelope().reason();
+  ASSERT_GE(presp.corridor().polytopes_size(), 1);
+  EXPECT_THAT(StageNames(presp.envelope()), ::testing::Contains("convex_clusters"));
+  std::vector<Polytope> polys;
+  for (const v1::Polytope& p : presp.corridor().polytopes()) {
+    ASSERT_EQ(p.normals_size(), p.offsets_m_size());
+    ASSERT_GE(p.normals_size(), 4);
+    Polytope q;
+    q.normals.resize(p.normals_size(), 3);
+    q.offsets_m.resize(p.normals_size());
+    for (int r = 0; r < p.normals_size(); ++r) {
+      q.normals.row(r) = convert::FromProto(p.normals(r)).transpose();
+      q.offsets_m(r) = p.offsets_m(r);
+      EXPECT_NEAR(q.normals.row(r).norm(), 1.0, 1e-9);
+    }
+    polys.push_back(std::move(q));
+  }
+  const auto inside = [](const Polytope& q, const Vec3& x, double by_m) {
+    return (q.normals * x - q.offsets_m).maxCoeff() <= -by_m;
+  };
+  std::vector<int> holder;
+  for (const v1::Vec3& node : presp.path_m()) {
+    int first = -1;
+    for (std::size_t j = 0; j < polys.size() && first < 0; ++j) {
+      if (inside(polys[j], convert::FromProto(node), -1e-9)) first = static_cast<int>(j);
+    }
+    EXPECT_GE(first, 0) << "a path node outside every polytope";
+    holder.push_back(first);
+  }
+  EXPECT_TRUE(std::is_sorted(holder.begin(), holder.end())) << "the path runs through the polytopes in order";
+  double closest_m = std::numeric_limits<double>::infinity();
+  for (const Polytope& q : polys) {
+    for (const Point3f& pt : forest.cloud) closest_m = std::min(closest_m, (q.normals * pt.cast<double>() - q.offsets_m).maxCoeff());
+  }
+  EXPECT_GT(closest_m, 0.0) << "a pillar point inside a polytope";
+  std::printf("%d polytopes along %d path nodes; the cloud's nearest point is %.3f m beyond a face\n",
+              presp.corridor().polytopes_size(), presp.path_m_size(), closest_m);
+  v1::FindCorridorResponse none;
+  EXPECT_CODE(client::FromGrpc(LaneCorridor(*stub_, NewSession(), v1::POLYTOPES, &none)), kFailedPrecondition, "ESDF");
 }
 
 TEST_F(ContractTest, PointCloudRrtPlansAVerifiedTrajectory) {
