@@ -21,6 +21,7 @@
 #include "planners/pipeline/gradient_planner.h"
 #include "planners/pipeline/min_snap_planner.h"
 #include "planners/pipeline/point_cloud_rrt_planner.h"
+#include "planners/pipeline/repeat_planner.h"
 #include "server/convert.h"
 
 namespace aloft::server {
@@ -44,11 +45,6 @@ float ReadF32LE(const char* p) {
   return f;
 }
 
-absl::Status Unimplemented(const char* capability) {
-  return absl::UnimplementedError(absl::StrFormat(
-      "%s is not available in this aloftd build yet; see docs/api.md for what each RPC needs",
-      capability));
-}
 
 absl::StatusOr<Layer> LayerFromProto(int layer) {
   switch (layer) {
@@ -663,9 +659,33 @@ constexpr double kTaughtPoseSpacing_m = 0.05;
 // FindCorridor(POLYTOPES): the fast-marching path of CUBES (shortened in
 // line of sight) taught pose by pose to the corridor of thesis Alg. 10,
 // one convex cluster per stretch the path leaves the last one by.
+void ToProto(const Polytope& polytope, v1::Polytope* out) {
+  for (Eigen::Index r = 0; r < polytope.normals.rows(); ++r) {
+    convert::ToProto(Vec3(polytope.normals.row(r).transpose()), out->add_normals());
+    out->add_offsets_m(polytope.offsets_m(r));
+  }
+}
+
+// The session's taught corridor as a response's corridor, with a reason
+// that counts it.
+void TaughtCorridorToProto(const TaughtCorridor& taught, v1::PlanResponseEnvelope* envelope, v1::Corridor* corridor) {
+  envelope->set_outcome(v1::SUCCESS);
+  envelope->set_reason(absl::StrFormat("%d polytopes taught by %d poses", taught.polytopes().size(), taught.poses()));
+  for (const ConvexCluster& c : taught.polytopes()) ToProto(c.polytope, corridor->add_polytopes());
+}
+
 absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const Session& session,
                                       const SessionMaps& maps, const StopCondition& stop,
                                       v1::FindCorridorResponse* resp) {
+  if (!req.has_start_m() && !req.has_goal_m()) {  // the taught corridor
+    if (!maps.taught || maps.taught->polytopes().empty()) {
+      return absl::FailedPreconditionError(
+          "FindCorridor(POLYTOPES) without start_m and goal_m returns the taught corridor, and the session has "
+          "none: Teach one first");
+    }
+    TaughtCorridorToProto(*maps.taught, resp->mutable_envelope(), resp->mutable_corridor());
+    return absl::OkStatus();
+  }
   ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(POLYTOPES)"));
   const SessionParams& params = session.params();
   const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
@@ -701,13 +721,35 @@ absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const 
       {"convex_clusters", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});
   plan.result.reason = absl::StrFormat("%d polytopes along a %d-node path", corridor.polytopes().size(), plan.path.size());
   convert::ToProto(plan.result, resp->mutable_envelope());
-  for (const ConvexCluster& c : corridor.polytopes()) {
-    v1::Polytope* out = resp->mutable_corridor()->add_polytopes();
-    for (Eigen::Index r = 0; r < c.polytope.normals.rows(); ++r) {
-      convert::ToProto(Vec3(c.polytope.normals.row(r).transpose()), out->add_normals());
-      out->add_offsets_m(c.polytope.offsets_m(r));
-    }
+  for (const ConvexCluster& c : corridor.polytopes()) ToProto(c.polytope, resp->mutable_corridor()->add_polytopes());
+  return absl::OkStatus();
+}
+
+// PlanRepeat: the global repeat trajectory (thesis §7.4) through the
+// session's taught corridor, from the request's start to the last taught
+// pose, at rest there; the session's limits, verified against the
+// polytopes, the limits, the bounds and the map.
+absl::Status PlanRepeatTask(const v1::PlanRepeatRequest& req, const Session& session, const SessionMaps& maps,
+                            const StopCondition& stop, v1::PlanRepeatResponse* resp) {
+  if (!maps.taught || maps.taught->polytopes().empty() || !maps.taught->last_pose_m()) {
+    return absl::FailedPreconditionError("the session has no taught corridor: Teach one first");
   }
+  const SessionParams& params = session.params();
+  const State start = convert::FromProto(req.start());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("start", start));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("start", start.position_m, params.bounds));
+  State goal;
+  goal.position_m = *maps.taught->last_pose_m();
+  std::vector<Polytope> corridor;
+  for (const ConvexCluster& c : maps.taught->polytopes()) corridor.push_back(c.polytope);
+  RepeatPlannerOptions o;
+  o.limits = params.limits;
+  o.clearance_m = ClearanceFunction(maps, params.robot_radius_m);
+  o.bounds = params.bounds;
+  o.stop = stop;
+  ALOFT_ASSIGN_OR_RETURN(const RepeatPlan plan, PlanRepeatTrajectory(corridor, start, goal, o));
+  convert::ToProto(plan.result, resp->mutable_envelope());
+  if (!plan.result.trajectory.empty()) convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
   return absl::OkStatus();
 }
 
@@ -1761,37 +1803,141 @@ grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerConte
       });
 }
 
-// Teach is not in this build: the stream is answered at once, before any
-// message is read.
-class UnimplementedReadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
+// Teach: a client stream of TeachChunk (the taught path, thesis §7.3.4).
+// The first chunk names the session and starts a new corridor there; each
+// chunk's poses are taught on the session's strand before the next chunk
+// is read, so the session's corridor holds every pose taught so far and a
+// stream that breaks keeps them. A bad pose (non-finite, outside the
+// bounds, not traversable) ends the stream with its error, the poses
+// before it kept. The half-close is answered with the corridor. At most
+// one read, one task or the finish is outstanding at a time, so the
+// reactor outlives each of them.
+class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
  public:
-  UnimplementedReadReactor(PlannerService& service, grpc::CallbackServerContext* ctx, const char* rpc,
-                           absl::Status status)
-      : service_(service), ctx_(ctx), call_(service.BeginCall(ctx, rpc, "-")), status_(std::move(status)) {
-    Finish(ToGrpc(status_));
+  TeachReactor(PlannerService* service, grpc::CallbackServerContext* ctx, grpc::ByteBuffer* raw_response)
+      : service_(service), ctx_(ctx), raw_response_(raw_response), call_(service->BeginCall(ctx, "Teach", "-")) {
+    if (service_->draining()) {
+      Done(absl::UnavailableError("aloftd is shutting down"));
+      return;
+    }
+    StartRead(&raw_chunk_);
   }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {  // the half-close, or a broken stream (whose answer goes nowhere)
+      if (!session_) {
+        Done(absl::InvalidArgumentError("empty Teach stream: no chunk named a session"));
+        return;
+      }
+      Schedule([this](SessionMaps& maps) {
+        v1::TeachResponse resp;
+        if (maps.taught) TaughtCorridorToProto(*maps.taught, resp.mutable_envelope(), resp.mutable_corridor());
+        resp.mutable_envelope()->set_request_id(call_.request_id);
+        return SerializeMessage(resp, raw_response_);
+      }, /*then_read=*/false);
+      return;
+    }
+    ++chunks_;
+    v1::TeachChunk chunk;
+    if (absl::Status s = ParseMessage(raw_chunk_, &chunk); !s.ok()) {
+      Done(absl::InvalidArgumentError(absl::StrFormat("chunk %d: %s; the poses before it are kept", chunks_, s.message())));
+      return;
+    }
+    if (!session_) {
+      if (chunk.session_id().empty()) {
+        Done(absl::InvalidArgumentError("the first TeachChunk must carry the session_id"));
+        return;
+      }
+      call_.session_id = chunk.session_id();
+      absl::StatusOr<std::shared_ptr<Session>> found = service_->sessions().Get(chunk.session_id());
+      if (!found.ok()) {
+        Done(found.status());
+        return;
+      }
+      session_ = *std::move(found);
+      session_->Touch();
+    } else if (!chunk.session_id().empty() && chunk.session_id() != call_.session_id) {
+      Done(absl::InvalidArgumentError(absl::StrFormat("chunk %d names another session", chunks_)));
+      return;
+    }
+    std::vector<Vec3> poses;
+    for (const v1::Pose& pose : chunk.poses()) poses.push_back(convert::FromProto(pose.position_m()));
+    const bool first = chunks_ == 1;
+    Schedule([this, poses = std::move(poses), first](SessionMaps& maps) { return Teach(maps, poses, first); },
+             /*then_read=*/true);
+  }
+
   void OnDone() override {
-    service_.EndCall(ctx_, call_, status_);
+    service_->EndCall(ctx_, call_, answered_, absl::StrFormat("chunks=%d poses=%d", chunks_, taught_));
     delete this;
   }
 
  private:
-  PlannerService& service_;
+  absl::Status Teach(SessionMaps& maps, const std::vector<Vec3>& poses, bool first) {
+    ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Teach"));
+    const SessionParams& params = session_->params();
+    if (first) {
+      ConvexClusterOptions co;
+      co.robot_radius_m = params.robot_radius_m;
+      maps.taught.emplace(co);
+    }
+    for (std::size_t i = 0; i < poses.size(); ++i) {
+      const auto refused = [&](const absl::Status& why) {
+        return absl::Status(why.code(), absl::StrFormat("chunk %d pose %d: %s; the %d poses before it are kept",
+                                                        chunks_, i, why.message(), taught_));
+      };
+      if (absl::Status s = CheckFinite("position_m", poses[i]); !s.ok()) return refused(s);
+      if (absl::Status s = CheckInBounds("position_m", poses[i], params.bounds); !s.ok()) return refused(s);
+      if (absl::StatusOr<TeachStep> step = maps.taught->Add(*maps.esdf, poses[i]); !step.ok()) {
+        return refused(step.status());
+      }
+      ++taught_;
+    }
+    return absl::OkStatus();
+  }
+
+  // Runs `task` on the session's strand; then the next read, or the finish.
+  void Schedule(std::function<absl::Status(SessionMaps&)> task, bool then_read) {
+    const absl::Status queued = session_->Schedule(
+        service_->pool(), static_cast<std::size_t>(service_->sessions().config().max_queued_requests),
+        [this, task = std::move(task), then_read](SessionMaps& maps, Rng&) {
+          const absl::Status done = Guarded([&] { return task(maps); });
+          if (!done.ok() || !then_read) {
+            Done(done);
+            return;
+          }
+          StartRead(&raw_chunk_);
+        });
+    if (!queued.ok()) Done(queued);
+  }
+
+  void Done(const absl::Status& status) {
+    answered_ = status;
+    Finish(ToGrpc(status));
+  }
+
+  PlannerService* service_;
   grpc::CallbackServerContext* ctx_;
+  grpc::ByteBuffer* raw_response_;
   PlannerService::CallLog call_;
-  absl::Status status_;
+  grpc::ByteBuffer raw_chunk_;
+  std::shared_ptr<Session> session_;
+  int chunks_ = 0;
+  int taught_ = 0;
+  absl::Status answered_;
 };
 
-grpc::ServerReadReactor<grpc::ByteBuffer>* PlannerService::Teach(grpc::CallbackServerContext* ctx, grpc::ByteBuffer*) {
-  return new UnimplementedReadReactor(*this, ctx, "Teach", Unimplemented("teach-and-repeat corridors (thesis ch. 7)"));
+grpc::ServerReadReactor<grpc::ByteBuffer>* PlannerService::Teach(grpc::CallbackServerContext* ctx,
+                                                                  grpc::ByteBuffer* raw_response) {
+  return new TeachReactor(this, ctx, raw_response);
 }
 
 grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                      grpc::ByteBuffer* raw_resp) {
-  return Unary<v1::PlanRepeatRequest, v1::PlanRepeatResponse>(*this, ctx, raw_req, raw_resp, "PlanRepeat", [](auto& call) {
-    call.log().session_id = call.request().session_id();
-    call.Reply(Unimplemented("teach-and-repeat planning (thesis ch. 7)"));
-  });
+  return UnaryOnSession<v1::PlanRepeatRequest, v1::PlanRepeatResponse>(
+      *this, ctx, raw_req, raw_resp, "PlanRepeat",
+      [](Session& session, SessionMaps& maps, Rng&, const StopCondition& stop, const v1::PlanRepeatRequest& q,
+         v1::PlanRepeatResponse* out) { return PlanRepeatTask(q, session, maps, stop, out); });
 }
 
 grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,

@@ -29,6 +29,7 @@
 #include "planners/map/occupancy.h"
 #include "planners/map/point_map.h"
 #include "planners/map/raw_points.h"
+#include "planners/corridor/taught_corridor.h"
 #include "planners/pipeline/receding_horizon.h"
 #include "planners/search/safe_region_rrt.h"
 #include "server/config.h"
@@ -73,6 +74,9 @@ struct SessionMaps {
   bool mission_rrt = false;  // the mission plans with the ch. 5 tree
   // The safe-region tree of POINT_CLOUD_RRT, refined across calls (§5.3.2).
   std::optional<SafeRegionTree> rrt_tree;
+  // The corridor of the last Teach stream (thesis §7.3.4), kept as it
+  // grows: a dropped stream keeps what it taught. PlanRepeat flies it.
+  std::optional<TaughtCorridor> taught;
 };
 
 // One batch of accepted points (finite, inside the bounds, world frame):

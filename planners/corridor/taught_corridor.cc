@@ -20,19 +20,19 @@ const char* ToString(TeachStep step) {
 absl::StatusOr<TeachStep> TaughtCorridor::Add(const EsdfMap& esdf, const Vec3& pose_m) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("pose_m", pose_m));
   const std::size_t n = polytopes_.size();
+  TeachStep step = TeachStep::kPushed;
   if (n > 0 && PolytopeHolds(polytopes_.back().polytope, pose_m)) {
-    ++poses_;
-    return TeachStep::kInside;
-  }
-  if (n > 1 && PolytopeHolds(polytopes_[n - 2].polytope, pose_m)) {  // a loop (Alg. 10, line 8)
+    step = TeachStep::kInside;
+  } else if (n > 1 && PolytopeHolds(polytopes_[n - 2].polytope, pose_m)) {  // a loop (Alg. 10, line 8)
     polytopes_.pop_back();
-    ++poses_;
-    return TeachStep::kPopped;
+    step = TeachStep::kPopped;
+  } else {
+    ALOFT_ASSIGN_OR_RETURN(ConvexCluster cluster, InflateConvexCluster(esdf, pose_m, options_));
+    polytopes_.push_back(std::move(cluster));
   }
-  ALOFT_ASSIGN_OR_RETURN(ConvexCluster cluster, InflateConvexCluster(esdf, pose_m, options_));
-  polytopes_.push_back(std::move(cluster));
   ++poses_;
-  return TeachStep::kPushed;
+  last_pose_m_ = pose_m;
+  return step;
 }
 
 }  // namespace aloft

@@ -7,6 +7,7 @@
 // repeat trajectory (§7.4).
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -37,11 +38,14 @@ class TaughtCorridor {
 
   const std::vector<ConvexCluster>& polytopes() const { return polytopes_; }
   int poses() const { return poses_; }
+  // The last pose taken (the repeat trajectory's goal); none before the first.
+  const std::optional<Vec3>& last_pose_m() const { return last_pose_m_; }
 
  private:
   ConvexClusterOptions options_;
   std::vector<ConvexCluster> polytopes_;
   int poses_ = 0;
+  std::optional<Vec3> last_pose_m_;
 };
 
 }  // namespace aloft

@@ -6,12 +6,14 @@
 #include <limits>
 #include <map>
 #include <thread>
+#include <tuple>
 
 #include <gmock/gmock.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
 
+#include "absl/strings/str_format.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
@@ -355,21 +357,137 @@ TEST_F(ContractTest, AnAlreadyExpiredDeadlineFailsTheCallOnTheClient) {
             grpc::StatusCode::DEADLINE_EXCEEDED);
 }
 
-TEST_F(ContractTest, UnimplementedCapabilitiesSaySoByName) {
+// A taught path along the forest session's lane, every 0.05 m.
+std::vector<Vec3> LanePoses() {
+  std::vector<Vec3> poses;
+  for (double x = 1.0; x <= 19.0 + 1e-9; x += 0.05) poses.push_back(Vec3(x, 10, 1.5));
+  return poses;
+}
+
+v1::TeachChunk TeachChunkOf(const std::string& id, const std::vector<Vec3>& poses, std::size_t from, std::size_t to) {
+  v1::TeachChunk chunk;
+  chunk.set_session_id(id);
+  for (std::size_t i = from; i < to && i < poses.size(); ++i) {
+    convert::ToProto(poses[i], chunk.add_poses()->mutable_position_m());
+  }
+  return chunk;
+}
+
+int TaughtPolytopes(v1::Planner::Stub& stub, const std::string& id, grpc::Status* status = nullptr) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  v1::FindCorridorRequest req;
+  req.set_session_id(id);
+  req.set_method(v1::POLYTOPES);
+  v1::FindCorridorResponse resp;
+  const grpc::Status s = stub.FindCorridor(&ctx, req, &resp);
+  if (status != nullptr) *status = s;
+  return s.ok() ? resp.corridor().polytopes_size() : -1;
+}
+
+// Teach (thesis §7.3.4) a path along the lane in chunks, then PlanRepeat
+// from its start: a verified trajectory with one piece per polytope,
+// ending at the last taught pose; FindCorridor(POLYTOPES) without start
+// and goal returns the taught corridor.
+TEST_F(ContractTest, TeachThenRepeatFliesTheTaughtCorridor) {
+  const std::string id = ForestSession(*client_, 11);
+  grpc::Status none;
+  EXPECT_EQ(TaughtPolytopes(*stub_, id, &none), -1);
+  EXPECT_CODE(client::FromGrpc(none), kFailedPrecondition, "Teach");
   {
     grpc::ClientContext ctx;
     Deadline(&ctx);
+    v1::PlanRepeatRequest req;
+    req.set_session_id(id);
     v1::PlanRepeatResponse resp;
-    EXPECT_CODE(client::FromGrpc(stub_->PlanRepeat(&ctx, {}, &resp)), kUnimplemented, "repeat");
+    EXPECT_CODE(client::FromGrpc(stub_->PlanRepeat(&ctx, req, &resp)), kFailedPrecondition, "Teach");
   }
+  const std::vector<Vec3> poses = LanePoses();
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::TeachResponse taught;
+  auto writer = stub_->Teach(&ctx, &taught);
+  for (std::size_t i = 0; i < poses.size(); i += 50) ASSERT_TRUE(writer->Write(TeachChunkOf(i == 0 ? id : "", poses, i, i + 50)));
+  writer->WritesDone();
+  ASSERT_TRUE(writer->Finish().ok());
+  ASSERT_EQ(taught.envelope().outcome(), v1::SUCCESS);
+  const int polytopes = taught.corridor().polytopes_size();
+  ASSERT_GE(polytopes, 1);
+  EXPECT_NE(taught.envelope().reason().find(absl::StrFormat("%d poses", poses.size())), std::string::npos)
+      << taught.envelope().reason();
+  EXPECT_EQ(TaughtPolytopes(*stub_, id), polytopes);
+
+  grpc::ClientContext rctx;
+  rctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  v1::PlanRepeatRequest req;
+  req.set_session_id(id);
+  convert::ToProto(poses.front(), req.mutable_start()->mutable_position_m());
+  v1::PlanRepeatResponse resp;
+  ASSERT_TRUE(stub_->PlanRepeat(&rctx, req, &resp).ok());
+  ASSERT_EQ(resp.envelope().outcome(), v1::SUCCESS) << resp.envelope().reason();
+  EXPECT_TRUE(resp.envelope().verification().passed());
+  EXPECT_TRUE(resp.envelope().verification().clearance_checked());
+  EXPECT_LE(resp.envelope().verification().max_speed_mps(), 2.0 * (1 + 1e-6));
+  EXPECT_EQ(resp.trajectory().pieces_size(), polytopes);
+  auto flown = convert::FromProto(resp.trajectory());
+  ASSERT_TRUE(flown.ok()) << flown.status();
+  EXPECT_LT((flown->Evaluate(flown->Duration()) - poses.back()).norm(), 1e-6);
+  std::printf("taught %zu poses: %d polytopes, repeat %.2f s\n", poses.size(), polytopes,
+              resp.envelope().verification().duration_s());
+}
+
+// What a Teach stream taught stays when the stream breaks; a pose the
+// corridor cannot take (inside a pillar, NaN) ends the stream with the
+// reason, the poses before it kept.
+TEST_F(ContractTest, ABrokenTeachStreamKeepsWhatItTaught) {
+  Forest forest;
+  const std::string id = ForestSession(*client_, 11, &forest);
+  const std::vector<Vec3> poses = LanePoses();
   {
     grpc::ClientContext ctx;
     Deadline(&ctx);
     v1::TeachResponse resp;
     auto writer = stub_->Teach(&ctx, &resp);
-    writer->WritesDone();
-    EXPECT_CODE(client::FromGrpc(writer->Finish()), kUnimplemented, "teach");
+    ASSERT_TRUE(writer->Write(TeachChunkOf(id, poses, 0, 100)));
+    // The chunk is taught before the next read: wait until the session shows it.
+    int seen = -1;
+    for (int tries = 0; tries < 100 && seen <= 0; ++tries) {
+      seen = TaughtPolytopes(*stub_, id);
+      if (seen <= 0) std::this_thread::sleep_for(50ms);
+    }
+    ASSERT_GT(seen, 0);
+    ctx.TryCancel();
+    EXPECT_FALSE(writer->Finish().ok());
+    EXPECT_EQ(TaughtPolytopes(*stub_, id), seen) << "the broken stream kept its corridor";
   }
+  const Pillar& p = forest.pillars.front();
+  for (const auto& [bad, code, what] :
+       {std::tuple<Vec3, absl::StatusCode, const char*>{Vec3(p.center_m.x(), p.center_m.y(), 1.0),
+                                                        absl::StatusCode::kFailedPrecondition, "traversable"},
+        {Vec3(NAN, 10, 1.5), absl::StatusCode::kInvalidArgument, "position_m"},
+        {Vec3(50, 10, 1.5), absl::StatusCode::kOutOfRange, "position_m"}}) {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    v1::TeachResponse resp;
+    auto writer = stub_->Teach(&ctx, &resp);
+    v1::TeachChunk chunk = TeachChunkOf(id, poses, 0, 60);
+    convert::ToProto(bad, chunk.add_poses()->mutable_position_m());
+    ASSERT_TRUE(writer->Write(chunk));
+    writer->WritesDone();
+    const absl::Status s = client::FromGrpc(writer->Finish());
+    EXPECT_EQ(s.code(), code) << s;
+    EXPECT_NE(s.message().find(what), std::string::npos) << s;
+    EXPECT_NE(s.message().find("the 60 poses before it are kept"), std::string::npos) << s;
+    EXPECT_GT(TaughtPolytopes(*stub_, id), 0);
+  }
+  // A stream whose first chunk names no session.
+  grpc::ClientContext ctx;
+  Deadline(&ctx);
+  v1::TeachResponse resp;
+  auto writer = stub_->Teach(&ctx, &resp);
+  ASSERT_TRUE(writer->Write(TeachChunkOf("", poses, 0, 10)));
+  writer->WritesDone();
+  EXPECT_CODE(client::FromGrpc(writer->Finish()), kInvalidArgument, "session_id");
 }
 
 grpc::Status QueryDistance(v1::Planner::Stub& stub, const std::string& id, const std::vector<Vec3>& points,
