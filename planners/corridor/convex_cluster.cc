@@ -7,7 +7,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <thread>
-#include <unordered_set>
 
 extern "C" {
 #include "libqhull_r/qhull_ra.h"
@@ -134,25 +133,21 @@ void GrowCube(const ClusterGrid& region, const Index3& seed, Index3* lo, Index3*
   }
 }
 
-// The hull of the cluster voxels' cubes, as { n . p <= k } with unit
-// normals, from the corners of its outer voxels: a corner of an inner voxel
-// g is never a vertex, since the face neighbours of g (all in the cluster)
+// The hull of cubes of half-width `extent` voxels around the cluster
+// voxels' centres, as { n . p <= k } with unit normals, from the corners
+// of its outer voxels' cubes: a corner of an inner voxel g's cube is never
+// a vertex, since the cubes of g's face neighbours (all in the cluster)
 // reach past it on the three sides it faces and g's opposite corner lies
 // on the other three, so no direction separates it from the rest.
-absl::StatusOr<Polytope> HullOfVoxels(const EsdfMap& esdf, const ClusterGrid& region, const std::vector<Index3>& voxels) {
-  std::unordered_set<std::uint64_t> seen;
+absl::StatusOr<Polytope> HullOfVoxels(const EsdfMap& esdf, const ClusterGrid& region, const std::vector<Index3>& voxels,
+                                      double extent) {
   std::vector<double> points;
-  const Vec3 half = Vec3::Constant(0.5 * esdf.resolution_m());
   for (const Index3& g : voxels) {
     if (region.Label(g) == kInner) continue;
-    const Vec3 corner0 = esdf.CenterOf(g) - half;
+    const Vec3 centre = esdf.CenterOf(g);
     for (int c = 0; c < 8; ++c) {
-      const Index3 corner = g + Index3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
-      const std::uint64_t key = (static_cast<std::uint64_t>(corner.x() & 0x1fffff) << 42) |
-                                (static_cast<std::uint64_t>(corner.y() & 0x1fffff) << 21) |
-                                static_cast<std::uint64_t>(corner.z() & 0x1fffff);
-      if (!seen.insert(key).second) continue;
-      const Vec3 p = corner0 + esdf.resolution_m() * Vec3(c & 1, (c >> 1) & 1, (c >> 2) & 1);
+      const Vec3 sign(c & 1 ? 1.0 : -1.0, c & 2 ? 1.0 : -1.0, c & 4 ? 1.0 : -1.0);
+      const Vec3 p = centre + extent * esdf.resolution_m() * sign;
       points.insert(points.end(), {p.x(), p.y(), p.z()});
     }
   }
@@ -198,10 +193,10 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   ALOFT_RETURN_IF_ERROR(CheckFinite("seed_m", seed_m));
   if (!(o.max_half_extent_m > 0.0) || !std::isfinite(o.max_half_extent_m) || o.max_voxels < 1 ||
       !std::isfinite(o.robot_radius_m) || o.robot_radius_m < 0.0 || !std::isfinite(o.margin_m) || o.threads < 1 ||
-      o.threads > 64) {
+      o.threads > 64 || !(o.hull_half_width_voxels > 0.0 && o.hull_half_width_voxels <= 0.5)) {
     return absl::InvalidArgumentError(
         "convex cluster: need max_half_extent_m > 0, max_voxels >= 1, a finite robot_radius_m >= 0 and margin_m, "
-        "threads in [1, 64]");
+        "threads in [1, 64], hull_half_width_voxels in (0, 0.5]");
   }
   const Index3 seed = esdf.IndexOf(seed_m);
   const int half_extent = std::max(1, static_cast<int>(std::lround(o.max_half_extent_m / esdf.resolution_m())));
@@ -348,7 +343,7 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
       if (convex(c, &stats, &last_blocker)) join(c);
     }
   }
-  ALOFT_ASSIGN_OR_RETURN(out.polytope, HullOfVoxels(esdf, region, cluster));
+  ALOFT_ASSIGN_OR_RETURN(out.polytope, HullOfVoxels(esdf, region, cluster, o.hull_half_width_voxels));
   return out;
 }
 

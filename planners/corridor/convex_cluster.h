@@ -27,8 +27,8 @@
 //
 // Traversable is the corridor builders' rule (search/fast_marching.h): an
 // ESDF value of at least robot radius plus margin, a guarantee for the
-// robot's centre anywhere in the voxel. The polytope is the hull of the
-// cluster voxels' cubes (their corners), so its faces lie on voxel faces.
+// robot's centre anywhere in the voxel. The polytope is the hull of cubes
+// around the cluster voxels' centres (hull_half_width_voxels below).
 // Qhull's headers stay in the .cc.
 #pragma once
 
@@ -53,6 +53,14 @@ struct ConvexClusterOptions {
   bool cube_initialization = true;
   bool early_termination = true;
   bool outer_selection = true;
+  // The polytope is the hull of cubes of this half-width (in voxels) around
+  // the cluster voxels' centres, in (0, 0.5]. 0.5, the voxels' own cubes,
+  // puts the faces on voxel faces, but the hull bulges past the cluster in
+  // its concave corners: on the racing benchmark (convex_cluster_bench,
+  // BM_Repeat) 1 of 10 repeat trajectories came 9 mm nearer than the robot
+  // radius there, and the verifier refused it; with 0.25 none of 10, for
+  // 7-29 % more polytopes along the same taught paths.
+  double hull_half_width_voxels = 0.25;
   // > 1: the parallel rounds of Alg. 7-9 on this many CPU threads (all of a
   // round's candidates checked at once, the conflicts among them resolved
   // in order afterwards); 1: the serial Alg. 5.

@@ -38,5 +38,5 @@ target_link_libraries(limits_bench PRIVATE aloft::pipeline aloft::map benchmark:
 aloft_warnings(limits_bench)
 
 add_executable(convex_cluster_bench convex_cluster_bench.cc)
-target_link_libraries(convex_cluster_bench PRIVATE aloft::sim aloft::corridor benchmark::benchmark_main)
+target_link_libraries(convex_cluster_bench PRIVATE aloft::sim aloft::pipeline benchmark::benchmark_main)
 aloft_warnings(convex_cluster_bench)

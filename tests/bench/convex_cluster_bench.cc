@@ -19,11 +19,15 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <string>
 #include <vector>
 
 #include "clients/sim/flight.h"
 #include "planners/corridor/cubes.h"
 #include "planners/corridor/taught_corridor.h"
+#include "planners/pipeline/fmm_bezier_planner.h"
+#include "planners/pipeline/repeat_planner.h"
 #include "planners/search/fast_marching.h"
 #include "tests/bench/percentile.h"
 
@@ -150,6 +154,81 @@ void BM_TaughtCorridor(benchmark::State& state) {
   state.counters["captured_m3_p50"] = Percentile(captured_m3, 0.5);
   state.counters["cube_corridor_m3_p50"] = Percentile(cubes_m3, 0.5);
 }
+// Table 7.3: the repeat trajectory through the taught corridor
+// (PlanRepeatTrajectory: polytopes, space-time) against FMM_BEZIER's
+// defaults (the cube corridor, space-time) between the same start and
+// goal on the same map; rest to rest, 2 m/s and 2 m/s^2 norm limits, both
+// verified against the map's ESDF clearance. range(0): voxel size in cm.
+void BM_Repeat(benchmark::State& state) {
+  const double resolution_m = static_cast<double>(state.range(0)) / 100.0;
+  std::vector<Scene> scenes;
+  for (int m = 0; m < kMaps; ++m) scenes.push_back(MakeScene(static_cast<std::uint64_t>(700 + m), resolution_m));
+  Limits limits;
+  limits.max_speed_mps = 2.0;
+  limits.max_acceleration_mps2 = 2.0;
+  std::map<std::string, std::vector<double>> metric;
+  int planned = 0, failed = 0, violations = 0;
+  for (auto _ : state) {
+    for (const Scene& s : scenes) {
+      if (s.taught.empty()) continue;
+      ++planned;
+      const auto clearance = [&s](const Vec3& p) { return s.esdf.ClearanceLowerBound(p) - kRadius_m; };
+      ConvexClusterOptions co;
+      co.robot_radius_m = kRadius_m;
+      TaughtCorridor corridor(co);
+      const auto t0 = std::chrono::steady_clock::now();
+      bool ok = true;
+      for (const Vec3& p : s.taught) ok = ok && corridor.Add(s.esdf, p).ok();
+      std::vector<Polytope> polys;
+      for (const ConvexCluster& c : corridor.polytopes()) polys.push_back(c.polytope);
+      RepeatPlannerOptions ro;
+      ro.limits = limits;
+      ro.clearance_m = clearance;
+      ro.bounds = s.esdf.WindowBounds();
+      State start, goal;
+      start.position_m = s.taught.front();
+      goal.position_m = s.taught.back();
+      auto repeat = ok ? PlanRepeatTrajectory(polys, start, goal, ro) : absl::StatusOr<RepeatPlan>(absl::InternalError("teach"));
+      const double repeat_ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      FmmBezierPlannerOptions fo;
+      fo.limits = limits;
+      fo.robot_radius_m = kRadius_m;
+      fo.bezier.per_axis_limits = false;
+      fo.bezier.norm_limits = true;
+      fo.clearance_m = clearance;
+      fo.bounds = s.esdf.WindowBounds();
+      const auto t1 = std::chrono::steady_clock::now();
+      auto cubes = PlanFmmBezier(s.esdf, start, goal, fo);
+      const double cubes_ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+      const auto record = [&](const std::string& name, const absl::StatusOr<PlanResult>& r, double ms, double pieces) {
+        if (!r.ok() || r->outcome != Outcome::kSuccess) {
+          ++failed;
+          std::fprintf(stderr, "%s: %s\n", name.c_str(), r.ok() ? r->reason.c_str() : r.status().ToString().c_str());
+          return;
+        }
+        violations += !r->verification.passed;
+        metric[name + "_duration_s"].push_back(r->verification.duration_s);
+        metric[name + "_length_m"].push_back(r->verification.length_m);
+        metric[name + "_jerk_energy"].push_back(r->verification.jerk_energy);
+        metric[name + "_plan_ms"].push_back(ms);
+        metric[name + "_pieces"].push_back(pieces);
+      };
+      record("repeat", repeat.ok() ? absl::StatusOr<PlanResult>(repeat->result) : absl::StatusOr<PlanResult>(repeat.status()),
+             repeat_ms, static_cast<double>(polys.size()));
+      record("cubes", cubes.ok() ? absl::StatusOr<PlanResult>(cubes->result) : absl::StatusOr<PlanResult>(cubes.status()),
+             cubes_ms, cubes.ok() ? static_cast<double>(cubes->corridor.boxes.size()) : 0.0);
+      double taught_m = 0.0;
+      for (std::size_t k = 1; k < s.taught.size(); ++k) taught_m += (s.taught[k] - s.taught[k - 1]).norm();
+      metric["taught_m"].push_back(taught_m);
+    }
+  }
+  state.counters["plans"] = planned;
+  state.counters["failed"] = failed;
+  state.counters["verified_violations"] = violations;
+  for (const auto& [name, v] : metric) state.counters[name + "_p50"] = Percentile(v, 0.5);
+}
+BENCHMARK(BM_Repeat)->ArgNames({"voxel_cm"})->Arg(20)->Arg(15)->Unit(benchmark::kMillisecond)->Iterations(1);
+
 BENCHMARK(BM_TaughtCorridor)
     ->ArgNames({"voxel_cm", "method"})
     ->Args({25, 0})

@@ -197,6 +197,9 @@ TEST(ConvexClusterTest, BadSeedsAndOptionsAreRefused) {
   o.max_half_extent_m = 3.0;
   o.threads = 0;
   EXPECT_EQ(InflateConvexCluster(esdf, Vec3(3, 3, 1.5), o).status().code(), absl::StatusCode::kInvalidArgument);
+  o.threads = 1;
+  o.hull_half_width_voxels = 0.0;
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(3, 3, 1.5), o).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace
