@@ -634,16 +634,31 @@ absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, Se
   return absl::OkStatus();
 }
 
-absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Session& session, const SessionMaps& maps,
-                                  const StopCondition& stop, v1::FindCorridorResponse* resp) {
-  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(CUBES)"));
+// The fast-marching path and cube corridor of FindCorridor's request with
+// FMM_BEZIER's defaults (the corridor methods on the ESDF start there).
+struct SessionCorridorSearch {
+  FmmBezierPlannerOptions options;
+  FmmBezierPlan plan;
+};
+absl::StatusOr<SessionCorridorSearch> SearchCubeCorridor(const v1::FindCorridorRequest& req, const Session& session,
+                                                         const SessionMaps& maps, const StopCondition& stop,
+                                                         const char* what) {
+  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, what));
   const SessionParams& params = session.params();
   const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
   ALOFT_RETURN_IF_ERROR(CheckEndpoints("start_m", start, "goal_m", goal, params.bounds));
-  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
-                         FmmBezierOptionsFrom(v1::FmmBezierOptions{}, params.limits, params, maps));
-  options.stop = stop;
-  ALOFT_ASSIGN_OR_RETURN(const FmmBezierPlan plan, FindCubeCorridor(*maps.esdf, start, goal, options));
+  SessionCorridorSearch found;
+  ALOFT_ASSIGN_OR_RETURN(found.options, FmmBezierOptionsFrom(v1::FmmBezierOptions{}, params.limits, params, maps));
+  found.options.stop = stop;
+  ALOFT_ASSIGN_OR_RETURN(found.plan, FindCubeCorridor(*maps.esdf, start, goal, found.options));
+  return found;
+}
+
+absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Session& session, const SessionMaps& maps,
+                                  const StopCondition& stop, v1::FindCorridorResponse* resp) {
+  ALOFT_ASSIGN_OR_RETURN(const SessionCorridorSearch found,
+                         SearchCubeCorridor(req, session, maps, stop, "FindCorridor(CUBES)"));
+  const FmmBezierPlan& plan = found.plan;
   convert::ToProto(plan.result, resp->mutable_envelope());
   for (std::size_t j = 0; j < plan.corridor.boxes.size(); ++j) {
     convert::ToProto(plan.corridor.boxes[j], resp->mutable_corridor()->add_boxes());
@@ -686,14 +701,10 @@ absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const 
     TaughtCorridorToProto(*maps.taught, resp->mutable_envelope(), resp->mutable_corridor());
     return absl::OkStatus();
   }
-  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "FindCorridor(POLYTOPES)"));
+  ALOFT_ASSIGN_OR_RETURN(SessionCorridorSearch found,
+                         SearchCubeCorridor(req, session, maps, stop, "FindCorridor(POLYTOPES)"));
+  FmmBezierPlan& plan = found.plan;
   const SessionParams& params = session.params();
-  const Vec3 start = convert::FromProto(req.start_m()), goal = convert::FromProto(req.goal_m());
-  ALOFT_RETURN_IF_ERROR(CheckEndpoints("start_m", start, "goal_m", goal, params.bounds));
-  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlannerOptions options,
-                         FmmBezierOptionsFrom(v1::FmmBezierOptions{}, params.limits, params, maps));
-  options.stop = stop;
-  ALOFT_ASSIGN_OR_RETURN(FmmBezierPlan plan, FindCubeCorridor(*maps.esdf, start, goal, options));
   for (const GridPathNode& node : plan.path) convert::ToProto(node.position_m, resp->add_path_m());
   if (plan.path.empty()) {  // no way: the search's outcome and reason
     convert::ToProto(plan.result, resp->mutable_envelope());
@@ -701,7 +712,7 @@ absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const 
   }
   ConvexClusterOptions co;
   co.robot_radius_m = params.robot_radius_m;
-  co.margin_m = options.search.margin_m;  // the search's traversability rule
+  co.margin_m = found.options.search.margin_m;  // the search's traversability rule
   TaughtCorridor corridor(co);
   const auto t0 = std::chrono::steady_clock::now();
   const auto teach = [&](const Vec3& pose) -> absl::Status {

@@ -63,6 +63,22 @@ struct CorridorTrajectoryOptions {
   StopCondition stop;
 };
 
+// The back end's options from a corridor planner's (FmmBezierPlannerOptions,
+// PointCloudRrtPlannerOptions, RepeatPlannerOptions): its limits, curve,
+// stretches, space-time step and stop; clearance and bounds are the
+// planner's to set.
+template <typename PlannerOptions>
+CorridorTrajectoryOptions BackEndOptions(const PlannerOptions& o) {
+  CorridorTrajectoryOptions to;
+  to.limits = o.limits;
+  to.bezier = o.bezier;
+  to.max_time_stretches = o.max_time_stretches;
+  to.stretch_factor = o.stretch_factor;
+  to.space_time = o.space_time;
+  to.stop = o.stop;
+  return to;
+}
+
 // The shortest piece a trapezoidal allocation gives (a region the path
 // only clips).
 constexpr double kMinPieceDuration_s = 0.05;

@@ -128,15 +128,9 @@ absl::StatusOr<FmmBezierPlan> PlanFmmBezier(const EsdfMap& esdf, const State& st
     FloorSegmentTimes(segment_m, o.limits, o.max_segment_speed_fraction, 0.0, &problem.durations_s);
   }
 
-  CorridorTrajectoryOptions to;
-  to.limits = o.limits;
-  to.bezier = o.bezier;
-  to.max_time_stretches = o.max_time_stretches;
-  to.stretch_factor = o.stretch_factor;
-  to.space_time = o.space_time;
+  CorridorTrajectoryOptions to = BackEndOptions(o);
   to.clearance_m = o.clearance_m;
   to.bounds = o.bounds;
-  to.stop = o.stop;
   ALOFT_ASSIGN_OR_RETURN(plan.bezier,
                          SolveAndVerifyCorridor(std::move(problem), to, absl::StrFormat("%d boxes", c.boxes.size()), &r));
   return plan;

@@ -137,18 +137,12 @@ absl::StatusOr<PointCloudRrtPlan> PlanPointCloudRrt(const KdTree& map, const Sta
       problem.orders.push_back(order);
     }
   }
-  CorridorTrajectoryOptions to;
-  to.limits = o.limits;
-  to.bezier = o.bezier;
-  to.max_time_stretches = o.max_time_stretches;
-  to.stretch_factor = o.stretch_factor;
-  to.space_time = o.space_time;
+  CorridorTrajectoryOptions to = BackEndOptions(o);
   const double radius_m = o.robot_radius_m;
   to.clearance_m = [&map, radius_m](const Vec3& p) { return map.NearestDistance(p) - radius_m; };
   // The spheres end at the bounds' faces (SafeRegionRadius), so the curve
   // keeps to them by the convex hull property; the verifier checks it.
   to.bounds = o.rrt.bounds;
-  to.stop = o.stop;
   plan.corridor = spheres;
   ALOFT_ASSIGN_OR_RETURN(plan.bezier, SolveAndVerifyCorridor(std::move(problem), to,
                                                              absl::StrFormat("%d spheres", spheres.size()), &r));

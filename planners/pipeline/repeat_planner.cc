@@ -104,15 +104,9 @@ absl::StatusOr<RepeatPlan> PlanRepeatTrajectory(const std::vector<Polytope>& cor
   problem.durations_s = TrapezoidalDurations(
       legs, ScaledLimits(o.limits, o.allocation_speed_fraction, o.allocation_acceleration_fraction),
       start.velocity_mps.norm(), goal.velocity_mps.norm(), kMinPieceDuration_s);
-  CorridorTrajectoryOptions cto;
-  cto.limits = o.limits;
-  cto.bezier = o.bezier;
-  cto.max_time_stretches = o.max_time_stretches;
-  cto.stretch_factor = o.stretch_factor;
-  cto.space_time = o.space_time;
+  CorridorTrajectoryOptions cto = BackEndOptions(o);
   cto.clearance_m = o.clearance_m;
   cto.bounds = o.bounds;
-  cto.stop = o.stop;
   ALOFT_ASSIGN_OR_RETURN(plan.bezier,
                          SolveAndVerifyCorridor(std::move(problem), cto,
                                                 absl::StrFormat("%d polytopes", corridor.size()), &r));

@@ -3,6 +3,8 @@
 // grids (every voxel known, occupied where a predicate says).
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <utility>
 
@@ -57,6 +59,23 @@ EsdfMap GridScene(const Index3& dims, double resolution_m, Occupied&& occupied) 
   }
   map.Rebuild();
   return map;
+}
+
+// A 12 x 6 x 3 m hall at 0.2 m with three pillars 0.4 m thick across its
+// middle (x = 3, 6 and 9 m, y from 2 to 4 m), walls, floor and ceiling.
+inline EsdfMap PillarHall() {
+  return GridScene(Index3(60, 30, 15), 0.2, [](const Index3& g) {
+    const bool walls = g.y() == 0 || g.y() == 29 || g.z() == 0 || g.z() == 14;
+    bool pillar = false;
+    for (const int x : {14, 29, 44}) pillar |= g.x() >= x && g.x() <= x + 1 && g.y() >= 10 && g.y() <= 19;
+    return walls || pillar;
+  });
+}
+
+// A taught path through PillarHall weaving around the pillars: below the
+// first and the last (y = 1 m), above the middle one (y = 5 m).
+inline Vec3 HallWeave(double x) {
+  return Vec3(x, std::clamp(3.0 - 2.1 * std::cos(M_PI * (x - 3.0) / 3.0), 1.0, 5.0), 1.5);
 }
 
 }  // namespace aloft::testing

@@ -11,28 +11,14 @@
 namespace aloft {
 namespace {
 
-// A 12 x 6 x 3 m hall at 0.2 m with three pillars 0.4 m thick across its
-// middle (x = 3, 6 and 9 m, y from 2 to 4 m).
-EsdfMap Hall() {
-  return testing::GridScene(Index3(60, 30, 15), 0.2, [](const Index3& g) {
-    const bool walls = g.y() == 0 || g.y() == 29 || g.z() == 0 || g.z() == 14;
-    bool pillar = false;
-    for (const int x : {14, 29, 44}) pillar |= g.x() >= x && g.x() <= x + 1 && g.y() >= 10 && g.y() <= 19;
-    return walls || pillar;
-  });
-}
+EsdfMap Hall() { return testing::PillarHall(); }
+Vec3 Weave(double x) { return testing::HallWeave(x); }
 
 ConvexClusterOptions Options() {
   ConvexClusterOptions o;
   o.robot_radius_m = 0.2;
   o.max_half_extent_m = 2.0;
   return o;
-}
-
-// The taught path weaves around the pillars: below the first and the last
-// (y = 1 m), above the middle one (y = 5 m).
-Vec3 Weave(double x) {
-  return Vec3(x, std::clamp(3.0 - 2.1 * std::cos(M_PI * (x - 3.0) / 3.0), 1.0, 5.0), 1.5);
 }
 
 // Consecutive polytopes share a voxel of the later one's cluster.

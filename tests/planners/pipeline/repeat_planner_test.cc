@@ -13,19 +13,8 @@
 namespace aloft {
 namespace {
 
-// The hall of the taught corridor's tests: 12 x 6 x 3 m at 0.2 m, three
-// pillars 0.4 m thick across its middle, and a path weaving around them.
-EsdfMap Hall() {
-  return testing::GridScene(Index3(60, 30, 15), 0.2, [](const Index3& g) {
-    const bool walls = g.y() == 0 || g.y() == 29 || g.z() == 0 || g.z() == 14;
-    bool pillar = false;
-    for (const int x : {14, 29, 44}) pillar |= g.x() >= x && g.x() <= x + 1 && g.y() >= 10 && g.y() <= 19;
-    return walls || pillar;
-  });
-}
-Vec3 Weave(double x) {
-  return Vec3(x, std::clamp(3.0 - 2.1 * std::cos(M_PI * (x - 3.0) / 3.0), 1.0, 5.0), 1.5);
-}
+EsdfMap Hall() { return testing::PillarHall(); }
+Vec3 Weave(double x) { return testing::HallWeave(x); }
 
 constexpr double kRadius_m = 0.2;
 
