@@ -1,10 +1,14 @@
-// Thin wrapper of Ceres for dense nonlinear least squares,
-// min_x 1/2 |r(x)|^2, in the Options/Summary style of the conic solver.
+// Thin wrapper of Ceres for nonlinear least squares, min 1/2 |r|^2, in the
+// Options/Summary style of the conic solver: one dense residual function of
+// one vector, or a sparse problem of residual blocks over parameter blocks
+// (each residual depends on a few blocks: Ceres' sparse normal Cholesky
+// then exploits the banded structure of, say, a B-spline's control points).
 // Ceres headers stay in the .cc (they are slow to compile).
 #pragma once
 
 #include <functional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -49,5 +53,35 @@ using ResidualFunction =
 absl::StatusOr<LeastSquaresSummary> SolveLeastSquares(const ResidualFunction& r, int num_residuals,
                                                       bool analytic_jacobian, Eigen::VectorXd& x,
                                                       const LeastSquaresOptions& options);
+
+// A residual block: `num_residuals` residuals of the parameter blocks
+// listed in `blocks`. evaluate(params, residuals, jacobians): params[k] is
+// block blocks[k]'s values; jacobians is null, or jacobians[k] is null or
+// the num_residuals x size(blocks[k]) Jacobian, row-major. Returns false
+// where the residuals are undefined (the step is rejected).
+struct ResidualBlock {
+  std::vector<int> blocks;
+  int num_residuals = 0;
+  std::function<bool(const double* const* params, double* residuals, double** jacobians)> evaluate;
+};
+
+struct BlockProblem {
+  std::vector<int> block_sizes;
+  std::vector<bool> constant;  // per block: held fixed (empty: none)
+  std::vector<ResidualBlock> residuals;
+};
+
+// Levenberg-Marquardt on the blocks (sparse normal Cholesky), from and into
+// `values` (one vector per block, sized as block_sizes). INVALID_ARGUMENT
+// for mismatched sizes, unknown block indices or a non-finite start.
+absl::StatusOr<LeastSquaresSummary> SolveBlockLeastSquares(const BlockProblem& problem,
+                                                           std::vector<Eigen::VectorXd>* values,
+                                                           const LeastSquaresOptions& options);
+
+// The largest error of every residual block's analytic Jacobians against
+// central differences at `values` (relative step 1e-6): each entry's
+// difference over the larger of the two entries, or over 1 where both are
+// below 1.
+absl::StatusOr<double> CheckBlockJacobians(const BlockProblem& problem, const std::vector<Eigen::VectorXd>& values);
 
 }  // namespace aloft::solver

@@ -1,0 +1,239 @@
+#include "planners/optimize/bspline_replan.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+
+namespace aloft {
+
+namespace {
+
+// The uniform cubic basis of eq. 7.14: P(u) = [1 u u² u³] M [Q_i .. Q_i+3].
+Eigen::Matrix4d CubicBasis() {
+  Eigen::Matrix4d m;
+  m << 1, 4, 1, 0,  //
+      -3, 0, 3, 0,  //
+      3, -6, 3, 0,  //
+      -1, 3, -3, 1;
+  return m / 6.0;
+}
+
+// The three control points that give a uniform cubic B-spline position p,
+// velocity v and acceleration a at a knot: from P = (Q0 + 4 Q1 + Q2) / 6,
+// V = (Q2 - Q0) / (2 dt), A = (Q0 - 2 Q1 + Q2) / dt².
+std::array<Vec3, 3> EndPoints(const Vec3& p, const Vec3& v, const Vec3& a, double dt) {
+  const Vec3 q1 = p - a * dt * dt / 6.0;
+  const Vec3 sum = a * dt * dt + 2.0 * q1, diff = 2.0 * v * dt;
+  return {0.5 * (sum - diff), q1, 0.5 * (sum + diff)};
+}
+
+Eigen::Map<const Vec3> Point(const double* p) { return Eigen::Map<const Vec3>(p); }
+
+// Writes c * I (3 x 3, row-major) into a Jacobian block when asked for.
+void Diagonal(double** jacobians, int k, double c) {
+  if (jacobians == nullptr || jacobians[k] == nullptr) return;
+  Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> block(jacobians[k]);
+  block = c * Eigen::Matrix3d::Identity();
+}
+
+// A limit residual on a difference of control points D = Σ c_k Q_k / scale:
+// r = sqrt(w) max(0, |D|² - L²) / L², dr/dQ_k = sqrt(w) 2 D c_k / (scale L²).
+solver::ResidualBlock LimitResidual(std::vector<int> blocks, std::vector<double> coeffs, double scale, double limit,
+                                    double weight) {
+  solver::ResidualBlock r;
+  r.blocks = std::move(blocks);
+  r.num_residuals = 1;
+  const double w = std::sqrt(weight), l2 = limit * limit;
+  r.evaluate = [coeffs = std::move(coeffs), scale, l2, w](const double* const* q, double* residual, double** jac) {
+    Vec3 d = Vec3::Zero();
+    for (std::size_t k = 0; k < coeffs.size(); ++k) d += coeffs[k] * Point(q[k]);
+    d /= scale;
+    const double excess = d.squaredNorm() - l2;
+    residual[0] = excess > 0.0 ? w * excess / l2 : 0.0;
+    if (jac != nullptr) {
+      for (std::size_t k = 0; k < coeffs.size(); ++k) {
+        if (jac[k] == nullptr) continue;
+        const Vec3 g = excess > 0.0 ? Vec3(w * 2.0 * d * coeffs[k] / (scale * l2)) : Vec3::Zero();
+        Eigen::Map<Eigen::Matrix<double, 1, 3, Eigen::RowMajor>> row(jac[k]);
+        row = g.transpose();
+      }
+    }
+    return true;
+  };
+  return r;
+}
+
+// Sampled clearance, speed and acceleration of the spline.
+void Measure(const UniformBspline& s, const DistanceField& distance, double sample_s, BsplineReplanResult* out) {
+  const PiecewisePolynomial curve = s.ToPolynomial();
+  out->min_clearance_m = std::numeric_limits<double>::infinity();
+  out->max_speed_mps = out->max_acceleration_mps2 = 0.0;
+  const double total = curve.Duration();
+  const int n = std::max(1, static_cast<int>(std::ceil(total / sample_s)));
+  for (int i = 0; i <= n; ++i) {
+    const double t = total * i / n;
+    out->min_clearance_m = std::min(out->min_clearance_m, distance(curve.Evaluate(t), nullptr));
+    out->max_speed_mps = std::max(out->max_speed_mps, curve.Evaluate(t, 1).norm());
+    out->max_acceleration_mps2 = std::max(out->max_acceleration_mps2, curve.Evaluate(t, 2).norm());
+  }
+}
+
+}  // namespace
+
+PiecewisePolynomial UniformBspline::ToPolynomial() const {
+  const Eigen::Matrix4d m = CubicBasis();
+  std::vector<PolynomialPiece> pieces;
+  for (int i = 0; i < spans(); ++i) {
+    Eigen::Matrix<double, 4, 3> q;
+    for (int k = 0; k < 4; ++k) q.row(k) = control_points_m[static_cast<std::size_t>(i + k)].transpose();
+    const Eigen::Matrix<double, 4, 3> u = m * q;  // coefficients in u = t / span
+    PolynomialPiece piece;
+    piece.duration_s = span_s;
+    piece.coeffs = CoeffMatrix(3, 4);
+    for (int k = 0; k < 4; ++k) piece.coeffs.col(k) = u.row(k).transpose() / std::pow(span_s, k);
+    pieces.push_back(std::move(piece));
+  }
+  return PiecewisePolynomial(std::move(pieces));
+}
+
+absl::StatusOr<UniformBspline> FitUniformBspline(const PiecewisePolynomial& trajectory, double t0_s, double t1_s,
+                                                 double span_s) {
+  if (!(span_s > 0.0) || !std::isfinite(span_s) || !(t1_s > t0_s) || !std::isfinite(t0_s) || !std::isfinite(t1_s)) {
+    return absl::InvalidArgumentError("B-spline fit: need t1 > t0 and span_s > 0, all finite");
+  }
+  const int n = std::max(4, static_cast<int>(std::lround((t1_s - t0_s) / span_s)));  // spans; >= 4 leaves a free point
+  UniformBspline s;
+  s.span_s = (t1_s - t0_s) / n;
+  const double dt = s.span_s;
+  s.control_points_m.assign(static_cast<std::size_t>(n + 3), Vec3::Zero());
+  const auto head = EndPoints(trajectory.Evaluate(t0_s), trajectory.Evaluate(t0_s, 1), trajectory.Evaluate(t0_s, 2), dt);
+  const auto tail = EndPoints(trajectory.Evaluate(t1_s), trajectory.Evaluate(t1_s, 1), trajectory.Evaluate(t1_s, 2), dt);
+  for (int k = 0; k < 3; ++k) {
+    s.control_points_m[static_cast<std::size_t>(k)] = head[static_cast<std::size_t>(k)];
+    s.control_points_m[static_cast<std::size_t>(n + k)] = tail[static_cast<std::size_t>(k)];
+  }
+  // Free points Q_3 .. Q_{n-1}: the positions at the inner knots 1 .. n-1,
+  // (Q_k + 4 Q_k+1 + Q_k+2) / 6 = P(t_k), in least squares.
+  const int free = n - 3, first_free = 3;
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(n - 1, free);
+  Eigen::MatrixXd b(n - 1, 3);
+  for (int k = 1; k <= n - 1; ++k) {
+    Vec3 rhs = 6.0 * trajectory.Evaluate(t0_s + k * dt);
+    const int idx[3] = {k, k + 1, k + 2};
+    const double w[3] = {1.0, 4.0, 1.0};
+    for (int j = 0; j < 3; ++j) {
+      const int q = idx[j];
+      if (q >= first_free && q < first_free + free) {
+        a(k - 1, q - first_free) += w[j];
+      } else {
+        rhs -= w[j] * s.control_points_m[static_cast<std::size_t>(q)];
+      }
+    }
+    b.row(k - 1) = rhs.transpose();
+  }
+  const Eigen::MatrixXd x = a.colPivHouseholderQr().solve(b);
+  for (int j = 0; j < free; ++j) s.control_points_m[static_cast<std::size_t>(first_free + j)] = x.row(j).transpose();
+  return s;
+}
+
+solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const DistanceField& distance,
+                                        const BsplineReplanOptions& o, double collision_weight) {
+  solver::BlockProblem p;
+  const int count = static_cast<int>(spline.control_points_m.size());
+  p.block_sizes.assign(static_cast<std::size_t>(count), 3);
+  p.constant.assign(static_cast<std::size_t>(count), false);
+  for (int k = 0; k < 3; ++k) {
+    p.constant[static_cast<std::size_t>(k)] = true;
+    p.constant[static_cast<std::size_t>(count - 1 - k)] = true;
+  }
+  // Smoothness (eq. 7.15): the jerk of the control polygon.
+  const double ws = std::sqrt(o.smoothness_weight);
+  for (int i = 1; i + 2 < count; ++i) {
+    solver::ResidualBlock r;
+    r.blocks = {i - 1, i, i + 1, i + 2};
+    r.num_residuals = 3;
+    r.evaluate = [ws](const double* const* q, double* residual, double** jac) {
+      Eigen::Map<Vec3> out(residual);
+      out = ws * (Point(q[3]) - 3.0 * Point(q[2]) + 3.0 * Point(q[1]) - Point(q[0]));
+      Diagonal(jac, 0, -ws);
+      Diagonal(jac, 1, 3.0 * ws);
+      Diagonal(jac, 2, -3.0 * ws);
+      Diagonal(jac, 3, ws);
+      return true;
+    };
+    p.residuals.push_back(std::move(r));
+  }
+  // Collision (eq. 7.16-7.17) on the free control points.
+  const double wc = std::sqrt(collision_weight), d0 = o.expected_clearance_m;
+  for (int i = 3; i + 3 < count; ++i) {
+    solver::ResidualBlock r;
+    r.blocks = {i};
+    r.num_residuals = 1;
+    r.evaluate = [wc, d0, &distance](const double* const* q, double* residual, double** jac) {
+      Vec3 g = Vec3::Zero();
+      const double d = distance(Point(q[0]), &g);
+      if (!std::isfinite(d)) return false;
+      residual[0] = d < d0 ? wc * (d0 - d) : 0.0;
+      if (jac != nullptr && jac[0] != nullptr) {
+        const Vec3 grad = d < d0 ? Vec3(-wc * g) : Vec3::Zero();
+        Eigen::Map<Eigen::Matrix<double, 1, 3, Eigen::RowMajor>> row(jac[0]);
+        row = grad.transpose();
+      }
+      return true;
+    };
+    p.residuals.push_back(std::move(r));
+  }
+  // Feasibility: the velocity (Q_i+1 - Q_i) / dt and acceleration
+  // (Q_i+2 - 2 Q_i+1 + Q_i) / dt² control points within the limits.
+  const double dt = spline.span_s;
+  for (int i = 0; i + 1 < count; ++i) {
+    p.residuals.push_back(LimitResidual({i, i + 1}, {-1.0, 1.0}, dt, o.limits.max_speed_mps, o.feasibility_weight));
+  }
+  for (int i = 0; i + 2 < count; ++i) {
+    p.residuals.push_back(LimitResidual({i, i + 1, i + 2}, {1.0, -2.0, 1.0}, dt * dt, o.limits.max_acceleration_mps2,
+                                        o.feasibility_weight));
+  }
+  return p;
+}
+
+absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial, const DistanceField& distance,
+                                                  const BsplineReplanOptions& o) {
+  if (initial.control_points_m.size() < 7 || !(initial.span_s > 0.0) || !std::isfinite(initial.span_s)) {
+    return absl::InvalidArgumentError("B-spline replan: need at least 7 control points and a span > 0");
+  }
+  for (const Vec3& q : initial.control_points_m) ALOFT_RETURN_IF_ERROR(CheckFinite("control point", q));
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) || o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0) {
+    return absl::InvalidArgumentError(
+        "B-spline replan: need expected >= min clearance, growths > 1, sample_s > 0, weights >= 0 (collision > 0)");
+  }
+  BsplineReplanResult out;
+  out.spline = initial;
+  BsplineReplanOptions weights = o;
+  for (int round = 0;; ++round) {
+    const solver::BlockProblem problem = ElasticBandProblem(out.spline, distance, weights, weights.collision_weight);
+    std::vector<Eigen::VectorXd> values;
+    for (const Vec3& q : out.spline.control_points_m) values.emplace_back(q);
+    ALOFT_ASSIGN_OR_RETURN(out.summary, solver::SolveBlockLeastSquares(problem, &values, o.solver));
+    for (std::size_t k = 0; k < values.size(); ++k) out.spline.control_points_m[k] = values[k];
+    Measure(out.spline, distance, o.sample_s, &out);
+    out.collision_free = out.min_clearance_m >= o.min_clearance_m;
+    out.feasible = out.max_speed_mps <= o.limits.max_speed_mps * (1.0 + 1e-9) &&
+                   out.max_acceleration_mps2 <= o.limits.max_acceleration_mps2 * (1.0 + 1e-9);
+    if ((out.collision_free && out.feasible) || round >= o.max_refinements || o.solver.stop.ShouldStop()) break;
+    // Iterative refinement: the weight of what still fails grows.
+    if (!out.collision_free) {
+      weights.collision_weight *= o.collision_growth;
+    } else {
+      weights.feasibility_weight = std::max(weights.feasibility_weight, 1.0) * o.collision_growth;
+    }
+    ++out.refinements;
+  }
+  return out;
+}
+
+}  // namespace aloft

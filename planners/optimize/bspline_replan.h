@@ -1,0 +1,90 @@
+// Gradient-based B-spline local replanning (thesis §7.4.4): a uniform cubic
+// B-spline (eq. 7.14) fitted to a window of the global trajectory, its
+// control points moved on the elastic-band cost (eq. 7.18)
+//
+//   J = λ1 J_s + λ2 J_c + λ3 (J_v + J_a),
+//
+// smoothness J_s = Σ |Q_{i+2} - 3 Q_{i+1} + 3 Q_i - Q_{i-1}|² (eq. 7.15),
+// collision J_c = Σ F_c(d(Q_i)), F_c(d) = (d - d0)² below the expected
+// clearance d0 (eq. 7.16-7.17), and the velocity and acceleration control
+// points' excess over the limits, all sums of squared residuals per
+// control point: Levenberg-Marquardt on residual blocks with analytic
+// Jacobians (solver::SolveBlockLeastSquares, Ceres with a sparse solver).
+// The first and last three control points are fixed, so the spline keeps
+// the window's end states and rejoins the global trajectory.
+//
+// Iterative refinement: while the curve (sampled) comes nearer than
+// min_clearance_m to an obstacle, λ2 is raised and the problem solved
+// again; then, while it exceeds the limits, λ3. The thesis first grows the
+// infeasible knot spans (eq. 7.19); a uniform spline can only grow all of
+// them, which would change the end states it rejoins the global
+// trajectory with, so that step is left out.
+#pragma once
+
+#include <functional>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/types.h"
+#include "planners/solver/least_squares.h"
+#include "planners/trajectory/polynomial.h"
+
+namespace aloft {
+
+struct UniformBspline {
+  std::vector<Vec3> control_points_m;  // N + 1 >= 4
+  double span_s = 0.1;                 // every knot span
+  int spans() const { return static_cast<int>(control_points_m.size()) - 3; }
+  double duration_s() const { return spans() * span_s; }
+  // One cubic piece per span (eq. 7.14 with the uniform cubic basis).
+  PiecewisePolynomial ToPolynomial() const;
+};
+
+// The uniform cubic B-spline through `trajectory` on [t0_s, t1_s]: knots
+// every span_s (the last span shortened to fit is rounded to whole spans
+// of the same length over the window), control points by least squares
+// on the positions at the knots plus the end velocities and
+// accelerations. INVALID_ARGUMENT for an empty window or span <= 0.
+absl::StatusOr<UniformBspline> FitUniformBspline(const PiecewisePolynomial& trajectory, double t0_s, double t1_s,
+                                                 double span_s);
+
+// Distance to the nearest obstacle at p (m) and its gradient, e.g. the
+// ESDF's trilinear query.
+using DistanceField = std::function<double(const Vec3& p_m, Vec3* gradient)>;
+
+struct BsplineReplanOptions {
+  Limits limits;
+  double expected_clearance_m = 0.6;  // d0 of eq. 7.17
+  double min_clearance_m = 0.3;       // a sampled curve nearer than this is a collision
+  double smoothness_weight = 1.0;     // λ1
+  double collision_weight = 10.0;     // λ2, times collision_growth per refinement
+  double collision_growth = 4.0;
+  double feasibility_weight = 1.0;    // λ3 (raised like λ2 once collision-free)
+  int max_refinements = 6;
+  double sample_s = 0.01;             // curve checks every this much time
+  solver::LeastSquaresOptions solver;
+};
+
+struct BsplineReplanResult {
+  UniformBspline spline;
+  bool collision_free = false;
+  bool feasible = false;
+  int refinements = 0;  // extra solves with λ2 or λ3 raised
+  double min_clearance_m = 0.0;  // sampled, of the result
+  double max_speed_mps = 0.0;
+  double max_acceleration_mps2 = 0.0;
+  solver::LeastSquaresSummary summary;  // of the last solve
+};
+
+// The residual blocks of eq. 7.18 for `spline` with collision weight λ2
+// (one parameter block per control point, the first and last three
+// constant).
+solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const DistanceField& distance,
+                                        const BsplineReplanOptions& options, double collision_weight);
+
+// INVALID_ARGUMENT for fewer than 7 control points (no free one), a span
+// <= 0 or non-finite points or options out of range.
+absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial, const DistanceField& distance,
+                                                  const BsplineReplanOptions& options);
+
+}  // namespace aloft

@@ -1,0 +1,131 @@
+#include "planners/optimize/bspline_replan.h"
+
+#include <cmath>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "planners/common/rng.h"
+#include "planners/optimize/min_snap.h"
+
+namespace aloft {
+namespace {
+
+// A sphere obstacle: distance to its surface and the gradient (smooth away
+// from the centre, so the Jacobians can be checked anywhere else).
+DistanceField SphereAt(const Vec3& c, double radius_m) {
+  return [c, radius_m](const Vec3& p, Vec3* gradient) {
+    const Vec3 d = p - c;
+    if (gradient != nullptr) *gradient = d / d.norm();
+    return d.norm() - radius_m;
+  };
+}
+
+// A rest-to-rest straight flight of 8 m in 8 s along x at z = 1.5.
+PiecewisePolynomial Straight() {
+  MinSnapProblem p;
+  p.start.position_m = Vec3(0, 0, 1.5);
+  p.goal.position_m = Vec3(8, 0, 1.5);
+  p.waypoints_m = {Vec3(4, 0, 1.5)};
+  p.durations_s = {4.0, 4.0};
+  return SolveMinSnap(p)->trajectory;
+}
+
+TEST(BsplineReplanTest, TheFitKeepsTheEndStatesAndFollowsTheCurve) {
+  const PiecewisePolynomial curve = Straight();
+  auto fit = FitUniformBspline(curve, 1.0, 7.0, 0.25);
+  ASSERT_TRUE(fit.ok()) << fit.status();
+  EXPECT_EQ(fit->spans(), 24);
+  const PiecewisePolynomial s = fit->ToPolynomial();
+  EXPECT_NEAR(s.Duration(), 6.0, 1e-12);
+  for (int order = 0; order <= 2; ++order) {
+    EXPECT_LT((s.Evaluate(0.0, order) - curve.Evaluate(1.0, order)).norm(), 1e-9) << "start, order " << order;
+    EXPECT_LT((s.Evaluate(6.0, order) - curve.Evaluate(7.0, order)).norm(), 1e-9) << "end, order " << order;
+  }
+  for (double t = 0.0; t <= 6.0; t += 0.05) EXPECT_LT((s.Evaluate(t) - curve.Evaluate(1.0 + t)).norm(), 2e-3) << t;
+  // C2 at the knots: the polynomial pieces agree to the acceleration.
+  for (int i = 1; i < fit->spans(); ++i) {
+    for (int order = 0; order <= 2; ++order) {
+      EXPECT_LT((s.Evaluate(i * fit->span_s - 1e-9, order) - s.Evaluate(i * fit->span_s + 1e-9, order)).norm(), 1e-6);
+    }
+  }
+  EXPECT_EQ(FitUniformBspline(curve, 2.0, 1.0, 0.25).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Every residual block's analytic Jacobian against Ceres' numeric one, at
+// control points some of which are near the obstacle and some of whose
+// velocities and accelerations are over the limits.
+TEST(BsplineReplanTest, ElasticBandJacobiansMatchNumericDifferentiation) {
+  Rng rng(5);
+  UniformBspline s;
+  s.span_s = 0.2;
+  for (int i = 0; i < 14; ++i) {
+    s.control_points_m.push_back(Vec3(0.5 * i, rng.Uniform(-0.4, 0.4), 1.5 + rng.Uniform(-0.4, 0.4)));
+  }
+  BsplineReplanOptions o;
+  o.limits.max_speed_mps = 2.0;
+  o.limits.max_acceleration_mps2 = 2.0;
+  o.expected_clearance_m = 1.0;
+  const DistanceField sphere = SphereAt(Vec3(3.2, 0.6, 1.4), 0.5);
+  const solver::BlockProblem problem = ElasticBandProblem(s, sphere, o, 10.0);
+  std::vector<Eigen::VectorXd> values;
+  for (const Vec3& q : s.control_points_m) values.emplace_back(q);
+  auto worst = solver::CheckBlockJacobians(problem, values);
+  ASSERT_TRUE(worst.ok()) << worst.status();
+  EXPECT_LT(*worst, 1e-5);
+  // The check can fail: a smoothness block whose Jacobian is off by 10 %.
+  solver::BlockProblem wrong = problem;
+  wrong.residuals = {problem.residuals.front()};
+  const auto right = wrong.residuals[0].evaluate;
+  wrong.residuals[0].evaluate = [right](const double* const* q, double* residual, double** jac) {
+    if (!right(q, residual, jac)) return false;
+    if (jac != nullptr && jac[0] != nullptr) {
+      for (int i = 0; i < 9; ++i) jac[0][i] *= 1.1;
+    }
+    return true;
+  };
+  EXPECT_GT(*solver::CheckBlockJacobians(wrong, values), 0.05);
+  // The test exercises the active branches: some point is inside d0, and
+  // some velocity control point is over the limit (2.5 m/s here).
+  int near = 0;
+  for (const Vec3& q : s.control_points_m) near += sphere(q, nullptr) < o.expected_clearance_m;
+  EXPECT_GT(near, 0);
+}
+
+// An obstacle dropped on the straight flight: the replanned spline goes
+// around it with the clearance asked for, within the limits, and keeps the
+// window's end states, so it rejoins the global trajectory.
+TEST(BsplineReplanTest, AnObstacleOnTheTrajectoryIsAvoidedAndTheEndsRejoin) {
+  const PiecewisePolynomial curve = Straight();
+  auto fit = FitUniformBspline(curve, 1.0, 7.0, 0.25);
+  ASSERT_TRUE(fit.ok());
+  const DistanceField sphere = SphereAt(Vec3(4.0, 0.05, 1.5), 0.4);
+  BsplineReplanOptions o;
+  o.limits.max_speed_mps = 2.0;
+  o.limits.max_acceleration_mps2 = 3.0;
+  o.expected_clearance_m = 0.6;
+  o.min_clearance_m = 0.3;
+  auto r = ReplanBspline(*fit, sphere, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(r->collision_free) << "clearance " << r->min_clearance_m;
+  EXPECT_TRUE(r->feasible) << r->max_speed_mps << " m/s, " << r->max_acceleration_mps2 << " m/s^2";
+  EXPECT_GE(r->min_clearance_m, 0.3);
+  const PiecewisePolynomial before = fit->ToPolynomial(), after = r->spline.ToPolynomial();
+  // The straight line went through the sphere.
+  double before_min = 1e9;
+  for (double t = 0; t <= before.Duration(); t += 0.01) before_min = std::min(before_min, sphere(before.Evaluate(t), nullptr));
+  EXPECT_LT(before_min, 0.0);
+  for (int order = 0; order <= 2; ++order) {
+    EXPECT_LT((after.Evaluate(0.0, order) - before.Evaluate(0.0, order)).norm(), 1e-9) << order;
+    EXPECT_LT((after.Evaluate(after.Duration(), order) - before.Evaluate(before.Duration(), order)).norm(), 1e-9) << order;
+  }
+  std::printf("clearance %.3f -> %.3f m, %d refinements, %d Ceres iterations, %.2f ms, max %.2f m/s %.2f m/s^2\n",
+              before_min, r->min_clearance_m, r->refinements, r->summary.iterations, 1e3 * r->summary.seconds,
+              r->max_speed_mps, r->max_acceleration_mps2);
+  UniformBspline tiny;
+  tiny.control_points_m.assign(5, Vec3::Zero());
+  EXPECT_EQ(ReplanBspline(tiny, sphere, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace aloft
