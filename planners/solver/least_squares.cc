@@ -110,6 +110,41 @@ class StopCallback final : public ceres::IterationCallback {
   const StopCondition& stop_;
 };
 
+// Solves a built problem with the options' tolerances and stop condition
+// and reports it; t0 is when the caller began (its set-up is timed too).
+LeastSquaresSummary Run(ceres::Problem& problem, ceres::LinearSolverType linear_solver,
+                        const LeastSquaresOptions& options, std::chrono::steady_clock::time_point t0) {
+  ceres::Solver::Options o;
+  o.max_num_iterations = options.max_iterations;
+  o.function_tolerance = options.function_tolerance;
+  o.gradient_tolerance = options.gradient_tolerance;
+  o.parameter_tolerance = options.parameter_tolerance;
+  o.linear_solver_type = linear_solver;
+  o.logging_type = ceres::SILENT;
+  o.minimizer_progress_to_stdout = false;
+  o.num_threads = 1;  // the server runs many sessions; no nested thread pools
+  StopCallback callback(options.stop);
+  o.callbacks.push_back(&callback);
+  ceres::Solver::Summary s;
+  ceres::Solve(o, &problem, &s);
+  LeastSquaresSummary summary;
+  summary.iterations = static_cast<int>(s.iterations.size());
+  summary.initial_cost = s.initial_cost;
+  summary.final_cost = s.final_cost;
+  summary.message = s.message;
+  if (callback.fired) {
+    summary.status = LeastSquaresStatus::kStopped;
+  } else if (s.termination_type == ceres::CONVERGENCE) {
+    summary.status = LeastSquaresStatus::kConverged;
+  } else if (s.termination_type == ceres::NO_CONVERGENCE) {
+    summary.status = LeastSquaresStatus::kMaxIterations;
+  } else {
+    summary.status = LeastSquaresStatus::kFailure;
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return summary;
+}
+
 }  // namespace
 
 const char* ToString(LeastSquaresStatus status) {
@@ -142,36 +177,7 @@ absl::StatusOr<LeastSquaresSummary> SolveLeastSquares(const ResidualFunction& r,
   ceres::Problem problem(problem_options);
   problem.AddResidualBlock(new FunctionCost(r, num_residuals, n, analytic_jacobian, options.numeric_step),
                            nullptr, x.data());
-  ceres::Solver::Options o;
-  o.max_num_iterations = options.max_iterations;
-  o.function_tolerance = options.function_tolerance;
-  o.gradient_tolerance = options.gradient_tolerance;
-  o.parameter_tolerance = options.parameter_tolerance;
-  o.linear_solver_type = ceres::DENSE_QR;
-  o.logging_type = ceres::SILENT;
-  o.minimizer_progress_to_stdout = false;
-  o.num_threads = 1;  // the server runs many sessions; no nested thread pools
-  StopCallback callback(options.stop);
-  o.callbacks.push_back(&callback);
-  ceres::Solver::Summary s;
-  ceres::Solve(o, &problem, &s);
-
-  LeastSquaresSummary summary;
-  summary.iterations = static_cast<int>(s.iterations.size());
-  summary.initial_cost = s.initial_cost;
-  summary.final_cost = s.final_cost;
-  summary.message = s.message;
-  if (callback.fired) {
-    summary.status = LeastSquaresStatus::kStopped;
-  } else if (s.termination_type == ceres::CONVERGENCE) {
-    summary.status = LeastSquaresStatus::kConverged;
-  } else if (s.termination_type == ceres::NO_CONVERGENCE) {
-    summary.status = LeastSquaresStatus::kMaxIterations;
-  } else {
-    summary.status = LeastSquaresStatus::kFailure;
-  }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return summary;
+  return Run(problem, ceres::DENSE_QR, options, t0);
 }
 
 absl::StatusOr<LeastSquaresSummary> SolveBlockLeastSquares(const BlockProblem& p, std::vector<Eigen::VectorXd>* values,
@@ -190,35 +196,7 @@ absl::StatusOr<LeastSquaresSummary> SolveBlockLeastSquares(const BlockProblem& p
   for (std::size_t b = 0; b < p.constant.size(); ++b) {
     if (p.constant[b]) problem.SetParameterBlockConstant((*values)[b].data());
   }
-  ceres::Solver::Options o;
-  o.max_num_iterations = options.max_iterations;
-  o.function_tolerance = options.function_tolerance;
-  o.gradient_tolerance = options.gradient_tolerance;
-  o.parameter_tolerance = options.parameter_tolerance;
-  o.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  o.logging_type = ceres::SILENT;
-  o.minimizer_progress_to_stdout = false;
-  o.num_threads = 1;  // the server runs many sessions; no nested thread pools
-  StopCallback callback(options.stop);
-  o.callbacks.push_back(&callback);
-  ceres::Solver::Summary s;
-  ceres::Solve(o, &problem, &s);
-  LeastSquaresSummary summary;
-  summary.iterations = static_cast<int>(s.iterations.size());
-  summary.initial_cost = s.initial_cost;
-  summary.final_cost = s.final_cost;
-  summary.message = s.message;
-  if (callback.fired) {
-    summary.status = LeastSquaresStatus::kStopped;
-  } else if (s.termination_type == ceres::CONVERGENCE) {
-    summary.status = LeastSquaresStatus::kConverged;
-  } else if (s.termination_type == ceres::NO_CONVERGENCE) {
-    summary.status = LeastSquaresStatus::kMaxIterations;
-  } else {
-    summary.status = LeastSquaresStatus::kFailure;
-  }
-  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return summary;
+  return Run(problem, ceres::SPARSE_NORMAL_CHOLESKY, options, t0);
 }
 
 absl::StatusOr<double> CheckBlockJacobians(const BlockProblem& p, const std::vector<Eigen::VectorXd>& values) {
