@@ -668,12 +668,6 @@ absl::Status FindCubeCorridorTask(const v1::FindCorridorRequest& req, const Sess
   return absl::OkStatus();
 }
 
-// Poses every this far along a path taught to the polytope corridor.
-constexpr double kTaughtPoseSpacing_m = 0.05;
-
-// FindCorridor(POLYTOPES): the fast-marching path of CUBES (shortened in
-// line of sight) taught pose by pose to the corridor of thesis Alg. 10,
-// one convex cluster per stretch the path leaves the last one by.
 void ToProto(const Polytope& polytope, v1::Polytope* out) {
   for (Eigen::Index r = 0; r < polytope.normals.rows(); ++r) {
     convert::ToProto(Vec3(polytope.normals.row(r).transpose()), out->add_normals());
@@ -689,6 +683,13 @@ void TaughtCorridorToProto(const TaughtCorridor& taught, v1::PlanResponseEnvelop
   for (const ConvexCluster& c : taught.polytopes()) ToProto(c.polytope, corridor->add_polytopes());
 }
 
+// Poses every this far along a path taught to the polytope corridor.
+constexpr double kTaughtPoseSpacing_m = 0.05;
+
+// FindCorridor(POLYTOPES): the fast-marching path of CUBES (shortened in
+// line of sight) taught pose by pose to the corridor of thesis Alg. 10,
+// one convex cluster per stretch the path leaves the last one by; without
+// start and goal, the session's taught corridor.
 absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const Session& session,
                                       const SessionMaps& maps, const StopCondition& stop,
                                       v1::FindCorridorResponse* resp) {
@@ -715,18 +716,14 @@ absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const 
   co.margin_m = found.options.search.margin_m;  // the search's traversability rule
   TaughtCorridor corridor(co);
   const auto t0 = std::chrono::steady_clock::now();
-  const auto teach = [&](const Vec3& pose) -> absl::Status {
+  std::vector<Vec3> nodes;
+  for (const GridPathNode& node : plan.path) nodes.push_back(node.position_m);
+  for (const Vec3& pose : SamplePolyline(nodes, kTaughtPoseSpacing_m)) {
     if (stop.ShouldStop()) {
       return absl::DeadlineExceededError(absl::StrFormat(
           "stopped by %s after %d polytopes", aloft::ToString(stop.Check()), corridor.polytopes().size()));
     }
-    return corridor.Add(*maps.esdf, pose).status();
-  };
-  ALOFT_RETURN_IF_ERROR(teach(plan.path.front().position_m));
-  for (std::size_t k = 1; k < plan.path.size(); ++k) {
-    const Vec3 a = plan.path[k - 1].position_m, b = plan.path[k].position_m;
-    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / kTaughtPoseSpacing_m)));
-    for (int i = 1; i <= steps; ++i) ALOFT_RETURN_IF_ERROR(teach(a + (b - a) * (static_cast<double>(i) / steps)));
+    ALOFT_RETURN_IF_ERROR(corridor.Add(*maps.esdf, pose).status());
   }
   plan.result.timings.push_back(
       {"convex_clusters", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()});

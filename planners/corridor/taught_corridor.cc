@@ -1,11 +1,26 @@
 #include "planners/corridor/taught_corridor.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "planners/common/status.h"
 
 namespace aloft {
 
 bool PolytopeHolds(const Polytope& polytope, const Vec3& p_m, double tolerance_m) {
   return polytope.normals.rows() == 0 || (polytope.normals * p_m - polytope.offsets_m).maxCoeff() <= tolerance_m;
+}
+
+std::vector<Vec3> SamplePolyline(const std::vector<Vec3>& points, double spacing_m) {
+  std::vector<Vec3> out;
+  if (points.empty()) return out;
+  out.push_back(points.front());
+  for (std::size_t k = 1; k < points.size(); ++k) {
+    const Vec3 a = points[k - 1], b = points[k];
+    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / spacing_m)));
+    for (int i = 1; i <= steps; ++i) out.push_back(a + (b - a) * (static_cast<double>(i) / steps));
+  }
+  return out;
 }
 
 const char* ToString(TeachStep step) {

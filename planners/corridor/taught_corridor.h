@@ -19,6 +19,10 @@ namespace aloft {
 // p inside { n . x <= k } to within tolerance_m.
 bool PolytopeHolds(const Polytope& polytope, const Vec3& p_m, double tolerance_m = 1e-9);
 
+// Poses along the polyline through `points` (its corners included) at most
+// spacing_m apart (> 0), for teaching a planned path as if flown.
+std::vector<Vec3> SamplePolyline(const std::vector<Vec3>& points, double spacing_m);
+
 enum class TeachStep {
   kInside,   // the pose is in the last polytope: nothing changes
   kPushed,   // it left into new space: a new polytope at it

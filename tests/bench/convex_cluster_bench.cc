@@ -76,13 +76,9 @@ Scene MakeScene(std::uint64_t seed, double resolution_m) {
     return s;
   }
   s.path = found->path;
-  // Poses every 0.05 m along the path.
-  s.taught.push_back(s.path.front().position_m);
-  for (std::size_t k = 1; k < s.path.size(); ++k) {
-    const Vec3 a = s.path[k - 1].position_m, b = s.path[k].position_m;
-    const int steps = std::max(1, static_cast<int>(std::ceil((b - a).norm() / 0.05)));
-    for (int i = 1; i <= steps; ++i) s.taught.push_back(a + (b - a) * (static_cast<double>(i) / steps));
-  }
+  std::vector<Vec3> nodes;
+  for (const GridPathNode& node : s.path) nodes.push_back(node.position_m);
+  s.taught = SamplePolyline(nodes, 0.05);  // a pose every 0.05 m
   return s;
 }
 

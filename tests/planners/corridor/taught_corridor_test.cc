@@ -90,6 +90,17 @@ TEST(TaughtCorridorTest, ALoopInTheTaughtPathIsRemoved) {
   }
 }
 
+TEST(TaughtCorridorTest, SampledPolylinesKeepTheCornersAndTheSpacing) {
+  const std::vector<Vec3> corners = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(1, 0.12, 0)};
+  const std::vector<Vec3> poses = SamplePolyline(corners, 0.05);
+  ASSERT_EQ(poses.size(), 1u + 20u + 3u);
+  EXPECT_EQ(poses.front(), corners[0]);
+  EXPECT_LT((poses[20] - corners[1]).norm(), 1e-12);
+  EXPECT_EQ(poses.back(), corners[2]);
+  for (std::size_t i = 1; i < poses.size(); ++i) EXPECT_LE((poses[i] - poses[i - 1]).norm(), 0.05 + 1e-12);
+  EXPECT_TRUE(SamplePolyline({}, 0.05).empty());
+}
+
 TEST(TaughtCorridorTest, ABadPoseIsRefusedAndLosesNothing) {
   const EsdfMap esdf = Hall();
   TaughtCorridor corridor(Options());
