@@ -259,12 +259,14 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   Index3 last_blocker = seed;
   const auto convex = [&](const Index3& candidate, ConvexClusterStats* s, Index3* blocker) {
     ++s->candidates;
-    if (blocker != nullptr && region.Label(*blocker) != kOut && !(o.outer_selection && region.Label(*blocker) == kInner) &&
-        !ray_free(candidate, *blocker, o.early_termination, s)) {
-      return false;
-    }
+    const auto target = [&](const Index3& q) {
+      return region.Label(q) != kOut && !(o.outer_selection && region.Label(q) == kInner);
+    };
+    // The last blocker first; once its ray passed, the loop skips it.
+    const bool tried = blocker != nullptr && target(*blocker);
+    if (tried && !ray_free(candidate, *blocker, o.early_termination, s)) return false;
     for (const Index3& q : o.outer_selection ? outer : cluster) {
-      if (o.outer_selection && region.Label(q) == kInner) continue;
+      if (!target(q) || (tried && q == *blocker)) continue;
       if (!ray_free(candidate, q, o.early_termination, s)) {
         if (blocker != nullptr) *blocker = q;
         return false;
