@@ -113,6 +113,10 @@ auto& Held(Mask& mask, int s, int l, int i) {
 // hodograph's own control point i).
 std::array<Affine, 3> LimitPoint(const Layout& lay, int seg, int l, int i, double T) {
   const Eigen::MatrixXd& w = lay.limit_weights[static_cast<std::size_t>(lay.order(seg) - l)];
+  if (w.rows() == w.cols()) {  // one part: the weights are the identity
+    return {HodographPoint(lay, seg, 0, l, i, T), HodographPoint(lay, seg, 1, l, i, T),
+            HodographPoint(lay, seg, 2, l, i, T)};
+  }
   std::array<Affine, 3> point;
   for (Eigen::Index k = 0; k < w.cols(); ++k) {
     const double weight = w(i, k);
