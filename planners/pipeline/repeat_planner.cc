@@ -51,11 +51,8 @@ absl::StatusOr<ChebyshevBall> IntersectionCentre(const Polytope& a, const Polyto
   pb.AddLessEqual(solver::Affine::Variable(t).Plus(-kMaxBallRadius_m));
   ALOFT_ASSIGN_OR_RETURN(const solver::ConicProblem program, pb.Build());
   ALOFT_ASSIGN_OR_RETURN(const solver::ConicSolution solution, solver::SolveConic(program));
+  // t is free below, so the LP is always feasible: apart polytopes give t < 0.
   ChebyshevBall ball;
-  if (solution.summary.status == solver::ConicStatus::kPrimalInfeasible) {
-    ball.radius_m = 0.0;  // t is free, so this does not happen; kept for a degenerate pair
-    return ball;
-  }
   if (solution.summary.status != solver::ConicStatus::kSolved &&
       solution.summary.status != solver::ConicStatus::kSolvedInaccurate) {
     return absl::InternalError(absl::StrFormat("the Chebyshev LP ended %s", solution.summary.BriefReport()));
