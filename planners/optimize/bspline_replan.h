@@ -78,7 +78,8 @@ struct BsplineReplanResult {
 
 // The residual blocks of eq. 7.18 for `spline` with collision weight λ2
 // (one parameter block per control point, the first and last three
-// constant).
+// constant). The collision blocks call `distance`, which must outlive the
+// problem.
 solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const DistanceField& distance,
                                         const BsplineReplanOptions& options, double collision_weight);
 
