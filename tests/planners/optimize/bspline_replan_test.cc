@@ -7,6 +7,7 @@
 
 #include "planners/common/rng.h"
 #include "planners/optimize/min_snap.h"
+#include "planners/trajectory/verify.h"
 
 namespace aloft {
 namespace {
@@ -115,6 +116,17 @@ TEST(BsplineReplanTest, AnObstacleOnTheTrajectoryIsAvoidedAndTheEndsRejoin) {
   double before_min = 1e9;
   for (double t = 0; t <= before.Duration(); t += 0.01) before_min = std::min(before_min, sphere(before.Evaluate(t), nullptr));
   EXPECT_LT(before_min, 0.0);
+  // The independent verifier: C2, within the limits, clear of the sphere
+  // by the clearance asked for.
+  VerifyOptions v;
+  v.limits = o.limits;
+  v.continuity_order = 2;
+  v.clearance_m = [&sphere](const Vec3& p) { return sphere(p, nullptr); };
+  v.min_clearance_m = o.min_clearance_m;
+  const VerificationReport report = Verify(after, v);
+  EXPECT_TRUE(report.passed) << (report.violations.empty() ? "" : report.violations[0]);
+  EXPECT_TRUE(report.clearance_checked);
+  EXPECT_GE(report.min_clearance_m, o.min_clearance_m);
   for (int order = 0; order <= 2; ++order) {
     EXPECT_LT((after.Evaluate(0.0, order) - before.Evaluate(0.0, order)).norm(), 1e-9) << order;
     EXPECT_LT((after.Evaluate(after.Duration(), order) - before.Evaluate(before.Duration(), order)).norm(), 1e-9) << order;
