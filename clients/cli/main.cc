@@ -1,5 +1,7 @@
 // aloft: command-line client of aloftd.
+#include <fstream>
 #include <iostream>
+#include <sstream>
 #include <map>
 #include <string>
 #include <vector>
@@ -9,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
+#include "clients/cpp/cloud_io.h"
 #include "planners/map/forest.h"
 
 namespace aloft::cli {
@@ -36,6 +39,9 @@ Planning
        (gradient: A* (or the --via path) + gradient-based optimization;
         fmm: fast marching + cubes + Bezier, needs the esdf layer;
         rrt: safe-region RRT* spheres + Bezier on the point cloud)
+  teach --session ID FILE                   (FILE: the taught path, "x y z" per line; polytope
+                                             corridor of thesis ch. 7, needs the esdf layer)
+  repeat --session ID --start X,Y,Z         (the trajectory through the taught corridor)
 Scenarios and demo
   forest --out FILE.{ply,pcd} [--seed N] [--pillars N] [--bounds ...] [--lane "X,Y,Z;X,Y,Z;..."]
   mission [--seed N] [--keep-session]       (create, upload a forest, plan, verify)
@@ -146,6 +152,36 @@ int PlanCommand(client::Client& client, const Args& args) {
     req.mutable_limits()->set_max_acceleration_mps2(*a);
   }
   auto resp = client.PlanTrajectory(req);
+  if (!resp.ok()) return Fail(resp.status());
+  PrintJson(*resp);
+  return resp->envelope().outcome() == v1::SUCCESS ? 0 : 3;
+}
+
+int TeachCommand(client::Client& client, const Args& args) {
+  if (args.positional.size() < 2) return Fail(absl::InvalidArgumentError("teach needs a FILE of poses"));
+  std::ifstream in(args.positional[1]);
+  if (!in) return Fail(absl::NotFoundError("cannot read " + args.positional[1]));
+  std::stringstream text;
+  text << in.rdbuf();
+  auto points = client::ParseXyzText(text.str());
+  if (!points.ok()) return Fail(points.status());
+  std::vector<Vec3> poses;
+  for (const Point3f& p : *points) poses.push_back(p.cast<double>());
+  auto resp = client.Teach(args.Get("session"), poses);
+  if (!resp.ok()) return Fail(resp.status());
+  PrintJson(*resp);
+  return 0;
+}
+
+int RepeatCommand(client::Client& client, const Args& args) {
+  auto start = args.GetVec3("start");
+  if (!start.ok()) return Fail(start.status());
+  v1::PlanRepeatRequest req;
+  req.set_session_id(args.Get("session"));
+  req.mutable_start()->mutable_position_m()->set_x(start->x());
+  req.mutable_start()->mutable_position_m()->set_y(start->y());
+  req.mutable_start()->mutable_position_m()->set_z(start->z());
+  auto resp = client.PlanRepeat(req);
   if (!resp.ok()) return Fail(resp.status());
   PrintJson(*resp);
   return resp->envelope().outcome() == v1::SUCCESS ? 0 : 3;
@@ -305,6 +341,8 @@ int Main(int argc, char** argv) {
     return 0;
   }
   if (command == "plan") return PlanCommand(client, *args);
+  if (command == "teach") return TeachCommand(client, *args);
+  if (command == "repeat") return RepeatCommand(client, *args);
   if (command == "forest") return ForestCommand(*args);
   if (command == "mission") return RunMission(client, *args);
   if (command == "fly") return RunFly(*args, &Fail);

@@ -178,6 +178,34 @@ absl::StatusOr<v1::OptimizeTimeResponse> Client::OptimizeTime(const v1::Optimize
   return resp;
 }
 
+absl::StatusOr<v1::TeachResponse> Client::Teach(const std::string& session_id, const std::vector<Vec3>& poses_m,
+                                                int chunk_poses) {
+  if (chunk_poses < 1) return absl::InvalidArgumentError("chunk_poses must be >= 1");
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::TeachResponse resp;
+  auto writer = stub_->Teach(&ctx, &resp);
+  for (std::size_t i = 0; i < poses_m.size() || i == 0; i += static_cast<std::size_t>(chunk_poses)) {
+    v1::TeachChunk chunk;
+    if (i == 0) chunk.set_session_id(session_id);
+    for (std::size_t k = i; k < std::min(poses_m.size(), i + static_cast<std::size_t>(chunk_poses)); ++k) {
+      convert::ToProto(poses_m[k], chunk.add_poses()->mutable_position_m());
+    }
+    if (!writer->Write(chunk)) break;  // the server ended the stream: Finish says why
+  }
+  writer->WritesDone();
+  if (absl::Status s = FromGrpc(writer->Finish()); !s.ok()) return s;
+  return resp;
+}
+
+absl::StatusOr<v1::PlanRepeatResponse> Client::PlanRepeat(const v1::PlanRepeatRequest& request) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::PlanRepeatResponse resp;
+  if (absl::Status s = FromGrpc(stub_->PlanRepeat(&ctx, request, &resp)); !s.ok()) return s;
+  return resp;
+}
+
 absl::StatusOr<Session> Session::Create(Client& client, const v1::SessionParams& params) {
   auto info = client.CreateSession(params);
   if (!info.ok()) return info.status();

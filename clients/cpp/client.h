@@ -58,6 +58,11 @@ class Client {
                                                               const std::string& path);
   absl::StatusOr<v1::PlanTrajectoryResponse> PlanTrajectory(const v1::PlanTrajectoryRequest& request);
   absl::StatusOr<v1::OptimizeTimeResponse> OptimizeTime(const v1::OptimizeTimeRequest& request);
+  // Teaches the session a path (thesis §7.3.4), chunk_poses poses a Teach
+  // message; the answer holds the corridor.
+  absl::StatusOr<v1::TeachResponse> Teach(const std::string& session_id, const std::vector<Vec3>& poses_m,
+                                          int chunk_poses = 200);
+  absl::StatusOr<v1::PlanRepeatResponse> PlanRepeat(const v1::PlanRepeatRequest& request);
 
   // The standard gRPC health check of `service` ("": the server as a
   // whole): the status's name, "SERVING" when aloftd takes requests.

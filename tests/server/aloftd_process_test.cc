@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <string>
 #include <thread>
@@ -94,6 +95,57 @@ TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
   ASSERT_TRUE(WIFEXITED(status)) << "aloftd did not exit within 10 s of SIGTERM";
   EXPECT_EQ(WEXITSTATUS(status), 0);
   std::remove(port_file.c_str());
+}
+
+// Teach and repeat as a user runs them: aloftd started, the CLI makes a
+// forest, a session, uploads the forest, teaches a path from a file (out to
+// x = 13 m, back to 10, on to 19: a loop the corridor removes) and flies it
+// with `repeat`: a verified trajectory.
+TEST(AloftdProcessTest, TeachAndRepeatFromTheCli) {
+  const std::string dir = ::testing::TempDir() + "/aloft_teach_" + std::to_string(getpid());
+  ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
+  const auto [pid, port] = StartAloftd(dir + "/port", {"--log_level=warn", "--shutdown_grace_s=1"});
+  ASSERT_GT(pid, 0);
+  ASSERT_GT(port, 0) << "aloftd did not write its port";
+  const std::string cli = std::string(ALOFT_CLI_PATH) + " --server 127.0.0.1:" + std::to_string(port);
+  int code = -1;
+  std::string out = RunCommand(std::string(ALOFT_CLI_PATH) + " forest --out " + dir +
+                                   "/forest.ply --seed 3 --pillars 60 --bounds 0,0,0,20,20,4 --lane '1,10,1.5;19,10,1.5'",
+                               &code);
+  ASSERT_EQ(code, 0) << out;
+  out = RunCommand(cli + " session create --bounds 0,0,0,20,20,4 --resolution 0.2 --radius 0.25 --layers raw,esdf", &code);
+  ASSERT_EQ(code, 0) << out;
+  const std::size_t at = out.find("\"session_id\": \"");
+  ASSERT_NE(at, std::string::npos) << out;
+  const std::string id = out.substr(at + 15, out.find('"', at + 15) - (at + 15));
+  out = RunCommand(cli + " upload --session " + id + " " + dir + "/forest.ply", &code);
+  ASSERT_EQ(code, 0) << out;
+  {
+    std::ofstream path(dir + "/path.txt");
+    for (int i = 0; i <= 240; ++i) path << 1 + 0.05 * i << " 10 1.5\n";
+    for (int i = 1; i <= 60; ++i) path << 13 - 0.05 * i << " 10 1.5\n";
+    for (int i = 1; i <= 180; ++i) path << 10 + 0.05 * i << " 10 1.5\n";
+  }
+  out = RunCommand(cli + " teach --session " + id + " " + dir + "/path.txt", &code);
+  ASSERT_EQ(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("taught by 481 poses"));
+  out = RunCommand(cli + " repeat --session " + id + " --start 1,10,1.5", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("\"outcome\": \"SUCCESS\""));
+  EXPECT_THAT(out, HasSubstr("\"passed\": true"));
+  // A pose inside no map: the stream is refused with the reason.
+  {
+    std::ofstream bad(dir + "/bad.txt");
+    bad << "1 10 1.5\n40 10 1.5\n";
+  }
+  out = RunCommand(cli + " teach --session " + id + " " + dir + "/bad.txt", &code);
+  EXPECT_NE(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("OUT_OF_RANGE"));
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  int status = 0;
+  for (int i = 0; i < 200 && waitpid(pid, &status, WNOHANG) != pid; ++i) std::this_thread::sleep_for(50ms);
+  EXPECT_TRUE(WIFEXITED(status));
+  ASSERT_EQ(std::system(("rm -rf " + dir).c_str()), 0);
 }
 
 // aloftd killed with SIGKILL in the middle of `aloft fly` (the simulator
