@@ -1,12 +1,15 @@
 #include "planners/optimize/bspline_replan.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Dense>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/trajectory/verify.h"
 
 namespace aloft {
 
@@ -30,6 +33,9 @@ std::array<Vec3, 3> EndPoints(const Vec3& p, const Vec3& v, const Vec3& a, doubl
   const Vec3 sum = a * dt * dt + 2.0 * q1, diff = 2.0 * v * dt;
   return {0.5 * (sum - diff), q1, 0.5 * (sum + diff)};
 }
+
+// The verifier's default relative tolerance on certified maxima.
+constexpr double kCertifyTolerance = 1e-6;
 
 Eigen::Map<const Vec3> Point(const double* p) { return Eigen::Map<const Vec3>(p); }
 
@@ -67,22 +73,43 @@ solver::ResidualBlock LimitResidual(std::vector<int> blocks, std::vector<double>
   return r;
 }
 
-// Sampled clearance, speed and acceleration of the spline.
+// Sampled clearance; certified maxima of speed, acceleration and jerk
+// (the verifier's bounds: what it will find).
 void Measure(const UniformBspline& s, const DistanceField& distance, double sample_s, BsplineReplanResult* out) {
   const PiecewisePolynomial curve = s.ToPolynomial();
   out->min_clearance_m = std::numeric_limits<double>::infinity();
-  out->max_speed_mps = out->max_acceleration_mps2 = 0.0;
   const double total = curve.Duration();
   const int n = std::max(1, static_cast<int>(std::ceil(total / sample_s)));
   for (int i = 0; i <= n; ++i) {
-    const double t = total * i / n;
-    out->min_clearance_m = std::min(out->min_clearance_m, distance(curve.Evaluate(t), nullptr));
-    out->max_speed_mps = std::max(out->max_speed_mps, curve.Evaluate(t, 1).norm());
-    out->max_acceleration_mps2 = std::max(out->max_acceleration_mps2, curve.Evaluate(t, 2).norm());
+    out->min_clearance_m = std::min(out->min_clearance_m, distance(curve.Evaluate(total * i / n), nullptr));
   }
+  out->max_speed_mps = CertifiedMaxDerivativeNorm(curve, 1, kCertifyTolerance);
+  out->max_acceleration_mps2 = CertifiedMaxDerivativeNorm(curve, 2, kCertifyTolerance);
+  out->max_jerk_mps3 = CertifiedMaxDerivativeNorm(curve, 3, kCertifyTolerance);
+}
+
+// Position, velocity and acceleration at the knot between Q0, Q1, Q2.
+std::array<Vec3, 3> EndState(const Vec3& q0, const Vec3& q1, const Vec3& q2, double dt) {
+  return {(q0 + 4.0 * q1 + q2) / 6.0, (q2 - q0) / (2.0 * dt), (q0 - 2.0 * q1 + q2) / (dt * dt)};
 }
 
 }  // namespace
+
+UniformBspline Retimed(const UniformBspline& spline, double factor) {
+  UniformBspline out = spline;
+  out.span_s = spline.span_s * factor;
+  std::vector<Vec3>& q = out.control_points_m;
+  const std::size_t n = q.size();
+  const auto head = EndState(q[0], q[1], q[2], spline.span_s);
+  const auto tail = EndState(q[n - 3], q[n - 2], q[n - 1], spline.span_s);
+  const auto new_head = EndPoints(head[0], head[1], head[2], out.span_s);
+  const auto new_tail = EndPoints(tail[0], tail[1], tail[2], out.span_s);
+  for (std::size_t k = 0; k < 3; ++k) {
+    q[k] = new_head[k];
+    q[n - 3 + k] = new_tail[k];
+  }
+  return out;
+}
 
 PiecewisePolynomial UniformBspline::ToPolynomial() const {
   const Eigen::Matrix4d m = CubicBasis();
@@ -101,16 +128,19 @@ PiecewisePolynomial UniformBspline::ToPolynomial() const {
 }
 
 absl::StatusOr<UniformBspline> FitUniformBspline(const PiecewisePolynomial& trajectory, double t0_s, double t1_s,
-                                                 double span_s) {
+                                                 double span_s, const std::optional<State>& start) {
   if (!(span_s > 0.0) || !std::isfinite(span_s) || !(t1_s > t0_s) || !std::isfinite(t0_s) || !std::isfinite(t1_s)) {
     return absl::InvalidArgumentError("B-spline fit: need t1 > t0 and span_s > 0, all finite");
   }
+  if (start) ALOFT_RETURN_IF_ERROR(CheckFinite("B-spline fit start", *start));
   const int n = std::max(4, static_cast<int>(std::lround((t1_s - t0_s) / span_s)));  // spans; >= 4 leaves a free point
   UniformBspline s;
   s.span_s = (t1_s - t0_s) / n;
   const double dt = s.span_s;
   s.control_points_m.assign(static_cast<std::size_t>(n + 3), Vec3::Zero());
-  const auto head = EndPoints(trajectory.Evaluate(t0_s), trajectory.Evaluate(t0_s, 1), trajectory.Evaluate(t0_s, 2), dt);
+  const auto head = start ? EndPoints(start->position_m, start->velocity_mps, start->acceleration_mps2, dt)
+                           : EndPoints(trajectory.Evaluate(t0_s), trajectory.Evaluate(t0_s, 1),
+                                       trajectory.Evaluate(t0_s, 2), dt);
   const auto tail = EndPoints(trajectory.Evaluate(t1_s), trajectory.Evaluate(t1_s, 1), trajectory.Evaluate(t1_s, 2), dt);
   for (int k = 0; k < 3; ++k) {
     s.control_points_m[static_cast<std::size_t>(k)] = head[static_cast<std::size_t>(k)];
@@ -197,6 +227,13 @@ solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const Dist
     p.residuals.push_back(LimitResidual({i, i + 1, i + 2}, {1.0, -2.0, 1.0}, dt * dt, o.limits.max_acceleration_mps2,
                                         o.feasibility_weight));
   }
+  // The jerk of span i, constant on it: (Q_i+3 - 3 Q_i+2 + 3 Q_i+1 - Q_i) / dt³.
+  if (o.limits.max_jerk_mps3 > 0.0) {
+    for (int i = 0; i + 3 < count; ++i) {
+      p.residuals.push_back(LimitResidual({i, i + 1, i + 2, i + 3}, {-1.0, 3.0, -3.0, 1.0}, dt * dt * dt,
+                                          o.limits.max_jerk_mps3, o.feasibility_weight));
+    }
+  }
   return p;
 }
 
@@ -207,12 +244,16 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
   }
   for (const Vec3& q : initial.control_points_m) ALOFT_RETURN_IF_ERROR(CheckFinite("control point", q));
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
-  if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) || o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0) {
+  if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) ||
+      o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0 ||
+      !(o.retime_alpha > 1.0) || o.max_retimes < 0 || o.max_refinements < 0) {
     return absl::InvalidArgumentError(
-        "B-spline replan: need expected >= min clearance, growths > 1, sample_s > 0, weights >= 0 (collision > 0)");
+        "B-spline replan: need expected >= min clearance, growths and alpha > 1, sample_s > 0, weights >= 0 "
+        "(collision > 0), counts >= 0");
   }
   BsplineReplanResult out;
   out.spline = initial;
+  out.initial_span_s = initial.span_s;
   BsplineReplanOptions weights = o;
   for (int round = 0;; ++round) {
     const solver::BlockProblem problem = ElasticBandProblem(out.spline, distance, weights, weights.collision_weight);
@@ -220,14 +261,25 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
     for (const Vec3& q : out.spline.control_points_m) values.emplace_back(q);
     ALOFT_ASSIGN_OR_RETURN(out.summary, solver::SolveBlockLeastSquares(problem, &values, o.solver));
     for (std::size_t k = 0; k < values.size(); ++k) out.spline.control_points_m[k] = values[k];
+    out.solver_iterations += out.summary.iterations;
     Measure(out.spline, distance, o.sample_s, &out);
     out.collision_free = out.min_clearance_m >= o.min_clearance_m;
     out.feasible = out.max_speed_mps <= o.limits.max_speed_mps * (1.0 + 1e-9) &&
-                   out.max_acceleration_mps2 <= o.limits.max_acceleration_mps2 * (1.0 + 1e-9);
+                   out.max_acceleration_mps2 <= o.limits.max_acceleration_mps2 * (1.0 + 1e-9) &&
+                   (o.limits.max_jerk_mps3 <= 0.0 || out.max_jerk_mps3 <= o.limits.max_jerk_mps3 * (1.0 + 1e-9));
     if ((out.collision_free && out.feasible) || round >= o.max_refinements || o.solver.stop.ShouldStop()) break;
-    // Iterative refinement: the weight of what still fails grows.
+    // Iterative refinement: the weight of what still fails grows, or the
+    // time to fly it (eq. 7.19).
     if (!out.collision_free) {
       weights.collision_weight *= o.collision_growth;
+    } else if (out.retimes < o.max_retimes) {
+      const Limits& l = o.limits;
+      double ratio = std::max(out.max_speed_mps / l.max_speed_mps,
+                              std::sqrt(out.max_acceleration_mps2 / l.max_acceleration_mps2));
+      if (l.max_jerk_mps3 > 0.0) ratio = std::max(ratio, std::cbrt(out.max_jerk_mps3 / l.max_jerk_mps3));
+      // At least 1 % longer: a ratio a hair over 1 would crawl.
+      out.spline = Retimed(out.spline, std::clamp(ratio, 1.01, o.retime_alpha));
+      ++out.retimes;
     } else {
       weights.feasibility_weight = std::max(weights.feasibility_weight, 1.0) * o.collision_growth;
     }

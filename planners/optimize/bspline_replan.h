@@ -6,8 +6,8 @@
 //
 // smoothness J_s = Σ |Q_{i+2} - 3 Q_{i+1} + 3 Q_i - Q_{i-1}|² (eq. 7.15),
 // collision J_c = Σ F_c(d(Q_i)), F_c(d) = (d - d0)² below the expected
-// clearance d0 (eq. 7.16-7.17), and the velocity and acceleration control
-// points' excess over the limits, all sums of squared residuals per
+// clearance d0 (eq. 7.16-7.17), and the velocity and acceleration (and,
+// with a jerk limit, jerk) control points' excess over the limits, all sums of squared residuals per
 // control point: Levenberg-Marquardt on residual blocks with analytic
 // Jacobians (solver::SolveBlockLeastSquares, Ceres with a sparse solver).
 // The first and last three control points are fixed, so the spline keeps
@@ -15,13 +15,18 @@
 //
 // Iterative refinement: while the curve (sampled) comes nearer than
 // min_clearance_m to an obstacle, λ2 is raised and the problem solved
-// again; then, while it exceeds the limits, λ3. The thesis first grows the
-// infeasible knot spans (eq. 7.19); a uniform spline can only grow all of
-// them, which would change the end states it rejoins the global
-// trajectory with, so that step is left out.
+// again. Then, while its velocity or acceleration control points exceed
+// the limits, the knot spans grow by eq. 7.19's factor (all of them: the
+// spline stays uniform) and the problem is solved again; the first and
+// last three control points are recomputed for the new span from the end
+// states they gave (eq. 7.14's derivatives at the end knots), so the
+// longer spline still starts and ends in exactly those states: it rejoins
+// the global trajectory at the same point, later. After max_retimes
+// growths, λ3 is raised instead.
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -44,9 +49,12 @@ struct UniformBspline {
 // every span_s (the last span shortened to fit is rounded to whole spans
 // of the same length over the window), control points by least squares
 // on the positions at the knots plus the end velocities and
-// accelerations. INVALID_ARGUMENT for an empty window or span <= 0.
+// accelerations. With `start`, the spline begins at that state (position,
+// velocity, acceleration) instead of the trajectory's at t0_s: a vehicle
+// off the trajectory is led back to it. INVALID_ARGUMENT for an empty
+// window, span <= 0 or a non-finite start.
 absl::StatusOr<UniformBspline> FitUniformBspline(const PiecewisePolynomial& trajectory, double t0_s, double t1_s,
-                                                 double span_s);
+                                                 double span_s, const std::optional<State>& start = std::nullopt);
 
 // Distance to the nearest obstacle at p (m) and its gradient, e.g. the
 // ESDF's trilinear query.
@@ -59,8 +67,12 @@ struct BsplineReplanOptions {
   double smoothness_weight = 1.0;     // λ1
   double collision_weight = 10.0;     // λ2, times collision_growth per refinement
   double collision_growth = 4.0;
-  double feasibility_weight = 1.0;    // λ3 (raised like λ2 once collision-free)
-  int max_refinements = 6;
+  double feasibility_weight = 1.0;    // λ3 (raised like λ2 after the retimes)
+  int max_refinements = 12;
+  // Eq. 7.19: span growth min(α, max(v_m / v_max, (a_m / a_max)^½,
+  // (j_m / j_max)^⅓)) per retime, at most max_retimes times.
+  double retime_alpha = 1.25;
+  int max_retimes = 8;
   double sample_s = 0.01;             // curve checks every this much time
   solver::LeastSquaresOptions solver;
 };
@@ -69,11 +81,16 @@ struct BsplineReplanResult {
   UniformBspline spline;
   bool collision_free = false;
   bool feasible = false;
-  int refinements = 0;  // extra solves with λ2 or λ3 raised
+  int refinements = 0;  // extra solves (λ2 or λ3 raised, or retimed)
+  int retimes = 0;      // of those, span growths (eq. 7.19)
+  double initial_span_s = 0.0;
   double min_clearance_m = 0.0;  // sampled, of the result
+  // Certified maxima of the curve (as the verifier bounds them).
   double max_speed_mps = 0.0;
   double max_acceleration_mps2 = 0.0;
+  double max_jerk_mps3 = 0.0;
   solver::LeastSquaresSummary summary;  // of the last solve
+  int solver_iterations = 0;            // of all solves
 };
 
 // The residual blocks of eq. 7.18 for `spline` with collision weight λ2
@@ -82,6 +99,11 @@ struct BsplineReplanResult {
 // problem.
 solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const DistanceField& distance,
                                         const BsplineReplanOptions& options, double collision_weight);
+
+// The same curve's end states at span_s * factor: every knot span grown,
+// the first and last three control points recomputed so that the spline
+// starts and ends in the same position, velocity and acceleration.
+UniformBspline Retimed(const UniformBspline& spline, double factor);
 
 // INVALID_ARGUMENT for fewer than 7 control points (no free one), a span
 // <= 0 or non-finite points or options out of range.

@@ -60,6 +60,32 @@ absl::Status PiecewisePolynomial::Validate() const {
   return absl::OkStatus();
 }
 
+PiecewisePolynomial PiecewisePolynomial::Segment(double t0_s, double t1_s, double min_piece_s) const {
+  const double total = Duration();
+  t0_s = std::clamp(t0_s, 0.0, total);
+  t1_s = std::clamp(t1_s, 0.0, total);
+  std::vector<PolynomialPiece> out;
+  double start = 0.0;
+  for (const PolynomialPiece& p : pieces_) {
+    const double end = start + p.duration_s;
+    const double a = std::max(start, t0_s), b = std::min(end, t1_s);
+    if (b - a >= min_piece_s) {
+      PolynomialPiece cut;
+      cut.duration_s = b - a;
+      cut.coeffs = p.coeffs;
+      // p(tau + u) in powers of u: repeated synthetic division by (t - tau).
+      const double tau = a - start;
+      const Eigen::Index n = cut.coeffs.cols();
+      for (Eigen::Index i = 0; i + 1 < n; ++i) {
+        for (Eigen::Index j = n - 2; j >= i; --j) cut.coeffs.col(j) += tau * cut.coeffs.col(j + 1);
+      }
+      out.push_back(std::move(cut));
+    }
+    start = end;
+  }
+  return PiecewisePolynomial(std::move(out));
+}
+
 double PiecewisePolynomial::Duration() const {
   double total = 0.0;
   for (const auto& p : pieces_) total += p.duration_s;

@@ -54,6 +54,12 @@ class PiecewisePolynomial {
   double DerivativeEnergy(int order) const;
   double JerkEnergy() const { return DerivativeEnergy(3); }
 
+  // The trajectory on [t0_s, t1_s] (clamped to [0, Duration()]) as one of
+  // its own, starting at time 0: the pieces it overlaps, cut and with
+  // their polynomials shifted exactly (Taylor shift). Overlaps shorter than
+  // min_piece_s are left out; empty when nothing is left.
+  PiecewisePolynomial Segment(double t0_s, double t1_s, double min_piece_s = 1e-9) const;
+
  private:
   std::vector<PolynomialPiece> pieces_;
 };

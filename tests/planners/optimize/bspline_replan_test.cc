@@ -66,6 +66,7 @@ TEST(BsplineReplanTest, ElasticBandJacobiansMatchNumericDifferentiation) {
   BsplineReplanOptions o;
   o.limits.max_speed_mps = 2.0;
   o.limits.max_acceleration_mps2 = 2.0;
+  o.limits.max_jerk_mps3 = 5.0;  // the jerk blocks too
   o.expected_clearance_m = 1.0;
   const DistanceField sphere = SphereAt(Vec3(3.2, 0.6, 1.4), 0.5);
   const solver::BlockProblem problem = ElasticBandProblem(s, sphere, o, 10.0);
@@ -134,9 +135,60 @@ TEST(BsplineReplanTest, AnObstacleOnTheTrajectoryIsAvoidedAndTheEndsRejoin) {
   std::printf("clearance %.3f -> %.3f m, %d refinements, %d Ceres iterations, %.2f ms, max %.2f m/s %.2f m/s^2\n",
               before_min, r->min_clearance_m, r->refinements, r->summary.iterations, 1e3 * r->summary.seconds,
               r->max_speed_mps, r->max_acceleration_mps2);
+  EXPECT_EQ(r->retimes, 0);  // at half the limits the detour fits the window's time
   UniformBspline tiny;
   tiny.control_points_m.assign(5, Vec3::Zero());
   EXPECT_EQ(ReplanBspline(tiny, sphere, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// A retimed spline (every span grown) starts and ends in the same states,
+// and flies slower in between.
+TEST(BsplineReplanTest, RetimingKeepsTheEndStates) {
+  const PiecewisePolynomial curve = Straight();
+  auto fit = FitUniformBspline(curve, 1.5, 6.0, 0.2);
+  ASSERT_TRUE(fit.ok());
+  const UniformBspline longer = Retimed(*fit, 1.3);
+  EXPECT_NEAR(longer.duration_s(), 1.3 * fit->duration_s(), 1e-12);
+  const PiecewisePolynomial a = fit->ToPolynomial(), b = longer.ToPolynomial();
+  for (int order = 0; order <= 2; ++order) {
+    EXPECT_LT((b.Evaluate(0.0, order) - a.Evaluate(0.0, order)).norm(), 1e-9) << order;
+    EXPECT_LT((b.Evaluate(b.Duration(), order) - a.Evaluate(a.Duration(), order)).norm(), 1e-9) << order;
+  }
+  EXPECT_LT(CertifiedMaxDerivativeNorm(b, 1, 1e-6), CertifiedMaxDerivativeNorm(a, 1, 1e-6));
+}
+
+// The detour around an obstacle on a flight near the speed limit is
+// longer than the straight line, in the same time: over the limit. The
+// spans grow (eq. 7.19) until it is within the limits, and it still
+// rejoins the trajectory in its state there.
+TEST(BsplineReplanTest, AFastDetourIsRetimedWithinTheLimits) {
+  const PiecewisePolynomial curve = Straight();
+  const double peak_mps = CertifiedMaxDerivativeNorm(curve, 1, 1e-6);
+  auto fit = FitUniformBspline(curve, 2.5, 5.5, 0.2);
+  ASSERT_TRUE(fit.ok());
+  BsplineReplanOptions o;
+  o.limits.max_speed_mps = 1.05 * peak_mps;
+  o.limits.max_acceleration_mps2 = 3.0;
+  const DistanceField sphere = SphereAt(Vec3(4.0, 0.05, 1.5), 0.5);
+  auto r = ReplanBspline(*fit, sphere, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(r->collision_free) << r->min_clearance_m;
+  EXPECT_TRUE(r->feasible) << r->max_speed_mps << " m/s over " << o.limits.max_speed_mps;
+  EXPECT_GT(r->retimes, 0);
+  EXPECT_GT(r->spline.span_s, fit->span_s);
+  const PiecewisePolynomial after = r->spline.ToPolynomial();
+  VerifyOptions v;
+  v.limits = o.limits;
+  v.clearance_m = [&sphere](const Vec3& p) { return sphere(p, nullptr); };
+  v.min_clearance_m = o.min_clearance_m;
+  const VerificationReport report = Verify(after, v);
+  EXPECT_TRUE(report.passed) << (report.violations.empty() ? "" : report.violations[0]);
+  for (int order = 0; order <= 2; ++order) {
+    EXPECT_LT((after.Evaluate(0.0, order) - curve.Evaluate(2.5, order)).norm(), 1e-9) << order;
+    EXPECT_LT((after.Evaluate(after.Duration(), order) - curve.Evaluate(5.5, order)).norm(), 1e-9) << order;
+  }
+  std::printf("peak %.2f m/s: %d retimes, %.2f -> %.2f s, %d refinements, %d Ceres iterations\n", peak_mps,
+              r->retimes, fit->duration_s(), r->spline.duration_s(), r->refinements, r->solver_iterations);
 }
 
 }  // namespace

@@ -66,6 +66,31 @@ TEST(PolynomialTest, EnergyMatchesNumericalQuadrature) {
   }
 }
 
+// A segment is the trajectory shifted in time, every derivative, across
+// the cut pieces; a window over one joint keeps two pieces.
+TEST(PolynomialTest, SegmentIsTheTrajectoryShiftedInTime) {
+  Rng rng(12);
+  const PiecewisePolynomial traj = testing::RandomTrajectory(rng, 4, 8);
+  const double total = traj.Duration();
+  for (const auto& [t0, t1] : {std::pair{0.0, total}, {0.3 * total, 0.8 * total}, {0.11 * total, 0.12 * total}}) {
+    const PiecewisePolynomial seg = traj.Segment(t0, t1);
+    ASSERT_FALSE(seg.empty());
+    EXPECT_NEAR(seg.Duration(), t1 - t0, 1e-12);
+    for (int order = 0; order <= 4; ++order) {
+      for (int i = 0; i <= 50; ++i) {
+        const double u = (t1 - t0) * i / 50.0;
+        const Vec3 expected = traj.Evaluate(t0 + u, order);
+        EXPECT_LT((seg.Evaluate(u, order) - expected).norm(), 1e-8 * std::max(1.0, expected.norm()))
+            << "[" << t0 << ", " << t1 << "] order " << order << " u " << u;
+      }
+    }
+  }
+  const double joint = traj.pieces()[0].duration_s;
+  EXPECT_EQ(traj.Segment(joint - 0.01, joint + 0.01).size(), 2u);
+  EXPECT_TRUE(traj.Segment(0.5, 0.5).empty());
+  EXPECT_NEAR(traj.Segment(-1.0, total + 1.0).Duration(), total, 1e-12);  // clamped
+}
+
 TEST(PolynomialTest, ValidateRejectsBadPieces) {
   EXPECT_FALSE(PiecewisePolynomial().Validate().ok());
   PolynomialPiece p{1.0, CoeffMatrix::Zero(3, 3)};
