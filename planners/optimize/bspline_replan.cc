@@ -75,13 +75,16 @@ solver::ResidualBlock LimitResidual(std::vector<int> blocks, std::vector<double>
 
 // Sampled clearance; certified maxima of speed, acceleration and jerk
 // (the verifier's bounds: what it will find).
-void Measure(const UniformBspline& s, const DistanceField& distance, double sample_s, BsplineReplanResult* out) {
+void Measure(const UniformBspline& s, const DistanceField& distance, const BsplineReplanOptions& o,
+             BsplineReplanResult* out) {
+  const double sample_s = o.sample_s;
   const PiecewisePolynomial curve = s.ToPolynomial();
   out->min_clearance_m = std::numeric_limits<double>::infinity();
   const double total = curve.Duration();
   const int n = std::max(1, static_cast<int>(std::ceil(total / sample_s)));
   for (int i = 0; i <= n; ++i) {
-    out->min_clearance_m = std::min(out->min_clearance_m, distance(curve.Evaluate(total * i / n), nullptr));
+    const Vec3 p = curve.Evaluate(total * i / n);
+    out->min_clearance_m = std::min(out->min_clearance_m, o.check_clearance_m ? o.check_clearance_m(p) : distance(p, nullptr));
   }
   out->max_speed_mps = CertifiedMaxDerivativeNorm(curve, 1, kCertifyTolerance);
   out->max_acceleration_mps2 = CertifiedMaxDerivativeNorm(curve, 2, kCertifyTolerance);
@@ -221,17 +224,17 @@ solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const Dist
   // (Q_i+2 - 2 Q_i+1 + Q_i) / dt² control points within the limits.
   const double dt = spline.span_s;
   for (int i = 0; i + 1 < count; ++i) {
-    p.residuals.push_back(LimitResidual({i, i + 1}, {-1.0, 1.0}, dt, o.limits.max_speed_mps, o.feasibility_weight));
+    p.residuals.push_back(LimitResidual({i, i + 1}, {-1.0, 1.0}, dt, o.limit_margin * o.limits.max_speed_mps, o.feasibility_weight));
   }
   for (int i = 0; i + 2 < count; ++i) {
-    p.residuals.push_back(LimitResidual({i, i + 1, i + 2}, {1.0, -2.0, 1.0}, dt * dt, o.limits.max_acceleration_mps2,
+    p.residuals.push_back(LimitResidual({i, i + 1, i + 2}, {1.0, -2.0, 1.0}, dt * dt, o.limit_margin * o.limits.max_acceleration_mps2,
                                         o.feasibility_weight));
   }
   // The jerk of span i, constant on it: (Q_i+3 - 3 Q_i+2 + 3 Q_i+1 - Q_i) / dt³.
   if (o.limits.max_jerk_mps3 > 0.0) {
     for (int i = 0; i + 3 < count; ++i) {
       p.residuals.push_back(LimitResidual({i, i + 1, i + 2, i + 3}, {-1.0, 3.0, -3.0, 1.0}, dt * dt * dt,
-                                          o.limits.max_jerk_mps3, o.feasibility_weight));
+                                          o.limit_margin * o.limits.max_jerk_mps3, o.feasibility_weight));
     }
   }
   return p;
@@ -246,7 +249,7 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) ||
       o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0 ||
-      !(o.retime_alpha > 1.0) || o.max_retimes < 0 || o.max_refinements < 0) {
+      !(o.retime_alpha > 1.0) || !(o.min_retime_ratio >= 1.0) || !(o.limit_margin > 0.0 && o.limit_margin <= 1.0) || o.max_retimes < 0 || o.max_refinements < 0) {
     return absl::InvalidArgumentError(
         "B-spline replan: need expected >= min clearance, growths and alpha > 1, sample_s > 0, weights >= 0 "
         "(collision > 0), counts >= 0");
@@ -262,26 +265,32 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
     ALOFT_ASSIGN_OR_RETURN(out.summary, solver::SolveBlockLeastSquares(problem, &values, o.solver));
     for (std::size_t k = 0; k < values.size(); ++k) out.spline.control_points_m[k] = values[k];
     out.solver_iterations += out.summary.iterations;
-    Measure(out.spline, distance, o.sample_s, &out);
+    Measure(out.spline, distance, o, &out);
     out.collision_free = out.min_clearance_m >= o.min_clearance_m;
-    out.feasible = out.max_speed_mps <= o.limits.max_speed_mps * (1.0 + 1e-9) &&
-                   out.max_acceleration_mps2 <= o.limits.max_acceleration_mps2 * (1.0 + 1e-9) &&
-                   (o.limits.max_jerk_mps3 <= 0.0 || out.max_jerk_mps3 <= o.limits.max_jerk_mps3 * (1.0 + 1e-9));
+    // As the verifier judges: a certified maximum within its tolerance.
+    const double pass = 1.0 + kCertifyTolerance;
+    out.feasible = out.max_speed_mps <= o.limits.max_speed_mps * pass &&
+                   out.max_acceleration_mps2 <= o.limits.max_acceleration_mps2 * pass &&
+                   (o.limits.max_jerk_mps3 <= 0.0 || out.max_jerk_mps3 <= o.limits.max_jerk_mps3 * pass);
     if ((out.collision_free && out.feasible) || round >= o.max_refinements || o.solver.stop.ShouldStop()) break;
     // Iterative refinement: the weight of what still fails grows, or the
     // time to fly it (eq. 7.19).
     if (!out.collision_free) {
       weights.collision_weight *= o.collision_growth;
-    } else if (out.retimes < o.max_retimes) {
+    } else {
       const Limits& l = o.limits;
       double ratio = std::max(out.max_speed_mps / l.max_speed_mps,
                               std::sqrt(out.max_acceleration_mps2 / l.max_acceleration_mps2));
       if (l.max_jerk_mps3 > 0.0) ratio = std::max(ratio, std::cbrt(out.max_jerk_mps3 / l.max_jerk_mps3));
-      // At least 1 % longer: a ratio a hair over 1 would crawl.
-      out.spline = Retimed(out.spline, std::clamp(ratio, 1.01, o.retime_alpha));
-      ++out.retimes;
-    } else {
-      weights.feasibility_weight = std::max(weights.feasibility_weight, 1.0) * o.collision_growth;
+      // A small excess is a local bump (often by the fixed end points,
+      // whose states time cannot change): the feasibility weight removes
+      // it, where stretching all spans would crawl.
+      if (out.retimes < o.max_retimes && ratio >= o.min_retime_ratio) {
+        out.spline = Retimed(out.spline, std::min(ratio, o.retime_alpha));
+        ++out.retimes;
+      } else {
+        weights.feasibility_weight = std::max(weights.feasibility_weight, 1.0) * o.collision_growth;
+      }
     }
     ++out.refinements;
   }

@@ -22,7 +22,8 @@
 // states they gave (eq. 7.14's derivatives at the end knots), so the
 // longer spline still starts and ends in exactly those states: it rejoins
 // the global trajectory at the same point, later. After max_retimes
-// growths, λ3 is raised instead.
+// growths, or for an excess under 3 % (below min_retime_ratio), λ3 is
+// raised instead.
 #pragma once
 
 #include <functional>
@@ -64,17 +65,37 @@ struct BsplineReplanOptions {
   Limits limits;
   double expected_clearance_m = 0.6;  // d0 of eq. 7.17
   double min_clearance_m = 0.3;       // a sampled curve nearer than this is a collision
+  // The clearance sampled for that check; unset: the distance field. A
+  // certified lower bound (EsdfMap::ClearanceLowerBound) here makes a
+  // collision-free result one the verifier passes, while the residuals
+  // keep the smooth field's gradients.
+  std::function<double(const Vec3&)> check_clearance_m;
   double smoothness_weight = 1.0;     // λ1
   double collision_weight = 10.0;     // λ2, times collision_growth per refinement
   double collision_growth = 4.0;
   double feasibility_weight = 1.0;    // λ3 (raised like λ2 after the retimes)
-  int max_refinements = 12;
+  int max_refinements = 16;
   // Eq. 7.19: span growth min(α, max(v_m / v_max, (a_m / a_max)^½,
   // (j_m / j_max)^⅓)) per retime, at most max_retimes times.
+  // The feasibility residuals penalize the excess over this fraction of
+  // the limits: a penalty's minimum lies a little beyond the bound it
+  // penalizes, so aiming under the limit lands within it.
+  double limit_margin = 0.97;
+  // Below min_retime_ratio the excess is left to λ3.
   double retime_alpha = 1.25;
+  double min_retime_ratio = 1.03;
   int max_retimes = 8;
   double sample_s = 0.01;             // curve checks every this much time
-  solver::LeastSquaresOptions solver;
+  // The trilinear field's gradient jumps across voxel faces, and a replan
+  // has milliseconds: a relative cost change of 1e-6 ends a solve.
+  solver::LeastSquaresOptions solver = [] {
+    solver::LeastSquaresOptions s;
+    s.max_iterations = 50;
+    s.function_tolerance = 1e-6;
+    s.parameter_tolerance = 1e-8;
+    s.gradient_tolerance = 1e-10;
+    return s;
+  }();
 };
 
 struct BsplineReplanResult {

@@ -23,6 +23,7 @@ aloft_add_test(min_snap_planner_test pipeline/min_snap_planner_test.cc DEPS alof
 aloft_add_test(fmm_bezier_planner_test pipeline/fmm_bezier_planner_test.cc DEPS aloft::pipeline aloft::map)
 aloft_add_test(point_cloud_rrt_planner_test pipeline/point_cloud_rrt_planner_test.cc DEPS aloft::pipeline aloft::map)
 aloft_add_test(repeat_planner_test pipeline/repeat_planner_test.cc DEPS aloft::pipeline aloft::map)
+aloft_add_test(repeat_replanner_test pipeline/repeat_replanner_test.cc DEPS aloft::pipeline aloft::map)
 aloft_add_test(gradient_planner_test pipeline/gradient_planner_test.cc DEPS aloft::pipeline aloft::map TIMEOUT 300)
 aloft_add_test(receding_horizon_test pipeline/receding_horizon_test.cc DEPS aloft::pipeline aloft::map TIMEOUT 300)
 aloft_add_test(sparse_ldl_test solver/sparse_ldl_test.cc DEPS aloft::solver)

@@ -157,19 +157,22 @@ TEST(BsplineReplanTest, RetimingKeepsTheEndStates) {
   EXPECT_LT(CertifiedMaxDerivativeNorm(b, 1, 1e-6), CertifiedMaxDerivativeNorm(a, 1, 1e-6));
 }
 
-// The detour around an obstacle on a flight near the speed limit is
-// longer than the straight line, in the same time: over the limit. The
-// spans grow (eq. 7.19) until it is within the limits, and it still
-// rejoins the trajectory in its state there.
+// The detour around an obstacle on a flight at the speed limit is longer
+// than the straight line, in the same time: over the limit. The spans grow
+// (eq. 7.19) until it is within the limits, and it still rejoins the
+// trajectory in its state there.
 TEST(BsplineReplanTest, AFastDetourIsRetimedWithinTheLimits) {
-  const PiecewisePolynomial curve = Straight();
-  const double peak_mps = CertifiedMaxDerivativeNorm(curve, 1, 1e-6);
+  PolynomialPiece line{8.0, CoeffMatrix::Zero(3, 2)};
+  line.coeffs.col(0) = Vec3(0, 0, 1.5);
+  line.coeffs.col(1) = Vec3(2, 0, 0);  // 2 m/s along x
+  const PiecewisePolynomial curve({line});
+  const double peak_mps = 2.0;
   auto fit = FitUniformBspline(curve, 2.5, 5.5, 0.2);
   ASSERT_TRUE(fit.ok());
   BsplineReplanOptions o;
-  o.limits.max_speed_mps = 1.05 * peak_mps;
+  o.limits.max_speed_mps = peak_mps;
   o.limits.max_acceleration_mps2 = 3.0;
-  const DistanceField sphere = SphereAt(Vec3(4.0, 0.05, 1.5), 0.5);
+  const DistanceField sphere = SphereAt(Vec3(8.0, 0.05, 1.5), 0.5);
   auto r = ReplanBspline(*fit, sphere, o);
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_TRUE(r->collision_free) << r->min_clearance_m;

@@ -1,0 +1,266 @@
+#include "planners/pipeline/repeat_replanner.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "planners/common/status.h"
+#include "planners/common/timing.h"
+#include "planners/optimize/obstacle_distance.h"
+#include "planners/trajectory/verify.h"
+
+namespace aloft {
+
+namespace {
+
+absl::Status ValidateOptions(const RepeatReplanOptions& o) {
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  for (const auto& [name, value] :
+       {std::pair<const char*, double>{"robot_radius_m", o.robot_radius_m}, {"window_s", o.window_s},
+        {"window_growth_s", o.window_growth_s}, {"max_window_s", o.max_window_s},
+        {"rejoin_clearance_m", o.rejoin_clearance_m}, {"rejoin_after_s", o.rejoin_after_s},
+        {"check_step_s", o.check_step_s}, {"span_s", o.span_s},
+        {"on_track_tolerance_m", o.on_track_tolerance_m}, {"on_track_speed_mps", o.on_track_speed_mps},
+        {"start_tolerance_m", o.start_tolerance_m}, {"goal_tolerance_m", o.goal_tolerance_m},
+        {"collision_clearance_m", o.collision_clearance_m}, {"expected_clearance_m", o.expected_clearance_m},
+        {"sampled_clearance_m", o.sampled_clearance_m}}) {
+    ALOFT_RETURN_IF_ERROR(CheckFinite(name, value));
+  }
+  if (o.robot_radius_m < 0 || !(o.window_s > 0) || o.rejoin_after_s < 0 || !(o.check_step_s > 0) || !(o.window_growth_s > 0) || o.max_window_s < o.window_s ||
+      !(o.span_s > 0) || o.on_track_tolerance_m < 0 || o.on_track_speed_mps < 0 || o.start_tolerance_m < 0 ||
+      o.goal_tolerance_m < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
+    return absl::InvalidArgumentError(
+        "repeat replan options: need radius >= 0, window, growth and span > 0, max window >= window, tolerances "
+        ">= 0, expected >= sampled clearance");
+  }
+  return absl::OkStatus();
+}
+
+// The verifier on a trajectory the vehicle is to fly: continuity to
+// acceleration (the B-spline's, and a splice's), the limits as norms, the
+// clearance on the map now, the bounds.
+VerificationReport VerifyLocal(const PiecewisePolynomial& trajectory,
+                               const std::function<double(const Vec3&)>& clearance_m, const RepeatReplanOptions& o) {
+  VerifyOptions v;
+  v.limits = o.limits;
+  v.continuity_order = 2;
+  v.clearance_m = clearance_m;
+  v.bounds = o.bounds;
+  v.stop = o.stop;
+  return Verify(trajectory, v);
+}
+
+void Judge(const char* what, PlanResult* r) {
+  if (r->verification.passed) {
+    r->outcome = Outcome::kSuccess;
+    r->reason = absl::StrFormat("verified: %s, %.2f s, %.2f m, clearance %.2f m", what, r->verification.duration_s,
+                                r->verification.length_m, r->verification.min_clearance_m);
+  } else {
+    r->outcome = r->verification.complete ? Outcome::kVerificationFailed : Outcome::kBestEffortTimeout;
+    r->reason = absl::StrFormat("%s: %s", what,
+                                r->verification.violations.empty() ? std::string("verification failed")
+                                                                   : r->verification.violations.front());
+  }
+}
+
+}  // namespace
+
+RepeatWindow CheckRepeatWindow(const PiecewisePolynomial& reference, double time_s,
+                               const std::function<double(const Vec3&)>& clearance_m, const RepeatReplanOptions& o) {
+  RepeatWindow w;
+  const double total = reference.Duration();
+  w.t0_s = std::clamp(time_s, 0.0, total);
+  const double last = std::min(total, w.t0_s + o.max_window_s);
+  w.t1_s = std::min(last, w.t0_s + o.window_s);
+  VerifyOptions v;
+  v.check_limits = false;
+  v.continuity_order = 0;
+  v.clearance_m = clearance_m;
+  v.min_clearance_m = o.collision_clearance_m;
+  const auto certified = [&](double t1_s) {
+    const PiecewisePolynomial window = reference.Segment(w.t0_s, t1_s);
+    return window.empty() ? clearance_m(reference.Evaluate(w.t0_s)) : Verify(window, v).min_clearance_m;
+  };
+  w.clearance_m = certified(w.t1_s);
+  w.blocked = w.clearance_m < o.collision_clearance_m;
+  if (!w.blocked) return w;
+  // The plan rejoins at the window's end: not inside what blocks it, and
+  // not before it has had time to come back.
+  w.last_blocked_s = w.t0_s;
+  for (double t = w.t0_s; t <= w.t1_s; t += o.check_step_s) {
+    if (clearance_m(reference.Evaluate(t)) < o.collision_clearance_m + o.check_step_s * o.limits.max_speed_mps) {
+      w.last_blocked_s = t;
+    }
+  }
+  w.t1_s = std::min(last, std::max(w.t1_s, w.last_blocked_s + o.rejoin_after_s));
+  while (w.t1_s < last && clearance_m(reference.Evaluate(w.t1_s)) < o.rejoin_clearance_m) {
+    w.t1_s = std::min(last, w.t1_s + o.window_growth_s);
+  }
+  w.clearance_m = std::min(w.clearance_m, certified(w.t1_s));
+  return w;
+}
+
+absl::StatusOr<RepeatReplan> PlanLocalRepeat(const PiecewisePolynomial& reference, const RepeatWindow& window,
+                                             const State& current, const EsdfMap& esdf,
+                                             const std::function<double(const Vec3&)>& clearance_m,
+                                             const RepeatReplanOptions& o) {
+  RepeatReplan out;
+  out.replanned = true;
+  out.rejoin_time_s = window.t1_s;
+  out.window_s = window.t1_s - window.t0_s;
+  out.window_clearance_m = window.clearance_m;
+  const auto t0 = std::chrono::steady_clock::now();
+  ALOFT_ASSIGN_OR_RETURN(const UniformBspline initial,
+                         FitUniformBspline(reference, window.t0_s, window.t1_s, o.span_s, current));
+  // The elastic band's distances: the ESDF's trilinear field beyond the
+  // robot radius, the bounds as walls (the map knows nothing beyond them).
+  EsdfDistance esdf_distance(esdf, o.robot_radius_m);
+  std::optional<BoundedDistance> bounded;
+  if (o.bounds) bounded.emplace(esdf_distance, *o.bounds);
+  ObstacleDistance& field = bounded ? static_cast<ObstacleDistance&>(*bounded) : esdf_distance;
+  const DistanceField distance = [&field](const Vec3& p, Vec3* gradient) {
+    const ObstacleProbe probe = field.Probe(p);
+    if (gradient != nullptr) *gradient = probe.gradient;
+    return probe.clearance_m;
+  };
+  BsplineReplanOptions bo = o.bspline;
+  bo.limits = o.limits;
+  bo.expected_clearance_m = o.expected_clearance_m;
+  bo.min_clearance_m = o.sampled_clearance_m;
+  bo.check_clearance_m = clearance_m;
+  bo.solver.stop = bo.solver.stop | o.stop;
+  ALOFT_ASSIGN_OR_RETURN(BsplineReplanResult spline, ReplanBspline(initial, distance, bo));
+  PlanResult& r = out.result;
+  r.timings.push_back({"bspline_replan", SecondsSince(t0)});
+  r.solver.push_back({"ceres levenberg-marquardt", solver::ToString(spline.summary.status), spline.summary.iterations, spline.summary.final_cost, spline.summary.seconds});
+  r.trajectory = spline.spline.ToPolynomial();
+  const auto t1 = std::chrono::steady_clock::now();
+  r.verification = VerifyLocal(r.trajectory, clearance_m, o);
+  r.timings.push_back({"verify", SecondsSince(t1)});
+  const std::string what =
+      absl::StrFormat("local B-spline of %d spans over a %.2f s window (clearance %.2f m on the map now), %d "
+                      "refinements",
+                      spline.spline.spans(), out.window_s, window.clearance_m, spline.refinements);
+  Judge(what.c_str(), &r);
+  out.bspline = std::move(spline);
+  return out;
+}
+
+absl::StatusOr<RepeatReplan> ReplanRepeatWindow(const PiecewisePolynomial& reference, double time_s,
+                                                const State& current, const EsdfMap& esdf,
+                                                const std::function<double(const Vec3&)>& clearance_m,
+                                                const RepeatReplanOptions& o) {
+  ALOFT_RETURN_IF_ERROR(reference.Validate());
+  ALOFT_RETURN_IF_ERROR(ValidateOptions(o));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("time_s", time_s));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
+  const double total = reference.Duration();
+  if (time_s < 0.0 || time_s > total) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("time_s %g is outside the trajectory's [0, %g] s", time_s, total));
+  }
+  if (total - time_s < 1e-6) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("time_s %g is the trajectory's end: nothing is left to fly", time_s));
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const RepeatWindow window = CheckRepeatWindow(reference, time_s, clearance_m, o);
+  const double check_s = SecondsSince(t0);
+  const bool on_track =
+      (current.position_m - reference.Evaluate(time_s)).norm() <= o.on_track_tolerance_m &&
+      (current.velocity_mps - reference.Evaluate(time_s, 1)).norm() <= o.on_track_speed_mps;
+  if (window.blocked || !on_track) {
+    ALOFT_ASSIGN_OR_RETURN(RepeatReplan out, PlanLocalRepeat(reference, window, current, esdf, clearance_m, o));
+    out.result.timings.insert(out.result.timings.begin(), {"window_check", check_s});
+    return out;
+  }
+  RepeatReplan out;
+  out.rejoin_time_s = window.t1_s;
+  out.window_s = window.t1_s - window.t0_s;
+  out.window_clearance_m = window.clearance_m;
+  out.result.timings.push_back({"window_check", check_s});
+  out.result.trajectory = reference.Segment(window.t0_s, window.t1_s);
+  const auto t1 = std::chrono::steady_clock::now();
+  out.result.verification = VerifyLocal(out.result.trajectory, clearance_m, o);
+  out.result.timings.push_back({"verify", SecondsSince(t1)});
+  Judge("the window is clear: the trajectory itself", &out.result);
+  return out;
+}
+
+const char* ToString(RepeatDecision decision) {
+  switch (decision) {
+    case RepeatDecision::kStart: return "START";
+    case RepeatDecision::kKeep: return "KEEP";
+    case RepeatDecision::kCollision: return "COLLISION";
+    case RepeatDecision::kGoalReached: return "GOAL_REACHED";
+  }
+  return "UNKNOWN";
+}
+
+absl::StatusOr<RepeatMission> RepeatMission::Create(PiecewisePolynomial global, const RepeatReplanOptions& options) {
+  ALOFT_RETURN_IF_ERROR(global.Validate());
+  ALOFT_RETURN_IF_ERROR(ValidateOptions(options));
+  RepeatMission m;
+  m.goal_m_ = global.Evaluate(global.Duration());
+  m.trajectory_ = std::move(global);
+  m.options_ = options;
+  return m;
+}
+
+absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& current, const EsdfMap& esdf,
+                                                 const std::function<double(const Vec3&)>& clearance_m) {
+  ALOFT_RETURN_IF_ERROR(CheckFinite("t_s", t_s));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
+  RepeatStep step;
+  if (!started_) {
+    const double off_m = (current.position_m - trajectory_.Evaluate(0.0)).norm();
+    if (off_m > options_.start_tolerance_m) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "the vehicle is %.2f m from the repeat trajectory's start (at most %.2f m): plan the repeat from where it "
+          "is",
+          off_m, options_.start_tolerance_m));
+    }
+    started_ = true;
+    start_s_ = t_s;
+    step.decision = RepeatDecision::kStart;
+    step.reason = absl::StrFormat("repeat flight started: %.2f s to the goal", trajectory_.Duration());
+  }
+  if ((current.position_m - goal_m_).norm() <= options_.goal_tolerance_m &&
+      current.velocity_mps.norm() <= options_.on_track_speed_mps) {
+    step.decision = RepeatDecision::kGoalReached;
+    step.reason = "at the taught path's end";
+    return step;
+  }
+  const double tau_s = std::max(0.0, t_s - start_s_);
+  const double total = trajectory_.Duration();
+  if (total - tau_s < 1e-6) {
+    step.reason = absl::StrFormat("the trajectory has ended %.2f s ago, %.2f m from the goal", tau_s - total,
+                                  (current.position_m - goal_m_).norm());
+    return step;
+  }
+  const RepeatWindow window = CheckRepeatWindow(trajectory_, tau_s, clearance_m, options_);
+  if (!window.blocked) {
+    if (step.reason.empty()) step.reason = absl::StrFormat("the next %.2f s are clear by %.2f m", window.t1_s - window.t0_s, window.clearance_m);
+    return step;
+  }
+  ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(trajectory_, window, current, esdf, clearance_m, options_));
+  step.decision = RepeatDecision::kCollision;
+  step.reason = absl::StrFormat("the next %.2f s come within %.2f m of an obstacle: %s", window.t1_s - window.t0_s,
+                                window.clearance_m, plan.result.reason);
+  if (plan.result.outcome == Outcome::kSuccess) {
+    // The local plan, then the rest of what was flown from where it rejoins.
+    std::vector<PolynomialPiece> pieces = plan.result.trajectory.pieces();
+    const PiecewisePolynomial rest = trajectory_.Segment(plan.rejoin_time_s, total);
+    pieces.insert(pieces.end(), rest.pieces().begin(), rest.pieces().end());
+    trajectory_ = PiecewisePolynomial(std::move(pieces));
+    start_s_ = t_s;
+    ++plans_;
+  }
+  step.replan = std::move(plan);
+  return step;
+}
+
+}  // namespace aloft
