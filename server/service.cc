@@ -600,6 +600,9 @@ absl::Status ReplanRrtTask(const v1::ReplanRequest& req, const Session& session,
   return absl::OkStatus();
 }
 
+absl::Status ReplanRepeatTask(const v1::ReplanRequest& req, const Session& session, const SessionMaps& maps,
+                              const StopCondition& stop, v1::ReplanResponse* resp);
+
 absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, SessionMaps& maps, Rng& rng,
                         const StopCondition& stop, v1::ReplanResponse* resp) {
   const SessionParams& params = session.params();
@@ -607,9 +610,10 @@ absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, Se
     case v1::PLANNER_KIND_UNSPECIFIED:
     case v1::GRADIENT: break;
     case v1::POINT_CLOUD_RRT: return ReplanRrtTask(req, session, maps, rng, stop, resp);
+    case v1::TEACH_REPEAT: return ReplanRepeatTask(req, session, maps, stop, resp);
     default:
-      return absl::InvalidArgumentError(
-          absl::StrFormat("Replan supports GRADIENT and POINT_CLOUD_RRT, got planner %d", req.planner()));
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "Replan supports GRADIENT, POINT_CLOUD_RRT and TEACH_REPEAT, got planner %d", req.planner()));
   }
   if (!maps.mission) {
     return absl::FailedPreconditionError(
@@ -737,7 +741,7 @@ absl::Status FindPolytopeCorridorTask(const v1::FindCorridorRequest& req, const 
 // session's taught corridor, from the request's start to the last taught
 // pose, at rest there; the session's limits, verified against the
 // polytopes, the limits, the bounds and the map.
-absl::Status PlanRepeatTask(const v1::PlanRepeatRequest& req, const Session& session, const SessionMaps& maps,
+absl::Status PlanRepeatTask(const v1::PlanRepeatRequest& req, const Session& session, SessionMaps& maps,
                             const StopCondition& stop, v1::PlanRepeatResponse* resp) {
   if (!maps.taught || maps.taught->polytopes().empty() || !maps.taught->last_pose_m()) {
     return absl::FailedPreconditionError("the session has no taught corridor: Teach one first");
@@ -758,6 +762,68 @@ absl::Status PlanRepeatTask(const v1::PlanRepeatRequest& req, const Session& ses
   ALOFT_ASSIGN_OR_RETURN(const RepeatPlan plan, PlanRepeatTrajectory(corridor, start, goal, o));
   convert::ToProto(plan.result, resp->mutable_envelope());
   if (!plan.result.trajectory.empty()) convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
+  if (plan.result.outcome == Outcome::kSuccess) {
+    // Replan and Navigate with TEACH_REPEAT fly this one from now on.
+    maps.repeat_trajectory = plan.result.trajectory;
+    maps.repeat_mission.reset();
+  }
+  return absl::OkStatus();
+}
+
+// The local replanner of a repeat flight for this session: its limits,
+// radius and bounds. The ESDF's trilinear distance lies above the certified
+// clearance by up to a voxel diagonal less half a voxel; the elastic band's
+// d0 leaves room for that at the session's resolution.
+RepeatReplanOptions RepeatOptionsFor(const SessionParams& params, double resolution_m, const StopCondition& stop) {
+  RepeatReplanOptions o;
+  o.limits = params.limits;
+  o.robot_radius_m = params.robot_radius_m;
+  o.bounds = params.bounds;
+  o.expected_clearance_m = 0.25 + 1.5 * resolution_m;
+  o.stop = stop;
+  return o;
+}
+
+void ToProto(const RepeatReplan& r, v1::RepeatReplanReport* out) {
+  out->set_replanned(r.replanned);
+  out->set_rejoin_time_s(r.rejoin_time_s);
+  out->set_window_s(r.window_s);
+  out->set_window_clearance_m(r.window_clearance_m);
+  if (r.bspline) {
+    out->set_refinements(static_cast<std::uint32_t>(r.bspline->refinements));
+    out->set_retimes(static_cast<std::uint32_t>(r.bspline->retimes));
+    out->set_solver_iterations(static_cast<std::uint32_t>(r.bspline->solver_iterations));
+  }
+}
+
+// Replan(TEACH_REPEAT): the repeat trajectory's window from the vehicle's
+// state at repeat_time_s, re-planned locally when blocked (§7.4.3).
+absl::Status ReplanRepeatTask(const v1::ReplanRequest& req, const Session& session, const SessionMaps& maps,
+                              const StopCondition& stop, v1::ReplanResponse* resp) {
+  if (!maps.repeat_trajectory) {
+    return absl::FailedPreconditionError(
+        "Replan(TEACH_REPEAT) follows the session's repeat trajectory: Teach a path and PlanRepeat it first");
+  }
+  ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Replan(TEACH_REPEAT)"));
+  const SessionParams& params = session.params();
+  const State current = convert::FromProto(req.current());
+  ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
+  ALOFT_RETURN_IF_ERROR(CheckInBounds("current", current.position_m, params.bounds));
+  ALOFT_RETURN_IF_ERROR(CheckFinite("repeat_time_s", req.repeat_time_s()));
+  const double total_s = maps.repeat_trajectory->Duration();
+  if (req.repeat_time_s() < 0 || req.repeat_time_s() >= total_s) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "repeat_time_s must be in [0, %.3f) s, the repeat trajectory's duration; got %g", total_s,
+        req.repeat_time_s()));
+  }
+  const RepeatReplanOptions o = RepeatOptionsFor(params, maps.esdf->resolution_m(), stop);
+  ALOFT_ASSIGN_OR_RETURN(const RepeatReplan r,
+                         ReplanRepeatWindow(*maps.repeat_trajectory, req.repeat_time_s(), current, *maps.esdf,
+                                            ClearanceFunction(maps, params.robot_radius_m), o));
+  convert::ToProto(r.result, resp->mutable_envelope());
+  if (!r.result.trajectory.empty()) convert::ToProto(r.result.trajectory, resp->mutable_trajectory());
+  convert::ToProto(maps.repeat_trajectory->Evaluate(r.rejoin_time_s), resp->mutable_local_target_m());
+  ToProto(r, resp->mutable_repeat());
   return absl::OkStatus();
 }
 
@@ -1544,9 +1610,9 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
   absl::Status Step(SessionMaps& maps, Rng& rng) {
     const SessionParams& params = session_->params();
     const v1::PlannerKind planner = req_.planner() == v1::PLANNER_KIND_UNSPECIFIED ? v1::GRADIENT : req_.planner();
-    if (planner != v1::GRADIENT && planner != v1::POINT_CLOUD_RRT) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("Navigate supports GRADIENT and POINT_CLOUD_RRT, got planner %d", req_.planner()));
+    if (planner != v1::GRADIENT && planner != v1::POINT_CLOUD_RRT && planner != v1::TEACH_REPEAT) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "Navigate supports GRADIENT, POINT_CLOUD_RRT and TEACH_REPEAT, got planner %d", req_.planner()));
     }
     ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Navigate"));
     const State odometry = convert::FromProto(req_.odometry());
@@ -1562,6 +1628,8 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       CommitPoints(params, batch, std::move(admission), maps);
       session_->PublishPointCount(maps.raw.size());
     }
+    const double t_s = req_.stamp_s() > 0 ? req_.stamp_s() : SecondsSince(t0_);
+    if (planner == v1::TEACH_REPEAT) return RepeatStep(maps, odometry, t_s);
     if (req_.has_goal_m()) {
       const Vec3 goal = convert::FromProto(req_.goal_m());
       ALOFT_RETURN_IF_ERROR(CheckFinite("goal_m", goal));
@@ -1593,7 +1661,6 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       }
     }
     if (!maps.mission) return absl::InvalidArgumentError("the first NavigateRequest must carry goal_m");
-    const double t_s = req_.stamp_s() > 0 ? req_.stamp_s() : SecondsSince(t0_);
     ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
                            SessionDistance(maps, params.robot_radius_m, "Navigate"));
     ALOFT_ASSIGN_OR_RETURN(HorizonStep step,
@@ -1613,11 +1680,56 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
     return absl::OkStatus();
   }
 
+  // TEACH_REPEAT: the session's repeat trajectory flown; a stream's first
+  // such message starts the flight (the vehicle at its start).
+  absl::Status RepeatStep(SessionMaps& maps, const State& odometry, double t_s) {
+    const SessionParams& params = session_->params();
+    if (!maps.repeat_trajectory) {
+      return absl::FailedPreconditionError(
+          "Navigate(TEACH_REPEAT) flies the session's repeat trajectory: Teach a path and PlanRepeat it first");
+    }
+    if (!repeat_flight_ || !maps.repeat_mission) {
+      ALOFT_ASSIGN_OR_RETURN(maps.repeat_mission,
+                             RepeatMission::Create(*maps.repeat_trajectory,
+                                                   RepeatOptionsFor(params, maps.esdf->resolution_m(), {})));
+      repeat_flight_ = true;
+    }
+    RepeatMission& mission = *maps.repeat_mission;
+    ALOFT_ASSIGN_OR_RETURN(const aloft::RepeatStep step,
+                           mission.Update(t_s, odometry, *maps.esdf, ClearanceFunction(maps, params.robot_radius_m),
+                                          StopFromContext(ctx_)));
+    switch (step.decision) {
+      case RepeatDecision::kStart: resp_.set_decision(v1::FIRST_PLAN); break;
+      case RepeatDecision::kKeep: resp_.set_decision(v1::KEEP); break;
+      case RepeatDecision::kCollision: resp_.set_decision(v1::COLLISION); break;
+      case RepeatDecision::kGoalReached: resp_.set_decision(v1::GOAL_REACHED); break;
+    }
+    resp_.set_reason(step.reason);
+    resp_.set_scan_points_accepted(points_.size());
+    resp_.set_trajectory_start_s(mission.trajectory_start_s());
+    if (step.decision == RepeatDecision::kStart) {
+      resp_.mutable_envelope()->set_outcome(v1::SUCCESS);
+      resp_.mutable_envelope()->set_reason(step.reason);
+      convert::ToProto(mission.trajectory(), resp_.mutable_trajectory());
+      convert::ToProto(mission.goal_m(), resp_.mutable_local_target_m());
+    }
+    if (step.replan) {
+      convert::ToProto(step.replan->result, resp_.mutable_envelope());
+      // The local plan with the rest of the repeat trajectory after it.
+      if (step.replan->result.outcome == Outcome::kSuccess) convert::ToProto(mission.trajectory(), resp_.mutable_trajectory());
+      convert::ToProto(step.replan->result.trajectory.Evaluate(step.replan->result.trajectory.Duration()),
+                       resp_.mutable_local_target_m());
+      ToProto(*step.replan, resp_.mutable_repeat());
+    }
+    return absl::OkStatus();
+  }
+
   void Done(const absl::Status& status) {
     answered_ = status;
     Finish(ToGrpc(status));
   }
 
+  bool repeat_flight_ = false;  // this stream started a TEACH_REPEAT flight
   PlannerService* service_;
   grpc::CallbackServerContext* ctx_;
   PlannerService::CallLog call_;
@@ -1794,6 +1906,9 @@ grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerCon
                                const Request& q, Response* out) {
                               return PlanPointCloudRrtTask(q, session, maps, rng, stop, out);
                             });
+      case v1::TEACH_REPEAT:
+        return call.Reply(absl::InvalidArgumentError(
+            "TEACH_REPEAT is planned by PlanRepeat (after Teach) and flown by Replan and Navigate"));
       default:
         return call.Reply(absl::InvalidArgumentError(absl::StrFormat(
             "unknown planner %d; available: MIN_SNAP_WAYPOINTS, GRADIENT, FMM_BEZIER, POINT_CLOUD_RRT", r.planner())));
@@ -1888,6 +2003,9 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       ConvexClusterOptions co;
       co.robot_radius_m = params.robot_radius_m;
       maps.taught.emplace(co);
+      // A new taught path: the repeat trajectory of the old one is gone.
+      maps.repeat_trajectory.reset();
+      maps.repeat_mission.reset();
     }
     for (std::size_t i = 0; i < poses.size(); ++i) {
       const auto refused = [&](const absl::Status& why) {

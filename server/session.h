@@ -31,6 +31,7 @@
 #include "planners/map/raw_points.h"
 #include "planners/corridor/taught_corridor.h"
 #include "planners/pipeline/receding_horizon.h"
+#include "planners/pipeline/repeat_replanner.h"
 #include "planners/search/safe_region_rrt.h"
 #include "server/config.h"
 #include "server/worker_pool.h"
@@ -77,6 +78,11 @@ struct SessionMaps {
   // The corridor of the last Teach stream (thesis §7.3.4), kept as it
   // grows: a dropped stream keeps what it taught. PlanRepeat flies it.
   std::optional<TaughtCorridor> taught;
+  // The last verified PlanRepeat trajectory, flown by Replan and Navigate
+  // with TEACH_REPEAT; a new Teach stream drops it (and the flight).
+  std::optional<PiecewisePolynomial> repeat_trajectory;
+  // A Navigate(TEACH_REPEAT) flight of it, with local plans spliced in.
+  std::optional<RepeatMission> repeat_mission;
 };
 
 // One batch of accepted points (finite, inside the bounds, world frame):

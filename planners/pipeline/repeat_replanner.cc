@@ -211,7 +211,8 @@ absl::StatusOr<RepeatMission> RepeatMission::Create(PiecewisePolynomial global, 
 }
 
 absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& current, const EsdfMap& esdf,
-                                                 const std::function<double(const Vec3&)>& clearance_m) {
+                                                 const std::function<double(const Vec3&)>& clearance_m,
+                                                 const StopCondition& stop) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("t_s", t_s));
   ALOFT_RETURN_IF_ERROR(CheckFinite("current", current));
   RepeatStep step;
@@ -246,7 +247,9 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
     if (step.reason.empty()) step.reason = absl::StrFormat("the next %.2f s are clear by %.2f m", window.t1_s - window.t0_s, window.clearance_m);
     return step;
   }
-  ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(trajectory_, window, current, esdf, clearance_m, options_));
+  RepeatReplanOptions o = options_;
+  o.stop = o.stop | stop;
+  ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(trajectory_, window, current, esdf, clearance_m, o));
   step.decision = RepeatDecision::kCollision;
   step.reason = absl::StrFormat("the next %.2f s come within %.2f m of an obstacle: %s", window.t1_s - window.t0_s,
                                 window.clearance_m, plan.result.reason);

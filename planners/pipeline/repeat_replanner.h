@@ -148,8 +148,10 @@ class RepeatMission {
   // trajectory's start, else FAILED_PRECONDITION). A successful local plan
   // makes trajectory() the plan followed by the rest of what was flown,
   // starting at t_s; a failed one keeps the trajectory and is reported.
+  // `stop` bounds this update's plan (with the options' own).
   absl::StatusOr<RepeatStep> Update(double t_s, const State& current, const EsdfMap& esdf,
-                                    const std::function<double(const Vec3&)>& clearance_m);
+                                    const std::function<double(const Vec3&)>& clearance_m,
+                                    const StopCondition& stop = StopCondition());
 
   const PiecewisePolynomial& trajectory() const { return trajectory_; }  // to the goal, at rest
   double trajectory_start_s() const { return start_s_; }

@@ -385,6 +385,27 @@ int TaughtPolytopes(v1::Planner::Stub& stub, const std::string& id, grpc::Status
   return s.ok() ? resp.corridor().polytopes_size() : -1;
 }
 
+// Teaches LanePoses to the session in chunks of 50 and plans the repeat
+// trajectory from the first pose.
+void TeachLaneAndPlanRepeat(v1::Planner::Stub& stub, const std::string& id, v1::TeachResponse* taught,
+                            v1::PlanRepeatResponse* repeat) {
+  const std::vector<Vec3> poses = LanePoses();
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  auto writer = stub.Teach(&ctx, taught);
+  for (std::size_t i = 0; i < poses.size(); i += 50) ASSERT_TRUE(writer->Write(TeachChunkOf(i == 0 ? id : "", poses, i, i + 50)));
+  writer->WritesDone();
+  ASSERT_TRUE(writer->Finish().ok());
+  ASSERT_EQ(taught->envelope().outcome(), v1::SUCCESS);
+  ASSERT_GE(taught->corridor().polytopes_size(), 1);
+  grpc::ClientContext rctx;
+  rctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  v1::PlanRepeatRequest req;
+  req.set_session_id(id);
+  convert::ToProto(poses.front(), req.mutable_start()->mutable_position_m());
+  ASSERT_TRUE(stub.PlanRepeat(&rctx, req, repeat).ok());
+}
+
 // Teach (thesis §7.3.4) a path along the lane in chunks, then PlanRepeat
 // from its start: a verified trajectory with one piece per polytope,
 // ending at the last taught pose; FindCorridor(POLYTOPES) without start
@@ -403,27 +424,13 @@ TEST_F(ContractTest, TeachThenRepeatFliesTheTaughtCorridor) {
     EXPECT_CODE(client::FromGrpc(stub_->PlanRepeat(&ctx, req, &resp)), kFailedPrecondition, "Teach");
   }
   const std::vector<Vec3> poses = LanePoses();
-  grpc::ClientContext ctx;
-  Deadline(&ctx);
   v1::TeachResponse taught;
-  auto writer = stub_->Teach(&ctx, &taught);
-  for (std::size_t i = 0; i < poses.size(); i += 50) ASSERT_TRUE(writer->Write(TeachChunkOf(i == 0 ? id : "", poses, i, i + 50)));
-  writer->WritesDone();
-  ASSERT_TRUE(writer->Finish().ok());
-  ASSERT_EQ(taught.envelope().outcome(), v1::SUCCESS);
+  v1::PlanRepeatResponse resp;
+  TeachLaneAndPlanRepeat(*stub_, id, &taught, &resp);
   const int polytopes = taught.corridor().polytopes_size();
-  ASSERT_GE(polytopes, 1);
   EXPECT_NE(taught.envelope().reason().find(absl::StrFormat("%d poses", poses.size())), std::string::npos)
       << taught.envelope().reason();
   EXPECT_EQ(TaughtPolytopes(*stub_, id), polytopes);
-
-  grpc::ClientContext rctx;
-  rctx.set_deadline(std::chrono::system_clock::now() + 30s);
-  v1::PlanRepeatRequest req;
-  req.set_session_id(id);
-  convert::ToProto(poses.front(), req.mutable_start()->mutable_position_m());
-  v1::PlanRepeatResponse resp;
-  ASSERT_TRUE(stub_->PlanRepeat(&rctx, req, &resp).ok());
   ASSERT_EQ(resp.envelope().outcome(), v1::SUCCESS) << resp.envelope().reason();
   EXPECT_TRUE(resp.envelope().verification().passed());
   EXPECT_TRUE(resp.envelope().verification().clearance_checked());
@@ -434,6 +441,179 @@ TEST_F(ContractTest, TeachThenRepeatFliesTheTaughtCorridor) {
   EXPECT_LT((flown->Evaluate(flown->Duration()) - poses.back()).norm(), 1e-6);
   std::printf("taught %zu poses: %d polytopes, repeat %.2f s\n", poses.size(), polytopes,
               resp.envelope().verification().duration_s());
+}
+
+// Points of a column of radius 0.15 m standing on the floor at (x, y).
+std::vector<Point3f> ColumnAt(double x, double y) {
+  std::vector<Point3f> column;
+  for (double z = 0.0; z <= 4.0; z += 0.05) {
+    for (int k = 0; k < 24; ++k) {
+      const double a = 2.0 * M_PI * k / 24;
+      column.emplace_back(static_cast<float>(x + 0.15 * std::cos(a)), static_cast<float>(y + 0.15 * std::sin(a)),
+                          static_cast<float>(z));
+    }
+  }
+  return column;
+}
+
+v1::ReplanResponse ReplanRepeat(v1::Planner::Stub& stub, const std::string& id, const State& current, double time_s,
+                                grpc::Status* status) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  v1::ReplanRequest req;
+  req.set_session_id(id);
+  req.set_planner(v1::TEACH_REPEAT);
+  convert::ToProto(current, req.mutable_current());
+  req.set_repeat_time_s(time_s);
+  v1::ReplanResponse resp;
+  *status = stub.Replan(&ctx, req, &resp);
+  return resp;
+}
+
+State StateOn(const PiecewisePolynomial& t, double time_s) {
+  State s;
+  s.position_m = t.Evaluate(time_s);
+  s.velocity_mps = t.Evaluate(time_s, 1);
+  s.acceleration_mps2 = t.Evaluate(time_s, 2);
+  return s;
+}
+
+// Replan(TEACH_REPEAT) on the taught lane: the window itself while it is
+// clear; after a column is uploaded onto the lane (an obstacle that was
+// not there when the path was taught), a verified local plan from the
+// vehicle's state around it, ending in the repeat trajectory's state where
+// it rejoins. Bad times and states are refused, and so is a session with
+// no repeat trajectory.
+TEST_F(ContractTest, ReplanTeachRepeatGoesAroundWhatWasNotThereWhenTaught) {
+  const std::string id = ForestSession(*client_, 11);
+  grpc::Status status;
+  ReplanRepeat(*stub_, id, State{}, 0.0, &status);
+  EXPECT_CODE(client::FromGrpc(status), kFailedPrecondition, "PlanRepeat");
+  v1::TeachResponse taught;
+  v1::PlanRepeatResponse repeat;
+  TeachLaneAndPlanRepeat(*stub_, id, &taught, &repeat);
+  ASSERT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
+  const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
+  const double total_s = global.Duration();
+
+  v1::ReplanResponse clear = ReplanRepeat(*stub_, id, StateOn(global, 1.0), 1.0, &status);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(clear.envelope().outcome(), v1::SUCCESS) << clear.envelope().reason();
+  EXPECT_FALSE(clear.repeat().replanned());
+  EXPECT_TRUE(clear.envelope().verification().passed());
+
+  const double hit_s = 0.5 * total_s;
+  const Vec3 column_m = global.Evaluate(hit_s);
+  ASSERT_TRUE(client_->UploadPoints(id, ColumnAt(column_m.x(), column_m.y())).ok());
+  const double t = hit_s - 2.5;
+  const State current = StateOn(global, t);
+  v1::ReplanResponse around = ReplanRepeat(*stub_, id, current, t, &status);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  ASSERT_EQ(around.envelope().outcome(), v1::SUCCESS) << around.envelope().reason();
+  EXPECT_TRUE(around.repeat().replanned());
+  EXPECT_LT(around.repeat().window_clearance_m(), 0.0);
+  EXPECT_GT(around.repeat().rejoin_time_s(), hit_s);
+  const v1::VerificationReport& v = around.envelope().verification();
+  EXPECT_TRUE(v.passed());
+  EXPECT_TRUE(v.clearance_checked());
+  EXPECT_GE(v.min_clearance_m(), 0.0);
+  EXPECT_LE(v.max_speed_mps(), 2.0 * (1 + 1e-6));
+  const PiecewisePolynomial local = *convert::FromProto(around.trajectory());
+  EXPECT_LT((local.Evaluate(0.0) - current.position_m).norm(), 1e-9);
+  EXPECT_LT((local.Evaluate(0.0, 1) - current.velocity_mps).norm(), 1e-9);
+  const double rejoin_s = around.repeat().rejoin_time_s();
+  for (int order = 0; order <= 2; ++order) {
+    EXPECT_LT((local.Evaluate(local.Duration(), order) - global.Evaluate(rejoin_s, order)).norm(), 1e-8) << order;
+  }
+  EXPECT_LT((convert::FromProto(around.local_target_m()) - global.Evaluate(rejoin_s)).norm(), 1e-9);
+
+  for (const double bad_s : {-0.5, total_s, std::nan("")}) {
+    ReplanRepeat(*stub_, id, current, bad_s, &status);
+    EXPECT_CODE(client::FromGrpc(status), kInvalidArgument, "repeat_time_s");
+  }
+  State nan = current;
+  nan.position_m.y() = std::nan("");
+  ReplanRepeat(*stub_, id, nan, t, &status);
+  EXPECT_CODE(client::FromGrpc(status), kInvalidArgument, "current");
+  std::printf("repeat %.2f s: column at %.2f s, local plan %.2f s rejoining at %.2f s, %u refinements\n", total_s,
+              hit_s, local.Duration(), rejoin_s, around.repeat().refinements());
+}
+
+// Navigate(TEACH_REPEAT): the repeat trajectory flown from the first
+// message (FIRST_PLAN carries it); a column uploaded onto the lane during
+// the flight is met by COLLISION with a local plan and the rest of the
+// repeat trajectory after it, which the vehicle flies past the column to
+// the taught path's end (GOAL_REACHED). A stream away from the start is
+// refused.
+TEST_F(ContractTest, NavigateTeachRepeatFliesAroundAnObstacleAddedAfterTeaching) {
+  const std::string id = ForestSession(*client_, 11);
+  v1::TeachResponse taught;
+  v1::PlanRepeatResponse repeat;
+  TeachLaneAndPlanRepeat(*stub_, id, &taught, &repeat);
+  ASSERT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
+  const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
+  {
+    grpc::ClientContext ctx;
+    Deadline(&ctx);
+    auto stream = stub_->Navigate(&ctx);
+    v1::NavigateRequest req;
+    req.set_session_id(id);
+    req.set_planner(v1::TEACH_REPEAT);
+    convert::ToProto(Vec3(10, 10, 1.5), req.mutable_odometry()->mutable_position_m());
+    ASSERT_TRUE(stream->Write(req));
+    v1::NavigateResponse ignored;
+    EXPECT_FALSE(stream->Read(&ignored));
+    EXPECT_CODE(client::FromGrpc(stream->Finish()), kFailedPrecondition, "start");
+  }
+  const Vec3 column_m = global.Evaluate(0.5 * global.Duration());
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 60s);
+  auto stream = stub_->Navigate(&ctx);
+  PiecewisePolynomial flying;
+  double flying_start_s = 0.0, closest_m = 1e9;
+  std::map<v1::HorizonDecision, int> decisions;
+  bool dropped = false;
+  for (int k = 0; k < 600 && decisions[v1::GOAL_REACHED] == 0; ++k) {
+    const double t = 0.1 * k;
+    const State state = flying.empty() ? StateOn(global, 0.0) : StateOn(flying, t - flying_start_s);
+    if (dropped) closest_m = std::min(closest_m, (state.position_m - column_m).head<2>().norm());
+    if (!dropped && t >= 0.2 * global.Duration()) {
+      // Seen by a sensor: uploaded between two messages.
+      ASSERT_TRUE(client_->UploadPoints(id, ColumnAt(column_m.x(), column_m.y())).ok());
+      dropped = true;
+    }
+    v1::NavigateRequest req;
+    if (k == 0) req.set_session_id(id);
+    req.set_planner(v1::TEACH_REPEAT);
+    convert::ToProto(state, req.mutable_odometry());
+    req.set_stamp_s(t + 1.0);
+    ASSERT_TRUE(stream->Write(req));
+    v1::NavigateResponse resp;
+    ASSERT_TRUE(stream->Read(&resp));
+    ++decisions[resp.decision()];
+    if (k == 0) {
+      EXPECT_EQ(resp.decision(), v1::FIRST_PLAN);
+    }
+    if (resp.decision() == v1::COLLISION) {
+      ASSERT_EQ(resp.envelope().outcome(), v1::SUCCESS) << resp.reason();
+      EXPECT_TRUE(resp.repeat().replanned());
+      EXPECT_TRUE(resp.envelope().verification().passed());
+    }
+    if (resp.has_trajectory()) {
+      flying = *convert::FromProto(resp.trajectory());
+      flying_start_s = resp.trajectory_start_s() - 1.0;
+      EXPECT_DOUBLE_EQ(resp.trajectory_start_s(), t + 1.0);
+    }
+  }
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_TRUE(dropped);
+  EXPECT_EQ(decisions[v1::FIRST_PLAN], 1);
+  EXPECT_GE(decisions[v1::COLLISION], 1);
+  EXPECT_EQ(decisions[v1::GOAL_REACHED], 1);
+  EXPECT_GT(closest_m, 0.15 + 0.25);  // column radius + robot radius
+  std::printf("repeat flight: %d COLLISION plans, closest %.2f m from the column's axis\n", decisions[v1::COLLISION],
+              closest_m);
 }
 
 // What a Teach stream taught stays when the stream breaks; a pose the
