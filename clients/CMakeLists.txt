@@ -16,8 +16,8 @@ aloft_library(bridge SOURCES bridge/mavlink.cc bridge/sensors.cc bridge/trajecto
 
 # The quadrotor simulator's pieces (aloft-sim).
 aloft_library(sim SOURCES sim/quadrotor.cc sim/se3_controller.cc sim/vehicle.cc sim/world.cc sim/sensors.cc
-  sim/flight.cc sim/node.cc
-  DEPS Eigen3::Eigen absl::status aloft::common aloft::map aloft::bridge aloft::client)
+  sim/flight.cc sim/node.cc sim/teach.cc
+  DEPS Eigen3::Eigen absl::status aloft::common aloft::map aloft::corridor aloft::bridge aloft::client)
 
 add_executable(aloft-bridge bridge/main.cc)
 target_link_libraries(aloft-bridge PRIVATE aloft::bridge)

@@ -1707,20 +1707,16 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
     resp_.set_reason(step.reason);
     resp_.set_scan_points_accepted(points_.size());
     resp_.set_trajectory_start_s(mission.trajectory_start_s());
-    if (step.decision == RepeatDecision::kStart) {
-      resp_.mutable_envelope()->set_outcome(v1::SUCCESS);
-      resp_.mutable_envelope()->set_reason(step.reason);
-      convert::ToProto(mission.trajectory(), resp_.mutable_trajectory());
+    if (step.whole) {
+      // The rest of the flight, to the taught path's end, verified as a
+      // whole on the map now (local plans spliced in).
+      convert::ToProto(*step.whole, resp_.mutable_envelope());
+      if (step.whole->outcome == Outcome::kSuccess) convert::ToProto(mission.trajectory(), resp_.mutable_trajectory());
       convert::ToProto(mission.goal_m(), resp_.mutable_local_target_m());
+    } else if (step.replan) {
+      convert::ToProto(step.replan->result, resp_.mutable_envelope());  // the plan that failed
     }
-    if (step.replan) {
-      convert::ToProto(step.replan->result, resp_.mutable_envelope());
-      // The local plan with the rest of the repeat trajectory after it.
-      if (step.replan->result.outcome == Outcome::kSuccess) convert::ToProto(mission.trajectory(), resp_.mutable_trajectory());
-      convert::ToProto(step.replan->result.trajectory.Evaluate(step.replan->result.trajectory.Duration()),
-                       resp_.mutable_local_target_m());
-      ToProto(*step.replan, resp_.mutable_repeat());
-    }
+    if (step.replan) ToProto(*step.replan, resp_.mutable_repeat());
     return absl::OkStatus();
   }
 

@@ -37,8 +37,13 @@ v1::SessionParams NavigateSession(const std::string& vehicle, const Box& bounds,
 
 absl::Status Validate(const BridgeOptions& o) {
   if (o.server_address.empty()) return absl::InvalidArgumentError("bridge: server_address is empty");
-  if (o.planner != v1::GRADIENT && o.planner != v1::POINT_CLOUD_RRT) {
-    return absl::InvalidArgumentError("bridge: planner must be GRADIENT or POINT_CLOUD_RRT (Navigate's planners)");
+  if (o.planner != v1::GRADIENT && o.planner != v1::POINT_CLOUD_RRT && o.planner != v1::TEACH_REPEAT) {
+    return absl::InvalidArgumentError(
+        "bridge: planner must be GRADIENT, POINT_CLOUD_RRT or TEACH_REPEAT (Navigate's planners)");
+  }
+  if (o.planner == v1::TEACH_REPEAT && o.existing_session_id.empty()) {
+    return absl::InvalidArgumentError(
+        "bridge: a TEACH_REPEAT flight flies a taught session's repeat trajectory: set existing_session_id");
   }
   if (!o.goal_m.allFinite()) return absl::InvalidArgumentError("bridge: goal_m is not finite");
   if (!(o.session.resolution_m() > 0)) return absl::InvalidArgumentError("bridge: session.resolution_m must be > 0");
@@ -235,6 +240,16 @@ absl::Status Bridge::EnsureSession(client::Client& client) {
     need = stats_.session_id.empty() || recreate_;
   }
   if (!need) return absl::OkStatus();
+  if (!options_.existing_session_id.empty()) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (recreate_) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "session %s is gone from the server and with it what was taught; teach the path again",
+          options_.existing_session_id));
+    }
+    stats_.session_id = options_.existing_session_id;
+    return absl::OkStatus();
+  }
   absl::StatusOr<v1::SessionInfo> info = client.CreateSession(session_params_);
   if (!info.ok()) return info.status();
   std::deque<Scan> resend;

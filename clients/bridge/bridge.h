@@ -56,6 +56,12 @@ struct BridgeOptions {
   bool inflate_radius_for_filter = true;
   v1::PlannerKind planner = v1::GRADIENT;
   Vec3 goal_m = Vec3::Zero();
+  // Fly in this existing session instead of creating one: a repeat flight
+  // (planner TEACH_REPEAT) flies the trajectory planned in the session its
+  // path was taught to. Such a session cannot be re-created: when the
+  // server has lost it the link stays down (the trajectory server holds)
+  // and says why.
+  std::string existing_session_id;
   ScanFilterOptions filter;
   int depth_stride = 1;
   TrajectoryServerOptions trajectory;

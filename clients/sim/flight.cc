@@ -136,6 +136,7 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
   bridge_thread.join();
   if (!report.ok()) return report;
   report->state = std::move(states);
+  report->bridged = true;
   const bridge::BridgeStats stats = bridge_node->bridge().Stats();
   report->replans = stats.plans;
   report->replan_latency_p50_s = Percentile(stats.plan_latency_s, 0.5);
@@ -155,7 +156,7 @@ absl::StatusOr<FlightReport> Fly(const World& world, const ForestScenario& scena
 }
 
 std::string Summary(const FlightReport& r) {
-  if (r.sessions_created == 0) {
+  if (!r.bridged) {
     // The simulator's own report (aloft-sim): ground truth only; the
     // bridge reports the link's side.
     return absl::StrFormat(

@@ -98,6 +98,7 @@ struct FlightReport {
   double verified_max_speed_mps = 0.0;
   double verified_max_acceleration_mps2 = 0.0;
   std::uint64_t flown_without_clearance_check = 0;
+  bool bridged = false;  // flown through a bridge (Fly), which fills the link's side
   std::string end;  // why the flight ended
   // Sampled at every setpoint tick: sim time, true position, bridge state.
   std::vector<double> t_s;

@@ -98,6 +98,56 @@ std::array<Vec3, 3> EndState(const Vec3& q0, const Vec3& q1, const Vec3& q2, dou
 
 }  // namespace
 
+int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptions& o, UniformBspline* spline) {
+  std::vector<Vec3>& q = spline->control_points_m;
+  const int count = static_cast<int>(q.size());
+  // Halfway between d0 and the clearance the result needs: d0 itself may
+  // be more than a gap between obstacles offers.
+  const double needed_m = 0.5 * (o.expected_clearance_m + o.min_clearance_m);
+  const auto clear = [&](const Vec3& p) { return distance(p, nullptr) >= needed_m; };
+  int runs = 0;
+  for (int a = 3; a + 3 < count; ++a) {
+    if (clear(q[static_cast<std::size_t>(a)])) continue;
+    int b = a;
+    while (b + 4 < count && !clear(q[static_cast<std::size_t>(b + 1)])) ++b;
+    // The run's direction of travel, and the sides to leave it by: the
+    // horizontal normals first (a pillar's way round), then up and down.
+    Vec3 along = q[static_cast<std::size_t>(b + 1)] - q[static_cast<std::size_t>(a - 1)];
+    if (along.norm() < 1e-9) along = Vec3::UnitX();
+    along.normalize();
+    Vec3 side = along.cross(Vec3::UnitZ());
+    if (side.norm() < 1e-6) side = Vec3::UnitY();
+    side.normalize();
+    const Vec3 directions[4] = {side, -side, Vec3::UnitZ(), -Vec3::UnitZ()};
+    // The run shifted by delta, its free neighbours by a taper, the fixed
+    // end points not at all.
+    const auto shifted = [&](int i, const Vec3& offset) {
+      const int gap = i < a ? a - i : i > b ? i - b : 0;
+      const double w = gap == 0 ? 1.0 : gap == 1 ? 0.6 : gap == 2 ? 0.25 : 0.0;
+      return Vec3(q[static_cast<std::size_t>(i)] + w * offset);
+    };
+    std::optional<Vec3> best;
+    for (double delta = o.escape_step_m; delta <= o.max_escape_m + 1e-9 && !best; delta += o.escape_step_m) {
+      for (const Vec3& d : directions) {
+        bool ok = true;
+        for (int i = std::max(3, a - 2); i <= std::min(count - 4, b + 2) && ok; ++i) ok = clear(shifted(i, delta * d));
+        if (ok) {
+          best = delta * d;
+          break;
+        }
+      }
+    }
+    if (best) {
+      std::vector<Vec3> moved = q;
+      for (int i = std::max(3, a - 2); i <= std::min(count - 4, b + 2); ++i) moved[static_cast<std::size_t>(i)] = shifted(i, *best);
+      q = std::move(moved);
+      ++runs;
+    }
+    a = b + 2;
+  }
+  return runs;
+}
+
 UniformBspline Retimed(const UniformBspline& spline, double factor) {
   UniformBspline out = spline;
   out.span_s = spline.span_s * factor;
@@ -257,6 +307,7 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
   BsplineReplanResult out;
   out.spline = initial;
   out.initial_span_s = initial.span_s;
+  if (o.escape_step_m > 0.0) out.escaped_runs = EscapeInitialization(distance, o, &out.spline);
   BsplineReplanOptions weights = o;
   for (int round = 0;; ++round) {
     const solver::BlockProblem problem = ElasticBandProblem(out.spline, distance, weights, weights.collision_weight);

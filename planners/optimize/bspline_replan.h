@@ -81,6 +81,9 @@ struct BsplineReplanOptions {
   // the limits: a penalty's minimum lies a little beyond the bound it
   // penalizes, so aiming under the limit lands within it.
   double limit_margin = 0.97;
+  // EscapeInitialization's steps (0: none).
+  double escape_step_m = 0.2;
+  double max_escape_m = 3.0;
   // Below min_retime_ratio the excess is left to λ3.
   double retime_alpha = 1.25;
   double min_retime_ratio = 1.03;
@@ -104,6 +107,7 @@ struct BsplineReplanResult {
   bool feasible = false;
   int refinements = 0;  // extra solves (λ2 or λ3 raised, or retimed)
   int retimes = 0;      // of those, span growths (eq. 7.19)
+  int escaped_runs = 0;  // control point runs EscapeInitialization moved
   double initial_span_s = 0.0;
   double min_clearance_m = 0.0;  // sampled, of the result
   // Certified maxima of the curve (as the verifier bounds them).
@@ -120,6 +124,17 @@ struct BsplineReplanResult {
 // problem.
 solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const DistanceField& distance,
                                         const BsplineReplanOptions& options, double collision_weight);
+
+// Moves each run of free control points nearer than d0 to an obstacle
+// sideways (the travel direction's horizontal normals, then up, then down)
+// by the least multiple of escape_step_m, up to max_escape_m, that clears
+// the run and its tapered neighbours by halfway between d0 and
+// min_clearance_m; returns the runs moved. The
+// collision gradient alone cannot choose a side where the trajectory runs
+// through an obstacle's middle (a column on the path: the field pushes the
+// points back and forth along it, not round), so the side is chosen here
+// and the elastic band refines from there.
+int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptions& options, UniformBspline* spline);
 
 // The same curve's end states at span_s * factor: every knot span grown,
 // the first and last three control points recomputed so that the spline

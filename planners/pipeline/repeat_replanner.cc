@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <utility>
 #include <vector>
 
@@ -29,6 +30,7 @@ absl::Status ValidateOptions(const RepeatReplanOptions& o) {
         {"sampled_clearance_m", o.sampled_clearance_m}}) {
     ALOFT_RETURN_IF_ERROR(CheckFinite(name, value));
   }
+  if (o.max_plans_per_update < 1) return absl::InvalidArgumentError("max_plans_per_update must be >= 1");
   if (o.robot_radius_m < 0 || !(o.window_s > 0) || o.rejoin_after_s < 0 || !(o.check_step_s > 0) || !(o.window_growth_s > 0) || o.max_window_s < o.window_s ||
       !(o.span_s > 0) || o.on_track_tolerance_m < 0 || o.on_track_speed_mps < 0 || o.start_tolerance_m < 0 ||
       o.goal_tolerance_m < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
@@ -66,6 +68,31 @@ void Judge(const char* what, PlanResult* r) {
   }
 }
 
+State StateAt(const PiecewisePolynomial& t, double time_s) {
+  State s;
+  s.position_m = t.Evaluate(time_s);
+  s.velocity_mps = t.Evaluate(time_s, 1);
+  s.acceleration_mps2 = t.Evaluate(time_s, 2);
+  return s;
+}
+
+// The first time in [from_s, until_s] at which `t` may come within
+// collision_clearance_m of an obstacle: sampled every check_step_s, with
+// half a step's flight at the speed limit as margin, so that no sample
+// below the threshold means none of the curve is (the clearance is
+// 1-Lipschitz, the curve within the limit).
+std::optional<double> FirstBlocked(const PiecewisePolynomial& t, double from_s,
+                                   const std::function<double(const Vec3&)>& clearance_m,
+                                   const RepeatReplanOptions& o,
+                                   double until_s = std::numeric_limits<double>::infinity()) {
+  const double margin_m = 0.5 * o.check_step_s * o.limits.max_speed_mps * (1.0 + 1e-6);
+  const double total = std::min(t.Duration(), until_s);
+  for (double s = from_s;; s = std::min(total, s + o.check_step_s)) {
+    if (clearance_m(t.Evaluate(s)) < o.collision_clearance_m + margin_m) return s;
+    if (s >= total) return std::nullopt;
+  }
+}
+
 }  // namespace
 
 RepeatWindow CheckRepeatWindow(const PiecewisePolynomial& reference, double time_s,
@@ -85,15 +112,20 @@ RepeatWindow CheckRepeatWindow(const PiecewisePolynomial& reference, double time
     return window.empty() ? clearance_m(reference.Evaluate(w.t0_s)) : Verify(window, v).min_clearance_m;
   };
   w.clearance_m = certified(w.t1_s);
-  w.blocked = w.clearance_m < o.collision_clearance_m;
+  // Blocked as FirstBlocked judges (sampled, with its margin), or as the
+  // certificate says: the mission and the window agree on what blocks.
+  const std::optional<double> first = FirstBlocked(reference, w.t0_s, clearance_m, o, w.t1_s);
+  w.blocked = first.has_value() || w.clearance_m < o.collision_clearance_m;
   if (!w.blocked) return w;
-  // The plan rejoins at the window's end: not inside what blocks it, and
-  // not before it has had time to come back.
-  w.last_blocked_s = w.t0_s;
-  for (double t = w.t0_s; t <= w.t1_s; t += o.check_step_s) {
-    if (clearance_m(reference.Evaluate(t)) < o.collision_clearance_m + o.check_step_s * o.limits.max_speed_mps) {
-      w.last_blocked_s = t;
-    }
+  // The plan rejoins at the window's end: past the whole blocked stretch
+  // (to where the samples are clear by rejoin_clearance_m again), with
+  // rejoin_after_s to come back, and not inside an obstacle.
+  const double margin_m = 0.5 * o.check_step_s * o.limits.max_speed_mps;
+  w.last_blocked_s = first.value_or(w.t0_s);
+  for (double t = w.last_blocked_s; t <= last; t += o.check_step_s) {
+    const double c = clearance_m(reference.Evaluate(t));
+    if (c < o.collision_clearance_m + margin_m) w.last_blocked_s = t;
+    if (c >= o.rejoin_clearance_m && t > w.t1_s) break;
   }
   w.t1_s = std::min(last, std::max(w.t1_s, w.last_blocked_s + o.rejoin_after_s));
   while (w.t1_s < last && clearance_m(reference.Evaluate(w.t1_s)) < o.rejoin_clearance_m) {
@@ -242,27 +274,66 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
                                   (current.position_m - goal_m_).norm());
     return step;
   }
-  const RepeatWindow window = CheckRepeatWindow(trajectory_, tau_s, clearance_m, options_);
-  if (!window.blocked) {
-    if (step.reason.empty()) step.reason = absl::StrFormat("the next %.2f s are clear by %.2f m", window.t1_s - window.t0_s, window.clearance_m);
-    return step;
-  }
+  // What is left to fly, from the vehicle's time on it.
+  PiecewisePolynomial rest = trajectory_.Segment(tau_s, total);
   RepeatReplanOptions o = options_;
   o.stop = o.stop | stop;
-  ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(trajectory_, window, current, esdf, clearance_m, o));
-  step.decision = RepeatDecision::kCollision;
-  step.reason = absl::StrFormat("the next %.2f s come within %.2f m of an obstacle: %s", window.t1_s - window.t0_s,
-                                window.clearance_m, plan.result.reason);
-  if (plan.result.outcome == Outcome::kSuccess) {
-    // The local plan, then the rest of what was flown from where it rejoins.
-    std::vector<PolynomialPiece> pieces = plan.result.trajectory.pieces();
-    const PiecewisePolynomial rest = trajectory_.Segment(plan.rejoin_time_s, total);
-    pieces.insert(pieces.end(), rest.pieces().begin(), rest.pieces().end());
-    trajectory_ = PiecewisePolynomial(std::move(pieces));
-    start_s_ = t_s;
-    ++plans_;
+  std::optional<double> blocked_s = FirstBlocked(rest, 0.0, clearance_m, o);
+  if (!blocked_s && step.decision != RepeatDecision::kStart) {
+    step.reason = "the rest of the trajectory is clear on the map now";
+    return step;
   }
-  step.replan = std::move(plan);
+  // Every stretch the map now blocks, in order, gets a local plan: from
+  // window_s before it (from the vehicle, when that is now) to where it
+  // rejoins, spliced in; so what the vehicle is given to fly is clear of
+  // everything known, and verified as a whole.
+  int plans = 0;
+  double cursor_s = 0.0;
+  while (blocked_s) {
+    const double from_s = std::max(cursor_s, *blocked_s - o.window_s);
+    const State from = from_s == 0.0 ? current : StateAt(rest, from_s);
+    const RepeatWindow window = CheckRepeatWindow(rest, from_s, clearance_m, o);
+    ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(rest, window, from, esdf, clearance_m, o));
+    step.decision = RepeatDecision::kCollision;
+    step.reason = absl::StrFormat("%.2f s ahead the trajectory comes within %.2f m of an obstacle: %s", *blocked_s,
+                                  window.clearance_m, plan.result.reason);
+    const bool planned = plan.result.outcome == Outcome::kSuccess;
+    if (planned) {
+      std::vector<PolynomialPiece> pieces = rest.Segment(0.0, from_s).pieces();
+      const PiecewisePolynomial after = rest.Segment(plan.rejoin_time_s, rest.Duration());
+      pieces.insert(pieces.end(), plan.result.trajectory.pieces().begin(), plan.result.trajectory.pieces().end());
+      pieces.insert(pieces.end(), after.pieces().begin(), after.pieces().end());
+      rest = PiecewisePolynomial(std::move(pieces));
+      cursor_s = from_s + plan.result.trajectory.Duration();
+      ++plans;
+    }
+    step.replan = std::move(plan);
+    if (!planned) return step;  // the trajectory stays as it was
+    if (plans >= o.max_plans_per_update) {
+      blocked_s.reset();
+    } else {
+      blocked_s = FirstBlocked(rest, cursor_s, clearance_m, o);
+    }
+  }
+  // The whole rest, verified on the map now: what the answer vouches for.
+  PlanResult whole;
+  const auto t0 = std::chrono::steady_clock::now();
+  whole.verification = VerifyLocal(rest, clearance_m, o);
+  whole.timings.push_back({"verify", SecondsSince(t0)});
+  whole.trajectory = rest;
+  Judge(plans == 0 ? "the repeat trajectory on the map now"
+                   : absl::StrFormat("the rest with %d local plans spliced in", plans).c_str(),
+        &whole);
+  if (step.replan) {
+    whole.timings.insert(whole.timings.begin(), step.replan->result.timings.begin(), step.replan->result.timings.end());
+    whole.solver = step.replan->result.solver;
+  }
+  if (whole.outcome == Outcome::kSuccess) {
+    trajectory_ = std::move(rest);
+    start_s_ = t_s;
+    plans_ += plans;
+  }
+  step.whole = std::move(whole);
   return step;
 }
 

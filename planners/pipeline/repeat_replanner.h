@@ -53,6 +53,9 @@ struct RepeatReplanOptions {
   // window it keeps flying it, without a plan.
   double on_track_tolerance_m = 0.1;
   double on_track_speed_mps = 0.2;
+  // RepeatMission: at most this many local plans an update (one per
+  // blocked stretch of the rest of the trajectory).
+  int max_plans_per_update = 4;
   // RepeatMission: the first update needs the vehicle this close to the
   // global trajectory's start; the goal is reached this close to its end
   // at most on_track_speed_mps fast.
@@ -135,7 +138,11 @@ const char* ToString(RepeatDecision decision);
 struct RepeatStep {
   RepeatDecision decision = RepeatDecision::kKeep;
   std::string reason;
-  std::optional<RepeatReplan> replan;  // when a local plan was made (any outcome)
+  std::optional<RepeatReplan> replan;  // the last local plan made (any outcome)
+  // kStart, and kCollision when every plan succeeded: the whole rest of the
+  // trajectory (to the goal) verified on the map now; when it passed, it is
+  // trajectory() from t_s.
+  std::optional<PlanResult> whole;
 };
 
 class RepeatMission {
@@ -145,9 +152,12 @@ class RepeatMission {
 
   // One control step at vehicle time t_s (the first call starts the
   // flight: the vehicle must be within start_tolerance_m of the global
-  // trajectory's start, else FAILED_PRECONDITION). A successful local plan
-  // makes trajectory() the plan followed by the rest of what was flown,
-  // starting at t_s; a failed one keeps the trajectory and is reported.
+  // trajectory's start, else FAILED_PRECONDITION). The rest of the
+  // trajectory is checked on the map now; each stretch it blocks gets a
+  // local plan (PlanLocalRepeat) from window_s before it, or from the
+  // vehicle's state when that is nearer, and when all succeed and the
+  // whole rest then verifies, it becomes trajectory(), starting at t_s. A
+  // failed plan or verification keeps the trajectory and is reported.
   // `stop` bounds this update's plan (with the options' own).
   absl::StatusOr<RepeatStep> Update(double t_s, const State& current, const EsdfMap& esdf,
                                     const std::function<double(const Vec3&)>& clearance_m,

@@ -8,6 +8,7 @@
 #include <spdlog/spdlog.h>
 
 #include "clients/sim/flight.h"
+#include "clients/sim/teach.h"
 #include "server/server.h"
 
 namespace aloft::sim {
@@ -110,6 +111,54 @@ TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
   ASSERT_TRUE(report.ok()) << report.status();
   ExpectCleanFlight(*report);
   EXPECT_GT(report->mean_speed_mps, 0.7);
+}
+
+// Teach and repeat (thesis ch. 7) closed loop: the path along the short
+// forest's lane taught from the pilot's camera views, then a column is
+// stood on it, which the repeat flight's camera sees and the local
+// B-spline replanner goes around; the flight reaches the taught path's end
+// with no collision, every trajectory flown verified.
+TEST_F(ClosedLoopTest, TeachRepeatAroundAColumnAddedAfterTeaching) {
+  ForestScenario scenario = ShortScenario();
+  scenario.forest.keep_clear_path_m = {scenario.start_m, scenario.goal_m};
+  scenario.forest.keep_clear_m = 1.5;
+  const std::vector<Vec3> path = {scenario.start_m, scenario.goal_m};
+  const World taught_world = BuildWorld(scenario, 3);
+  // 0.2 m voxels: the polytope corridor's convex clusters take seconds
+  // each at 0.1 m in open space (docs/benchmarks.md, Table 7.1).
+  const v1::SessionParams params = ScenarioSession(scenario, v1::TEACH_REPEAT, 0.2, 0.3, 2.0, 2.0);
+  auto taught = TeachInSim(taught_world, path, params, "127.0.0.1:" + std::to_string(port_), TeachOptions{});
+  ASSERT_TRUE(taught.ok()) << taught.status();
+  EXPECT_GE(taught->polytopes, 1);
+  EXPECT_GT(taught->points_uploaded, 0u);
+  std::printf("taught %d poses from %d views: %d polytopes, repeat %.2f s over %.2f m (map %.1f s, teach %.1f s, "
+              "plan %.1f s)\n",
+              taught->poses, taught->views, taught->polytopes, taught->repeat_duration_s, taught->repeat_length_m,
+              taught->map_s, taught->teach_s, taught->plan_s);
+
+  auto changed = WithColumnsOnPath(taught_world, path, 1, 0.4);
+  ASSERT_TRUE(changed.ok()) << changed.status();
+  EXPECT_TRUE(changed->SolidAt(0.5 * (scenario.start_m + scenario.goal_m)));
+  bridge::BridgeOptions b = Bridge(v1::TEACH_REPEAT, scenario);
+  b.session = params;
+  b.existing_session_id = taught->session_id;
+  FlightOptions options;
+  options.max_flight_s = 40.0;
+  auto report = Fly(*changed, scenario, b, options, log_);
+  ASSERT_TRUE(report.ok()) << report.status();
+  std::printf("%s\n", Summary(*report).c_str());
+  EXPECT_TRUE(report->reached) << report->end;
+  EXPECT_EQ(report->collisions, 0);
+  EXPECT_GT(report->min_clearance_m, 0.0);
+  EXPECT_EQ(report->sessions_created, 0u);  // the taught session
+  EXPECT_EQ(report->trajectories_refused, 0u);
+  EXPECT_EQ(report->flown_without_clearance_check, 0u);
+  EXPECT_GE(report->verified_min_clearance_m, 0.0);
+  EXPECT_LE(report->verified_max_speed_mps, 2.0 * (1.0 + 1e-6));
+  EXPECT_LE(report->verified_max_acceleration_mps2, 2.0 * (1.0 + 1e-6));
+  // The repeat trajectory, then at least one local plan around the column.
+  EXPECT_GE(report->trajectories_flown, 2u);
+  EXPECT_EQ(report->failsafes, 0);
 }
 
 // aloftd goes away mid-flight (the server object shut down with no grace:

@@ -22,6 +22,25 @@ DistanceField SphereAt(const Vec3& c, double radius_m) {
   };
 }
 
+// A box obstacle's signed distance (negative inside) and its gradient:
+// near a face, the face's normal alone, as a distance field on a grid has.
+DistanceField BoxAt(const Vec3& c, const Vec3& half_m) {
+  return [c, half_m](const Vec3& p, Vec3* gradient) {
+    const Vec3 d = p - c;
+    const Vec3 q = d.cwiseAbs() - half_m;
+    const Vec3 sign = d.cwiseSign();
+    if ((q.array() > 0).any()) {
+      const Vec3 outside = q.cwiseMax(0.0);
+      if (gradient != nullptr) *gradient = outside.cwiseProduct(sign) / outside.norm();
+      return outside.norm();
+    }
+    Eigen::Index axis = 0;
+    const double inside = q.maxCoeff(&axis);
+    if (gradient != nullptr) *gradient = sign[axis] * Vec3::Unit(axis);
+    return inside;
+  };
+}
+
 // A rest-to-rest straight flight of 8 m in 8 s along x at z = 1.5.
 PiecewisePolynomial Straight() {
   MinSnapProblem p;
@@ -139,6 +158,39 @@ TEST(BsplineReplanTest, AnObstacleOnTheTrajectoryIsAvoidedAndTheEndsRejoin) {
   UniformBspline tiny;
   tiny.control_points_m.assign(5, Vec3::Zero());
   EXPECT_EQ(ReplanBspline(tiny, sphere, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// An obstacle centred on the line: its field pushes the control points
+// along the line, never round it, and no weight on it changes that. The
+// escape initialization chooses a side, and the band clears it at once.
+TEST(BsplineReplanTest, AnObstacleOnTheLineIsLeftBySideTheGradientCannotChoose) {
+  const PiecewisePolynomial curve = Straight();
+  auto fit = FitUniformBspline(curve, 1.0, 7.0, 0.25);
+  ASSERT_TRUE(fit.ok());
+  // A column 0.4 x 0.6 m across the line, floor to ceiling.
+  const DistanceField column = BoxAt(Vec3(4.0, 0.0, 1.5), Vec3(0.2, 0.3, 10.0));
+  BsplineReplanOptions o;
+  o.limits.max_speed_mps = 2.5;
+  o.limits.max_acceleration_mps2 = 3.0;
+  o.escape_step_m = 0.0;
+  auto stuck = ReplanBspline(*fit, column, o);
+  ASSERT_TRUE(stuck.ok()) << stuck.status();
+  EXPECT_FALSE(stuck->collision_free) << stuck->min_clearance_m;
+  o.escape_step_m = 0.2;
+  auto escaped = ReplanBspline(*fit, column, o);
+  ASSERT_TRUE(escaped.ok()) << escaped.status();
+  EXPECT_EQ(escaped->escaped_runs, 1);
+  EXPECT_TRUE(escaped->collision_free) << escaped->min_clearance_m;
+  EXPECT_TRUE(escaped->feasible);
+  EXPECT_EQ(escaped->refinements, 0);
+  // The first side tried: the travel direction's right-hand normal (-y
+  // for travel along +x), level.
+  const PiecewisePolynomial after = escaped->spline.ToPolynomial();
+  const Vec3 middle = after.Evaluate(0.5 * after.Duration());
+  EXPECT_LT(middle.y(), -0.4);
+  EXPECT_NEAR(middle.z(), 1.5, 0.05);
+  std::printf("stuck at clearance %.3f m after %d refinements; escaped to y = %.2f m\n", stuck->min_clearance_m,
+              stuck->refinements, middle.y());
 }
 
 // A retimed spline (every span grown) starts and ends in the same states,

@@ -227,11 +227,16 @@ TEST(RepeatReplannerTest, ARepeatFlightAvoidsWhatWasDroppedAfterTeaching) {
     ASSERT_TRUE(step.ok()) << step.status();
     if (t == 0.0) {
       EXPECT_EQ(step->decision, RepeatDecision::kStart);
+      ASSERT_TRUE(step->whole.has_value());
+      EXPECT_EQ(step->whole->outcome, Outcome::kSuccess) << step->whole->reason;
     }
     if (step->decision == RepeatDecision::kCollision) {
       ++collisions;
       ASSERT_TRUE(step->replan.has_value());
       ASSERT_EQ(step->replan->result.outcome, Outcome::kSuccess) << step->reason;
+      ASSERT_TRUE(step->whole.has_value());
+      ASSERT_EQ(step->whole->outcome, Outcome::kSuccess) << step->whole->reason;
+      EXPECT_TRUE(step->whole->verification.passed);
       EXPECT_DOUBLE_EQ(mission->trajectory_start_s(), t);
       // The whole rest, local plan and what follows it, is verified clear.
       VerifyOptions v;

@@ -1,0 +1,60 @@
+// Teach and repeat in the simulator (thesis ch. 7): the taught path flown
+// by its pilot, the map its camera builds on the way, the corridor and the
+// repeat trajectory planned on the server; then the world changes (what
+// was not there when the path was taught), and the repeat flight goes
+// closed loop through the bridge with Navigate(TEACH_REPEAT).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "aloft/v1/planner.pb.h"
+#include "clients/sim/sensors.h"
+#include "clients/sim/world.h"
+
+namespace aloft::sim {
+
+struct TeachOptions {
+  DepthCameraOptions camera;
+  // The pilot looks around as it flies: four camera views (ahead, left,
+  // behind, right) every view_spacing_m along the path, each uploaded as a
+  // scan from where it was taken (the ESDF ray-casts it: free space too).
+  double view_spacing_m = 1.0;
+  double pose_spacing_m = 0.05;  // poses streamed to Teach
+  int depth_stride = 2;          // every this many pixels of a view
+  std::uint64_t seed = 1;        // range noise
+  double call_timeout_s = 60.0;
+};
+
+struct TeachReport {
+  std::string session_id;
+  int poses = 0;
+  int polytopes = 0;
+  int views = 0;
+  std::uint64_t points_uploaded = 0;
+  double repeat_duration_s = 0.0;
+  double repeat_length_m = 0.0;
+  std::string reason;  // PlanRepeat's
+  // Wall time of the map's uploads, the Teach stream and PlanRepeat.
+  double map_s = 0.0, teach_s = 0.0, plan_s = 0.0;
+};
+
+// Creates a session of `params` on the server, maps it from the pilot's
+// views along `path_m` (two points at least, in the world's bounds),
+// teaches it the path and plans the repeat trajectory from the path's
+// first point at rest. FAILED_PRECONDITION when the repeat trajectory is
+// not verified (its reason); the server's errors as they come.
+absl::StatusOr<TeachReport> TeachInSim(const World& world, const std::vector<Vec3>& path_m,
+                                       const v1::SessionParams& params, const std::string& server_address,
+                                       const TeachOptions& options);
+
+// The world with `count` square columns width_m wide, from the ground to
+// the top of its bounds, standing on the path at arc-length fractions
+// 1/(count+1), 2/(count+1), ...: obstacles added after teaching. The
+// world's voxels (if any) are not carried over: INVALID_ARGUMENT then.
+absl::StatusOr<World> WithColumnsOnPath(const World& world, const std::vector<Vec3>& path_m, int count,
+                                        double width_m);
+
+}  // namespace aloft::sim
