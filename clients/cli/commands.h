@@ -15,6 +15,9 @@ int RunMission(client::Client& client, const Args& args);
 // the server; 0 when the goal was reached without a collision.
 int RunFly(const Args& args, int (*fail)(const absl::Status&));
 
+// The points of an "x y z"-per-line file (a taught path).
+absl::StatusOr<std::vector<Vec3>> ReadPathFile(const std::string& path);
+
 // Prints a proto as JSON on stdout.
 void PrintJson(const google::protobuf::Message& message);
 

@@ -48,6 +48,10 @@ Scenarios and demo
   fly [--world short|corridor] [--seed N] [--planner gradient|rrt] [--goal X,Y,Z] [--max-flight-s S] [--verbose]
        (a closed-loop flight: the simulator and the bridge in this process, over loopback
         MAVLink, through an unknown forest; prints the mission summary)
+  fly --teach FILE [--world short|corridor] [--seed N] [--columns N] [--max-flight-s S] [--verbose]
+       (teach and repeat, thesis ch. 7: the path of FILE ("x y z" a line) taught from the
+        pilot's camera views in a forest kept 1.5 m clear of it, the repeat trajectory planned;
+        then N columns (default 2) stood on that trajectory, and the repeat flight closed loop)
 
 Results are printed as JSON. --server defaults to 127.0.0.1:50051.
 )";
@@ -159,19 +163,29 @@ int PlanCommand(client::Client& client, const Args& args) {
 
 int TeachCommand(client::Client& client, const Args& args) {
   if (args.positional.size() < 2) return Fail(absl::InvalidArgumentError("teach needs a FILE of poses"));
-  std::ifstream in(args.positional[1]);
-  if (!in) return Fail(absl::NotFoundError("cannot read " + args.positional[1]));
-  std::stringstream text;
-  text << in.rdbuf();
-  auto points = client::ParseXyzText(text.str());
-  if (!points.ok()) return Fail(points.status());
-  std::vector<Vec3> poses;
-  for (const Point3f& p : *points) poses.push_back(p.cast<double>());
-  auto resp = client.Teach(args.Get("session"), poses);
+  auto poses = ReadPathFile(args.positional[1]);
+  if (!poses.ok()) return Fail(poses.status());
+  auto resp = client.Teach(args.Get("session"), *poses);
   if (!resp.ok()) return Fail(resp.status());
   PrintJson(*resp);
   return 0;
 }
+
+}  // namespace
+
+absl::StatusOr<std::vector<Vec3>> ReadPathFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return absl::NotFoundError("cannot read " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  auto points = client::ParseXyzText(text.str());
+  if (!points.ok()) return points.status();
+  std::vector<Vec3> poses;
+  for (const Point3f& p : *points) poses.push_back(p.cast<double>());
+  return poses;
+}
+
+namespace {
 
 int RepeatCommand(client::Client& client, const Args& args) {
   auto start = args.GetVec3("start");

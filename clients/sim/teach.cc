@@ -92,25 +92,18 @@ absl::StatusOr<TeachReport> TeachInSim(const World& world, const std::vector<Vec
   }
   report.repeat_duration_s = repeat->envelope().verification().duration_s();
   report.repeat_length_m = repeat->envelope().verification().length_m();
+  absl::StatusOr<PiecewisePolynomial> trajectory = client::ToTrajectory(repeat->trajectory());
+  if (!trajectory.ok()) return trajectory.status();
+  report.repeat = *std::move(trajectory);
   return report;
 }
 
-absl::StatusOr<World> WithColumnsOnPath(const World& world, const std::vector<Vec3>& path_m, int count,
-                                        double width_m) {
+absl::StatusOr<World> WithColumnsAt(const World& world, const std::vector<Vec3>& at_m, double width_m) {
   if (world.has_voxels()) return absl::InvalidArgumentError("columns: a world with voxels cannot take them");
-  if (path_m.size() < 2 || count < 0 || !(width_m > 0)) {
-    return absl::InvalidArgumentError("columns: need a path of two points, count >= 0 and width > 0");
-  }
-  // Arc length along the path, for the fractions.
-  std::vector<double> arc{0.0};
-  for (std::size_t i = 1; i < path_m.size(); ++i) arc.push_back(arc.back() + (path_m[i] - path_m[i - 1]).norm());
+  if (!(width_m > 0)) return absl::InvalidArgumentError("columns: the width must be > 0");
   std::vector<Box> solids = world.solids();
-  for (int c = 1; c <= count; ++c) {
-    const double s = arc.back() * c / (count + 1);
-    std::size_t i = 1;
-    while (i + 1 < path_m.size() && arc[i] < s) ++i;
-    const double f = arc[i] > arc[i - 1] ? (s - arc[i - 1]) / (arc[i] - arc[i - 1]) : 0.0;
-    const Vec3 at = path_m[i - 1] + f * (path_m[i] - path_m[i - 1]);
+  for (const Vec3& at : at_m) {
+    if (!at.allFinite()) return absl::InvalidArgumentError("columns: a point is not finite");
     const Vec3 half(0.5 * width_m, 0.5 * width_m, 0.0);
     Box column{at - half, at + half};
     column.min_m.z() = world.bounds().min_m.z();
@@ -118,6 +111,12 @@ absl::StatusOr<World> WithColumnsOnPath(const World& world, const std::vector<Ve
     solids.push_back(column);
   }
   return World(world.bounds(), std::move(solids), world.ground());
+}
+
+std::vector<Vec3> PointsAlong(const PiecewisePolynomial& trajectory, int count) {
+  std::vector<Vec3> out;
+  for (int c = 1; c <= count; ++c) out.push_back(trajectory.Evaluate(trajectory.Duration() * c / (count + 1)));
+  return out;
 }
 
 }  // namespace aloft::sim

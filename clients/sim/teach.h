@@ -13,6 +13,7 @@
 #include "aloft/v1/planner.pb.h"
 #include "clients/sim/sensors.h"
 #include "clients/sim/world.h"
+#include "planners/trajectory/polynomial.h"
 
 namespace aloft::sim {
 
@@ -36,6 +37,7 @@ struct TeachReport {
   std::uint64_t points_uploaded = 0;
   double repeat_duration_s = 0.0;
   double repeat_length_m = 0.0;
+  PiecewisePolynomial repeat;  // the repeat trajectory
   std::string reason;  // PlanRepeat's
   // Wall time of the map's uploads, the Teach stream and PlanRepeat.
   double map_s = 0.0, teach_s = 0.0, plan_s = 0.0;
@@ -50,11 +52,13 @@ absl::StatusOr<TeachReport> TeachInSim(const World& world, const std::vector<Vec
                                        const v1::SessionParams& params, const std::string& server_address,
                                        const TeachOptions& options);
 
-// The world with `count` square columns width_m wide, from the ground to
-// the top of its bounds, standing on the path at arc-length fractions
-// 1/(count+1), 2/(count+1), ...: obstacles added after teaching. The
-// world's voxels (if any) are not carried over: INVALID_ARGUMENT then.
-absl::StatusOr<World> WithColumnsOnPath(const World& world, const std::vector<Vec3>& path_m, int count,
-                                        double width_m);
+// The world with a square column width_m wide, from the ground to the top
+// of its bounds, standing at each point: obstacles added after teaching. A
+// world with voxels cannot take them (INVALID_ARGUMENT).
+absl::StatusOr<World> WithColumnsAt(const World& world, const std::vector<Vec3>& at_m, double width_m);
+
+// `count` points on the repeat trajectory at 1/(count+1), 2/(count+1), ...
+// of its duration: where columns block it.
+std::vector<Vec3> PointsAlong(const PiecewisePolynomial& trajectory, int count);
 
 }  // namespace aloft::sim

@@ -98,13 +98,16 @@ std::array<Vec3, 3> EndState(const Vec3& q0, const Vec3& q1, const Vec3& q2, dou
 
 }  // namespace
 
-int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptions& o, UniformBspline* spline) {
+int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptions& o, bool on_check,
+                         UniformBspline* spline) {
   std::vector<Vec3>& q = spline->control_points_m;
   const int count = static_cast<int>(q.size());
-  // Halfway between d0 and the clearance the result needs: d0 itself may
-  // be more than a gap between obstacles offers.
+  // Halfway between d0 and the clearance the result needs (d0 itself may
+  // be more than a gap between obstacles offers), on the checked
+  // clearance when there is one: what the result is judged by.
   const double needed_m = 0.5 * (o.expected_clearance_m + o.min_clearance_m);
-  const auto clear = [&](const Vec3& p) { return distance(p, nullptr) >= needed_m; };
+  const auto field = [&](const Vec3& p) { return distance(p, nullptr); };
+  const auto clear = [&](const Vec3& p) { return field(p) >= needed_m; };
   int runs = 0;
   for (int a = 3; a + 3 < count; ++a) {
     if (clear(q[static_cast<std::size_t>(a)])) continue;
@@ -119,27 +122,56 @@ int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptio
     if (side.norm() < 1e-6) side = Vec3::UnitY();
     side.normalize();
     const Vec3 directions[4] = {side, -side, Vec3::UnitZ(), -Vec3::UnitZ()};
-    // The run shifted by delta, its free neighbours by a taper, the fixed
+    // The run shifted by delta, its free neighbours within escape_taper_s
+    // by a raised cosine (a gentle way off and back, not a kink), the fixed
     // end points not at all.
+    const int taper = std::max(1, static_cast<int>(std::lround(o.escape_taper_s / spline->span_s)));
+    const int lo = std::max(3, a - taper), hi = std::min(count - 4, b + taper);
     const auto shifted = [&](int i, const Vec3& offset) {
       const int gap = i < a ? a - i : i > b ? i - b : 0;
-      const double w = gap == 0 ? 1.0 : gap == 1 ? 0.6 : gap == 2 ? 0.25 : 0.0;
+      const double w = 0.5 * (1.0 + std::cos(M_PI * gap / (taper + 1)));
       return Vec3(q[static_cast<std::size_t>(i)] + w * offset);
     };
+    // The least shift that clears the moved points, on the checked
+    // clearance (what the result is judged by) or on the field; failing
+    // that, on the field, the least that gains three quarters of what the
+    // best shift gains for their nearest point (a larger one is a more
+    // violent detour).
+    const bool checked = on_check && o.check_clearance_m;
+    const auto worst = [&](const Vec3& offset) {
+      double m = std::numeric_limits<double>::infinity();
+      for (int i = lo; i <= hi; ++i) {
+        const Vec3 p = shifted(i, offset);
+        m = std::min(m, checked ? o.check_clearance_m(p) : field(p));
+      }
+      return m;
+    };
     std::optional<Vec3> best;
+    std::vector<std::pair<Vec3, double>> tried;  // by growing shift
     for (double delta = o.escape_step_m; delta <= o.max_escape_m + 1e-9 && !best; delta += o.escape_step_m) {
       for (const Vec3& d : directions) {
-        bool ok = true;
-        for (int i = std::max(3, a - 2); i <= std::min(count - 4, b + 2) && ok; ++i) ok = clear(shifted(i, delta * d));
-        if (ok) {
+        const double w = worst(delta * d);
+        if (w >= needed_m) {
           best = delta * d;
+          break;
+        }
+        tried.emplace_back(delta * d, w);
+      }
+    }
+    if (!best && !checked) {
+      const double unmoved = worst(Vec3::Zero());
+      double most = unmoved;
+      for (const auto& t : tried) most = std::max(most, t.second);
+      for (const auto& t : tried) {
+        if (most > unmoved && t.second >= unmoved + 0.75 * (most - unmoved)) {
+          best = t.first;
           break;
         }
       }
     }
     if (best) {
       std::vector<Vec3> moved = q;
-      for (int i = std::max(3, a - 2); i <= std::min(count - 4, b + 2); ++i) moved[static_cast<std::size_t>(i)] = shifted(i, *best);
+      for (int i = lo; i <= hi; ++i) moved[static_cast<std::size_t>(i)] = shifted(i, *best);
       q = std::move(moved);
       ++runs;
     }
@@ -290,25 +322,17 @@ solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const Dist
   return p;
 }
 
-absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial, const DistanceField& distance,
-                                                  const BsplineReplanOptions& o) {
-  if (initial.control_points_m.size() < 7 || !(initial.span_s > 0.0) || !std::isfinite(initial.span_s)) {
-    return absl::InvalidArgumentError("B-spline replan: need at least 7 control points and a span > 0");
-  }
-  for (const Vec3& q : initial.control_points_m) ALOFT_RETURN_IF_ERROR(CheckFinite("control point", q));
-  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
-  if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) ||
-      o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0 ||
-      !(o.retime_alpha > 1.0) || !(o.min_retime_ratio >= 1.0) || !(o.limit_margin > 0.0 && o.limit_margin <= 1.0) || o.max_retimes < 0 || o.max_refinements < 0) {
-    return absl::InvalidArgumentError(
-        "B-spline replan: need expected >= min clearance, growths and alpha > 1, sample_s > 0, weights >= 0 "
-        "(collision > 0), counts >= 0");
-  }
+namespace {
+
+// Solves the band from `start` with iterative refinement (see the header).
+absl::StatusOr<BsplineReplanResult> Refine(const UniformBspline& start, int escaped_runs, const DistanceField& distance,
+                                          const BsplineReplanOptions& o) {
   BsplineReplanResult out;
-  out.spline = initial;
-  out.initial_span_s = initial.span_s;
-  if (o.escape_step_m > 0.0) out.escaped_runs = EscapeInitialization(distance, o, &out.spline);
+  out.spline = start;
+  out.initial_span_s = start.span_s;
+  out.escaped_runs = escaped_runs;
   BsplineReplanOptions weights = o;
+  double last_ratio = std::numeric_limits<double>::infinity();  // of the last retime
   for (int round = 0;; ++round) {
     const solver::BlockProblem problem = ElasticBandProblem(out.spline, distance, weights, weights.collision_weight);
     std::vector<Eigen::VectorXd> values;
@@ -327,24 +351,69 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
     // Iterative refinement: the weight of what still fails grows, or the
     // time to fly it (eq. 7.19).
     if (!out.collision_free) {
+      // The checked clearance can lie below the field the residuals see
+      // (a certified bound under the trilinear distance): a curve that
+      // meets d0 in the field may still fail the check, and no weight
+      // helps. d0 grows by the deficit too.
       weights.collision_weight *= o.collision_growth;
+      weights.expected_clearance_m = std::min(o.expected_clearance_m + o.max_clearance_growth_m,
+                                              weights.expected_clearance_m + (o.min_clearance_m - out.min_clearance_m));
     } else {
       const Limits& l = o.limits;
       double ratio = std::max(out.max_speed_mps / l.max_speed_mps,
                               std::sqrt(out.max_acceleration_mps2 / l.max_acceleration_mps2));
       if (l.max_jerk_mps3 > 0.0) ratio = std::max(ratio, std::cbrt(out.max_jerk_mps3 / l.max_jerk_mps3));
-      // A small excess is a local bump (often by the fixed end points,
-      // whose states time cannot change): the feasibility weight removes
-      // it, where stretching all spans would crawl.
-      if (out.retimes < o.max_retimes && ratio >= o.min_retime_ratio) {
-        out.spline = Retimed(out.spline, std::min(ratio, o.retime_alpha));
+      // Time first, while it helps: a retime that left the excess where it
+      // was (by the fixed end points, whose states time cannot change)
+      // hands it to the feasibility weight.
+      if (out.retimes < o.max_retimes && ratio < last_ratio - 1e-3) {
+        out.spline = Retimed(out.spline, std::clamp(ratio, o.min_retime_ratio, o.retime_alpha));
         ++out.retimes;
+        last_ratio = ratio;
       } else {
         weights.feasibility_weight = std::max(weights.feasibility_weight, 1.0) * o.collision_growth;
       }
     }
     ++out.refinements;
   }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial, const DistanceField& distance,
+                                                  const BsplineReplanOptions& o) {
+  if (initial.control_points_m.size() < 7 || !(initial.span_s > 0.0) || !std::isfinite(initial.span_s)) {
+    return absl::InvalidArgumentError("B-spline replan: need at least 7 control points and a span > 0");
+  }
+  for (const Vec3& q : initial.control_points_m) ALOFT_RETURN_IF_ERROR(CheckFinite("control point", q));
+  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
+  if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) ||
+      o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0 ||
+      !(o.retime_alpha > 1.0) || !(o.min_retime_ratio >= 1.0) || !(o.limit_margin > 0.0 && o.limit_margin <= 1.0) || o.max_retimes < 0 || o.max_refinements < 0) {
+    return absl::InvalidArgumentError(
+        "B-spline replan: need expected >= min clearance, growths and alpha > 1, sample_s > 0, weights >= 0 "
+        "(collision > 0), counts >= 0");
+  }
+  // The band from the escape on the checked clearance, and, when that
+  // fails and the escape on the field differs (on a coarse map the
+  // checked bound lies far below the field, and a gap the field finds may
+  // be all there is), from that one too; the better result is kept.
+  UniformBspline start = initial;
+  const int runs = o.escape_step_m > 0.0 ? EscapeInitialization(distance, o, true, &start) : 0;
+  ALOFT_ASSIGN_OR_RETURN(BsplineReplanResult out, Refine(start, runs, distance, o));
+  if ((out.collision_free && out.feasible) || o.escape_step_m <= 0.0 || !o.check_clearance_m ||
+      o.solver.stop.ShouldStop()) {
+    return out;
+  }
+  UniformBspline other = initial;
+  const int other_runs = EscapeInitialization(distance, o, false, &other);
+  if (other.control_points_m == start.control_points_m) return out;
+  ALOFT_ASSIGN_OR_RETURN(BsplineReplanResult second, Refine(other, other_runs, distance, o));
+  second.solver_iterations += out.solver_iterations;
+  const auto score = [](const BsplineReplanResult& r) { return 2 * int{r.collision_free} + int{r.feasible}; };
+  if (score(second) > score(out)) return second;
+  out.solver_iterations = second.solver_iterations;
   return out;
 }
 

@@ -22,8 +22,9 @@
 // states they gave (eq. 7.14's derivatives at the end knots), so the
 // longer spline still starts and ends in exactly those states: it rejoins
 // the global trajectory at the same point, later. After max_retimes
-// growths, or for an excess under 3 % (below min_retime_ratio), λ3 is
-// raised instead.
+// growths, or when a growth did not lower the excess (where it lies by
+// the fixed end points, whose states time cannot change), λ3 is raised
+// instead.
 #pragma once
 
 #include <functional>
@@ -73,6 +74,8 @@ struct BsplineReplanOptions {
   double smoothness_weight = 1.0;     // λ1
   double collision_weight = 10.0;     // λ2, times collision_growth per refinement
   double collision_growth = 4.0;
+  // ... and d0 grows by the check's deficit, at most by this much.
+  double max_clearance_growth_m = 1.0;
   double feasibility_weight = 1.0;    // λ3 (raised like λ2 after the retimes)
   int max_refinements = 16;
   // Eq. 7.19: span growth min(α, max(v_m / v_max, (a_m / a_max)^½,
@@ -81,12 +84,15 @@ struct BsplineReplanOptions {
   // the limits: a penalty's minimum lies a little beyond the bound it
   // penalizes, so aiming under the limit lands within it.
   double limit_margin = 0.97;
-  // EscapeInitialization's steps (0: none).
+  // EscapeInitialization's steps (0: none), and how long before and after
+  // the run its neighbours are moved part of the way.
   double escape_step_m = 0.2;
   double max_escape_m = 3.0;
-  // Below min_retime_ratio the excess is left to λ3.
+  double escape_taper_s = 1.0;
+  // Each retime grows the spans by at least min_retime_ratio; one that
+  // did not lower the excess hands it to λ3.
   double retime_alpha = 1.25;
-  double min_retime_ratio = 1.03;
+  double min_retime_ratio = 1.02;
   int max_retimes = 8;
   double sample_s = 0.01;             // curve checks every this much time
   // The trilinear field's gradient jumps across voxel faces, and a replan
@@ -128,19 +134,26 @@ solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const Dist
 // Moves each run of free control points nearer than d0 to an obstacle
 // sideways (the travel direction's horizontal normals, then up, then down)
 // by the least multiple of escape_step_m, up to max_escape_m, that clears
-// the run and its tapered neighbours by halfway between d0 and
-// min_clearance_m; returns the runs moved. The
+// the run and its neighbours (moved part of the way, over escape_taper_s)
+// by halfway between d0 and min_clearance_m, on check_clearance_m (when
+// on_check and set) or on the field; on the field, when no shift clears
+// them, by the least that gains three quarters of what the best gains for
+// their nearest point. Returns the runs moved. The
 // collision gradient alone cannot choose a side where the trajectory runs
 // through an obstacle's middle (a column on the path: the field pushes the
 // points back and forth along it, not round), so the side is chosen here
 // and the elastic band refines from there.
-int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptions& options, UniformBspline* spline);
+int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptions& options, bool on_check,
+                         UniformBspline* spline);
 
 // The same curve's end states at span_s * factor: every knot span grown,
 // the first and last three control points recomputed so that the spline
 // starts and ends in the same position, velocity and acceleration.
 UniformBspline Retimed(const UniformBspline& spline, double factor);
 
+// The band starts from EscapeInitialization on the checked clearance;
+// when that result fails and the escape on the field starts elsewhere, the
+// band is solved from there too and the better result kept.
 // INVALID_ARGUMENT for fewer than 7 control points (no free one), a span
 // <= 0 or non-finite points or options out of range.
 absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial, const DistanceField& distance,

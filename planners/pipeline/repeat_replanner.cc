@@ -76,19 +76,32 @@ State StateAt(const PiecewisePolynomial& t, double time_s) {
   return s;
 }
 
-// The first time in [from_s, until_s] at which `t` may come within
+// The first time in [from_s, until_s] at which `t` comes within
 // collision_clearance_m of an obstacle: sampled every check_step_s, with
 // half a step's flight at the speed limit as margin, so that no sample
 // below the threshold means none of the curve is (the clearance is
-// 1-Lipschitz, the curve within the limit).
+// 1-Lipschitz, the curve within the limit). A sample within the margin
+// but not below the threshold is settled by the verifier's certificate on
+// the steps either side: a trajectory that passes an obstacle as close as
+// it was verified to is not blocked.
 std::optional<double> FirstBlocked(const PiecewisePolynomial& t, double from_s,
                                    const std::function<double(const Vec3&)>& clearance_m,
                                    const RepeatReplanOptions& o,
                                    double until_s = std::numeric_limits<double>::infinity()) {
   const double margin_m = 0.5 * o.check_step_s * o.limits.max_speed_mps * (1.0 + 1e-6);
   const double total = std::min(t.Duration(), until_s);
+  VerifyOptions v;
+  v.check_limits = false;
+  v.continuity_order = 0;
+  v.clearance_m = clearance_m;
+  v.min_clearance_m = o.collision_clearance_m;
   for (double s = from_s;; s = std::min(total, s + o.check_step_s)) {
-    if (clearance_m(t.Evaluate(s)) < o.collision_clearance_m + margin_m) return s;
+    const double c = clearance_m(t.Evaluate(s));
+    if (c < o.collision_clearance_m) return s;
+    if (c < o.collision_clearance_m + margin_m) {
+      const PiecewisePolynomial around = t.Segment(s - o.check_step_s, s + o.check_step_s);
+      if (!around.empty() && Verify(around, v).min_clearance_m < o.collision_clearance_m) return s;
+    }
     if (s >= total) return std::nullopt;
   }
 }

@@ -65,12 +65,14 @@ struct RepeatReplanOptions {
   // which it counts as a collision.
   double collision_clearance_m = 0.0;
   // Elastic band: d0 of eq. 7.17 on the ESDF's trilinear distance beyond
-  // the robot radius, and the clearance (`clearance_m`, sampled) a solve
-  // must reach before the verifier checks it. The certified clearance lies
+  // the robot radius, and the clearance (`clearance_m`, sampled every
+  // 0.01 s) a solve must reach before the verifier checks it: a little
+  // above collision_clearance_m, for the verifier's certificate between
+  // its samples. The certified clearance lies
   // below the trilinear one, by up to a voxel diagonal less half a voxel
   // (0.12 m at 0.1 m): d0 must leave room for that.
   double expected_clearance_m = 0.4;
-  double sampled_clearance_m = 0.05;
+  double sampled_clearance_m = 0.02;
   // Weights and refinement of optimize/bspline_replan; its limits,
   // clearances and stop are set from the fields above.
   BsplineReplanOptions bspline;

@@ -136,7 +136,7 @@ TEST_F(ClosedLoopTest, TeachRepeatAroundAColumnAddedAfterTeaching) {
               taught->poses, taught->views, taught->polytopes, taught->repeat_duration_s, taught->repeat_length_m,
               taught->map_s, taught->teach_s, taught->plan_s);
 
-  auto changed = WithColumnsOnPath(taught_world, path, 1, 0.4);
+  auto changed = WithColumnsAt(taught_world, PointsAlong(taught->repeat, 1), 0.4);
   ASSERT_TRUE(changed.ok()) << changed.status();
   EXPECT_TRUE(changed->SolidAt(0.5 * (scenario.start_m + scenario.goal_m)));
   bridge::BridgeOptions b = Bridge(v1::TEACH_REPEAT, scenario);
