@@ -77,7 +77,7 @@ struct BsplineReplanOptions {
   // ... and d0 grows by the check's deficit, at most by this much.
   double max_clearance_growth_m = 1.0;
   double feasibility_weight = 1.0;    // λ3 (raised like λ2 after the retimes)
-  int max_refinements = 16;
+  int max_refinements = 24;
   // Eq. 7.19: span growth min(α, max(v_m / v_max, (a_m / a_max)^½,
   // (j_m / j_max)^⅓)) per retime, at most max_retimes times.
   // The feasibility residuals penalize the excess over this fraction of
@@ -93,8 +93,8 @@ struct BsplineReplanOptions {
   // did not lower the excess hands it to λ3.
   double retime_alpha = 1.25;
   double min_retime_ratio = 1.02;
-  int max_retimes = 8;
-  double sample_s = 0.01;             // curve checks every this much time
+  int max_retimes = 12;
+  double sample_s = 0.025;            // curve checks every this much time (5 cm at 2 m/s, the verifier's spacing)
   // The trilinear field's gradient jumps across voxel faces, and a replan
   // has milliseconds: a relative cost change of 1e-6 ends a solve.
   solver::LeastSquaresOptions solver = [] {

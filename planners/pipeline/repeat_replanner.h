@@ -66,7 +66,7 @@ struct RepeatReplanOptions {
   double collision_clearance_m = 0.0;
   // Elastic band: d0 of eq. 7.17 on the ESDF's trilinear distance beyond
   // the robot radius, and the clearance (`clearance_m`, sampled every
-  // 0.01 s) a solve must reach before the verifier checks it: a little
+  // 0.025 s) a solve must reach before the verifier checks it: a little
   // above collision_clearance_m, for the verifier's certificate between
   // its samples. The certified clearance lies
   // below the trilinear one, by up to a voxel diagonal less half a voxel

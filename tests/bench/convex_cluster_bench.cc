@@ -28,6 +28,7 @@
 #include "planners/corridor/taught_corridor.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
 #include "planners/pipeline/repeat_planner.h"
+#include "planners/pipeline/repeat_replanner.h"
 #include "planners/search/fast_marching.h"
 #include "tests/bench/percentile.h"
 
@@ -224,6 +225,123 @@ void BM_Repeat(benchmark::State& state) {
   for (const auto& [name, v] : metric) state.counters[name + "_p50"] = Percentile(v, 0.5);
 }
 BENCHMARK(BM_Repeat)->ArgNames({"voxel_cm"})->Arg(20)->Arg(15)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+// Local replanning (thesis §7.4.3-7.4.4) at a 0.1 m local map: the repeat
+// trajectory of BM_Repeat at 0.2 m on each map, then, one at a time, a
+// column 0.4 m square from floor to ceiling stood on it at 20, 40, 60 and
+// 80 % of its duration (set in the 0.1 m ESDF, which updates
+// incrementally), and the vehicle on the trajectory 2, 2.5 or 3 s before
+// it (the column just seen by a 5 m sensor at up to 2 m/s):
+// ReplanRepeatWindow's wall time per replan, and whether its local
+// trajectory was verified (clearance on the updated map, limits, C2,
+// bounds) and rejoins.
+void BM_LocalReplan(benchmark::State& state) {
+  Limits limits;
+  limits.max_speed_mps = 2.0;
+  limits.max_acceleration_mps2 = 2.0;
+  std::vector<double> replan_ms, refinements, retimes, slower_s;
+  int trials = 0, replanned = 0, verified = 0, rejoined = 0, not_blocked = 0;
+  for (auto _ : state) {
+    for (int m = 0; m < kMaps; ++m) {
+      const std::uint64_t seed = static_cast<std::uint64_t>(700 + m);
+      const Scene coarse = MakeScene(seed, 0.2);
+      if (coarse.taught.empty()) continue;
+      const auto coarse_clearance = [&coarse](const Vec3& p) { return coarse.esdf.ClearanceLowerBound(p) - kRadius_m; };
+      ConvexClusterOptions co;
+      co.robot_radius_m = kRadius_m;
+      TaughtCorridor corridor(co);
+      bool ok = true;
+      for (const Vec3& p : coarse.taught) ok = ok && corridor.Add(coarse.esdf, p).ok();
+      std::vector<Polytope> polys;
+      for (const ConvexCluster& c : corridor.polytopes()) polys.push_back(c.polytope);
+      RepeatPlannerOptions ro;
+      ro.limits = limits;
+      ro.clearance_m = coarse_clearance;
+      ro.bounds = coarse.esdf.WindowBounds();
+      State start, goal;
+      start.position_m = coarse.taught.front();
+      goal.position_m = coarse.taught.back();
+      auto repeat = ok ? PlanRepeatTrajectory(polys, start, goal, ro) : absl::StatusOr<RepeatPlan>(absl::InternalError("teach"));
+      if (!repeat.ok() || repeat->result.outcome != Outcome::kSuccess) continue;
+      const PiecewisePolynomial& global = repeat->result.trajectory;
+      Scene local = MakeScene(seed, 0.1);
+      const auto clearance = [&local](const Vec3& p) { return local.esdf.ClearanceLowerBound(p) - kRadius_m; };
+      RepeatReplanOptions o;
+      o.limits = limits;
+      o.robot_radius_m = kRadius_m;
+      o.bounds = local.esdf.WindowBounds();
+      o.expected_clearance_m = 0.25 + 1.5 * 0.1;  // the server's d0 at 0.1 m
+      for (const double fraction : {0.2, 0.4, 0.6, 0.8}) {
+        const double hit_s = fraction * global.Duration();
+        // The column's voxels, remembered to be cleared again.
+        const Index3 c = local.esdf.IndexOf(global.Evaluate(hit_s));
+        std::vector<std::pair<Index3, VoxelState>> before;
+        for (int z = local.esdf.window_min().z(); z < local.esdf.window_min().z() + local.esdf.dims().z(); ++z) {
+          for (int dx = -2; dx <= 1; ++dx) {
+            for (int dy = -2; dy <= 1; ++dy) {
+              const Index3 g(c.x() + dx, c.y() + dy, z);
+              before.emplace_back(g, local.esdf.State(g));
+              local.esdf.SetState(g, VoxelState::kOccupied);
+            }
+          }
+        }
+        local.esdf.Update();
+        for (const double lead_s : {2.0, 2.5, 3.0}) {
+          const double t = std::max(0.0, hit_s - lead_s);
+          State current;
+          current.position_m = global.Evaluate(t);
+          current.velocity_mps = global.Evaluate(t, 1);
+          current.acceleration_mps2 = global.Evaluate(t, 2);
+          ++trials;
+          const auto t0 = std::chrono::steady_clock::now();
+          auto r = ReplanRepeatWindow(global, t, current, local.esdf, clearance, o);
+          const double ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          if (!r.ok()) {
+            std::fprintf(stderr, "map %d at %.0f %%: %s\n", m, 100 * fraction, r.status().ToString().c_str());
+            continue;
+          }
+          if (!r->replanned) {
+            ++not_blocked;  // the column fell where the trajectory already kept clear of it
+            continue;
+          }
+          ++replanned;
+          replan_ms.push_back(ms);
+          if (r->bspline) {
+            refinements.push_back(r->bspline->refinements);
+            retimes.push_back(r->bspline->retimes);
+          }
+          if (r->result.outcome != Outcome::kSuccess) {
+            std::fprintf(stderr, "map %d at %.0f %%, %.1f s ahead: %s\n", m, 100 * fraction, lead_s,
+                         r->result.reason.c_str());
+            continue;
+          }
+          ++verified;
+          const PiecewisePolynomial& l = r->result.trajectory;
+          bool joins = true;
+          for (int order = 0; order <= 2; ++order) {
+            joins = joins && (l.Evaluate(l.Duration(), order) - global.Evaluate(r->rejoin_time_s, order)).norm() < 1e-6;
+          }
+          rejoined += joins;
+          slower_s.push_back(l.Duration() - r->window_s);
+        }
+        for (const auto& [g, s] : before) local.esdf.SetState(g, s);
+        local.esdf.Update();
+      }
+    }
+  }
+  state.counters["trials"] = trials;
+  state.counters["not_blocked"] = not_blocked;
+  state.counters["replanned"] = replanned;
+  state.counters["verified"] = verified;
+  state.counters["rejoined"] = rejoined;
+  state.counters["replan_ms_p50"] = Percentile(replan_ms, 0.5);
+  state.counters["replan_ms_p90"] = Percentile(replan_ms, 0.9);
+  state.counters["replan_ms_max"] = Percentile(replan_ms, 1.0);
+  state.counters["refinements_p50"] = Percentile(refinements, 0.5);
+  state.counters["retimes_p50"] = Percentile(retimes, 0.5);
+  state.counters["slower_s_p50"] = Percentile(slower_s, 0.5);
+}
+BENCHMARK(BM_LocalReplan)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 BENCHMARK(BM_TaughtCorridor)
     ->ArgNames({"voxel_cm", "method"})

@@ -141,6 +141,22 @@ TEST(AloftdProcessTest, TeachAndRepeatFromTheCli) {
   out = RunCommand(cli + " teach --session " + id + " " + dir + "/bad.txt", &code);
   EXPECT_NE(code, 0) << out;
   EXPECT_THAT(out, HasSubstr("OUT_OF_RANGE"));
+  // The whole of ch. 7 closed loop, as a user runs it: a weaving path taught
+  // in the simulator's short forest, two columns stood on its repeat
+  // trajectory, the repeat flight round them to the path's end.
+  {
+    std::ofstream weave(dir + "/weave.txt");
+    weave << "3 5 1.5\n8 4 1.5\n12 6 1.5\n17 5 1.5\n";
+  }
+  out = RunCommand(cli + " fly --teach " + dir + "/weave.txt --world short --seed 4 --max-flight-s 30", &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("2 columns stood on the repeat trajectory"));
+  EXPECT_THAT(out, HasSubstr("\"reached\": true"));
+  EXPECT_THAT(out, HasSubstr("\"collisions\": 0"));
+  EXPECT_THAT(out, HasSubstr("\"trajectories_refused\": 0"));
+  out = RunCommand(cli + " fly --teach " + dir + "/missing.txt", &code);
+  EXPECT_NE(code, 0) << out;
+  EXPECT_THAT(out, HasSubstr("cannot read"));
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   int status = 0;
   for (int i = 0; i < 200 && waitpid(pid, &status, WNOHANG) != pid; ++i) std::this_thread::sleep_for(50ms);
