@@ -16,8 +16,12 @@ using config::Vec3Key;
 std::vector<config::Key<C>> Keys() {
   return {
       StringKey<C>("server_address", "aloftd's host:port", {}, [](C& c) -> std::string& { return c.server_address; }),
-      StringKey<C>("planner", "Navigate's local planner", {"gradient", "point_cloud_rrt"},
+      StringKey<C>("planner", "Navigate's local planner", {"gradient", "point_cloud_rrt", "teach_repeat"},
                    [](C& c) -> std::string& { return c.planner; }),
+      StringKey<C>("session.existing_id",
+                   "fly in this session instead of creating one (teach_repeat: the session the path was taught to and "
+                   "planned in with PlanRepeat)",
+                   {}, [](C& c) -> std::string& { return c.existing_session; }),
       Vec3Key<C>("goal_m", "the mission's goal, world ENU, m", [](C& c) -> std::array<double, 3>& { return c.goal_m; }),
       StringKey<C>("session.vehicle", "vehicle name in the session", {}, [](C& c) -> std::string& { return c.vehicle; }),
       Vec3Key<C>("session.bounds_min_m", "mapped volume, lower corner",
@@ -81,7 +85,10 @@ absl::StatusOr<BridgeConfig> ParseBridgeConfig(const std::string& yaml_text, con
 BridgeOptions ToBridgeOptions(const BridgeConfig& c) {
   BridgeOptions b;
   b.server_address = c.server_address;
-  b.planner = c.planner == "point_cloud_rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
+  b.planner = c.planner == "point_cloud_rrt" ? v1::POINT_CLOUD_RRT
+              : c.planner == "teach_repeat"  ? v1::TEACH_REPEAT
+                                             : v1::GRADIENT;
+  b.existing_session_id = c.existing_session;
   b.goal_m = Vec3(c.goal_m[0], c.goal_m[1], c.goal_m[2]);
   const Box bounds{Vec3(c.bounds_min_m[0], c.bounds_min_m[1], c.bounds_min_m[2]),
                    Vec3(c.bounds_max_m[0], c.bounds_max_m[1], c.bounds_max_m[2])};

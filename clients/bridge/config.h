@@ -15,6 +15,7 @@ namespace aloft::bridge {
 struct BridgeConfig {
   std::string server_address = "127.0.0.1:50051";
   std::string planner = "gradient";
+  std::string existing_session;  // teach_repeat: the taught session to fly
   std::array<double, 3> goal_m{0, 0, 1.5};
   std::string vehicle = "aloft-bridge";
   std::array<double, 3> bounds_min_m{0, 0, 0};

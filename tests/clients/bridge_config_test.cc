@@ -31,6 +31,14 @@ TEST(BridgeConfigTest, BadKeysAndValuesAreRefusedByName) {
   EXPECT_THAT(ParseBridgeConfig("plannner: gradient\n", {}).status().message(), HasSubstr("unknown config key 'plannner'"));
   EXPECT_THAT(ParseBridgeConfig("", {"goal_m=1,2"}).status().message(), HasSubstr("is not x,y,z"));
   EXPECT_THAT(ParseBridgeConfig("", {"planner=fmm"}).status().message(), HasSubstr("not one of"));
+  // A repeat flight flies a taught session: without one the options are refused.
+  auto repeat = ParseBridgeConfig("", {"planner=teach_repeat", "session.existing_id=s-1"});
+  ASSERT_TRUE(repeat.ok()) << repeat.status();
+  const BridgeOptions r = ToBridgeOptions(*repeat);
+  EXPECT_EQ(r.planner, v1::TEACH_REPEAT);
+  EXPECT_EQ(r.existing_session_id, "s-1");
+  EXPECT_TRUE(Validate(r).ok());
+  EXPECT_FALSE(Validate(ToBridgeOptions(*ParseBridgeConfig("", {"planner=teach_repeat"}))).ok());
   EXPECT_THAT(ParseBridgeConfig("", {"setpoint_rate_hz=1"}).status().message(), HasSubstr("out of range"));
   EXPECT_THAT(ParseBridgeConfig("", {"lockstep=yes"}).status().message(), HasSubstr("true or false"));
   EXPECT_THAT(BridgeConfigHelp(), HasSubstr("--trajectory.brake_acceleration_mps2=VALUE"));
