@@ -114,11 +114,7 @@ State TrajectoryServer::Reference(double t_s) const {
       s.position_m = p.Evaluate(p.Duration());  // at rest there: the trajectories end at rest
       return s;
     }
-    s.position_m = p.Evaluate(tau);
-    s.velocity_mps = p.Evaluate(tau, 1);
-    s.acceleration_mps2 = p.Evaluate(tau, 2);
-    s.jerk_mps3 = p.Evaluate(tau, 3);
-    return s;
+    return p.StateAt(tau);
   }
   if (brake_ && t_s < brake_->t0_s + brake_->duration_s) {
     // tau(t) = tau0 + u - u^2 / (2T), f = dtau/dt = 1 - u/T:

@@ -68,14 +68,6 @@ void Judge(const char* what, PlanResult* r) {
   }
 }
 
-State StateAt(const PiecewisePolynomial& t, double time_s) {
-  State s;
-  s.position_m = t.Evaluate(time_s);
-  s.velocity_mps = t.Evaluate(time_s, 1);
-  s.acceleration_mps2 = t.Evaluate(time_s, 2);
-  return s;
-}
-
 // The first time in [from_s, until_s] at which `t` comes within
 // collision_clearance_m of an obstacle: sampled every check_step_s, with
 // half a step's flight at the speed limit as margin, so that no sample
@@ -304,7 +296,7 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
   double cursor_s = 0.0;
   while (blocked_s) {
     const double from_s = std::max(cursor_s, *blocked_s - o.window_s);
-    const State from = from_s == 0.0 ? current : StateAt(rest, from_s);
+    const State from = from_s == 0.0 ? current : rest.StateAt(from_s);
     const RepeatWindow window = CheckRepeatWindow(rest, from_s, clearance_m, o);
     ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(rest, window, from, esdf, clearance_m, o));
     step.decision = RepeatDecision::kCollision;

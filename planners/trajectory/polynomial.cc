@@ -86,6 +86,15 @@ PiecewisePolynomial PiecewisePolynomial::Segment(double t0_s, double t1_s, doubl
   return PiecewisePolynomial(std::move(out));
 }
 
+State PiecewisePolynomial::StateAt(double t_s) const {
+  State s;
+  s.position_m = Evaluate(t_s);
+  s.velocity_mps = Evaluate(t_s, 1);
+  s.acceleration_mps2 = Evaluate(t_s, 2);
+  s.jerk_mps3 = Evaluate(t_s, 3);
+  return s;
+}
+
 double PiecewisePolynomial::Duration() const {
   double total = 0.0;
   for (const auto& p : pieces_) total += p.duration_s;

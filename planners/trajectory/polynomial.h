@@ -47,6 +47,8 @@ class PiecewisePolynomial {
   std::pair<std::size_t, double> Locate(double t_s) const;
   // Derivative `order` at global time t (clamped to the trajectory's span).
   Vec3 Evaluate(double t_s, int order = 0) const;
+  // Position, velocity, acceleration and jerk at global time t (clamped).
+  State StateAt(double t_s) const;
 
   // Arc length (composite Gauss-Legendre, relative error ~1e-10 for smooth pieces).
   double ArcLength() const;

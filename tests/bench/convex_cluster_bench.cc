@@ -156,6 +156,37 @@ void BM_TaughtCorridor(benchmark::State& state) {
 // defaults (the cube corridor, space-time) between the same start and
 // goal on the same map; rest to rest, 2 m/s and 2 m/s^2 norm limits, both
 // verified against the map's ESDF clearance. range(0): voxel size in cm.
+// The scene's taught path to the polytope corridor and the repeat
+// trajectory through it, rest to rest, verified against the scene's ESDF;
+// the time includes the corridor.
+struct TaughtRepeat {
+  absl::StatusOr<RepeatPlan> plan = absl::InternalError("not planned");
+  std::size_t polytopes = 0;
+  double ms = 0.0;
+};
+TaughtRepeat TeachAndRepeat(const Scene& s, const Limits& limits) {
+  TaughtRepeat out;
+  ConvexClusterOptions co;
+  co.robot_radius_m = kRadius_m;
+  TaughtCorridor corridor(co);
+  const auto t0 = std::chrono::steady_clock::now();
+  bool ok = true;
+  for (const Vec3& p : s.taught) ok = ok && corridor.Add(s.esdf, p).ok();
+  std::vector<Polytope> polys;
+  for (const ConvexCluster& c : corridor.polytopes()) polys.push_back(c.polytope);
+  RepeatPlannerOptions ro;
+  ro.limits = limits;
+  ro.clearance_m = [&s](const Vec3& p) { return s.esdf.ClearanceLowerBound(p) - kRadius_m; };
+  ro.bounds = s.esdf.WindowBounds();
+  State start, goal;
+  start.position_m = s.taught.front();
+  goal.position_m = s.taught.back();
+  if (ok) out.plan = PlanRepeatTrajectory(polys, start, goal, ro);
+  out.ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  out.polytopes = polys.size();
+  return out;
+}
+
 void BM_Repeat(benchmark::State& state) {
   const double resolution_m = static_cast<double>(state.range(0)) / 100.0;
   std::vector<Scene> scenes;
@@ -170,23 +201,11 @@ void BM_Repeat(benchmark::State& state) {
       if (s.taught.empty()) continue;
       ++planned;
       const auto clearance = [&s](const Vec3& p) { return s.esdf.ClearanceLowerBound(p) - kRadius_m; };
-      ConvexClusterOptions co;
-      co.robot_radius_m = kRadius_m;
-      TaughtCorridor corridor(co);
-      const auto t0 = std::chrono::steady_clock::now();
-      bool ok = true;
-      for (const Vec3& p : s.taught) ok = ok && corridor.Add(s.esdf, p).ok();
-      std::vector<Polytope> polys;
-      for (const ConvexCluster& c : corridor.polytopes()) polys.push_back(c.polytope);
-      RepeatPlannerOptions ro;
-      ro.limits = limits;
-      ro.clearance_m = clearance;
-      ro.bounds = s.esdf.WindowBounds();
+      const TaughtRepeat taught = TeachAndRepeat(s, limits);
+      const absl::StatusOr<RepeatPlan>& repeat = taught.plan;
       State start, goal;
       start.position_m = s.taught.front();
       goal.position_m = s.taught.back();
-      auto repeat = ok ? PlanRepeatTrajectory(polys, start, goal, ro) : absl::StatusOr<RepeatPlan>(absl::InternalError("teach"));
-      const double repeat_ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       FmmBezierPlannerOptions fo;
       fo.limits = limits;
       fo.robot_radius_m = kRadius_m;
@@ -211,7 +230,7 @@ void BM_Repeat(benchmark::State& state) {
         metric[name + "_pieces"].push_back(pieces);
       };
       record("repeat", repeat.ok() ? absl::StatusOr<PlanResult>(repeat->result) : absl::StatusOr<PlanResult>(repeat.status()),
-             repeat_ms, static_cast<double>(polys.size()));
+             taught.ms, static_cast<double>(taught.polytopes));
       record("cubes", cubes.ok() ? absl::StatusOr<PlanResult>(cubes->result) : absl::StatusOr<PlanResult>(cubes.status()),
              cubes_ms, cubes.ok() ? static_cast<double>(cubes->corridor.boxes.size()) : 0.0);
       double taught_m = 0.0;
@@ -246,22 +265,8 @@ void BM_LocalReplan(benchmark::State& state) {
       const std::uint64_t seed = static_cast<std::uint64_t>(700 + m);
       const Scene coarse = MakeScene(seed, 0.2);
       if (coarse.taught.empty()) continue;
-      const auto coarse_clearance = [&coarse](const Vec3& p) { return coarse.esdf.ClearanceLowerBound(p) - kRadius_m; };
-      ConvexClusterOptions co;
-      co.robot_radius_m = kRadius_m;
-      TaughtCorridor corridor(co);
-      bool ok = true;
-      for (const Vec3& p : coarse.taught) ok = ok && corridor.Add(coarse.esdf, p).ok();
-      std::vector<Polytope> polys;
-      for (const ConvexCluster& c : corridor.polytopes()) polys.push_back(c.polytope);
-      RepeatPlannerOptions ro;
-      ro.limits = limits;
-      ro.clearance_m = coarse_clearance;
-      ro.bounds = coarse.esdf.WindowBounds();
-      State start, goal;
-      start.position_m = coarse.taught.front();
-      goal.position_m = coarse.taught.back();
-      auto repeat = ok ? PlanRepeatTrajectory(polys, start, goal, ro) : absl::StatusOr<RepeatPlan>(absl::InternalError("teach"));
+      const TaughtRepeat taught = TeachAndRepeat(coarse, limits);
+      const absl::StatusOr<RepeatPlan>& repeat = taught.plan;
       if (!repeat.ok() || repeat->result.outcome != Outcome::kSuccess) continue;
       const PiecewisePolynomial& global = repeat->result.trajectory;
       Scene local = MakeScene(seed, 0.1);
@@ -288,10 +293,7 @@ void BM_LocalReplan(benchmark::State& state) {
         local.esdf.Update();
         for (const double lead_s : {2.0, 2.5, 3.0}) {
           const double t = std::max(0.0, hit_s - lead_s);
-          State current;
-          current.position_m = global.Evaluate(t);
-          current.velocity_mps = global.Evaluate(t, 1);
-          current.acceleration_mps2 = global.Evaluate(t, 2);
+          const State current = global.StateAt(t);
           ++trials;
           const auto t0 = std::chrono::steady_clock::now();
           auto r = ReplanRepeatWindow(global, t, current, local.esdf, clearance, o);

@@ -470,14 +470,6 @@ v1::ReplanResponse ReplanRepeat(v1::Planner::Stub& stub, const std::string& id, 
   return resp;
 }
 
-State StateOn(const PiecewisePolynomial& t, double time_s) {
-  State s;
-  s.position_m = t.Evaluate(time_s);
-  s.velocity_mps = t.Evaluate(time_s, 1);
-  s.acceleration_mps2 = t.Evaluate(time_s, 2);
-  return s;
-}
-
 // Replan(TEACH_REPEAT) on the taught lane: the window itself while it is
 // clear; after a column is uploaded onto the lane (an obstacle that was
 // not there when the path was taught), a verified local plan from the
@@ -496,7 +488,7 @@ TEST_F(ContractTest, ReplanTeachRepeatGoesAroundWhatWasNotThereWhenTaught) {
   const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
   const double total_s = global.Duration();
 
-  v1::ReplanResponse clear = ReplanRepeat(*stub_, id, StateOn(global, 1.0), 1.0, &status);
+  v1::ReplanResponse clear = ReplanRepeat(*stub_, id, global.StateAt(1.0), 1.0, &status);
   ASSERT_TRUE(status.ok()) << status.error_message();
   ASSERT_EQ(clear.envelope().outcome(), v1::SUCCESS) << clear.envelope().reason();
   EXPECT_FALSE(clear.repeat().replanned());
@@ -506,7 +498,7 @@ TEST_F(ContractTest, ReplanTeachRepeatGoesAroundWhatWasNotThereWhenTaught) {
   const Vec3 column_m = global.Evaluate(hit_s);
   ASSERT_TRUE(client_->UploadPoints(id, ColumnAt(column_m.x(), column_m.y())).ok());
   const double t = hit_s - 2.5;
-  const State current = StateOn(global, t);
+  const State current = global.StateAt(t);
   v1::ReplanResponse around = ReplanRepeat(*stub_, id, current, t, &status);
   ASSERT_TRUE(status.ok()) << status.error_message();
   ASSERT_EQ(around.envelope().outcome(), v1::SUCCESS) << around.envelope().reason();
@@ -575,7 +567,7 @@ TEST_F(ContractTest, NavigateTeachRepeatFliesAroundAnObstacleAddedAfterTeaching)
   bool dropped = false;
   for (int k = 0; k < 600 && decisions[v1::GOAL_REACHED] == 0; ++k) {
     const double t = 0.1 * k;
-    const State state = flying.empty() ? StateOn(global, 0.0) : StateOn(flying, t - flying_start_s);
+    const State state = flying.empty() ? global.StateAt(0.0) : flying.StateAt(t - flying_start_s);
     if (dropped) closest_m = std::min(closest_m, (state.position_m - column_m).head<2>().norm());
     if (!dropped && t >= 0.2 * global.Duration()) {
       // Seen by a sensor: uploaded between two messages.

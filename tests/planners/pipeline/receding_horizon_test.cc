@@ -74,13 +74,9 @@ RecedingHorizonOptions Options() {
 }
 
 State StateOf(const RecedingHorizonPlanner& planner, double t_s) {
-  State s;
   const PiecewisePolynomial& traj = planner.trajectory();
   const double tau = std::clamp(t_s - planner.trajectory_start_s(), 0.0, traj.Duration());
-  s.position_m = traj.Evaluate(tau, 0);
-  s.velocity_mps = traj.Evaluate(tau, 1);
-  s.acceleration_mps2 = traj.Evaluate(tau, 2);
-  s.jerk_mps3 = traj.Evaluate(tau, 3);
+  State s = traj.StateAt(tau);
   if (tau >= traj.Duration()) s.velocity_mps = s.acceleration_mps2 = s.jerk_mps3 = Vec3::Zero();
   return s;
 }

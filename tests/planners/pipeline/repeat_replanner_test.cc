@@ -64,14 +64,6 @@ std::function<double(const Vec3&)> Clearance(const EsdfMap& esdf) {
   return [&esdf](const Vec3& p) { return esdf.ClearanceLowerBound(p) - kRadius_m; };
 }
 
-State StateOn(const PiecewisePolynomial& t, double time_s) {
-  State s;
-  s.position_m = t.Evaluate(time_s);
-  s.velocity_mps = t.Evaluate(time_s, 1);
-  s.acceleration_mps2 = t.Evaluate(time_s, 2);
-  return s;
-}
-
 // A column 0.4 m square from floor to ceiling where the trajectory is at
 // time_s: dropped after teaching, as an obstacle that was not there.
 void DropColumn(EsdfMap& esdf, const Vec3& at_m) {
@@ -99,7 +91,7 @@ TEST(RepeatReplannerTest, AClearWindowIsTheTrajectoryItself) {
   ASSERT_FALSE(s.global.empty());
   const RepeatReplanOptions o = Options(s.esdf);
   const double t = 0.3 * s.global.Duration();
-  auto r = ReplanRepeatWindow(s.global, t, StateOn(s.global, t), s.esdf, Clearance(s.esdf), o);
+  auto r = ReplanRepeatWindow(s.global, t, s.global.StateAt(t), s.esdf, Clearance(s.esdf), o);
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_FALSE(r->replanned);
   ASSERT_EQ(r->result.outcome, Outcome::kSuccess) << r->result.reason;
@@ -123,7 +115,7 @@ TEST(RepeatReplannerTest, AnObstacleDroppedAheadIsAvoidedAndTheTrajectoryRejoine
   DropColumn(s.esdf, s.global.Evaluate(hit_s));
   const RepeatReplanOptions o = Options(s.esdf);
   const double t = hit_s - 2.5;  // the window (3 s) has just reached it
-  const State current = StateOn(s.global, t);
+  const State current = s.global.StateAt(t);
   const auto t0 = std::chrono::steady_clock::now();
   auto r = ReplanRepeatWindow(s.global, t, current, s.esdf, Clearance(s.esdf), o);
   const double elapsed_s = SecondsSince(t0);
@@ -161,7 +153,7 @@ TEST(RepeatReplannerTest, AVehicleOffTheTrajectoryIsLedBack) {
   ASSERT_FALSE(s.global.empty());
   const RepeatReplanOptions o = Options(s.esdf);
   const double t = 0.6 * s.global.Duration();
-  State current = StateOn(s.global, t);
+  State current = s.global.StateAt(t);
   const Vec3 v = current.velocity_mps;
   current.position_m += 0.3 * Vec3(-v.y(), v.x(), 0.0).normalized();
   auto r = ReplanRepeatWindow(s.global, t, current, s.esdf, Clearance(s.esdf), o);
@@ -177,22 +169,22 @@ TEST(RepeatReplannerTest, BadInputIsRefused) {
   ASSERT_FALSE(s.global.empty());
   const RepeatReplanOptions o = Options(s.esdf);
   const double total = s.global.Duration();
-  State nan = StateOn(s.global, 1.0);
+  State nan = s.global.StateAt(1.0);
   nan.velocity_mps.x() = std::numeric_limits<double>::quiet_NaN();
   const auto code = [&](double t, const State& c, const RepeatReplanOptions& opts) {
     return ReplanRepeatWindow(s.global, t, c, s.esdf, Clearance(s.esdf), opts).status().code();
   };
   EXPECT_EQ(code(1.0, nan, o), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(code(-0.1, StateOn(s.global, 0.0), o), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(code(total + 1.0, StateOn(s.global, total), o), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(code(total, StateOn(s.global, total), o), absl::StatusCode::kInvalidArgument);  // nothing left
-  EXPECT_EQ(code(std::nan(""), StateOn(s.global, 0.0), o), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(-0.1, s.global.StateAt(0.0), o), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(total + 1.0, s.global.StateAt(total), o), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(total, s.global.StateAt(total), o), absl::StatusCode::kInvalidArgument);  // nothing left
+  EXPECT_EQ(code(std::nan(""), s.global.StateAt(0.0), o), absl::StatusCode::kInvalidArgument);
   RepeatReplanOptions bad = o;
   bad.window_s = 0.0;
-  EXPECT_EQ(code(1.0, StateOn(s.global, 1.0), bad), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(1.0, s.global.StateAt(1.0), bad), absl::StatusCode::kInvalidArgument);
   bad = o;
   bad.max_window_s = 1.0;  // below the window
-  EXPECT_EQ(code(1.0, StateOn(s.global, 1.0), bad), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(1.0, s.global.StateAt(1.0), bad), absl::StatusCode::kInvalidArgument);
 }
 
 // A whole repeat flight, the vehicle on its trajectory: the column dropped
@@ -206,7 +198,7 @@ TEST(RepeatReplannerTest, ARepeatFlightAvoidsWhatWasDroppedAfterTeaching) {
   const double total = s.global.Duration();
   auto mission = RepeatMission::Create(s.global, o);
   ASSERT_TRUE(mission.ok()) << mission.status();
-  State away = StateOn(s.global, 0.0);
+  State away = s.global.StateAt(0.0);
   away.position_m.x() += 2.0;
   EXPECT_EQ(mission->Update(0.0, away, s.esdf, Clearance(s.esdf)).status().code(),
             absl::StatusCode::kFailedPrecondition);
@@ -221,7 +213,7 @@ TEST(RepeatReplannerTest, ARepeatFlightAvoidsWhatWasDroppedAfterTeaching) {
       DropColumn(s.esdf, column_m);
       dropped = true;
     }
-    const State current = StateOn(mission->trajectory(), t - mission->trajectory_start_s());
+    const State current = mission->trajectory().StateAt(t - mission->trajectory_start_s());
     if (dropped) closest_m = std::min(closest_m, (current.position_m - column_m).head<2>().norm());
     auto step = mission->Update(t, current, s.esdf, Clearance(s.esdf));
     ASSERT_TRUE(step.ok()) << step.status();
