@@ -27,9 +27,12 @@
 #include "planners/corridor/cubes.h"
 #include "planners/corridor/taught_corridor.h"
 #include "planners/pipeline/fmm_bezier_planner.h"
+#include "planners/pipeline/gradient_planner.h"
+#include "planners/pipeline/min_snap_planner.h"
 #include "planners/pipeline/repeat_planner.h"
 #include "planners/pipeline/repeat_replanner.h"
 #include "planners/search/fast_marching.h"
+#include "planners/search/line_of_sight.h"
 #include "tests/bench/percentile.h"
 
 namespace aloft {
@@ -153,9 +156,11 @@ void BM_TaughtCorridor(benchmark::State& state) {
 }
 // Table 7.3: the repeat trajectory through the taught corridor
 // (PlanRepeatTrajectory: polytopes, space-time) against FMM_BEZIER's
-// defaults (the cube corridor, space-time) between the same start and
-// goal on the same map; rest to rest, 2 m/s and 2 m/s^2 norm limits, both
-// verified against the map's ESDF clearance. range(0): voxel size in cm.
+// defaults (the cube corridor, space-time), the gradient planner (ch. 3)
+// from the taught path's corners and min-snap through them, between the
+// same start and goal on the same map; rest to rest, 2 m/s and 2 m/s^2
+// norm limits, all verified against the map's ESDF clearance (a plan
+// that fails verification counts as failed). range(0): voxel size in cm.
 // The scene's taught path to the polytope corridor and the repeat
 // trajectory through it, rest to rest, verified against the scene's ESDF;
 // the time includes the corridor.
@@ -195,6 +200,7 @@ void BM_Repeat(benchmark::State& state) {
   limits.max_speed_mps = 2.0;
   limits.max_acceleration_mps2 = 2.0;
   std::map<std::string, std::vector<double>> metric;
+  std::map<std::string, int> successes;  // verified plans per planner
   int planned = 0, failed = 0, violations = 0;
   for (auto _ : state) {
     for (const Scene& s : scenes) {
@@ -222,6 +228,7 @@ void BM_Repeat(benchmark::State& state) {
           std::fprintf(stderr, "%s: %s\n", name.c_str(), r.ok() ? r->reason.c_str() : r.status().ToString().c_str());
           return;
         }
+        ++successes[name];
         violations += !r->verification.passed;
         metric[name + "_duration_s"].push_back(r->verification.duration_s);
         metric[name + "_length_m"].push_back(r->verification.length_m);
@@ -233,6 +240,35 @@ void BM_Repeat(benchmark::State& state) {
              taught.ms, static_cast<double>(taught.polytopes));
       record("cubes", cubes.ok() ? absl::StatusOr<PlanResult>(cubes->result) : absl::StatusOr<PlanResult>(cubes.status()),
              cubes_ms, cubes.ok() ? static_cast<double>(cubes->corridor.boxes.size()) : 0.0);
+      // The taught path's corners (shortened in line of sight): the
+      // gradient planner's initial path and min-snap's waypoints.
+      std::vector<int> corner_index;
+      const std::vector<GridPathNode> shortened =
+          ShortenGridPath(s.esdf, s.path, kRadius_m, -1.0, limits.max_speed_mps, &corner_index);
+      std::vector<Vec3> corners;
+      for (std::size_t k = 1; k + 1 < corner_index.size(); ++k) {
+        corners.push_back(shortened[static_cast<std::size_t>(corner_index[k])].position_m);
+      }
+      GradientPlannerOptions go;
+      go.limits = limits;
+      go.search.robot_radius_m = kRadius_m;
+      go.clearance_m = clearance;
+      go.bounds = s.esdf.WindowBounds();
+      EsdfDistance distance(s.esdf, kRadius_m);
+      const auto t2 = std::chrono::steady_clock::now();
+      auto gradient = PlanGradient({start, goal, corners}, &s.esdf, distance, go);
+      const double gradient_ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t2).count();
+      record("gradient",
+             gradient.ok() ? absl::StatusOr<PlanResult>(gradient->result) : absl::StatusOr<PlanResult>(gradient.status()),
+             gradient_ms, gradient.ok() ? static_cast<double>(gradient->result.trajectory.size()) : 0.0);
+      MinSnapPlannerOptions mo;
+      mo.limits = limits;
+      mo.verify.clearance_m = clearance;
+      mo.verify.bounds = s.esdf.WindowBounds();
+      const auto t3 = std::chrono::steady_clock::now();
+      auto snap = PlanMinSnap({start, goal, corners}, mo, StopCondition());
+      const double snap_ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t3).count();
+      record("min_snap", snap, snap_ms, static_cast<double>(corners.size() + 1));
       double taught_m = 0.0;
       for (std::size_t k = 1; k < s.taught.size(); ++k) taught_m += (s.taught[k] - s.taught[k - 1]).norm();
       metric["taught_m"].push_back(taught_m);
@@ -242,6 +278,7 @@ void BM_Repeat(benchmark::State& state) {
   state.counters["failed"] = failed;
   state.counters["verified_violations"] = violations;
   for (const auto& [name, v] : metric) state.counters[name + "_p50"] = Percentile(v, 0.5);
+  for (const auto& [name, n] : successes) state.counters[name + "_verified"] = n;
 }
 BENCHMARK(BM_Repeat)->ArgNames({"voxel_cm"})->Arg(20)->Arg(15)->Unit(benchmark::kMillisecond)->Iterations(1);
 
