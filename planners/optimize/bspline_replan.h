@@ -96,11 +96,12 @@ struct BsplineReplanOptions {
   int max_retimes = 12;
   double sample_s = 0.025;            // curve checks every this much time (5 cm at 2 m/s, the verifier's spacing)
   // The trilinear field's gradient jumps across voxel faces, and a replan
-  // has milliseconds: a relative cost change of 1e-6 ends a solve.
+  // has milliseconds: a relative cost change of 1e-4 ends a solve (1e-6:
+  // 12.1 ms p50 per replan in BM_LocalReplan for the same verified share).
   solver::LeastSquaresOptions solver = [] {
     solver::LeastSquaresOptions s;
     s.max_iterations = 50;
-    s.function_tolerance = 1e-6;
+    s.function_tolerance = 1e-4;
     s.parameter_tolerance = 1e-8;
     s.gradient_tolerance = 1e-10;
     return s;

@@ -296,6 +296,7 @@ void BM_LocalReplan(benchmark::State& state) {
   limits.max_speed_mps = 2.0;
   limits.max_acceleration_mps2 = 2.0;
   std::vector<double> replan_ms, refinements, retimes, slower_s;
+  std::map<std::string, std::vector<double>> stage_ms;
   int trials = 0, replanned = 0, verified = 0, rejoined = 0, not_blocked = 0;
   for (auto _ : state) {
     for (int m = 0; m < kMaps; ++m) {
@@ -345,6 +346,8 @@ void BM_LocalReplan(benchmark::State& state) {
           }
           ++replanned;
           replan_ms.push_back(ms);
+          for (const StageTiming& st : r->result.timings) stage_ms[st.stage].push_back(1e3 * st.seconds);
+          if (r->bspline) stage_ms["solver_iterations"].push_back(r->bspline->solver_iterations);
           if (r->bspline) {
             refinements.push_back(r->bspline->refinements);
             retimes.push_back(r->bspline->retimes);
@@ -379,6 +382,7 @@ void BM_LocalReplan(benchmark::State& state) {
   state.counters["refinements_p50"] = Percentile(refinements, 0.5);
   state.counters["retimes_p50"] = Percentile(retimes, 0.5);
   state.counters["slower_s_p50"] = Percentile(slower_s, 0.5);
+  for (const auto& [name, v] : stage_ms) state.counters[name + "_p50"] = Percentile(v, 0.5);
 }
 BENCHMARK(BM_LocalReplan)->Unit(benchmark::kMillisecond)->Iterations(1);
 
