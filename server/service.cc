@@ -1703,6 +1703,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       case RepeatDecision::kKeep: resp_.set_decision(v1::KEEP); break;
       case RepeatDecision::kCollision: resp_.set_decision(v1::COLLISION); break;
       case RepeatDecision::kGoalReached: resp_.set_decision(v1::GOAL_REACHED); break;
+      case RepeatDecision::kOffTrack: resp_.set_decision(v1::OFF_TRACK); break;
     }
     resp_.set_reason(step.reason);
     resp_.set_scan_points_accepted(points_.size());

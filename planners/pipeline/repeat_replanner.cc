@@ -26,6 +26,7 @@ absl::Status ValidateOptions(const RepeatReplanOptions& o) {
         {"check_step_s", o.check_step_s}, {"span_s", o.span_s},
         {"on_track_tolerance_m", o.on_track_tolerance_m}, {"on_track_speed_mps", o.on_track_speed_mps},
         {"start_tolerance_m", o.start_tolerance_m}, {"goal_tolerance_m", o.goal_tolerance_m},
+        {"resync_tolerance_m", o.resync_tolerance_m}, {"resync_search_s", o.resync_search_s},
         {"collision_clearance_m", o.collision_clearance_m}, {"expected_clearance_m", o.expected_clearance_m},
         {"sampled_clearance_m", o.sampled_clearance_m}}) {
     ALOFT_RETURN_IF_ERROR(CheckFinite(name, value));
@@ -33,7 +34,7 @@ absl::Status ValidateOptions(const RepeatReplanOptions& o) {
   if (o.max_plans_per_update < 1) return absl::InvalidArgumentError("max_plans_per_update must be >= 1");
   if (o.robot_radius_m < 0 || !(o.window_s > 0) || o.rejoin_after_s < 0 || !(o.check_step_s > 0) || !(o.window_growth_s > 0) || o.max_window_s < o.window_s ||
       !(o.span_s > 0) || o.on_track_tolerance_m < 0 || o.on_track_speed_mps < 0 || o.start_tolerance_m < 0 ||
-      o.goal_tolerance_m < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
+      o.goal_tolerance_m < 0 || o.resync_tolerance_m < 0 || o.resync_search_s < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
     return absl::InvalidArgumentError(
         "repeat replan options: need radius >= 0, window, growth and span > 0, max window >= window, tolerances "
         ">= 0, expected >= sampled clearance");
@@ -233,6 +234,7 @@ const char* ToString(RepeatDecision decision) {
     case RepeatDecision::kKeep: return "KEEP";
     case RepeatDecision::kCollision: return "COLLISION";
     case RepeatDecision::kGoalReached: return "GOAL_REACHED";
+    case RepeatDecision::kOffTrack: return "OFF_TRACK";
   }
   return "UNKNOWN";
 }
@@ -272,8 +274,32 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
     step.reason = "at the taught path's end";
     return step;
   }
-  const double tau_s = std::max(0.0, t_s - start_s_);
+  double tau_s = std::max(0.0, t_s - start_s_);
   const double total = trajectory_.Duration();
+  // A vehicle held back (braking into HOLD after a failed plan, a gust) is
+  // not where the clock puts it on the trajectory: its time there is that
+  // of the nearest point behind, and it is planned back onto it from where
+  // it is.
+  bool off_track = false;
+  if (step.decision != RepeatDecision::kStart) {
+    const double now_s = std::min(tau_s, total);
+    const double off_m = (current.position_m - trajectory_.Evaluate(now_s)).norm();
+    if (off_m > options_.resync_tolerance_m) {
+      double best_s = now_s, best_m = off_m;
+      for (double s = std::max(0.0, now_s - options_.resync_search_s); s <= now_s; s += options_.check_step_s) {
+        const double d = (current.position_m - trajectory_.Evaluate(s)).norm();
+        if (d < best_m) {
+          best_m = d;
+          best_s = s;
+        }
+      }
+      off_track = true;
+      step.decision = RepeatDecision::kOffTrack;
+      step.reason = absl::StrFormat("%.2f m off the trajectory, %.2f m from its point %.2f s back", off_m, best_m,
+                                    now_s - best_s);
+      tau_s = best_s;
+    }
+  }
   if (total - tau_s < 1e-6) {
     step.reason = absl::StrFormat("the trajectory has ended %.2f s ago, %.2f m from the goal", tau_s - total,
                                   (current.position_m - goal_m_).norm());
@@ -283,7 +309,7 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
   PiecewisePolynomial rest = trajectory_.Segment(tau_s, total);
   RepeatReplanOptions o = options_;
   o.stop = o.stop | stop;
-  std::optional<double> blocked_s = FirstBlocked(rest, 0.0, clearance_m, o);
+  std::optional<double> blocked_s = off_track ? std::optional<double>(0.0) : FirstBlocked(rest, 0.0, clearance_m, o);
   if (!blocked_s && step.decision != RepeatDecision::kStart) {
     step.reason = "the rest of the trajectory is clear on the map now";
     return step;
@@ -299,9 +325,13 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
     const State from = from_s == 0.0 ? current : rest.StateAt(from_s);
     const RepeatWindow window = CheckRepeatWindow(rest, from_s, clearance_m, o);
     ALOFT_ASSIGN_OR_RETURN(RepeatReplan plan, PlanLocalRepeat(rest, window, from, esdf, clearance_m, o));
-    step.decision = RepeatDecision::kCollision;
-    step.reason = absl::StrFormat("%.2f s ahead the trajectory comes within %.2f m of an obstacle: %s", *blocked_s,
-                                  window.clearance_m, plan.result.reason);
+    if (off_track && plans == 0) {
+      step.reason += ": " + plan.result.reason;
+    } else {
+      step.decision = RepeatDecision::kCollision;
+      step.reason = absl::StrFormat("%.2f s ahead the trajectory comes within %.2f m of an obstacle: %s", *blocked_s,
+                                    window.clearance_m, plan.result.reason);
+    }
     const bool planned = plan.result.outcome == Outcome::kSuccess;
     if (planned) {
       std::vector<PolynomialPiece> pieces = rest.Segment(0.0, from_s).pieces();

@@ -56,6 +56,11 @@ struct RepeatReplanOptions {
   // RepeatMission: at most this many local plans an update (one per
   // blocked stretch of the rest of the trajectory).
   int max_plans_per_update = 4;
+  // RepeatMission: a vehicle farther than resync_tolerance_m from the
+  // trajectory's point at its time is placed at the nearest point of the
+  // last resync_search_s and planned back onto the trajectory.
+  double resync_tolerance_m = 0.5;
+  double resync_search_s = 5.0;
   // RepeatMission: the first update needs the vehicle this close to the
   // global trajectory's start; the goal is reached this close to its end
   // at most on_track_speed_mps fast.
@@ -134,6 +139,7 @@ enum class RepeatDecision {
   kKeep,         // the window is clear
   kCollision,    // the window showed a collision: a local plan was spliced in
   kGoalReached,
+  kOffTrack,     // the vehicle was off the trajectory: planned back onto it from where it is
 };
 const char* ToString(RepeatDecision decision);
 

@@ -250,5 +250,42 @@ TEST(RepeatReplannerTest, ARepeatFlightAvoidsWhatWasDroppedAfterTeaching) {
   EXPECT_GT(closest_m, 0.2 + kRadius_m);
 }
 
+// A vehicle held where it is for 2 s mid-flight (braking into HOLD, say)
+// falls behind the clock: the mission places it at the nearest point of
+// the trajectory, plans it back onto it from rest (verified, starting in
+// its state) and the flight ends at the goal.
+TEST(RepeatReplannerTest, AVehicleHeldBackIsPlannedBackOntoTheTrajectory) {
+  Scene s = MakeScene();
+  ASSERT_FALSE(s.global.empty());
+  const RepeatReplanOptions o = Options(s.esdf);
+  const double total = s.global.Duration();
+  auto mission = RepeatMission::Create(s.global, o);
+  ASSERT_TRUE(mission.ok()) << mission.status();
+  const double hold_from_s = 0.3 * total;
+  State held;
+  int off_track = 0;
+  bool reached = false;
+  for (double t = 0.0; t <= 3.0 * total && !reached; t += 0.1) {
+    State current = mission->trajectory().StateAt(t - mission->trajectory_start_s());
+    if (t >= hold_from_s && t < hold_from_s + 2.0) {
+      if (held.position_m.isZero()) held.position_m = current.position_m;
+      current = held;  // at rest where it stopped
+    }
+    auto step = mission->Update(t, current, s.esdf, Clearance(s.esdf));
+    ASSERT_TRUE(step.ok()) << step.status();
+    if (step->decision == RepeatDecision::kOffTrack) {
+      ++off_track;
+      ASSERT_TRUE(step->whole.has_value()) << step->reason;
+      ASSERT_EQ(step->whole->outcome, Outcome::kSuccess) << step->reason;
+      EXPECT_LT((mission->trajectory().Evaluate(0.0) - current.position_m).norm(), 1e-9);
+      EXPECT_LT(mission->trajectory().Evaluate(0.0, 1).norm(), 1e-9);
+      EXPECT_DOUBLE_EQ(mission->trajectory_start_s(), t);
+    }
+    reached = step->decision == RepeatDecision::kGoalReached;
+  }
+  EXPECT_GE(off_track, 1);
+  EXPECT_TRUE(reached);
+}
+
 }  // namespace
 }  // namespace aloft
