@@ -23,7 +23,7 @@ absl::Status ValidateOptions(const RepeatReplanOptions& o) {
        {std::pair<const char*, double>{"robot_radius_m", o.robot_radius_m}, {"window_s", o.window_s},
         {"window_growth_s", o.window_growth_s}, {"max_window_s", o.max_window_s},
         {"rejoin_clearance_m", o.rejoin_clearance_m}, {"rejoin_after_s", o.rejoin_after_s},
-        {"check_step_s", o.check_step_s}, {"span_s", o.span_s},
+        {"check_step_s", o.check_step_s}, {"span_s", o.span_s}, {"window_retry_s", o.window_retry_s},
         {"on_track_tolerance_m", o.on_track_tolerance_m}, {"on_track_speed_mps", o.on_track_speed_mps},
         {"start_tolerance_m", o.start_tolerance_m}, {"goal_tolerance_m", o.goal_tolerance_m},
         {"resync_tolerance_m", o.resync_tolerance_m}, {"resync_search_s", o.resync_search_s},
@@ -32,6 +32,9 @@ absl::Status ValidateOptions(const RepeatReplanOptions& o) {
     ALOFT_RETURN_IF_ERROR(CheckFinite(name, value));
   }
   if (o.max_plans_per_update < 1) return absl::InvalidArgumentError("max_plans_per_update must be >= 1");
+  if (o.max_window_retries < 0 || !(o.window_retry_s > 0)) {
+    return absl::InvalidArgumentError("max_window_retries must be >= 0 and window_retry_s > 0");
+  }
   if (o.robot_radius_m < 0 || !(o.window_s > 0) || o.rejoin_after_s < 0 || !(o.check_step_s > 0) || !(o.window_growth_s > 0) || o.max_window_s < o.window_s ||
       !(o.span_s > 0) || o.on_track_tolerance_m < 0 || o.on_track_speed_mps < 0 || o.start_tolerance_m < 0 ||
       o.goal_tolerance_m < 0 || o.resync_tolerance_m < 0 || o.resync_search_s < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
@@ -147,12 +150,8 @@ absl::StatusOr<RepeatReplan> PlanLocalRepeat(const PiecewisePolynomial& referenc
                                              const RepeatReplanOptions& o) {
   RepeatReplan out;
   out.replanned = true;
-  out.rejoin_time_s = window.t1_s;
-  out.window_s = window.t1_s - window.t0_s;
   out.window_clearance_m = window.clearance_m;
   const auto t0 = std::chrono::steady_clock::now();
-  ALOFT_ASSIGN_OR_RETURN(const UniformBspline initial,
-                         FitUniformBspline(reference, window.t0_s, window.t1_s, o.span_s, current));
   // The elastic band's distances: the ESDF's trilinear field beyond the
   // robot radius, the bounds as walls (the map knows nothing beyond them).
   EsdfDistance esdf_distance(esdf, o.robot_radius_m);
@@ -170,7 +169,28 @@ absl::StatusOr<RepeatReplan> PlanLocalRepeat(const PiecewisePolynomial& referenc
   bo.min_clearance_m = o.sampled_clearance_m;
   bo.check_clearance_m = clearance_m;
   bo.solver.stop = bo.solver.stop | o.stop;
-  ALOFT_ASSIGN_OR_RETURN(BsplineReplanResult spline, ReplanBspline(initial, distance, bo));
+  // A detour the window's time cannot fly clear and within the limits,
+  // even with its spans grown, may fit a longer window: more room to go
+  // round and come back. Up to max_window_retries more, window_retry_s longer each,
+  // within max_window_s and the reference.
+  const double last_s = std::min(reference.Duration(), window.t0_s + o.max_window_s);
+  std::optional<BsplineReplanResult> best;
+  double best_t1_s = window.t1_s;
+  for (int attempt = 0; attempt <= o.max_window_retries; ++attempt) {
+    const double t1_s = std::min(last_s, window.t1_s + attempt * o.window_retry_s);
+    if (attempt > 0 && t1_s <= best_t1_s + 1e-9) break;
+    ALOFT_ASSIGN_OR_RETURN(const UniformBspline initial,
+                           FitUniformBspline(reference, window.t0_s, t1_s, o.span_s, current));
+    ALOFT_ASSIGN_OR_RETURN(BsplineReplanResult spline, ReplanBspline(initial, distance, bo));
+    if (best) spline.solver_iterations += best->solver_iterations;
+    const bool done = spline.collision_free && spline.feasible;
+    best = std::move(spline);
+    best_t1_s = t1_s;
+    if (done || bo.solver.stop.ShouldStop()) break;
+  }
+  BsplineReplanResult spline = *std::move(best);
+  out.rejoin_time_s = best_t1_s;
+  out.window_s = best_t1_s - window.t0_s;
   PlanResult& r = out.result;
   r.timings.push_back({"bspline_replan", SecondsSince(t0)});
   r.solver.push_back({"ceres levenberg-marquardt", solver::ToString(spline.summary.status), spline.summary.iterations, spline.summary.final_cost, spline.summary.seconds});

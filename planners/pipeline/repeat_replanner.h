@@ -44,6 +44,11 @@ struct RepeatReplanOptions {
   // ... and it ends at least this long after the last blocked point: time
   // to come back to the trajectory after going around.
   double rejoin_after_s = 1.5;
+  // A local plan that fails (clearance or limits) is tried again up to
+  // max_window_retries times, its window window_retry_s longer
+  // each (within max_window_s).
+  int max_window_retries = 2;
+  double window_retry_s = 1.5;
   double check_step_s = 0.02;  // the blocked points are sampled this often
   // The B-spline's knot span (thesis: the local trajectory discretized by
   // a given Δt).
