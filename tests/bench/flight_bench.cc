@@ -4,7 +4,11 @@
 // aloftd's server object in-process on a loopback port, over the same
 // MAVLink/UDP links the binaries use. Ground truth is checked at every
 // physics step. Writes one JSON file (every mission and the summaries).
-//   build-bench/tests/bench/flight_bench [--missions N] [--planners gradient,rrt] [--out FILE]
+// teach_repeat (not in the default --planners) teaches a weaving path
+// across the same corridor in the simulator (the forest kept 1.5 m clear
+// of it), stands 3 columns on the repeat trajectory, and flies the repeat
+// closed loop through Navigate(TEACH_REPEAT).
+//   build-bench/tests/bench/flight_bench [--missions N] [--planners gradient,rrt,teach_repeat] [--out FILE]
 //                                        [--seed FIRST] [--log info] [--trace DIR]
 // --seed moves the first seed (100 by default); --log sends the bridge's
 // and the simulator's log to stderr at that level, and a mission that
@@ -14,6 +18,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -25,6 +30,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "clients/sim/flight.h"
+#include "clients/sim/teach.h"
 #include "server/server.h"
 
 namespace {
@@ -108,7 +114,9 @@ int main(int argc, char** argv) {
     const std::uint64_t seed = static_cast<std::uint64_t>(first_seed + m);
     const sim::World world = sim::BuildWorld(scenario, seed);
     for (Summary& s : summaries) {
-      const v1::PlannerKind planner = s.planner == "rrt" ? v1::POINT_CLOUD_RRT : v1::GRADIENT;
+      const v1::PlannerKind planner = s.planner == "rrt"            ? v1::POINT_CLOUD_RRT
+                                      : s.planner == "teach_repeat" ? v1::TEACH_REPEAT
+                                                                    : v1::GRADIENT;
       bridge::BridgeOptions b;
       b.server_address = address;
       b.planner = planner;
@@ -116,7 +124,40 @@ int main(int argc, char** argv) {
       sim::FlightOptions options;
       options.seed = seed;
       options.max_flight_s = 120.0;  // 40 m: 33 s at 1.2 m/s
-      auto r = sim::Fly(world, scenario, b, options, flight_log);
+      const sim::World* flown = &world;
+      sim::ForestScenario flown_scenario = scenario;
+      std::optional<sim::World> changed;
+      std::string teach_row;
+      if (planner == v1::TEACH_REPEAT) {
+        // Teach and repeat (ch. 7): a weaving path across the corridor, the
+        // forest kept 1.5 m clear of it, taught from the pilot's camera
+        // views at 0.2 m voxels; then 3 columns 0.4 m square stood on the
+        // repeat trajectory (at a quarter, half and three quarters of its
+        // duration), which the repeat flight must go round.
+        const std::vector<Vec3> path = {scenario.start_m, Vec3(18, 7, 1.5), Vec3(32, 13, 1.5), scenario.goal_m};
+        flown_scenario.forest.keep_clear_path_m = path;
+        flown_scenario.forest.keep_clear_m = 1.5;
+        const sim::World taught_world = sim::BuildWorld(flown_scenario, seed);
+        b.session = sim::ScenarioSession(flown_scenario, planner, 0.2, 0.3, 2.0, 2.0);
+        auto taught = sim::TeachInSim(taught_world, path, b.session, address, sim::TeachOptions{});
+        if (!taught.ok()) {
+          std::fprintf(stderr, "teach mission %d: %s\n", m, std::string(taught.status().message()).c_str());
+          return 1;
+        }
+        auto with_columns = sim::WithColumnsAt(taught_world, sim::PointsAlong(taught->repeat, 3), 0.4);
+        if (!with_columns.ok()) {
+          std::fprintf(stderr, "columns, mission %d: %s\n", m, std::string(with_columns.status().message()).c_str());
+          return 1;
+        }
+        changed = *std::move(with_columns);
+        flown = &*changed;
+        b.existing_session_id = taught->session_id;
+        teach_row = absl::StrFormat(", \"teach\": {\"poses\": %d, \"polytopes\": %d, \"repeat_duration_s\": %.2f, "
+                                    "\"repeat_length_m\": %.2f, \"teach_s\": %.2f}",
+                                    taught->poses, taught->polytopes, taught->repeat_duration_s, taught->repeat_length_m,
+                                    taught->map_s + taught->teach_s + taught->plan_s);
+      }
+      auto r = sim::Fly(*flown, flown_scenario, b, options, flight_log);
       if (!r.ok()) {
         std::fprintf(stderr, "%s mission %d: %s\n", s.planner.c_str(), m, std::string(r.status().message()).c_str());
         return 1;
@@ -137,7 +178,7 @@ int main(int argc, char** argv) {
       if (r->collisions > 0) {
         // The setpoint-rate trace: where the sphere first touched.
         for (std::size_t k = 0; k < r->position_m.size(); ++k) {
-          const double clearance_m = world.Distance(r->position_m[k]) - options.vehicle_radius_m;
+          const double clearance_m = flown->Distance(r->position_m[k]) - options.vehicle_radius_m;
           if (clearance_m < 0.0) {
             std::printf("%s seed %d: touched at t = %.2f s at (%.2f, %.2f, %.2f), clearance %.3f m\n",
                         s.planner.c_str(), static_cast<int>(seed), r->t_s[k], r->position_m[k].x(),
@@ -158,7 +199,7 @@ int main(int argc, char** argv) {
       s.uplink_in.push_back(r->uplink_points_in_per_s * 12.0);
       s.uplink_out.push_back(r->uplink_points_sent_per_s * 12.0);
       s.tracking_p95.push_back(r->tracking_p95_m);
-      s.rows.push_back(absl::StrFormat("{\"seed\": %d, \"summary\": %s}", seed, sim::Summary(*r)));
+      s.rows.push_back(absl::StrFormat("{\"seed\": %d, \"summary\": %s%s}", seed, sim::Summary(*r), teach_row));
       std::printf("%s seed %d: %s\n", s.planner.c_str(), static_cast<int>(seed), sim::Summary(*r).c_str());
       std::fflush(stdout);
       write();
