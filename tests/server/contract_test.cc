@@ -531,6 +531,47 @@ TEST_F(ContractTest, ReplanTeachRepeatGoesAroundWhatWasNotThereWhenTaught) {
               hit_s, local.Duration(), rejoin_s, around.repeat().refinements());
 }
 
+// Replan(TEACH_REPEAT) under tight deadlines: answered by then (or
+// refused with DEADLINE_EXCEEDED), and a SUCCESS is always a complete,
+// passing verification: a plan cut short by its deadline is never claimed.
+TEST_F(ContractTest, ReplanTeachRepeatHonoursItsDeadline) {
+  const std::string id = ForestSession(*client_, 11);
+  v1::TeachResponse taught;
+  v1::PlanRepeatResponse repeat;
+  TeachLaneAndPlanRepeat(*stub_, id, &taught, &repeat);
+  ASSERT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
+  const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
+  const Vec3 column_m = global.Evaluate(0.5 * global.Duration());
+  ASSERT_TRUE(client_->UploadPoints(id, ColumnAt(column_m.x(), column_m.y())).ok());
+  const double t = 0.5 * global.Duration() - 2.5;
+  int answered = 0;
+  for (const auto deadline : {2ms, 5ms, 10ms, 20ms, 40ms}) {
+    grpc::ClientContext ctx;
+    const auto sent = std::chrono::steady_clock::now();
+    ctx.set_deadline(std::chrono::system_clock::now() + deadline);
+    v1::ReplanRequest req;
+    req.set_session_id(id);
+    req.set_planner(v1::TEACH_REPEAT);
+    convert::ToProto(global.StateAt(t), req.mutable_current());
+    req.set_repeat_time_s(t);
+    v1::ReplanResponse resp;
+    const grpc::Status status = stub_->Replan(&ctx, req, &resp);
+    const auto took = std::chrono::steady_clock::now() - sent;
+    EXPECT_LT(took, deadline + 200ms);
+    if (!status.ok()) {
+      EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << status.error_message();
+      continue;
+    }
+    ++answered;
+    if (resp.envelope().outcome() == v1::SUCCESS) {
+      // An unfinished check never passes (VerificationReport::complete).
+      EXPECT_TRUE(resp.envelope().verification().passed());
+      EXPECT_TRUE(resp.envelope().verification().clearance_checked());
+    }
+  }
+  std::printf("%d of 5 tight deadlines answered\n", answered);
+}
+
 // Navigate(TEACH_REPEAT): the repeat trajectory flown from the first
 // message (FIRST_PLAN carries it); a column uploaded onto the lane during
 // the flight is met by COLLISION with a local plan and the rest of the
