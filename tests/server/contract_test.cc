@@ -443,6 +443,19 @@ TEST_F(ContractTest, TeachThenRepeatFliesTheTaughtCorridor) {
               resp.envelope().verification().duration_s());
 }
 
+// The session taught the lane (TeachLaneAndPlanRepeat): its verified
+// repeat trajectory, or none (with the failure reported).
+PiecewisePolynomial RepeatOfTaughtLane(v1::Planner::Stub& stub, const std::string& id) {
+  v1::TeachResponse taught;
+  v1::PlanRepeatResponse repeat;
+  TeachLaneAndPlanRepeat(stub, id, &taught, &repeat);
+  EXPECT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
+  if (repeat.envelope().outcome() != v1::SUCCESS) return {};
+  auto trajectory = convert::FromProto(repeat.trajectory());
+  EXPECT_TRUE(trajectory.ok()) << trajectory.status();
+  return trajectory.ok() ? *std::move(trajectory) : PiecewisePolynomial();
+}
+
 // Points of a column of radius 0.15 m standing on the floor at (x, y).
 std::vector<Point3f> ColumnAt(double x, double y) {
   std::vector<Point3f> column;
@@ -481,11 +494,8 @@ TEST_F(ContractTest, ReplanTeachRepeatGoesAroundWhatWasNotThereWhenTaught) {
   grpc::Status status;
   ReplanRepeat(*stub_, id, State{}, 0.0, &status);
   EXPECT_CODE(client::FromGrpc(status), kFailedPrecondition, "PlanRepeat");
-  v1::TeachResponse taught;
-  v1::PlanRepeatResponse repeat;
-  TeachLaneAndPlanRepeat(*stub_, id, &taught, &repeat);
-  ASSERT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
-  const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
+  const PiecewisePolynomial global = RepeatOfTaughtLane(*stub_, id);
+  ASSERT_FALSE(global.empty());
   const double total_s = global.Duration();
 
   v1::ReplanResponse clear = ReplanRepeat(*stub_, id, global.StateAt(1.0), 1.0, &status);
@@ -536,11 +546,8 @@ TEST_F(ContractTest, ReplanTeachRepeatGoesAroundWhatWasNotThereWhenTaught) {
 // passing verification: a plan cut short by its deadline is never claimed.
 TEST_F(ContractTest, ReplanTeachRepeatHonoursItsDeadline) {
   const std::string id = ForestSession(*client_, 11);
-  v1::TeachResponse taught;
-  v1::PlanRepeatResponse repeat;
-  TeachLaneAndPlanRepeat(*stub_, id, &taught, &repeat);
-  ASSERT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
-  const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
+  const PiecewisePolynomial global = RepeatOfTaughtLane(*stub_, id);
+  ASSERT_FALSE(global.empty());
   const Vec3 column_m = global.Evaluate(0.5 * global.Duration());
   ASSERT_TRUE(client_->UploadPoints(id, ColumnAt(column_m.x(), column_m.y())).ok());
   const double t = 0.5 * global.Duration() - 2.5;
@@ -580,11 +587,8 @@ TEST_F(ContractTest, ReplanTeachRepeatHonoursItsDeadline) {
 // refused.
 TEST_F(ContractTest, NavigateTeachRepeatFliesAroundAnObstacleAddedAfterTeaching) {
   const std::string id = ForestSession(*client_, 11);
-  v1::TeachResponse taught;
-  v1::PlanRepeatResponse repeat;
-  TeachLaneAndPlanRepeat(*stub_, id, &taught, &repeat);
-  ASSERT_EQ(repeat.envelope().outcome(), v1::SUCCESS) << repeat.envelope().reason();
-  const PiecewisePolynomial global = *convert::FromProto(repeat.trajectory());
+  const PiecewisePolynomial global = RepeatOfTaughtLane(*stub_, id);
+  ASSERT_FALSE(global.empty());
   {
     grpc::ClientContext ctx;
     Deadline(&ctx);
