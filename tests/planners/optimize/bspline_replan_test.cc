@@ -3,6 +3,7 @@
 #include <cmath>
 #include <vector>
 
+#include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
@@ -158,6 +159,82 @@ TEST(BsplineReplanTest, AnObstacleOnTheTrajectoryIsAvoidedAndTheEndsRejoin) {
   UniformBspline tiny;
   tiny.control_points_m.assign(5, Vec3::Zero());
   EXPECT_EQ(ReplanBspline(tiny, sphere, o).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// A residual block as Ceres sees it (what SolveBlockLeastSquares hands
+// Ceres): its evaluate is the cost function, row-major Jacobians per block.
+class BlockCost final : public ceres::CostFunction {
+ public:
+  explicit BlockCost(const solver::ResidualBlock& block) : block_(block) {
+    set_num_residuals(block.num_residuals);
+    for (std::size_t k = 0; k < block.blocks.size(); ++k) mutable_parameter_block_sizes()->push_back(3);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    return block_.evaluate(parameters, residuals, jacobians);
+  }
+
+ private:
+  const solver::ResidualBlock& block_;
+};
+
+// The same Jacobians through ceres::GradientChecker (Ceres' own numeric
+// differentiation): every block within its relative precision.
+TEST(BsplineReplanTest, ElasticBandJacobiansPassCeresGradientChecker) {
+  Rng rng(5);
+  UniformBspline s;
+  s.span_s = 0.2;
+  for (int i = 0; i < 14; ++i) {
+    s.control_points_m.push_back(Vec3(0.5 * i, rng.Uniform(-0.4, 0.4), 1.5 + rng.Uniform(-0.4, 0.4)));
+  }
+  BsplineReplanOptions o;
+  o.limits.max_speed_mps = 2.0;
+  o.limits.max_acceleration_mps2 = 2.0;
+  o.limits.max_jerk_mps3 = 5.0;
+  o.expected_clearance_m = 1.0;
+  const DistanceField sphere = SphereAt(Vec3(3.2, 0.6, 1.4), 0.5);
+  const solver::BlockProblem problem = ElasticBandProblem(s, sphere, o, 10.0);
+  // The checker differentiates by Ridders' extrapolation from a first step
+  // of ridders_relative_initial_step_size times the parameter: 1e-2 of a
+  // control point 5 m from the origin is 5 cm, across the kinks where a
+  // penalty starts (d = d0, a limit met), and the extrapolation then
+  // reports 15-80 % errors on the x coordinates (0.5 m apart here) that a
+  // central difference at 1e-6 does not show. A first step of 1e-6.
+  ceres::NumericDiffOptions numeric;
+  numeric.ridders_relative_initial_step_size = 1e-6;
+  int checked = 0;
+  double worst = 0.0;
+  for (const solver::ResidualBlock& block : problem.residuals) {
+    const BlockCost cost(block);
+    const ceres::GradientChecker checker(&cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr),
+                                         numeric);
+    std::vector<const double*> parameters;
+    for (const int b : block.blocks) parameters.push_back(s.control_points_m[static_cast<std::size_t>(b)].data());
+    ceres::GradientChecker::ProbeResults results;
+    const bool ok = checker.Probe(parameters.data(), 1e-5, &results);
+    EXPECT_TRUE(ok) << results.error_log;
+    worst = std::max(worst, results.maximum_relative_error);
+    ++checked;
+  }
+  EXPECT_EQ(checked, static_cast<int>(problem.residuals.size()));
+  EXPECT_LT(worst, 1e-5);
+  // It can fail: a smoothness block whose Jacobian is off by 10 %.
+  solver::ResidualBlock wrong = problem.residuals.front();
+  const auto right = wrong.evaluate;
+  wrong.evaluate = [right](const double* const* q, double* residual, double** jac) {
+    if (!right(q, residual, jac)) return false;
+    if (jac != nullptr && jac[0] != nullptr) {
+      for (int i = 0; i < 9; ++i) jac[0][i] *= 1.1;
+    }
+    return true;
+  };
+  const BlockCost wrong_cost(wrong);
+  const ceres::GradientChecker wrong_checker(
+      &wrong_cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
+  std::vector<const double*> parameters;
+  for (const int b : wrong.blocks) parameters.push_back(s.control_points_m[static_cast<std::size_t>(b)].data());
+  ceres::GradientChecker::ProbeResults results;
+  EXPECT_FALSE(wrong_checker.Probe(parameters.data(), 1e-5, &results));
+  std::printf("%d blocks, worst relative error %.2e\n", checked, worst);
 }
 
 // An obstacle centred on the line: its field pushes the control points
