@@ -14,6 +14,8 @@
 #include <chrono>
 #include <mutex>
 #include <thread>
+#include <tuple>
+#include <utility>
 
 #include <grpcpp/generic/generic_stub.h>
 
@@ -443,32 +445,64 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
   // FMM_BEZIER's space-time optimization with no budget of its own, an
   // iteration cap it never reaches and time weighted heavily (it goes on
   // descending): the request's deadline stops it, and the last kept curve
-  // comes back verified, in time. On the lane it converges in ~40 ms.
-  int cut = 0;
-  for (const auto fmm_deadline : {20ms, 30ms, 45ms}) {
-    grpc::ClientContext ctx;
-    Deadline(&ctx, fmm_deadline * kSlowdown);
+  // comes back verified, in time. The deadlines are placed from an
+  // unhurried run, as above: the planners stop at half a deadline this
+  // short (AnswerReserve), so a deadline of twice the time to the middle of
+  // the unhurried space-time step stops it there, whatever the machine's
+  // speed today (on the lane it converges in ~12 ms after ~3 ms of search
+  // and corridor).
+  const auto fmm_request = [&forest] {
     v1::PlanTrajectoryRequest lane = LaneRequest(forest, v1::FMM_BEZIER);
     lane.mutable_fmm_bezier()->mutable_space_time()->set_budget_s(0.0);
     lane.mutable_fmm_bezier()->mutable_space_time()->set_max_iterations(1000);
     lane.mutable_fmm_bezier()->mutable_space_time()->set_time_weight(1000.0);
+    return lane;
+  };
+  // Seconds before the space-time step, and of it, in an answer.
+  const auto stages = [](const v1::PlanTrajectoryResponse& r) {
+    double before_s = 0.0, space_time_s = 0.0;
+    for (const v1::StageTiming& t : r.envelope().timings()) {
+      if (t.stage() == "space_time") {
+        space_time_s = t.seconds();
+        break;
+      }
+      before_s += t.seconds();
+    }
+    return std::pair<double, double>{before_s, space_time_s};
+  };
+  auto unhurried_fmm = client_->PlanTrajectory(fmm_request());
+  ASSERT_TRUE(unhurried_fmm.ok()) << unhurried_fmm.status();
+  auto [before_s, space_time_s] = stages(*unhurried_fmm);
+  ASSERT_GT(space_time_s, 0.0);
+  int cut = 0;
+  for (int round = 0; round < 8 && cut < 2; ++round) {
+    const auto fmm_deadline =
+        std::chrono::milliseconds(std::max(4, static_cast<int>(std::lround(2e3 * (before_s + 0.5 * space_time_s)))));
+    grpc::ClientContext ctx;
+    Deadline(&ctx, fmm_deadline * kSlowdown);
     v1::PlanTrajectoryResponse resp;
     const auto t0 = std::chrono::steady_clock::now();
-    const grpc::Status status = stub_->PlanTrajectory(&ctx, lane, &resp);
+    const grpc::Status status = stub_->PlanTrajectory(&ctx, fmm_request(), &resp);
     const auto took = std::chrono::steady_clock::now() - t0;
     ASSERT_TRUE(status.ok()) << fmm_deadline.count() << " ms: " << status.error_message();
     EXPECT_LT(took, fmm_deadline * kSlowdown);
-    for (const auto& s : resp.envelope().solver()) cut += s.solver() == "space_time" && s.status() == "stopped";
+    bool space_time_stopped = false;
+    for (const auto& s : resp.envelope().solver()) {
+      space_time_stopped = space_time_stopped || (s.solver() == "space_time" && s.status() == "stopped");
+    }
     const v1::Outcome outcome = resp.envelope().outcome();
     EXPECT_TRUE(outcome == v1::SUCCESS || outcome == v1::BEST_EFFORT_TIMEOUT) << resp.envelope().reason();
     if (outcome == v1::SUCCESS) {
       EXPECT_TRUE(resp.envelope().verification().passed());
       EXPECT_LE(resp.envelope().verification().max_speed_mps(), 2.0 * (1 + 1e-6));
+    }
+    if (space_time_stopped || outcome != v1::SUCCESS) {
+      ++cut;
     } else {
-      ++cut;  // stopped before space-time
+      std::tie(before_s, space_time_s) = stages(resp);  // quicker than the reference: the next one aims at this
     }
   }
-  EXPECT_GE(cut, 1) << "the deadlines should stop at least one plan";
+  EXPECT_GE(cut, 2) << "the deadlines should stop the space-time step";
 }
 
 TEST_F(CallContractTest, EnvelopesCarryTheRequestId) {
