@@ -1512,6 +1512,18 @@ v1::HorizonDecision ToProto(HorizonDecision d) {
   return v1::HORIZON_DECISION_UNSPECIFIED;
 }
 
+// A repeat flight's decisions in the receding horizon's words.
+v1::HorizonDecision ToProto(RepeatDecision d) {
+  switch (d) {
+    case RepeatDecision::kStart: return v1::FIRST_PLAN;
+    case RepeatDecision::kKeep: return v1::KEEP;
+    case RepeatDecision::kCollision: return v1::COLLISION;
+    case RepeatDecision::kGoalReached: return v1::GOAL_REACHED;
+    case RepeatDecision::kOffTrack: return v1::OFF_TRACK;
+  }
+  return v1::HORIZON_DECISION_UNSPECIFIED;
+}
+
 // Navigate: one request at a time, in order. Each message's scan is decoded
 // off the strand, then committed to the maps and answered on the session's
 // strand; the next read starts only after the answer is written, so at most
@@ -1698,13 +1710,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
     ALOFT_ASSIGN_OR_RETURN(const aloft::RepeatStep step,
                            mission.Update(t_s, odometry, *maps.esdf, ClearanceFunction(maps, params.robot_radius_m),
                                           StopFromContext(ctx_)));
-    switch (step.decision) {
-      case RepeatDecision::kStart: resp_.set_decision(v1::FIRST_PLAN); break;
-      case RepeatDecision::kKeep: resp_.set_decision(v1::KEEP); break;
-      case RepeatDecision::kCollision: resp_.set_decision(v1::COLLISION); break;
-      case RepeatDecision::kGoalReached: resp_.set_decision(v1::GOAL_REACHED); break;
-      case RepeatDecision::kOffTrack: resp_.set_decision(v1::OFF_TRACK); break;
-    }
+    resp_.set_decision(ToProto(step.decision));
     resp_.set_reason(step.reason);
     resp_.set_scan_points_accepted(points_.size());
     resp_.set_trajectory_start_s(mission.trajectory_start_s());

@@ -16,50 +16,44 @@ namespace aloft::cli {
 
 namespace {
 
-// Clearance of the forest from a taught path, and the columns' width.
-constexpr double kTaughtLaneClear_m = 1.5;
-constexpr double kColumnWidth_m = 0.4;
-
-// `aloft fly --teach FILE`: the path taught in a forest kept clear of it,
-// then flown as repeated with columns stood on it.
-int RunTeachRepeat(const Args& args, sim::ForestScenario scenario, std::uint64_t seed, double max_flight_s,
-                   int (*fail)(const absl::Status&)) {
-  auto path = ReadPathFile(args.Get("teach"));
-  if (!path.ok()) return fail(path.status());
-  if (path->size() < 2) return fail(absl::InvalidArgumentError("--teach: the path needs two points at least"));
-  auto columns = args.GetInt("columns", 2);
-  if (!columns.ok() || *columns < 0 || *columns > 20) return fail(absl::InvalidArgumentError("--columns must be in [0, 20]"));
-  scenario.start_m = path->front();
-  scenario.goal_m = path->back();
-  scenario.forest.keep_clear_path_m = *path;
-  scenario.forest.keep_clear_m = kTaughtLaneClear_m;
-  const sim::World world = sim::BuildWorld(scenario, seed);
-  bridge::BridgeOptions bridge;
-  bridge.server_address = args.Get("server", "127.0.0.1:50051");
-  bridge.planner = v1::TEACH_REPEAT;
-  // 0.2 m voxels: the polytope corridor's clusters take seconds each at
-  // 0.1 m in open space (docs/benchmarks.md, Table 7.1).
-  bridge.session = sim::ScenarioSession(scenario, v1::TEACH_REPEAT, 0.2, 0.3, 2.0, 2.0);
-  auto taught = sim::TeachInSim(world, *path, bridge.session, bridge.server_address, sim::TeachOptions{});
-  if (!taught.ok()) return fail(taught.status());
-  std::cerr << absl::StrFormat(
-      "aloft fly: taught %d poses from %d camera views (%.1f s): %d polytopes; repeat trajectory %.2f s over %.2f m "
-      "(session %s)\n",
-      taught->poses, taught->views, taught->map_s + taught->teach_s, taught->polytopes, taught->repeat_duration_s,
-      taught->repeat_length_m, taught->session_id);
-  auto changed = sim::WithColumnsAt(world, sim::PointsAlong(taught->repeat, static_cast<int>(*columns)), kColumnWidth_m);
-  if (!changed.ok()) return fail(changed.status());
-  std::cerr << "aloft fly: " << *columns << " columns stood on the repeat trajectory; flying it through Navigate\n";
-  bridge.existing_session_id = taught->session_id;
+// The flight against the server and its summary line; 0 when the goal was
+// reached without a collision.
+int FlyAndReport(const Args& args, const sim::World& world, const sim::ForestScenario& scenario,
+                 const bridge::BridgeOptions& bridge, std::uint64_t seed, double max_flight_s,
+                 int (*fail)(const absl::Status&)) {
   sim::FlightOptions options;
   options.seed = seed;
   options.max_flight_s = max_flight_s;
   auto log = spdlog::stderr_color_mt("aloft-fly");
   log->set_level(args.Has("verbose") ? spdlog::level::info : spdlog::level::warn);
-  auto report = sim::Fly(*changed, scenario, bridge, options, log);
+  auto report = sim::Fly(world, scenario, bridge, options, log);
   if (!report.ok()) return fail(report.status());
   std::cout << sim::Summary(*report) << "\n";
   return report->reached && report->collisions == 0 ? 0 : 1;
+}
+
+// `aloft fly --teach FILE`: the path taught in a forest kept clear of it,
+// then flown as repeated with columns stood on it.
+int RunTeachRepeat(const Args& args, const sim::ForestScenario& scenario, std::uint64_t seed, double max_flight_s,
+                   int (*fail)(const absl::Status&)) {
+  auto path = ReadPathFile(args.Get("teach"));
+  if (!path.ok()) return fail(path.status());
+  auto columns = args.GetInt("columns", 2);
+  if (!columns.ok() || *columns < 0 || *columns > 20) {
+    return fail(absl::InvalidArgumentError("--columns must be in [0, 20]"));
+  }
+  sim::RepeatFlightOptions o;
+  o.columns = static_cast<int>(*columns);
+  auto flight = sim::PrepareRepeatFlight(scenario, seed, *path, args.Get("server", "127.0.0.1:50051"), o);
+  if (!flight.ok()) return fail(flight.status());
+  const sim::TeachReport& taught = flight->taught;
+  std::cerr << absl::StrFormat(
+      "aloft fly: taught %d poses from %d camera views (%.1f s): %d polytopes; repeat trajectory %.2f s over %.2f m "
+      "(session %s)\n",
+      taught.poses, taught.views, taught.map_s + taught.teach_s, taught.polytopes, taught.repeat_duration_s,
+      taught.repeat_length_m, taught.session_id);
+  std::cerr << "aloft fly: " << *columns << " columns stood on the repeat trajectory; flying it through Navigate\n";
+  return FlyAndReport(args, flight->world, flight->scenario, flight->bridge, seed, max_flight_s, fail);
 }
 
 }  // namespace
@@ -92,18 +86,10 @@ int RunFly(const Args& args, int (*fail)(const absl::Status&)) {
   bridge.server_address = args.Get("server", "127.0.0.1:50051");
   bridge.planner = planner;
   bridge.session = sim::ScenarioSession(scenario, planner, 0.1, 0.3, 2.0, 2.0);
-  sim::FlightOptions options;
-  options.seed = static_cast<std::uint64_t>(*seed);
-  options.max_flight_s = *max_flight;
-  auto log = spdlog::stderr_color_mt("aloft-fly");
-  log->set_level(args.Has("verbose") ? spdlog::level::info : spdlog::level::warn);
   std::cerr << "aloft fly: " << world_name << " forest (seed " << *seed << "), " << world.solids().size()
             << " pillars, unknown to the planner; " << planner_name << " through Navigate at " << bridge.server_address
             << "\n";
-  auto report = sim::Fly(world, scenario, bridge, options, log);
-  if (!report.ok()) return fail(report.status());
-  std::cout << sim::Summary(*report) << "\n";
-  return report->reached && report->collisions == 0 ? 0 : 1;
+  return FlyAndReport(args, world, scenario, bridge, static_cast<std::uint64_t>(*seed), *max_flight, fail);
 }
 
 }  // namespace aloft::cli

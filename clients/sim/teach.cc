@@ -119,4 +119,26 @@ std::vector<Vec3> PointsAlong(const PiecewisePolynomial& trajectory, int count) 
   return out;
 }
 
+absl::StatusOr<RepeatFlight> PrepareRepeatFlight(ForestScenario scenario, std::uint64_t seed,
+                                                 const std::vector<Vec3>& path_m, const std::string& server_address,
+                                                 const RepeatFlightOptions& o) {
+  if (path_m.size() < 2) return absl::InvalidArgumentError("teach: the path needs two points at least");
+  scenario.start_m = path_m.front();
+  scenario.goal_m = path_m.back();
+  scenario.forest.keep_clear_path_m = path_m;
+  scenario.forest.keep_clear_m = o.lane_clear_m;
+  const World taught_world = BuildWorld(scenario, seed);
+  bridge::BridgeOptions b;
+  b.server_address = server_address;
+  b.planner = v1::TEACH_REPEAT;
+  b.session = ScenarioSession(scenario, v1::TEACH_REPEAT, o.resolution_m, o.robot_radius_m, o.max_speed_mps,
+                              o.max_acceleration_mps2);
+  absl::StatusOr<TeachReport> taught = TeachInSim(taught_world, path_m, b.session, server_address, o.teach);
+  if (!taught.ok()) return taught.status();
+  absl::StatusOr<World> changed = WithColumnsAt(taught_world, PointsAlong(taught->repeat, o.columns), o.column_width_m);
+  if (!changed.ok()) return changed.status();
+  b.existing_session_id = taught->session_id;
+  return RepeatFlight{std::move(scenario), *std::move(changed), *std::move(taught), std::move(b)};
+}
+
 }  // namespace aloft::sim

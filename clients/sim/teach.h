@@ -11,6 +11,8 @@
 
 #include "absl/status/statusor.h"
 #include "aloft/v1/planner.pb.h"
+#include "clients/bridge/bridge.h"
+#include "clients/sim/flight.h"
 #include "clients/sim/sensors.h"
 #include "clients/sim/world.h"
 #include "planners/trajectory/polynomial.h"
@@ -60,5 +62,34 @@ absl::StatusOr<World> WithColumnsAt(const World& world, const std::vector<Vec3>&
 // `count` points on the repeat trajectory at 1/(count+1), 2/(count+1), ...
 // of its duration: where columns block it.
 std::vector<Vec3> PointsAlong(const PiecewisePolynomial& trajectory, int count);
+
+struct RepeatFlightOptions {
+  double lane_clear_m = 1.5;  // no pillar this close to the taught path
+  int columns = 2;            // stood on the repeat trajectory after teaching
+  double column_width_m = 0.4;
+  // The session: 0.2 m voxels (the polytope corridor's clusters take
+  // seconds each at 0.1 m in open space: docs/benchmarks.md, Table 7.1).
+  double resolution_m = 0.2;
+  double robot_radius_m = 0.3;
+  double max_speed_mps = 2.0;
+  double max_acceleration_mps2 = 2.0;
+  TeachOptions teach;
+};
+
+// What a closed-loop repeat flight needs (Fly with these).
+struct RepeatFlight {
+  ForestScenario scenario;       // the forest kept clear of the path, start and goal at its ends
+  World world;                   // as taught, with the columns stood on the repeat trajectory
+  TeachReport taught;
+  bridge::BridgeOptions bridge;  // TEACH_REPEAT in the taught session, at server_address
+};
+
+// Teach and repeat in a forest scenario of `seed`: its forest kept
+// lane_clear_m clear of `path_m`, the path taught there (TeachInSim), then
+// the columns stood on the repeat trajectory (PointsAlong, WithColumnsAt).
+// TeachInSim's and WithColumnsAt's errors.
+absl::StatusOr<RepeatFlight> PrepareRepeatFlight(ForestScenario scenario, std::uint64_t seed,
+                                                 const std::vector<Vec3>& path_m, const std::string& server_address,
+                                                 const RepeatFlightOptions& options);
 
 }  // namespace aloft::sim

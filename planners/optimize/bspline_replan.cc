@@ -84,7 +84,8 @@ void Measure(const UniformBspline& s, const DistanceField& distance, const Bspli
   const int n = std::max(1, static_cast<int>(std::ceil(total / sample_s)));
   for (int i = 0; i <= n; ++i) {
     const Vec3 p = curve.Evaluate(total * i / n);
-    out->min_clearance_m = std::min(out->min_clearance_m, o.check_clearance_m ? o.check_clearance_m(p) : distance(p, nullptr));
+    const double c = o.check_clearance_m ? o.check_clearance_m(p) : distance(p, nullptr);
+    out->min_clearance_m = std::min(out->min_clearance_m, c);
   }
   out->max_speed_mps = CertifiedMaxDerivativeNorm(curve, 1, kCertifyTolerance);
   out->max_acceleration_mps2 = CertifiedMaxDerivativeNorm(curve, 2, kCertifyTolerance);
@@ -102,9 +103,9 @@ int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptio
                          UniformBspline* spline) {
   std::vector<Vec3>& q = spline->control_points_m;
   const int count = static_cast<int>(q.size());
-  // Halfway between d0 and the clearance the result needs (d0 itself may
-  // be more than a gap between obstacles offers), on the checked
-  // clearance when there is one: what the result is judged by.
+  // A run is the control points nearer than halfway between d0 and the
+  // clearance the result needs (d0 itself may be more than a gap between
+  // obstacles offers), on the field.
   const double needed_m = 0.5 * (o.expected_clearance_m + o.min_clearance_m);
   const auto field = [&](const Vec3& p) { return distance(p, nullptr); };
   const auto clear = [&](const Vec3& p) { return field(p) >= needed_m; };
@@ -170,9 +171,8 @@ int EscapeInitialization(const DistanceField& distance, const BsplineReplanOptio
       }
     }
     if (best) {
-      std::vector<Vec3> moved = q;
-      for (int i = lo; i <= hi; ++i) moved[static_cast<std::size_t>(i)] = shifted(i, *best);
-      q = std::move(moved);
+      // shifted(i) reads only Q_i: each point moves in place.
+      for (int i = lo; i <= hi; ++i) q[static_cast<std::size_t>(i)] = shifted(i, *best);
       ++runs;
     }
     a = b + 2;
@@ -226,7 +226,8 @@ absl::StatusOr<UniformBspline> FitUniformBspline(const PiecewisePolynomial& traj
   const auto head = start ? EndPoints(start->position_m, start->velocity_mps, start->acceleration_mps2, dt)
                            : EndPoints(trajectory.Evaluate(t0_s), trajectory.Evaluate(t0_s, 1),
                                        trajectory.Evaluate(t0_s, 2), dt);
-  const auto tail = EndPoints(trajectory.Evaluate(t1_s), trajectory.Evaluate(t1_s, 1), trajectory.Evaluate(t1_s, 2), dt);
+  const auto tail =
+      EndPoints(trajectory.Evaluate(t1_s), trajectory.Evaluate(t1_s, 1), trajectory.Evaluate(t1_s, 2), dt);
   for (int k = 0; k < 3; ++k) {
     s.control_points_m[static_cast<std::size_t>(k)] = head[static_cast<std::size_t>(k)];
     s.control_points_m[static_cast<std::size_t>(n + k)] = tail[static_cast<std::size_t>(k)];
@@ -305,12 +306,14 @@ solver::BlockProblem ElasticBandProblem(const UniformBspline& spline, const Dist
   // Feasibility: the velocity (Q_i+1 - Q_i) / dt and acceleration
   // (Q_i+2 - 2 Q_i+1 + Q_i) / dt² control points within the limits.
   const double dt = spline.span_s;
+  const double speed = o.limit_margin * o.limits.max_speed_mps;
+  const double acceleration = o.limit_margin * o.limits.max_acceleration_mps2;
   for (int i = 0; i + 1 < count; ++i) {
-    p.residuals.push_back(LimitResidual({i, i + 1}, {-1.0, 1.0}, dt, o.limit_margin * o.limits.max_speed_mps, o.feasibility_weight));
+    p.residuals.push_back(LimitResidual({i, i + 1}, {-1.0, 1.0}, dt, speed, o.feasibility_weight));
   }
   for (int i = 0; i + 2 < count; ++i) {
-    p.residuals.push_back(LimitResidual({i, i + 1, i + 2}, {1.0, -2.0, 1.0}, dt * dt, o.limit_margin * o.limits.max_acceleration_mps2,
-                                        o.feasibility_weight));
+    p.residuals.push_back(
+        LimitResidual({i, i + 1, i + 2}, {1.0, -2.0, 1.0}, dt * dt, acceleration, o.feasibility_weight));
   }
   // The jerk of span i, constant on it: (Q_i+3 - 3 Q_i+2 + 3 Q_i+1 - Q_i) / dt³.
   if (o.limits.max_jerk_mps3 > 0.0) {
@@ -390,7 +393,8 @@ absl::StatusOr<BsplineReplanResult> ReplanBspline(const UniformBspline& initial,
   ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
   if (!(o.expected_clearance_m >= o.min_clearance_m) || !(o.collision_growth > 1.0) || !(o.sample_s > 0.0) ||
       o.smoothness_weight < 0.0 || !(o.collision_weight > 0.0) || o.feasibility_weight < 0.0 ||
-      !(o.retime_alpha > 1.0) || !(o.min_retime_ratio >= 1.0) || !(o.limit_margin > 0.0 && o.limit_margin <= 1.0) || o.max_retimes < 0 || o.max_refinements < 0) {
+      !(o.retime_alpha > 1.0) || !(o.min_retime_ratio >= 1.0) || !(o.limit_margin > 0.0 && o.limit_margin <= 1.0) ||
+      o.max_retimes < 0 || o.max_refinements < 0) {
     return absl::InvalidArgumentError(
         "B-spline replan: need expected >= min clearance, growths and alpha > 1, sample_s > 0, weights >= 0 "
         "(collision > 0), counts >= 0");

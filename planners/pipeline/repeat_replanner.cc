@@ -35,9 +35,10 @@ absl::Status ValidateOptions(const RepeatReplanOptions& o) {
   if (o.max_window_retries < 0 || !(o.window_retry_s > 0)) {
     return absl::InvalidArgumentError("max_window_retries must be >= 0 and window_retry_s > 0");
   }
-  if (o.robot_radius_m < 0 || !(o.window_s > 0) || o.rejoin_after_s < 0 || !(o.check_step_s > 0) || !(o.window_growth_s > 0) || o.max_window_s < o.window_s ||
-      !(o.span_s > 0) || o.on_track_tolerance_m < 0 || o.on_track_speed_mps < 0 || o.start_tolerance_m < 0 ||
-      o.goal_tolerance_m < 0 || o.resync_tolerance_m < 0 || o.resync_search_s < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
+  if (o.robot_radius_m < 0 || !(o.window_s > 0) || o.rejoin_after_s < 0 || !(o.check_step_s > 0) ||
+      !(o.window_growth_s > 0) || o.max_window_s < o.window_s || !(o.span_s > 0) || o.on_track_tolerance_m < 0 ||
+      o.on_track_speed_mps < 0 || o.start_tolerance_m < 0 || o.goal_tolerance_m < 0 || o.resync_tolerance_m < 0 ||
+      o.resync_search_s < 0 || o.expected_clearance_m < o.sampled_clearance_m) {
     return absl::InvalidArgumentError(
         "repeat replan options: need radius >= 0, window, growth and span > 0, max window >= window, tolerances "
         ">= 0, expected >= sampled clearance");
@@ -72,6 +73,23 @@ void Judge(const char* what, PlanResult* r) {
   }
 }
 
+// The verifier on clearance alone, against collision_clearance_m: what
+// decides whether a stretch of trajectory is blocked.
+VerifyOptions ClearanceOnly(const std::function<double(const Vec3&)>& clearance_m, const RepeatReplanOptions& o) {
+  VerifyOptions v;
+  v.check_limits = false;
+  v.continuity_order = 0;
+  v.clearance_m = clearance_m;
+  v.min_clearance_m = o.collision_clearance_m;
+  return v;
+}
+
+// How far a trajectory within the speed limit moves in half a check step:
+// the Lipschitz margin of a sampled clearance.
+double SampleMargin(const RepeatReplanOptions& o) {
+  return 0.5 * o.check_step_s * o.limits.max_speed_mps * (1.0 + 1e-6);
+}
+
 // The first time in [from_s, until_s] at which `t` comes within
 // collision_clearance_m of an obstacle: sampled every check_step_s, with
 // half a step's flight at the speed limit as margin, so that no sample
@@ -84,13 +102,9 @@ std::optional<double> FirstBlocked(const PiecewisePolynomial& t, double from_s,
                                    const std::function<double(const Vec3&)>& clearance_m,
                                    const RepeatReplanOptions& o,
                                    double until_s = std::numeric_limits<double>::infinity()) {
-  const double margin_m = 0.5 * o.check_step_s * o.limits.max_speed_mps * (1.0 + 1e-6);
+  const double margin_m = SampleMargin(o);
   const double total = std::min(t.Duration(), until_s);
-  VerifyOptions v;
-  v.check_limits = false;
-  v.continuity_order = 0;
-  v.clearance_m = clearance_m;
-  v.min_clearance_m = o.collision_clearance_m;
+  const VerifyOptions v = ClearanceOnly(clearance_m, o);
   for (double s = from_s;; s = std::min(total, s + o.check_step_s)) {
     const double c = clearance_m(t.Evaluate(s));
     if (c < o.collision_clearance_m) return s;
@@ -111,11 +125,7 @@ RepeatWindow CheckRepeatWindow(const PiecewisePolynomial& reference, double time
   w.t0_s = std::clamp(time_s, 0.0, total);
   const double last = std::min(total, w.t0_s + o.max_window_s);
   w.t1_s = std::min(last, w.t0_s + o.window_s);
-  VerifyOptions v;
-  v.check_limits = false;
-  v.continuity_order = 0;
-  v.clearance_m = clearance_m;
-  v.min_clearance_m = o.collision_clearance_m;
+  const VerifyOptions v = ClearanceOnly(clearance_m, o);
   const auto certified = [&](double t1_s) {
     const PiecewisePolynomial window = reference.Segment(w.t0_s, t1_s);
     return window.empty() ? clearance_m(reference.Evaluate(w.t0_s)) : Verify(window, v).min_clearance_m;
@@ -129,7 +139,7 @@ RepeatWindow CheckRepeatWindow(const PiecewisePolynomial& reference, double time
   // The plan rejoins at the window's end: past the whole blocked stretch
   // (to where the samples are clear by rejoin_clearance_m again), with
   // rejoin_after_s to come back, and not inside an obstacle.
-  const double margin_m = 0.5 * o.check_step_s * o.limits.max_speed_mps;
+  const double margin_m = SampleMargin(o);
   w.last_blocked_s = first.value_or(w.t0_s);
   for (double t = w.last_blocked_s; t <= last; t += o.check_step_s) {
     const double c = clearance_m(reference.Evaluate(t));
@@ -171,8 +181,8 @@ absl::StatusOr<RepeatReplan> PlanLocalRepeat(const PiecewisePolynomial& referenc
   bo.solver.stop = bo.solver.stop | o.stop;
   // A detour the window's time cannot fly clear and within the limits,
   // even with its spans grown, may fit a longer window: more room to go
-  // round and come back. Up to max_window_retries more, window_retry_s longer each,
-  // within max_window_s and the reference.
+  // round and come back. Up to max_window_retries more, window_retry_s
+  // longer each, within max_window_s and the reference.
   const double last_s = std::min(reference.Duration(), window.t0_s + o.max_window_s);
   std::optional<BsplineReplanResult> best;
   double best_t1_s = window.t1_s;
@@ -193,7 +203,8 @@ absl::StatusOr<RepeatReplan> PlanLocalRepeat(const PiecewisePolynomial& referenc
   out.window_s = best_t1_s - window.t0_s;
   PlanResult& r = out.result;
   r.timings.push_back({"bspline_replan", SecondsSince(t0)});
-  r.solver.push_back({"ceres levenberg-marquardt", solver::ToString(spline.summary.status), spline.summary.iterations, spline.summary.final_cost, spline.summary.seconds});
+  r.solver.push_back({"ceres levenberg-marquardt", solver::ToString(spline.summary.status),
+                      spline.summary.iterations, spline.summary.final_cost, spline.summary.seconds});
   r.trajectory = spline.spline.ToPolynomial();
   const auto t1 = std::chrono::steady_clock::now();
   r.verification = VerifyLocal(r.trajectory, clearance_m, o);
@@ -325,15 +336,18 @@ absl::StatusOr<RepeatStep> RepeatMission::Update(double t_s, const State& curren
                                   (current.position_m - goal_m_).norm());
     return step;
   }
-  // What is left to fly, from the vehicle's time on it.
-  PiecewisePolynomial rest = trajectory_.Segment(tau_s, total);
   RepeatReplanOptions o = options_;
   o.stop = o.stop | stop;
-  std::optional<double> blocked_s = off_track ? std::optional<double>(0.0) : FirstBlocked(rest, 0.0, clearance_m, o);
-  if (!blocked_s && step.decision != RepeatDecision::kStart) {
+  const std::optional<double> blocked_at_s =
+      off_track ? std::optional<double>(tau_s) : FirstBlocked(trajectory_, tau_s, clearance_m, o);
+  if (!blocked_at_s && step.decision != RepeatDecision::kStart) {
     step.reason = "the rest of the trajectory is clear on the map now";
     return step;
   }
+  // What is left to fly, from the vehicle's time on it.
+  PiecewisePolynomial rest = trajectory_.Segment(tau_s, total);
+  std::optional<double> blocked_s;
+  if (blocked_at_s) blocked_s = *blocked_at_s - tau_s;
   // Every stretch the map now blocks, in order, gets a local plan: from
   // window_s before it (from the vehicle, when that is now) to where it
   // rejoins, spliced in; so what the vehicle is given to fly is clear of

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include <ceres/ceres.h>
+#include <ceres/gradient_checker.h>
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
@@ -247,6 +248,30 @@ absl::StatusOr<double> CheckBlockJacobians(const BlockProblem& p, const std::vec
     }
   }
   return worst;
+}
+
+absl::StatusOr<CeresJacobianCheck> CheckBlockJacobiansWithCeres(const BlockProblem& p,
+                                                                const std::vector<Eigen::VectorXd>& values,
+                                                                double relative_precision) {
+  ALOFT_RETURN_IF_ERROR(CheckBlockProblem(p, values));
+  ceres::NumericDiffOptions numeric;
+  numeric.ridders_relative_initial_step_size = 1e-6;
+  CeresJacobianCheck out;
+  for (const ResidualBlock& r : p.residuals) {
+    const BlockCost cost(r, p.block_sizes);
+    const ceres::GradientChecker checker(&cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr),
+                                         numeric);
+    std::vector<const double*> parameters;
+    for (const int b : r.blocks) parameters.push_back(values[static_cast<std::size_t>(b)].data());
+    ceres::GradientChecker::ProbeResults results;
+    if (!checker.Probe(parameters.data(), relative_precision, &results)) {
+      if (out.failed == 0) out.error_log = results.error_log;
+      ++out.failed;
+    }
+    out.worst_relative_error = std::max(out.worst_relative_error, results.maximum_relative_error);
+    ++out.blocks;
+  }
+  return out;
 }
 
 }  // namespace aloft::solver

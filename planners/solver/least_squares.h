@@ -84,4 +84,21 @@ absl::StatusOr<LeastSquaresSummary> SolveBlockLeastSquares(const BlockProblem& p
 // below 1.
 absl::StatusOr<double> CheckBlockJacobians(const BlockProblem& problem, const std::vector<Eigen::VectorXd>& values);
 
+// The same blocks, as Ceres sees them in SolveBlockLeastSquares, through
+// ceres::GradientChecker (Ceres' own numeric differentiation) at `values`:
+// the worst relative error over the blocks and how many exceed
+// relative_precision (the first one's report in error_log). The checker's
+// Ridders extrapolation starts from a step of 1e-6 of each parameter: its
+// default, 1e-2, is 5 cm for a coordinate 5 m out, across the kinks where
+// a penalty starts, and reports errors that are not there.
+struct CeresJacobianCheck {
+  int blocks = 0;
+  int failed = 0;
+  double worst_relative_error = 0.0;
+  std::string error_log;
+};
+absl::StatusOr<CeresJacobianCheck> CheckBlockJacobiansWithCeres(const BlockProblem& problem,
+                                                                const std::vector<Eigen::VectorXd>& values,
+                                                                double relative_precision);
+
 }  // namespace aloft::solver

@@ -125,8 +125,8 @@ int main(int argc, char** argv) {
       options.seed = seed;
       options.max_flight_s = 120.0;  // 40 m: 33 s at 1.2 m/s
       const sim::World* flown = &world;
-      sim::ForestScenario flown_scenario = scenario;
-      std::optional<sim::World> changed;
+      const sim::ForestScenario* flown_scenario = &scenario;
+      std::optional<sim::RepeatFlight> repeat;
       std::string teach_row;
       if (planner == v1::TEACH_REPEAT) {
         // Teach and repeat (ch. 7): a weaving path across the corridor, the
@@ -135,29 +135,24 @@ int main(int argc, char** argv) {
         // repeat trajectory (at a quarter, half and three quarters of its
         // duration), which the repeat flight must go round.
         const std::vector<Vec3> path = {scenario.start_m, Vec3(18, 7, 1.5), Vec3(32, 13, 1.5), scenario.goal_m};
-        flown_scenario.forest.keep_clear_path_m = path;
-        flown_scenario.forest.keep_clear_m = 1.5;
-        const sim::World taught_world = sim::BuildWorld(flown_scenario, seed);
-        b.session = sim::ScenarioSession(flown_scenario, planner, 0.2, 0.3, 2.0, 2.0);
-        auto taught = sim::TeachInSim(taught_world, path, b.session, address, sim::TeachOptions{});
-        if (!taught.ok()) {
-          std::fprintf(stderr, "teach mission %d: %s\n", m, std::string(taught.status().message()).c_str());
+        sim::RepeatFlightOptions ro;
+        ro.columns = 3;
+        auto prepared = sim::PrepareRepeatFlight(scenario, seed, path, address, ro);
+        if (!prepared.ok()) {
+          std::fprintf(stderr, "teach mission %d: %s\n", m, std::string(prepared.status().message()).c_str());
           return 1;
         }
-        auto with_columns = sim::WithColumnsAt(taught_world, sim::PointsAlong(taught->repeat, 3), 0.4);
-        if (!with_columns.ok()) {
-          std::fprintf(stderr, "columns, mission %d: %s\n", m, std::string(with_columns.status().message()).c_str());
-          return 1;
-        }
-        changed = *std::move(with_columns);
-        flown = &*changed;
-        b.existing_session_id = taught->session_id;
+        repeat = *std::move(prepared);
+        flown = &repeat->world;
+        flown_scenario = &repeat->scenario;
+        b = repeat->bridge;
+        const sim::TeachReport* taught = &repeat->taught;
         teach_row = absl::StrFormat(", \"teach\": {\"poses\": %d, \"polytopes\": %d, \"repeat_duration_s\": %.2f, "
                                     "\"repeat_length_m\": %.2f, \"teach_s\": %.2f}",
                                     taught->poses, taught->polytopes, taught->repeat_duration_s, taught->repeat_length_m,
                                     taught->map_s + taught->teach_s + taught->plan_s);
       }
-      auto r = sim::Fly(*flown, flown_scenario, b, options, flight_log);
+      auto r = sim::Fly(*flown, *flown_scenario, b, options, flight_log);
       if (!r.ok()) {
         std::fprintf(stderr, "%s mission %d: %s\n", s.planner.c_str(), m, std::string(r.status().message()).c_str());
         return 1;

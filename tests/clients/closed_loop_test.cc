@@ -119,16 +119,14 @@ TEST_F(ClosedLoopTest, PointCloudRrtThroughAnUnknownForest) {
 // B-spline replanner goes around; the flight reaches the taught path's end
 // with no collision, every trajectory flown verified.
 TEST_F(ClosedLoopTest, TeachRepeatAroundAColumnAddedAfterTeaching) {
-  ForestScenario scenario = ShortScenario();
-  scenario.forest.keep_clear_path_m = {scenario.start_m, scenario.goal_m};
-  scenario.forest.keep_clear_m = 1.5;
-  const std::vector<Vec3> path = {scenario.start_m, scenario.goal_m};
-  const World taught_world = BuildWorld(scenario, 3);
-  // 0.2 m voxels: the polytope corridor's convex clusters take seconds
-  // each at 0.1 m in open space (docs/benchmarks.md, Table 7.1).
-  const v1::SessionParams params = ScenarioSession(scenario, v1::TEACH_REPEAT, 0.2, 0.3, 2.0, 2.0);
-  auto taught = TeachInSim(taught_world, path, params, "127.0.0.1:" + std::to_string(port_), TeachOptions{});
-  ASSERT_TRUE(taught.ok()) << taught.status();
+  const ForestScenario short_forest = ShortScenario();
+  const std::vector<Vec3> path = {short_forest.start_m, short_forest.goal_m};
+  RepeatFlightOptions ro;
+  ro.columns = 1;
+  auto flight = PrepareRepeatFlight(short_forest, 3, path, "127.0.0.1:" + std::to_string(port_), ro);
+  ASSERT_TRUE(flight.ok()) << flight.status();
+  const TeachReport* taught = &flight->taught;
+  const ForestScenario& scenario = flight->scenario;
   EXPECT_GE(taught->polytopes, 1);
   EXPECT_GT(taught->points_uploaded, 0u);
   std::printf("taught %d poses from %d views: %d polytopes, repeat %.2f s over %.2f m (map %.1f s, teach %.1f s, "
@@ -136,15 +134,11 @@ TEST_F(ClosedLoopTest, TeachRepeatAroundAColumnAddedAfterTeaching) {
               taught->poses, taught->views, taught->polytopes, taught->repeat_duration_s, taught->repeat_length_m,
               taught->map_s, taught->teach_s, taught->plan_s);
 
-  auto changed = WithColumnsAt(taught_world, PointsAlong(taught->repeat, 1), 0.4);
-  ASSERT_TRUE(changed.ok()) << changed.status();
-  EXPECT_TRUE(changed->SolidAt(0.5 * (scenario.start_m + scenario.goal_m)));
-  bridge::BridgeOptions b = Bridge(v1::TEACH_REPEAT, scenario);
-  b.session = params;
-  b.existing_session_id = taught->session_id;
+  EXPECT_TRUE(flight->world.SolidAt(0.5 * (scenario.start_m + scenario.goal_m)));
+  EXPECT_EQ(flight->bridge.existing_session_id, taught->session_id);
   FlightOptions options;
   options.max_flight_s = 40.0;
-  auto report = Fly(*changed, scenario, b, options, log_);
+  auto report = Fly(flight->world, scenario, flight->bridge, options, log_);
   ASSERT_TRUE(report.ok()) << report.status();
   std::printf("%s\n", Summary(*report).c_str());
   EXPECT_TRUE(report->reached) << report->end;

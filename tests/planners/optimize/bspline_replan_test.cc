@@ -3,7 +3,6 @@
 #include <cmath>
 #include <vector>
 
-#include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
@@ -73,23 +72,54 @@ TEST(BsplineReplanTest, TheFitKeepsTheEndStatesAndFollowsTheCurve) {
   EXPECT_EQ(FitUniformBspline(curve, 2.0, 1.0, 0.25).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
-// Every residual block's analytic Jacobian against Ceres' numeric one, at
-// control points some of which are near the obstacle and some of whose
-// velocities and accelerations are over the limits.
-TEST(BsplineReplanTest, ElasticBandJacobiansMatchNumericDifferentiation) {
-  Rng rng(5);
-  UniformBspline s;
-  s.span_s = 0.2;
-  for (int i = 0; i < 14; ++i) {
-    s.control_points_m.push_back(Vec3(0.5 * i, rng.Uniform(-0.4, 0.4), 1.5 + rng.Uniform(-0.4, 0.4)));
+// The elastic band at control points some of which are near a sphere and
+// some of whose velocities and accelerations are over the limits (the
+// jerk blocks too). The collision blocks refer to `sphere`: the scene
+// stays where it was made.
+struct JacobianScene {
+  JacobianScene() {
+    Rng rng(5);
+    s.span_s = 0.2;
+    for (int i = 0; i < 14; ++i) {
+      s.control_points_m.push_back(Vec3(0.5 * i, rng.Uniform(-0.4, 0.4), 1.5 + rng.Uniform(-0.4, 0.4)));
+    }
+    o.limits.max_speed_mps = 2.0;
+    o.limits.max_acceleration_mps2 = 2.0;
+    o.limits.max_jerk_mps3 = 5.0;
+    o.expected_clearance_m = 1.0;
+    problem = ElasticBandProblem(s, sphere, o, 10.0);
   }
+  JacobianScene(const JacobianScene&) = delete;
+  JacobianScene& operator=(const JacobianScene&) = delete;
+
+  UniformBspline s;
   BsplineReplanOptions o;
-  o.limits.max_speed_mps = 2.0;
-  o.limits.max_acceleration_mps2 = 2.0;
-  o.limits.max_jerk_mps3 = 5.0;  // the jerk blocks too
-  o.expected_clearance_m = 1.0;
   const DistanceField sphere = SphereAt(Vec3(3.2, 0.6, 1.4), 0.5);
-  const solver::BlockProblem problem = ElasticBandProblem(s, sphere, o, 10.0);
+  solver::BlockProblem problem;
+};
+
+// `block` with the Jacobian of its first parameter block off by `factor`:
+// what a Jacobian check must catch.
+solver::ResidualBlock Skewed(solver::ResidualBlock block, double factor) {
+  const auto right = block.evaluate;
+  const int entries = block.num_residuals * 3;
+  block.evaluate = [right, entries, factor](const double* const* q, double* residual, double** jac) {
+    if (!right(q, residual, jac)) return false;
+    if (jac != nullptr && jac[0] != nullptr) {
+      for (int i = 0; i < entries; ++i) jac[0][i] *= factor;
+    }
+    return true;
+  };
+  return block;
+}
+
+// Every residual block's analytic Jacobian against central differences.
+TEST(BsplineReplanTest, ElasticBandJacobiansMatchNumericDifferentiation) {
+  const JacobianScene scene;
+  const UniformBspline& s = scene.s;
+  const BsplineReplanOptions& o = scene.o;
+  const DistanceField& sphere = scene.sphere;
+  const solver::BlockProblem& problem = scene.problem;
   std::vector<Eigen::VectorXd> values;
   for (const Vec3& q : s.control_points_m) values.emplace_back(q);
   auto worst = solver::CheckBlockJacobians(problem, values);
@@ -97,15 +127,7 @@ TEST(BsplineReplanTest, ElasticBandJacobiansMatchNumericDifferentiation) {
   EXPECT_LT(*worst, 1e-5);
   // The check can fail: a smoothness block whose Jacobian is off by 10 %.
   solver::BlockProblem wrong = problem;
-  wrong.residuals = {problem.residuals.front()};
-  const auto right = wrong.residuals[0].evaluate;
-  wrong.residuals[0].evaluate = [right](const double* const* q, double* residual, double** jac) {
-    if (!right(q, residual, jac)) return false;
-    if (jac != nullptr && jac[0] != nullptr) {
-      for (int i = 0; i < 9; ++i) jac[0][i] *= 1.1;
-    }
-    return true;
-  };
+  wrong.residuals = {Skewed(problem.residuals.front(), 1.1)};
   EXPECT_GT(*solver::CheckBlockJacobians(wrong, values), 0.05);
   // The test exercises the active branches: some point is inside d0, and
   // some velocity control point is over the limit (2.5 m/s here).
@@ -161,80 +183,24 @@ TEST(BsplineReplanTest, AnObstacleOnTheTrajectoryIsAvoidedAndTheEndsRejoin) {
   EXPECT_EQ(ReplanBspline(tiny, sphere, o).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
-// A residual block as Ceres sees it (what SolveBlockLeastSquares hands
-// Ceres): its evaluate is the cost function, row-major Jacobians per block.
-class BlockCost final : public ceres::CostFunction {
- public:
-  explicit BlockCost(const solver::ResidualBlock& block) : block_(block) {
-    set_num_residuals(block.num_residuals);
-    for (std::size_t k = 0; k < block.blocks.size(); ++k) mutable_parameter_block_sizes()->push_back(3);
-  }
-  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
-    return block_.evaluate(parameters, residuals, jacobians);
-  }
-
- private:
-  const solver::ResidualBlock& block_;
-};
-
 // The same Jacobians through ceres::GradientChecker (Ceres' own numeric
 // differentiation): every block within its relative precision.
 TEST(BsplineReplanTest, ElasticBandJacobiansPassCeresGradientChecker) {
-  Rng rng(5);
-  UniformBspline s;
-  s.span_s = 0.2;
-  for (int i = 0; i < 14; ++i) {
-    s.control_points_m.push_back(Vec3(0.5 * i, rng.Uniform(-0.4, 0.4), 1.5 + rng.Uniform(-0.4, 0.4)));
-  }
-  BsplineReplanOptions o;
-  o.limits.max_speed_mps = 2.0;
-  o.limits.max_acceleration_mps2 = 2.0;
-  o.limits.max_jerk_mps3 = 5.0;
-  o.expected_clearance_m = 1.0;
-  const DistanceField sphere = SphereAt(Vec3(3.2, 0.6, 1.4), 0.5);
-  const solver::BlockProblem problem = ElasticBandProblem(s, sphere, o, 10.0);
-  // The checker differentiates by Ridders' extrapolation from a first step
-  // of ridders_relative_initial_step_size times the parameter: 1e-2 of a
-  // control point 5 m from the origin is 5 cm, across the kinks where a
-  // penalty starts (d = d0, a limit met), and the extrapolation then
-  // reports 15-80 % errors on the x coordinates (0.5 m apart here) that a
-  // central difference at 1e-6 does not show. A first step of 1e-6.
-  ceres::NumericDiffOptions numeric;
-  numeric.ridders_relative_initial_step_size = 1e-6;
-  int checked = 0;
-  double worst = 0.0;
-  for (const solver::ResidualBlock& block : problem.residuals) {
-    const BlockCost cost(block);
-    const ceres::GradientChecker checker(&cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr),
-                                         numeric);
-    std::vector<const double*> parameters;
-    for (const int b : block.blocks) parameters.push_back(s.control_points_m[static_cast<std::size_t>(b)].data());
-    ceres::GradientChecker::ProbeResults results;
-    const bool ok = checker.Probe(parameters.data(), 1e-5, &results);
-    EXPECT_TRUE(ok) << results.error_log;
-    worst = std::max(worst, results.maximum_relative_error);
-    ++checked;
-  }
-  EXPECT_EQ(checked, static_cast<int>(problem.residuals.size()));
-  EXPECT_LT(worst, 1e-5);
+  const JacobianScene scene;
+  std::vector<Eigen::VectorXd> values;
+  for (const Vec3& q : scene.s.control_points_m) values.emplace_back(q);
+  auto check = solver::CheckBlockJacobiansWithCeres(scene.problem, values, 1e-5);
+  ASSERT_TRUE(check.ok()) << check.status();
+  EXPECT_EQ(check->failed, 0) << check->error_log;
+  EXPECT_EQ(check->blocks, static_cast<int>(scene.problem.residuals.size()));
+  EXPECT_LT(check->worst_relative_error, 1e-5);
   // It can fail: a smoothness block whose Jacobian is off by 10 %.
-  solver::ResidualBlock wrong = problem.residuals.front();
-  const auto right = wrong.evaluate;
-  wrong.evaluate = [right](const double* const* q, double* residual, double** jac) {
-    if (!right(q, residual, jac)) return false;
-    if (jac != nullptr && jac[0] != nullptr) {
-      for (int i = 0; i < 9; ++i) jac[0][i] *= 1.1;
-    }
-    return true;
-  };
-  const BlockCost wrong_cost(wrong);
-  const ceres::GradientChecker wrong_checker(
-      &wrong_cost, static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
-  std::vector<const double*> parameters;
-  for (const int b : wrong.blocks) parameters.push_back(s.control_points_m[static_cast<std::size_t>(b)].data());
-  ceres::GradientChecker::ProbeResults results;
-  EXPECT_FALSE(wrong_checker.Probe(parameters.data(), 1e-5, &results));
-  std::printf("%d blocks, worst relative error %.2e\n", checked, worst);
+  solver::BlockProblem wrong = scene.problem;
+  wrong.residuals = {Skewed(scene.problem.residuals.front(), 1.1)};
+  auto caught = solver::CheckBlockJacobiansWithCeres(wrong, values, 1e-5);
+  ASSERT_TRUE(caught.ok()) << caught.status();
+  EXPECT_EQ(caught->failed, 1);
+  std::printf("%d blocks, worst relative error %.2e\n", check->blocks, check->worst_relative_error);
 }
 
 // An obstacle centred on the line: its field pushes the control points

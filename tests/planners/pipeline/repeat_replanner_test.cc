@@ -84,6 +84,9 @@ void ExpectRejoins(const RepeatReplan& r, const PiecewisePolynomial& reference) 
   }
 }
 
+// A repeat flight of the scene's global trajectory with Options.
+absl::StatusOr<RepeatMission> MissionOn(const Scene& s) { return RepeatMission::Create(s.global, Options(s.esdf)); }
+
 // With nothing new on the map, the window is clear: the answer is the
 // trajectory's next window_s itself, verified, and no plan is made.
 TEST(RepeatReplannerTest, AClearWindowIsTheTrajectoryItself) {
@@ -196,7 +199,7 @@ TEST(RepeatReplannerTest, ARepeatFlightAvoidsWhatWasDroppedAfterTeaching) {
   ASSERT_FALSE(s.global.empty());
   const RepeatReplanOptions o = Options(s.esdf);
   const double total = s.global.Duration();
-  auto mission = RepeatMission::Create(s.global, o);
+  auto mission = MissionOn(s);
   ASSERT_TRUE(mission.ok()) << mission.status();
   State away = s.global.StateAt(0.0);
   away.position_m.x() += 2.0;
@@ -259,7 +262,7 @@ TEST(RepeatReplannerTest, AVehicleHeldBackIsPlannedBackOntoTheTrajectory) {
   ASSERT_FALSE(s.global.empty());
   const RepeatReplanOptions o = Options(s.esdf);
   const double total = s.global.Duration();
-  auto mission = RepeatMission::Create(s.global, o);
+  auto mission = MissionOn(s);
   ASSERT_TRUE(mission.ok()) << mission.status();
   const double hold_from_s = 0.3 * total;
   State held;
