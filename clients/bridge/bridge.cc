@@ -209,8 +209,14 @@ void Bridge::Run() {
     const bool was_connected = stats_.connected;
     LinkDownLocked();
     if (status.code() == absl::StatusCode::kNotFound) {
-      log_->warn("bridge: the server does not know session {} ({}); re-creating it", stats_.session_id,
-                 std::string(status.message()));
+      if (options_.existing_session_id.empty()) {
+        log_->warn("bridge: the server does not know session {} ({}); re-creating it", stats_.session_id,
+                   std::string(status.message()));
+      } else if (!recreate_) {
+        log_->error("bridge: the server does not know session {} ({}); it is not re-created (what was taught "
+                    "there is gone): holding; teach the path again",
+                    stats_.session_id, std::string(status.message()));
+      }
       recreate_ = true;
     } else if (was_connected || failures % 20 == 0) {
       // The first failure of an outage, then one line in twenty.

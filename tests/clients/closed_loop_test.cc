@@ -155,6 +155,44 @@ TEST_F(ClosedLoopTest, TeachRepeatAroundAColumnAddedAfterTeaching) {
   EXPECT_EQ(report->failsafes, 0);
 }
 
+// aloftd restarted in the middle of a repeat flight loses the taught
+// session, and with it what was taught: the bridge does not re-create it
+// (a fresh session knows no taught path), so the vehicle holds where it
+// braked, without a collision or a failsafe, until the flight's time runs
+// out (docs/vehicle.md).
+TEST_F(ClosedLoopTest, ARepeatFlightWhoseTaughtSessionIsLostHolds) {
+  const ForestScenario short_forest = ShortScenario();
+  RepeatFlightOptions ro;
+  ro.columns = 0;
+  auto flight = PrepareRepeatFlight(short_forest, 3, {short_forest.start_m, short_forest.goal_m},
+                                    "127.0.0.1:" + std::to_string(port_), ro);
+  ASSERT_TRUE(flight.ok()) << flight.status();
+  FlightOptions options;
+  options.max_flight_s = 12.0;  // the repeat trajectory takes ~9.6 s
+  const int port = port_;
+  bool restarted = false;
+  options.on_tick = [&](double t, const bridge::Bridge&) {
+    if (t >= 2.0 && server_ && !restarted) {
+      server_->Shutdown(std::chrono::seconds(0));
+      server_.reset();
+    }
+    if (t >= 3.0 && !restarted) {
+      StartServer(port);
+      restarted = true;
+    }
+  };
+  auto report = Fly(flight->world, flight->scenario, flight->bridge, options, log_);
+  ASSERT_TRUE(report.ok()) << report.status();
+  std::printf("%s\n", Summary(*report).c_str());
+  EXPECT_TRUE(restarted);
+  EXPECT_FALSE(report->reached);
+  EXPECT_EQ(report->collisions, 0);
+  EXPECT_EQ(report->failsafes, 0);
+  EXPECT_EQ(report->sessions_created, 0u);  // never a fresh, untaught one
+  EXPECT_GE(report->reconnects, 1u);
+  EXPECT_LT(report->path_m, 0.8 * flight->taught.repeat_length_m);
+}
+
 // aloftd goes away mid-flight (the server object shut down with no grace:
 // its connections drop, as when the process dies) and stays away.
 TEST_F(ClosedLoopTest, ServerKilledMidFlightHolds) {
