@@ -46,6 +46,7 @@ add_subdirectory(proto)
 add_subdirectory(planners)
 add_subdirectory(server)
 add_subdirectory(clients)
+add_subdirectory(load_tests)
 
 if(ALOFT_BUILD_TESTS)
   find_package(GTest REQUIRED)

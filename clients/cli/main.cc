@@ -274,19 +274,12 @@ v1::SessionParams SessionParamsFromArgs(const Args& args, absl::Status* status) 
     setter(p, *v);
   }
   if (args.Has("layers")) {
-    const std::vector<std::string> names = absl::StrSplit(args.Get("layers"), ',');
-    for (const std::string& name : names) {
-      const std::map<std::string, v1::MapLayer> kLayers = {{"raw", v1::MAP_LAYER_RAW_POINTS},
-                                                           {"points", v1::MAP_LAYER_POINT_CLOUD},
-                                                           {"occupancy", v1::MAP_LAYER_OCCUPANCY},
-                                                           {"esdf", v1::MAP_LAYER_ESDF}};
-      const auto it = kLayers.find(name);
-      if (it == kLayers.end()) {
-        *status = absl::InvalidArgumentError("--layers: unknown layer '" + name + "'; use raw, points, occupancy, esdf");
-        return p;
-      }
-      p.add_layers(it->second);
+    absl::StatusOr<std::vector<v1::MapLayer>> layers = client::ParseLayers(args.Get("layers"));
+    if (!layers.ok()) {
+      *status = absl::InvalidArgumentError("--layers: " + std::string(layers.status().message()));
+      return p;
     }
+    for (const v1::MapLayer layer : *layers) p.add_layers(layer);
   }
   *status = absl::OkStatus();
   return p;

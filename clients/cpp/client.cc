@@ -1,7 +1,11 @@
 #include "clients/cpp/client.h"
 
+#include <algorithm>
 #include <fstream>
+#include <map>
 #include <sstream>
+
+#include "absl/strings/str_split.h"
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "server/convert.h"
@@ -11,6 +15,49 @@ namespace aloft::client {
 absl::Status FromGrpc(const grpc::Status& status) {
   if (status.ok()) return absl::OkStatus();
   return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+std::vector<v1::PointCloudChunk> UploadChunks(const std::string& session_id, const std::vector<Point3f>& points,
+                                              const UploadOptions& options, std::size_t chunk_bytes) {
+  const std::size_t per_chunk = std::max<std::size_t>(1, chunk_bytes / 12);
+  std::vector<v1::PointCloudChunk> chunks;
+  std::size_t sent = 0;
+  // The header goes with the first chunk; an empty cloud still sends it.
+  while (chunks.empty() || sent < points.size()) {
+    v1::PointCloudChunk& chunk = chunks.emplace_back();
+    if (chunks.size() == 1) {
+      auto* h = chunk.mutable_header();
+      h->set_session_id(session_id);
+      h->set_frame_id("world");
+      h->set_sequence(options.sequence);
+      h->set_expected_points(points.size());
+      h->set_replace(options.replace);
+      h->mutable_sensor_origin_m()->set_x(options.sensor_origin_m.x());
+      h->mutable_sensor_origin_m()->set_y(options.sensor_origin_m.y());
+      h->mutable_sensor_origin_m()->set_z(options.sensor_origin_m.z());
+    }
+    const std::size_t n = std::min(per_chunk, points.size() - sent);
+    chunk.set_xyz_f32(PackXyzF32(points.data() + sent, n));
+    sent += n;
+  }
+  return chunks;
+}
+
+absl::StatusOr<std::vector<v1::MapLayer>> ParseLayers(const std::string& names) {
+  const std::map<std::string, v1::MapLayer> kLayers = {{"raw", v1::MAP_LAYER_RAW_POINTS},
+                                                       {"points", v1::MAP_LAYER_POINT_CLOUD},
+                                                       {"occupancy", v1::MAP_LAYER_OCCUPANCY},
+                                                       {"esdf", v1::MAP_LAYER_ESDF}};
+  std::vector<v1::MapLayer> layers;
+  for (const absl::string_view part : absl::StrSplit(names, ',', absl::SkipEmpty())) {
+    const std::string name(part);
+    const auto it = kLayers.find(name);
+    if (it == kLayers.end()) {
+      return absl::InvalidArgumentError("unknown map layer '" + name + "'; use raw, points, occupancy, esdf");
+    }
+    layers.push_back(it->second);
+  }
+  return layers;
 }
 
 Client::Client(std::shared_ptr<grpc::Channel> channel, ClientOptions options)
@@ -70,27 +117,7 @@ absl::StatusOr<v1::UploadPointCloudResponse> Client::UploadPoints(
   Prepare(&ctx);
   v1::UploadPointCloudResponse resp;
   auto writer = stub_->UploadPointCloud(&ctx, &resp);
-  const std::size_t per_chunk = std::max<std::size_t>(1, options_.upload_chunk_bytes / 12);
-  std::size_t sent = 0;
-  bool first = true;
-  // The header goes with the first chunk; an empty cloud still sends it.
-  while (first || sent < points.size()) {
-    v1::PointCloudChunk chunk;
-    if (first) {
-      auto* h = chunk.mutable_header();
-      h->set_session_id(session_id);
-      h->set_frame_id("world");
-      h->set_sequence(options.sequence);
-      h->set_expected_points(points.size());
-      h->set_replace(options.replace);
-      h->mutable_sensor_origin_m()->set_x(options.sensor_origin_m.x());
-      h->mutable_sensor_origin_m()->set_y(options.sensor_origin_m.y());
-      h->mutable_sensor_origin_m()->set_z(options.sensor_origin_m.z());
-      first = false;
-    }
-    const std::size_t n = std::min(per_chunk, points.size() - sent);
-    chunk.set_xyz_f32(PackXyzF32(points.data() + sent, n));
-    sent += n;
+  for (const v1::PointCloudChunk& chunk : UploadChunks(session_id, points, options, options_.upload_chunk_bytes)) {
     if (!writer->Write(chunk)) break;  // the server ended the call; Finish says why
   }
   writer->WritesDone();

@@ -32,6 +32,16 @@ struct UploadOptions {
 // gRPC status as absl::Status (same codes), keeping the server's message.
 absl::Status FromGrpc(const grpc::Status& status);
 
+// The UploadPointCloud stream for `points`: the header (session, world
+// frame, the options, the point count) in the first message, then
+// chunk_bytes of packed points a message; one message for an empty cloud.
+std::vector<v1::PointCloudChunk> UploadChunks(const std::string& session_id, const std::vector<Point3f>& points,
+                                              const UploadOptions& options, std::size_t chunk_bytes);
+
+// Map layers by name, comma-separated: raw, points, occupancy, esdf.
+// INVALID_ARGUMENT naming an unknown one.
+absl::StatusOr<std::vector<v1::MapLayer>> ParseLayers(const std::string& names);
+
 class Client {
  public:
   Client(std::shared_ptr<grpc::Channel> channel, ClientOptions options = {});
