@@ -25,7 +25,10 @@ class Recorder {
     std::lock_guard<std::mutex> lock(mu_);
     if (counted) {
       result_.rpcs[r.rpc].Add(r);
-      if (r.last) result_.total.Add(r);
+      if (r.last) {
+        result_.total.Add(r);
+        last_answer_ = std::max(last_answer_, Clock::now());
+      }
     }
     if (r.last && --open_ == 0) cv_.notify_all();
   }
@@ -38,8 +41,10 @@ class Recorder {
     std::unique_lock<std::mutex> lock(mu_);
     cv_.wait_for(lock, limit, [this] { return open_ == 0; });
   }
-  RunResult Take() {
+  // The results; span_s from `window_start`.
+  RunResult Take(Clock::time_point window_start) {
     std::lock_guard<std::mutex> lock(mu_);
+    result_.span_s = std::max(0.0, std::chrono::duration<double>(last_answer_ - window_start).count());
     return std::move(result_);
   }
 
@@ -47,6 +52,7 @@ class Recorder {
   std::mutex mu_;
   std::condition_variable cv_;
   std::int64_t open_ = 0;
+  Clock::time_point last_answer_{};
   RunResult result_;
 };
 
@@ -132,7 +138,7 @@ RunResult RunOpen(Workload& workload, double rate_per_s, const RunOptions& optio
   std::this_thread::sleep_until(end);
   ServerUsage usage = sampler.Stop();
   recorder.Drain(std::chrono::duration<double>(s.load.deadline_s + 10.0));
-  RunResult r = recorder.Take();
+  RunResult r = recorder.Take(measured);
   r.scenario = s.name;
   r.mode = "open";
   r.offered_per_s = rate_per_s;
@@ -181,7 +187,7 @@ RunResult RunClosed(Workload& workload, int concurrency, const RunOptions& optio
   std::this_thread::sleep_until(end);
   ServerUsage usage = sampler.Stop();
   recorder.Drain(std::chrono::duration<double>(s.load.deadline_s + 10.0));
-  RunResult r = recorder.Take();
+  RunResult r = recorder.Take(measured);
   r.scenario = s.name;
   r.mode = "closed";
   r.concurrency = concurrency;
@@ -203,8 +209,10 @@ SweepResult RunSweep(Workload& workload, const RunOptions& options) {
     const double failed =
         r.total.latency.count() ? 1.0 - static_cast<double>(r.total.ok()) / static_cast<double>(r.total.latency.count()) : 1.0;
     out.saturation_per_s = std::max(out.saturation_per_s, achieved);
+    // Against the rate actually drawn (Poisson counts vary by their root).
+    const bool behind = achieved < 0.9 * r.sent_per_s();
     out.steps.push_back(std::move(r));
-    if (achieved < 0.9 * rate || failed > 0.01) break;
+    if (behind || failed > 0.01) break;
   }
   return out;
 }
@@ -256,8 +264,8 @@ std::string StatsJson(const RpcStats& s, double window_s, const std::string& ind
 std::string ToJson(const RunResult& r) {
   std::string out = "{\n";
   absl::StrAppendFormat(&out, "  \"scenario\": %s,\n  \"mode\": %s,\n", Quote(r.scenario), Quote(r.mode));
-  absl::StrAppendFormat(&out, "  \"offered_rps\": %.3f,\n  \"concurrency\": %d,\n  \"window_s\": %.3f,\n",
-                        r.offered_per_s, r.concurrency, r.window_s);
+  absl::StrAppendFormat(&out, "  \"offered_rps\": %.3f,\n  \"concurrency\": %d,\n  \"window_s\": %.3f,\n  \"span_s\": %.3f,\n",
+                        r.offered_per_s, r.concurrency, r.window_s, r.span_s);
   absl::StrAppendFormat(&out, "  \"sent\": %d,\n  \"ok_rps\": %.3f,\n  \"max_send_lag_ns\": %d,\n", r.sent, r.ok_per_s(),
                         r.max_send_lag_ns);
   absl::StrAppendFormat(&out, "  \"streams\": %d,\n  \"streams_dropped\": %d,\n  \"stream_ends\": %s,\n", r.streams,

@@ -6,6 +6,7 @@
 // statusCodeDistribution; latencies in ns) and the sweep as an SVG plot.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <map>
 #include <string>
@@ -33,7 +34,10 @@ struct RunResult {
   std::string mode;
   double offered_per_s = 0.0;  // open loop: the target rate
   int concurrency = 0;         // closed loop
-  double window_s = 0.0;       // the measured window
+  double window_s = 0.0;       // the measured window (calls scheduled in it are counted)
+  // From the window's start to the last counted answer (>= window_s): a
+  // server that falls behind answers the window's calls after it ends.
+  double span_s = 0.0;
   RpcStats total;              // the offered calls (a churn sequence counts once)
   std::map<std::string, RpcStats> rpcs;
   std::int64_t max_send_lag_ns = 0;  // open loop: the sender's worst lag behind its schedule
@@ -42,8 +46,13 @@ struct RunResult {
   int streams_dropped = 0;  // Navigate streams that ended before the run did, or not OK
   std::map<std::string, std::uint64_t> stream_ends;  // by the streams' final gRPC code
   ServerUsage server;
-  double achieved_per_s() const { return window_s > 0 ? static_cast<double>(total.latency.count()) / window_s : 0.0; }
-  double ok_per_s() const { return window_s > 0 ? static_cast<double>(total.ok()) / window_s : 0.0; }
+  // The rate calls were sent at in the window (the offered rate as drawn).
+  double sent_per_s() const { return window_s > 0 ? static_cast<double>(sent) / window_s : 0.0; }
+  // OK answers per second of the span: the throughput achieved.
+  double ok_per_s() const {
+    const double span = std::max(window_s, span_s);
+    return span > 0 ? static_cast<double>(total.ok()) / span : 0.0;
+  }
 };
 
 struct RunOptions {

@@ -18,6 +18,7 @@
 #include <gtest/gtest.h>
 
 #include "clients/cpp/client.h"
+#include "tests/server/aloftd_process.h"
 
 namespace aloft {
 namespace {
@@ -25,36 +26,10 @@ namespace {
 using ::testing::HasSubstr;
 using namespace std::chrono_literals;
 
-std::string RunCommand(const std::string& command, int* exit_code) {
-  std::string out;
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  char buf[512];
-  while (pipe && fgets(buf, sizeof buf, pipe)) out += buf;
-  const int status = pipe ? pclose(pipe) : -1;
-  *exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
-}
+using testing_process::RunCommand;
 
-// Starts aloftd on a free loopback port with `extra` flags; returns its pid
-// and the port it wrote (0 if it wrote none within 10 s).
 std::pair<pid_t, int> StartAloftd(const std::string& port_file, const std::vector<std::string>& extra) {
-  std::remove(port_file.c_str());
-  const pid_t pid = fork();
-  if (pid == 0) {
-    std::vector<std::string> args = {ALOFTD_PATH, "--listen_address=127.0.0.1:0", "--port_file=" + port_file};
-    args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    execv(ALOFTD_PATH, argv.data());
-    _exit(127);
-  }
-  int port = 0;
-  for (int i = 0; i < 200 && port == 0 && pid > 0; ++i) {
-    std::ifstream in(port_file);
-    if (!(in >> port)) std::this_thread::sleep_for(50ms);
-  }
-  return {pid, port};
+  return testing_process::StartAloftd(ALOFTD_PATH, port_file, extra);
 }
 
 TEST(AloftdProcessTest, ServesAndExitsCleanlyOnSigterm) {
