@@ -89,7 +89,9 @@ std::chrono::nanoseconds Seconds(double s) {
 
 void RpcStats::Add(const CallResult& r) {
   latency.Record(r.latency_ns);
-  ++codes[CodeName(r.code)];
+  const std::string code = CodeName(r.code);
+  ++codes[code];
+  latency_by_code[code].Record(r.latency_ns);
   if (!r.outcome.empty()) ++outcomes[r.outcome];
   if (r.server_ns >= 0) overhead.Record(r.latency_ns - r.server_ns);
 }
@@ -251,7 +253,13 @@ std::string StatsJson(const RpcStats& s, double window_s, const std::string& ind
   absl::StrAppendFormat(&out, "%s  \"slowest\": %d,\n", indent, s.latency.max_ns());
   absl::StrAppendFormat(&out, "%s  \"latencyDistribution\": %s,\n", indent, DistributionJson(s.latency));
   absl::StrAppendFormat(&out, "%s  \"statusCodeDistribution\": %s,\n", indent, CountsJson(s.codes));
-  absl::StrAppendFormat(&out, "%s  \"outcomeDistribution\": %s", indent, CountsJson(s.outcomes));
+  absl::StrAppendFormat(&out, "%s  \"outcomeDistribution\": %s,\n", indent, CountsJson(s.outcomes));
+  std::vector<std::string> by_code;
+  for (const auto& [code, h] : s.latency_by_code) {
+    by_code.push_back(absl::StrFormat("%s: {\"count\": %d, \"latencyDistribution\": %s}", Quote(code), h.count(),
+                                      DistributionJson(h)));
+  }
+  absl::StrAppendFormat(&out, "%s  \"latencyByCode\": {%s}", indent, absl::StrJoin(by_code, ", "));
   if (s.overhead.count() > 0) {
     absl::StrAppendFormat(&out, ",\n%s  \"overhead\": {\"count\": %d, \"latencyDistribution\": %s}", indent,
                           s.overhead.count(), DistributionJson(s.overhead));
@@ -385,6 +393,14 @@ std::string Summary(const RunResult& r) {
                           static_cast<double>(s.latency.Percentile(99)) * 1e-6,
                           static_cast<double>(s.latency.Percentile(99.9)) * 1e-6, static_cast<double>(s.latency.max_ns()) * 1e-6,
                           absl::StrJoin(codes, ", "));
+    if (s.latency_by_code.size() > 1) {
+      for (const auto& [code, h] : s.latency_by_code) {
+        absl::StrAppendFormat(&out, "  %-36s %8d %9.3f %9.3f %9.3f %9.3f %9.3f\n", "  " + code, h.count(),
+                              static_cast<double>(h.Percentile(50)) * 1e-6, static_cast<double>(h.Percentile(90)) * 1e-6,
+                              static_cast<double>(h.Percentile(99)) * 1e-6, static_cast<double>(h.Percentile(99.9)) * 1e-6,
+                              static_cast<double>(h.max_ns()) * 1e-6);
+      }
+    }
     if (s.overhead.count() > 0) {
       absl::StrAppendFormat(&out, "  %-36s %8d %9.3f %9.3f %9.3f\n", "  less server time", s.overhead.count(),
                             static_cast<double>(s.overhead.Percentile(50)) * 1e-6,

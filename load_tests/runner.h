@@ -24,6 +24,7 @@ struct RpcStats {
   LatencyHistogram latency;   // every call, whatever its code
   LatencyHistogram overhead;  // latency less the server's stage timings (planning calls that answered)
   std::map<std::string, std::uint64_t> codes;     // by gRPC code name
+  std::map<std::string, LatencyHistogram> latency_by_code;
   std::map<std::string, std::uint64_t> outcomes;  // by PlanResponseEnvelope outcome (planning calls)
   void Add(const CallResult& r);
   std::uint64_t ok() const;

@@ -61,7 +61,7 @@ struct Scenario {
     std::array<double, 3> via1_m{14, 6, 2.0};
     std::array<double, 3> via2_m{26, 14, 2.0};
     std::array<double, 3> goal_m{38, 10, 1.5};
-    double keep_clear_m = 2.5;
+    double keep_clear_m = 3.5;
   } sessions;
 
   // Shares of the unary calls (any non-negative numbers; normalized).

@@ -1039,6 +1039,14 @@ grpc::ServerUnaryReactor* Unary(PlannerService& service, grpc::CallbackServerCon
   return call;
 }
 
+// A call's deadline on the steady clock; an unset one (gRPC's far future)
+// is none.
+std::chrono::steady_clock::time_point SteadyDeadline(std::chrono::system_clock::time_point deadline) {
+  const auto now = std::chrono::system_clock::now();
+  if (deadline >= now + std::chrono::hours(24 * 365)) return std::chrono::steady_clock::time_point::max();
+  return std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(deadline - now);
+}
+
 // Runs `work(session, maps, rng, stop, request, response)` on the
 // session's strand and answers the call with its status. A request whose
 // deadline passes or whose client cancels while it waits is answered
@@ -1065,7 +1073,8 @@ void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, c
         } else {
           call.Reply(Guarded([&] { return work(*s, maps, rng, stop, call.request(), call.response()); }));
         }
-      });
+      },
+      SteadyDeadline(deadline));
   if (!queued.ok()) call.Reply(queued);
 }
 

@@ -200,7 +200,7 @@ bool Session::busy() const {
 }
 
 absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
-                               std::function<void(SessionMaps&, Rng&)> task) {
+                               std::function<void(SessionMaps&, Rng&)> task, Clock::time_point start_by) {
   std::lock_guard<std::mutex> lock(mu_);
   if (closed_) {
     return absl::NotFoundError(absl::StrFormat(
@@ -212,9 +212,22 @@ absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
     return absl::ResourceExhaustedError(absl::StrFormat(
         "session %s already has %d requests queued; wait for them to finish", id_, pending_.size()));
   }
-  if (!pool.TryReserve()) {
-    return absl::ResourceExhaustedError(
-        "the server's queue is full (queue_capacity requests wait for a worker); retry with backoff");
+  const Clock::time_point now = Clock::now();
+  const std::chrono::nanoseconds budget =
+      start_by == Clock::time_point::max() ? std::chrono::nanoseconds::max()
+                                           : std::chrono::duration_cast<std::chrono::nanoseconds>(start_by - now);
+  std::chrono::nanoseconds wait{0};
+  switch (pool.TryReserve(budget, pending_.size() + (running_ ? 1 : 0), &wait)) {
+    case WorkerPool::Admission::kReserved: break;
+    case WorkerPool::Admission::kFull:
+      return absl::ResourceExhaustedError(
+          "the server's queue is full (queue_capacity requests wait for a worker); retry with backoff");
+    case WorkerPool::Admission::kTooLate:
+      return absl::ResourceExhaustedError(absl::StrFormat(
+          "aloftd is busy: the request would wait about %.0f ms for a worker, past its deadline in %.0f ms; "
+          "retry with backoff or a longer deadline",
+          std::chrono::duration<double, std::milli>(wait).count(),
+          std::chrono::duration<double, std::milli>(budget).count()));
   }
   pending_.push_back(std::move(task));
   if (running_) return absl::OkStatus();

@@ -139,12 +139,13 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // Queues `task` behind this session's earlier tasks. RESOURCE_EXHAUSTED when
   // the session's queue (max_queued behind the running one) or the
-  // server's (queue_capacity waiting requests) is full; NOT_FOUND once the
-  // session was closed (deleted or expired), so that no request runs on a
-  // session nobody can reach. The task gets exclusive access to the
-  // session's maps and RNG.
-  absl::Status Schedule(WorkerPool& pool, std::size_t max_queued,
-                        std::function<void(SessionMaps&, Rng&)> task);
+  // server's (queue_capacity waiting requests) is full, or when the task
+  // would not start before `start_by` (the pool's estimate, from the work
+  // ahead of it); NOT_FOUND once the session was closed (deleted or
+  // expired), so that no request runs on a session nobody can reach. The
+  // task gets exclusive access to the session's maps and RNG.
+  absl::Status Schedule(WorkerPool& pool, std::size_t max_queued, std::function<void(SessionMaps&, Rng&)> task,
+                        Clock::time_point start_by = Clock::time_point::max());
 
   // Refuses new tasks from now on; queued ones still run (DeleteSession).
   void Close();

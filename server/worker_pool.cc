@@ -1,8 +1,11 @@
 #include "server/worker_pool.h"
 
+#include <algorithm>
+
 namespace aloft::server {
 
 WorkerPool::WorkerPool(int threads, std::size_t queue_capacity) : capacity_(queue_capacity) {
+  thread_count_ = static_cast<std::size_t>(std::max(threads, 1));
   for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Run(); });
 }
 
@@ -13,6 +16,33 @@ bool WorkerPool::TryReserve() {
   if (stopping_ || reserved_ >= capacity_) return false;
   ++reserved_;
   return true;
+}
+
+WorkerPool::Admission WorkerPool::TryReserve(std::chrono::nanoseconds budget, std::size_t ahead_in_strand,
+                                             std::chrono::nanoseconds* estimated_wait) {
+  std::lock_guard<std::mutex> lock(mu_);
+  const std::chrono::nanoseconds wait = EstimatedWaitLocked(ahead_in_strand);
+  if (estimated_wait != nullptr) *estimated_wait = wait;
+  if (stopping_ || reserved_ >= capacity_) return Admission::kFull;
+  if (wait > budget) return Admission::kTooLate;
+  ++reserved_;
+  return Admission::kReserved;
+}
+
+std::chrono::nanoseconds WorkerPool::EstimatedWait(std::size_t ahead_in_strand) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return EstimatedWaitLocked(ahead_in_strand);
+}
+
+std::chrono::nanoseconds WorkerPool::EstimatedWaitLocked(std::size_t ahead_in_strand) const {
+  const double shared_s = static_cast<double>(reserved_) * mean_job_s_ / static_cast<double>(thread_count_);
+  const double strand_s = static_cast<double>(ahead_in_strand) * mean_job_s_;
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(std::max(shared_s, strand_s)));
+}
+
+std::chrono::nanoseconds WorkerPool::mean_job_time() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(mean_job_s_));
 }
 
 void WorkerPool::Release() {
@@ -61,14 +91,19 @@ void WorkerPool::Run() {
       job = std::move(queue_.front());
       queue_.pop_front();
     }
+    const auto start = std::chrono::steady_clock::now();
+    bool failed = false;
     try {
       job();
     } catch (...) {
       // A job answers its own call (Session and the service catch first);
       // what still escapes must not end the process and every session.
-      std::lock_guard<std::mutex> lock(mu_);
-      ++failed_jobs_;
+      failed = true;
     }
+    const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::lock_guard<std::mutex> lock(mu_);
+    if (failed) ++failed_jobs_;
+    mean_job_s_ = mean_job_s_ == 0.0 ? run_s : 0.8 * mean_job_s_ + 0.2 * run_s;
   }
 }
 

@@ -4,8 +4,14 @@
 // queued and frees it when it starts, and a full queue refuses the request
 // instead of growing without bound. Jobs themselves (one per session with
 // work, see Session) are not bounded here: there is at most one per session.
+//
+// Admission by deadline: the pool keeps a moving average of how long a job
+// runs, and estimates a new request's wait from the work ahead of it; a
+// request that would not start before its deadline is refused at once
+// instead of taking a slot it would only give back as DEADLINE_EXCEEDED.
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
@@ -27,6 +33,21 @@ class WorkerPool {
   // Reserves a waiting slot for one request: false when queue_capacity
   // requests already wait or the pool is shutting down.
   bool TryReserve();
+  enum class Admission { kReserved, kFull, kTooLate };
+  // The same for a request that must start within `budget` and has
+  // `ahead_in_strand` requests of its own session before it (they run one
+  // after another): kTooLate, reserving nothing, when the estimated wait
+  // exceeds the budget. *estimated_wait, when given, receives the estimate.
+  Admission TryReserve(std::chrono::nanoseconds budget, std::size_t ahead_in_strand,
+                       std::chrono::nanoseconds* estimated_wait = nullptr);
+  // The wait of a request queued now: the longer of the requests waiting
+  // server-wide shared over the threads, and its strand's requests in a
+  // row, each at the average job time (0 until a job has run, and with
+  // nothing ahead).
+  std::chrono::nanoseconds EstimatedWait(std::size_t ahead_in_strand) const;
+  // The moving average of job run times (exponential, weight 0.2 on the
+  // newest), 0 before the first job.
+  std::chrono::nanoseconds mean_job_time() const;
   // Frees a slot reserved by TryReserve (the request started, or was not
   // queued after all).
   void Release();
@@ -43,8 +64,11 @@ class WorkerPool {
 
  private:
   void Run();
+  std::chrono::nanoseconds EstimatedWaitLocked(std::size_t ahead_in_strand) const;
 
   const std::size_t capacity_;
+  std::size_t thread_count_ = 0;
+  double mean_job_s_ = 0.0;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::deque<std::function<void()>> queue_;

@@ -1,5 +1,5 @@
 # The planning RPCs on sessions that each hold a seeded forest (raw points
-# and ESDF at 0.2 m, 40 x 20 x 5 m, 100 pillars kept 2.5 m off the route).
+# and ESDF at 0.2 m, 40 x 20 x 5 m, 100 pillars kept 3.5 m off the route, so that minimum snap through its waypoints verifies).
 name: plan-mix
 load:
   mode: open

@@ -155,6 +155,46 @@ TEST(SessionTest, FullQueuesAreRefused) {
   WaitIdle(**t2);
 }
 
+// A request that would not start before its deadline is refused at once,
+// from the average job time and the work ahead; an idle pool, or one with
+// time enough, takes it.
+TEST(SessionTest, RefusesWorkThatWouldNotStartBeforeItsDeadline) {
+  SessionManager manager(SessionConfig{}, 3);
+  WorkerPool pool(1, 16);
+  auto a = manager.Create(ValidParams());
+  auto b = manager.Create(ValidParams());
+  ASSERT_TRUE(a.ok() && b.ok());
+  const auto soon = [] { return Session::Clock::now() + 1ms; };
+  // Nothing has run: no estimate, nothing refused.
+  EXPECT_EQ(pool.mean_job_time(), 0ns);
+  ASSERT_TRUE((*a)->Schedule(pool, 8, [](SessionMaps&, Rng&) { std::this_thread::sleep_for(30ms); }, soon()).ok());
+  WaitIdle(**a);
+  EXPECT_GE(pool.mean_job_time(), 25ms);
+  // Idle again: nothing ahead, so even a 1 ms budget is taken.
+  std::atomic<bool> release{false};
+  std::atomic<int> ran{0};
+  const auto blocker = [&](SessionMaps&, Rng&) {
+    ++ran;
+    while (!release) std::this_thread::sleep_for(1ms);
+  };
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, soon()).ok());
+  for (int i = 0; i < 2000 && ran == 0; ++i) std::this_thread::sleep_for(1ms);
+  // Behind a's running task: the strand's estimate (one job, ~30 ms)
+  // exceeds 1 ms, not 10 s.
+  const absl::Status late = (*a)->Schedule(pool, 8, blocker, soon());
+  EXPECT_EQ(late.code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(late.message(), HasSubstr("past its deadline"));
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, Session::Clock::now() + 10s).ok());
+  // Another session waits for the shared worker: one request waits ahead.
+  EXPECT_EQ((*b)->Schedule(pool, 8, blocker, soon()).code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_TRUE((*b)->Schedule(pool, 8, blocker).ok());  // no deadline: always admitted while there is room
+  EXPECT_EQ(pool.waiting(), 2u);  // refused requests reserved nothing
+  release = true;
+  WaitIdle(**a);
+  WaitIdle(**b);
+  EXPECT_EQ(ran.load(), 3);
+}
+
 TEST(SessionManagerTest, CreateGetListDeleteAndLimits) {
   SessionConfig config;
   config.max_sessions = 2;
