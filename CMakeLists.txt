@@ -27,6 +27,8 @@ find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
 find_package(NLopt REQUIRED)
 find_package(Ceres REQUIRED)
+# Prometheus metrics of aloftd (server/metrics.cc only).
+find_package(prometheus-cpp REQUIRED)
 # PCL for the point clouds files and sensors bring (io: PCD/PLY, filters:
 # CropBox/VoxelGrid). Only these three libraries are linked: PCL_LIBRARIES
 # would add VTK, Qt and OpenNI to every binary. (PCL's config looks for MPI

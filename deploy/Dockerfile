@@ -29,6 +29,6 @@ RUN apt-get update -qq \
 COPY --from=binaries /src/build/server/aloftd /src/build/clients/aloft /usr/local/bin/
 COPY deploy/aloftd.yaml /etc/aloft/aloftd.yaml
 USER aloft
-EXPOSE 50051
+EXPOSE 50051 9464
 HEALTHCHECK --interval=10s --timeout=5s CMD ["aloft", "--timeout", "3", "health"]
 ENTRYPOINT ["aloftd", "--config", "/etc/aloft/aloftd.yaml"]

@@ -10,9 +10,10 @@ aloft_library(config
   DEPS absl::status absl::statusor absl::strings yaml-cpp spdlog::spdlog Threads::Threads)
 
 aloft_library(server_core
-  SOURCES config.cc worker_pool.cc session.cc service.cc server.cc
+  SOURCES config.cc worker_pool.cc session.cc metrics.cc service.cc server.cc
   DEPS aloft::config aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
-       gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads)
+       gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads
+  PRIVATE_DEPS prometheus-cpp::core prometheus-cpp::pull)
 
 add_executable(aloftd main.cc)
 target_link_libraries(aloftd PRIVATE aloft::server_core)

@@ -35,6 +35,15 @@ struct Config {
   // When set, the bound port is written here once the server listens (for
   // scripts that start aloftd on port 0).
   std::string port_file;
+  // Prometheus metrics over HTTP at /metrics on this host:port, a listener
+  // of their own (empty: none; port 0 picks one).
+  std::string metrics_address;
+  // When set, the metrics' bound port is written here.
+  std::string metrics_port_file;
+  // When set, one JSON object per finished call is appended to this file
+  // (request id, session, method, code, duration, outcome), beside the
+  // text log.
+  std::string call_log;
   SessionConfig sessions;
 };
 

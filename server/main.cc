@@ -47,11 +47,16 @@ int main(int argc, char** argv) {
     log->error("{}", std::string(server.status().message()));
     return 1;
   }
-  if (!config->port_file.empty()) {
-    const std::string tmp = config->port_file + ".tmp";
-    std::ofstream(tmp) << (*server)->port() << "\n";
-    std::rename(tmp.c_str(), config->port_file.c_str());  // readers never see a partial file
-  }
+  // Readers of a port file never see a partial one.
+  const auto write_port = [](const std::string& path, int port) {
+    if (path.empty()) return;
+    const std::string tmp = path + ".tmp";
+    std::ofstream(tmp) << port << "\n";
+    std::rename(tmp.c_str(), path.c_str());
+  };
+  // The metrics' port first: a script that waits for port_file finds both.
+  write_port(config->metrics_port_file, (*server)->metrics_port());
+  write_port(config->port_file, (*server)->port());
 
   int signal_number = 0;
   sigwait(&stop_signals, &signal_number);

@@ -2,6 +2,7 @@
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/spdlog.h>
 
 #include "absl/strings/str_format.h"
@@ -9,17 +10,33 @@
 namespace aloft::server {
 
 AloftServer::AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log,
-                         std::uint64_t seed)
+                         std::shared_ptr<spdlog::logger> call_log, std::uint64_t seed)
     : config_(config),
       log_(std::move(log)),
       sessions_(config.sessions, seed),
       pool_(config.worker_threads, static_cast<std::size_t>(config.queue_capacity)),
-      service_(config, sessions_, pool_, log_) {}
+      metrics_(sessions_, pool_, config.queue_capacity),
+      service_(config, sessions_, pool_, metrics_, log_, std::move(call_log)) {}
 
 absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& config,
                                                                 std::shared_ptr<spdlog::logger> log,
                                                                 std::uint64_t seed) {
-  std::unique_ptr<AloftServer> s(new AloftServer(config, std::move(log), seed));
+  std::shared_ptr<spdlog::logger> call_log;
+  if (!config.call_log.empty()) {
+    try {
+      call_log = std::make_shared<spdlog::logger>(
+          "aloftd-calls", std::make_shared<spdlog::sinks::basic_file_sink_mt>(config.call_log));
+    } catch (const spdlog::spdlog_ex& e) {
+      return absl::UnavailableError(absl::StrFormat("cannot open call_log '%s': %s", config.call_log, e.what()));
+    }
+    call_log->set_pattern("%v");
+    call_log->flush_on(spdlog::level::info);
+  }
+  std::unique_ptr<AloftServer> s(new AloftServer(config, std::move(log), std::move(call_log), seed));
+  if (!config.metrics_address.empty()) {
+    if (absl::Status served = s->metrics_.Serve(config.metrics_address); !served.ok()) return served;
+    s->log_->info("metrics on port {} (/metrics)", s->metrics_.port());
+  }
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;

@@ -10,6 +10,7 @@
 
 #include "absl/status/statusor.h"
 #include "server/config.h"
+#include "server/metrics.h"
 #include "server/service.h"
 #include "server/session.h"
 #include "server/worker_pool.h"
@@ -26,6 +27,8 @@ class AloftServer {
   ~AloftServer();
 
   int port() const { return port_; }
+  int metrics_port() const { return metrics_.port(); }  // 0 without metrics_address
+  const Metrics& metrics() const { return metrics_; }
   const Config& config() const { return config_; }
 
   // Graceful stop: health NOT_SERVING, new calls refused, in-flight calls get
@@ -34,12 +37,14 @@ class AloftServer {
   void Shutdown(std::chrono::duration<double> grace);
 
  private:
-  AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log, std::uint64_t seed);
+  AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log,
+              std::uint64_t seed);
 
   const Config config_;
   std::shared_ptr<spdlog::logger> log_;
   SessionManager sessions_;
   WorkerPool pool_;
+  Metrics metrics_;
   PlannerService service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;

@@ -957,13 +957,42 @@ absl::Status SerializeMessage(const google::protobuf::Message& message, grpc::By
                                              s.error_message()));
 }
 
-// Planning responses carry the call's request id in their envelope.
-void StampEnvelope(const std::string& request_id, google::protobuf::Message* response) {
+// A response's planning envelope, nullptr when it has none.
+v1::PlanResponseEnvelope* EnvelopeOf(google::protobuf::Message* response) {
   const google::protobuf::FieldDescriptor* field = response->GetDescriptor()->FindFieldByName("envelope");
-  if (field == nullptr || field->message_type() != v1::PlanResponseEnvelope::descriptor()) return;
+  if (field == nullptr || field->message_type() != v1::PlanResponseEnvelope::descriptor()) return nullptr;
   const google::protobuf::Reflection* reflection = response->GetReflection();
-  if (!reflection->HasField(*response, field)) return;
-  static_cast<v1::PlanResponseEnvelope*>(reflection->MutableMessage(response, field))->set_request_id(request_id);
+  if (!reflection->HasField(*response, field)) return nullptr;
+  return static_cast<v1::PlanResponseEnvelope*>(reflection->MutableMessage(response, field));
+}
+
+// The planner a request names (its PlannerKind `planner` field; unset
+// reads "default"), "" for requests without one.
+std::string PlannerLabel(const google::protobuf::Message& request) {
+  const google::protobuf::FieldDescriptor* field = request.GetDescriptor()->FindFieldByName("planner");
+  if (field == nullptr || field->enum_type() != v1::PlannerKind_descriptor()) return "";
+  const int value = request.GetReflection()->GetEnumValue(request, field);
+  return value == v1::PLANNER_KIND_UNSPECIFIED ? "default" : v1::PlannerKind_Name(value);
+}
+
+// A JSON string literal.
+std::string JsonString(std::string_view s) {
+  std::string out = "\"";
+  for (const char c : s) {
+    switch (c) {
+      case '"': out += "\\\""; break;
+      case '\\': out += "\\\\"; break;
+      case '\n': out += "\\n"; break;
+      case '\t': out += "\\t"; break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          out += absl::StrFormat("\\u%04x", c);
+        } else {
+          out += c;
+        }
+    }
+  }
+  return out + "\"";
 }
 
 // One unary call: the request parsed from its bytes, the typed response,
@@ -994,7 +1023,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   void Reply(absl::Status status, std::string detail = "") {
     if (replied_.exchange(true)) return;
     if (status.ok()) {
-      StampEnvelope(log_.request_id, &response_);
+      service_.AnswerEnvelope(log_, request_, &response_);
       status = SerializeMessage(response_, raw_response_);
     }
     answered_ = status;
@@ -1039,6 +1068,13 @@ grpc::ServerUnaryReactor* Unary(PlannerService& service, grpc::CallbackServerCon
   return call;
 }
 
+// The kind of a request's job, for the pool's run-time estimates: the RPC,
+// and the planner when the request names one ("PlanTrajectory/FMM_BEZIER").
+std::string JobKind(const char* rpc, const google::protobuf::Message& request) {
+  const std::string planner = PlannerLabel(request);
+  return planner.empty() ? std::string(rpc) : absl::StrCat(rpc, "/", planner);
+}
+
 // A call's deadline on the steady clock; an unset one (gRPC's far future)
 // is none.
 std::chrono::steady_clock::time_point SteadyDeadline(std::chrono::system_clock::time_point deadline) {
@@ -1074,7 +1110,7 @@ void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, c
           call.Reply(Guarded([&] { return work(*s, maps, rng, stop, call.request(), call.response()); }));
         }
       },
-      SteadyDeadline(deadline));
+      SteadyDeadline(deadline), JobKind(call.log().rpc, call.request()));
   if (!queued.ok()) call.Reply(queued);
 }
 
@@ -1125,13 +1161,27 @@ StopCondition StopFromContext(grpc::CallbackServerContext* ctx) {
   return stop;
 }
 
-PlannerService::PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool,
-                               std::shared_ptr<spdlog::logger> log)
-    : config_(config), sessions_(sessions), pool_(pool), log_(std::move(log)) {}
+PlannerService::PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool, Metrics& metrics,
+                               std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log)
+    : config_(config),
+      sessions_(sessions),
+      pool_(pool),
+      metrics_(metrics),
+      log_(std::move(log)),
+      call_log_(std::move(call_log)) {}
+
+void PlannerService::AnswerEnvelope(CallLog& call, const google::protobuf::Message& request,
+                                    google::protobuf::Message* response) {
+  v1::PlanResponseEnvelope* envelope = EnvelopeOf(response);
+  if (envelope == nullptr) return;
+  envelope->set_request_id(call.request_id);
+  call.outcome = v1::Outcome_Name(envelope->outcome());
+  metrics_.PlanAnswered(call.rpc, PlannerLabel(request), *envelope);
+}
 
 PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* ctx, const char* rpc,
                                                   std::string session_id) {
-  CallLog call{"", rpc, std::move(session_id), Clock::now()};
+  CallLog call{"", rpc, std::move(session_id), Clock::now(), ""};
   const auto& md = ctx->client_metadata();
   if (const auto it = md.find("x-request-id"); it != md.end() && it->second.size() <= 64) {
     call.request_id.assign(it->second.data(), it->second.size());
@@ -1140,6 +1190,7 @@ PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* c
   }
   ctx->AddInitialMetadata("x-request-id", call.request_id);
   log_->debug("[{}] {} session={} started", call.request_id, call.rpc, call.session_id);
+  metrics_.CallStarted(rpc);
   return call;
 }
 
@@ -1157,6 +1208,19 @@ absl::Status PlannerService::ClientView(grpc::CallbackServerContext* ctx, const 
 
 void PlannerService::LogCall(const CallLog& call, const absl::Status& seen, const std::string& detail) {
   const double ms = MsSince(call.start);
+  metrics_.CallHandled(call.rpc, seen.code(), ms * 1e-3);
+  if (call_log_) {
+    call_log_->info(
+        "{{\"ts\": {:.6f}, \"request_id\": {}, \"session\": {}, \"method\": {}, \"code\": {}, \"duration_ms\": {:.3f}, "
+        "\"outcome\": {}, \"message\": {}}}",
+        static_cast<double>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                std::chrono::system_clock::now().time_since_epoch())
+                                .count()) *
+            1e-6,
+        JsonString(call.request_id), JsonString(call.session_id), JsonString(call.rpc),
+        JsonString(seen.ok() ? "OK" : absl::StatusCodeToString(seen.code())), ms, JsonString(call.outcome),
+        JsonString(seen.ok() ? detail : std::string(seen.message())));
+  }
   if (seen.ok()) {
     log_->info("[{}] {} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, call.session_id, ms,
                detail.empty() ? "" : " ", detail);
@@ -1455,7 +1519,8 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           }
           service_->LogCall(call_, seen, detail);
           delete this;
-        });
+        },
+        Session::Clock::time_point::max(), "UploadPointCloud");
     if (!queued.ok()) Done(queued);
   }
 
@@ -1576,13 +1641,14 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
             Done(s);
             return;
           }
-          StampEnvelope(call_.request_id, &resp_);
+          service_->AnswerEnvelope(call_, req_, &resp_);
           if (absl::Status s = SerializeMessage(resp_, &raw_resp_); !s.ok()) {
             Done(s);
             return;
           }
           StartWrite(&raw_resp_);
-        });
+        },
+        Session::Clock::time_point::max(), JobKind("Navigate", req_));
     if (!queued.ok()) Done(queued);
   }
 
@@ -2045,7 +2111,8 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
             return;
           }
           StartRead(&raw_chunk_);
-        });
+        },
+        Session::Clock::time_point::max(), "Teach");
     if (!queued.ok()) Done(queued);
   }
 

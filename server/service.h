@@ -20,6 +20,7 @@
 #include "aloft/v1/planner.grpc.pb.h"
 #include "planners/common/stop_condition.h"
 #include "server/config.h"
+#include "server/metrics.h"
 #include "server/session.h"
 #include "server/worker_pool.h"
 
@@ -61,8 +62,9 @@ using RawPlannerService =
 
 class PlannerService final : public RawPlannerService {
  public:
-  PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool,
-                 std::shared_ptr<spdlog::logger> log);
+  // `call_log`, when set, receives one JSON line per finished call.
+  PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool, Metrics& metrics,
+                 std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log = nullptr);
 
   // New calls are refused with UNAVAILABLE once draining.
   void SetDraining() { draining_ = true; }
@@ -102,6 +104,7 @@ class PlannerService final : public RawPlannerService {
     const char* rpc;
     std::string session_id;
     std::chrono::steady_clock::time_point start;
+    std::string outcome;  // a planning answer's envelope outcome
   };
   CallLog BeginCall(grpc::CallbackServerContext* ctx, const char* rpc, std::string session_id);
   // Logs a finished call, once, from its reactor's OnDone: by then gRPC
@@ -116,8 +119,14 @@ class PlannerService final : public RawPlannerService {
   static absl::Status ClientView(grpc::CallbackServerContext* ctx, const absl::Status& answered);
   void LogCall(const CallLog& call, const absl::Status& seen, const std::string& detail = "");
 
+  // A planning response's envelope: the request id stamped into it, its
+  // outcome counted in the metrics (by `request`'s planner, when it names
+  // one) and kept for the call's log line. Responses without one pass.
+  void AnswerEnvelope(CallLog& call, const google::protobuf::Message& request, google::protobuf::Message* response);
+
   const Config& config() const { return config_; }
   SessionManager& sessions() { return sessions_; }
+  Metrics& metrics() { return metrics_; }
   WorkerPool& pool() { return pool_; }
   bool draining() const { return draining_; }
 
@@ -125,7 +134,9 @@ class PlannerService final : public RawPlannerService {
   const Config config_;
   SessionManager& sessions_;
   WorkerPool& pool_;
+  Metrics& metrics_;
   std::shared_ptr<spdlog::logger> log_;
+  std::shared_ptr<spdlog::logger> call_log_;
   std::atomic<std::uint64_t> next_request_{1};
   std::atomic<bool> draining_{false};
 };

@@ -181,7 +181,9 @@ Session::Session(std::string id, SessionParams params, SessionMaps maps, std::ui
       last_used_ns_(NowSteadyNs()),
       last_used_unix_ns_(NowUnixNs()),
       maps_(std::move(maps)),
-      rng_(seed) {}
+      rng_(seed) {
+  PublishLayerMemory();
+}
 
 double Session::last_used_unix_s() const { return static_cast<double>(last_used_unix_ns_.load()) * 1e-9; }
 
@@ -200,7 +202,8 @@ bool Session::busy() const {
 }
 
 absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
-                               std::function<void(SessionMaps&, Rng&)> task, Clock::time_point start_by) {
+                               std::function<void(SessionMaps&, Rng&)> task, Clock::time_point start_by,
+                               const std::string& kind) {
   std::lock_guard<std::mutex> lock(mu_);
   if (closed_) {
     return absl::NotFoundError(absl::StrFormat(
@@ -216,20 +219,28 @@ absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
   const std::chrono::nanoseconds budget =
       start_by == Clock::time_point::max() ? std::chrono::nanoseconds::max()
                                            : std::chrono::duration_cast<std::chrono::nanoseconds>(start_by - now);
+  // This strand's work ahead: its queued tasks, and what its running one
+  // has left by its estimate.
+  double strand_ahead_s = 0.0;
+  for (const Pending& p : pending_) strand_ahead_s += p.estimate_s;
+  if (task_running_) {
+    strand_ahead_s += std::max(0.0, running_estimate_s_ - std::chrono::duration<double>(now - running_since_).count());
+  }
+  const double estimate_s = pool.JobEstimate(kind);
   std::chrono::nanoseconds wait{0};
-  switch (pool.TryReserve(budget, pending_.size() + (running_ ? 1 : 0), &wait)) {
+  switch (pool.TryReserve(budget, strand_ahead_s, estimate_s, &wait)) {
     case WorkerPool::Admission::kReserved: break;
     case WorkerPool::Admission::kFull:
       return absl::ResourceExhaustedError(
           "the server's queue is full (queue_capacity requests wait for a worker); retry with backoff");
     case WorkerPool::Admission::kTooLate:
-      return absl::ResourceExhaustedError(absl::StrFormat(
-          "aloftd is busy: the request would wait about %.0f ms for a worker, past its deadline in %.0f ms; "
-          "retry with backoff or a longer deadline",
+      return absl::DeadlineExceededError(absl::StrFormat(
+          "refused before it queued: the request would wait about %.0f ms for a worker (the work ahead of it), "
+          "past its deadline in %.0f ms; retry later or with a longer deadline",
           std::chrono::duration<double, std::milli>(wait).count(),
           std::chrono::duration<double, std::milli>(budget).count()));
   }
-  pending_.push_back(std::move(task));
+  pending_.push_back({std::move(task), kind, estimate_s});
   if (running_) return absl::OkStatus();
   // No job of this session is on the pool: queue one. It holds the session
   // alive even if the session is deleted meanwhile.
@@ -239,13 +250,18 @@ absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
 }
 
 void Session::RunOne(WorkerPool& pool) {
-  std::function<void(SessionMaps&, Rng&)> task;
+  Pending next;
+  const Clock::time_point start = Clock::now();
   {
     std::lock_guard<std::mutex> lock(mu_);
-    task = std::move(pending_.front());  // running_ implies a pending task
+    next = std::move(pending_.front());  // running_ implies a pending task
     pending_.pop_front();
+    task_running_ = true;
+    running_estimate_s_ = next.estimate_s;
+    running_since_ = start;
   }
-  pool.Release();  // the request no longer waits
+  pool.Release(next.estimate_s);  // the request no longer waits
+  std::function<void(SessionMaps&, Rng&)>& task = next.task;
   try {
     task(maps_, rng_);
   } catch (...) {
@@ -254,15 +270,32 @@ void Session::RunOne(WorkerPool& pool) {
     ++failed_tasks_;
   }
   point_count_ = maps_.raw.size();
+  PublishLayerMemory();
+  pool.RecordJob(next.kind, std::chrono::duration<double>(Clock::now() - start).count());
   ++requests_served_;
   Touch();
   std::lock_guard<std::mutex> lock(mu_);
+  task_running_ = false;
   if (pending_.empty()) {
     running_ = false;
     return;
   }
   // More work: behind the other sessions' jobs, so that workers rotate.
   pool.Submit([self = shared_from_this(), &pool] { self->RunOne(pool); });
+}
+
+void Session::PublishLayerMemory() {
+  raw_bytes_ = maps_.raw.MemoryBytes();
+  point_cloud_bytes_ = maps_.point_map ? maps_.point_map->MemoryBytes() : 0;
+  esdf_bytes_ = maps_.esdf ? maps_.esdf->MemoryBytes() : 0;
+  if (maps_.occupancy && Clock::now() - occupancy_measured_ >= std::chrono::seconds(1)) {
+    occupancy_bytes_ = maps_.occupancy->MemoryBytes();
+    occupancy_measured_ = Clock::now();
+  }
+}
+
+LayerMemory Session::layer_memory() const {
+  return {raw_bytes_.load(), point_cloud_bytes_.load(), occupancy_bytes_.load(), esdf_bytes_.load()};
 }
 
 void Session::Close() {

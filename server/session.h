@@ -112,6 +112,11 @@ Index3 GridDims(const SessionParams& params);
 // The empty layers the params ask for. Requires valid params.
 absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params);
 
+// Memory of a session's map layers (bytes), as published after its last task.
+struct LayerMemory {
+  std::uint64_t raw_points = 0, point_cloud = 0, occupancy = 0, esdf = 0;
+};
+
 class Session : public std::enable_shared_from_this<Session> {
  public:
   using Clock = std::chrono::steady_clock;
@@ -132,6 +137,9 @@ class Session : public std::enable_shared_from_this<Session> {
   // the new count).
   void PublishPointCount(std::uint64_t n) { point_count_ = n; }
   std::uint64_t requests_served() const { return requests_served_.load(); }
+  // The layers' memory after the last task (the occupancy layer's at most
+  // once a second: OctoMap counts its leaves to tell).
+  LayerMemory layer_memory() const;
   bool busy() const;
   // Tasks that ended in an exception (the service's tasks answer their call
   // first; the strand catches what escapes, and stays usable).
@@ -139,13 +147,16 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // Queues `task` behind this session's earlier tasks. RESOURCE_EXHAUSTED when
   // the session's queue (max_queued behind the running one) or the
-  // server's (queue_capacity waiting requests) is full, or when the task
-  // would not start before `start_by` (the pool's estimate, from the work
-  // ahead of it); NOT_FOUND once the session was closed (deleted or
-  // expired), so that no request runs on a session nobody can reach. The
-  // task gets exclusive access to the session's maps and RNG.
+  // server's (queue_capacity waiting requests) is full; DEADLINE_EXCEEDED,
+  // before it queues, when it would not start before `start_by` (the
+  // pool's estimate of the work ahead: this session's queued tasks and the
+  // rest of its running one, and the requests waiting server-wide, each at
+  // the average run time of its `kind`); NOT_FOUND once the session was
+  // closed (deleted or expired), so that no request runs on a session
+  // nobody can reach. The task gets exclusive access to the session's maps
+  // and RNG; its run time feeds its kind's average.
   absl::Status Schedule(WorkerPool& pool, std::size_t max_queued, std::function<void(SessionMaps&, Rng&)> task,
-                        Clock::time_point start_by = Clock::time_point::max());
+                        Clock::time_point start_by = Clock::time_point::max(), const std::string& kind = "");
 
   // Refuses new tasks from now on; queued ones still run (DeleteSession).
   void Close();
@@ -156,6 +167,8 @@ class Session : public std::enable_shared_from_this<Session> {
  private:
   // Runs the next task, then queues the strand again if more wait.
   void RunOne(WorkerPool& pool);
+  // From the strand (or the constructor): the layers' memory for metrics.
+  void PublishLayerMemory();
 
   const std::string id_;
   const SessionParams params_;
@@ -165,10 +178,21 @@ class Session : public std::enable_shared_from_this<Session> {
   std::atomic<std::uint64_t> point_count_{0};
   std::atomic<std::uint64_t> requests_served_{0};
   std::atomic<std::uint64_t> failed_tasks_{0};
+  std::atomic<std::uint64_t> raw_bytes_{0}, point_cloud_bytes_{0}, occupancy_bytes_{0}, esdf_bytes_{0};
+  Clock::time_point occupancy_measured_{};  // touched only by the task that holds the strand
 
   mutable std::mutex mu_;
-  std::deque<std::function<void(SessionMaps&, Rng&)>> pending_;
+  struct Pending {
+    std::function<void(SessionMaps&, Rng&)> task;
+    std::string kind;
+    double estimate_s;  // the pool's estimate of its kind when it queued
+  };
+  std::deque<Pending> pending_;
   bool running_ = false;  // a job of this strand is queued in or running on the pool
+  // The task running now, if any: its estimate and start.
+  bool task_running_ = false;
+  double running_estimate_s_ = 0.0;
+  Clock::time_point running_since_{};
   bool closed_ = false;
 
   // Touched only by the task that holds the strand.

@@ -18,37 +18,48 @@ bool WorkerPool::TryReserve() {
   return true;
 }
 
-WorkerPool::Admission WorkerPool::TryReserve(std::chrono::nanoseconds budget, std::size_t ahead_in_strand,
-                                             std::chrono::nanoseconds* estimated_wait) {
+WorkerPool::Admission WorkerPool::TryReserve(std::chrono::nanoseconds budget, double strand_ahead_s,
+                                             double own_estimate_s, std::chrono::nanoseconds* estimated_wait) {
   std::lock_guard<std::mutex> lock(mu_);
-  const std::chrono::nanoseconds wait = EstimatedWaitLocked(ahead_in_strand);
+  const double wait_s = std::max(reserved_work_s_ / static_cast<double>(thread_count_), strand_ahead_s);
+  const auto wait = std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(wait_s));
   if (estimated_wait != nullptr) *estimated_wait = wait;
   if (stopping_ || reserved_ >= capacity_) return Admission::kFull;
   if (wait > budget) return Admission::kTooLate;
   ++reserved_;
+  reserved_work_s_ += own_estimate_s;
   return Admission::kReserved;
 }
 
-std::chrono::nanoseconds WorkerPool::EstimatedWait(std::size_t ahead_in_strand) const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return EstimatedWaitLocked(ahead_in_strand);
-}
-
-std::chrono::nanoseconds WorkerPool::EstimatedWaitLocked(std::size_t ahead_in_strand) const {
-  const double shared_s = static_cast<double>(reserved_) * mean_job_s_ / static_cast<double>(thread_count_);
-  const double strand_s = static_cast<double>(ahead_in_strand) * mean_job_s_;
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(std::max(shared_s, strand_s)));
-}
-
-std::chrono::nanoseconds WorkerPool::mean_job_time() const {
-  std::lock_guard<std::mutex> lock(mu_);
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(mean_job_s_));
-}
-
-void WorkerPool::Release() {
+void WorkerPool::Release(double own_estimate_s) {
   std::lock_guard<std::mutex> lock(mu_);
   if (reserved_ > 0) --reserved_;
+  reserved_work_s_ = reserved_ == 0 ? 0.0 : std::max(0.0, reserved_work_s_ - own_estimate_s);
 }
+
+double WorkerPool::JobEstimate(const std::string& kind) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto it = job_estimates_s_.find(kind);
+  return it == job_estimates_s_.end() ? 0.0 : it->second;
+}
+
+void WorkerPool::RecordJob(const std::string& kind, double seconds) {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto [it, fresh] = job_estimates_s_.emplace(kind, seconds);
+  if (!fresh) it->second = 0.8 * it->second + 0.2 * seconds;
+}
+
+std::map<std::string, double> WorkerPool::job_estimates() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return job_estimates_s_;
+}
+
+WorkerPool::Usage WorkerPool::usage() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return {thread_count_, reserved_, busy_, busy_s_};
+}
+
+void WorkerPool::Release() { Release(0.0); }
 
 void WorkerPool::Submit(std::function<void()> job) {
   {
@@ -90,6 +101,7 @@ void WorkerPool::Run() {
       if (queue_.empty()) return;  // stopping and drained
       job = std::move(queue_.front());
       queue_.pop_front();
+      ++busy_;
     }
     const auto start = std::chrono::steady_clock::now();
     bool failed = false;
@@ -103,7 +115,8 @@ void WorkerPool::Run() {
     const double run_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     std::lock_guard<std::mutex> lock(mu_);
     if (failed) ++failed_jobs_;
-    mean_job_s_ = mean_job_s_ == 0.0 ? run_s : 0.8 * mean_job_s_ + 0.2 * run_s;
+    --busy_;
+    busy_s_ += run_s;
   }
 }
 

@@ -6,9 +6,10 @@
 // work, see Session) are not bounded here: there is at most one per session.
 //
 // Admission by deadline: the pool keeps a moving average of how long a job
-// runs, and estimates a new request's wait from the work ahead of it; a
-// request that would not start before its deadline is refused at once
-// instead of taking a slot it would only give back as DEADLINE_EXCEEDED.
+// of each kind (the RPC it serves) runs, and estimates a new request's wait
+// from the work ahead of it; a request that would not start before its
+// deadline is refused at once instead of taking a slot it would only give
+// back as DEADLINE_EXCEEDED.
 #pragma once
 
 #include <chrono>
@@ -17,7 +18,9 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -34,20 +37,22 @@ class WorkerPool {
   // requests already wait or the pool is shutting down.
   bool TryReserve();
   enum class Admission { kReserved, kFull, kTooLate };
-  // The same for a request that must start within `budget` and has
-  // `ahead_in_strand` requests of its own session before it (they run one
-  // after another): kTooLate, reserving nothing, when the estimated wait
-  // exceeds the budget. *estimated_wait, when given, receives the estimate.
-  Admission TryReserve(std::chrono::nanoseconds budget, std::size_t ahead_in_strand,
+  // The same for a request that must start within `budget`, behind
+  // `strand_ahead_s` seconds of its own session's work (which runs before
+  // it, one task after another), and itself estimated at `own_estimate_s`
+  // (JobEstimate of its kind). The wait is the longer of that strand work
+  // and the estimates of every request waiting server-wide shared over the
+  // threads; kTooLate, reserving nothing, when it exceeds the budget.
+  // *estimated_wait, when given, receives it.
+  Admission TryReserve(std::chrono::nanoseconds budget, double strand_ahead_s, double own_estimate_s,
                        std::chrono::nanoseconds* estimated_wait = nullptr);
-  // The wait of a request queued now: the longer of the requests waiting
-  // server-wide shared over the threads, and its strand's requests in a
-  // row, each at the average job time (0 until a job has run, and with
-  // nothing ahead).
-  std::chrono::nanoseconds EstimatedWait(std::size_t ahead_in_strand) const;
-  // The moving average of job run times (exponential, weight 0.2 on the
-  // newest), 0 before the first job.
-  std::chrono::nanoseconds mean_job_time() const;
+  // Frees a slot reserved with TryReserve(budget, ..., own_estimate_s, ...).
+  void Release(double own_estimate_s);
+  // The moving average (exponential, weight 0.2 on the newest) of the run
+  // times of the jobs of `kind` RecordJob saw; 0 before the first.
+  double JobEstimate(const std::string& kind) const;
+  void RecordJob(const std::string& kind, double seconds);
+  std::map<std::string, double> job_estimates() const;
   // Frees a slot reserved by TryReserve (the request started, or was not
   // queued after all).
   void Release();
@@ -58,17 +63,26 @@ class WorkerPool {
   void Shutdown();
 
   std::size_t waiting() const;  // reserved slots
+  struct Usage {
+    std::size_t threads = 0;
+    std::size_t waiting = 0;  // reserved slots
+    std::size_t busy = 0;     // threads running a job now
+    double busy_s = 0.0;      // seconds spent running jobs, all threads, finished jobs
+  };
+  Usage usage() const;
   // Jobs that ended in an exception (each job must answer its own call;
   // this is the last line of defence, which keeps the worker alive).
   std::uint64_t failed_jobs() const;
 
  private:
   void Run();
-  std::chrono::nanoseconds EstimatedWaitLocked(std::size_t ahead_in_strand) const;
 
   const std::size_t capacity_;
   std::size_t thread_count_ = 0;
-  double mean_job_s_ = 0.0;
+  std::map<std::string, double> job_estimates_s_;
+  double reserved_work_s_ = 0.0;  // the estimates of the reserved requests
+  std::size_t busy_ = 0;
+  double busy_s_ = 0.0;
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::deque<std::function<void()>> queue_;

@@ -12,7 +12,12 @@
 #include <map>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 
 #include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
@@ -28,15 +33,53 @@ namespace {
 using google::protobuf::Struct;
 using google::protobuf::Value;
 
+// GET http://127.0.0.1:port/metrics: the body, "" when it cannot connect.
+std::string ScrapeMetrics(int port) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    close(fd);
+    return "";
+  }
+  const std::string request = "GET /metrics HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n";
+  (void)!write(fd, request.data(), request.size());
+  std::string response;
+  char buf[4096];
+  for (ssize_t n; (n = read(fd, buf, sizeof buf)) > 0;) response.append(buf, static_cast<std::size_t>(n));
+  close(fd);
+  const auto body = response.find("\r\n\r\n");
+  return body == std::string::npos ? "" : response.substr(body + 4);
+}
+
+// The value of the sample whose name and labels start `prefix` (labels in
+// the exposition's order), 0 when there is none.
+double Sample(const std::string& metrics, const std::string& prefix) {
+  std::istringstream in(metrics);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind(prefix, 0) == 0) return std::stod(line.substr(line.rfind(' ') + 1));
+  }
+  return 0.0;
+}
+
 class LoadProcessTest : public ::testing::Test {
  protected:
-  void Start(const std::vector<std::string>& flags) {
+  void Start(std::vector<std::string> flags) {
     dir_ = ::testing::TempDir() + "/load_process_" + std::to_string(getpid());
     std::filesystem::create_directories(dir_);
+    std::remove((dir_ + "/metrics_port").c_str());
+    flags.push_back("--metrics_address=127.0.0.1:0");
+    flags.push_back("--metrics_port_file=" + dir_ + "/metrics_port");
+    std::remove((dir_ + "/calls.jsonl").c_str());
+    flags.push_back("--call_log=" + dir_ + "/calls.jsonl");
     const auto [pid, port] = testing_process::StartAloftd(ALOFTD_PATH, dir_ + "/port", flags);
     pid_ = pid;
     port_ = port;
     ASSERT_GT(port_, 0) << "aloftd did not start";
+    std::ifstream(dir_ + "/metrics_port") >> metrics_port_;
+    ASSERT_GT(metrics_port_, 0) << "aloftd wrote no metrics port";
   }
   void TearDown() override {
     if (pid_ > 0) {
@@ -98,7 +141,64 @@ class LoadProcessTest : public ::testing::Test {
   std::string dir_;
   pid_t pid_ = 0;
   int port_ = 0;
+  int metrics_port_ = 0;
 };
+
+// aloftd's Prometheus counters, scraped while aloft-load runs and after it,
+// add up to what the generator sent (no warm-up: every call is counted).
+TEST_F(LoadProcessTest, MetricsCountWhatTheGeneratorSent) {
+  Start({"--log_level=warn", "--worker_threads=2", "--shutdown_grace_s=1"});
+  const std::string get_session =
+      "grpc_server_handled_total{grpc_code=\"OK\",grpc_method=\"GetSession\",grpc_service=\"aloft.v1.Planner\","
+      "grpc_type=\"unary\"}";
+  EXPECT_EQ(Sample(ScrapeMetrics(metrics_port_), get_session), 0.0);
+  Struct tiny;
+  std::thread load([&] { tiny = Load("tiny", "--load.rate_per_s=100 --load.warmup_s=0 --load.duration_s=3"); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(2000));
+  const std::string during = ScrapeMetrics(metrics_port_);
+  load.join();
+  const std::string after = ScrapeMetrics(metrics_port_);
+  // Mid-run: the scenario's 4 sessions exist and calls are being counted.
+  EXPECT_EQ(Sample(during, "aloft_sessions "), 4.0) << during;
+  EXPECT_EQ(Sample(during, "aloft_worker_threads "), 2.0);
+  EXPECT_GT(Sample(during, get_session), 0.0);
+  EXPECT_LT(Sample(during, get_session), Num(tiny, "count"));
+  // After: every GetSession the generator sent, started and handled OK.
+  EXPECT_EQ(Sample(after, get_session), Num(tiny, "count"));
+  EXPECT_EQ(Sample(after, "grpc_server_started_total{grpc_method=\"GetSession\""), Num(tiny, "count"));
+  EXPECT_EQ(Sample(after, "grpc_server_handling_seconds_count{grpc_method=\"GetSession\""), Num(tiny, "count"));
+  // Set-up: a CreateSession and a minimum-snap plan per session, answered
+  // SUCCESS; the sessions deleted at the end.
+  EXPECT_EQ(Sample(after, "grpc_server_handled_total{grpc_code=\"OK\",grpc_method=\"CreateSession\""), 4.0);
+  EXPECT_EQ(Sample(after, "aloft_plan_outcomes_total{grpc_method=\"PlanTrajectory\",outcome=\"SUCCESS\","
+                          "planner=\"MIN_SNAP_WAYPOINTS\"}"),
+            4.0);
+  EXPECT_GT(Sample(after, "aloft_plan_stage_seconds_count{grpc_method=\"PlanTrajectory\",planner=\"MIN_SNAP_WAYPOINTS\","
+                          "stage=\"verify\"}"),
+            0.0);
+  EXPECT_EQ(Sample(after, "aloft_sessions "), 0.0);
+  EXPECT_GT(Sample(after, "aloft_worker_busy_seconds_total "), 0.0);
+
+  // The JSON call log: one object per call, GetSession's as many as sent.
+  std::ifstream calls(dir_ + "/calls.jsonl");
+  int get_sessions = 0, plans = 0;
+  for (std::string line; std::getline(calls, line);) {
+    Struct call;
+    ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(line, &call).ok()) << line;
+    ASSERT_FALSE(call.fields().at("request_id").string_value().empty()) << line;
+    EXPECT_GT(Num(call, "duration_ms"), 0.0) << line;
+    EXPECT_EQ(call.fields().at("code").string_value(), "OK") << line;
+    const std::string& method = call.fields().at("method").string_value();
+    if (method == "GetSession") ++get_sessions;
+    if (method == "PlanTrajectory") {
+      ++plans;
+      EXPECT_EQ(call.fields().at("outcome").string_value(), "SUCCESS") << line;
+      EXPECT_THAT(call.fields().at("session").string_value(), ::testing::StartsWith("s-")) << line;
+    }
+  }
+  EXPECT_EQ(get_sessions, Num(tiny, "count"));
+  EXPECT_EQ(plans, 4);
+}
 
 TEST_F(LoadProcessTest, HoldsOfferedRatesAnswersEveryCallAndLeavesNoSession) {
   Start({"--log_level=warn", "--worker_threads=2", "--shutdown_grace_s=1"});

@@ -156,8 +156,8 @@ TEST(SessionTest, FullQueuesAreRefused) {
 }
 
 // A request that would not start before its deadline is refused at once,
-// from the average job time and the work ahead; an idle pool, or one with
-// time enough, takes it.
+// from its kind's average run time and the work ahead; an idle pool, or
+// one with time enough, takes it.
 TEST(SessionTest, RefusesWorkThatWouldNotStartBeforeItsDeadline) {
   SessionManager manager(SessionConfig{}, 3);
   WorkerPool pool(1, 16);
@@ -166,10 +166,16 @@ TEST(SessionTest, RefusesWorkThatWouldNotStartBeforeItsDeadline) {
   ASSERT_TRUE(a.ok() && b.ok());
   const auto soon = [] { return Session::Clock::now() + 1ms; };
   // Nothing has run: no estimate, nothing refused.
-  EXPECT_EQ(pool.mean_job_time(), 0ns);
-  ASSERT_TRUE((*a)->Schedule(pool, 8, [](SessionMaps&, Rng&) { std::this_thread::sleep_for(30ms); }, soon()).ok());
+  EXPECT_EQ(pool.JobEstimate("slow"), 0.0);
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_TRUE((*a)->Schedule(pool, 8, [](SessionMaps&, Rng&) { std::this_thread::sleep_for(30ms); }, soon(), "slow")
+                    .ok());
+    WaitIdle(**a);
+  }
+  ASSERT_TRUE((*a)->Schedule(pool, 8, [](SessionMaps&, Rng&) {}, soon(), "quick").ok());
   WaitIdle(**a);
-  EXPECT_GE(pool.mean_job_time(), 25ms);
+  EXPECT_GE(pool.JobEstimate("slow"), 0.025);
+  EXPECT_LT(pool.JobEstimate("quick"), 0.005);
   // Idle again: nothing ahead, so even a 1 ms budget is taken.
   std::atomic<bool> release{false};
   std::atomic<int> ran{0};
@@ -177,22 +183,33 @@ TEST(SessionTest, RefusesWorkThatWouldNotStartBeforeItsDeadline) {
     ++ran;
     while (!release) std::this_thread::sleep_for(1ms);
   };
-  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, soon()).ok());
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, soon(), "slow").ok());
   for (int i = 0; i < 2000 && ran == 0; ++i) std::this_thread::sleep_for(1ms);
-  // Behind a's running task: the strand's estimate (one job, ~30 ms)
-  // exceeds 1 ms, not 10 s.
-  const absl::Status late = (*a)->Schedule(pool, 8, blocker, soon());
-  EXPECT_EQ(late.code(), absl::StatusCode::kResourceExhausted);
+  // Behind a's running "slow" task (about 30 ms left by its estimate): a
+  // 1 ms budget is refused as DEADLINE_EXCEEDED, 10 s is not.
+  const absl::Status late = (*a)->Schedule(pool, 8, blocker, soon(), "quick");
+  EXPECT_EQ(late.code(), absl::StatusCode::kDeadlineExceeded);
   EXPECT_THAT(late.message(), HasSubstr("past its deadline"));
-  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, Session::Clock::now() + 10s).ok());
-  // Another session waits for the shared worker: one request waits ahead.
-  EXPECT_EQ((*b)->Schedule(pool, 8, blocker, soon()).code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_TRUE((*b)->Schedule(pool, 8, blocker).ok());  // no deadline: always admitted while there is room
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, Session::Clock::now() + 10s, "slow").ok());
+  // Another session waits for the shared worker behind a's queued "slow"
+  // request: refused with 1 ms, admitted without a deadline.
+  EXPECT_EQ((*b)->Schedule(pool, 8, blocker, soon(), "quick").code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_TRUE((*b)->Schedule(pool, 8, blocker).ok());
   EXPECT_EQ(pool.waiting(), 2u);  // refused requests reserved nothing
   release = true;
   WaitIdle(**a);
   WaitIdle(**b);
   EXPECT_EQ(ran.load(), 3);
+  // Once a's long-running task has overrun its estimate, what it has left
+  // counts as nothing: only queued work delays a request.
+  release = false;
+  ran = 0;
+  ASSERT_TRUE((*a)->Schedule(pool, 8, blocker, soon(), "quick").ok());
+  for (int i = 0; i < 2000 && ran == 0; ++i) std::this_thread::sleep_for(1ms);
+  std::this_thread::sleep_for(10ms);
+  EXPECT_TRUE((*a)->Schedule(pool, 8, blocker, soon(), "quick").ok());
+  release = true;
+  WaitIdle(**a);
 }
 
 TEST(SessionManagerTest, CreateGetListDeleteAndLimits) {
