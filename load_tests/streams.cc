@@ -77,8 +77,9 @@ class Vehicle final : public grpc::ClientBidiReactor<v1::NavigateRequest, v1::Na
     goal_ = b_;
     position_ = a_;
   }
-  void Start(v1::Planner::Stub& stub, Clock::time_point t0) {
+  void Start(v1::Planner::Stub& stub, Clock::time_point t0, const std::string& route) {
     t0_ = t0;
+    if (!route.empty()) ctx_.AddMetadata(client::kRouteHeader, route);
     stub.async()->Navigate(&ctx_, this);
     StartRead(&response_);
     StartCall();
@@ -239,7 +240,8 @@ absl::StatusOr<RunResult> RunStreams(const Scenario& s, const std::string& addre
   for (int i = 0; i < s.navigate.vehicles; ++i) {
     vehicles.push_back(std::make_unique<Vehicle>(s, sessions[static_cast<std::size_t>(i)],
                                                  &grids[static_cast<std::size_t>(i)], &record, measured));
-    vehicles.back()->Start(*stubs[static_cast<std::size_t>(i) % stubs.size()], t0);
+    vehicles.back()->Start(*stubs[static_cast<std::size_t>(i) % stubs.size()], t0,
+                           client.RouteKey(sessions[static_cast<std::size_t>(i)]));
   }
   // Every vehicle's messages at rate_hz, the vehicles' phases spread over a period.
   const double period_s = 1.0 / s.navigate.rate_hz;

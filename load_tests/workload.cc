@@ -27,9 +27,12 @@ struct Unary {
   Response response;
 };
 
-void SetDeadline(grpc::ClientContext* ctx, double deadline_s) {
+// The call's deadline, and its session's routing key (a proxy in front of
+// several replicas hashes it: client::kRouteHeader).
+void PrepareCall(grpc::ClientContext* ctx, double deadline_s, const std::string& route) {
   ctx->set_deadline(std::chrono::system_clock::now() +
                     std::chrono::duration_cast<std::chrono::system_clock::duration>(std::chrono::duration<double>(deadline_s)));
+  if (!route.empty()) ctx->AddMetadata(client::kRouteHeader, route);
 }
 
 v1::PlanTrajectoryRequest PlanRequest(const Scenario& s, CallKind kind, const std::string& session_id) {
@@ -50,10 +53,10 @@ v1::PlanTrajectoryRequest PlanRequest(const Scenario& s, CallKind kind, const st
 // Streams one upload on the callback API and reports its status.
 class UploadReactor final : public grpc::ClientWriteReactor<v1::PointCloudChunk> {
  public:
-  UploadReactor(std::vector<v1::PointCloudChunk> chunks, double deadline_s,
+  UploadReactor(std::vector<v1::PointCloudChunk> chunks, double deadline_s, const std::string& route,
                 std::function<void(const grpc::Status&)> done)
       : chunks_(std::move(chunks)), done_(std::move(done)) {
-    SetDeadline(&ctx_, deadline_s);
+    PrepareCall(&ctx_, deadline_s, route);
   }
   void Start(v1::Planner::Stub& stub) {
     stub.async()->UploadPointCloud(&ctx_, &response_, this);
@@ -145,10 +148,11 @@ absl::StatusOr<std::unique_ptr<Workload>> Workload::Prepare(const Scenario& scen
   options.timeout = std::chrono::duration<double>(120.0);  // set-up uploads and builds maps
   client::Client client(w->channels_[0], options);
   for (int i = 0; i < scenario.sessions.count; ++i) {
-    absl::StatusOr<v1::SessionInfo> info =
-        client.CreateSession(SessionParamsOf(scenario, absl::StrFormat("load-%s-%d", scenario.name, i)));
+    const std::string vehicle = absl::StrFormat("load-%s-%d", scenario.name, i);
+    absl::StatusOr<v1::SessionInfo> info = client.CreateSession(SessionParamsOf(scenario, vehicle));
     if (!info.ok()) return absl::Status(info.status().code(), "CreateSession: " + std::string(info.status().message()));
     w->sessions_.push_back(info->session_id());
+    w->routes_.push_back(vehicle);
     const Forest forest = SessionForest(scenario, static_cast<std::size_t>(i));
     if (!forest.cloud.empty()) {
       if (auto up = client.UploadPoints(info->session_id(), forest.cloud); !up.ok()) {
@@ -167,18 +171,22 @@ absl::StatusOr<std::unique_ptr<Workload>> Workload::Prepare(const Scenario& scen
 Workload::~Workload() {
   if (sessions_.empty()) return;
   client::Client client(channels_[0]);
-  for (const std::string& id : sessions_) (void)client.DeleteSession(id);
+  for (std::size_t i = 0; i < sessions_.size(); ++i) {
+    client.SetRoute(sessions_[i], routes_[i]);
+    (void)client.DeleteSession(sessions_[i]);
+  }
 }
 
 void Workload::Start(CallKind kind, std::size_t session, Clock::time_point origin, CallDone done) {
   const std::size_t index = session % sessions_.size();
   v1::Planner::Stub& s = stub(next_call_++);
   const double deadline_s = scenario_.load.deadline_s;
+  const std::string& route = routes_[index];
   switch (kind) {
     case CallKind::kGetSession: {
       auto* call = new Unary<v1::GetSessionRequest, v1::GetSessionResponse>;
       call->request.set_session_id(sessions_[index]);
-      SetDeadline(&call->ctx, deadline_s);
+      PrepareCall(&call->ctx, deadline_s, route);
       s.async()->GetSession(&call->ctx, &call->request, &call->response,
                             [call, origin, done = std::move(done)](grpc::Status status) {
                               done({CallName(CallKind::kGetSession), status.error_code(), "", Since(origin), -1, true});
@@ -191,7 +199,7 @@ void Workload::Start(CallKind kind, std::size_t session, Clock::time_point origi
     case CallKind::kPointCloudRrt: {
       auto* call = new Unary<v1::PlanTrajectoryRequest, v1::PlanTrajectoryResponse>;
       call->request = PlanRequest(scenario_, kind, sessions_[index]);
-      SetDeadline(&call->ctx, deadline_s);
+      PrepareCall(&call->ctx, deadline_s, route);
       s.async()->PlanTrajectory(&call->ctx, &call->request, &call->response,
                                 [call, kind, origin, done = std::move(done)](grpc::Status status) {
                                   const v1::PlanResponseEnvelope& e = call->response.envelope();
@@ -206,7 +214,7 @@ void Workload::Start(CallKind kind, std::size_t session, Clock::time_point origi
       auto* call = new Unary<v1::OptimizeTimeRequest, v1::OptimizeTimeResponse>;
       call->request.set_session_id(sessions_[index]);
       *call->request.mutable_trajectory() = min_snap_[index];
-      SetDeadline(&call->ctx, deadline_s);
+      PrepareCall(&call->ctx, deadline_s, route);
       s.async()->OptimizeTime(&call->ctx, &call->request, &call->response,
                               [call, origin, done = std::move(done)](grpc::Status status) {
                                 const v1::PlanResponseEnvelope& e = call->response.envelope();
@@ -233,6 +241,7 @@ struct Churn : std::enable_shared_from_this<Churn> {
   Clock::time_point origin;
   CallDone done;
   std::string session_id;
+  std::string route;  // its vehicle's name
   grpc::StatusCode first_error = grpc::StatusCode::OK;
 
   void Report(const char* rpc, const grpc::Status& status, Clock::time_point sent, const std::string& outcome = "",
@@ -244,8 +253,8 @@ struct Churn : std::enable_shared_from_this<Churn> {
 
   void Create() {
     auto call = std::make_shared<Unary<v1::CreateSessionRequest, v1::CreateSessionResponse>>();
-    *call->request.mutable_params() = SessionParamsOf(workload->scenario(), "load-churn");
-    SetDeadline(&call->ctx, workload->scenario().load.deadline_s);
+    *call->request.mutable_params() = SessionParamsOf(workload->scenario(), route);
+    PrepareCall(&call->ctx, workload->scenario().load.deadline_s, route);
     const Clock::time_point sent = Clock::now();
     stub->async()->CreateSession(&call->ctx, &call->request, &call->response,
                                  [self = shared_from_this(), call, sent](grpc::Status status) {
@@ -259,7 +268,7 @@ struct Churn : std::enable_shared_from_this<Churn> {
     if (cloud->empty()) return Plan();
     const Clock::time_point sent = Clock::now();
     auto* reactor = new UploadReactor(client::UploadChunks(session_id, *cloud, {}, 1 << 20),
-                                      workload->scenario().load.deadline_s,
+                                      workload->scenario().load.deadline_s, route,
                                       [self = shared_from_this(), sent](const grpc::Status& status) {
                                         self->Report("UploadPointCloud", status, sent);
                                         if (!status.ok()) return self->Delete();
@@ -270,7 +279,7 @@ struct Churn : std::enable_shared_from_this<Churn> {
   void Plan() {
     auto call = std::make_shared<Unary<v1::PlanTrajectoryRequest, v1::PlanTrajectoryResponse>>();
     call->request = PlanRequest(workload->scenario(), CallKind::kMinSnap, session_id);
-    SetDeadline(&call->ctx, workload->scenario().load.deadline_s);
+    PrepareCall(&call->ctx, workload->scenario().load.deadline_s, route);
     const Clock::time_point sent = Clock::now();
     stub->async()->PlanTrajectory(&call->ctx, &call->request, &call->response,
                                   [self = shared_from_this(), call, sent](grpc::Status status) {
@@ -284,7 +293,7 @@ struct Churn : std::enable_shared_from_this<Churn> {
   void Delete() {
     auto call = std::make_shared<Unary<v1::DeleteSessionRequest, v1::DeleteSessionResponse>>();
     call->request.set_session_id(session_id);
-    SetDeadline(&call->ctx, workload->scenario().load.deadline_s);
+    PrepareCall(&call->ctx, workload->scenario().load.deadline_s, route);
     const Clock::time_point sent = Clock::now();
     stub->async()->DeleteSession(&call->ctx, &call->request, &call->response,
                                  [self = shared_from_this(), call, sent](grpc::Status status) {
@@ -302,6 +311,7 @@ void Workload::StartChurn(Clock::time_point origin, CallDone done) {
   churn->stub = &stub(next_call_++);
   churn->cloud = &churn_cloud_;
   churn->origin = origin;
+  churn->route = absl::StrFormat("load-churn-%d", next_churn_++);
   churn->done = std::move(done);
   churn->Create();
 }

@@ -70,9 +70,11 @@ class Workload {
   std::vector<std::shared_ptr<grpc::Channel>> channels_;
   std::vector<std::unique_ptr<v1::Planner::Stub>> stubs_;
   std::vector<std::string> sessions_;
+  std::vector<std::string> routes_;  // per session: its routing key (the vehicle name)
   std::vector<v1::Trajectory> min_snap_;  // per session, for OptimizeTime
   std::vector<Point3f> churn_cloud_;      // what a churned session uploads
   std::atomic<std::uint64_t> next_call_{0};  // spreads calls over the channels
+  std::atomic<std::uint64_t> next_churn_{0};  // names churned sessions' vehicles
 };
 
 // Channels to `address` that do not share a connection.

@@ -1,5 +1,7 @@
 #include "server/config.h"
 
+#include <limits>
+
 #include "server/config_keys.h"
 
 namespace aloft::server {
@@ -33,6 +35,9 @@ std::vector<Key> Keys() {
                 [](Config& c) -> std::string& { return c.metrics_port_file; }),
       StringKey<Config>("call_log", "file to append one JSON line per finished call to (empty: none)", {},
                 [](Config& c) -> std::string& { return c.call_log; }),
+      IntKey<Config, std::uint64_t>("seed", "seed of session ids and planner randomness (0: from entropy at start-up)", 0,
+                                    std::numeric_limits<std::int64_t>::max(),
+                                    [](Config& c) -> std::uint64_t& { return c.seed; }),
       IntKey<Config, int>("sessions.max_sessions", "sessions alive at once", 1,
                   100000, [](Config& c) -> int& { return c.sessions.max_sessions; }),
       DoubleKey<Config>("sessions.idle_ttl_s", "idle seconds after which a session is deleted", 1, 1e7,

@@ -44,6 +44,10 @@ struct Config {
   // (request id, session, method, code, duration, outcome), beside the
   // text log.
   std::string call_log;
+  // Seeds the session ids and each session's random number generator. 0:
+  // drawn from the system's entropy at start-up (and logged), so that
+  // replicas never hand out the same session id; set it to repeat a run.
+  std::uint64_t seed = 0;
   SessionConfig sessions;
 };
 

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -42,7 +43,16 @@ int main(int argc, char** argv) {
   // Block the stop signals in every thread; this one waits for them.
   sigset_t stop_signals = aloft::config::BlockStopSignals();
 
-  auto server = aloft::server::AloftServer::Start(*config, log);
+  // Replicas must not share session ids: an unset seed is drawn from the
+  // system's entropy, and logged so that a run can be repeated.
+  std::uint64_t seed = config->seed;
+  if (seed == 0) {
+    std::random_device entropy;
+    seed = (static_cast<std::uint64_t>(entropy()) << 32 | entropy()) & 0x7fffffffffffffffULL;
+    if (seed == 0) seed = 1;
+  }
+  log->info("seed {} (session ids, planner randomness)", seed);
+  auto server = aloft::server::AloftServer::Start(*config, log, seed);
   if (!server.ok()) {
     log->error("{}", std::string(server.status().message()));
     return 1;

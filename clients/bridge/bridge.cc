@@ -254,6 +254,9 @@ absl::Status Bridge::EnsureSession(client::Client& client) {
           options_.existing_session_id));
     }
     stats_.session_id = options_.existing_session_id;
+    // A session taught elsewhere routes by this vehicle's name, as the one
+    // who created it did (the C++ client's default).
+    client.SetRoute(options_.existing_session_id, session_params_.vehicle());
     return absl::OkStatus();
   }
   absl::StatusOr<v1::SessionInfo> info = client.CreateSession(session_params_);
@@ -380,6 +383,13 @@ void Bridge::LinkDownLocked() {
 
 absl::Status Bridge::RunStream(client::Client& client) {
   grpc::ClientContext ctx;
+  std::string session_id;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    session_id = stats_.session_id;
+  }
+  // The stream lives as long as the flight: no deadline, only the route.
+  if (const std::string key = client.RouteKey(session_id); !key.empty()) ctx.AddMetadata(client::kRouteHeader, key);
   auto stream = client.stub().Navigate(&ctx);
   bool reader_done = false;
   {

@@ -69,24 +69,41 @@ Client Client::Connect(const std::string& address, ClientOptions options) {
   return Client(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args), options);
 }
 
-void Client::Prepare(grpc::ClientContext* ctx) const {
+void Client::Prepare(grpc::ClientContext* ctx, const std::string& session_id) const {
   ctx->set_deadline(std::chrono::system_clock::now() +
                     std::chrono::duration_cast<std::chrono::system_clock::duration>(options_.timeout));
+  if (const std::string key = RouteKey(session_id); !key.empty()) ctx->AddMetadata(kRouteHeader, key);
+}
+
+std::string Client::RouteKey(const std::string& session_id) const {
+  if (!options_.route_key.empty()) return options_.route_key;
+  std::lock_guard<std::mutex> lock(routes_->mu);
+  const auto it = routes_->keys.find(session_id);
+  return it == routes_->keys.end() ? "" : it->second;
+}
+
+void Client::SetRoute(const std::string& session_id, const std::string& key) {
+  std::lock_guard<std::mutex> lock(routes_->mu);
+  routes_->keys[session_id] = key;
 }
 
 absl::StatusOr<v1::SessionInfo> Client::CreateSession(const v1::SessionParams& params) {
   grpc::ClientContext ctx;
   Prepare(&ctx);
+  // The session's routing key exists before the session does: its vehicle.
+  const std::string key = options_.route_key.empty() ? params.vehicle() : options_.route_key;
+  if (options_.route_key.empty() && !key.empty()) ctx.AddMetadata(kRouteHeader, key);
   v1::CreateSessionRequest req;
   *req.mutable_params() = params;
   v1::CreateSessionResponse resp;
   if (absl::Status s = FromGrpc(stub_->CreateSession(&ctx, req, &resp)); !s.ok()) return s;
+  if (!key.empty()) SetRoute(resp.session().session_id(), key);
   return resp.session();
 }
 
 absl::StatusOr<v1::SessionInfo> Client::GetSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::GetSessionRequest req;
   req.set_session_id(session_id);
   v1::GetSessionResponse resp;
@@ -104,7 +121,7 @@ absl::StatusOr<std::vector<v1::SessionInfo>> Client::ListSessions() {
 
 absl::Status Client::DeleteSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::DeleteSessionRequest req;
   req.set_session_id(session_id);
   v1::DeleteSessionResponse resp;
@@ -114,7 +131,7 @@ absl::Status Client::DeleteSession(const std::string& session_id) {
 absl::StatusOr<v1::UploadPointCloudResponse> Client::UploadPoints(
     const std::string& session_id, const std::vector<Point3f>& points, const UploadOptions& options) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::UploadPointCloudResponse resp;
   auto writer = stub_->UploadPointCloud(&ctx, &resp);
   for (const v1::PointCloudChunk& chunk : UploadChunks(session_id, points, options, options_.upload_chunk_bytes)) {
@@ -147,7 +164,7 @@ absl::StatusOr<std::string> Client::CheckHealth(const std::string& service) {
 
 absl::StatusOr<v1::GetMapInfoResponse> Client::GetMapInfo(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::GetMapInfoRequest req;
   req.set_session_id(session_id);
   v1::GetMapInfoResponse resp;
@@ -158,7 +175,7 @@ absl::StatusOr<v1::GetMapInfoResponse> Client::GetMapInfo(const std::string& ses
 absl::StatusOr<v1::QueryDistanceResponse> Client::QueryDistance(const std::string& session_id,
                                                                 const std::vector<Vec3>& points_m) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::QueryDistanceRequest req;
   req.set_session_id(session_id);
   for (const Vec3& p : points_m) {
@@ -179,7 +196,7 @@ absl::StatusOr<v1::LoadOccupancyResponse> Client::LoadOccupancyFile(const std::s
   std::ostringstream bytes;
   bytes << in.rdbuf();
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::LoadOccupancyRequest req;
   req.set_session_id(session_id);
   req.set_octomap_bt(bytes.str());
@@ -191,7 +208,7 @@ absl::StatusOr<v1::LoadOccupancyResponse> Client::LoadOccupancyFile(const std::s
 absl::StatusOr<v1::PlanTrajectoryResponse> Client::PlanTrajectory(
     const v1::PlanTrajectoryRequest& request) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, request.session_id());
   v1::PlanTrajectoryResponse resp;
   if (absl::Status s = FromGrpc(stub_->PlanTrajectory(&ctx, request, &resp)); !s.ok()) return s;
   return resp;
@@ -199,7 +216,7 @@ absl::StatusOr<v1::PlanTrajectoryResponse> Client::PlanTrajectory(
 
 absl::StatusOr<v1::OptimizeTimeResponse> Client::OptimizeTime(const v1::OptimizeTimeRequest& request) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, request.session_id());
   v1::OptimizeTimeResponse resp;
   if (absl::Status s = FromGrpc(stub_->OptimizeTime(&ctx, request, &resp)); !s.ok()) return s;
   return resp;
@@ -209,7 +226,7 @@ absl::StatusOr<v1::TeachResponse> Client::Teach(const std::string& session_id, c
                                                 int chunk_poses) {
   if (chunk_poses < 1) return absl::InvalidArgumentError("chunk_poses must be >= 1");
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, session_id);
   v1::TeachResponse resp;
   auto writer = stub_->Teach(&ctx, &resp);
   for (std::size_t i = 0; i < poses_m.size() || i == 0; i += static_cast<std::size_t>(chunk_poses)) {
@@ -227,7 +244,7 @@ absl::StatusOr<v1::TeachResponse> Client::Teach(const std::string& session_id, c
 
 absl::StatusOr<v1::PlanRepeatResponse> Client::PlanRepeat(const v1::PlanRepeatRequest& request) {
   grpc::ClientContext ctx;
-  Prepare(&ctx);
+  Prepare(&ctx, request.session_id());
   v1::PlanRepeatResponse resp;
   if (absl::Status s = FromGrpc(stub_->PlanRepeat(&ctx, request, &resp)); !s.ok()) return s;
   return resp;

@@ -3,7 +3,9 @@
 #pragma once
 
 #include <chrono>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -16,9 +18,18 @@
 
 namespace aloft::client {
 
+// The metadata header that carries a call's routing key: a proxy in front
+// of several aloftd replicas hashes it (consistently) to pick the replica,
+// so that every call of a session reaches the replica that holds it.
+inline constexpr char kRouteHeader[] = "x-aloft-route";
+
 struct ClientOptions {
   // Deadline of each call.
   std::chrono::duration<double> timeout{30.0};
+  // The routing key of every call (kRouteHeader). Empty: each session's
+  // vehicle name, from its CreateSession on (calls without a session, or
+  // on a session this client did not create, carry none).
+  std::string route_key;
   // Bytes of point data per stream message (12 bytes a point).
   std::size_t upload_chunk_bytes = 1 << 20;
 };
@@ -79,13 +90,24 @@ class Client {
   absl::StatusOr<std::string> CheckHealth(const std::string& service = "");
 
   v1::Planner::Stub& stub() { return *stub_; }
+  // What every call of this client sets on its context: the deadline
+  // (options.timeout from now) and the routing key of `session_id`. For
+  // calls made on stub() directly.
+  void Prepare(grpc::ClientContext* ctx, const std::string& session_id = "") const;
+  // The routing key calls on `session_id` carry ("" for none).
+  std::string RouteKey(const std::string& session_id) const;
+  // Routes calls on `session_id` by `key` (a session created elsewhere).
+  void SetRoute(const std::string& session_id, const std::string& key);
 
  private:
-  void Prepare(grpc::ClientContext* ctx) const;
-
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Planner::Stub> stub_;
   ClientOptions options_;
+  struct Routes {  // session id -> routing key, shared by the client's threads
+    std::mutex mu;
+    std::map<std::string, std::string> keys;
+  };
+  std::unique_ptr<Routes> routes_ = std::make_unique<Routes>();  // held by pointer: the client stays movable
 };
 
 // A session on a server, deleted by the caller when done (Delete()).

@@ -81,10 +81,16 @@ TEST(ConfigTest, HelpListsEveryKey) {
 namespace aloft::server {
 namespace {
 
-TEST(ConfigTest, ShippedContainerConfigIsValid) {
-  const auto c = LoadConfig(ALOFT_SOURCE_DIR "/deploy/aloftd.yaml", {});
-  ASSERT_TRUE(c.ok()) << c.status();
-  EXPECT_EQ(c->listen_address, "0.0.0.0:50051");
+TEST(ConfigTest, ShippedContainerConfigsAreValid) {
+  for (const char* path : {ALOFT_SOURCE_DIR "/deploy/aloftd.yaml", ALOFT_SOURCE_DIR "/deploy/k8s/aloftd-config.yaml"}) {
+    const auto c = LoadConfig(path, {});
+    ASSERT_TRUE(c.ok()) << path << ": " << c.status();
+    EXPECT_EQ(c->listen_address, "0.0.0.0:50051") << path;
+    // Prometheus scrapes the replicas there (deploy/prometheus.yml, the pods' annotations).
+    EXPECT_EQ(c->metrics_address, "0.0.0.0:9464") << path;
+    EXPECT_EQ(c->worker_threads, 2) << path;
+    EXPECT_EQ(c->seed, 0u) << path;  // replicas draw their own: session ids never collide
+  }
 }
 
 }  // namespace

@@ -1,0 +1,11 @@
+# aloftd's configuration in the pods (as deploy/aloftd.yaml).
+listen_address: 0.0.0.0:50051
+metrics_address: 0.0.0.0:9464
+worker_threads: 2
+queue_capacity: 256
+shutdown_grace_s: 10
+log_level: info
+sessions:
+  max_sessions: 256
+  idle_ttl_s: 600
+  max_queued_requests: 16
