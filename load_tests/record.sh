@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Records the load figures of docs/benchmarks.md (about 17 minutes): each
+# Records the load figures of docs/benchmarks.md (about 22 minutes): each
 # scenario against a fresh aloftd (load_tests/run.sh), results as JSON under
 # tests/bench/results/load_*.json and the plan-mix curve as
 # docs/load_plan_mix_sweep.svg. Nothing else should run on the machine.
@@ -10,7 +10,7 @@ out=tests/bench/results
 run() { load_tests/run.sh "$@"; }
 run tiny --out $out/load_tiny.json
 run overhead --out $out/load_overhead.json
-run plan-mix --sweep --out $out/load_plan_mix_sweep.json --svg docs/load_plan_mix_sweep.svg
+run plan-mix --sweep --sweep.step_s=20 --out $out/load_plan_mix_sweep.json --svg docs/load_plan_mix_sweep.svg
 saturation=$(python3 -c "import json; print(json.load(open('$out/load_plan_mix_sweep.json'))['saturation_ok_rps'])")
 rate80=$(python3 -c "print(round(0.8 * $saturation, 1))")
 rate150=$(python3 -c "print(round(1.5 * $saturation, 1))")

@@ -81,6 +81,21 @@ class Mix {
   std::vector<double> cumulative_;
 };
 
+// The end of a run: the window's usage, every open call drained (at most
+// a deadline and 10 s more), the results.
+RunResult Finish(Recorder& recorder, ProcessSampler& sampler, const Scenario& s, const char* mode,
+                 Clock::time_point measured, const RunOptions& options, std::uint64_t sent) {
+  const ServerUsage usage = sampler.Stop();
+  recorder.Drain(std::chrono::duration<double>(s.load.deadline_s + 10.0));
+  RunResult r = recorder.Take(measured);
+  r.scenario = s.name;
+  r.mode = mode;
+  r.window_s = options.duration_s;
+  r.sent = sent;
+  r.server = usage;
+  return r;
+}
+
 std::chrono::nanoseconds Seconds(double s) {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::duration<double>(s));
 }
@@ -138,16 +153,9 @@ RunResult RunOpen(Workload& workload, double rate_per_s, const RunOptions& optio
     workload.Start(kind, session, t, [&recorder, counted](const CallResult& r) { recorder.Record(r, counted); });
   }
   std::this_thread::sleep_until(end);
-  ServerUsage usage = sampler.Stop();
-  recorder.Drain(std::chrono::duration<double>(s.load.deadline_s + 10.0));
-  RunResult r = recorder.Take(measured);
-  r.scenario = s.name;
-  r.mode = "open";
+  RunResult r = Finish(recorder, sampler, s, "open", measured, options, sent);
   r.offered_per_s = rate_per_s;
-  r.window_s = options.duration_s;
   r.max_send_lag_ns = max_lag_ns;
-  r.sent = sent;
-  r.server = usage;
   return r;
 }
 
@@ -187,15 +195,8 @@ RunResult RunClosed(Workload& workload, int concurrency, const RunOptions& optio
   std::this_thread::sleep_until(measured);
   sampler.Start();
   std::this_thread::sleep_until(end);
-  ServerUsage usage = sampler.Stop();
-  recorder.Drain(std::chrono::duration<double>(s.load.deadline_s + 10.0));
-  RunResult r = recorder.Take(measured);
-  r.scenario = s.name;
-  r.mode = "closed";
+  RunResult r = Finish(recorder, sampler, s, "closed", measured, options, sent.load());
   r.concurrency = concurrency;
-  r.window_s = options.duration_s;
-  r.sent = sent;
-  r.server = usage;
   return r;
 }
 

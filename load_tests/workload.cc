@@ -35,6 +35,13 @@ void PrepareCall(grpc::ClientContext* ctx, double deadline_s, const std::string&
   if (!route.empty()) ctx->AddMetadata(client::kRouteHeader, route);
 }
 
+// A planning call's result: its envelope's outcome and stage times.
+CallResult PlanResult(const char* rpc, const grpc::Status& status, const v1::PlanResponseEnvelope& envelope,
+                      Clock::time_point origin, bool last = true) {
+  return {rpc, status.error_code(), status.ok() ? v1::Outcome_Name(envelope.outcome()) : "", Since(origin),
+          status.ok() ? ServerTimeNs(envelope) : -1, last};
+}
+
 v1::PlanTrajectoryRequest PlanRequest(const Scenario& s, CallKind kind, const std::string& session_id) {
   v1::PlanTrajectoryRequest r;
   r.set_session_id(session_id);
@@ -202,10 +209,7 @@ void Workload::Start(CallKind kind, std::size_t session, Clock::time_point origi
       PrepareCall(&call->ctx, deadline_s, route);
       s.async()->PlanTrajectory(&call->ctx, &call->request, &call->response,
                                 [call, kind, origin, done = std::move(done)](grpc::Status status) {
-                                  const v1::PlanResponseEnvelope& e = call->response.envelope();
-                                  done({CallName(kind), status.error_code(),
-                                        status.ok() ? v1::Outcome_Name(e.outcome()) : "", Since(origin),
-                                        status.ok() ? ServerTimeNs(e) : -1, true});
+                                  done(PlanResult(CallName(kind), status, call->response.envelope(), origin));
                                   delete call;
                                 });
       return;
@@ -217,10 +221,8 @@ void Workload::Start(CallKind kind, std::size_t session, Clock::time_point origi
       PrepareCall(&call->ctx, deadline_s, route);
       s.async()->OptimizeTime(&call->ctx, &call->request, &call->response,
                               [call, origin, done = std::move(done)](grpc::Status status) {
-                                const v1::PlanResponseEnvelope& e = call->response.envelope();
-                                done({CallName(CallKind::kOptimizeTime), status.error_code(),
-                                      status.ok() ? v1::Outcome_Name(e.outcome()) : "", Since(origin),
-                                      status.ok() ? ServerTimeNs(e) : -1, true});
+                                done(PlanResult(CallName(CallKind::kOptimizeTime), status, call->response.envelope(),
+                                                origin));
                                 delete call;
                               });
       return;
@@ -244,10 +246,12 @@ struct Churn : std::enable_shared_from_this<Churn> {
   std::string route;  // its vehicle's name
   grpc::StatusCode first_error = grpc::StatusCode::OK;
 
-  void Report(const char* rpc, const grpc::Status& status, Clock::time_point sent, const std::string& outcome = "",
-              std::int64_t server_ns = -1) {
-    done({rpc, status.error_code(), outcome, Since(sent), server_ns, false});
-    if (!status.ok() && first_error == grpc::StatusCode::OK) first_error = status.error_code();
+  void Report(const CallResult& r) {
+    done(r);
+    if (r.code != grpc::StatusCode::OK && first_error == grpc::StatusCode::OK) first_error = r.code;
+  }
+  void Report(const char* rpc, const grpc::Status& status, Clock::time_point sent) {
+    Report({rpc, status.error_code(), "", Since(sent), -1, false});
   }
   void Finish() { done({CallName(CallKind::kSessionChurn), first_error, "", Since(origin), -1, true}); }
 
@@ -283,10 +287,8 @@ struct Churn : std::enable_shared_from_this<Churn> {
     const Clock::time_point sent = Clock::now();
     stub->async()->PlanTrajectory(&call->ctx, &call->request, &call->response,
                                   [self = shared_from_this(), call, sent](grpc::Status status) {
-                                    const v1::PlanResponseEnvelope& e = call->response.envelope();
-                                    self->Report(CallName(CallKind::kMinSnap), status, sent,
-                                                 status.ok() ? v1::Outcome_Name(e.outcome()) : "",
-                                                 status.ok() ? ServerTimeNs(e) : -1);
+                                    self->Report(PlanResult(CallName(CallKind::kMinSnap), status,
+                                                            call->response.envelope(), sent, false));
                                     self->Delete();
                                   });
   }
