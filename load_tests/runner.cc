@@ -321,7 +321,11 @@ std::string ToSvg(const SweepResult& s, const std::string& title) {
   }
   if (!(x_max > 0) || !(y_max > 0)) x_max = 1, y_min = 1, y_max = 10;
   const double lo = std::floor(std::log10(y_min)), hi = std::ceil(std::log10(y_max)) + (y_min == y_max ? 1 : 0);
-  const double x_top = x_max * 1.1;
+  // Round ticks: a step of 1, 2 or 5 times a power of ten, at most 6 of them.
+  const double raw_step = x_max * 1.1 / 6.0;
+  const double decade = std::pow(10.0, std::floor(std::log10(raw_step)));
+  const double step = raw_step <= decade ? decade : raw_step <= 2 * decade ? 2 * decade : raw_step <= 5 * decade ? 5 * decade : 10 * decade;
+  const double x_top = step * std::ceil(x_max * 1.1 / step);
   const auto X = [&](double v) { return kLeft + v / x_top * (kW - kLeft - kRight); };
   const auto Y = [&](double ms) { return kH - kBottom - (std::log10(ms) - lo) / (hi - lo) * (kH - kTop - kBottom); };
   std::string svg = absl::StrFormat(
@@ -341,9 +345,8 @@ std::string ToSvg(const SweepResult& s, const std::string& title) {
                           "text-anchor=\"end\">%g ms</text>\n",
                           kLeft, Y(ms), kW - kRight, Y(ms), kLeft - 6, Y(ms) + 4, ms);
   }
-  for (int i = 0; i <= 5; ++i) {
-    const double v = x_top * i / 5.0;
-    absl::StrAppendFormat(&svg, "<text x=\"%g\" y=\"%g\" text-anchor=\"middle\">%.3g</text>\n", X(v), kH - kBottom + 18, v);
+  for (double v = 0.0; v <= x_top + 1e-9 * x_top; v += step) {
+    absl::StrAppendFormat(&svg, "<text x=\"%g\" y=\"%g\" text-anchor=\"middle\">%g</text>\n", X(v), kH - kBottom + 18, v);
   }
   absl::StrAppendFormat(&svg, "<text x=\"%g\" y=\"%g\" text-anchor=\"middle\">OK answers per second</text>\n",
                         (kLeft + kW - kRight) / 2, kH - 18);

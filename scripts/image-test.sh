@@ -45,13 +45,21 @@ bah bud --isolation chroot --format docker --pull=never --build-arg BINARIES=pre
   -f "$context/deploy/Dockerfile" -t localhost/aloft:test "$context" >/dev/null
 
 # Start aloftd in the image (the image's own entry point and configuration,
-# on a free port) and probe it the way the image's HEALTHCHECK does.
+# on a free port, its metrics on another) and probe it the way the image's
+# HEALTHCHECK does. The chroot shares the host's network and processes: the
+# image's aloftd is stopped by its command line (killing buildah leaves it).
 port=$((20000 + RANDOM % 20000))
 ctr=$(bah from localhost/aloft:test)
-cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; bah rm "$ctr" >/dev/null 2>&1 || true; rm -rf "$context"; }
+command="aloftd --config /etc/aloft/aloftd.yaml --listen_address=127.0.0.1:$port --metrics_address=127.0.0.1:0"
+cleanup() {
+  pkill -f -- "$command" 2>/dev/null || true
+  [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null
+  bah rm "$ctr" >/dev/null 2>&1 || true
+  rm -rf "$context"
+}
 trap cleanup EXIT
-bah run --isolation chroot "$ctr" -- aloftd --config /etc/aloft/aloftd.yaml \
-  --listen_address=127.0.0.1:$port > "$context/aloftd.log" 2>&1 &
+# shellcheck disable=SC2086
+bah run --isolation chroot "$ctr" -- $command > "$context/aloftd.log" 2>&1 &
 pid=$!
 for _ in $(seq 1 100); do
   if out=$(bah run --isolation chroot "$ctr" -- aloft --server 127.0.0.1:$port --timeout 2 health 2>&1); then
