@@ -93,11 +93,7 @@ class AffinityTest : public ::testing::Test {
     conf << "  }\n  server {\n    listen 127.0.0.1:" << proxy_port_ << " http2;\n    location / {\n      include "
          << ALOFT_SOURCE_DIR << "/deploy/proxy/grpc.conf;\n    }\n  }\n}\n";
     conf.close();
-    nginx_ = fork();
-    if (nginx_ == 0) {
-      execl(kNginx, kNginx, "-p", dir_.c_str(), "-c", (dir_ + "/nginx.conf").c_str(), static_cast<char*>(nullptr));
-      _exit(127);
-    }
+    nginx_ = testing_process::Spawn({kNginx, "-p", dir_, "-c", dir_ + "/nginx.conf"});
     // The channel connects once nginx listens (a channel tried too early
     // backs off for seconds).
     ASSERT_TRUE(WaitForListener(proxy_port_)) << "nginx did not come up on port " << proxy_port_;
