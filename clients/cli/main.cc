@@ -18,7 +18,7 @@ namespace aloft::cli {
 
 namespace {
 
-constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S] COMMAND ...
+constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S] [--route KEY] COMMAND ...
 
 Server
   health [SERVICE]                          (exit status 0 only when SERVING)
@@ -53,7 +53,9 @@ Scenarios and demo
         pilot's camera views in a forest kept 1.5 m clear of it, the repeat trajectory planned;
         then N columns (default 2) stood on that trajectory, and the repeat flight closed loop)
 
-Results are printed as JSON. --server defaults to 127.0.0.1:50051.
+Results are printed as JSON. --server defaults to 127.0.0.1:50051. Behind a proxy
+of several replicas (docs/deploy.md), --route KEY is the routing key of every call
+(x-aloft-route): the session's vehicle name, which `session create` routes by.
 )";
 
 int Fail(const absl::Status& status) {
@@ -301,6 +303,7 @@ int Main(int argc, char** argv) {
   if (!timeout.ok() || *timeout <= 0) return Fail(absl::InvalidArgumentError("--timeout must be > 0 seconds"));
   client::ClientOptions options;
   options.timeout = std::chrono::duration<double>(*timeout);
+  options.route_key = args->Get("route", "");
   client::Client client = client::Client::Connect(args->Get("server", "127.0.0.1:50051"), options);
 
   const std::string& command = args->positional[0];

@@ -6,8 +6,9 @@ add_test(NAME runtime_packages_test
 # Session affinity through nginx in front of three aloftd (skipped without nginx).
 aloft_add_test(affinity_test affinity_test.cc DEPS aloft::client TIMEOUT 120)
 target_compile_definitions(affinity_test PRIVATE ALOFTD_PATH="$<TARGET_FILE:aloftd>"
+                                                 ALOFT_CLI_PATH="$<TARGET_FILE:aloft>"
                                                  ALOFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(affinity_test aloftd)
+add_dependencies(affinity_test aloftd aloft)
 
 # The Kubernetes and compose manifests against what docs/deploy.md says.
 add_test(NAME manifests_test COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/manifests_test.py ${PROJECT_SOURCE_DIR})

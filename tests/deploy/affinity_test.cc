@@ -11,6 +11,7 @@
 #include <netinet/in.h>
 #include <sys/socket.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -165,6 +166,27 @@ TEST_F(AffinityTest, SessionsStayOnTheirReplicaAndOnlyAStoppedOnesMove) {
     }
   }
   EXPECT_EQ(Holders(), holder);
+  // The CLI, a process of its own, reaches each session by its vehicle's
+  // routing key (--route); without one nginx balances round-robin, and a
+  // call finds its session only when it happens on its replica.
+  int unrouted_found = 0;
+  for (const auto& [id, vehicle] : vehicle_of) {
+    int code = -1;
+    testing_process::RunCommand(std::string(ALOFT_CLI_PATH) + " --server 127.0.0.1:" + std::to_string(proxy_port_) +
+                                    " session get " + id,
+                                &code);
+    unrouted_found += code == 0 ? 1 : 0;
+  }
+  EXPECT_LT(unrouted_found, 30) << "calls without a route all found their session: the route proves nothing";
+  for (const auto& [id, vehicle] : vehicle_of) {
+    int code = -1;
+    const std::string out = testing_process::RunCommand(std::string(ALOFT_CLI_PATH) + " --server 127.0.0.1:" +
+                                                            std::to_string(proxy_port_) + " --route " + vehicle +
+                                                            " session get " + id,
+                                                        &code);
+    EXPECT_EQ(code, 0) << vehicle << ": " << out;
+    EXPECT_THAT(out, ::testing::HasSubstr(id));
+  }
 
   // Stop the replica with the most sessions: only its sessions move.
   int stopped = 0;
