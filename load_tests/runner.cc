@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "planners/common/rng.h"
+#include "server/json.h"
 
 namespace aloft::load {
 
@@ -222,18 +223,9 @@ SweepResult RunSweep(Workload& workload, const RunOptions& options) {
 
 namespace {
 
-std::string Quote(const std::string& s) {
-  std::string out = "\"";
-  for (const char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out + "\"";
-}
-
 std::string CountsJson(const std::map<std::string, std::uint64_t>& counts) {
   std::vector<std::string> parts;
-  for (const auto& [name, n] : counts) parts.push_back(absl::StrFormat("%s: %d", Quote(name), n));
+  for (const auto& [name, n] : counts) parts.push_back(absl::StrFormat("%s: %d", JsonString(name), n));
   return "{" + absl::StrJoin(parts, ", ") + "}";
 }
 
@@ -257,7 +249,7 @@ std::string StatsJson(const RpcStats& s, double window_s, const std::string& ind
   absl::StrAppendFormat(&out, "%s  \"outcomeDistribution\": %s,\n", indent, CountsJson(s.outcomes));
   std::vector<std::string> by_code;
   for (const auto& [code, h] : s.latency_by_code) {
-    by_code.push_back(absl::StrFormat("%s: {\"count\": %d, \"latencyDistribution\": %s}", Quote(code), h.count(),
+    by_code.push_back(absl::StrFormat("%s: {\"count\": %d, \"latencyDistribution\": %s}", JsonString(code), h.count(),
                                       DistributionJson(h)));
   }
   absl::StrAppendFormat(&out, "%s  \"latencyByCode\": {%s}", indent, absl::StrJoin(by_code, ", "));
@@ -272,7 +264,7 @@ std::string StatsJson(const RpcStats& s, double window_s, const std::string& ind
 
 std::string ToJson(const RunResult& r) {
   std::string out = "{\n";
-  absl::StrAppendFormat(&out, "  \"scenario\": %s,\n  \"mode\": %s,\n", Quote(r.scenario), Quote(r.mode));
+  absl::StrAppendFormat(&out, "  \"scenario\": %s,\n  \"mode\": %s,\n", JsonString(r.scenario), JsonString(r.mode));
   absl::StrAppendFormat(&out, "  \"offered_rps\": %.3f,\n  \"concurrency\": %d,\n  \"window_s\": %.3f,\n  \"span_s\": %.3f,\n",
                         r.offered_per_s, r.concurrency, r.window_s, r.span_s);
   absl::StrAppendFormat(&out, "  \"sent\": %d,\n  \"ok_rps\": %.3f,\n  \"max_send_lag_ns\": %d,\n", r.sent, r.ok_per_s(),
@@ -284,7 +276,7 @@ std::string ToJson(const RunResult& r) {
   out += "  \"rpcs\": {";
   bool first = true;
   for (const auto& [name, stats] : r.rpcs) {
-    absl::StrAppendFormat(&out, "%s\n    %s: %s", first ? "" : ",", Quote(name), StatsJson(stats, r.window_s, "    "));
+    absl::StrAppendFormat(&out, "%s\n    %s: %s", first ? "" : ",", JsonString(name), StatsJson(stats, r.window_s, "    "));
     first = false;
   }
   out += "\n  },\n";

@@ -11,7 +11,6 @@
 #include <prometheus/family.h>
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
-#include <prometheus/text_serializer.h>
 
 #include "absl/strings/str_format.h"
 
@@ -188,10 +187,5 @@ void Metrics::PlanAnswered(const char* method, const std::string& planner, const
   }
 }
 
-std::string Metrics::Scrape() const {
-  std::vector<prometheus::MetricFamily> families = impl_->registry->Collect();
-  for (auto& f : impl_->state->Collect()) families.push_back(std::move(f));
-  return prometheus::TextSerializer().Serialize(families);
-}
 
 }  // namespace aloft::server

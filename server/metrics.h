@@ -45,9 +45,6 @@ class Metrics {
   // A planning answer: its outcome and stage timings.
   void PlanAnswered(const char* method, const std::string& planner, const v1::PlanResponseEnvelope& envelope);
 
-  // The text exposition, as a scrape returns it (tests).
-  std::string Scrape() const;
-
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;

@@ -23,6 +23,7 @@
 #include "planners/pipeline/point_cloud_rrt_planner.h"
 #include "planners/pipeline/repeat_planner.h"
 #include "server/convert.h"
+#include "server/json.h"
 
 namespace aloft::server {
 
@@ -975,26 +976,6 @@ std::string PlannerLabel(const google::protobuf::Message& request) {
   return value == v1::PLANNER_KIND_UNSPECIFIED ? "default" : v1::PlannerKind_Name(value);
 }
 
-// A JSON string literal.
-std::string JsonString(std::string_view s) {
-  std::string out = "\"";
-  for (const char c : s) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          out += absl::StrFormat("\\u%04x", c);
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out + "\"";
-}
-
 // One unary call: the request parsed from its bytes, the typed response,
 // and the log line written at OnDone with what the client saw.
 template <typename Request, typename Response>
@@ -1151,12 +1132,10 @@ std::chrono::nanoseconds AnswerReserve(std::chrono::nanoseconds budget) {
 
 StopCondition StopFromContext(grpc::CallbackServerContext* ctx) {
   StopCondition stop = StopCondition::Cancelled([ctx] { return ctx->IsCancelled(); });
-  const auto deadline = ctx->deadline();
-  const auto now = std::chrono::system_clock::now();
-  // An unset deadline reads as the far future.
-  if (deadline < now + std::chrono::hours(24 * 365)) {
-    const auto budget = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - now);
-    stop = stop | StopCondition::Deadline(Clock::now() + budget - AnswerReserve(budget));
+  const Clock::time_point deadline = SteadyDeadline(ctx->deadline());
+  if (deadline != Clock::time_point::max()) {
+    const auto budget = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - Clock::now());
+    stop = stop | StopCondition::Deadline(deadline - AnswerReserve(budget));
   }
   return stop;
 }

@@ -11,13 +11,6 @@ WorkerPool::WorkerPool(int threads, std::size_t queue_capacity) : capacity_(queu
 
 WorkerPool::~WorkerPool() { Shutdown(); }
 
-bool WorkerPool::TryReserve() {
-  std::lock_guard<std::mutex> lock(mu_);
-  if (stopping_ || reserved_ >= capacity_) return false;
-  ++reserved_;
-  return true;
-}
-
 WorkerPool::Admission WorkerPool::TryReserve(std::chrono::nanoseconds budget, double strand_ahead_s,
                                              double own_estimate_s, std::chrono::nanoseconds* estimated_wait) {
   std::lock_guard<std::mutex> lock(mu_);
@@ -59,7 +52,6 @@ WorkerPool::Usage WorkerPool::usage() const {
   return {thread_count_, reserved_, busy_, busy_s_};
 }
 
-void WorkerPool::Release() { Release(0.0); }
 
 void WorkerPool::Submit(std::function<void()> job) {
   {

@@ -33,11 +33,10 @@ class WorkerPool {
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
 
-  // Reserves a waiting slot for one request: false when queue_capacity
-  // requests already wait or the pool is shutting down.
-  bool TryReserve();
   enum class Admission { kReserved, kFull, kTooLate };
-  // The same for a request that must start within `budget`, behind
+  // Reserves a waiting slot for one request that must start within `budget`
+  // (kFull when queue_capacity requests already wait or the pool is
+  // shutting down), behind
   // `strand_ahead_s` seconds of its own session's work (which runs before
   // it, one task after another), and itself estimated at `own_estimate_s`
   // (JobEstimate of its kind). The wait is the longer of that strand work
@@ -46,16 +45,14 @@ class WorkerPool {
   // *estimated_wait, when given, receives it.
   Admission TryReserve(std::chrono::nanoseconds budget, double strand_ahead_s, double own_estimate_s,
                        std::chrono::nanoseconds* estimated_wait = nullptr);
-  // Frees a slot reserved with TryReserve(budget, ..., own_estimate_s, ...).
+  // Frees a slot reserved with TryReserve(budget, ..., own_estimate_s, ...)
+  // (the request started, or was not queued after all).
   void Release(double own_estimate_s);
   // The moving average (exponential, weight 0.2 on the newest) of the run
   // times of the jobs of `kind` RecordJob saw; 0 before the first.
   double JobEstimate(const std::string& kind) const;
   void RecordJob(const std::string& kind, double seconds);
   std::map<std::string, double> job_estimates() const;
-  // Frees a slot reserved by TryReserve (the request started, or was not
-  // queued after all).
-  void Release();
   // Queues a job. Always accepted, also while shutting down: jobs carry
   // requests that were admitted and must be answered.
   void Submit(std::function<void()> job);

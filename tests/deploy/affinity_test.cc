@@ -7,10 +7,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
@@ -30,36 +26,6 @@ namespace aloft {
 namespace {
 
 constexpr const char* kNginx = "/usr/sbin/nginx";
-
-// A loopback port nothing listens on now.
-int FreePort() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
-  socklen_t len = sizeof addr;
-  getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len);
-  close(fd);
-  return ntohs(addr.sin_port);
-}
-
-// Whether something accepts connections on the loopback port, polled for
-// up to 10 s.
-bool WaitForListener(int port) {
-  for (int i = 0; i < 200; ++i) {
-    const int fd = socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_port = htons(static_cast<std::uint16_t>(port));
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    const bool up = connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0;
-    close(fd);
-    if (up) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
 
 v1::SessionParams Params(const std::string& vehicle) {
   v1::SessionParams p;
@@ -85,7 +51,7 @@ class AffinityTest : public ::testing::Test {
       ASSERT_GT(port, 0) << "replica " << i << " did not start";
       replicas_.push_back({pid, port});
     }
-    proxy_port_ = FreePort();
+    proxy_port_ = testing_process::FreeLoopbackPort();
     std::ofstream conf(dir_ + "/nginx.conf");
     conf << "daemon off;\nworker_processes 1;\npid " << dir_ << "/nginx.pid;\nerror_log " << dir_
          << "/logs/error.log warn;\nevents {}\nhttp {\n  access_log off;\n  client_body_temp_path " << dir_
@@ -97,7 +63,7 @@ class AffinityTest : public ::testing::Test {
     nginx_ = testing_process::Spawn({kNginx, "-p", dir_, "-c", dir_ + "/nginx.conf"});
     // The channel connects once nginx listens (a channel tried too early
     // backs off for seconds).
-    ASSERT_TRUE(WaitForListener(proxy_port_)) << "nginx did not come up on port " << proxy_port_;
+    ASSERT_TRUE(testing_process::WaitForListener(proxy_port_)) << "nginx did not come up on port " << proxy_port_;
     client::ClientOptions options;
     options.timeout = std::chrono::duration<double>(5.0);
     proxy_ = std::make_unique<client::Client>(client::Client::Connect("127.0.0.1:" + std::to_string(proxy_port_), options));
