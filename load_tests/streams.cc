@@ -12,7 +12,7 @@
 #include "absl/strings/str_format.h"
 #include "clients/cpp/client.h"
 #include "load_tests/runner.h"
-#include "server/convert.h"
+#include "server/convert/convert.h"
 
 namespace aloft::load {
 

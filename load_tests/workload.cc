@@ -5,7 +5,7 @@
 #include "absl/strings/str_format.h"
 #include "clients/cpp/client.h"
 #include "planners/common/rng.h"
-#include "server/convert.h"
+#include "server/convert/convert.h"
 
 namespace aloft::load {
 

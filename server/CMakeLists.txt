@@ -1,6 +1,6 @@
 # Proto <-> planner conversion: the one place that knows both (clients use it too).
 aloft_library(convert
-  SOURCES convert.cc
+  SOURCES convert/convert.cc
   DEPS aloft::proto aloft::trajectory aloft::pipeline)
 
 # Keyed configuration (defaults, YAML, overrides), for aloftd and the
@@ -10,7 +10,10 @@ aloft_library(config
   DEPS absl::status absl::statusor absl::strings yaml-cpp spdlog::spdlog Threads::Threads)
 
 aloft_library(server_core
-  SOURCES config.cc worker_pool.cc session.cc metrics.cc service.cc server.cc
+  SOURCES config.cc worker_pool.cc session.cc metrics.cc server.cc validate.cc
+          convert/session.cc convert/points.cc convert/planning.cc
+          service.cc rpc/call.cc rpc/session_planning.cc
+          rpc/sessions.cc rpc/maps.cc rpc/planning.cc rpc/streams.cc
   DEPS aloft::config aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
        gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads
   PRIVATE_DEPS prometheus-cpp::core prometheus-cpp::pull)

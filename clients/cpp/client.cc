@@ -8,7 +8,7 @@
 #include "absl/strings/str_split.h"
 
 #include "grpc/health/v1/health.grpc.pb.h"
-#include "server/convert.h"
+#include "server/convert/convert.h"
 
 namespace aloft::client {
 

@@ -8,7 +8,7 @@
 #include "clients/cpp/client.h"
 #include "planners/common/rng.h"
 #include "planners/corridor/taught_corridor.h"
-#include "server/convert.h"
+#include "server/convert/convert.h"
 
 namespace aloft::sim {
 

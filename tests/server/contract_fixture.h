@@ -18,7 +18,7 @@
 #include "clients/cpp/client.h"
 #include "planners/common/rng.h"
 #include "planners/map/forest.h"
-#include "server/convert.h"
+#include "server/convert/convert.h"
 #include "server/server.h"
 
 namespace aloft {

@@ -18,7 +18,7 @@
 #include "planners/map/forest.h"
 #include "planners/map/kd_tree.h"
 #include "planners/map/occupancy.h"
-#include "server/convert.h"
+#include "server/convert/convert.h"
 #include "tests/server/contract_fixture.h"
 
 namespace aloft {
