@@ -25,6 +25,7 @@ find_package(gRPC REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/auth.cc)
 find_package(NLopt REQUIRED)
 find_package(Ceres REQUIRED)
 # Prometheus metrics of aloftd (server/metrics.cc only).

@@ -10,13 +10,13 @@ aloft_library(config
   DEPS absl::status absl::statusor absl::strings yaml-cpp spdlog::spdlog Threads::Threads)
 
 aloft_library(server_core
-  SOURCES config.cc worker_pool.cc session.cc metrics.cc server.cc validate.cc
+  SOURCES config.cc auth.cc worker_pool.cc session.cc metrics.cc server.cc validate.cc
           convert/session.cc convert/points.cc convert/planning.cc
           service.cc rpc/call.cc rpc/session_planning.cc
           rpc/sessions.cc rpc/maps.cc rpc/planning.cc rpc/streams.cc
   DEPS aloft::config aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
        gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads
-  PRIVATE_DEPS prometheus-cpp::core prometheus-cpp::pull)
+  PRIVATE_DEPS prometheus-cpp::core prometheus-cpp::pull OpenSSL::Crypto)
 
 add_executable(aloftd main.cc)
 target_link_libraries(aloftd PRIVATE aloft::server_core)

@@ -2,6 +2,9 @@
 
 #include <limits>
 
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_split.h"
 #include "server/config_keys.h"
 
 namespace aloft::server {
@@ -17,6 +20,16 @@ std::vector<Key> Keys() {
   return {
       StringKey<Config>("listen_address", "host:port to listen on (port 0 picks a free port)", {},
                 [](Config& c) -> std::string& { return c.listen_address; }),
+      StringKey<Config>("tls.cert_file", "PEM certificate chain of the server (with tls.key_file: TLS)", {},
+                [](Config& c) -> std::string& { return c.tls.cert_file; }),
+      StringKey<Config>("tls.key_file", "PEM private key of the server", {},
+                [](Config& c) -> std::string& { return c.tls.key_file; }),
+      StringKey<Config>("tls.client_ca_file", "PEM CA that must sign client certificates (empty: no mutual TLS)", {},
+                [](Config& c) -> std::string& { return c.tls.client_ca_file; }),
+      StringKey<Config>("plaintext", "without TLS, serve plaintext on a loopback address only, on any, or never",
+                {"loopback", "any", "never"}, [](Config& c) -> std::string& { return c.plaintext; }),
+      StringKey<Config>("auth.tokens_file", "YAML file of the bearer tokens' SHA-256 per tenant (empty: no auth)", {},
+                [](Config& c) -> std::string& { return c.tokens_file; }),
       IntKey<Config, int>("worker_threads", "threads that run planning work", 1,
                   256, [](Config& c) -> int& { return c.worker_threads; }),
       IntKey<Config, int>("queue_capacity", "requests waiting for a worker before RESOURCE_EXHAUSTED", 1, 100000,
@@ -48,6 +61,11 @@ std::vector<Key> Keys() {
                            2'000'000'000, [](Config& c) -> std::int64_t& { return c.sessions.max_esdf_voxels; }),
       IntKey<Config, int>("sessions.max_queued_requests", "requests one session may queue", 1, 10000,
                   [](Config& c) -> int& { return c.sessions.max_queued_requests; }),
+      IntKey<Config, int>("tenants.max_sessions", "sessions one tenant may hold", 1, 100000,
+                  [](Config& c) -> int& { return c.tenants.max_sessions; }),
+      IntKey<Config, std::int64_t>("tenants.max_points", "raw points over all of one tenant's sessions", 1,
+                           std::numeric_limits<std::int64_t>::max(),
+                           [](Config& c) -> std::int64_t& { return c.tenants.max_points; }),
   };
 }
 
@@ -61,7 +79,45 @@ absl::StatusOr<Config> ParseConfig(const std::string& yaml_text, const std::vect
   if (config->listen_address.empty()) {
     return absl::InvalidArgumentError("config key 'listen_address' must not be empty");
   }
+  if (config->tls.cert_file.empty() != config->tls.key_file.empty()) {
+    return absl::InvalidArgumentError("config keys 'tls.cert_file' and 'tls.key_file' go together: set both or neither");
+  }
+  if (!config->tls.client_ca_file.empty() && !config->tls.enabled()) {
+    return absl::InvalidArgumentError("config key 'tls.client_ca_file' needs TLS: set tls.cert_file and tls.key_file");
+  }
+  if (!config->tls.enabled()) {
+    if (config->plaintext == "never") {
+      return absl::InvalidArgumentError(
+          "plaintext is 'never' and no TLS is configured: set tls.cert_file and tls.key_file");
+    }
+    if (config->plaintext == "loopback" && !IsLoopbackAddress(config->listen_address)) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "listen_address '%s' is not a loopback address, and aloftd serves plaintext only on loopback: set "
+          "tls.cert_file and tls.key_file, or plaintext: any (a private network behind a TLS proxy)",
+          config->listen_address));
+    }
+  }
   return config;
+}
+
+bool IsLoopbackAddress(const std::string& address) {
+  if (absl::StartsWith(address, "unix:")) return true;
+  std::string host;
+  if (absl::StartsWith(address, "[")) {
+    host = address.substr(1, address.find(']') == std::string::npos ? std::string::npos : address.find(']') - 1);
+  } else {
+    const std::size_t colon = address.rfind(':');
+    host = address.substr(0, colon);
+  }
+  if (host == "localhost" || host == "::1") return true;
+  // 127.0.0.0/8, as four decimal octets.
+  const std::vector<std::string> octets = absl::StrSplit(host, '.');
+  if (octets.size() != 4 || octets[0] != "127") return false;
+  for (const std::string& o : octets) {
+    int v = 0;
+    if (o.empty() || !absl::SimpleAtoi(o, &v) || v < 0 || v > 255) return false;
+  }
+  return true;
 }
 
 absl::StatusOr<Config> LoadConfig(const std::string& yaml_path, const std::vector<std::string>& overrides) {

@@ -23,8 +23,34 @@ struct SessionConfig {
   int max_queued_requests = 16;
 };
 
+// Limits on one tenant's share of the server (a tenant: the owner of a
+// bearer token, or everyone when authentication is off).
+struct TenantConfig {
+  int max_sessions = 256;
+  // Raw points over all the tenant's sessions.
+  std::int64_t max_points = 100'000'000;
+};
+
+struct TlsConfig {
+  // PEM files of the server's certificate chain and key: both or neither.
+  std::string cert_file;
+  std::string key_file;
+  // When set, clients must present a certificate that this CA (PEM)
+  // signed: mutual TLS.
+  std::string client_ca_file;
+  bool enabled() const { return !cert_file.empty(); }
+};
+
 struct Config {
   std::string listen_address = "127.0.0.1:50051";
+  TlsConfig tls;
+  // Without TLS: "loopback" serves plaintext on a loopback listen_address
+  // only (another address is refused at start-up), "any" on any address
+  // (a private network behind a TLS-terminating proxy), "never" refuses
+  // to start without TLS.
+  std::string plaintext = "loopback";
+  // Bearer tokens (server/auth.h); empty: no authentication.
+  std::string tokens_file;
   int worker_threads = 2;
   // Requests waiting for a worker across all sessions; beyond this a request
   // is answered RESOURCE_EXHAUSTED.
@@ -49,7 +75,12 @@ struct Config {
   // replicas never hand out the same session id; set it to repeat a run.
   std::uint64_t seed = 0;
   SessionConfig sessions;
+  TenantConfig tenants;
 };
+
+// True for a listen address on the loopback interface (127.0.0.0/8, ::1,
+// localhost) or a Unix socket.
+bool IsLoopbackAddress(const std::string& listen_address);
 
 // Documentation of every key: name, type, range, default (for --help).
 std::string ConfigHelp();

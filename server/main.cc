@@ -3,7 +3,8 @@
 //   aloftd [--config FILE] [--KEY=VALUE ...]
 //
 // Keys are those of the YAML file, dotted for nested ones
-// (--sessions.idle_ttl_s=60). SIGTERM or SIGINT drains and exits 0.
+// (--sessions.idle_ttl_s=60). SIGTERM or SIGINT drains and exits 0;
+// SIGHUP reads auth.tokens_file again.
 #include <csignal>
 #include <cstdio>
 #include <fstream>
@@ -42,6 +43,8 @@ int main(int argc, char** argv) {
   auto log = aloft::config::StderrLogger("aloftd", config->log_level);
   // Block the stop signals in every thread; this one waits for them.
   sigset_t stop_signals = aloft::config::BlockStopSignals();
+  sigaddset(&stop_signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
   // Replicas must not share session ids: an unset seed is drawn from the
   // system's entropy, and logged so that a run can be repeated.
@@ -69,7 +72,18 @@ int main(int argc, char** argv) {
   write_port(config->port_file, (*server)->port());
 
   int signal_number = 0;
-  sigwait(&stop_signals, &signal_number);
+  while (sigwait(&stop_signals, &signal_number) == 0 && signal_number == SIGHUP) {
+    if (config->tokens_file.empty()) {
+      log->info("received SIGHUP; no auth.tokens_file to reload");
+      continue;
+    }
+    const absl::StatusOr<std::size_t> tokens = (*server)->ReloadTokens();
+    if (tokens.ok()) {
+      log->info("received SIGHUP; {} tokens in force from {}", *tokens, config->tokens_file);
+    } else {
+      log->error("received SIGHUP; the tokens in force stay: {}", std::string(tokens.status().message()));
+    }
+  }
   log->info("received {}", signal_number == SIGTERM ? "SIGTERM" : "SIGINT");
   (*server)->Shutdown(std::chrono::duration<double>(config->shutdown_grace_s));
   return 0;

@@ -1,22 +1,59 @@
 #include "server/server.h"
 
+#include <fstream>
+#include <sstream>
+
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/spdlog.h>
 
 #include "absl/strings/str_format.h"
+#include "planners/common/status.h"
 
 namespace aloft::server {
 
 AloftServer::AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log,
-                         std::shared_ptr<spdlog::logger> call_log, std::uint64_t seed)
+                         std::shared_ptr<spdlog::logger> call_log, std::unique_ptr<Authenticator> auth,
+                         std::uint64_t seed)
     : config_(config),
       log_(std::move(log)),
-      sessions_(config.sessions, seed),
+      auth_(std::move(auth)),
+      sessions_(config.sessions, seed, config.tenants),
       pool_(config.worker_threads, static_cast<std::size_t>(config.queue_capacity)),
       metrics_(sessions_, pool_, config.queue_capacity),
-      service_(config, sessions_, pool_, metrics_, log_, std::move(call_log)) {}
+      service_(config, sessions_, pool_, metrics_, *auth_, log_, std::move(call_log)) {}
+
+namespace {
+
+absl::StatusOr<std::string> ReadPem(const std::string& key, const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  if (in) text << in.rdbuf();
+  if (!in || text.str().empty()) {
+    return absl::NotFoundError(absl::StrFormat("cannot read %s '%s'", key, path));
+  }
+  return text.str();
+}
+
+// TLS from the config's PEM files (mutual with tls.client_ca_file), else
+// plaintext, which ParseConfig allowed on this address.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials(const TlsConfig& tls) {
+  if (!tls.enabled()) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions options(tls.client_ca_file.empty()
+                                                ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                                : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
+  ALOFT_ASSIGN_OR_RETURN(pair.cert_chain, ReadPem("tls.cert_file", tls.cert_file));
+  ALOFT_ASSIGN_OR_RETURN(pair.private_key, ReadPem("tls.key_file", tls.key_file));
+  options.pem_key_cert_pairs.push_back(std::move(pair));
+  if (!tls.client_ca_file.empty()) {
+    ALOFT_ASSIGN_OR_RETURN(options.pem_root_certs, ReadPem("tls.client_ca_file", tls.client_ca_file));
+  }
+  return grpc::SslServerCredentials(options);
+}
+
+}  // namespace
 
 absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& config,
                                                                 std::shared_ptr<spdlog::logger> log,
@@ -32,7 +69,10 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
     call_log->set_pattern("%v");
     call_log->flush_on(spdlog::level::info);
   }
-  std::unique_ptr<AloftServer> s(new AloftServer(config, std::move(log), std::move(call_log), seed));
+  ALOFT_ASSIGN_OR_RETURN(std::unique_ptr<Authenticator> auth, Authenticator::Create(config.tokens_file));
+  ALOFT_ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials, Credentials(config.tls));
+  std::unique_ptr<AloftServer> s(
+      new AloftServer(config, std::move(log), std::move(call_log), std::move(auth), seed));
   if (!config.metrics_address.empty()) {
     if (absl::Status served = s->metrics_.Serve(config.metrics_address); !served.ok()) return served;
     s->log_->info("metrics on port {} (/metrics)", s->metrics_.port());
@@ -40,7 +80,7 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.listen_address, grpc::InsecureServerCredentials(), &s->port_);
+  builder.AddListeningPort(config.listen_address, credentials, &s->port_);
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_receive_message_bytes));
   builder.RegisterService(&s->service_);
   s->server_ = builder.BuildAndStart();
@@ -56,8 +96,12 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
   s->sessions_.StartReaper([raw_log](const std::string& id) {
     raw_log->info("session {} expired after its idle TTL", id);
   });
-  s->log_->info("aloftd listening on port {} ({} workers, queue {}, max message {} bytes)", s->port_,
-                config.worker_threads, config.queue_capacity, config.max_receive_message_bytes);
+  s->log_->info("aloftd listening on port {} ({}, {}; {} workers, queue {}, max message {} bytes)", s->port_,
+                !config.tls.enabled()               ? "plaintext"
+                : config.tls.client_ca_file.empty() ? "TLS"
+                                                    : "mutual TLS",
+                s->auth_->enabled() ? "bearer tokens" : "no authentication", config.worker_threads,
+                config.queue_capacity, config.max_receive_message_bytes);
   return s;
 }
 

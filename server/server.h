@@ -9,6 +9,7 @@
 #include <spdlog/logger.h>
 
 #include "absl/status/statusor.h"
+#include "server/auth.h"
 #include "server/config.h"
 #include "server/metrics.h"
 #include "server/service.h"
@@ -31,6 +32,10 @@ class AloftServer {
   const Metrics& metrics() const { return metrics_; }
   const Config& config() const { return config_; }
 
+  // Reads auth.tokens_file again (SIGHUP); on error the tokens in force
+  // stay. The count of tokens now in force.
+  absl::StatusOr<std::size_t> ReloadTokens() { return auth_->Reload(); }
+
   // Graceful stop: health NOT_SERVING, new calls refused, in-flight calls get
   // `grace` to finish and are then cancelled (their planners see the cancel
   // through their StopCondition); then the workers are joined. Idempotent.
@@ -38,10 +43,11 @@ class AloftServer {
 
  private:
   AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log,
-              std::uint64_t seed);
+              std::unique_ptr<Authenticator> auth, std::uint64_t seed);
 
   const Config config_;
   std::shared_ptr<spdlog::logger> log_;
+  std::unique_ptr<Authenticator> auth_;
   SessionManager sessions_;
   WorkerPool pool_;
   Metrics metrics_;

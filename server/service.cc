@@ -7,6 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/json.h"
 #include "server/rpc/call.h"
@@ -52,11 +53,13 @@ StopCondition StopFromContext(grpc::CallbackServerContext* ctx) {
 }
 
 PlannerService::PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool, Metrics& metrics,
-                               std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log)
+                               const Authenticator& auth, std::shared_ptr<spdlog::logger> log,
+                               std::shared_ptr<spdlog::logger> call_log)
     : config_(config),
       sessions_(sessions),
       pool_(pool),
       metrics_(metrics),
+      auth_(auth),
       log_(std::move(log)),
       call_log_(std::move(call_log)) {}
 
@@ -71,7 +74,7 @@ void PlannerService::AnswerEnvelope(CallLog& call, const google::protobuf::Messa
 
 PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* ctx, const char* rpc,
                                                   std::string session_id) {
-  CallLog call{"", rpc, std::move(session_id), Clock::now(), ""};
+  CallLog call{"", rpc, std::move(session_id), Clock::now(), "", absl::OkStatus(), Caller{}};
   const auto& md = ctx->client_metadata();
   if (const auto it = md.find("x-request-id"); it != md.end() && it->second.size() <= 64) {
     call.request_id.assign(it->second.data(), it->second.size());
@@ -79,6 +82,19 @@ PlannerService::CallLog PlannerService::BeginCall(grpc::CallbackServerContext* c
     call.request_id = absl::StrFormat("r%06d", next_request_.fetch_add(1));
   }
   ctx->AddInitialMetadata("x-request-id", call.request_id);
+  if (auth_.enabled()) {
+    std::string authorization;
+    const auto it = md.find("authorization");
+    if (it != md.end()) authorization.assign(it->second.data(), it->second.size());
+    const double now_unix_s =
+        std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    absl::StatusOr<Caller> caller = auth_.Authenticate(it == md.end() ? nullptr : &authorization, now_unix_s);
+    if (caller.ok()) {
+      call.caller = *std::move(caller);
+    } else {
+      call.authenticated = caller.status();
+    }
+  }
   log_->debug("[{}] {} session={} started", call.request_id, call.rpc, call.session_id);
   metrics_.CallStarted(rpc);
   return call;
@@ -101,21 +117,23 @@ void PlannerService::LogCall(const CallLog& call, const absl::Status& seen, cons
   metrics_.CallHandled(call.rpc, seen.code(), ms * 1e-3);
   if (call_log_) {
     call_log_->info(
-        "{{\"ts\": {:.6f}, \"request_id\": {}, \"session\": {}, \"method\": {}, \"code\": {}, \"duration_ms\": {:.3f}, "
-        "\"outcome\": {}, \"message\": {}}}",
+        "{{\"ts\": {:.6f}, \"request_id\": {}, \"tenant\": {}, \"session\": {}, \"method\": {}, \"code\": {}, "
+        "\"duration_ms\": {:.3f}, \"outcome\": {}, \"message\": {}}}",
         static_cast<double>(std::chrono::duration_cast<std::chrono::microseconds>(
                                 std::chrono::system_clock::now().time_since_epoch())
                                 .count()) *
             1e-6,
-        JsonString(call.request_id), JsonString(call.session_id), JsonString(call.rpc),
+        JsonString(call.request_id), JsonString(call.caller.tenant), JsonString(call.session_id), JsonString(call.rpc),
         JsonString(seen.ok() ? "OK" : absl::StatusCodeToString(seen.code())), ms, JsonString(call.outcome),
         JsonString(seen.ok() ? detail : std::string(seen.message())));
   }
+  // With authentication, the line names the tenant the call acted for.
+  const std::string who = call.caller.tenant.empty() ? "" : absl::StrCat(" tenant=", call.caller.tenant);
   if (seen.ok()) {
-    log_->info("[{}] {} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, call.session_id, ms,
+    log_->info("[{}] {}{} session={} OK {:.2f} ms{}{}", call.request_id, call.rpc, who, call.session_id, ms,
                detail.empty() ? "" : " ", detail);
   } else {
-    log_->warn("[{}] {} session={} {} {:.2f} ms: {}{}{}", call.request_id, call.rpc, call.session_id,
+    log_->warn("[{}] {}{} session={} {} {:.2f} ms: {}{}{}", call.request_id, call.rpc, who, call.session_id,
                absl::StatusCodeToString(seen.code()), ms, std::string(seen.message()), detail.empty() ? "" : "; ",
                detail);
   }

@@ -19,6 +19,7 @@
 
 #include "aloft/v1/planner.grpc.pb.h"
 #include "planners/common/stop_condition.h"
+#include "server/auth.h"
 #include "server/config.h"
 #include "server/metrics.h"
 #include "server/session.h"
@@ -64,7 +65,8 @@ class PlannerService final : public RawPlannerService {
  public:
   // `call_log`, when set, receives one JSON line per finished call.
   PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool, Metrics& metrics,
-                 std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log = nullptr);
+                 const Authenticator& auth, std::shared_ptr<spdlog::logger> log,
+                 std::shared_ptr<spdlog::logger> call_log = nullptr);
 
   // New calls are refused with UNAVAILABLE once draining.
   void SetDraining() { draining_ = true; }
@@ -105,7 +107,12 @@ class PlannerService final : public RawPlannerService {
     std::string session_id;
     std::chrono::steady_clock::time_point start;
     std::string outcome;  // a planning answer's envelope outcome
+    // The call's bearer token checked (server/auth.h): OK and who it acts
+    // for, or UNAUTHENTICATED, which the call answers before anything else.
+    absl::Status authenticated;
+    Caller caller;
   };
+  // Starts a call: its request id, its log line, its authentication.
   CallLog BeginCall(grpc::CallbackServerContext* ctx, const char* rpc, std::string session_id);
   // Logs a finished call, once, from its reactor's OnDone: by then gRPC
   // knows whether the answer reached the client. A call that the client
@@ -135,6 +142,7 @@ class PlannerService final : public RawPlannerService {
   SessionManager& sessions_;
   WorkerPool& pool_;
   Metrics& metrics_;
+  const Authenticator& auth_;
   std::shared_ptr<spdlog::logger> log_;
   std::shared_ptr<spdlog::logger> call_log_;
   std::atomic<std::uint64_t> next_request_{1};

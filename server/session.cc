@@ -1,5 +1,6 @@
 #include "server/session.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_format.h"
@@ -174,8 +175,9 @@ absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params) {
   return maps;
 }
 
-Session::Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed)
+Session::Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant)
     : id_(std::move(id)),
+      tenant_(std::move(tenant)),
       params_(std::move(params)),
       created_unix_s_(static_cast<double>(NowUnixNs()) * 1e-9),
       last_used_ns_(NowSteadyNs()),
@@ -310,8 +312,8 @@ bool Session::CloseIfIdle(Clock::time_point now, Clock::duration ttl) {
   return true;
 }
 
-SessionManager::SessionManager(SessionConfig config, std::uint64_t seed)
-    : config_(config), id_rng_(seed) {}
+SessionManager::SessionManager(SessionConfig config, std::uint64_t seed, TenantConfig tenants)
+    : config_(config), tenants_(tenants), id_rng_(seed) {}
 
 SessionManager::~SessionManager() {
   {
@@ -322,7 +324,12 @@ SessionManager::~SessionManager() {
   if (reaper_.joinable()) reaper_.join();
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams params) {
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams params, const Caller& caller) {
+  if (!caller.vehicle.empty() && params.vehicle != caller.vehicle) {
+    return absl::PermissionDeniedError(absl::StrFormat(
+        "this token acts for vehicle '%s' only: create its sessions with params.vehicle '%s'", caller.vehicle,
+        caller.vehicle));
+  }
   ALOFT_RETURN_IF_ERROR(ValidateSessionParams(params, config_));
   // Allocated before the lock: a large ESDF takes a moment to zero.
   ALOFT_ASSIGN_OR_RETURN(SessionMaps maps, MakeSessionMaps(params));
@@ -331,23 +338,42 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams pa
     return absl::ResourceExhaustedError(absl::StrFormat(
         "the server holds its maximum of %d sessions; delete one first", config_.max_sessions));
   }
+  const auto owned = std::count_if(sessions_.begin(), sessions_.end(),
+                                   [&](const auto& entry) { return entry.second->tenant() == caller.tenant; });
+  if (owned >= tenants_.max_sessions) {
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "this tenant holds its maximum of %d sessions (tenants.max_sessions); delete one first",
+        tenants_.max_sessions));
+  }
   std::string id;
   do {
     id = absl::StrFormat("s-%016x", static_cast<std::uint64_t>(id_rng_.engine()()));
   } while (sessions_.count(id) != 0);
-  auto session = std::make_shared<Session>(id, std::move(params), std::move(maps), id_rng_.engine()());
+  auto session = std::make_shared<Session>(id, std::move(params), std::move(maps), id_rng_.engine()(), caller.tenant);
   sessions_.emplace(id, session);
   return session;
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionManager::Get(const std::string& id) const {
+absl::Status SessionManager::NotFound(const std::string& id) const {
+  return absl::NotFoundError(absl::StrFormat(
+      "no session '%s' (it may have expired after %g s idle); create one with CreateSession", id,
+      config_.idle_ttl_s));
+}
+
+absl::Status SessionManager::Access(const Session& session, const std::string& id, const Caller& caller) const {
+  if (session.tenant() != caller.tenant) return NotFound(id);  // exactly as an unknown id
+  if (!caller.vehicle.empty() && session.params().vehicle != caller.vehicle) {
+    return absl::PermissionDeniedError(absl::StrFormat(
+        "this token acts for vehicle '%s' only, and session '%s' is another vehicle's", caller.vehicle, id));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Get(const std::string& id, const Caller& caller) const {
   std::lock_guard<std::mutex> lock(mu_);
   const auto it = sessions_.find(id);
-  if (it == sessions_.end()) {
-    return absl::NotFoundError(absl::StrFormat(
-        "no session '%s' (it may have expired after %g s idle); create one with CreateSession",
-        id, config_.idle_ttl_s));
-  }
+  if (it == sessions_.end()) return NotFound(id);
+  ALOFT_RETURN_IF_ERROR(Access(*it->second, id, caller));
   return it->second;
 }
 
@@ -358,10 +384,48 @@ std::vector<std::shared_ptr<Session>> SessionManager::List() const {
   return out;
 }
 
-absl::Status SessionManager::Delete(const std::string& id) {
+std::vector<std::shared_ptr<Session>> SessionManager::List(const Caller& caller) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<std::shared_ptr<Session>> out;
+  for (const auto& [id, s] : sessions_) {
+    if (Access(*s, id, caller).ok()) out.push_back(s);
+  }
+  return out;
+}
+
+absl::Status SessionManager::CheckPointQuota(const Session& session, std::uint64_t count_after) const {
+  if (count_after > static_cast<std::uint64_t>(config_.max_points)) {
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "the points would bring the session to %d raw points; the quota is %d (sessions.max_points); the map is "
+        "unchanged",
+        count_after, config_.max_points));
+  }
+  std::uint64_t tenant_points = count_after;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, s] : sessions_) {
+      if (s.get() != &session && s->tenant() == session.tenant()) tenant_points += s->point_count();
+    }
+  }
+  if (tenant_points > static_cast<std::uint64_t>(tenants_.max_points)) {
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "the points would bring this tenant's sessions to %d raw points; its quota is %d (tenants.max_points); the "
+        "map is unchanged",
+        tenant_points, tenants_.max_points));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SessionManager::Delete(const std::string& id, const Caller& caller) {
   std::lock_guard<std::mutex> lock(mu_);
   const auto it = sessions_.find(id);
   if (it == sessions_.end()) return absl::NotFoundError(absl::StrFormat("no session '%s' to delete", id));
+  // Another tenant's session reads as missing, with Delete's own message.
+  if (absl::Status access = Access(*it->second, id, caller); !access.ok()) {
+    return access.code() == absl::StatusCode::kNotFound
+               ? absl::NotFoundError(absl::StrFormat("no session '%s' to delete", id))
+               : access;
+  }
   it->second->Close();  // queued tasks keep their shared_ptr and finish; new ones are refused
   sessions_.erase(it);
   return absl::OkStatus();

@@ -33,6 +33,7 @@
 #include "planners/pipeline/receding_horizon.h"
 #include "planners/pipeline/repeat_replanner.h"
 #include "planners/search/safe_region_rrt.h"
+#include "server/auth.h"
 #include "server/config.h"
 #include "server/worker_pool.h"
 
@@ -121,9 +122,11 @@ class Session : public std::enable_shared_from_this<Session> {
  public:
   using Clock = std::chrono::steady_clock;
 
-  Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed);
+  // `tenant`: the tenant that created it, the only one that may reach it.
+  Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant = "");
 
   const std::string& id() const { return id_; }
+  const std::string& tenant() const { return tenant_; }
   const SessionParams& params() const { return params_; }
   double created_unix_s() const { return created_unix_s_; }
   double last_used_unix_s() const;
@@ -171,6 +174,7 @@ class Session : public std::enable_shared_from_this<Session> {
   void PublishLayerMemory();
 
   const std::string id_;
+  const std::string tenant_;
   const SessionParams params_;
   const double created_unix_s_;
   std::atomic<std::int64_t> last_used_ns_;  // steady clock
@@ -200,16 +204,29 @@ class Session : public std::enable_shared_from_this<Session> {
   Rng rng_;
 };
 
+// Sessions by id, each owned by the tenant that created it. A caller
+// reaches only its own tenant's sessions: another tenant's session id is
+// answered exactly as an unknown one (NOT_FOUND, the same message, the same
+// lookup), so ids tell nothing across tenants. A caller whose token acts
+// for one vehicle creates and reaches that vehicle's sessions only
+// (PERMISSION_DENIED for the tenant's others).
 class SessionManager {
  public:
-  SessionManager(SessionConfig config, std::uint64_t seed);
+  SessionManager(SessionConfig config, std::uint64_t seed, TenantConfig tenants = {});
   ~SessionManager();  // stops the reaper
 
-  absl::StatusOr<std::shared_ptr<Session>> Create(SessionParams params);
-  // NOT_FOUND naming the id when there is no such session.
-  absl::StatusOr<std::shared_ptr<Session>> Get(const std::string& id) const;
+  absl::StatusOr<std::shared_ptr<Session>> Create(SessionParams params, const Caller& caller = {});
+  // NOT_FOUND naming the id when there is no such session for the caller.
+  absl::StatusOr<std::shared_ptr<Session>> Get(const std::string& id, const Caller& caller = {}) const;
+  // Every session (the server's own view: metrics, expiry).
   std::vector<std::shared_ptr<Session>> List() const;
-  absl::Status Delete(const std::string& id);
+  // The sessions the caller may reach.
+  std::vector<std::shared_ptr<Session>> List(const Caller& caller) const;
+  absl::Status Delete(const std::string& id, const Caller& caller = {});
+  // RESOURCE_EXHAUSTED when `session` holding `count_after` raw points
+  // would exceed the quota of a session (sessions.max_points) or of its
+  // tenant (tenants.max_points, over the counts its sessions published).
+  absl::Status CheckPointQuota(const Session& session, std::uint64_t count_after) const;
   // Deletes sessions idle longer than the TTL and not busy; returns their ids.
   std::vector<std::string> ExpireIdle(Session::Clock::time_point now);
   // Runs ExpireIdle periodically until destruction; `on_expired` is called
@@ -219,7 +236,12 @@ class SessionManager {
   const SessionConfig& config() const { return config_; }
 
  private:
+  // OK when the caller may reach `session`, else what Get answers.
+  absl::Status Access(const Session& session, const std::string& id, const Caller& caller) const;
+  absl::Status NotFound(const std::string& id) const;
+
   const SessionConfig config_;
+  const TenantConfig tenants_;
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   Rng id_rng_;  // guarded by mu_

@@ -1,5 +1,7 @@
 # aloftd's configuration in the pods (as deploy/aloftd.yaml).
 listen_address: 0.0.0.0:50051
+# The pod network is private; clients reach the proxy (docs/security.md).
+plaintext: any
 metrics_address: 0.0.0.0:9464
 worker_threads: 2
 queue_capacity: 256

@@ -117,15 +117,17 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   std::atomic<bool> replied_{false};
 };
 
-// Starts a unary call: the reactor answers INVALID_ARGUMENT itself when the
-// body does not decode; otherwise `handle(call)` runs on the reactor thread
+// Starts a unary call: the reactor answers UNAUTHENTICATED itself without a
+// valid token, INVALID_ARGUMENT when the body does not decode; otherwise `handle(call)` runs on the reactor thread
 // and must answer the call (now or from a worker).
 template <typename Request, typename Response, typename Handle>
 grpc::ServerUnaryReactor* Unary(PlannerService& service, grpc::CallbackServerContext* ctx,
                                 const grpc::ByteBuffer* raw_request, grpc::ByteBuffer* raw_response, const char* rpc,
                                 Handle handle) {
   auto* call = new UnaryCall<Request, Response>(service, ctx, raw_response, rpc);
-  if (call->Parse(raw_request)) {
+  if (!call->log().authenticated.ok()) {
+    call->Reply(call->log().authenticated);  // before the body is even parsed
+  } else if (call->Parse(raw_request)) {
     // What throws on the reactor thread is answered too (Reply ignores a
     // second answer, should the handler have given one).
     const absl::Status handled = Guarded([&] {
@@ -147,7 +149,7 @@ void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, W
   const std::string& session_id = call.request().session_id();
   call.log().session_id = session_id;
   if (service.draining()) return call.Reply(absl::UnavailableError("aloftd is shutting down"));
-  auto session = service.sessions().Get(session_id);
+  auto session = service.sessions().Get(session_id, call.log().caller);
   if (!session.ok()) return call.Reply(session.status());
   if (absl::Status valid = Validate(call.request(), (*session)->params()); !valid.ok()) return call.Reply(valid);
   grpc::CallbackServerContext* ctx = call.context();

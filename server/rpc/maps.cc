@@ -46,6 +46,10 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       Done(absl::UnavailableError("aloftd is shutting down"));
       return;
     }
+    if (!call_.authenticated.ok()) {
+      Done(call_.authenticated);
+      return;
+    }
     StartRead(&raw_chunk_);
   }
 
@@ -105,7 +109,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       }
       header_ = chunk_.header();
       call_.session_id = header_.session_id();
-      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(header_.session_id()));
+      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(header_.session_id(), call_.caller));
       ALOFT_RETURN_IF_ERROR(Validate(chunk_, chunks_));
       to_world_ = convert::SensorToWorld(header_);
       session_->Touch();
@@ -191,7 +195,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
     admission_ = AdmitPoints(maps, Batch());
     const std::uint64_t count_before = maps.raw.size();
     const std::uint64_t count_after = (header_.replace() ? 0 : count_before) + admission_.fresh.size();
-    ALOFT_RETURN_IF_ERROR(rpc::CheckPointQuota(count_after, service_->sessions().config()));
+    ALOFT_RETURN_IF_ERROR(service_->sessions().CheckPointQuota(*session_, count_after));
     resp_.set_points_received(counts_.received);
     resp_.set_points_accepted(points_.size());
     resp_.set_points_dropped_non_finite(counts_.non_finite);

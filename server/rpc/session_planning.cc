@@ -23,14 +23,6 @@ absl::Status NeedEsdf(const SessionMaps& maps, const char* what) {
       absl::StrFormat("%s needs the session's ESDF layer; create the session with params.layers including ESDF", what));
 }
 
-absl::Status CheckPointQuota(std::uint64_t count_after, const SessionConfig& config) {
-  if (count_after <= static_cast<std::uint64_t>(config.max_points)) return absl::OkStatus();
-  return absl::ResourceExhaustedError(
-      absl::StrFormat("the points would bring the session to %d raw points; the quota is %d (sessions.max_points); "
-                      "the map is unchanged",
-                      count_after, config.max_points));
-}
-
 SessionPoints SessionPointSet(const SessionMaps& maps) {
   if (maps.point_map && maps.point_map->size() > 0) return {&maps.point_map->tree(), 0.0};
   return {&maps.raw.tree(), maps.raw.max_offset_m()};

@@ -29,10 +29,6 @@ std::function<double(const Vec3&)> ClearanceFunction(const SessionMaps& maps, do
 // FAILED_PRECONDITION, naming `what`, when the session keeps no ESDF.
 absl::Status NeedEsdf(const SessionMaps& maps, const char* what);
 
-// RESOURCE_EXHAUSTED when a commit would leave a session with more raw
-// points than sessions.max_points.
-absl::Status CheckPointQuota(std::uint64_t count_after, const SessionConfig& config);
-
 // The points the point-cloud planners search: the POINT_CLOUD layer's when
 // it holds any, else the raw layer's, whose points stand for the points
 // merged into them (RawPointStore): the planners keep their robot radius

@@ -15,7 +15,7 @@ grpc::ServerUnaryReactor* PlannerService::CreateSession(grpc::CallbackServerCont
       *this, ctx, raw_req, raw_resp, "CreateSession", [this](auto& call) {
         if (draining_) return call.Reply(absl::UnavailableError("aloftd is shutting down"));
         if (absl::Status valid = Validate(call.request()); !valid.ok()) return call.Reply(valid);
-        auto session = sessions_.Create(convert::FromProto(call.request().params()));
+        auto session = sessions_.Create(convert::FromProto(call.request().params()), call.log().caller);
         if (!session.ok()) return call.Reply(session.status());
         call.log().session_id = (*session)->id();
         convert::ToProto(**session, sessions_.config().idle_ttl_s, call.response()->mutable_session());
@@ -28,7 +28,7 @@ grpc::ServerUnaryReactor* PlannerService::GetSession(grpc::CallbackServerContext
   return Unary<v1::GetSessionRequest, v1::GetSessionResponse>(
       *this, ctx, raw_req, raw_resp, "GetSession", [this](auto& call) {
         call.log().session_id = call.request().session_id();
-        auto session = sessions_.Get(call.request().session_id());
+        auto session = sessions_.Get(call.request().session_id(), call.log().caller);
         if (!session.ok()) return call.Reply(session.status());
         convert::ToProto(**session, sessions_.config().idle_ttl_s, call.response()->mutable_session());
         call.Reply(absl::OkStatus());
@@ -39,7 +39,7 @@ grpc::ServerUnaryReactor* PlannerService::ListSessions(grpc::CallbackServerConte
                                                        grpc::ByteBuffer* raw_resp) {
   return Unary<v1::ListSessionsRequest, v1::ListSessionsResponse>(
       *this, ctx, raw_req, raw_resp, "ListSessions", [this](auto& call) {
-        for (const auto& s : sessions_.List()) {
+        for (const auto& s : sessions_.List(call.log().caller)) {
           convert::ToProto(*s, sessions_.config().idle_ttl_s, call.response()->add_sessions());
         }
         call.Reply(absl::OkStatus());
@@ -51,7 +51,7 @@ grpc::ServerUnaryReactor* PlannerService::DeleteSession(grpc::CallbackServerCont
   return Unary<v1::DeleteSessionRequest, v1::DeleteSessionResponse>(
       *this, ctx, raw_req, raw_resp, "DeleteSession", [this](auto& call) {
         call.log().session_id = call.request().session_id();
-        call.Reply(sessions_.Delete(call.request().session_id()));
+        call.Reply(sessions_.Delete(call.request().session_id(), call.log().caller));
       });
 }
 

@@ -44,6 +44,10 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       Done(absl::UnavailableError("aloftd is shutting down"));
       return;
     }
+    if (!call_.authenticated.ok()) {
+      Done(call_.authenticated);
+      return;
+    }
     StartRead(&raw_req_);
   }
 
@@ -106,7 +110,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
   absl::Status Receive() {
     if (!session_) {
       if (req_.session_id().empty()) return absl::InvalidArgumentError("the first NavigateRequest must name the session");
-      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(req_.session_id()));
+      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(req_.session_id(), call_.caller));
       call_.session_id = req_.session_id();
     } else if (!req_.session_id().empty() && req_.session_id() != session_->id()) {
       return absl::InvalidArgumentError("a Navigate stream serves one session");
@@ -132,7 +136,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       const PointBatch batch = convert::BatchOf(req_.scan().header(), points_);
       RawAdmission admission = AdmitPoints(maps, batch);
       const std::uint64_t count_after = (batch.replace ? 0 : maps.raw.size()) + admission.fresh.size();
-      ALOFT_RETURN_IF_ERROR(rpc::CheckPointQuota(count_after, service_->sessions().config()));
+      ALOFT_RETURN_IF_ERROR(service_->sessions().CheckPointQuota(*session_, count_after));
       resp_.set_scan_points_merged(admission.dropped);
       CommitPoints(params, batch, std::move(admission), maps);
       session_->PublishPointCount(maps.raw.size());
@@ -259,6 +263,10 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       Done(absl::UnavailableError("aloftd is shutting down"));
       return;
     }
+    if (!call_.authenticated.ok()) {
+      Done(call_.authenticated);
+      return;
+    }
     StartRead(&raw_chunk_);
   }
 
@@ -288,7 +296,7 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
         return;
       }
       call_.session_id = chunk.session_id();
-      absl::StatusOr<std::shared_ptr<Session>> found = service_->sessions().Get(chunk.session_id());
+      absl::StatusOr<std::shared_ptr<Session>> found = service_->sessions().Get(chunk.session_id(), call_.caller);
       if (!found.ok()) {
         Done(found.status());
         return;

@@ -19,7 +19,7 @@ TEST(ConfigTest, DefaultsAreValid) {
 TEST(ConfigTest, YamlThenOverrides) {
   const auto c = ParseConfig(
       "worker_threads: 4\nsessions:\n  idle_ttl_s: 30\n  max_points: 1000\nlog_level: debug\n",
-      {"sessions.idle_ttl_s=45", "listen_address=0.0.0.0:7000"});
+      {"sessions.idle_ttl_s=45", "listen_address=0.0.0.0:7000", "plaintext=any"});
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_EQ(c->worker_threads, 4);
   EXPECT_DOUBLE_EQ(c->sessions.idle_ttl_s, 45);  // the flag wins over the file
@@ -91,6 +91,36 @@ TEST(ConfigTest, ShippedContainerConfigsAreValid) {
     EXPECT_EQ(c->worker_threads, 2) << path;
     EXPECT_EQ(c->seed, 0u) << path;  // replicas draw their own: session ids never collide
   }
+}
+
+}  // namespace
+}  // namespace aloft::server
+
+namespace aloft::server {
+namespace {
+
+TEST(ConfigTest, LoopbackAddresses) {
+  for (const char* a : {"127.0.0.1:50051", "127.1.2.3:0", "localhost:1", "[::1]:50051", "unix:/tmp/aloftd.sock"}) {
+    EXPECT_TRUE(IsLoopbackAddress(a)) << a;
+  }
+  for (const char* a : {"0.0.0.0:50051", "[::]:50051", "10.0.0.7:50051", "128.0.0.1:1", "127.0.0:1", "127.0.0.256:1",
+                        "example.com:443", "127.0.0.1.example.com:1"}) {
+    EXPECT_FALSE(IsLoopbackAddress(a)) << a;
+  }
+}
+
+TEST(ConfigTest, PlaintextOnlyOnLoopbackUnlessAllowed) {
+  EXPECT_TRUE(ParseConfig("", {}).ok());  // the default: plaintext on 127.0.0.1
+  const auto remote = ParseConfig("listen_address: 0.0.0.0:50051\n", {});
+  ASSERT_FALSE(remote.ok());
+  EXPECT_NE(remote.status().message().find("not a loopback address"), std::string::npos) << remote.status();
+  EXPECT_TRUE(ParseConfig("listen_address: 0.0.0.0:50051\nplaintext: any\n", {}).ok());
+  EXPECT_FALSE(ParseConfig("plaintext: never\n", {}).ok());  // and no TLS
+  EXPECT_TRUE(ParseConfig("plaintext: never\ntls:\n  cert_file: c.pem\n  key_file: k.pem\n", {}).ok());
+  EXPECT_TRUE(ParseConfig("listen_address: 0.0.0.0:1\ntls:\n  cert_file: c.pem\n  key_file: k.pem\n", {}).ok());
+  EXPECT_FALSE(ParseConfig("tls:\n  cert_file: c.pem\n", {}).ok());  // a key too
+  EXPECT_FALSE(ParseConfig("tls:\n  client_ca_file: ca.pem\n", {}).ok());  // mutual TLS needs TLS
+  EXPECT_FALSE(ParseConfig("plaintext: sometimes\n", {}).ok());
 }
 
 }  // namespace
