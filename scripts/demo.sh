@@ -8,7 +8,10 @@
 # the simulator's ground truth (reached, collisions, flight time, speed,
 # tracking) and the bridge's side (replans and their latency over the wire,
 # uplink before and after the PCL filter). Fails unless the goal was
-# reached without a collision and every process exited cleanly.
+# reached without a collision and every process exited cleanly. The link
+# between the bridge and aloftd is what a deployment runs: TLS with a
+# throwaway CA (scripts/make-test-pki.sh) and a bearer token made for the
+# run, of which aloftd keeps only the SHA-256 (docs/security.md).
 #   scripts/demo.sh [--skip-setup] [--seed N] [--planner gradient|point_cloud_rrt]
 # The planning walk-through without flight stays available as
 # `build/clients/aloft --server HOST:PORT mission`.
@@ -40,8 +43,15 @@ cleanup() {
 }
 trap cleanup EXIT
 
+scripts/make-test-pki.sh "$workdir/pki"
+openssl rand -hex 32 > "$workdir/token"
+chmod 600 "$workdir/token"
+printf 'tokens:\n  - tenant: demo\n    sha256: %s\n' \
+  "$(tr -d '\n' < "$workdir/token" | sha256sum | cut -d' ' -f1)" > "$workdir/tokens.yaml"
+
 "$build_dir/server/aloftd" --listen_address=127.0.0.1:0 --port_file="$workdir/port" \
-  2> "$workdir/aloftd.log" &
+  --tls.cert_file="$workdir/pki/server.pem" --tls.key_file="$workdir/pki/server.key" \
+  --auth.tokens_file="$workdir/tokens.yaml" 2> "$workdir/aloftd.log" &
 server_pid=$!
 pids+=("$server_pid")
 for _ in $(seq 100); do
@@ -50,9 +60,10 @@ for _ in $(seq 100); do
   sleep 0.1
 done
 port=$(cat "$workdir/port")
-echo "aloftd listening on 127.0.0.1:$port"
+echo "aloftd listening on 127.0.0.1:$port (TLS, bearer token)"
 
 "$build_dir/clients/aloft-bridge" --config deploy/bridge-sim.yaml --server_address "127.0.0.1:$port" \
+  --link.ca_file="$workdir/pki/ca.pem" --link.token_file="$workdir/token" \
   --planner "$planner" > "$workdir/bridge.json" 2> "$workdir/bridge.log" &
 bridge_pid=$!
 pids+=("$bridge_pid")

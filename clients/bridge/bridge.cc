@@ -194,7 +194,14 @@ FlightState Bridge::flight_state() const {
 void Bridge::Run() {
   client::ClientOptions client_options;
   client_options.timeout = Seconds(options_.call_timeout_s);
-  client::Client client = client::Client::Connect(options_.server_address, client_options);
+  client_options.token = options_.token;
+  client_options.tls = {options_.ca_file, options_.cert_file, options_.key_file, ""};
+  absl::StatusOr<client::Client> connected = client::Client::ConnectSecure(options_.server_address, client_options);
+  if (!connected.ok()) {
+    log_->error("bridge: cannot connect to {}: {}", options_.server_address, std::string(connected.status().message()));
+    return;
+  }
+  client::Client& client = *connected;
   double backoff_s = options_.reconnect_initial_s;
   int failures = 0;
   while (true) {
@@ -389,7 +396,7 @@ absl::Status Bridge::RunStream(client::Client& client) {
     session_id = stats_.session_id;
   }
   // The stream lives as long as the flight: no deadline, only the route.
-  if (const std::string key = client.RouteKey(session_id); !key.empty()) ctx.AddMetadata(client::kRouteHeader, key);
+  client.Authorize(&ctx, session_id);
   auto stream = client.stub().Navigate(&ctx);
   bool reader_done = false;
   {

@@ -46,6 +46,11 @@ namespace aloft::bridge {
 
 struct BridgeOptions {
   std::string server_address = "127.0.0.1:50051";
+  // aloftd's bearer token (empty: none) and TLS: the CA of its
+  // certificate (empty: plaintext), and the bridge's own certificate and
+  // key for mutual TLS.
+  std::string token;
+  std::string ca_file, cert_file, key_file;
   // The session the bridge creates (and re-creates). Its resolution is
   // the voxel filter's leaf unless filter.leaf_m says otherwise (> 0).
   v1::SessionParams session;

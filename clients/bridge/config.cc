@@ -1,5 +1,7 @@
 #include "clients/bridge/config.h"
 
+#include <fstream>
+
 #include "server/config_keys.h"
 
 namespace aloft::bridge {
@@ -16,6 +18,14 @@ using config::Vec3Key;
 std::vector<config::Key<C>> Keys() {
   return {
       StringKey<C>("server_address", "aloftd's host:port", {}, [](C& c) -> std::string& { return c.server_address; }),
+      StringKey<C>("link.token_file", "file whose first line is aloftd's bearer token (empty: none)", {},
+                   [](C& c) -> std::string& { return c.token_file; }),
+      StringKey<C>("link.ca_file", "PEM CA of aloftd's certificate: TLS (empty: plaintext)", {},
+                   [](C& c) -> std::string& { return c.ca_file; }),
+      StringKey<C>("link.cert_file", "PEM certificate of the bridge, for mutual TLS", {},
+                   [](C& c) -> std::string& { return c.cert_file; }),
+      StringKey<C>("link.key_file", "PEM key of the bridge's certificate", {},
+                   [](C& c) -> std::string& { return c.key_file; }),
       StringKey<C>("planner", "Navigate's local planner", {"gradient", "point_cloud_rrt", "teach_repeat"},
                    [](C& c) -> std::string& { return c.planner; }),
       StringKey<C>("session.existing_id",
@@ -79,12 +89,32 @@ std::vector<config::Key<C>> Keys() {
 std::string BridgeConfigHelp() { return config::Help(Keys()); }
 
 absl::StatusOr<BridgeConfig> ParseBridgeConfig(const std::string& yaml_text, const std::vector<std::string>& overrides) {
-  return config::Parse(Keys(), yaml_text, overrides);
+  absl::StatusOr<BridgeConfig> c = config::Parse(Keys(), yaml_text, overrides);
+  if (!c.ok()) return c;
+  if (!c->token_file.empty()) {
+    std::ifstream in(c->token_file);
+    if (!in || !std::getline(in, c->token) || c->token.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("config key 'link.token_file': cannot read a token from the first line of '%s'",
+                          c->token_file));
+    }
+  }
+  if (c->ca_file.empty() && !(c->cert_file.empty() && c->key_file.empty())) {
+    return absl::InvalidArgumentError("config keys 'link.cert_file' and 'link.key_file' need TLS: set link.ca_file");
+  }
+  if (c->cert_file.empty() != c->key_file.empty()) {
+    return absl::InvalidArgumentError("config keys 'link.cert_file' and 'link.key_file' go together");
+  }
+  return c;
 }
 
 BridgeOptions ToBridgeOptions(const BridgeConfig& c) {
   BridgeOptions b;
   b.server_address = c.server_address;
+  b.token = c.token;
+  b.ca_file = c.ca_file;
+  b.cert_file = c.cert_file;
+  b.key_file = c.key_file;
   b.planner = c.planner == "point_cloud_rrt" ? v1::POINT_CLOUD_RRT
               : c.planner == "teach_repeat"  ? v1::TEACH_REPEAT
                                              : v1::GRADIENT;

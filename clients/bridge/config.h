@@ -14,6 +14,9 @@ namespace aloft::bridge {
 
 struct BridgeConfig {
   std::string server_address = "127.0.0.1:50051";
+  std::string token_file;  // its first line is the bearer token
+  std::string token;       // read from token_file by ParseBridgeConfig
+  std::string ca_file, cert_file, key_file;
   std::string planner = "gradient";
   std::string existing_session;  // teach_repeat: the taught session to fly
   std::array<double, 3> goal_m{0, 0, 1.5};

@@ -1,4 +1,5 @@
 // aloft: command-line client of aloftd.
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -18,7 +19,8 @@ namespace aloft::cli {
 
 namespace {
 
-constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S] [--route KEY] COMMAND ...
+constexpr const char* kUsage = R"(usage: aloft [--server HOST:PORT] [--timeout S] [--route KEY]
+             [--token-file FILE] [--ca FILE [--cert FILE --key FILE] [--server-name NAME]] COMMAND ...
 
 Server
   health [SERVICE]                          (exit status 0 only when SERVING)
@@ -56,7 +58,25 @@ Scenarios and demo
 Results are printed as JSON. --server defaults to 127.0.0.1:50051. Behind a proxy
 of several replicas (docs/deploy.md), --route KEY is the routing key of every call
 (x-aloft-route): the session's vehicle name, which `session create` routes by.
+A server with bearer tokens (docs/security.md) takes the token from the first line of
+--token-file FILE, or from the environment variable ALOFT_TOKEN. --ca FILE connects
+over TLS, trusting that CA; --cert and --key add a client certificate (mutual TLS).
 )";
+
+// The bearer token: --token-file's first line, else $ALOFT_TOKEN, else none.
+absl::StatusOr<std::string> ReadToken(const Args& args) {
+  const std::string path = args.Get("token-file", "");
+  if (path.empty()) {
+    const char* env = std::getenv("ALOFT_TOKEN");
+    return std::string(env == nullptr ? "" : env);
+  }
+  std::ifstream in(path);
+  std::string token;
+  if (!in || !std::getline(in, token) || token.empty()) {
+    return absl::InvalidArgumentError("cannot read a token from the first line of --token-file '" + path + "'");
+  }
+  return token;
+}
 
 int Fail(const absl::Status& status) {
   std::cerr << "aloft: " << absl::StatusCodeToString(status.code()) << ": " << status.message() << "\n";
@@ -304,7 +324,17 @@ int Main(int argc, char** argv) {
   client::ClientOptions options;
   options.timeout = std::chrono::duration<double>(*timeout);
   options.route_key = args->Get("route", "");
-  client::Client client = client::Client::Connect(args->Get("server", "127.0.0.1:50051"), options);
+  absl::StatusOr<std::string> token = ReadToken(*args);
+  if (!token.ok()) return Fail(token.status());
+  options.token = *std::move(token);
+  options.tls.ca_file = args->Get("ca", "");
+  options.tls.cert_file = args->Get("cert", "");
+  options.tls.key_file = args->Get("key", "");
+  options.tls.server_name = args->Get("server-name", "");
+  absl::StatusOr<client::Client> connected =
+      client::Client::ConnectSecure(args->Get("server", "127.0.0.1:50051"), options);
+  if (!connected.ok()) return Fail(connected.status());
+  client::Client& client = *connected;
 
   const std::string& command = args->positional[0];
   if (command == "session") return SessionCommand(client, *args);

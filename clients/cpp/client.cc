@@ -5,6 +5,7 @@
 #include <map>
 #include <sstream>
 
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -63,15 +64,67 @@ absl::StatusOr<std::vector<v1::MapLayer>> ParseLayers(const std::string& names) 
 Client::Client(std::shared_ptr<grpc::Channel> channel, ClientOptions options)
     : channel_(std::move(channel)), stub_(v1::Planner::NewStub(channel_)), options_(options) {}
 
-Client Client::Connect(const std::string& address, ClientOptions options) {
+namespace {
+
+grpc::ChannelArguments ChannelArgs() {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(256 << 20);
-  return Client(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args), options);
+  return args;
+}
+
+absl::StatusOr<std::string> ReadPem(const char* what, const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  if (in) text << in.rdbuf();
+  if (!in || text.str().empty()) {
+    return absl::InvalidArgumentError(absl::StrFormat("cannot read the %s '%s'", what, path));
+  }
+  return text.str();
+}
+
+}  // namespace
+
+absl::StatusOr<Client> Client::ConnectSecure(const std::string& address, ClientOptions options) {
+  const TlsOptions& tls = options.tls;
+  if (tls.ca_file.empty()) {
+    if (!tls.cert_file.empty() || !tls.key_file.empty()) {
+      return absl::InvalidArgumentError("a client certificate needs TLS: give the server's CA file too");
+    }
+    return Connect(address, std::move(options));
+  }
+  if (tls.cert_file.empty() != tls.key_file.empty()) {
+    return absl::InvalidArgumentError("the client certificate and its key go together: give both or neither");
+  }
+  grpc::SslCredentialsOptions ssl;
+  absl::StatusOr<std::string> ca = ReadPem("CA file", tls.ca_file);
+  if (!ca.ok()) return ca.status();
+  ssl.pem_root_certs = *std::move(ca);
+  if (!tls.cert_file.empty()) {
+    absl::StatusOr<std::string> cert = ReadPem("client certificate", tls.cert_file);
+    if (!cert.ok()) return cert.status();
+    absl::StatusOr<std::string> key = ReadPem("client key", tls.key_file);
+    if (!key.ok()) return key.status();
+    ssl.pem_cert_chain = *std::move(cert);
+    ssl.pem_private_key = *std::move(key);
+  }
+  grpc::ChannelArguments args = ChannelArgs();
+  if (!tls.server_name.empty()) args.SetSslTargetNameOverride(tls.server_name);
+  return Client(grpc::CreateCustomChannel(address, grpc::SslCredentials(ssl), args), std::move(options));
+}
+
+Client Client::Connect(const std::string& address, ClientOptions options) {
+  return Client(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), ChannelArgs()),
+                std::move(options));
 }
 
 void Client::Prepare(grpc::ClientContext* ctx, const std::string& session_id) const {
   ctx->set_deadline(std::chrono::system_clock::now() +
                     std::chrono::duration_cast<std::chrono::system_clock::duration>(options_.timeout));
+  Authorize(ctx, session_id);
+}
+
+void Client::Authorize(grpc::ClientContext* ctx, const std::string& session_id) const {
+  if (!options_.token.empty()) ctx->AddMetadata("authorization", "Bearer " + options_.token);
   if (const std::string key = RouteKey(session_id); !key.empty()) ctx->AddMetadata(kRouteHeader, key);
 }
 

@@ -23,7 +23,22 @@ namespace aloft::client {
 // so that every call of a session reaches the replica that holds it.
 inline constexpr char kRouteHeader[] = "x-aloft-route";
 
+// The channel's security: TLS when ca_file is set (the CA that signed the
+// server's certificate), with a client certificate for mutual TLS.
+struct TlsOptions {
+  std::string ca_file;
+  std::string cert_file;  // with key_file: the client's certificate (mutual TLS)
+  std::string key_file;
+  // The name the server's certificate must carry, when it is not the
+  // address's host (an IP address, a proxy).
+  std::string server_name;
+};
+
 struct ClientOptions {
+  // The bearer token sent with every call ("authorization: Bearer ..."),
+  // for a server with auth.tokens_file. Empty: none.
+  std::string token;
+  TlsOptions tls;
   // Deadline of each call.
   std::chrono::duration<double> timeout{30.0};
   // The routing key of every call (kRouteHeader). Empty: each session's
@@ -56,7 +71,10 @@ absl::StatusOr<std::vector<v1::MapLayer>> ParseLayers(const std::string& names);
 class Client {
  public:
   Client(std::shared_ptr<grpc::Channel> channel, ClientOptions options = {});
-  // Insecure channel to host:port.
+  // A channel to host:port: TLS when options.tls.ca_file is set, else
+  // plaintext. INVALID_ARGUMENT when a PEM file cannot be read.
+  static absl::StatusOr<Client> ConnectSecure(const std::string& address, ClientOptions options = {});
+  // A plaintext channel to host:port.
   static Client Connect(const std::string& address, ClientOptions options = {});
 
   absl::StatusOr<v1::SessionInfo> CreateSession(const v1::SessionParams& params);
@@ -91,9 +109,13 @@ class Client {
 
   v1::Planner::Stub& stub() { return *stub_; }
   // What every call of this client sets on its context: the deadline
-  // (options.timeout from now) and the routing key of `session_id`. For
-  // calls made on stub() directly.
+  // (options.timeout from now) and Authorize's metadata. For calls made on
+  // stub() directly.
   void Prepare(grpc::ClientContext* ctx, const std::string& session_id = "") const;
+  // The metadata alone, for a call without a deadline (a stream that lives
+  // as long as a flight): the bearer token and the routing key of
+  // `session_id`.
+  void Authorize(grpc::ClientContext* ctx, const std::string& session_id = "") const;
   // The routing key calls on `session_id` carry ("" for none).
   std::string RouteKey(const std::string& session_id) const;
   // Routes calls on `session_id` by `key` (a session created elsewhere).

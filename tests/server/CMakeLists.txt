@@ -1,6 +1,7 @@
 aloft_add_test(config_test config_test.cc DEPS aloft::server_core)
 target_compile_definitions(config_test PRIVATE ALOFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 aloft_add_test(session_test session_test.cc DEPS aloft::server_core)
+aloft_add_test(validate_test validate_test.cc DEPS aloft::server_core)
 aloft_add_test(contract_test contract_test.cc DEPS aloft::server_core aloft::client aloft::map TIMEOUT 300)
 aloft_add_test(call_contract_test call_contract_test.cc DEPS aloft::server_core aloft::client aloft::map
                TIMEOUT 300)
@@ -12,3 +13,10 @@ add_dependencies(aloftd_process_test aloftd aloft)
 aloft_add_test(api_doc_test api_doc_test.cc DEPS aloft::proto)
 target_compile_definitions(api_doc_test PRIVATE API_DOC_PATH="${PROJECT_SOURCE_DIR}/docs/api.md")
 aloft_add_test(map_growth_test map_growth_test.cc DEPS aloft::server_core aloft::map TIMEOUT 300)
+
+# TLS (a throwaway PKI from scripts/make-test-pki.sh), bearer tokens, tenant
+# isolation over every RPC, SIGHUP reload on the binary.
+aloft_add_test(security_test security_test.cc DEPS aloft::server_core aloft::client aloft::map TIMEOUT 300)
+target_compile_definitions(security_test PRIVATE ALOFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                 ALOFTD_PATH="$<TARGET_FILE:aloftd>")
+add_dependencies(security_test aloftd)
