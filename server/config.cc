@@ -66,6 +66,8 @@ std::vector<Key> Keys() {
       IntKey<Config, std::int64_t>("tenants.max_points", "raw points over all of one tenant's sessions", 1,
                            std::numeric_limits<std::int64_t>::max(),
                            [](Config& c) -> std::int64_t& { return c.tenants.max_points; }),
+      IntKey<Config, int>("tenants.max_queued_requests", "requests queued over all of one tenant's sessions", 1, 100000,
+                  [](Config& c) -> int& { return c.tenants.max_queued_requests; }),
   };
 }
 

@@ -29,6 +29,8 @@ struct TenantConfig {
   int max_sessions = 256;
   // Raw points over all the tenant's sessions.
   std::int64_t max_points = 100'000'000;
+  // Requests queued (not yet running) over all the tenant's sessions.
+  int max_queued_requests = 256;
 };
 
 struct TlsConfig {

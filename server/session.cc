@@ -175,9 +175,11 @@ absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params) {
   return maps;
 }
 
-Session::Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant)
+Session::Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant,
+                 std::shared_ptr<TenantQueue> tenant_queue)
     : id_(std::move(id)),
       tenant_(std::move(tenant)),
+      tenant_queue_(std::move(tenant_queue)),
       params_(std::move(params)),
       created_unix_s_(static_cast<double>(NowUnixNs()) * 1e-9),
       last_used_ns_(NowSteadyNs()),
@@ -228,9 +230,24 @@ absl::Status Session::Schedule(WorkerPool& pool, std::size_t max_queued,
   if (task_running_) {
     strand_ahead_s += std::max(0.0, running_estimate_s_ - std::chrono::duration<double>(now - running_since_).count());
   }
+  // The tenant's share, reserved first (atomically: its other sessions
+  // queue on other strands) and given back if the pool refuses.
+  if (tenant_queue_) {
+    int queued = tenant_queue_->queued.load();
+    do {
+      if (queued >= tenant_queue_->max) {
+        return absl::ResourceExhaustedError(absl::StrFormat(
+            "this tenant's sessions already have %d requests queued (tenants.max_queued_requests); wait for them to "
+            "finish",
+            queued));
+      }
+    } while (!tenant_queue_->queued.compare_exchange_weak(queued, queued + 1));
+  }
   const double estimate_s = pool.JobEstimate(kind);
   std::chrono::nanoseconds wait{0};
-  switch (pool.TryReserve(budget, strand_ahead_s, estimate_s, &wait)) {
+  const WorkerPool::Admission admission = pool.TryReserve(budget, strand_ahead_s, estimate_s, &wait);
+  if (admission != WorkerPool::Admission::kReserved && tenant_queue_) --tenant_queue_->queued;
+  switch (admission) {
     case WorkerPool::Admission::kReserved: break;
     case WorkerPool::Admission::kFull:
       return absl::ResourceExhaustedError(
@@ -258,6 +275,7 @@ void Session::RunOne(WorkerPool& pool) {
     std::lock_guard<std::mutex> lock(mu_);
     next = std::move(pending_.front());  // running_ implies a pending task
     pending_.pop_front();
+    if (tenant_queue_) --tenant_queue_->queued;
     task_running_ = true;
     running_estimate_s_ = next.estimate_s;
     running_since_ = start;
@@ -349,7 +367,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(SessionParams pa
   do {
     id = absl::StrFormat("s-%016x", static_cast<std::uint64_t>(id_rng_.engine()()));
   } while (sessions_.count(id) != 0);
-  auto session = std::make_shared<Session>(id, std::move(params), std::move(maps), id_rng_.engine()(), caller.tenant);
+  std::shared_ptr<TenantQueue>& queue = tenant_queues_[caller.tenant];
+  if (!queue) queue = std::make_shared<TenantQueue>(tenants_.max_queued_requests);
+  auto session =
+      std::make_shared<Session>(id, std::move(params), std::move(maps), id_rng_.engine()(), caller.tenant, queue);
   sessions_.emplace(id, session);
   return session;
 }

@@ -118,12 +118,22 @@ struct LayerMemory {
   std::uint64_t raw_points = 0, point_cloud = 0, occupancy = 0, esdf = 0;
 };
 
+// The requests one tenant's sessions hold queued (not yet running), shared
+// by its sessions: at most `max`.
+struct TenantQueue {
+  explicit TenantQueue(int max_queued) : max(max_queued) {}
+  const int max;
+  std::atomic<int> queued{0};
+};
+
 class Session : public std::enable_shared_from_this<Session> {
  public:
   using Clock = std::chrono::steady_clock;
 
-  // `tenant`: the tenant that created it, the only one that may reach it.
-  Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant = "");
+  // `tenant`: the tenant that created it, the only one that may reach it;
+  // `tenant_queue`, when set, its queued requests over all its sessions.
+  Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant = "",
+          std::shared_ptr<TenantQueue> tenant_queue = nullptr);
 
   const std::string& id() const { return id_; }
   const std::string& tenant() const { return tenant_; }
@@ -175,6 +185,7 @@ class Session : public std::enable_shared_from_this<Session> {
 
   const std::string id_;
   const std::string tenant_;
+  const std::shared_ptr<TenantQueue> tenant_queue_;
   const SessionParams params_;
   const double created_unix_s_;
   std::atomic<std::int64_t> last_used_ns_;  // steady clock
@@ -242,6 +253,7 @@ class SessionManager {
 
   const SessionConfig config_;
   const TenantConfig tenants_;
+  std::map<std::string, std::shared_ptr<TenantQueue>> tenant_queues_;  // guarded by mu_
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   Rng id_rng_;  // guarded by mu_

@@ -210,11 +210,14 @@ class ContractTest : public ::testing::Test {
 // or at destruction, so that tests do not depend on how fast the solver is.
 class LongJob {
  public:
-  LongJob(v1::Planner::Stub& stub, client::Client& client, const std::string& session_id) {
+  // `token`: the bearer token of a server with auth.tokens_file.
+  LongJob(v1::Planner::Stub& stub, client::Client& client, const std::string& session_id,
+          const std::string& token = "") {
     v1::PlanTrajectoryRequest plan_req = MinSnapRequest(session_id);
     auto plan = client.PlanTrajectory(plan_req);
     EXPECT_TRUE(plan.ok()) << plan.status();
     ctx_.set_deadline(std::chrono::system_clock::now() + 120s);
+    if (!token.empty()) ctx_.AddMetadata("authorization", "Bearer " + token);
     thread_ = std::thread([this, &stub, session_id, trajectory = plan.ok() ? plan->trajectory() : v1::Trajectory()] {
       v1::OptimizeTimeRequest req;
       req.set_session_id(session_id);

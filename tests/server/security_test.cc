@@ -436,6 +436,45 @@ TEST_F(SecurityTest, QuotasHoldPerTenant) {
   EXPECT_EQ(a2_info->point_count(), 0u);  // the refused upload left nothing
 }
 
+// Queued requests per tenant: with one worker busy on alpha's long job,
+// alpha's queue over both its sessions is full at one; beta's is its own.
+TEST_F(SecurityTest, QueuedRequestsPerTenant) {
+  StartServer({"worker_threads=1", "tenants.max_queued_requests=1"});
+  client::Client alpha = ClientWith(kAlpha), beta = ClientWith(kBeta);
+  auto a1 = alpha.CreateSession(BaseParams());
+  auto a2 = alpha.CreateSession(BaseParams());
+  auto b1 = beta.CreateSession(BaseParams());
+  ASSERT_TRUE(a1.ok() && a2.ok() && b1.ok());
+  auto stub = v1::Planner::NewStub(Channel());
+  LongJob job(*stub, alpha, a1->session_id(), kAlpha);  // running: holds the worker, queues nothing
+  const auto map_info = [&](const char* token, const std::string& id, std::unique_ptr<grpc::ClientContext>* ctx,
+                            v1::GetMapInfoResponse* resp, grpc::Status* status, std::thread* t) {
+    *ctx = std::make_unique<grpc::ClientContext>();
+    Prepare(ctx->get(), token);
+    *t = std::thread([&stub, ctx, id, resp, status] {
+      v1::GetMapInfoRequest r;
+      r.set_session_id(id);
+      *status = stub->GetMapInfo(ctx->get(), r, resp);
+    });
+  };
+  std::unique_ptr<grpc::ClientContext> c1, c2;
+  v1::GetMapInfoResponse r1, r2;
+  grpc::Status s1, s2;
+  std::thread t1, t2;
+  map_info(kAlpha, a2->session_id(), &c1, &r1, &s1, &t1);  // queued behind the long job: alpha's one
+  std::this_thread::sleep_for(300ms);
+  const auto refused = alpha.GetMapInfo(a1->session_id());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted) << refused.status();
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("tenants.max_queued_requests"));
+  map_info(kBeta, b1->session_id(), &c2, &r2, &s2, &t2);  // beta's queue is empty
+  job.Cancel();
+  t1.join();
+  t2.join();
+  EXPECT_TRUE(s1.ok()) << s1.error_message();
+  EXPECT_TRUE(s2.ok()) << s2.error_message();
+  EXPECT_TRUE(alpha.GetMapInfo(a1->session_id()).ok());  // the share comes back as requests run
+}
+
 // Revocation and expiry by SIGHUP, on the aloftd binary: a token taken
 // out of the file stops working, one added starts, and a file that does not
 // parse leaves the tokens in force.
