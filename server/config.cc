@@ -28,6 +28,8 @@ std::vector<Key> Keys() {
                 [](Config& c) -> std::string& { return c.tls.client_ca_file; }),
       StringKey<Config>("plaintext", "without TLS, serve plaintext on a loopback address only, on any, or never",
                 {"loopback", "any", "never"}, [](Config& c) -> std::string& { return c.plaintext; }),
+      StringKey<Config>("store.sqlite_path", "SQLite file that keeps sessions across restarts (empty: memory only)", {},
+                [](Config& c) -> std::string& { return c.store_path; }),
       StringKey<Config>("auth.tokens_file", "YAML file of the bearer tokens' SHA-256 per tenant (empty: no auth)", {},
                 [](Config& c) -> std::string& { return c.tokens_file; }),
       IntKey<Config, int>("worker_threads", "threads that run planning work", 1,

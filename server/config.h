@@ -53,6 +53,9 @@ struct Config {
   std::string plaintext = "loopback";
   // Bearer tokens (server/auth.h); empty: no authentication.
   std::string tokens_file;
+  // SQLite file that keeps every session across restarts
+  // (server/store/session_store.h); empty: sessions live in memory only.
+  std::string store_path;
   int worker_threads = 2;
   // Requests waiting for a worker across all sessions; beyond this a request
   // is answered RESOURCE_EXHAUSTED.

@@ -10,19 +10,21 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "server/store/restore.h"
 
 namespace aloft::server {
 
 AloftServer::AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log,
                          std::shared_ptr<spdlog::logger> call_log, std::unique_ptr<Authenticator> auth,
-                         std::uint64_t seed)
+                         std::unique_ptr<SessionStore> store, std::uint64_t seed)
     : config_(config),
       log_(std::move(log)),
       auth_(std::move(auth)),
+      store_(std::move(store)),
       sessions_(config.sessions, seed, config.tenants),
       pool_(config.worker_threads, static_cast<std::size_t>(config.queue_capacity)),
       metrics_(sessions_, pool_, config.queue_capacity),
-      service_(config, sessions_, pool_, metrics_, *auth_, log_, std::move(call_log)) {}
+      service_(config, sessions_, pool_, metrics_, *auth_, store_.get(), log_, std::move(call_log)) {}
 
 namespace {
 
@@ -71,8 +73,18 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
   }
   ALOFT_ASSIGN_OR_RETURN(std::unique_ptr<Authenticator> auth, Authenticator::Create(config.tokens_file));
   ALOFT_ASSIGN_OR_RETURN(const std::shared_ptr<grpc::ServerCredentials> credentials, Credentials(config.tls));
+  std::unique_ptr<SessionStore> store;
+  if (!config.store_path.empty()) {
+    ALOFT_ASSIGN_OR_RETURN(store, OpenSqliteStore(config.store_path));
+  }
   std::unique_ptr<AloftServer> s(
-      new AloftServer(config, std::move(log), std::move(call_log), std::move(auth), seed));
+      new AloftServer(config, std::move(log), std::move(call_log), std::move(auth), std::move(store), seed));
+  if (s->store_) {
+    ALOFT_ASSIGN_OR_RETURN(const RestoreReport restored, RestoreSessions(*s->store_, s->sessions_, *s->log_));
+    s->log_->info("restored {} sessions ({} records, {} points) from {} in {:.3f} s{}", restored.sessions,
+                  restored.records, restored.points, s->store_->Describe(), restored.seconds,
+                  restored.failed > 0 ? absl::StrFormat("; %d could not be restored", restored.failed) : "");
+  }
   if (!config.metrics_address.empty()) {
     if (absl::Status served = s->metrics_.Serve(config.metrics_address); !served.ok()) return served;
     s->log_->info("metrics on port {} (/metrics)", s->metrics_.port());
@@ -93,8 +105,13 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
   s->server_->GetHealthCheckService()->SetServingStatus(true);
   s->server_->GetHealthCheckService()->SetServingStatus(v1::Planner::service_full_name(), true);
   auto* raw_log = s->log_.get();
-  s->sessions_.StartReaper([raw_log](const std::string& id) {
+  SessionStore* raw_store = s->store_.get();
+  s->sessions_.StartReaper([raw_log, raw_store](const std::string& id) {
     raw_log->info("session {} expired after its idle TTL", id);
+    if (raw_store == nullptr) return;
+    if (absl::Status deleted = raw_store->DeleteSession(id); !deleted.ok()) {
+      raw_log->error("session {}: its stored copy could not be deleted: {}", id, std::string(deleted.message()));
+    }
   });
   s->log_->info("aloftd listening on port {} ({}, {}; {} workers, queue {}, max message {} bytes)", s->port_,
                 !config.tls.enabled()               ? "plaintext"

@@ -14,14 +14,16 @@
 #include "server/metrics.h"
 #include "server/service.h"
 #include "server/session.h"
+#include "server/store/session_store.h"
 #include "server/worker_pool.h"
 
 namespace aloft::server {
 
 class AloftServer {
  public:
-  // Binds, starts the workers and the session reaper. UNAVAILABLE when the
-  // address cannot be bound.
+  // Restores the stored sessions (store.sqlite_path), binds, starts the
+  // workers and the session reaper. UNAVAILABLE when the address cannot be
+  // bound or the store cannot be opened.
   static absl::StatusOr<std::unique_ptr<AloftServer>> Start(const Config& config,
                                                             std::shared_ptr<spdlog::logger> log,
                                                             std::uint64_t seed = 1);
@@ -43,11 +45,12 @@ class AloftServer {
 
  private:
   AloftServer(const Config& config, std::shared_ptr<spdlog::logger> log, std::shared_ptr<spdlog::logger> call_log,
-              std::unique_ptr<Authenticator> auth, std::uint64_t seed);
+              std::unique_ptr<Authenticator> auth, std::unique_ptr<SessionStore> store, std::uint64_t seed);
 
   const Config config_;
   std::shared_ptr<spdlog::logger> log_;
   std::unique_ptr<Authenticator> auth_;
+  std::unique_ptr<SessionStore> store_;  // nullptr: memory only
   SessionManager sessions_;
   WorkerPool pool_;
   Metrics metrics_;

@@ -53,15 +53,32 @@ StopCondition StopFromContext(grpc::CallbackServerContext* ctx) {
 }
 
 PlannerService::PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool, Metrics& metrics,
-                               const Authenticator& auth, std::shared_ptr<spdlog::logger> log,
+                               const Authenticator& auth, SessionStore* store, std::shared_ptr<spdlog::logger> log,
                                std::shared_ptr<spdlog::logger> call_log)
     : config_(config),
       sessions_(sessions),
       pool_(pool),
       metrics_(metrics),
       auth_(auth),
+      store_(store),
       log_(std::move(log)),
       call_log_(std::move(call_log)) {}
+
+absl::StatusOr<std::int64_t> PlannerService::Record(const Session& session, RecordKind kind,
+                                                    const std::string& payload) {
+  if (store_ == nullptr) return 0;
+  return store_->Append(session.id(), kind, payload);
+}
+
+absl::Status PlannerService::Unrecord(const Session& session, std::int64_t seq) {
+  if (store_ == nullptr || seq == 0) return absl::OkStatus();
+  return store_->Remove(session.id(), seq);
+}
+
+absl::Status PlannerService::CompactRecords(const Session& session, std::int64_t seq) {
+  if (store_ == nullptr || seq == 0) return absl::OkStatus();
+  return store_->Compact(session.id(), seq);
+}
 
 void PlannerService::AnswerEnvelope(CallLog& call, const google::protobuf::Message& request,
                                     google::protobuf::Message* response) {

@@ -23,6 +23,7 @@
 #include "server/config.h"
 #include "server/metrics.h"
 #include "server/session.h"
+#include "server/store/session_store.h"
 #include "server/worker_pool.h"
 
 namespace aloft::server {
@@ -65,7 +66,7 @@ class PlannerService final : public RawPlannerService {
  public:
   // `call_log`, when set, receives one JSON line per finished call.
   PlannerService(const Config& config, SessionManager& sessions, WorkerPool& pool, Metrics& metrics,
-                 const Authenticator& auth, std::shared_ptr<spdlog::logger> log,
+                 const Authenticator& auth, SessionStore* store, std::shared_ptr<spdlog::logger> log,
                  std::shared_ptr<spdlog::logger> call_log = nullptr);
 
   // New calls are refused with UNAVAILABLE once draining.
@@ -131,6 +132,13 @@ class PlannerService final : public RawPlannerService {
   // one) and kept for the call's log line. Responses without one pass.
   void AnswerEnvelope(CallLog& call, const google::protobuf::Message& request, google::protobuf::Message* response);
 
+  // The session's stored log (session_store.h); without a store these do
+  // nothing and Record answers 0. An error is UNAVAILABLE naming the store.
+  absl::StatusOr<std::int64_t> Record(const Session& session, RecordKind kind, const std::string& payload);
+  absl::Status Unrecord(const Session& session, std::int64_t seq);
+  absl::Status CompactRecords(const Session& session, std::int64_t seq);
+  SessionStore* store() const { return store_; }
+
   const Config& config() const { return config_; }
   SessionManager& sessions() { return sessions_; }
   Metrics& metrics() { return metrics_; }
@@ -143,6 +151,7 @@ class PlannerService final : public RawPlannerService {
   WorkerPool& pool_;
   Metrics& metrics_;
   const Authenticator& auth_;
+  SessionStore* const store_;  // nullptr: sessions live in memory only
   std::shared_ptr<spdlog::logger> log_;
   std::shared_ptr<spdlog::logger> call_log_;
   std::atomic<std::uint64_t> next_request_{1};

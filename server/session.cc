@@ -132,6 +132,18 @@ void UpdateDerivedLayers(const SessionParams& params, const PointBatch& batch, S
   }
 }
 
+void ReplaceOccupancy(const SessionParams& params, OccupancyMap loaded, SessionMaps& maps) {
+  maps.occupancy = std::move(loaded);
+  if (maps.esdf) {
+    // The ESDF follows the loaded map over the session bounds.
+    const auto t1 = std::chrono::steady_clock::now();
+    *maps.esdf = *EsdfMap::Create(maps.esdf->options(), params.bounds.min_m);
+    maps.occupancy->ExportTo(*maps.esdf);
+    maps.esdf->Update();
+    maps.last_esdf_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  }
+}
+
 Index3 GridDims(const SessionParams& params) {
   const Vec3 extent = (params.bounds.max_m - params.bounds.min_m) / params.resolution_m;
   // A hair below an integer count is that count (0.3 / 0.1 = 2.9999999999999996).
@@ -176,12 +188,12 @@ absl::StatusOr<SessionMaps> MakeSessionMaps(const SessionParams& params) {
 }
 
 Session::Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant,
-                 std::shared_ptr<TenantQueue> tenant_queue)
+                 std::shared_ptr<TenantQueue> tenant_queue, double created_unix_s)
     : id_(std::move(id)),
       tenant_(std::move(tenant)),
       tenant_queue_(std::move(tenant_queue)),
       params_(std::move(params)),
-      created_unix_s_(static_cast<double>(NowUnixNs()) * 1e-9),
+      created_unix_s_(created_unix_s > 0 ? created_unix_s : static_cast<double>(NowUnixNs()) * 1e-9),
       last_used_ns_(NowSteadyNs()),
       last_used_unix_ns_(NowUnixNs()),
       maps_(std::move(maps)),
@@ -388,6 +400,20 @@ absl::Status SessionManager::Access(const Session& session, const std::string& i
         "this token acts for vehicle '%s' only, and session '%s' is another vehicle's", caller.vehicle, id));
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Adopt(std::string id, SessionParams params, std::string tenant,
+                                                              double created_unix_s, SessionMaps maps) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (sessions_.count(id) != 0) return absl::AlreadyExistsError(absl::StrFormat("session '%s' exists", id));
+  std::shared_ptr<TenantQueue>& queue = tenant_queues_[tenant];
+  if (!queue) queue = std::make_shared<TenantQueue>(tenants_.max_queued_requests);
+  const std::uint64_t raw_points = maps.raw.size();
+  auto session = std::make_shared<Session>(id, std::move(params), std::move(maps), id_rng_.engine()(),
+                                           std::move(tenant), queue, created_unix_s);
+  session->PublishPointCount(raw_points);
+  sessions_.emplace(std::move(id), session);
+  return session;
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Get(const std::string& id, const Caller& caller) const {

@@ -108,6 +108,12 @@ void CommitRawPoints(const PointBatch& batch, RawAdmission admission, SessionMap
 // The point map, occupancy and ESDF layers' part.
 void UpdateDerivedLayers(const SessionParams& params, const PointBatch& batch, SessionMaps& maps);
 
+// Replaces the occupancy layer with `loaded` (a parsed OctoMap), and the
+// ESDF, when the session keeps one, with the loaded map's export over the
+// session bounds. The session must keep an occupancy layer. (The caller
+// times it: last_occupancy_s is the load's, parse included.)
+void ReplaceOccupancy(const SessionParams& params, OccupancyMap loaded, SessionMaps& maps);
+
 // Voxels per axis of the session's grid layers: ceil(extent / resolution).
 Index3 GridDims(const SessionParams& params);
 // The empty layers the params ask for. Requires valid params.
@@ -132,8 +138,9 @@ class Session : public std::enable_shared_from_this<Session> {
 
   // `tenant`: the tenant that created it, the only one that may reach it;
   // `tenant_queue`, when set, its queued requests over all its sessions.
+  // `created_unix_s` 0: now (a restored session keeps its own).
   Session(std::string id, SessionParams params, SessionMaps maps, std::uint64_t seed, std::string tenant = "",
-          std::shared_ptr<TenantQueue> tenant_queue = nullptr);
+          std::shared_ptr<TenantQueue> tenant_queue = nullptr, double created_unix_s = 0.0);
 
   const std::string& id() const { return id_; }
   const std::string& tenant() const { return tenant_; }
@@ -234,6 +241,11 @@ class SessionManager {
   // The sessions the caller may reach.
   std::vector<std::shared_ptr<Session>> List(const Caller& caller) const;
   absl::Status Delete(const std::string& id, const Caller& caller = {});
+  // A session restored from a store: its id, tenant and creation time
+  // kept, its maps already rebuilt. Beyond the quotas (it was admitted
+  // once); ALREADY_EXISTS for an id in use.
+  absl::StatusOr<std::shared_ptr<Session>> Adopt(std::string id, SessionParams params, std::string tenant,
+                                                 double created_unix_s, SessionMaps maps);
   // RESOURCE_EXHAUSTED when `session` holding `count_after` raw points
   // would exceed the quota of a session (sessions.max_points) or of its
   // tenant (tenants.max_points, over the counts its sessions published).

@@ -36,16 +36,19 @@ server::SessionParams FromProto(const v1::SessionParams& p) {
   return out;
 }
 
+void ToProto(const server::SessionParams& params, v1::SessionParams* p) {
+  p->set_vehicle(params.vehicle);
+  ToProto(params.bounds, p->mutable_bounds());
+  p->set_resolution_m(params.resolution_m);
+  p->set_robot_radius_m(params.robot_radius_m);
+  ToProto(params.limits, p->mutable_limits());
+  for (server::Layer l : params.layers) p->add_layers(ToProto(l));
+  p->set_raw_point_spacing_m(server::RawPointSpacing(params));
+}
+
 void ToProto(const server::Session& s, double idle_ttl_s, v1::SessionInfo* out) {
   out->set_session_id(s.id());
-  v1::SessionParams* p = out->mutable_params();
-  p->set_vehicle(s.params().vehicle);
-  ToProto(s.params().bounds, p->mutable_bounds());
-  p->set_resolution_m(s.params().resolution_m);
-  p->set_robot_radius_m(s.params().robot_radius_m);
-  ToProto(s.params().limits, p->mutable_limits());
-  for (server::Layer l : s.params().layers) p->add_layers(ToProto(l));
-  p->set_raw_point_spacing_m(server::RawPointSpacing(s.params()));
+  ToProto(s.params(), out->mutable_params());
   out->set_created_unix_s(s.created_unix_s());
   out->set_last_used_unix_s(s.last_used_unix_s());
   out->set_idle_ttl_s(idle_ttl_s);

@@ -18,6 +18,9 @@ v1::MapLayer ToProto(server::Layer layer);
 // limits set, every layer known. Range checks are the session manager's
 // (ValidateSessionParams), which knows the server's limits.
 server::SessionParams FromProto(const v1::SessionParams& params);
+// Every field set (raw_point_spacing_m as in force): what FromProto reads
+// back to the same params.
+void ToProto(const server::SessionParams& params, v1::SessionParams* out);
 void ToProto(const server::Session& session, double idle_ttl_s, v1::SessionInfo* out);
 
 // One layer's line of GetMapInfo.

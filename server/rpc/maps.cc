@@ -13,6 +13,7 @@
 #include "server/rpc/call.h"
 #include "server/rpc/session_planning.h"
 #include "server/service.h"
+#include "server/store/records.h"
 #include "server/validate.h"
 
 namespace aloft::server {
@@ -170,6 +171,12 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
               return absl::OkStatus();
             });
             if (!raw_committed) session_->PublishPointCount(count_before);
+            if (raw_committed && header_.replace()) {
+              // The stored log before this batch is moot (its replay clears the map).
+              if (absl::Status s = service_->CompactRecords(*session_, record_seq_); !s.ok()) {
+                detail += absl::StrCat(" (the store kept the replaced records: ", s.message(), ")");
+              }
+            }
             detail += absl::StrFormat(" merged=%d", resp_.points_merged());
             detail += applied.ok()      ? " committed"
                       : raw_committed ? absl::StrCat(" committed to the raw points; a derived layer failed to update: ",
@@ -179,6 +186,10 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           } else {
             session_->PublishPointCount(count_before);
             detail += "; not committed: the map is unchanged";
+            if (absl::Status s = service_->Unrecord(*session_, record_seq_); !s.ok()) {
+              detail += absl::StrCat(", but its stored copy could not be taken back (", s.message(),
+                                     "): a restart restores it");
+            }
           }
           service_->LogCall(call_, seen, detail);
           delete this;
@@ -202,9 +213,18 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
     resp_.set_points_dropped_out_of_bounds(counts_.out_of_bounds);
     resp_.set_points_merged(admission_.dropped);
     resp_.set_session_point_count(count_after);
-    resp_.set_ingest_s(SecondsSince(t0));
     maps.raw.Reserve(admission_.fresh.size());
-    return SerializeMessage(resp_, raw_response_);
+    // Durable before the answer promises it (taken back if the answer
+    // does not reach the client).
+    const PointBatch batch = Batch();
+    ALOFT_ASSIGN_OR_RETURN(record_seq_, service_->Record(*session_, RecordKind::kPoints,
+                                                         EncodePointBatch(points_, batch.sensor_origin_m, batch.replace)));
+    resp_.set_ingest_s(SecondsSince(t0));
+    if (absl::Status s = SerializeMessage(resp_, raw_response_); !s.ok()) {
+      service_->Unrecord(*session_, record_seq_).IgnoreError();  // answered with the error instead
+      return s;
+    }
+    return absl::OkStatus();
   }
 
   PointBatch Batch() const { return convert::BatchOf(header_, points_); }
@@ -227,6 +247,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   std::shared_ptr<Session> session_;
   std::vector<Point3f> points_;
   RawAdmission admission_;  // what points_ add to the raw layer, set by Prepare
+  std::int64_t record_seq_ = 0;  // its stored record (0: none), set by Prepare
   int chunks_ = 0;
   convert::PointCounts counts_;
   absl::Status answered_;
@@ -247,7 +268,7 @@ grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerCont
                                                         grpc::ByteBuffer* raw_resp) {
   return UnaryOnSession<v1::LoadOccupancyRequest, v1::LoadOccupancyResponse>(
       *this, ctx, raw_req, raw_resp, "LoadOccupancy",
-      [](const v1::LoadOccupancyRequest& req, Session& session, SessionMaps& maps, Rng&, const StopCondition&,
+      [&service = *this](const v1::LoadOccupancyRequest& req, Session& session, SessionMaps& maps, Rng&, const StopCondition&,
          v1::LoadOccupancyResponse* resp) -> absl::Status {
         if (!maps.occupancy) {
           return absl::FailedPreconditionError(
@@ -261,16 +282,12 @@ grpc::ServerUnaryReactor* PlannerService::LoadOccupancy(grpc::CallbackServerCont
           return absl::InvalidArgumentError(
               absl::StrCat(std::string(loaded.status().message()), "; the map is unchanged"));
         }
-        maps.occupancy = *std::move(loaded);
-        maps.last_occupancy_s = SecondsSince(t0);
-        if (maps.esdf) {
-          // The ESDF follows the loaded map over the session bounds.
-          const auto t1 = std::chrono::steady_clock::now();
-          *maps.esdf = *EsdfMap::Create(maps.esdf->options(), session.params().bounds.min_m);
-          maps.occupancy->ExportTo(*maps.esdf);
-          maps.esdf->Update();
-          maps.last_esdf_s = SecondsSince(t1);
-        }
+        const double parse_s = SecondsSince(t0);
+        // Stored before it is applied: what is answered OK is durable.
+        ALOFT_RETURN_IF_ERROR(
+            service.Record(session, RecordKind::kOctomap, EncodeOctomap(req.octomap_bt())).status());
+        ReplaceOccupancy(session.params(), *std::move(loaded), maps);
+        maps.last_occupancy_s = parse_s;
         resp->set_occupied_leaf_count(maps.occupancy->OccupiedLeafCount());
         return absl::OkStatus();
       });

@@ -1,0 +1,31 @@
+// The payloads of a session's stored log (session_store.h): point batches
+// as zlib-compressed little-endian float32 triplets with the batch's sensor
+// origin and replace flag, OctoMaps as their .bt bytes, compressed. The
+// decoders take untrusted bytes (a damaged file): every length is checked,
+// and a payload that does not decode is INVALID_ARGUMENT / DATA_LOSS, never
+// a crash.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "planners/common/types.h"
+
+namespace aloft::server {
+
+struct DecodedBatch {
+  std::vector<Point3f> points;
+  std::optional<Vec3> sensor_origin_m;
+  bool replace = false;
+};
+
+std::string EncodePointBatch(const std::vector<Point3f>& points, const std::optional<Vec3>& sensor_origin_m,
+                             bool replace);
+absl::StatusOr<DecodedBatch> DecodePointBatch(const std::string& payload);
+
+std::string EncodeOctomap(const std::string& bt_bytes);
+absl::StatusOr<std::string> DecodeOctomap(const std::string& payload);
+
+}  // namespace aloft::server
