@@ -20,3 +20,8 @@ aloft_add_test(security_test security_test.cc DEPS aloft::server_core aloft::cli
 target_compile_definitions(security_test PRIVATE ALOFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                  ALOFTD_PATH="$<TARGET_FILE:aloftd>")
 add_dependencies(security_test aloftd)
+
+# SIGKILL at chosen and random moments, restart on the same SQLite store.
+aloft_add_test(durability_test durability_test.cc DEPS aloft::server_core aloft::client aloft::map TIMEOUT 300)
+target_compile_definitions(durability_test PRIVATE ALOFTD_PATH="$<TARGET_FILE:aloftd>")
+add_dependencies(durability_test aloftd)

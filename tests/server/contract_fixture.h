@@ -210,22 +210,27 @@ class ContractTest : public ::testing::Test {
 // or at destruction, so that tests do not depend on how fast the solver is.
 class LongJob {
  public:
-  // `token`: the bearer token of a server with auth.tokens_file.
+  // `token`: the bearer token of a server with auth.tokens_file;
+  // `server_killed`: the test kills the server under the job (its call
+  // then ends UNAVAILABLE).
   LongJob(v1::Planner::Stub& stub, client::Client& client, const std::string& session_id,
-          const std::string& token = "") {
+          const std::string& token = "", bool server_killed = false) {
     v1::PlanTrajectoryRequest plan_req = MinSnapRequest(session_id);
     auto plan = client.PlanTrajectory(plan_req);
     EXPECT_TRUE(plan.ok()) << plan.status();
     ctx_.set_deadline(std::chrono::system_clock::now() + 120s);
     if (!token.empty()) ctx_.AddMetadata("authorization", "Bearer " + token);
-    thread_ = std::thread([this, &stub, session_id, trajectory = plan.ok() ? plan->trajectory() : v1::Trajectory()] {
+    thread_ = std::thread([this, &stub, session_id, server_killed,
+                           trajectory = plan.ok() ? plan->trajectory() : v1::Trajectory()] {
       v1::OptimizeTimeRequest req;
       req.set_session_id(session_id);
       *req.mutable_trajectory() = trajectory;
       req.set_grid_points(static_cast<std::uint32_t>(8000 / std::max(1, trajectory.pieces_size())));
       v1::OptimizeTimeResponse resp;
       const grpc::Status status = stub.OptimizeTime(&ctx_, req, &resp);
-      EXPECT_TRUE(status.ok() || status.error_code() == grpc::StatusCode::CANCELLED) << status.error_message();
+      EXPECT_TRUE(status.ok() || status.error_code() == grpc::StatusCode::CANCELLED ||
+                  (server_killed && status.error_code() == grpc::StatusCode::UNAVAILABLE))
+          << status.error_message();
     });
     std::this_thread::sleep_for(300ms);
   }
