@@ -25,10 +25,14 @@ RUN apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       $(grep -vE '^\s*(#|$)' /tmp/runtime-packages.txt) \
  && rm -rf /var/lib/apt/lists/* /tmp/runtime-packages.txt \
- && useradd --system --no-create-home aloft
+ && useradd --system --no-create-home aloft \
+ && install -d -o aloft -m 700 /var/lib/aloft
 COPY --from=binaries /src/build/server/aloftd /src/build/clients/aloft /usr/local/bin/
 COPY deploy/aloftd.yaml /etc/aloft/aloftd.yaml
 USER aloft
+# The session store (store.sqlite_path): mount a volume here to keep
+# sessions across container restarts.
+VOLUME /var/lib/aloft
 EXPOSE 50051 9464
 HEALTHCHECK --interval=10s --timeout=5s CMD ["aloft", "--timeout", "3", "health"]
 ENTRYPOINT ["aloftd", "--config", "/etc/aloft/aloftd.yaml"]

@@ -11,6 +11,9 @@ queue_capacity: 256
 max_receive_message_bytes: 67108864
 shutdown_grace_s: 10
 log_level: info
+# Sessions survive restarts in this SQLite file (the image's volume).
+store:
+  sqlite_path: /var/lib/aloft/sessions.db
 # Prometheus /metrics on a listener of its own.
 metrics_address: 0.0.0.0:9464
 sessions:

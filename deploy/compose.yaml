@@ -13,9 +13,10 @@ x-aloftd: &aloftd
   stop_grace_period: 15s
   cpus: 2
 services:
-  aloftd-0: *aloftd
-  aloftd-1: *aloftd
-  aloftd-2: *aloftd
+  # Each replica keeps its sessions in a volume of its own.
+  aloftd-0: {<<: *aloftd, volumes: ["aloftd-0:/var/lib/aloft"]}
+  aloftd-1: {<<: *aloftd, volumes: ["aloftd-1:/var/lib/aloft"]}
+  aloftd-2: {<<: *aloftd, volumes: ["aloftd-2:/var/lib/aloft"]}
   proxy:
     image: nginx:1.22
     depends_on: [aloftd-0, aloftd-1, aloftd-2]
@@ -30,3 +31,7 @@ services:
     ports: ["9090:9090"]
     volumes:
       - ./prometheus.yml:/etc/prometheus/prometheus.yml:ro
+volumes:
+  aloftd-0:
+  aloftd-1:
+  aloftd-2:

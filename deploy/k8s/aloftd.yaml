@@ -63,9 +63,17 @@ spec:
             limits: {cpu: "2", memory: 4Gi}
           volumeMounts:
             - {name: config, mountPath: /etc/aloft}
+            - {name: state, mountPath: /var/lib/aloft}
       volumes:
         - name: config
           configMap: {name: aloftd-config}
+  # One volume per replica: its SQLite session store, kept across restarts
+  # and rescheduling (a replica comes back with its sessions).
+  volumeClaimTemplates:
+    - metadata: {name: state}
+      spec:
+        accessModes: [ReadWriteOnce]
+        resources: {requests: {storage: 10Gi}}
 ---
 apiVersion: policy/v1
 kind: PodDisruptionBudget

@@ -78,6 +78,10 @@ def main(source):
         check(grace >= aloftd_config["shutdown_grace_s"] + 2,
               f"termination grace {grace} s covers shutdown_grace_s {aloftd_config['shutdown_grace_s']} s")
         check(aloftd_config.get("metrics_address") == "0.0.0.0:9464", "pods serve metrics on 9464")
+        store_dir = os.path.dirname(aloftd_config.get("store", {}).get("sqlite_path", ""))
+        claims = [t["metadata"]["name"] for t in sts["spec"].get("volumeClaimTemplates", [])]
+        check(any(m["mountPath"] == store_dir and m["name"] in claims for m in c["volumeMounts"]),
+              f"each replica's session store ({store_dir}) is on a volume claim of its own")
         pdb = by_kind.get("PodDisruptionBudget", [None])[0]
         check(pdb is not None and pdb["spec"]["selector"]["matchLabels"] == sts["spec"]["selector"]["matchLabels"],
               "a PodDisruptionBudget over the replicas")
@@ -116,6 +120,12 @@ def main(source):
         prom = yaml.safe_load(f)
     targets = [t for sc in prom["scrape_configs"] for g in sc["static_configs"] for t in g["targets"]]
     check(targets == [f"{n}:9464" for n in replicas], "Prometheus scrapes every replica's metrics")
+    with open(os.path.join(deploy, "aloftd.yaml")) as f:
+        image_store = os.path.dirname(yaml.safe_load(f)["store"]["sqlite_path"])
+    state = [v.split(":") for n in replicas for v in services[n].get("volumes", [])]
+    check(sorted(s[1] for s in state) == [image_store] * len(replicas)
+          and len({s[0] for s in state}) == len(replicas) and all(s[0] in compose.get("volumes", {}) for s in state),
+          f"each compose replica keeps its session store ({image_store}) in a named volume of its own")
     grace = int(services[replicas[0]]["stop_grace_period"].rstrip("s"))
     check(grace >= yaml.safe_load(open(os.path.join(deploy, "aloftd.yaml")))["shutdown_grace_s"] + 2,
           "compose's stop grace covers aloftd's drain")
