@@ -40,3 +40,7 @@ aloft_warnings(limits_bench)
 add_executable(convex_cluster_bench convex_cluster_bench.cc)
 target_link_libraries(convex_cluster_bench PRIVATE aloft::sim aloft::pipeline benchmark::benchmark_main)
 aloft_warnings(convex_cluster_bench)
+
+add_executable(store_bench store_bench.cc)
+target_link_libraries(store_bench PRIVATE aloft::server_core aloft::client aloft::map benchmark::benchmark_main)
+aloft_warnings(store_bench)
