@@ -28,6 +28,8 @@ find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (server/auth.cc)
 find_package(SQLite3 REQUIRED)  # the session store (server/store/sqlite_store.cc)
 find_package(ZLIB REQUIRED)     # its compressed records
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HIREDIS REQUIRED IMPORTED_TARGET hiredis)  # the shared session store (redis_store.cc)
 find_package(NLopt REQUIRED)
 find_package(Ceres REQUIRED)
 # Prometheus metrics of aloftd (server/metrics.cc only).

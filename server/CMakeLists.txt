@@ -12,12 +12,12 @@ aloft_library(config
 aloft_library(server_core
   SOURCES config.cc auth.cc worker_pool.cc session.cc metrics.cc server.cc validate.cc
           convert/session.cc convert/points.cc convert/planning.cc
-          store/records.cc store/sqlite_store.cc store/restore.cc
+          store/records.cc store/sqlite_store.cc store/redis_store.cc store/restore.cc
           service.cc rpc/call.cc rpc/session_planning.cc
           rpc/sessions.cc rpc/maps.cc rpc/planning.cc rpc/streams.cc
   DEPS aloft::config aloft::convert aloft::pipeline aloft::map spdlog::spdlog yaml-cpp
        gRPC::grpc++ gRPC::grpc++_reflection Threads::Threads
-  PRIVATE_DEPS prometheus-cpp::core prometheus-cpp::pull OpenSSL::Crypto SQLite::SQLite3 ZLIB::ZLIB)
+  PRIVATE_DEPS prometheus-cpp::core prometheus-cpp::pull OpenSSL::Crypto SQLite::SQLite3 ZLIB::ZLIB PkgConfig::HIREDIS)
 
 add_executable(aloftd main.cc)
 target_link_libraries(aloftd PRIVATE aloft::server_core)

@@ -30,6 +30,10 @@ std::vector<Key> Keys() {
                 {"loopback", "any", "never"}, [](Config& c) -> std::string& { return c.plaintext; }),
       StringKey<Config>("store.sqlite_path", "SQLite file that keeps sessions across restarts (empty: memory only)", {},
                 [](Config& c) -> std::string& { return c.store_path; }),
+      StringKey<Config>("store.redis_address", "Redis host:port of a session store shared by replicas (empty: none)", {},
+                [](Config& c) -> std::string& { return c.redis_address; }),
+      StringKey<Config>("store.redis_prefix", "prefix of the session store's Redis keys", {},
+                [](Config& c) -> std::string& { return c.redis_prefix; }),
       StringKey<Config>("auth.tokens_file", "YAML file of the bearer tokens' SHA-256 per tenant (empty: no auth)", {},
                 [](Config& c) -> std::string& { return c.tokens_file; }),
       IntKey<Config, int>("worker_threads", "threads that run planning work", 1,
@@ -82,6 +86,9 @@ absl::StatusOr<Config> ParseConfig(const std::string& yaml_text, const std::vect
   if (!config.ok()) return config;
   if (config->listen_address.empty()) {
     return absl::InvalidArgumentError("config key 'listen_address' must not be empty");
+  }
+  if (!config->store_path.empty() && !config->redis_address.empty()) {
+    return absl::InvalidArgumentError("config keys 'store.sqlite_path' and 'store.redis_address': set one store");
   }
   if (config->tls.cert_file.empty() != config->tls.key_file.empty()) {
     return absl::InvalidArgumentError("config keys 'tls.cert_file' and 'tls.key_file' go together: set both or neither");

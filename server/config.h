@@ -56,6 +56,10 @@ struct Config {
   // SQLite file that keeps every session across restarts
   // (server/store/session_store.h); empty: sessions live in memory only.
   std::string store_path;
+  // Redis host:port shared by replicas instead (keys under redis_prefix);
+  // empty: none.
+  std::string redis_address;
+  std::string redis_prefix = "aloft";
   int worker_threads = 2;
   // Requests waiting for a worker across all sessions; beyond this a request
   // is answered RESOURCE_EXHAUSTED.

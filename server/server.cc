@@ -76,10 +76,16 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
   std::unique_ptr<SessionStore> store;
   if (!config.store_path.empty()) {
     ALOFT_ASSIGN_OR_RETURN(store, OpenSqliteStore(config.store_path));
+  } else if (!config.redis_address.empty()) {
+    // This server's name as the owner of what it creates or loads.
+    ALOFT_ASSIGN_OR_RETURN(store, OpenRedisStore(config.redis_address, config.redis_prefix,
+                                                 absl::StrFormat("aloftd-%016x", seed * 0x9e3779b97f4a7c15ULL)));
   }
   std::unique_ptr<AloftServer> s(
       new AloftServer(config, std::move(log), std::move(call_log), std::move(auth), std::move(store), seed));
-  if (s->store_) {
+  if (s->store_ && s->store_->shared()) {
+    s->log_->info("sessions in {}, restored on their first call", s->store_->Describe());
+  } else if (s->store_) {
     ALOFT_ASSIGN_OR_RETURN(const RestoreReport restored, RestoreSessions(*s->store_, s->sessions_, *s->log_));
     s->log_->info("restored {} sessions ({} records, {} points) from {} in {:.3f} s{}", restored.sessions,
                   restored.records, restored.points, s->store_->Describe(), restored.seconds,
@@ -109,7 +115,7 @@ absl::StatusOr<std::unique_ptr<AloftServer>> AloftServer::Start(const Config& co
   s->sessions_.StartReaper([raw_log, raw_store](const std::string& id) {
     raw_log->info("session {} expired after its idle TTL", id);
     if (raw_store == nullptr) return;
-    if (absl::Status deleted = raw_store->DeleteSession(id); !deleted.ok()) {
+    if (absl::Status deleted = raw_store->Expire(id); !deleted.ok()) {
       raw_log->error("session {}: its stored copy could not be deleted: {}", id, std::string(deleted.message()));
     }
   });

@@ -11,6 +11,7 @@
 #include "absl/strings/str_format.h"
 #include "server/json.h"
 #include "server/rpc/call.h"
+#include "server/store/restore.h"
 
 namespace aloft::server {
 
@@ -63,6 +64,25 @@ PlannerService::PlannerService(const Config& config, SessionManager& sessions, W
       store_(store),
       log_(std::move(log)),
       call_log_(std::move(call_log)) {}
+
+absl::StatusOr<std::shared_ptr<Session>> PlannerService::FindSession(const std::string& id, const Caller& caller) {
+  absl::StatusOr<std::shared_ptr<Session>> found = sessions_.Get(id, caller);
+  if (found.ok() || found.status().code() != absl::StatusCode::kNotFound || store_ == nullptr || !store_->shared()) {
+    return found;
+  }
+  absl::StatusOr<std::optional<StoredSession>> stored = store_->Load(id);
+  if (!stored.ok()) return stored.status();
+  if (!stored->has_value()) return found;
+  absl::StatusOr<std::shared_ptr<Session>> restored = RestoreSession(**stored, sessions_);
+  if (restored.ok()) {
+    log_->info("session {} restored from {} ({} records, {} points)", id, store_->Describe(),
+               (*stored)->records.size(), (*restored)->point_count());
+  } else if (restored.status().code() != absl::StatusCode::kAlreadyExists) {  // a concurrent call restored it
+    log_->error("session {} not restored from {}: {}", id, store_->Describe(), std::string(restored.status().message()));
+    return restored.status();
+  }
+  return sessions_.Get(id, caller);  // the tenant's check, on the restored session
+}
 
 absl::StatusOr<std::int64_t> PlannerService::Record(const Session& session, RecordKind kind,
                                                     const std::string& payload) {

@@ -132,6 +132,12 @@ class PlannerService final : public RawPlannerService {
   // one) and kept for the call's log line. Responses without one pass.
   void AnswerEnvelope(CallLog& call, const google::protobuf::Message& request, google::protobuf::Message* response);
 
+  // The session `id` as the caller may reach it (SessionManager::Get);
+  // with a shared store, a session this server does not hold is restored
+  // from the store first, when the store has it (its replica died, and the
+  // proxy sends its calls here now).
+  absl::StatusOr<std::shared_ptr<Session>> FindSession(const std::string& id, const Caller& caller);
+
   // The session's stored log (session_store.h); without a store these do
   // nothing and Record answers 0. An error is UNAVAILABLE naming the store.
   absl::StatusOr<std::int64_t> Record(const Session& session, RecordKind kind, const std::string& payload);

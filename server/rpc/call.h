@@ -149,7 +149,7 @@ void RunOnSession(PlannerService& service, UnaryCall<Request, Response>& call, W
   const std::string& session_id = call.request().session_id();
   call.log().session_id = session_id;
   if (service.draining()) return call.Reply(absl::UnavailableError("aloftd is shutting down"));
-  auto session = service.sessions().Get(session_id, call.log().caller);
+  auto session = service.FindSession(session_id, call.log().caller);
   if (!session.ok()) return call.Reply(session.status());
   if (absl::Status valid = Validate(call.request(), (*session)->params()); !valid.ok()) return call.Reply(valid);
   grpc::CallbackServerContext* ctx = call.context();

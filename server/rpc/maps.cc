@@ -110,7 +110,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       }
       header_ = chunk_.header();
       call_.session_id = header_.session_id();
-      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(header_.session_id(), call_.caller));
+      ALOFT_ASSIGN_OR_RETURN(session_, service_->FindSession(header_.session_id(), call_.caller));
       ALOFT_RETURN_IF_ERROR(Validate(chunk_, chunks_));
       to_world_ = convert::SensorToWorld(header_);
       session_->Touch();

@@ -39,7 +39,7 @@ grpc::ServerUnaryReactor* PlannerService::GetSession(grpc::CallbackServerContext
   return Unary<v1::GetSessionRequest, v1::GetSessionResponse>(
       *this, ctx, raw_req, raw_resp, "GetSession", [this](auto& call) {
         call.log().session_id = call.request().session_id();
-        auto session = sessions_.Get(call.request().session_id(), call.log().caller);
+        auto session = FindSession(call.request().session_id(), call.log().caller);
         if (!session.ok()) return call.Reply(session.status());
         convert::ToProto(**session, sessions_.config().idle_ttl_s, call.response()->mutable_session());
         call.Reply(absl::OkStatus());
@@ -66,7 +66,7 @@ grpc::ServerUnaryReactor* PlannerService::DeleteSession(grpc::CallbackServerCont
         if (store_ != nullptr) {
           // The stored copy first: a session deleted in memory but not in
           // the store would come back at the next start.
-          if (absl::Status access = sessions_.Get(id, call.log().caller).status(); !access.ok()) {
+          if (absl::Status access = FindSession(id, call.log().caller).status(); !access.ok()) {
             return call.Reply(sessions_.Delete(id, call.log().caller));  // Delete's own refusal
           }
           if (absl::Status s = store_->DeleteSession(id); !s.ok()) {

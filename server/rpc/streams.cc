@@ -110,7 +110,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
   absl::Status Receive() {
     if (!session_) {
       if (req_.session_id().empty()) return absl::InvalidArgumentError("the first NavigateRequest must name the session");
-      ALOFT_ASSIGN_OR_RETURN(session_, service_->sessions().Get(req_.session_id(), call_.caller));
+      ALOFT_ASSIGN_OR_RETURN(session_, service_->FindSession(req_.session_id(), call_.caller));
       call_.session_id = req_.session_id();
     } else if (!req_.session_id().empty() && req_.session_id() != session_->id()) {
       return absl::InvalidArgumentError("a Navigate stream serves one session");
@@ -296,7 +296,7 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
         return;
       }
       call_.session_id = chunk.session_id();
-      absl::StatusOr<std::shared_ptr<Session>> found = service_->sessions().Get(chunk.session_id(), call_.caller);
+      absl::StatusOr<std::shared_ptr<Session>> found = service_->FindSession(chunk.session_id(), call_.caller);
       if (!found.ok()) {
         Done(found.status());
         return;

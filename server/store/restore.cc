@@ -32,10 +32,7 @@ absl::Status ApplyRecord(const SessionParams& params, const StoredRecord& record
   return absl::DataLossError(absl::StrFormat("stored record of unknown kind %d", static_cast<int>(record.kind)));
 }
 
-namespace {
-
-absl::StatusOr<std::shared_ptr<Session>> Restore(const StoredSession& stored, SessionManager& sessions,
-                                                 std::uint64_t* records) {
+absl::StatusOr<std::shared_ptr<Session>> RestoreSession(const StoredSession& stored, SessionManager& sessions) {
   v1::CreateSessionRequest request;
   if (!request.mutable_params()->ParseFromString(stored.params)) {
     return absl::DataLossError("its stored parameters do not parse");
@@ -48,12 +45,9 @@ absl::StatusOr<std::shared_ptr<Session>> Restore(const StoredSession& stored, Se
     if (absl::Status s = ApplyRecord(params, record, maps); !s.ok()) {
       return absl::Status(s.code(), absl::StrFormat("record %d: %s", record.seq, s.message()));
     }
-    ++*records;
   }
   return sessions.Adopt(stored.id, std::move(params), stored.tenant, stored.created_unix_s, std::move(maps));
 }
-
-}  // namespace
 
 absl::StatusOr<RestoreReport> RestoreSessions(SessionStore& store, SessionManager& sessions, spdlog::logger& log) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -62,7 +56,7 @@ absl::StatusOr<RestoreReport> RestoreSessions(SessionStore& store, SessionManage
   for (const StoredSession& s : stored) {
     absl::StatusOr<std::shared_ptr<Session>> restored;
     try {
-      restored = Restore(s, sessions, &report.records);
+      restored = RestoreSession(s, sessions);
     } catch (const std::exception& e) {
       restored = absl::InternalError(e.what());
     }
@@ -73,6 +67,7 @@ absl::StatusOr<RestoreReport> RestoreSessions(SessionStore& store, SessionManage
       continue;
     }
     ++report.sessions;
+    report.records += s.records.size();
     report.points += (*restored)->point_count();
   }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -23,6 +23,10 @@ struct RestoreReport {
 // Replays one stored record into `maps` as the live path applied it.
 absl::Status ApplyRecord(const SessionParams& params, const StoredRecord& record, SessionMaps& maps);
 
+// One stored session, rebuilt and adopted; ALREADY_EXISTS when the table
+// has it already.
+absl::StatusOr<std::shared_ptr<Session>> RestoreSession(const StoredSession& stored, SessionManager& sessions);
+
 // UNAVAILABLE when the store cannot be read at all.
 absl::StatusOr<RestoreReport> RestoreSessions(SessionStore& store, SessionManager& sessions, spdlog::logger& log);
 

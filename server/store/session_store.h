@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -59,11 +60,30 @@ class SessionStore {
   virtual absl::Status Compact(const std::string& id, std::int64_t seq) = 0;
   // Every stored session with its records.
   virtual absl::StatusOr<std::vector<StoredSession>> LoadAll() = 0;
+  // One stored session with its records; nullopt when it is not stored.
+  // Loading claims it for this server: see Expire.
+  virtual absl::StatusOr<std::optional<StoredSession>> Load(const std::string& id) = 0;
+  // The idle expiry of this server's copy. A store of one server deletes
+  // the session; a shared store deletes it only while this server is the
+  // one that last created or loaded it (a replica that stood in for a dead
+  // one keeps a stale copy that must not delete the live owner's).
+  virtual absl::Status Expire(const std::string& id) = 0;
+  // True for a store shared by replicas: a server restores its sessions
+  // from it when it is asked for them (the proxy sends a session's calls to
+  // the replica that owns its hash), not all of them at start-up.
+  virtual bool shared() const = 0;
   // A human-readable name for logs ("sqlite /var/lib/aloft/sessions.db").
   virtual std::string Describe() const = 0;
 };
 
 // SQLite in WAL mode at `path` (created if missing), synchronous=FULL.
 absl::StatusOr<std::unique_ptr<SessionStore>> OpenSqliteStore(const std::string& path);
+
+// Redis at host:port, keys under `prefix`, shared by replicas; `instance`
+// names this server (the owner of what it creates or loads). Durable as
+// the Redis server is configured: appendonly yes, appendfsync always for
+// the SQLite store's guarantee.
+absl::StatusOr<std::unique_ptr<SessionStore>> OpenRedisStore(const std::string& address, const std::string& prefix,
+                                                             const std::string& instance);
 
 }  // namespace aloft::server

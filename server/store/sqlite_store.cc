@@ -7,6 +7,7 @@
 #include <mutex>
 
 #include "absl/strings/str_format.h"
+#include "planners/common/status.h"
 #include "server/store/session_store.h"
 
 namespace aloft::server {
@@ -122,12 +123,29 @@ class SqliteStore final : public SessionStore {
     return absl::OkStatus();
   }
 
-  absl::StatusOr<std::vector<StoredSession>> LoadAll() override {
+  absl::StatusOr<std::vector<StoredSession>> LoadAll() override { return LoadWhere(std::nullopt); }
+
+  absl::StatusOr<std::optional<StoredSession>> Load(const std::string& id) override {
+    ALOFT_ASSIGN_OR_RETURN(std::vector<StoredSession> all, LoadWhere(id));
+    if (all.empty()) return std::optional<StoredSession>();
+    return std::optional<StoredSession>(std::move(all.front()));
+  }
+
+  absl::Status Expire(const std::string& id) override { return DeleteSession(id); }
+  bool shared() const override { return false; }
+
+  std::string Describe() const override { return "sqlite " + path_; }
+
+ private:
+  // Every session, or the one named.
+  absl::StatusOr<std::vector<StoredSession>> LoadWhere(const std::optional<std::string>& id) {
     std::lock_guard<std::mutex> lock(mu_);
     std::vector<StoredSession> out;
     {
-      Statement st(db_, "SELECT id, tenant, params, created_unix_s FROM sessions ORDER BY created_unix_s, id");
+      Statement st(db_, id ? "SELECT id, tenant, params, created_unix_s FROM sessions WHERE id = ?"
+                           : "SELECT id, tenant, params, created_unix_s FROM sessions ORDER BY created_unix_s, id");
       if (!st.ok()) return Error("prepare load sessions");
+      if (id) st.Text(1, *id);
       int rc;
       while ((rc = st.Step()) == SQLITE_ROW) {
         StoredSession s;
@@ -156,9 +174,6 @@ class SqliteStore final : public SessionStore {
     return out;
   }
 
-  std::string Describe() const override { return "sqlite " + path_; }
-
- private:
   absl::Status Error(const char* what) const {
     return absl::UnavailableError(absl::StrFormat("session store (%s): %s failed: %s", path_, what, sqlite3_errmsg(db_)));
   }

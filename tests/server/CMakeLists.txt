@@ -25,3 +25,8 @@ add_dependencies(security_test aloftd)
 aloft_add_test(durability_test durability_test.cc DEPS aloft::server_core aloft::client aloft::map TIMEOUT 300)
 target_compile_definitions(durability_test PRIVATE ALOFTD_PATH="$<TARGET_FILE:aloftd>")
 add_dependencies(durability_test aloftd)
+
+# A real redis-server on a free port; two aloftd replicas sharing it.
+aloft_add_test(redis_store_test redis_store_test.cc DEPS aloft::server_core aloft::client aloft::map TIMEOUT 300)
+target_compile_definitions(redis_store_test PRIVATE ALOFTD_PATH="$<TARGET_FILE:aloftd>")
+add_dependencies(redis_store_test aloftd)
