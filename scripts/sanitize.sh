@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Opt-in: builds the server and its tests with a sanitizer into its own
+# build folder and runs them there.
+#   scripts/sanitize.sh address   # AddressSanitizer + LeakSanitizer + UndefinedBehaviorSanitizer, build-asan/
+#   scripts/sanitize.sh thread    # ThreadSanitizer, build-tsan/
+#   scripts/sanitize.sh address -R contract_test   # ctest options after the kind
+# Any report fails the run (halt_on_error; UBSan does not recover). Slow
+# (a full instrumented build: see docs/benchmarks.md for the times and the
+# last clean results), so not part of scripts/test.sh.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+kind=${1:?usage: scripts/sanitize.sh address|thread [ctest options]}
+shift
+# The server, the clients it is driven by, and the tests that exercise its
+# reactors, strands, stores and authentication.
+tests=(session_test validate_test config_test contract_test call_contract_test security_test durability_test
+       redis_store_test map_growth_test aloftd_process_test)
+case "$kind" in
+  address)
+    dir=${ALOFT_BUILD_DIR:-build-asan}
+    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
+    export ASAN_OPTIONS=${ASAN_OPTIONS:-halt_on_error=1:detect_leaks=1:abort_on_error=1}
+    export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+    ;;
+  thread)
+    dir=${ALOFT_BUILD_DIR:-build-tsan}
+    flags="-fsanitize=thread -fno-omit-frame-pointer"
+    export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}
+    ;;
+  *) echo "sanitize.sh: unknown kind '$kind' (address or thread)" >&2; exit 2 ;;
+esac
+export ALOFT_BUILD_DIR=$dir
+export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
+cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
+  -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" >/dev/null
+ninja -C "$dir" aloftd aloft "${tests[@]}"
+cd "$dir"
+regex=$(IFS='|'; echo "^(${tests[*]})\$")
+ctest --output-on-failure --timeout 900 -j 2 -R "$regex" "$@"
