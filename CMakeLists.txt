@@ -12,6 +12,7 @@ endif()
 option(ALOFT_BUILD_TESTS "Build the test suite" ON)
 option(ALOFT_BUILD_BENCHMARKS "Build the (slow, opt-in) benchmarks" OFF)
 option(ALOFT_WERROR "Treat warnings in aloft's own code as errors" ON)
+option(ALOFT_BUILD_FUZZERS "Build tests/fuzz as libFuzzer targets (clang; scripts/fuzz.sh)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)

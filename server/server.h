@@ -30,6 +30,8 @@ class AloftServer {
   ~AloftServer();
 
   int port() const { return port_; }
+  // A channel to this server inside the process (tests, fuzzing).
+  std::shared_ptr<grpc::Channel> InProcessChannel() { return server_->InProcessChannel(grpc::ChannelArguments()); }
   int metrics_port() const { return metrics_.port(); }  // 0 without metrics_address
   const Metrics& metrics() const { return metrics_; }
   const Config& config() const { return config_; }
