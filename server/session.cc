@@ -132,6 +132,25 @@ void UpdateDerivedLayers(const SessionParams& params, const PointBatch& batch, S
   }
 }
 
+TeachOutcome TeachPoses(const SessionParams& params, const std::vector<Vec3>& poses, bool first, SessionMaps& maps) {
+  if (first) {
+    ConvexClusterOptions co;
+    co.robot_radius_m = params.robot_radius_m;
+    maps.taught.emplace(co);
+    // A new taught path: the repeat trajectory of the old one is gone.
+    maps.repeat_trajectory.reset();
+    maps.repeat_mission.reset();
+  }
+  TeachOutcome out;
+  for (; out.taught < poses.size(); ++out.taught) {
+    if (absl::StatusOr<TeachStep> step = maps.taught->Add(*maps.esdf, poses[out.taught]); !step.ok()) {
+      out.refused = step.status();
+      break;
+    }
+  }
+  return out;
+}
+
 void ReplaceOccupancy(const SessionParams& params, OccupancyMap loaded, SessionMaps& maps) {
   maps.occupancy = std::move(loaded);
   if (maps.esdf) {

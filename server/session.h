@@ -108,6 +108,15 @@ void CommitRawPoints(const PointBatch& batch, RawAdmission admission, SessionMap
 // The point map, occupancy and ESDF layers' part.
 void UpdateDerivedLayers(const SessionParams& params, const PointBatch& batch, SessionMaps& maps);
 
+// Teaches `poses` to the session's corridor (thesis Alg. 10; the ESDF must
+// exist); `first` starts a new corridor and drops the old one's repeat
+// trajectory and flight. Stops at the first pose the corridor refuses.
+struct TeachOutcome {
+  std::size_t taught = 0;  // poses taught, from the first
+  absl::Status refused;    // why poses[taught] was refused, when it was
+};
+TeachOutcome TeachPoses(const SessionParams& params, const std::vector<Vec3>& poses, bool first, SessionMaps& maps);
+
 // Replaces the occupancy layer with `loaded` (a parsed OctoMap), and the
 // ESDF, when the session keeps one, with the loaded map's export over the
 // session bounds. The session must keep an occupancy layer. (The caller

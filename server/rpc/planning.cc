@@ -23,6 +23,7 @@
 #include "server/rpc/call.h"
 #include "server/rpc/session_planning.h"
 #include "server/service.h"
+#include "server/store/records.h"
 
 namespace aloft::server {
 
@@ -281,8 +282,8 @@ absl::Status FindCorridorTask(const v1::FindCorridorRequest& req, const Session&
 // session's taught corridor, from the request's start to the last taught
 // pose, at rest there; the session's limits, verified against the
 // polytopes, the limits, the bounds and the map.
-absl::Status PlanRepeatTask(const v1::PlanRepeatRequest& req, const Session& session, SessionMaps& maps, Rng&,
-                            const StopCondition& stop, v1::PlanRepeatResponse* resp) {
+absl::Status PlanRepeatTask(PlannerService& service, const v1::PlanRepeatRequest& req, const Session& session,
+                            SessionMaps& maps, const StopCondition& stop, v1::PlanRepeatResponse* resp) {
   if (!maps.taught || maps.taught->polytopes().empty() || !maps.taught->last_pose_m()) {
     return absl::FailedPreconditionError("the session has no taught corridor: Teach one first");
   }
@@ -301,7 +302,10 @@ absl::Status PlanRepeatTask(const v1::PlanRepeatRequest& req, const Session& ses
   convert::ToProto(plan.result, resp->mutable_envelope());
   if (!plan.result.trajectory.empty()) convert::ToProto(plan.result.trajectory, resp->mutable_trajectory());
   if (plan.result.outcome == Outcome::kSuccess) {
-    // Replan and Navigate with TEACH_REPEAT fly this one from now on.
+    // Replan and Navigate with TEACH_REPEAT fly this one from now on
+    // (stored first, so that a restart flies it too).
+    ALOFT_RETURN_IF_ERROR(
+        service.Record(session, RecordKind::kRepeat, EncodeTrajectory(plan.result.trajectory)).status());
     maps.repeat_trajectory = plan.result.trajectory;
     maps.repeat_mission.reset();
   }
@@ -461,8 +465,10 @@ grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerConte
 
 grpc::ServerUnaryReactor* PlannerService::PlanRepeat(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,
                                                      grpc::ByteBuffer* raw_resp) {
-  return UnaryOnSession<v1::PlanRepeatRequest, v1::PlanRepeatResponse>(*this, ctx, raw_req, raw_resp, "PlanRepeat",
-                                                                       PlanRepeatTask);
+  return UnaryOnSession<v1::PlanRepeatRequest, v1::PlanRepeatResponse>(
+      *this, ctx, raw_req, raw_resp, "PlanRepeat",
+      [this](const v1::PlanRepeatRequest& q, Session& session, SessionMaps& maps, Rng&, const StopCondition& stop,
+             v1::PlanRepeatResponse* out) { return PlanRepeatTask(*this, q, session, maps, stop, out); });
 }
 
 grpc::ServerUnaryReactor* PlannerService::Replan(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,

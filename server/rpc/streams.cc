@@ -14,6 +14,7 @@
 #include "server/rpc/call.h"
 #include "server/rpc/session_planning.h"
 #include "server/service.h"
+#include "server/store/records.h"
 #include "server/validate.h"
 
 namespace aloft::server {
@@ -331,25 +332,17 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   // `bad`, that pose's error, when there is one.
   absl::Status Teach(SessionMaps& maps, const std::vector<Vec3>& poses, bool first, const absl::Status& bad) {
     ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Teach"));
-    const SessionParams& params = session_->params();
-    if (first) {
-      ConvexClusterOptions co;
-      co.robot_radius_m = params.robot_radius_m;
-      maps.taught.emplace(co);
-      // A new taught path: the repeat trajectory of the old one is gone.
-      maps.repeat_trajectory.reset();
-      maps.repeat_mission.reset();
-    }
+    // Stored before it is taught: a dropped stream keeps what it taught
+    // across a restart too (the replay refuses the same pose, if any).
+    ALOFT_RETURN_IF_ERROR(service_->Record(*session_, RecordKind::kTeach, EncodeTeach(first, poses)).status());
+    const int before = taught_;
+    const TeachOutcome outcome = TeachPoses(session_->params(), poses, first, maps);
+    taught_ += static_cast<int>(outcome.taught);
     const auto refused = [&](std::size_t i, const absl::Status& why) {
       return absl::Status(why.code(), absl::StrFormat("chunk %d pose %d: %s; the %d poses before it are kept",
-                                                      chunks_, i, why.message(), taught_));
+                                                      chunks_, i, why.message(), before + static_cast<int>(i)));
     };
-    for (std::size_t i = 0; i < poses.size(); ++i) {
-      if (absl::StatusOr<TeachStep> step = maps.taught->Add(*maps.esdf, poses[i]); !step.ok()) {
-        return refused(i, step.status());
-      }
-      ++taught_;
-    }
+    if (!outcome.refused.ok()) return refused(outcome.taught, outcome.refused);
     return bad.ok() ? absl::OkStatus() : refused(poses.size(), bad);
   }
 

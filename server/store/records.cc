@@ -6,7 +6,9 @@
 
 #include <zlib.h>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "server/convert/convert.h"
 
 namespace aloft::server {
 
@@ -132,6 +134,53 @@ std::string EncodeOctomap(const std::string& bt_bytes) {
   std::string out(1, static_cast<char>(kVersion));
   Compress(bt_bytes, &out);
   return out;
+}
+
+std::string EncodeTeach(bool first, const std::vector<Vec3>& poses) {
+  std::string out;
+  out.push_back(static_cast<char>(kVersion));
+  out.push_back(first ? 1 : 0);
+  PutU64(&out, poses.size());
+  for (const Vec3& p : poses) {
+    for (int i = 0; i < 3; ++i) PutF64(&out, p(i));
+  }
+  return out;
+}
+
+absl::StatusOr<DecodedTeach> DecodeTeach(const std::string& payload) {
+  if (payload.size() < 10 || static_cast<std::uint8_t>(payload[0]) != kVersion ||
+      static_cast<std::uint8_t>(payload[1]) > 1) {
+    return absl::DataLossError("stored Teach chunk has no known version");
+  }
+  DecodedTeach out;
+  out.first = payload[1] == 1;
+  const std::uint64_t n = GetU64(&payload[2]);
+  if (n > (payload.size() - 10) / 24 || payload.size() != 10 + 24 * n) {
+    return absl::DataLossError("stored Teach chunk's length does not match its poses");
+  }
+  for (std::uint64_t i = 0; i < n; ++i) {
+    const char* p = &payload[10 + 24 * i];
+    out.poses.emplace_back(GetF64(p), GetF64(p + 8), GetF64(p + 16));
+    if (!out.poses.back().allFinite()) return absl::DataLossError("stored Teach chunk holds a non-finite pose");
+  }
+  return out;
+}
+
+std::string EncodeTrajectory(const PiecewisePolynomial& trajectory) {
+  v1::Trajectory proto;
+  convert::ToProto(trajectory, &proto);
+  return std::string(1, static_cast<char>(kVersion)) + proto.SerializeAsString();
+}
+
+absl::StatusOr<PiecewisePolynomial> DecodeTrajectory(const std::string& payload) {
+  v1::Trajectory proto;
+  if (payload.empty() || static_cast<std::uint8_t>(payload[0]) != kVersion ||
+      !proto.ParseFromArray(payload.data() + 1, static_cast<int>(payload.size() - 1))) {
+    return absl::DataLossError("stored trajectory does not decode");
+  }
+  absl::StatusOr<PiecewisePolynomial> t = convert::FromProto(proto);
+  if (!t.ok()) return absl::DataLossError(absl::StrCat("stored trajectory is invalid: ", t.status().message()));
+  return t;
 }
 
 absl::StatusOr<std::string> DecodeOctomap(const std::string& payload) {

@@ -12,6 +12,7 @@
 
 #include "absl/status/statusor.h"
 #include "planners/common/types.h"
+#include "planners/trajectory/polynomial.h"
 
 namespace aloft::server {
 
@@ -27,5 +28,16 @@ absl::StatusOr<DecodedBatch> DecodePointBatch(const std::string& payload);
 
 std::string EncodeOctomap(const std::string& bt_bytes);
 absl::StatusOr<std::string> DecodeOctomap(const std::string& payload);
+
+// A Teach chunk's poses, and whether it began its stream.
+struct DecodedTeach {
+  bool first = false;
+  std::vector<Vec3> poses;
+};
+std::string EncodeTeach(bool first, const std::vector<Vec3>& poses);
+absl::StatusOr<DecodedTeach> DecodeTeach(const std::string& payload);
+
+std::string EncodeTrajectory(const PiecewisePolynomial& trajectory);
+absl::StatusOr<PiecewisePolynomial> DecodeTrajectory(const std::string& payload);
 
 }  // namespace aloft::server

@@ -28,6 +28,17 @@ absl::Status ApplyRecord(const SessionParams& params, const StoredRecord& record
       ReplaceOccupancy(params, std::move(loaded), maps);
       return absl::OkStatus();
     }
+    case RecordKind::kTeach: {
+      if (!maps.esdf) return absl::DataLossError("stored Teach chunk for a session without an ESDF layer");
+      ALOFT_ASSIGN_OR_RETURN(const DecodedTeach teach, DecodeTeach(record.payload));
+      TeachPoses(params, teach.poses, teach.first, maps);  // stops where the live stream stopped
+      return absl::OkStatus();
+    }
+    case RecordKind::kRepeat: {
+      ALOFT_ASSIGN_OR_RETURN(maps.repeat_trajectory, DecodeTrajectory(record.payload));
+      maps.repeat_mission.reset();
+      return absl::OkStatus();
+    }
   }
   return absl::DataLossError(absl::StrFormat("stored record of unknown kind %d", static_cast<int>(record.kind)));
 }

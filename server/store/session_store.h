@@ -25,6 +25,8 @@ namespace aloft::server {
 enum class RecordKind : int {
   kPoints = 1,   // a committed point batch (EncodePointBatch)
   kOctomap = 2,  // a loaded OctoMap, .bt bytes (EncodeOctomap)
+  kTeach = 3,    // one Teach chunk's poses (EncodeTeach)
+  kRepeat = 4,   // a verified PlanRepeat trajectory (EncodeTrajectory)
 };
 
 struct StoredRecord {

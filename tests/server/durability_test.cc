@@ -217,6 +217,71 @@ TEST_F(DurabilityTest, ReplacingUploadsCompactTheLogAndIdleExpiryDeletesTheStore
   EXPECT_EQ(RunCommand("sqlite3 " + db_ + " 'SELECT count(*) FROM records'", &code), "0\n");
 }
 
+// A taught corridor and its repeat trajectory come back, so a repeat
+// flight goes on after a restart; a Teach stream killed midway keeps the
+// chunks it had sent.
+TEST_F(DurabilityTest, TaughtCorridorsAndRepeatTrajectoriesSurviveARestart) {
+  Start();
+  const std::string id = ForestSession(*client_, 24);
+  std::vector<Vec3> lane;
+  for (double x = 1.0; x <= 19.0 + 1e-9; x += 0.05) lane.push_back(Vec3(x, 10, 1.5));
+  auto taught = client_->Teach(id, lane, 50);
+  ASSERT_TRUE(taught.ok()) << taught.status();
+  v1::PlanRepeatRequest repeat;
+  repeat.set_session_id(id);
+  convert::ToProto(lane.front(), repeat.mutable_start()->mutable_position_m());
+  auto planned = client_->PlanRepeat(repeat);
+  ASSERT_TRUE(planned.ok()) << planned.status();
+  ASSERT_EQ(planned->envelope().outcome(), v1::SUCCESS) << planned->envelope().reason();
+
+  Kill(SIGKILL);
+  Start();
+  v1::FindCorridorRequest corridor;
+  corridor.set_session_id(id);
+  corridor.set_method(v1::POLYTOPES);  // no endpoints: the taught corridor
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  v1::FindCorridorResponse found;
+  ASSERT_TRUE(stub_->FindCorridor(&ctx, corridor, &found).ok());
+  EXPECT_EQ(found.corridor().SerializeAsString(), taught->corridor().SerializeAsString());
+  v1::ReplanRequest replan;  // the repeat flight's window, from the stored trajectory
+  replan.set_session_id(id);
+  replan.set_planner(v1::TEACH_REPEAT);
+  convert::ToProto(lane.front(), replan.mutable_current()->mutable_position_m());
+  replan.set_repeat_time_s(0.0);
+  grpc::ClientContext replan_ctx;
+  replan_ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  v1::ReplanResponse window;
+  const grpc::Status replanned = stub_->Replan(&replan_ctx, replan, &window);
+  ASSERT_TRUE(replanned.ok()) << replanned.error_message();
+  EXPECT_EQ(window.envelope().outcome(), v1::SUCCESS) << window.envelope().reason();
+
+  // A new stream that dies after two chunks: those two are taught, and the
+  // old repeat trajectory is gone, after the restart as before it.
+  {
+    grpc::ClientContext teach_ctx;
+    v1::TeachResponse resp;
+    auto writer = stub_->Teach(&teach_ctx, &resp);
+    for (int c = 0; c < 2; ++c) {
+      v1::TeachChunk chunk;
+      chunk.set_session_id(id);
+      for (int i = 50 * c; i < 50 * (c + 1); ++i) convert::ToProto(lane[i], chunk.add_poses()->mutable_position_m());
+      ASSERT_TRUE(writer->Write(chunk));
+    }
+    std::this_thread::sleep_for(500ms);  // both taught on the strand
+    Kill(SIGKILL);
+  }
+  Start();
+  grpc::ClientContext again_ctx;
+  again_ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  v1::FindCorridorResponse partial;
+  ASSERT_TRUE(stub_->FindCorridor(&again_ctx, corridor, &partial).ok());
+  EXPECT_THAT(partial.envelope().reason(), HasSubstr("taught by 100 poses"));
+  grpc::ClientContext gone_ctx;
+  gone_ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+  EXPECT_EQ(stub_->Replan(&gone_ctx, replan, &window).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+}
+
 // The stored records' decoders take damaged bytes without a crash.
 TEST(StoredRecordsTest, RoundTripAndDamage) {
   const std::vector<Point3f> points = {Point3f(1, 2, 3), Point3f(-4.5f, 0, 1e-3f)};
