@@ -18,7 +18,11 @@ tests=(session_test validate_test config_test contract_test call_contract_test s
 case "$kind" in
   address)
     dir=${ALOFT_BUILD_DIR:-build-asan}
-    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
+    # Eigen turns its malloc-is-aligned assumption off under ASan; Debian's
+    # PCL, built without ASan, keeps it on, and a buffer it allocates and
+    # aloft frees (a filter's cloud) would read as overflowing. The same
+    # assumption on both sides (glibc's and ASan's malloc align to 16).
+    flags="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
     export ASAN_OPTIONS=${ASAN_OPTIONS:-halt_on_error=1:detect_leaks=1:abort_on_error=1}
     export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
     ;;
@@ -30,6 +34,10 @@ case "$kind" in
   *) echo "sanitize.sh: unknown kind '$kind' (address or thread)" >&2; exit 2 ;;
 esac
 export ALOFT_BUILD_DIR=$dir
+# The one test calibrated to wall-clock time (deadlines cut a planner's
+# stages after measured durations) measures the sanitizer's slowdown, not
+# the server: left out of instrumented runs.
+export GTEST_FILTER=${GTEST_FILTER:--CallContractTest.APlannerStoppedByTheDeadlineAnswersBeforeIt}
 export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
 cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" >/dev/null

@@ -115,6 +115,13 @@ class PlannerService final : public RawPlannerService {
   };
   // Starts a call: its request id, its log line, its authentication.
   CallLog BeginCall(grpc::CallbackServerContext* ctx, const char* rpc, std::string session_id);
+  // Whether a begun stream may go on: UNAVAILABLE while draining, else
+  // its authentication (a stream reactor answers this before its first
+  // read).
+  absl::Status Admit(const CallLog& call) const {
+    if (draining_) return absl::UnavailableError("aloftd is shutting down");
+    return call.authenticated;
+  }
   // Logs a finished call, once, from its reactor's OnDone: by then gRPC
   // knows whether the answer reached the client. A call that the client
   // cancelled, or whose deadline passed before the answer left, is logged

@@ -43,12 +43,8 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   UploadReactor(PlannerService* service, grpc::CallbackServerContext* ctx, grpc::ByteBuffer* raw_response)
       : service_(service), ctx_(ctx), raw_response_(raw_response),
         call_(service->BeginCall(ctx, "UploadPointCloud", "-")) {
-    if (service_->draining()) {
-      Done(absl::UnavailableError("aloftd is shutting down"));
-      return;
-    }
-    if (!call_.authenticated.ok()) {
-      Done(call_.authenticated);
+    if (absl::Status admitted = service_->Admit(call_); !admitted.ok()) {
+      Done(admitted);
       return;
     }
     StartRead(&raw_chunk_);

@@ -41,12 +41,8 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
   NavigateReactor(PlannerService* service, grpc::CallbackServerContext* ctx)
       : service_(service), ctx_(ctx), call_(service->BeginCall(ctx, "Navigate", "-")),
         t0_(std::chrono::steady_clock::now()) {
-    if (service_->draining()) {
-      Done(absl::UnavailableError("aloftd is shutting down"));
-      return;
-    }
-    if (!call_.authenticated.ok()) {
-      Done(call_.authenticated);
+    if (absl::Status admitted = service_->Admit(call_); !admitted.ok()) {
+      Done(admitted);
       return;
     }
     StartRead(&raw_req_);
@@ -260,12 +256,8 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
  public:
   TeachReactor(PlannerService* service, grpc::CallbackServerContext* ctx, grpc::ByteBuffer* raw_response)
       : service_(service), ctx_(ctx), raw_response_(raw_response), call_(service->BeginCall(ctx, "Teach", "-")) {
-    if (service_->draining()) {
-      Done(absl::UnavailableError("aloftd is shutting down"));
-      return;
-    }
-    if (!call_.authenticated.ok()) {
-      Done(call_.authenticated);
+    if (absl::Status admitted = service_->Admit(call_); !admitted.ok()) {
+      Done(admitted);
       return;
     }
     StartRead(&raw_chunk_);

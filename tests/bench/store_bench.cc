@@ -42,6 +42,19 @@ std::vector<Point3f> Cloud(std::size_t n) {
   return cloud;
 }
 
+// A session over Cloud's volume at 0.2 m.
+v1::SessionParams ForestParams() {
+  v1::SessionParams params;
+  params.mutable_bounds()->mutable_max_m()->set_x(50);
+  params.mutable_bounds()->mutable_max_m()->set_y(50);
+  params.mutable_bounds()->mutable_max_m()->set_z(5);
+  params.set_resolution_m(0.2);
+  params.set_robot_radius_m(0.3);
+  params.mutable_limits()->set_max_speed_mps(2);
+  params.mutable_limits()->set_max_acceleration_mps2(2);
+  return params;
+}
+
 void BM_EncodeBatch(benchmark::State& state) {
   const std::vector<Point3f> points = Cloud(static_cast<std::size_t>(state.range(0)));
   std::size_t bytes = 0;
@@ -79,14 +92,7 @@ void BM_UploadRpc(benchmark::State& state) {
   if (!server.ok()) return state.SkipWithError(std::string(server.status().message()).c_str());
   client::Client client = client::Client::Connect("127.0.0.1:" + std::to_string((*server)->port()));
   const std::vector<Point3f> points = Cloud(static_cast<std::size_t>(state.range(0)));
-  v1::SessionParams params;
-  params.mutable_bounds()->mutable_max_m()->set_x(50);
-  params.mutable_bounds()->mutable_max_m()->set_y(50);
-  params.mutable_bounds()->mutable_max_m()->set_z(5);
-  params.set_resolution_m(0.2);
-  params.set_robot_radius_m(0.3);
-  params.mutable_limits()->set_max_speed_mps(2);
-  params.mutable_limits()->set_max_acceleration_mps2(2);
+  v1::SessionParams params = ForestParams();
   for (auto _ : state) {
     state.PauseTiming();
     auto session = client.CreateSession(params);
@@ -115,14 +121,7 @@ void BM_Restore(benchmark::State& state) {
   const std::string dir = BenchDir();
   auto store = server::OpenSqliteStore(dir + "/s.db");
   if (!store.ok()) return state.SkipWithError(std::string(store.status().message()).c_str());
-  v1::SessionParams params;
-  params.mutable_bounds()->mutable_max_m()->set_x(50);
-  params.mutable_bounds()->mutable_max_m()->set_y(50);
-  params.mutable_bounds()->mutable_max_m()->set_z(5);
-  params.set_resolution_m(0.2);
-  params.set_robot_radius_m(0.3);
-  params.mutable_limits()->set_max_speed_mps(2);
-  params.mutable_limits()->set_max_acceleration_mps2(2);
+  v1::SessionParams params = ForestParams();
   params.add_layers(v1::MAP_LAYER_RAW_POINTS);
   params.add_layers(v1::MAP_LAYER_ESDF);
   (*store)->PutSession({"s-bench", "", params.SerializeAsString(), 1.0, {}}).IgnoreError();

@@ -268,7 +268,18 @@ TEST_F(DurabilityTest, TaughtCorridorsAndRepeatTrajectoriesSurviveARestart) {
       for (int i = 50 * c; i < 50 * (c + 1); ++i) convert::ToProto(lane[i], chunk.add_poses()->mutable_position_m());
       ASSERT_TRUE(writer->Write(chunk));
     }
-    std::this_thread::sleep_for(500ms);  // both taught on the strand
+    // Both taught on the strand: the taught corridor (a task behind
+    // them) counts their poses.
+    for (int i = 0; i < 200; ++i) {
+      grpc::ClientContext poll_ctx;
+      poll_ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+      v1::FindCorridorResponse now;
+      if (stub_->FindCorridor(&poll_ctx, corridor, &now).ok() &&
+          now.envelope().reason().find("taught by 100 poses") != std::string::npos) {
+        break;
+      }
+      std::this_thread::sleep_for(50ms);
+    }
     Kill(SIGKILL);
   }
   Start();

@@ -6,8 +6,8 @@
 
 #include <fstream>
 #include <functional>
-#include <regex>
 
+#include "absl/strings/str_replace.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "server/auth.h"
 #include "tests/server/aloftd_process.h"
@@ -375,8 +375,8 @@ TEST_F(SecurityTest, NoTenantReachesAnothersSession) {
     const grpc::Status missing = rpc.call(*stub, &unknown_ctx, unknown);
     EXPECT_EQ(foreign.error_code(), grpc::StatusCode::NOT_FOUND) << rpc.name << ": " << foreign.error_message();
     EXPECT_EQ(missing.error_code(), grpc::StatusCode::NOT_FOUND) << rpc.name;
-    EXPECT_EQ(std::regex_replace(foreign.error_message(), std::regex(id), "ID"),
-              std::regex_replace(missing.error_message(), std::regex(unknown), "ID"))
+    EXPECT_EQ(absl::StrReplaceAll(foreign.error_message(), {{id, "ID"}}),
+              absl::StrReplaceAll(missing.error_message(), {{unknown, "ID"}}))
         << rpc.name;
   }
   auto beta_list = ClientWith(kBeta).ListSessions();
