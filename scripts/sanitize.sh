@@ -29,7 +29,9 @@ case "$kind" in
   thread)
     dir=${ALOFT_BUILD_DIR:-build-tsan}
     flags="-fsanitize=thread -fno-omit-frame-pointer"
-    export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}
+    # Reports from inside Debian's uninstrumented libraries are suppressed
+    # (tests/tsan.supp names each and why); aloft's own never are.
+    export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp}
     ;;
   *) echo "sanitize.sh: unknown kind '$kind' (address or thread)" >&2; exit 2 ;;
 esac
@@ -39,7 +41,9 @@ export ALOFT_BUILD_DIR=$dir
 # the server: left out of instrumented runs.
 export GTEST_FILTER=${GTEST_FILTER:--CallContractTest.APlannerStoppedByTheDeadlineAnswersBeforeIt}
 export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
-cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
+# Warnings stay errors in the plain build; instrumentation makes gcc's flow
+# analysis see uninitialized reads that are not there (std::optional).
+cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DALOFT_WERROR=OFF \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" >/dev/null
 ninja -C "$dir" aloftd aloft "${tests[@]}"
 cd "$dir"
