@@ -15,6 +15,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 
@@ -85,7 +86,83 @@ absl::StatusOr<std::vector<Point3f>> XyzOf(const pcl::PCLPointCloud2& blob) {
   return points;
 }
 
+// PCL's PCD reader trusts its header: repeated or missing keys, or data
+// shorter than the header promises, crash it (decoder_fuzz found one).
+// The header is checked here first, as the PCD v0.7 format defines it:
+// each key once, in order (VERSION and VIEWPOINT optional), the field lists of one length, WIDTH x HEIGHT
+// = POINTS, and binary data at least as long as its points.
+absl::Status CheckPcdHeader(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const auto bad = [](const std::string& why) {
+    return absl::InvalidArgumentError(absl::StrCat("not a readable PCD file: ", why));
+  };
+  static constexpr const char* kKeys[] = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
+                                          "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  std::size_t next = 0, fields = 0, point_bytes = 0, points = 0, width = 0, height = 0;
+  std::vector<std::size_t> sizes, counts;
+  std::string data, line;
+  while (next < std::size(kKeys) && std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    const std::vector<std::string> words = absl::StrSplit(line, ' ', absl::SkipWhitespace());
+    // VERSION and VIEWPOINT may be left out (PCL writes both, and reads
+    // files without them).
+    while (!words.empty() && words[0] != kKeys[next] &&
+           (std::string(kKeys[next]) == "VERSION" || std::string(kKeys[next]) == "VIEWPOINT")) {
+      ++next;
+    }
+    if (words.empty() || words[0] != kKeys[next]) {
+      return bad(absl::StrFormat("header key %s expected, got '%s'", kKeys[next], words.empty() ? "" : words[0]));
+    }
+    const std::vector<std::string> values(words.begin() + 1, words.end());
+    const auto numbers = [&](std::vector<std::size_t>* out) {
+      for (const std::string& v : values) {
+        std::size_t n = 0;
+        if (!absl::SimpleAtoi(v, &n)) return false;
+        out->push_back(n);
+      }
+      return true;
+    };
+    const std::string key = kKeys[next++];
+    if (key == "FIELDS") fields = values.size();
+    if ((key == "SIZE" && !numbers(&sizes)) || (key == "COUNT" && !numbers(&counts))) {
+      return bad(key + " holds a value that is not a count");
+    }
+    if ((key == "SIZE" || key == "TYPE" || key == "COUNT") && values.size() != fields) {
+      return bad(absl::StrFormat("%s lists %d values for %d fields", key, values.size(), fields));
+    }
+    if ((key == "WIDTH" || key == "HEIGHT" || key == "POINTS") &&
+        (values.size() != 1 || !absl::SimpleAtoi(values[0], key == "WIDTH"    ? &width
+                                                            : key == "HEIGHT" ? &height
+                                                                              : &points))) {
+      return bad(key + " must be one count");
+    }
+    if (key == "DATA") data = values.empty() ? "" : values[0];
+  }
+  if (next < std::size(kKeys)) return bad(absl::StrFormat("the header ends before %s", kKeys[next]));
+  if (fields == 0 || width > (std::size_t{1} << 32) || height > (std::size_t{1} << 32) || width * height != points) {
+    return bad("WIDTH x HEIGHT must equal POINTS, with at least one field");
+  }
+  for (std::size_t i = 0; i < fields; ++i) {
+    if (sizes[i] == 0 || sizes[i] > 8 || counts[i] == 0 || counts[i] > 1024) return bad("a field's SIZE or COUNT");
+    point_bytes += sizes[i] * counts[i];
+  }
+  if (data != "ascii" && data != "binary" && data != "binary_compressed") {
+    return bad("DATA must be ascii, binary or binary_compressed");
+  }
+  const std::streamoff body = in.tellg();
+  in.seekg(0, std::ios::end);
+  const std::streamoff left = in.tellg() - body;
+  if (data == "binary" && static_cast<std::uint64_t>(left) < static_cast<std::uint64_t>(points) * point_bytes) {
+    return bad(absl::StrFormat("%d points of %d bytes promised, %d bytes of data", points, point_bytes, left));
+  }
+  if (data == "binary_compressed" && left < 8) return bad("compressed data without its sizes");
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::vector<Point3f>> ReadWithPcl(const std::string& path, bool pcd) {
+  if (pcd) {
+    if (absl::Status s = CheckPcdHeader(path); !s.ok()) return s;
+  }
   pcl::PCLPointCloud2 blob;
   Eigen::Vector4f origin;
   Eigen::Quaternionf orientation;

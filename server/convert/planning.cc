@@ -102,7 +102,10 @@ int GridPointsPerPiece(const v1::OptimizeTimeRequest& req) {
 }  // namespace
 
 int TimeOptimalCellsPerPiece(const v1::OptimizeTimeRequest& req) {
-  return req.cell_ds() > 0 ? static_cast<int>(std::ceil(1.0 / req.cell_ds())) : GridPointsPerPiece(req);
+  // Clamped before the cast: a tiny cell_ds (validation refuses what its
+  // cells come to) must not overflow an int on the way (request_fuzz).
+  if (req.cell_ds() > 0) return static_cast<int>(std::min(std::ceil(1.0 / req.cell_ds()), 1e9));
+  return GridPointsPerPiece(req);
 }
 
 TimeOptimalOptions FromProto(const v1::OptimizeTimeRequest& req, const Limits& limits) {

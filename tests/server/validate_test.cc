@@ -118,7 +118,9 @@ TEST(ValidateTest, OptimizeTime) {
                             {"cell_ds", [](R& r) { r.set_cell_ds(1.5); }, bad, "cell_ds"},
                             {"lambda", [](R& r) { r.set_lambda_a_mps2(-1); }, bad, "lambda_a_mps2"},
                             {"cells", [](R& r) { r.set_grid_points(2001); }, bad, "exceeds the limit"},
-                            {"fine cell_ds", [](R& r) { r.set_cell_ds(1e-4); }, bad, "exceeds the limit"}});
+                            {"fine cell_ds", [](R& r) { r.set_cell_ds(1e-4); }, bad, "exceeds the limit"},
+                            // request_fuzz: 1 / cell_ds beyond an int.
+                            {"tiny cell_ds", [](R& r) { r.set_cell_ds(1e-300); }, bad, "exceeds the limit"}});
 }
 
 TEST(ValidateTest, CorridorReplanRepeatAndDistance) {
