@@ -475,7 +475,7 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
   auto [before_s, space_time_s] = stages(*unhurried_fmm);
   ASSERT_GT(space_time_s, 0.0);
   int cut = 0;
-  for (int round = 0; round < 8 && cut < 2; ++round) {
+  for (int round = 0; round < 16 && cut < 2; ++round) {
     const auto fmm_deadline =
         std::chrono::milliseconds(std::max(4, static_cast<int>(std::lround(2e3 * (before_s + 0.5 * space_time_s)))));
     grpc::ClientContext ctx;
@@ -484,6 +484,15 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
     const auto t0 = std::chrono::steady_clock::now();
     const grpc::Status status = stub_->PlanTrajectory(&ctx, fmm_request(), &resp);
     const auto took = std::chrono::steady_clock::now() - t0;
+    if (status.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED &&
+        status.error_message().find("refused before it queued") != std::string::npos) {
+      // Admission by deadline: the strand still counted the previous
+      // round's task (its answer goes out before its bookkeeping ends) and
+      // this deadline is shorter than a whole plan. A correct answer, but
+      // not the stop this test is after: the round does not count.
+      std::this_thread::sleep_for(50ms);
+      continue;
+    }
     ASSERT_TRUE(status.ok()) << fmm_deadline.count() << " ms: " << status.error_message();
     EXPECT_LT(took, fmm_deadline * kSlowdown);
     bool space_time_stopped = false;
