@@ -48,6 +48,27 @@ absl::StatusOr<OccupancyMap> OccupancyMap::Create(double resolution_m, const Occ
   return OccupancyMap(std::move(impl));
 }
 
+namespace {
+
+// One node of a binary tree's data as OctoMap's reader walks it: two bytes
+// of child states (2 bits a child: 01 free, 10 occupied, 11 inner), then
+// the inner children in order. False when the data ends first or an inner
+// node lies deeper than the tree's 16 levels.
+bool WalkBinaryNode(const std::string& bytes, std::size_t* at, int depth) {
+  constexpr int kTreeDepth = 16;
+  if (depth >= kTreeDepth || *at + 2 > bytes.size()) return false;
+  const unsigned char states[2] = {static_cast<unsigned char>(bytes[*at]), static_cast<unsigned char>(bytes[*at + 1])};
+  *at += 2;
+  for (const unsigned char s : states) {
+    for (int i = 0; i < 4; ++i) {
+      if (((s >> (2 * i)) & 3) == 3 && !WalkBinaryNode(bytes, at, depth + 1)) return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
 absl::StatusOr<OccupancyMap> OccupancyMap::FromBinary(const std::string& bt_bytes) {
   if (bt_bytes.empty()) return absl::InvalidArgumentError("the OctoMap .bt data is empty");
   // A binary tree file starts with this line; checking it first keeps text
@@ -61,6 +82,16 @@ absl::StatusOr<OccupancyMap> OccupancyMap::FromBinary(const std::string& bt_byte
   const std::size_t id_at = bt_bytes.find("\nid ");
   if (id_at == std::string::npos || bt_bytes.compare(id_at, 11, "\nid OcTree\n") != 0) {
     return absl::InvalidArgumentError("not an OctoMap OcTree: the header's id line is missing or names another tree type");
+  }
+  // OctoMap's reader trusts the node states: it recurses without a depth
+  // limit and reads on past the end of the data (decoder_fuzz: 407 bytes
+  // kept it busy for more than 10 s). The walk above refuses such data
+  // first, at a cost linear in its length.
+  const std::size_t data_at = bt_bytes.find("\ndata\n", id_at);
+  std::size_t walked = data_at == std::string::npos ? 0 : data_at + 6;
+  if (data_at == std::string::npos || !WalkBinaryNode(bt_bytes, &walked, 0)) {
+    return absl::InvalidArgumentError(
+        "corrupt OctoMap .bt data: its nodes run past the end of the data or deeper than 16 levels");
   }
   auto impl = std::make_unique<Impl>(0.1);
   std::istringstream in(bt_bytes, std::ios::in | std::ios::binary);
