@@ -10,6 +10,8 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <string>
 #include <thread>
@@ -17,6 +19,18 @@
 #include <vector>
 
 namespace aloft::testing_process {
+
+// A fresh folder /tmp/aloft-<what>-XXXXXX (mkdtemp fills in the X's) for
+// a test's files; "" when none could be made.
+inline std::string MakeTempDir(const std::string& what) {
+  std::string pattern = "/tmp/aloft-" + what + "-XXXXXX";
+  return mkdtemp(pattern.data()) != nullptr ? pattern : "";
+}
+// Removes it with everything in it.
+inline void RemoveTempDir(const std::string& dir) {
+  std::error_code ignored;
+  if (!dir.empty()) std::filesystem::remove_all(dir, ignored);
+}
 
 // Runs a shell command; its stdout and stderr, and its exit code in
 // *exit_code (-1 when it did not exit normally).

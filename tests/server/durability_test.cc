@@ -25,13 +25,12 @@ using testing_process::RunCommand;
 class DurabilityTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char pattern[] = "/tmp/aloft-durability-XXXXXX";
-    dir_ = mkdtemp(pattern);
+    dir_ = testing_process::MakeTempDir("durability");
     db_ = dir_ + "/sessions.db";
   }
   void TearDown() override {
     Kill(SIGKILL);
-    std::system(("rm -rf " + dir_).c_str());
+    testing_process::RemoveTempDir(dir_);
   }
 
   // aloftd on the test's store; `extra` flags appended.

@@ -22,8 +22,7 @@ class RedisStoreTest : public ::testing::Test {
  protected:
   void SetUp() override {
     if (access("/usr/bin/redis-server", X_OK) != 0) GTEST_SKIP() << "redis-server is not installed";
-    char pattern[] = "/tmp/aloft-redis-XXXXXX";
-    dir_ = mkdtemp(pattern);
+    dir_ = testing_process::MakeTempDir("redis");
     port_ = FreeLoopbackPort();
     redis_ = Spawn({"/usr/bin/redis-server", "--port", std::to_string(port_), "--bind", "127.0.0.1", "--dir", dir_,
                     "--save", "", "--appendonly", "yes", "--appendfsync", "always", "--loglevel", "warning"});
@@ -37,7 +36,7 @@ class RedisStoreTest : public ::testing::Test {
         waitpid(pid, nullptr, 0);
       }
     }
-    if (!dir_.empty()) std::system(("rm -rf " + dir_).c_str());
+    testing_process::RemoveTempDir(dir_);
   }
 
   std::unique_ptr<server::SessionStore> Open(const std::string& instance) {

@@ -48,13 +48,12 @@ std::string AllTokens() {
 class SecurityTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    char pattern[] = "/tmp/aloft-security-XXXXXX";
-    dir_ = mkdtemp(pattern);
+    dir_ = testing_process::MakeTempDir("security");
     int code = 0;
     const std::string out = RunCommand(std::string(ALOFT_SOURCE_DIR "/scripts/make-test-pki.sh ") + dir_, &code);
     ASSERT_EQ(code, 0) << out;
   }
-  static void TearDownTestSuite() { std::system(("rm -rf " + dir_).c_str()); }
+  static void TearDownTestSuite() { testing_process::RemoveTempDir(dir_); }
 
   static std::string Pki(const std::string& name) { return dir_ + "/" + name; }
 
