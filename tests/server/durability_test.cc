@@ -188,6 +188,7 @@ TEST_F(DurabilityTest, KilledDuringPlanningTheSessionIsIntact) {
   auto plan = client_->PlanTrajectory(LaneRequest(forest, v1::FMM_BEZIER));
   ASSERT_TRUE(plan.ok()) << plan.status();
   EXPECT_EQ(plan->envelope().outcome(), v1::SUCCESS);
+  EXPECT_TRUE(plan->envelope().verification().passed());
 }
 
 TEST_F(DurabilityTest, ReplacingUploadsCompactTheLogAndIdleExpiryDeletesTheStoredCopy) {
@@ -254,6 +255,7 @@ TEST_F(DurabilityTest, TaughtCorridorsAndRepeatTrajectoriesSurviveARestart) {
   const grpc::Status replanned = stub_->Replan(&replan_ctx, replan, &window);
   ASSERT_TRUE(replanned.ok()) << replanned.error_message();
   EXPECT_EQ(window.envelope().outcome(), v1::SUCCESS) << window.envelope().reason();
+  EXPECT_TRUE(window.envelope().verification().passed());  // the window of the restored repeat trajectory
 
   // A new stream that dies after two chunks: those two are taught, and the
   // old repeat trajectory is gone, after the restart as before it.

@@ -121,6 +121,8 @@ TEST_F(RedisStoreTest, AReplicaRestoresAKilledReplicasSession) {
   EXPECT_DOUBLE_EQ(after->created_unix_s(), before->created_unix_s());
   auto replanned = second.PlanTrajectory(LaneRequest(id, v1::FMM_BEZIER));
   ASSERT_TRUE(replanned.ok()) << replanned.status();
+  EXPECT_EQ(replanned->envelope().outcome(), v1::SUCCESS);
+  EXPECT_TRUE(replanned->envelope().verification().passed());  // on the restored map
   EXPECT_EQ(replanned->trajectory().SerializeAsString(), plan->trajectory().SerializeAsString());
   // An unknown id is still NOT_FOUND, and deletion reaches the store.
   EXPECT_EQ(second.GetSession("s-00000000deadbeef").status().code(), absl::StatusCode::kNotFound);
