@@ -151,6 +151,7 @@ class PlannerService final : public RawPlannerService {
   absl::Status Unrecord(const Session& session, std::int64_t seq);
   absl::Status CompactRecords(const Session& session, std::int64_t seq);
   SessionStore* store() const { return store_; }
+  spdlog::logger& log() const { return *log_; }
 
   const Config& config() const { return config_; }
   SessionManager& sessions() { return sessions_; }

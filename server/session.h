@@ -74,6 +74,7 @@ struct SessionMaps {
   // PlanTrajectory(GRADIENT) and Navigate, used by Replan and Navigate.
   std::optional<RecedingHorizonPlanner> mission;
   bool mission_rrt = false;  // the mission plans with the ch. 5 tree
+  std::int64_t mission_seq = 0;  // the mission's stored record (0: none)
   // The safe-region tree of POINT_CLOUD_RRT, refined across calls (§5.3.2).
   std::optional<SafeRegionTree> rrt_tree;
   // The corridor of the last Teach stream (thesis §7.3.4), kept as it

@@ -131,6 +131,7 @@ class RecedingHorizonPlanner {
   // Plans with `planner` from now on instead of the gradient planner (the
   // maps passed to Update are then only used for the collision check).
   void set_local_planner(LocalPlanner planner) { local_planner_ = std::move(planner); }
+  bool has_local_planner() const { return static_cast<bool>(local_planner_); }
 
   bool has_trajectory() const { return !trajectory_.empty(); }
   const PiecewisePolynomial& trajectory() const { return trajectory_; }

@@ -27,14 +27,16 @@
 
 namespace aloft::server {
 
+using rpc::BindMission;
 using rpc::ClearanceFunction;
-using rpc::MissionOptions;
 using rpc::NeedEsdf;
 using rpc::RepeatOptionsFor;
 using rpc::SessionDistance;
 using rpc::SessionPoints;
 using rpc::SessionPointTree;
+using rpc::StartMission;
 using rpc::UnaryOnSession;
+using rpc::WaypointsOf;
 
 namespace {
 
@@ -62,12 +64,6 @@ void AnswerPlan(const v1::PlanTrajectoryRequest& req, const PlanResult& result, 
                 v1::PlanTrajectoryResponse* resp) {
   convert::ToProto(result, resp);
   if (req.include_native() && !result.trajectory.empty()) convert::ToProto(native(), resp->mutable_trajectory());
-}
-
-std::vector<Vec3> WaypointsOf(const v1::PlanTrajectoryRequest& req) {
-  std::vector<Vec3> out;
-  for (const v1::Vec3& w : req.waypoints_m()) out.push_back(convert::FromProto(w));
-  return out;
 }
 
 absl::Status PlanMinSnapTask(const v1::PlanTrajectoryRequest& req, const Session& session, const SessionMaps& maps,
@@ -119,8 +115,8 @@ absl::Status PlanPointCloudRrtTask(const v1::PlanTrajectoryRequest& req, const S
 // GRADIENT (ch. 3): distances from the session's points when it has any
 // (the kd-tree the thesis queries), else from the ESDF; the initial path
 // from waypoints_m, else A* on the ESDF.
-absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
-                              const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
+absl::Status PlanGradientTask(PlannerService& service, const v1::PlanTrajectoryRequest& req, const Session& session,
+                              SessionMaps& maps, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
   const SessionParams& params = session.params();
   GradientPlanInput input;
   input.start = convert::FromProto(req.start());
@@ -136,22 +132,22 @@ absl::Status PlanGradientTask(const v1::PlanTrajectoryRequest& req, const Sessio
   AnswerPlan(req, plan.result, [&] { return ToBezier(plan.result.trajectory); }, resp);
   if (plan.result.outcome == Outcome::kSuccess) {
     // The plan's path and goal become the session's mission, which Replan
-    // continues from the vehicle's state.
-    RecedingHorizonOptions mission = MissionOptions(params, o.limits);
-    mission.local = o;
-    mission.local.clearance_m = nullptr;
-    mission.local.stop = StopCondition();
-    maps.mission = *RecedingHorizonPlanner::Create(plan.initial_path_m, mission);
+    // continues from the vehicle's state (after a restart too).
+    v1::PlanTrajectoryRequest spec = req;
+    spec.clear_waypoints_m();
+    for (const Vec3& p : plan.initial_path_m) convert::ToProto(p, spec.add_waypoints_m());
+    ALOFT_RETURN_IF_ERROR(StartMission(service, session, MissionSource::kPlanTrajectory, std::move(spec), maps));
   }
   return absl::OkStatus();
 }
 
-absl::Status PlanTrajectoryTask(const v1::PlanTrajectoryRequest& req, const Session& session, SessionMaps& maps,
-                                Rng& rng, const StopCondition& stop, v1::PlanTrajectoryResponse* resp) {
+absl::Status PlanTrajectoryTask(PlannerService& service, const v1::PlanTrajectoryRequest& req, const Session& session,
+                                SessionMaps& maps, Rng& rng, const StopCondition& stop,
+                                v1::PlanTrajectoryResponse* resp) {
   switch (req.planner()) {
     case v1::MIN_SNAP_WAYPOINTS: return PlanMinSnapTask(req, session, maps, stop, resp);
     case v1::FMM_BEZIER: return PlanFmmBezierTask(req, session, maps, stop, resp);
-    case v1::GRADIENT: return PlanGradientTask(req, session, maps, stop, resp);
+    case v1::GRADIENT: return PlanGradientTask(service, req, session, maps, stop, resp);
     case v1::POINT_CLOUD_RRT: return PlanPointCloudRrtTask(req, session, maps, rng, stop, resp);
     default: return absl::InternalError("PlanTrajectory: a planner validation let through");
   }
@@ -373,6 +369,7 @@ absl::Status ReplanTask(const v1::ReplanRequest& req, const Session& session, Se
         "Replan continues a mission: plan one first with PlanTrajectory(GRADIENT) or Navigate");
   }
   ALOFT_RETURN_IF_ERROR(NeedEsdf(maps, "Replan"));
+  BindMission(maps, rng, params);
   ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
                          SessionDistance(maps, params.robot_radius_m, "Replan"));
   const double horizon_m = req.horizon_s() * params.limits.max_speed_mps;
@@ -453,8 +450,12 @@ grpc::ServerUnaryReactor* PlannerService::FindCorridor(grpc::CallbackServerConte
 
 grpc::ServerUnaryReactor* PlannerService::PlanTrajectory(grpc::CallbackServerContext* ctx,
                                                          const grpc::ByteBuffer* raw_req, grpc::ByteBuffer* raw_resp) {
-  return UnaryOnSession<v1::PlanTrajectoryRequest, v1::PlanTrajectoryResponse>(*this, ctx, raw_req, raw_resp,
-                                                                               "PlanTrajectory", PlanTrajectoryTask);
+  return UnaryOnSession<v1::PlanTrajectoryRequest, v1::PlanTrajectoryResponse>(
+      *this, ctx, raw_req, raw_resp, "PlanTrajectory",
+      [this](const v1::PlanTrajectoryRequest& q, Session& session, SessionMaps& maps, Rng& rng,
+             const StopCondition& stop, v1::PlanTrajectoryResponse* out) {
+        return PlanTrajectoryTask(*this, q, session, maps, rng, stop, out);
+      });
 }
 
 grpc::ServerUnaryReactor* PlannerService::OptimizeTime(grpc::CallbackServerContext* ctx, const grpc::ByteBuffer* raw_req,

@@ -14,6 +14,11 @@
 #include "planners/pipeline/repeat_replanner.h"
 #include "server/config.h"
 #include "server/session.h"
+#include "server/store/records.h"
+
+namespace aloft::server {
+class PlannerService;
+}
 
 namespace aloft::server::rpc {
 
@@ -55,6 +60,23 @@ RecedingHorizonOptions MissionOptions(const SessionParams& params, const Limits&
 // from the vehicle's state. The session's maps and generator outlive the
 // mission that holds this.
 LocalPlanner RrtLocalPlanner(SessionMaps& maps, Rng& rng, const SessionParams& params);
+
+// A request's positions (waypoints_m), in order.
+std::vector<Vec3> WaypointsOf(const v1::PlanTrajectoryRequest& req);
+
+// The session's receding-horizon mission from its description (records.h:
+// how it began, its global path in waypoints_m), replacing the one it had;
+// `seq` is its stored record (0: none). The restore path and the RPCs build
+// it here, so that a restored mission is the one that was flown.
+absl::Status SetMission(const SessionParams& params, MissionSource source, const v1::PlanTrajectoryRequest& spec,
+                        std::int64_t seq, SessionMaps& maps);
+// The same for a new mission of a live session, stored first (a restart
+// continues it); the record of the mission it replaces is dropped.
+absl::Status StartMission(PlannerService& service, const Session& session, MissionSource source,
+                          v1::PlanTrajectoryRequest spec, SessionMaps& maps);
+// Gives a POINT_CLOUD_RRT mission its local planner on the session's tree
+// when it has none (a restored mission): before every step of it.
+void BindMission(SessionMaps& maps, Rng& rng, const SessionParams& params);
 
 // The local replanner of a repeat flight for this session: its limits,
 // radius and bounds. The ESDF's trilinear distance lies above the certified

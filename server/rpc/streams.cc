@@ -19,16 +19,16 @@
 
 namespace aloft::server {
 
+using rpc::BindMission;
 using rpc::ClearanceFunction;
 using rpc::Guarded;
 using rpc::JobKind;
 using rpc::MaxQueued;
-using rpc::MissionOptions;
 using rpc::NeedEsdf;
 using rpc::RepeatOptionsFor;
-using rpc::RrtLocalPlanner;
 using rpc::SerializeMessage;
 using rpc::SessionDistance;
+using rpc::StartMission;
 
 namespace {
 
@@ -146,29 +146,18 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       if (!maps.mission || (maps.mission->global_path_m().back() - goal).norm() > 1e-9 || maps.mission_rrt != rrt) {
         // A new mission. Nothing beyond the sensor is known yet, and the
         // global path treats unknown space as free (§3.3.3): the straight
-        // line; the local planner finds the way around what is seen. The
-        // ch. 5 tree plans to the goal itself (its tree is the global
-        // search), so its local target is the goal.
-        RecedingHorizonOptions mission_options = MissionOptions(params, params.limits);
-        if (rrt) {
-          mission_options.planning_horizon_m = std::numeric_limits<double>::max() / 4;
-          // The tree searches the whole volume to the goal; a band 2 m
-          // high caps its spheres at 1 m and makes its way around long
-          // (a scratch flight_bench seed 100: 89 m flown instead of 49 m).
-          mission_options.altitude_band_m = 0.0;
-          mission_options.global_check_ahead_m = 0.0;  // its local target is the goal itself
-        }
-        ALOFT_ASSIGN_OR_RETURN(RecedingHorizonPlanner mission,
-                               RecedingHorizonPlanner::Create({odometry.position_m, goal}, mission_options));
-        if (rrt) {
-          mission.set_local_planner(RrtLocalPlanner(maps, rng, params));
-          maps.rrt_tree.reset();
-        }
-        maps.mission = std::move(mission);
-        maps.mission_rrt = rrt;
+        // line; the local planner finds the way around what is seen.
+        v1::PlanTrajectoryRequest spec;
+        spec.set_planner(planner);
+        convert::ToProto(odometry.position_m, spec.mutable_start()->mutable_position_m());
+        convert::ToProto(goal, spec.mutable_goal()->mutable_position_m());
+        convert::ToProto(odometry.position_m, spec.add_waypoints_m());
+        convert::ToProto(goal, spec.add_waypoints_m());
+        ALOFT_RETURN_IF_ERROR(StartMission(*service_, *session_, MissionSource::kNavigate, std::move(spec), maps));
       }
     }
     if (!maps.mission) return absl::InvalidArgumentError("the first NavigateRequest must carry goal_m");
+    BindMission(maps, rng, params);
     ALOFT_ASSIGN_OR_RETURN(const std::unique_ptr<ObstacleDistance> distance,
                            SessionDistance(maps, params.robot_radius_m, "Navigate"));
     ALOFT_ASSIGN_OR_RETURN(HorizonStep step,

@@ -183,6 +183,23 @@ absl::StatusOr<PiecewisePolynomial> DecodeTrajectory(const std::string& payload)
   return t;
 }
 
+std::string EncodeMission(MissionSource source, const v1::PlanTrajectoryRequest& spec) {
+  std::string out = {static_cast<char>(kVersion), static_cast<char>(source)};
+  return out + spec.SerializeAsString();
+}
+
+absl::StatusOr<DecodedMission> DecodeMission(const std::string& payload) {
+  DecodedMission out;
+  if (payload.size() < 2 || static_cast<std::uint8_t>(payload[0]) != kVersion ||
+      (payload[1] != static_cast<char>(MissionSource::kPlanTrajectory) &&
+       payload[1] != static_cast<char>(MissionSource::kNavigate)) ||
+      !out.spec.ParseFromArray(payload.data() + 2, static_cast<int>(payload.size() - 2))) {
+    return absl::DataLossError("stored mission does not decode");
+  }
+  out.source = static_cast<MissionSource>(payload[1]);
+  return out;
+}
+
 absl::StatusOr<std::string> DecodeOctomap(const std::string& payload) {
   if (payload.empty() || static_cast<std::uint8_t>(payload[0]) != kVersion) {
     return absl::DataLossError("stored OctoMap has no known version");

@@ -6,11 +6,13 @@
 // a crash.
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "aloft/v1/planner.pb.h"
 #include "planners/common/types.h"
 #include "planners/trajectory/polynomial.h"
 
@@ -36,6 +38,18 @@ struct DecodedTeach {
 };
 std::string EncodeTeach(bool first, const std::vector<Vec3>& poses);
 absl::StatusOr<DecodedTeach> DecodeTeach(const std::string& payload);
+
+// A receding-horizon mission as it began, which Replan and Navigate
+// continue: by PlanTrajectory(GRADIENT) (its request, with waypoints_m the
+// plan's global path) or by Navigate (planner GRADIENT or POINT_CLOUD_RRT,
+// waypoints_m the straight line from the vehicle to the goal).
+enum class MissionSource : std::uint8_t { kPlanTrajectory = 1, kNavigate = 2 };
+struct DecodedMission {
+  MissionSource source = MissionSource::kPlanTrajectory;
+  v1::PlanTrajectoryRequest spec;
+};
+std::string EncodeMission(MissionSource source, const v1::PlanTrajectoryRequest& spec);
+absl::StatusOr<DecodedMission> DecodeMission(const std::string& payload);
 
 std::string EncodeTrajectory(const PiecewisePolynomial& trajectory);
 absl::StatusOr<PiecewisePolynomial> DecodeTrajectory(const std::string& payload);

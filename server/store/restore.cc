@@ -5,6 +5,7 @@
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "server/convert/session.h"
+#include "server/rpc/session_planning.h"
 #include "server/store/records.h"
 #include "server/validate.h"
 
@@ -38,6 +39,10 @@ absl::Status ApplyRecord(const SessionParams& params, const StoredRecord& record
       ALOFT_ASSIGN_OR_RETURN(maps.repeat_trajectory, DecodeTrajectory(record.payload));
       maps.repeat_mission.reset();
       return absl::OkStatus();
+    }
+    case RecordKind::kMission: {
+      ALOFT_ASSIGN_OR_RETURN(const DecodedMission mission, DecodeMission(record.payload));
+      return rpc::SetMission(params, mission.source, mission.spec, record.seq, maps);
     }
   }
   return absl::DataLossError(absl::StrFormat("stored record of unknown kind %d", static_cast<int>(record.kind)));

@@ -1,6 +1,7 @@
 // Where sessions outlive the process: a SessionStore keeps each session's
-// parameters and tenant, and the ordered log of what changed its map (the
-// uploads, compressed, and the loaded OctoMaps). Derived layers (kd-tree,
+// parameters and tenant, and the ordered log of what changed its state (the
+// uploads, compressed, the loaded OctoMaps, Teach chunks, the repeat
+// trajectory and the receding-horizon mission). Derived layers (kd-tree,
 // point map, occupancy from scans, ESDF) are not stored: replaying the log
 // into fresh layers rebuilds them (SessionManager::Restore). Navigate's
 // scans are not stored either: they are the sensor's stream, which a
@@ -27,6 +28,7 @@ enum class RecordKind : int {
   kOctomap = 2,  // a loaded OctoMap, .bt bytes (EncodeOctomap)
   kTeach = 3,    // one Teach chunk's poses (EncodeTeach)
   kRepeat = 4,   // a verified PlanRepeat trajectory (EncodeTrajectory)
+  kMission = 5,  // a receding-horizon mission as it began (EncodeMission)
 };
 
 struct StoredRecord {

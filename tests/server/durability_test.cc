@@ -294,6 +294,73 @@ TEST_F(DurabilityTest, TaughtCorridorsAndRepeatTrajectoriesSurviveARestart) {
   EXPECT_EQ(stub_->Replan(&gone_ctx, replan, &window).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
 }
 
+// Receding-horizon missions are continued after a restart: Replan plans
+// from the vehicle toward the stored mission's goal (without it: no
+// mission, FAILED_PRECONDITION), and a Navigate stream flies on without
+// goal_m. Only the last mission is kept in the log.
+TEST_F(DurabilityTest, MissionsSurviveARestartAndOnlyTheLastIsStored) {
+  Start();
+  const std::string id = ForestSession(*client_, 25);
+  auto planned = client_->PlanTrajectory(LaneRequest(id, v1::GRADIENT));
+  ASSERT_TRUE(planned.ok()) << planned.status();
+  ASSERT_EQ(planned->envelope().outcome(), v1::SUCCESS) << planned->envelope().reason();
+  v1::ReplanRequest replan;
+  replan.set_session_id(id);
+  replan.set_planner(v1::GRADIENT);
+  convert::ToProto(Vec3(3, 10, 1.5), replan.mutable_current()->mutable_position_m());
+  const auto call_replan = [&](v1::ReplanResponse* out) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+    return stub_->Replan(&ctx, replan, out);
+  };
+  v1::ReplanResponse before;
+  ASSERT_TRUE(call_replan(&before).ok());
+  ASSERT_EQ(before.envelope().outcome(), v1::SUCCESS) << before.envelope().reason();
+
+  Kill(SIGKILL);
+  Start();
+  v1::ReplanResponse after;
+  const grpc::Status replanned = call_replan(&after);
+  ASSERT_TRUE(replanned.ok()) << replanned.error_message();
+  ASSERT_EQ(after.envelope().outcome(), v1::SUCCESS) << after.envelope().reason();
+  EXPECT_TRUE(after.envelope().verification().passed());
+  // The same global path from the same state: the same local target and,
+  // the local planner being deterministic, the same trajectory.
+  EXPECT_EQ(after.local_target_m().SerializeAsString(), before.local_target_m().SerializeAsString());
+  EXPECT_EQ(after.trajectory().SerializeAsString(), before.trajectory().SerializeAsString());
+
+  // A Navigate mission replaces it; a stream after the restart carries no goal.
+  const auto navigate_step = [&](bool with_goal, v1::NavigateResponse* out) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + 30s);
+    auto stream = stub_->Navigate(&ctx);
+    v1::NavigateRequest step;
+    step.set_session_id(id);
+    step.set_stamp_s(1.0);
+    convert::ToProto(Vec3(2, 10, 1.5), step.mutable_odometry()->mutable_position_m());
+    if (with_goal) convert::ToProto(Vec3(17, 10, 1.5), step.mutable_goal_m());
+    const bool written = stream->Write(step);
+    const bool read = written && stream->Read(out);
+    stream->WritesDone();
+    const grpc::Status status = stream->Finish();
+    return read ? status : grpc::Status(grpc::StatusCode::UNKNOWN, "no answer: " + status.error_message());
+  };
+  v1::NavigateResponse flown;
+  ASSERT_TRUE(navigate_step(true, &flown).ok());
+  ASSERT_EQ(flown.envelope().outcome(), v1::SUCCESS) << flown.envelope().reason();
+  Kill(SIGKILL);
+  int code = 0;
+  EXPECT_EQ(RunCommand("sqlite3 " + db_ + " 'SELECT count(*) FROM records WHERE kind = 5'", &code), "1\n");
+  EXPECT_EQ(code, 0);
+  Start();
+  v1::NavigateResponse resumed;
+  const grpc::Status resumed_status = navigate_step(false, &resumed);
+  ASSERT_TRUE(resumed_status.ok()) << resumed_status.error_message();
+  EXPECT_EQ(resumed.decision(), v1::FIRST_PLAN);
+  ASSERT_EQ(resumed.envelope().outcome(), v1::SUCCESS) << resumed.envelope().reason();
+  EXPECT_EQ(resumed.local_target_m().SerializeAsString(), flown.local_target_m().SerializeAsString());
+}
+
 // The stored records' decoders take damaged bytes without a crash.
 TEST(StoredRecordsTest, RoundTripAndDamage) {
   const std::vector<Point3f> points = {Point3f(1, 2, 3), Point3f(-4.5f, 0, 1e-3f)};
@@ -314,6 +381,19 @@ TEST(StoredRecordsTest, RoundTripAndDamage) {
   auto bt = server::DecodeOctomap(server::EncodeOctomap("octomap bytes"));
   ASSERT_TRUE(bt.ok());
   EXPECT_EQ(*bt, "octomap bytes");
+  v1::PlanTrajectoryRequest spec = LaneRequest("", v1::POINT_CLOUD_RRT);
+  convert::ToProto(Vec3(4, 5, 6), spec.add_waypoints_m());
+  const std::string mission = server::EncodeMission(server::MissionSource::kNavigate, spec);
+  auto back = server::DecodeMission(mission);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->source, server::MissionSource::kNavigate);
+  EXPECT_EQ(back->spec.SerializeAsString(), spec.SerializeAsString());
+  for (const std::size_t at : {std::size_t{0}, std::size_t{1}}) {
+    std::string damaged = mission;
+    damaged[at] = '\x07';  // an unknown version, an unknown source
+    EXPECT_EQ(server::DecodeMission(damaged).status().code(), absl::StatusCode::kDataLoss) << at;
+  }
+  EXPECT_EQ(server::DecodeMission(mission.substr(0, mission.size() - 3)).status().code(), absl::StatusCode::kDataLoss);
 }
 
 }  // namespace
