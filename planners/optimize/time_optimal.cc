@@ -5,8 +5,8 @@
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/optimize/time_grid.h"
 #include "planners/solver/problem_builder.h"
-#include "planners/trajectory/bernstein.h"
 
 namespace aloft {
 
@@ -14,6 +14,14 @@ namespace {
 
 using solver::Affine;
 using solver::ProblemBuilder;
+using time_grid::CellBounder;
+using time_grid::CellBounds;
+using time_grid::ComposeInto;
+using time_grid::CurveSample;
+using time_grid::kInf;
+using time_grid::PlaneTriangle;
+using time_grid::Sample;
+using time_grid::Triangle;
 
 // Grid variables of one piece: b = sdot^2 and c <= sqrt(b) at the K + 1
 // grid points, d >= 1 / (c_k + c_k+1) per cell. The cell's sddot is not a
@@ -29,43 +37,6 @@ Affine AddA(Affine e, const PieceVars& v, int k, double ds, double coeff) {
   if (coeff != 0) e.Add(v.b + k + 1, coeff / (2 * ds)).Add(v.b + k, -coeff / (2 * ds));
   return e;
 }
-
-// f'(s), f''(s) of piece i on s in [0, 1]: f(s) = p(T s).
-struct CurveSample {
-  Vec3 d1, d2;
-};
-CurveSample Sample(const PolynomialPiece& p, double s) {
-  const double t = p.duration_s;
-  return {t * p.Evaluate(t * s, 1), t * t * p.Evaluate(t * s, 2)};
-}
-
-// Over one cell [s0, s0 + ds] of a piece, with sigma in [0, 1] and
-// b(s) = b_k + 2 a_k (s - s0), the acceleration is
-//   A(sigma) = f'(s) a_k + f''(s) b(s) = g_a(sigma) a_k + g_b(sigma) b_k,
-//   g_a = f' + 2 ds sigma f'',  g_b = f'',
-// and the squared speed |f'(s)|^2 b(s). The limits are certified over the
-// whole cell, not only at the grid points, by two bounds:
-//  - speed: |f'|^2 b <= M max(b_k, b_k+1), M the largest Bernstein
-//    coefficient of |f'|^2 on the cell (convex hull), since b is linear;
-//  - acceleration: A deviates from the chord between its end values by at
-//    most sigma (1 - sigma) / 2 max |A''| <= (alpha |a_k| + beta b_k) / 8
-//    (Green's function of the second derivative; b_k >= 0), with alpha and
-//    beta the largest Bernstein coefficients of |g_a''| and |g_b''|, so
-//    |A(0)|, |A(1)| <= a_max - (alpha |a_k| + beta b_k) / 8 bounds the cell.
-// The tightening is O(ds^2) of the curve's higher derivatives; the thesis
-// constrains the grid points only, and lets the limits be exceeded between
-// them.
-struct CellBounds {
-  Eigen::Matrix<double, 3, 2> a_ends, b_ends;  // g_a, g_b at sigma = 0 and 1
-  // Bounds on |g_a''|, |g_b''|: per axis, and of the Euclidean norm.
-  Vec3 alpha_axis = Vec3::Zero(), beta_axis = Vec3::Zero();
-  double alpha_norm = 0.0, beta_norm = 0.0;
-  // Bounds on |f'|^2 over the cell: per axis, and of the Euclidean norm.
-  Vec3 speed2_axis = Vec3::Zero();
-  double speed2_norm = 0.0;
-};
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // The program's limits are the caller's tightened by this multiple of the
 // solver's tolerance: the solver ends with constraint residuals up to about
@@ -108,120 +79,6 @@ double SddotBound(const CellBounds& c, bool norm, double amax, double b_max) {
   return bound;
 }
 
-// r(t) = p(alpha + beta t + gamma t^2), coefficients lowest first, r of
-// size 2 deg(p) + 1, or deg(p) + 1 when gamma = 0 (a linear map). Horner in
-// place: r <- r u + p_j, where multiplying by u = alpha + beta t + gamma t^2
-// runs from the highest coefficient down so that each r_k is read before
-// it is overwritten.
-template <typename In, typename Out>
-void ComposeInto(const In& p, double alpha, double beta, double gamma, Out&& r) {
-  const Eigen::Index n = p.size() - 1;
-  const Eigen::Index step = gamma != 0 ? 2 : 1;  // the degree u adds
-  r.setZero();
-  r[0] = p[n];
-  Eigen::Index deg = 0;
-  for (Eigen::Index j = n - 1; j >= 0; --j) {
-    for (Eigen::Index k = deg; k >= 0; --k) {
-      const double v = r[k];
-      r[k] = alpha * v;
-      r[k + 1] += beta * v;
-      if (step == 2) r[k + 2] += gamma * v;
-    }
-    r[0] += p[j];
-    deg += step;
-  }
-}
-
-// CellBounds of every cell of one piece. The piece's derivative
-// polynomials, the monomial-to-Bernstein matrices and the work space are
-// shared by its cells, so a cell costs a few small products and no
-// allocation.
-class CellBounder {
- public:
-  explicit CellBounder(const PolynomialPiece& p)
-      : T_(p.duration_s), d1_(p.DerivativeCoeffs(1)), d2_(p.DerivativeCoeffs(2)) {
-    const int n1 = static_cast<int>(d1_.cols()), n2 = static_cast<int>(d2_.cols());
-    f1_.resize(3, n1);
-    f2_.resize(3, n2);
-    ga_.resize(3, std::max(n1, n2 + 1));
-    ga2_.resize(3, std::max<Eigen::Index>(ga_.cols() - 2, 1));
-    gb2_.resize(3, std::max(n2 - 2, 1));
-    v2_.resize(3, 2 * n1 - 1);
-    to_bernstein_a_ = MonomialToBernsteinMatrix(static_cast<int>(ga2_.cols()) - 1);
-    to_bernstein_b_ = MonomialToBernsteinMatrix(static_cast<int>(gb2_.cols()) - 1);
-    to_bernstein_v_ = MonomialToBernsteinMatrix(static_cast<int>(v2_.cols()) - 1);
-  }
-
-  CellBounds Of(double s0, double ds) {
-    CellBounds c;
-    for (int axis = 0; axis < 3; ++axis) {
-      // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma.
-      ComposeInto(d1_.row(axis), T_ * s0, T_ * ds, 0.0, f1_.row(axis));
-      ComposeInto(d2_.row(axis), T_ * s0, T_ * ds, 0.0, f2_.row(axis));
-    }
-    f1_ *= T_;
-    f2_ *= T_ * T_;
-    // g_a = f' + 2 ds sigma f''.
-    ga_.setZero();
-    ga_.leftCols(f1_.cols()) = f1_;
-    ga_.middleCols(1, f2_.cols()) += (2.0 * ds) * f2_;
-    c.a_ends.col(0) = ga_.col(0);
-    c.a_ends.col(1) = ga_.rowwise().sum();  // the value at sigma = 1
-    c.b_ends.col(0) = f2_.col(0);
-    c.b_ends.col(1) = f2_.rowwise().sum();
-    SecondDerivative(ga_, &ga2_);
-    SecondDerivative(f2_, &gb2_);
-    v2_.setZero();
-    for (Eigen::Index i = 0; i < f1_.cols(); ++i) {
-      for (Eigen::Index j = 0; j < f1_.cols(); ++j) v2_.col(i + j) += f1_.col(i).cwiseProduct(f1_.col(j));
-    }
-    // Control points (columns) of the three curves.
-    a2_.noalias() = ga2_ * to_bernstein_a_.transpose();
-    b2_.noalias() = gb2_ * to_bernstein_b_.transpose();
-    v2b_.noalias() = v2_ * to_bernstein_v_.transpose();
-    for (int axis = 0; axis < 3; ++axis) {
-      c.alpha_axis[axis] = a2_.row(axis).cwiseAbs().maxCoeff();
-      c.beta_axis[axis] = b2_.row(axis).cwiseAbs().maxCoeff();
-      c.speed2_axis[axis] = v2b_.row(axis).maxCoeff();
-    }
-    c.alpha_norm = a2_.colwise().norm().maxCoeff();
-    c.beta_norm = b2_.colwise().norm().maxCoeff();
-    c.speed2_norm = v2b_.colwise().sum().maxCoeff();
-    return c;
-  }
-
- private:
-  // Second derivative in sigma, per row (0 for a polynomial of degree < 2).
-  static void SecondDerivative(const Eigen::MatrixXd& p, Eigen::MatrixXd* out) {
-    out->setZero();
-    for (Eigen::Index i = 0; i + 2 < p.cols(); ++i) out->col(i) = static_cast<double>((i + 2) * (i + 1)) * p.col(i + 2);
-  }
-
-  double T_;
-  CoeffMatrix d1_, d2_;
-  Eigen::MatrixXd to_bernstein_a_, to_bernstein_b_, to_bernstein_v_;
-  Eigen::MatrixXd f1_, f2_, ga_, ga2_, gb2_, v2_, a2_, b2_, v2b_;
-};
-
-// R = [r11 r12; 0 r22] with [g_a g_b] = Q R, Q orthonormal (3x2): for all
-// y, |g_a y_0 + g_b y_1| = |R y|. Gram-Schmidt on two columns; r11 = 0
-// where the tangent vanishes (then r12 = 0 and r22 = |g_b|).
-struct PlaneTriangle {
-  double r11 = 0.0, r12 = 0.0, r22 = 0.0;
-};
-PlaneTriangle Triangle(const Vec3& ga, const Vec3& gb) {
-  PlaneTriangle r;
-  r.r11 = ga.norm();
-  if (r.r11 == 0) {
-    r.r22 = gb.norm();
-    return r;
-  }
-  const Vec3 q1 = ga / r.r11;
-  r.r12 = q1.dot(gb);
-  r.r22 = (gb - r.r12 * q1).norm();
-  return r;
-}
-
 // f'(s) a_k + f''(s) b(s) per axis at the middle of cell k, where
 // b(s) = (b_k + b_k+1) / 2.
 std::vector<Affine> MidAcceleration(const CurveSample& f, const PieceVars& v, int k, double ds) {
@@ -232,26 +89,6 @@ std::vector<Affine> MidAcceleration(const CurveSample& f, const PieceVars& v, in
     out.push_back(e);
   }
   return out;
-}
-
-// b at the boundary from a velocity that must lie along the tangent f'.
-// Returns -1 when b is free (the curve is at rest there and so is v).
-absl::StatusOr<double> BoundaryB(const char* what, const Vec3& v, const Vec3& tangent) {
-  const double t2 = tangent.squaredNorm();
-  if (t2 < 1e-18) {
-    if (v.norm() > 1e-9) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s velocity (%g, %g, %g) is impossible: the curve has zero tangent there", what, v.x(), v.y(), v.z()));
-    }
-    return -1.0;
-  }
-  const double sigma = v.dot(tangent) / t2;  // v = sigma f', sigma = sqrt(b)
-  if (sigma < -1e-12 || (v - sigma * tangent).norm() > 1e-6 * (1 + v.norm())) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "%s velocity (%g, %g, %g) does not point along the curve's tangent (%g, %g, %g)", what, v.x(),
-        v.y(), v.z(), tangent.x(), tangent.y(), tangent.z()));
-  }
-  return std::max(sigma, 0.0) * std::max(sigma, 0.0);
 }
 
 }  // namespace
@@ -271,36 +108,17 @@ solver::ConicOptions TimeOptimalSolverOptions() {
 
 absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
                                                const TimeOptimalOptions& o) {
-  ALOFT_RETURN_IF_ERROR(curve.Validate());
-  ALOFT_RETURN_IF_ERROR(ValidateLimits(o.limits));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start_velocity_mps", o.start_velocity_mps));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal_velocity_mps", o.goal_velocity_mps));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("start_acceleration_mps2", o.start_acceleration_mps2));
-  ALOFT_RETURN_IF_ERROR(CheckFinite("goal_acceleration_mps2", o.goal_acceleration_mps2));
-  if (!(o.rho >= 0 && std::isfinite(o.rho))) return absl::InvalidArgumentError("rho must be finite and >= 0");
-  if (!(o.lambda_a_mps2 > 0)) return absl::InvalidArgumentError("lambda_a_mps2 must be > 0 (infinity: off)");
-  int K = o.cells_per_piece;
-  if (o.cell_ds > 0) K = static_cast<int>(std::ceil(1.0 / o.cell_ds));
-  if (K < 1 || K > 10000) return absl::InvalidArgumentError(absl::StrFormat("cells per piece must be in [1, 10000], got %d", K));
+  ALOFT_ASSIGN_OR_RETURN(const time_grid::Grid grid, time_grid::MakeGrid(curve, o));
+  const int K = grid.cells_per_piece;
   const double vmax = o.limits.max_speed_mps;
-  const bool norm = o.limit_kind == TimeOptimalOptions::LimitKind::kNorm;
-  for (const auto& [what, v] : {std::pair<const char*, Vec3>{"start", o.start_velocity_mps}, {"goal", o.goal_velocity_mps}}) {
-    const double speed = norm ? v.norm() : v.cwiseAbs().maxCoeff();
-    if (speed > vmax * (1 + 1e-9)) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s speed %.4f m/s exceeds the limit %.4f m/s", what, speed, vmax));
-    }
-  }
+  const bool norm = grid.norm;
   const double margin = kResidualMargin * std::max(o.solver.eps_abs, o.solver.eps_rel);
   const double amax = o.limits.max_acceleration_mps2 * (1 - margin);
   const double vmax2 = vmax * vmax * (1 - margin);
   const auto& pieces = curve.pieces();
   const int m = static_cast<int>(pieces.size());
-  const double ds = 1.0 / K;
-
-  // Boundary speeds, exact (eq. 6.47-6.48).
-  ALOFT_ASSIGN_OR_RETURN(const double b_start, BoundaryB("start", o.start_velocity_mps, Sample(pieces.front(), 0).d1));
-  ALOFT_ASSIGN_OR_RETURN(const double b_goal, BoundaryB("goal", o.goal_velocity_mps, Sample(pieces.back(), 1).d1));
+  const double ds = grid.ds;
+  const double b_start = grid.b_start, b_goal = grid.b_goal;
   // b at grid point k of piece i where a boundary velocity fixes it, else -1.
   const auto fixed_b = [&](int i, int k) {
     return (i == 0 && k == 0) ? b_start : (i == m - 1 && k == K) ? b_goal : -1.0;
@@ -537,42 +355,11 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   }
   result.limit_excess = excess;
 
-  // The profile: sdot from b, cell times by constant sddot (exact: the mean
-  // speed of a cell is the mean of its end speeds), and the consistent sddot.
-  std::vector<PolynomialPiece> out;
-  out.reserve(static_cast<std::size_t>(m * K));
-  for (int i = 0; i < m; ++i) {
-    if (stop.ShouldStop()) {
-      TimeOptimalResult r = stopped("while the profile was composed");
-      r.solver.iterations = result.solver.iterations;
-      return r;
-    }
-    const PolynomialPiece& p = pieces[i];
-    const double T = p.duration_s;
-    for (int k = 0; k < K; ++k) {
-      const double sd0 = std::sqrt(x[vars[i].b + k]);
-      const double sd1 = std::sqrt(x[vars[i].b + k + 1]);
-      if (sd0 + sd1 <= 1e-12) {
-        result.solver.message = absl::StrFormat("piece %d cell %d has zero speed at both ends", i, k);
-        return result;
-      }
-      const double dt = 2 * ds / (sd0 + sd1);
-      const double sdd = (sd1 - sd0) / dt;
-      TimeOptimalCell cell{i, k * ds, sd0, sdd, dt};
-      result.profile.push_back(cell);
-      result.total_time_s += dt;
-      // p(T (s0 + sd0 t + sdd t^2 / 2)).
-      PolynomialPiece q;
-      q.duration_s = dt;
-      q.coeffs = CoeffMatrix(3, 2 * p.degree() + 1);
-      for (int axis = 0; axis < 3; ++axis) {
-        ComposeInto(p.coeffs.row(axis), T * cell.s0, T * sd0, 0.5 * T * sdd, q.coeffs.row(axis));
-      }
-      out.push_back(std::move(q));
-    }
-  }
-  result.trajectory = PiecewisePolynomial(std::move(out));
-  result.solved = true;
+  std::vector<Eigen::VectorXd> b(static_cast<std::size_t>(m));
+  for (int i = 0; i < m; ++i) b[i] = x.segment(vars[i].b, K + 1);
+  const int iterations = result.solver.iterations;
+  time_grid::ComposeProfile(curve, grid, stop, b, &result);
+  if (result.solver.status == solver::ConicStatus::kStopped) result.solver.iterations = iterations;
   return result;
 }
 
