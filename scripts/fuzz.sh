@@ -34,5 +34,5 @@ for target in "${targets[@]}"; do
     > "$dir/$target.log" 2>&1 || status=1
   grep -E "^(stat::|#[0-9]+ *DONE)|ERROR|SUMMARY" "$dir/$target.log" | tail -12
 done
-ls "$dir"/findings/*/ 2>/dev/null | grep -q . && { echo "findings in $dir/findings/" >&2; status=1; }
+find "$dir/findings" -type f 2>/dev/null | grep -q . && { echo "findings in $dir/findings/" >&2; status=1; }
 exit $status

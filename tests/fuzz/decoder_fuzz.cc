@@ -8,6 +8,8 @@
 //      batch (UploadPointCloud's and Navigate's path before the strand)
 //   5  a .pcd file, 6 a .ply file, 7 "x y z" text (the clients' readers,
 //      which read what vehicles and users bring)
+//   8  a stored Teach chunk, 9 a stored trajectory, 10 a stored mission
+//      (then validated as the restore path does)
 // Every input must end in a status; none may crash or trip a sanitizer.
 #include <unistd.h>
 
@@ -46,7 +48,7 @@ void ReadAsFile(const std::string& bytes, const char* extension) {
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return 0;
   const std::string bytes(reinterpret_cast<const char*>(data + 1), size - 1);
-  switch (data[0] % 8) {
+  switch (data[0] % 11) {
     case 0:
       (void)server::DecodePointBatch(bytes);
       break;
@@ -83,6 +85,20 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     case 7:
       (void)client::ParseXyzText(bytes);
       break;
+    case 8:
+      (void)server::DecodeTeach(bytes);
+      break;
+    case 9:
+      (void)server::DecodeTrajectory(bytes);
+      break;
+    case 10: {
+      auto mission = server::DecodeMission(bytes);
+      if (!mission.ok()) break;
+      server::SessionParams params;
+      params.bounds = Box{Vec3(-50, -50, -5), Vec3(50, 50, 20)};
+      (void)server::Validate(mission->spec, params);
+      break;
+    }
   }
   return 0;
 }

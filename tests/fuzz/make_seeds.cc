@@ -134,6 +134,18 @@ int main(int argc, char** argv) {
   if (!client::WritePly(dir + "/c.ply", points).ok()) return 1;
   Write(decoders, "cloud_ply", 6, FileBytes(dir + "/c.ply"));
   Write(decoders, "cloud_xyz", 7, "1 2 3\n4 5 6\n# a comment\n7 8 9\n");
+  Write(decoders, "teach_record", 8, server::EncodeTeach(true, {Vec3(1, 1, 1), Vec3(2, 1, 1)}));
+  PolynomialPiece line{2.0, CoeffMatrix::Zero(3, 2)};
+  line.coeffs.col(0) = Vec3(1, 1, 1);
+  line.coeffs(0, 1) = 1.0;
+  Write(decoders, "trajectory_record", 9, server::EncodeTrajectory(PiecewisePolynomial({line})));
+  v1::PlanTrajectoryRequest mission;
+  mission.set_planner(v1::GRADIENT);
+  SetVec(mission.mutable_start()->mutable_position_m(), 1, 1, 1);
+  SetVec(mission.mutable_goal()->mutable_position_m(), 9, 9, 1.5);
+  SetVec(mission.add_waypoints_m(), 1, 1, 1);
+  SetVec(mission.add_waypoints_m(), 9, 9, 1.5);
+  Write(decoders, "mission_record", 10, server::EncodeMission(server::MissionSource::kNavigate, mission));
   std::filesystem::remove_all(dir);
   std::printf("seeds written under %s\n", argv[1]);
   return 0;
