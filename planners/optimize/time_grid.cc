@@ -1,5 +1,6 @@
 #include "planners/optimize/time_grid.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_format.h"
@@ -9,12 +10,6 @@
 namespace aloft::time_grid {
 
 namespace {
-
-// Second derivative in sigma, per row (0 for a polynomial of degree < 2).
-void SecondDerivative(const Eigen::MatrixXd& p, Eigen::MatrixXd* out) {
-  out->setZero();
-  for (Eigen::Index i = 0; i + 2 < p.cols(); ++i) out->col(i) = static_cast<double>((i + 2) * (i + 1)) * p.col(i + 2);
-}
 
 // b at the boundary from a velocity that must lie along the tangent f'.
 // Returns -1 when b is free (the curve is at rest there and so is v).
@@ -38,6 +33,28 @@ absl::StatusOr<double> BoundaryB(const char* what, const Vec3& v, const Vec3& ta
 
 }  // namespace
 
+void ComposeRaw(const double* p, int n, double alpha, double beta, double gamma, double* r) {
+  r[0] = p[n];
+  int deg = 0;
+  if (gamma == 0) {
+    for (int j = n - 1; j >= 0; --j) {
+      r[deg + 1] = beta * r[deg];
+      for (int k = deg; k >= 1; --k) r[k] = alpha * r[k] + beta * r[k - 1];
+      r[0] = alpha * r[0] + p[j];
+      ++deg;
+    }
+    return;
+  }
+  for (int j = n - 1; j >= 0; --j) {
+    r[deg + 2] = gamma * r[deg];
+    r[deg + 1] = beta * r[deg] + (deg >= 1 ? gamma * r[deg - 1] : 0.0);
+    for (int k = deg; k >= 2; --k) r[k] = alpha * r[k] + beta * r[k - 1] + gamma * r[k - 2];
+    if (deg >= 1) r[1] = alpha * r[1] + beta * r[0];
+    r[0] = alpha * r[0] + p[j];
+    deg += 2;
+  }
+}
+
 CurveSample Sample(const PolynomialPiece& p, double s) {
   const double t = p.duration_s;
   return {t * p.Evaluate(t * s, 1), t * t * p.Evaluate(t * s, 2)};
@@ -45,56 +62,98 @@ CurveSample Sample(const PolynomialPiece& p, double s) {
 
 CellBounder::CellBounder(const PolynomialPiece& p)
     : T_(p.duration_s), d1_(p.DerivativeCoeffs(1)), d2_(p.DerivativeCoeffs(2)) {
-  const int n1 = static_cast<int>(d1_.cols()), n2 = static_cast<int>(d2_.cols());
-  f1_.resize(3, n1);
-  f2_.resize(3, n2);
-  ga_.resize(3, std::max(n1, n2 + 1));
-  ga2_.resize(3, std::max<Eigen::Index>(ga_.cols() - 2, 1));
-  gb2_.resize(3, std::max(n2 - 2, 1));
-  v2_.resize(3, 2 * n1 - 1);
-  to_bernstein_a_ = MonomialToBernsteinMatrix(static_cast<int>(ga2_.cols()) - 1);
-  to_bernstein_b_ = MonomialToBernsteinMatrix(static_cast<int>(gb2_.cols()) - 1);
-  to_bernstein_v_ = MonomialToBernsteinMatrix(static_cast<int>(v2_.cols()) - 1);
+  n1_ = static_cast<int>(d1_.cols());
+  n2_ = static_cast<int>(d2_.cols());
+  na_ = std::max(n1_, n2_ + 1);
+  na2_ = std::max(na_ - 2, 0);
+  nb2_ = std::max(n2_ - 2, 0);
+  to_b1_ = ToBernstein(n1_);
+  to_ba_ = ToBernstein(std::max(na2_, 1));
+  to_bb_ = ToBernstein(std::max(nb2_, 1));
+  const int d = n1_ - 1;
+  product_.resize(static_cast<std::size_t>(n1_ * n1_));
+  for (int i = 0; i <= d; ++i) {
+    for (int j = 0; j <= d; ++j) product_[i * n1_ + j] = Binomial(d, i) * Binomial(d, j) / Binomial(2 * d, i + j);
+  }
+  f1_.resize(3 * static_cast<std::size_t>(n1_));
+  f2_.resize(3 * static_cast<std::size_t>(n2_));
+  ga_.resize(3 * static_cast<std::size_t>(na_));
+  sec_.resize(std::max(na2_, nb2_) + 1);
+  bern_a_.resize(3 * static_cast<std::size_t>(na2_) + 1);
+  bern_b_.resize(3 * static_cast<std::size_t>(nb2_) + 1);
+  bern1_.resize(3 * static_cast<std::size_t>(n1_));
+  speed2_.resize(3 * static_cast<std::size_t>(2 * n1_ - 1));
+}
+
+std::vector<double> CellBounder::ToBernstein(int n) {
+  std::vector<double> m(static_cast<std::size_t>(n * n), 0.0);
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k <= i; ++k) m[i * n + k] = Binomial(i, k) / Binomial(n - 1, k);
+  }
+  return m;
+}
+
+void CellBounder::Transform(const std::vector<double>& m, int n, const double* in, double* out) {
+  for (int i = 0; i < n; ++i) {
+    double v = 0.0;
+    for (int k = 0; k <= i; ++k) v += m[i * n + k] * in[k];
+    out[i] = v;
+  }
 }
 
 CellBounds CellBounder::Of(double s0, double ds) {
   CellBounds c;
+  const int n1 = n1_, n2 = n2_, na = na_, ns = 2 * n1_ - 1;
   for (int axis = 0; axis < 3; ++axis) {
-    // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma.
-    ComposeInto(d1_.row(axis), T_ * s0, T_ * ds, 0.0, f1_.row(axis));
-    ComposeInto(d2_.row(axis), T_ * s0, T_ * ds, 0.0, f2_.row(axis));
+    // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma: monomials in sigma.
+    double* f1 = &f1_[axis * n1];
+    double* f2 = &f2_[axis * n2];
+    ComposeInto(d1_.row(axis), T_ * s0, T_ * ds, 0.0, Eigen::Map<Eigen::VectorXd>(f1, n1));
+    ComposeInto(d2_.row(axis), T_ * s0, T_ * ds, 0.0, Eigen::Map<Eigen::VectorXd>(f2, n2));
+    double sum1 = 0.0, sum2 = 0.0;
+    for (int i = 0; i < n1; ++i) sum1 += (f1[i] *= T_);
+    for (int i = 0; i < n2; ++i) sum2 += (f2[i] *= T_ * T_);
+    // g_a = f' + 2 ds sigma f''.
+    double* ga = &ga_[axis * na];
+    for (int i = 0; i < na; ++i) ga[i] = (i < n1 ? f1[i] : 0.0) + (i >= 1 && i - 1 < n2 ? 2.0 * ds * f2[i - 1] : 0.0);
+    c.a_ends(axis, 0) = ga[0];
+    c.a_ends(axis, 1) = sum1 + 2.0 * ds * sum2;  // g_a at sigma = 1
+    c.b_ends(axis, 0) = f2[0];
+    c.b_ends(axis, 1) = sum2;
+    // Control points of g_a'' and g_b'' (second derivatives in sigma).
+    if (na2_ > 0) {
+      for (int i = 0; i < na2_; ++i) sec_[i] = static_cast<double>((i + 2) * (i + 1)) * ga[i + 2];
+      Transform(to_ba_, na2_, sec_.data(), &bern_a_[axis * na2_]);
+    }
+    if (nb2_ > 0) {
+      for (int i = 0; i < nb2_; ++i) sec_[i] = static_cast<double>((i + 2) * (i + 1)) * f2[i + 2];
+      Transform(to_bb_, nb2_, sec_.data(), &bern_b_[axis * nb2_]);
+    }
+    // |f'|^2's control points per axis: the Bernstein product of f''s.
+    double* b1 = &bern1_[axis * n1];
+    Transform(to_b1_, n1, f1, b1);
+    double* sq = &speed2_[axis * ns];
+    for (int k = 0; k < ns; ++k) sq[k] = 0.0;
+    for (int i = 0; i < n1; ++i) {
+      for (int j = 0; j < n1; ++j) sq[i + j] += product_[i * n1 + j] * b1[i] * b1[j];
+    }
   }
-  f1_ *= T_;
-  f2_ *= T_ * T_;
-  // g_a = f' + 2 ds sigma f''.
-  ga_.setZero();
-  ga_.leftCols(f1_.cols()) = f1_;
-  ga_.middleCols(1, f2_.cols()) += (2.0 * ds) * f2_;
-  c.a_ends.col(0) = ga_.col(0);
-  c.a_ends.col(1) = ga_.rowwise().sum();  // the value at sigma = 1
-  c.b_ends.col(0) = f2_.col(0);
-  c.b_ends.col(1) = f2_.rowwise().sum();
-  SecondDerivative(ga_, &ga2_);
-  SecondDerivative(f2_, &gb2_);
-  v2_.setZero();
-  for (Eigen::Index i = 0; i < f1_.cols(); ++i) {
-    for (Eigen::Index j = 0; j < f1_.cols(); ++j) v2_.col(i + j) += f1_.col(i).cwiseProduct(f1_.col(j));
-  }
-  // Control points (columns) of the three curves.
-  a2_.noalias() = ga2_ * to_bernstein_a_.transpose();
-  b2_.noalias() = gb2_ * to_bernstein_b_.transpose();
-  v2b_.noalias() = v2_ * to_bernstein_v_.transpose();
   for (int axis = 0; axis < 3; ++axis) {
-    c.alpha_axis[axis] = a2_.row(axis).cwiseAbs().maxCoeff();
-    c.beta_axis[axis] = b2_.row(axis).cwiseAbs().maxCoeff();
-    c.speed2_axis[axis] = v2b_.row(axis).maxCoeff();
+    for (int i = 0; i < na2_; ++i) c.alpha_axis[axis] = std::max(c.alpha_axis[axis], std::abs(bern_a_[axis * na2_ + i]));
+    for (int i = 0; i < nb2_; ++i) c.beta_axis[axis] = std::max(c.beta_axis[axis], std::abs(bern_b_[axis * nb2_ + i]));
+    c.speed2_axis[axis] = *std::max_element(&speed2_[axis * ns], &speed2_[axis * ns] + ns);
   }
-  c.alpha_norm = a2_.colwise().norm().maxCoeff();
-  c.beta_norm = b2_.colwise().norm().maxCoeff();
-  c.speed2_norm = v2b_.colwise().sum().maxCoeff();
+  for (int i = 0; i < na2_; ++i) {
+    c.alpha_norm = std::max(c.alpha_norm, std::sqrt(std::pow(bern_a_[i], 2) + std::pow(bern_a_[na2_ + i], 2) +
+                                                    std::pow(bern_a_[2 * na2_ + i], 2)));
+  }
+  for (int i = 0; i < nb2_; ++i) {
+    c.beta_norm = std::max(c.beta_norm, std::sqrt(std::pow(bern_b_[i], 2) + std::pow(bern_b_[nb2_ + i], 2) +
+                                                  std::pow(bern_b_[2 * nb2_ + i], 2)));
+  }
+  for (int k = 0; k < ns; ++k) c.speed2_norm = std::max(c.speed2_norm, speed2_[k] + speed2_[ns + k] + speed2_[2 * ns + k]);
   return c;
 }
-
 
 PlaneTriangle Triangle(const Vec3& ga, const Vec3& gb) {
   PlaneTriangle r;

@@ -52,19 +52,31 @@ struct CellBounds {
 };
 
 // CellBounds of every cell of one piece. The piece's derivative
-// polynomials, the monomial-to-Bernstein matrices and the work space are
-// shared by its cells, so a cell costs a few small products and no
-// allocation.
+// polynomials, the monomial-to-Bernstein transforms (lower triangular) and
+// the Bernstein product weights are shared by its cells, and the work
+// space is the object's, so a cell costs a few hundred flops and no
+// allocation: |f'|^2's Bernstein coefficients come from f''s by the product
+// rule of Bernstein bases, not from the squared polynomial's monomials.
 class CellBounder {
  public:
   explicit CellBounder(const PolynomialPiece& p);
   CellBounds Of(double s0, double ds);
 
  private:
+  // Lower-triangular monomial-to-Bernstein transform of n coefficients,
+  // row-major: b_i = sum_{k<=i} C(i,k) / C(n-1,k) a_k.
+  static std::vector<double> ToBernstein(int n);
+  // out[i] = sum_{k<=i} m(i, k) in[k], i < n.
+  static void Transform(const std::vector<double>& m, int n, const double* in, double* out);
+
   double T_;
-  CoeffMatrix d1_, d2_;
-  Eigen::MatrixXd to_bernstein_a_, to_bernstein_b_, to_bernstein_v_;
-  Eigen::MatrixXd f1_, f2_, ga_, ga2_, gb2_, v2_, a2_, b2_, v2b_;
+  CoeffMatrix d1_, d2_;  // p', p'' (monomials in t)
+  int n1_ = 0, n2_ = 0, na_ = 0;  // coefficients of f', f'', g_a (in sigma)
+  int na2_ = 0, nb2_ = 0;         // of g_a'', g_b'' (0: identically zero)
+  std::vector<double> to_b1_, to_ba_, to_bb_;
+  std::vector<double> product_;  // C(d,i) C(d,j) / C(2d,i+j), d = n1 - 1, row-major
+  // Work space: per axis, n coefficients each.
+  std::vector<double> f1_, f2_, ga_, sec_, bern_a_, bern_b_, bern1_, speed2_;
 };
 
 // R = [r11 r12; 0 r22] with [g_a g_b] = Q R, Q orthonormal (3x2): for all
@@ -80,23 +92,19 @@ PlaneTriangle Triangle(const Vec3& ga, const Vec3& gb);
 // place: r <- r u + p_j, where multiplying by u = alpha + beta t + gamma t^2
 // runs from the highest coefficient down so that each r_k is read before
 // it is overwritten.
+// On contiguous arrays: p of n + 1 coefficients, r of 2 n + 1 (gamma != 0)
+// or n + 1, written entirely.
+void ComposeRaw(const double* p, int n, double alpha, double beta, double gamma, double* r);
+
 template <typename In, typename Out>
 void ComposeInto(const In& p, double alpha, double beta, double gamma, Out&& r) {
-  const Eigen::Index n = p.size() - 1;
-  const Eigen::Index step = gamma != 0 ? 2 : 1;  // the degree u adds
-  r.setZero();
-  r[0] = p[n];
-  Eigen::Index deg = 0;
-  for (Eigen::Index j = n - 1; j >= 0; --j) {
-    for (Eigen::Index k = deg; k >= 0; --k) {
-      const double v = r[k];
-      r[k] = alpha * v;
-      r[k + 1] += beta * v;
-      if (step == 2) r[k + 2] += gamma * v;
-    }
-    r[0] += p[j];
-    deg += step;
-  }
+  constexpr int kMax = 64;
+  const int n = static_cast<int>(p.size()) - 1;
+  double in[kMax] = {}, out[2 * kMax];
+  for (int i = 0; i <= n; ++i) in[i] = p[i];
+  ComposeRaw(in, n, alpha, beta, gamma, out);
+  const int size = static_cast<int>(r.size());
+  for (int i = 0; i < size; ++i) r[i] = i <= (gamma != 0 ? 2 * n : n) ? out[i] : 0.0;
 }
 
 // A validated request on its grid.
@@ -122,5 +130,12 @@ absl::StatusOr<Grid> MakeGrid(const PiecewisePolynomial& curve, const TimeOptima
 // message, and a stop condition that fires does too (status kStopped).
 void ComposeProfile(const PiecewisePolynomial& curve, const Grid& grid, const StopCondition& stop,
                     const std::vector<Eigen::VectorXd>& b, TimeOptimalResult* result);
+
+// The two methods (OptimizeTime's dispatch), on a grid MakeGrid made of
+// the same curve and options.
+absl::StatusOr<TimeOptimalResult> SolveBySocp(const PiecewisePolynomial& curve, const Grid& grid,
+                                              const TimeOptimalOptions& options);
+absl::StatusOr<TimeOptimalResult> SolveByReachability(const PiecewisePolynomial& curve, const Grid& grid,
+                                                      const TimeOptimalOptions& options);
 
 }  // namespace aloft::time_grid

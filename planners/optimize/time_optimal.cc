@@ -106,9 +106,24 @@ solver::ConicOptions TimeOptimalSolverOptions() {
   return o;
 }
 
-absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
-                                               const TimeOptimalOptions& o) {
+const char* ToString(TimeOptimalMethod method) {
+  switch (method) {
+    case TimeOptimalMethod::kSocp: return "SOCP";
+    case TimeOptimalMethod::kReachability: return "REACHABILITY";
+  }
+  return "?";
+}
+
+absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve, const TimeOptimalOptions& o) {
   ALOFT_ASSIGN_OR_RETURN(const time_grid::Grid grid, time_grid::MakeGrid(curve, o));
+  if (o.method == TimeOptimalMethod::kReachability) return time_grid::SolveByReachability(curve, grid, o);
+  return time_grid::SolveBySocp(curve, grid, o);
+}
+
+namespace time_grid {
+
+absl::StatusOr<TimeOptimalResult> SolveBySocp(const PiecewisePolynomial& curve, const Grid& grid,
+                                              const TimeOptimalOptions& o) {
   const int K = grid.cells_per_piece;
   const double vmax = o.limits.max_speed_mps;
   const bool norm = grid.norm;
@@ -362,5 +377,7 @@ absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
   if (result.solver.status == solver::ConicStatus::kStopped) result.solver.iterations = iterations;
   return result;
 }
+
+}  // namespace time_grid
 
 }  // namespace aloft

@@ -1,4 +1,12 @@
-// Time-optimal re-timing of a fixed spatial curve (thesis ch. 6).
+// Time-optimal re-timing of a fixed spatial curve (thesis ch. 6), by one of
+// two methods on the same grid and the same certified cell limits:
+//  - SOCP: the thesis' program (below), solved by aloft's conic solver;
+//    any rho and lambda_a.
+//  - REACHABILITY: for rho = 0 and no lambda_a bound, the same limits by
+//    reachability analysis (time-optimal path parameterization): a backward
+//    pass of controllable sets of b and a greedy forward pass, each stage a
+//    two-variable convex problem solved exactly, with the norm limits as
+//    the second-order cones they are (time_reachability.cc).
 //
 // The curve's pieces are reparametrized on s in [0, 1] (f_i(s) = p_i(T_i s));
 // the unknown is the speed profile b(s) = sdot^2 with a(s) = sddot, on a
@@ -38,7 +46,14 @@ namespace aloft {
 // accuracy on 8 of 20 curves at K = 150 (docs/benchmarks.md).
 solver::ConicOptions TimeOptimalSolverOptions();
 
+enum class TimeOptimalMethod {
+  kSocp,
+  kReachability,  // rho = 0 and lambda_a infinite only
+};
+const char* ToString(TimeOptimalMethod method);
+
 struct TimeOptimalOptions {
+  TimeOptimalMethod method = TimeOptimalMethod::kSocp;
   enum class LimitKind {
     kPerAxis,  // |v_x|, |v_y|, |v_z| <= max_speed (as the thesis writes them)
     kNorm,     // |v| <= max_speed, |a| <= max_acceleration (exact, what "max speed" means)
@@ -83,13 +98,21 @@ struct TimeOptimalResult {
   // residuals are what could make it positive: then the program is solved
   // once more at a tenth of the tolerance, and this is the better answer's.
   double limit_excess = 0.0;
+  TimeOptimalMethod method = TimeOptimalMethod::kSocp;  // the one that answered
+  // SOCP: the conic solver's summary. REACHABILITY: status kSolved, or
+  // kPrimalInfeasible (no profile meets the boundary speeds within the
+  // limits; message: where), or kStopped; iterations = passes.
   solver::ConicSummary solver;
+  // REACHABILITY: evaluations of the stages' two-variable problems, over
+  // every pass.
+  int reach_evaluations = 0;
 };
 
 // INVALID_ARGUMENT for an invalid curve or limits, boundary velocities that
-// do not lie along the curve's tangent or exceed the limits. A solver that
-// fails to converge is reported in the result (solved = false), not as an
-// error.
+// do not lie along the curve's tangent or exceed the limits, and
+// REACHABILITY with rho > 0 or a finite lambda_a. A solver that fails to
+// converge, and boundary speeds that no profile within the limits meets,
+// are reported in the result (solved = false), not as an error.
 absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve,
                                                const TimeOptimalOptions& options);
 
