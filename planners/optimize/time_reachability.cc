@@ -58,7 +58,7 @@ constexpr double kPolishGain = 5e-4;
 // The barrier method's window around a grid point where the greedy choice
 // was not certainly optimal: the correction it makes fades within a few
 // stages either side.
-constexpr int kWindowBefore = 4, kWindowAfter = 8;
+constexpr int kWindowBefore = 8, kWindowAfter = 16;
 
 // Relative width of the bracket at which a controllable set's end is
 // taken: the time it changes is half that, relatively.
@@ -216,13 +216,50 @@ class Sweep {
     const auto f = [&](double x) { return Width(n, x, next); };
     const double top = st.x_cap;
     const double f_top = f(top);
-    double inside = -1.0, f_inside = -kInf;
+    double inside = -1.0, f_inside = -kInf, out = top, f_out = f_top;
     if (f_top >= 0) {
       inside = top;
       f_inside = f_top;
     } else {
+      // The next set's top first: on a fine grid the sets change little
+      // from stage to stage, and a bracket of 1e-4 around the end leaves
+      // the regula falsi a few steps. Then further out, 16 times each step.
+      const double guess = std::clamp(next.hi, 0.0, top);
+      const double f_guess = f(guess);
+      double step = 1e-4 * guess;
+      if (f_guess >= 0) {
+        inside = guess;
+        f_inside = f_guess;
+        for (double x = guess + step; x < top && step > 0; step *= 16, x = inside + step) {
+          const double fx = f(x);
+          if (fx < 0) {
+            out = x;
+            f_out = fx;
+            break;
+          }
+          inside = x;
+          f_inside = fx;
+        }
+      } else {
+        out = guess;
+        f_out = f_guess;
+        for (double x = guess - step; x > 0 && step > 0; step *= 16, x = out - step) {
+          const double fx = f(x);
+          if (fx >= 0) {
+            inside = x;
+            f_inside = fx;
+            break;
+          }
+          out = x;
+          f_out = fx;
+        }
+      }
+    }
+    if (inside < 0) {
       // A feasible x: at rest (a = 0 is feasible at x = 0), or coasting
       // into the next set's lowest speed; else the widest point.
+      out = top;
+      f_out = f_top;
       for (const double x : {0.0, std::min(next.lo, top)}) {
         const double fx = f(x);
         if (fx >= 0) {
@@ -239,7 +276,7 @@ class Sweep {
       }
     }
     Interval k;
-    k.hi = inside == top ? top : Boundary(f, inside, f_inside, top, f_top);
+    k.hi = inside == top ? top : Boundary(f, inside, f_inside, out, f_out);
     const double f_zero = inside == 0.0 ? f_inside : f(0.0);
     k.lo = f_zero >= 0 ? 0.0 : Boundary(f, inside, f_inside, 0.0, f_zero);
     return k;
@@ -326,7 +363,13 @@ class Sweep {
   template <typename F>
   double Choose(int g, const Interval& range, const std::vector<Interval>& sets, F&& before) {
     const int last = static_cast<int>(sets.size()) - 1;
-    if (g >= last || !(range.hi > range.lo)) return range.hi;
+    if (g >= last) return range.hi;
+    if (!(range.hi - range.lo > 1e-9 * range.hi)) {
+      // Forced, below the controllable set's top: the choice before was
+      // too high for this stage (it left one speed, a low one).
+      if (range.hi < sets[g].hi * (1 - 1e-9)) flagged_.push_back(g);
+      return range.hi;
+    }
     const auto after = [&](double v) { return Reach(g, v, sets[g + 1]).hi; };
     const double probe = range.hi - 1e-6 * (range.hi - range.lo);
     if (after(probe) <= after(range.hi)) return range.hi;
@@ -433,8 +476,8 @@ class Polish {
     const int n = hi - lo + 1;
     std::vector<double> d(n), e(n), grad(n), step(n), c(n), trial(x);
     bool moved = false;
-    double mu = 1e-1 * phi0 / barrier_parameter;
-    for (int round = 0; round < 16 && mu * barrier_parameter > 1e-10 * phi0; ++round, mu *= 0.1) {
+    double mu = 1e-2 * phi0 / barrier_parameter;
+    for (int round = 0; round < 16 && mu * barrier_parameter > 1e-10 * phi0; ++round, mu *= 0.05) {
       for (int it = 0; it < 30; ++it) {
         ++*newton_steps;
         if (!Derivatives(x, mu, grad, d, e)) return moved;
@@ -794,7 +837,18 @@ absl::StatusOr<TimeOptimalResult> SolveByReachability(const PiecewisePolynomial&
     for (std::size_t w = 0; w < points.size();) {
       int lo = std::max(0, points[w] - kWindowBefore), hi = std::min(N, points[w] + kWindowAfter);
       for (++w; w < points.size() && points[w] - kWindowBefore <= hi + 1; ++w) hi = std::min(N, points[w] + kWindowAfter);
-      polish.Run(inner, lo, hi, &steps);
+      // More room inside the window, where the barrier starts: its first
+      // steps only get it away from the limits. Tried from 1e-3 down, as the
+      // window's ends allow (a neighbour outside it stays put), and last
+      // the whole profile's 1e-9, which every stage allows.
+      const std::vector<double> kept(inner.begin() + lo, inner.begin() + hi + 1);
+      for (const double room : {1e-3, 1e-5, 1e-7, 1e-9}) {
+        for (int g = lo; g <= hi; ++g) {
+          if (!fixed[g]) inner[g] = kept[g - lo] * (1 - room) / (1 - 1e-9);
+        }
+        if (polish.Run(inner, lo, hi, &steps)) break;
+        std::copy(kept.begin(), kept.end(), inner.begin() + lo);
+      }
     }
     const double excess = excess_of(inner);
     if (time_of(inner) < time_of(x) && excess <= 0) {
