@@ -270,6 +270,19 @@ absl::Status Validate(const v1::OptimizeTimeRequest& req, const SessionParams&) 
     default:
       return absl::InvalidArgumentError(absl::StrFormat("unknown limit_kind %d; use NORM or PER_AXIS", req.limit_kind()));
   }
+  switch (req.method()) {
+    case v1::TIME_OPTIMAL_METHOD_UNSPECIFIED:
+    case v1::SOCP: break;
+    case v1::REACHABILITY:
+      if (req.rho() != 0 || req.lambda_a_mps2() != 0) {
+        return absl::InvalidArgumentError(
+            "method REACHABILITY re-times for minimum time only: rho and lambda_a_mps2 must be 0 (use SOCP)");
+      }
+      break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrFormat("unknown method %d; use REACHABILITY or SOCP", req.method()));
+  }
   ALOFT_RETURN_IF_ERROR(CheckFinite("rho", req.rho()));
   ALOFT_RETURN_IF_ERROR(CheckFinite("cell_ds", req.cell_ds()));
   ALOFT_RETURN_IF_ERROR(CheckFinite("lambda_a_mps2", req.lambda_a_mps2()));

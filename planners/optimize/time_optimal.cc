@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
 #include "planners/optimize/time_grid.h"
@@ -117,7 +118,23 @@ const char* ToString(TimeOptimalMethod method) {
 absl::StatusOr<TimeOptimalResult> OptimizeTime(const PiecewisePolynomial& curve, const TimeOptimalOptions& o) {
   ALOFT_ASSIGN_OR_RETURN(const time_grid::Grid grid, time_grid::MakeGrid(curve, o));
   if (o.method == TimeOptimalMethod::kReachability) return time_grid::SolveByReachability(curve, grid, o);
-  return time_grid::SolveBySocp(curve, grid, o);
+  const bool can_fall_back = o.socp_fallback && o.rho == 0 && !std::isfinite(o.lambda_a_mps2);
+  const long cells = static_cast<long>(curve.pieces().size()) * grid.cells_per_piece;
+  std::string why;
+  if (can_fall_back && cells > kSocpMaxCells) {
+    why = absl::StrFormat("%d cells: more than the SOCP's %d", cells, kSocpMaxCells);
+  } else {
+    ALOFT_ASSIGN_OR_RETURN(TimeOptimalResult socp, time_grid::SolveBySocp(curve, grid, o));
+    if (!can_fall_back || (socp.solved && socp.limit_excess <= 0) ||
+        socp.solver.status == solver::ConicStatus::kStopped) {
+      return socp;
+    }
+    why = socp.solved ? absl::StrFormat("the SOCP's answer exceeded the limits by %.2g", socp.limit_excess)
+                      : absl::StrCat("the SOCP did not solve: ", socp.solver.BriefReport());
+  }
+  ALOFT_ASSIGN_OR_RETURN(TimeOptimalResult reach, time_grid::SolveByReachability(curve, grid, o));
+  reach.fallback = why;
+  return reach;
 }
 
 namespace time_grid {

@@ -24,6 +24,7 @@
 #pragma once
 
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -54,6 +55,12 @@ const char* ToString(TimeOptimalMethod method);
 
 struct TimeOptimalOptions {
   TimeOptimalMethod method = TimeOptimalMethod::kSocp;
+  // SOCP at rho = 0 without a lambda_a bound: answer by reachability
+  // instead above kSocpMaxCells cells in all (the conic solver's residuals,
+  // relative to the program's scale, then add up to more than 1e-3 of the
+  // time: 19.088 s for a 19 s line at 5 000 cells) or when the SOCP does
+  // not solve. Off: the SOCP's own answer, whatever it is (benchmarks).
+  bool socp_fallback = true;
   enum class LimitKind {
     kPerAxis,  // |v_x|, |v_y|, |v_z| <= max_speed (as the thesis writes them)
     kNorm,     // |v| <= max_speed, |a| <= max_acceleration (exact, what "max speed" means)
@@ -77,6 +84,10 @@ struct TimeOptimalOptions {
   Vec3 goal_acceleration_mps2 = Vec3::Zero();
   solver::ConicOptions solver = TimeOptimalSolverOptions();
 };
+
+// Above this many cells in all, SOCP at rho = 0 without lambda_a answers
+// by reachability (TimeOptimalOptions::socp_fallback).
+inline constexpr int kSocpMaxCells = 1000;
 
 // One grid cell of the profile.
 struct TimeOptimalCell {
@@ -106,6 +117,8 @@ struct TimeOptimalResult {
   // REACHABILITY: evaluations of the stages' two-variable problems, over
   // every pass.
   int reach_evaluations = 0;
+  // Why a SOCP request was answered by reachability ("" when it was not).
+  std::string fallback;
 };
 
 // INVALID_ARGUMENT for an invalid curve or limits, boundary velocities that

@@ -122,6 +122,10 @@ TimeOptimalOptions FromProto(const v1::OptimizeTimeRequest& req, const Limits& l
   options.start_acceleration_mps2 = FromProto(req.start().acceleration_mps2());
   options.goal_velocity_mps = FromProto(req.goal().velocity_mps());
   options.goal_acceleration_mps2 = FromProto(req.goal().acceleration_mps2());
+  const bool minimum_time = req.rho() == 0 && req.lambda_a_mps2() == 0;
+  options.method = req.method() == v1::SOCP || (req.method() == v1::TIME_OPTIMAL_METHOD_UNSPECIFIED && !minimum_time)
+                       ? TimeOptimalMethod::kSocp
+                       : TimeOptimalMethod::kReachability;
   return options;
 }
 
@@ -192,6 +196,7 @@ void ToProto(const TimeOptimalResult& r, v1::OptimizeTimeResponse* resp) {
     cell->set_duration_s(c.duration_s);
   }
   resp->set_total_time_s(r.total_time_s);
+  resp->set_method(r.method == TimeOptimalMethod::kReachability ? v1::REACHABILITY : v1::SOCP);
 }
 
 v1::HorizonDecision ToProto(HorizonDecision d) {

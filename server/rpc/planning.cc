@@ -392,14 +392,20 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
 
   const auto t0 = std::chrono::steady_clock::now();
   ALOFT_ASSIGN_OR_RETURN(const TimeOptimalResult r, aloft::OptimizeTime(curve, options));
+  const bool reach = r.method == TimeOptimalMethod::kReachability;
   PlanResult result;
-  result.timings.push_back({"time_optimal_socp", SecondsSince(t0)});
-  result.solver.push_back({"aloft conic IPM", solver::ToString(r.solver.status), r.solver.iterations,
-                           r.solver.primal_objective, r.solver.solve_seconds});
+  result.timings.push_back({reach ? "time_optimal_reachability" : "time_optimal_socp", SecondsSince(t0)});
+  result.solver.push_back({reach ? "aloft reachability" : "aloft conic IPM", solver::ToString(r.solver.status),
+                           r.solver.iterations, r.solver.primal_objective, r.solver.solve_seconds});
+  const std::string method =
+      r.fallback.empty() ? ToString(r.method) : absl::StrFormat("REACHABILITY in place of SOCP: %s", r.fallback);
+  resp->set_method(reach ? v1::REACHABILITY : v1::SOCP);
   if (!r.solved) {
     result.outcome = r.solver.status == solver::ConicStatus::kStopped ? Outcome::kBestEffortTimeout
                                                                       : Outcome::kInfeasible;
-    result.reason = absl::StrFormat("time-optimal SOCP not solved: %s", r.solver.BriefReport());
+    result.reason = reach ? absl::StrFormat("time-optimal re-timing (%s) found no profile: %s", method,
+                                            r.solver.message)
+                          : absl::StrFormat("time-optimal SOCP not solved: %s", r.solver.BriefReport());
     convert::ToProto(result, resp->mutable_envelope());
     return absl::OkStatus();
   }
@@ -432,7 +438,7 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
                    : !result.verification.complete ? Outcome::kBestEffortTimeout
                                                    : Outcome::kVerificationFailed;
   result.reason = result.verification.passed
-                      ? absl::StrFormat("re-timed to %.3f s (%s)", r.total_time_s, solver::ToString(r.solver.status))
+                      ? absl::StrFormat("re-timed to %.3f s (%s, %s)", r.total_time_s, method, solver::ToString(r.solver.status))
                       : result.verification.violations.front();
   result.trajectory = r.trajectory;
   convert::ToProto(result, resp->mutable_envelope());

@@ -398,6 +398,10 @@ TEST_F(CallContractTest, APlannerStoppedByTheDeadlineAnswersBeforeIt) {
   req.set_session_id(id);
   *req.mutable_trajectory() = plan->trajectory();
   req.set_grid_points(static_cast<std::uint32_t>(8000 / plan->trajectory().pieces_size()));
+  // The SOCP (rho > 0 keeps it from answering by reachability): its
+  // program takes long enough to build and solve for deadlines to fall
+  // inside.
+  req.set_rho(1e-9);
   auto unhurried = client_->OptimizeTime(req);
   ASSERT_TRUE(unhurried.ok()) << unhurried.status();
   // The machine's speed varies from run to run (other tests run beside

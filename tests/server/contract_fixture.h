@@ -204,8 +204,9 @@ class ContractTest : public ::testing::Test {
   std::unique_ptr<client::Client> client_;
 };
 
-// A long job on a session's strand: re-timing a planned trajectory on a
-// grid of 8 000 cells keeps it busy for seconds. It is started at
+// A long job on a session's strand: re-timing a planned trajectory by the
+// SOCP (rho > 0: reachability would take milliseconds) on a grid of 8 000
+// cells keeps it busy for seconds. It is started at
 // construction (and given 300 ms to begin running) and cancelled by Cancel
 // or at destruction, so that tests do not depend on how fast the solver is.
 class LongJob {
@@ -226,6 +227,7 @@ class LongJob {
       req.set_session_id(session_id);
       *req.mutable_trajectory() = trajectory;
       req.set_grid_points(static_cast<std::uint32_t>(8000 / std::max(1, trajectory.pieces_size())));
+      req.set_rho(1e-9);
       v1::OptimizeTimeResponse resp;
       const grpc::Status status = stub.OptimizeTime(&ctx_, req, &resp);
       EXPECT_TRUE(status.ok() || status.error_code() == grpc::StatusCode::CANCELLED ||
