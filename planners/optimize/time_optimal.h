@@ -56,10 +56,13 @@ const char* ToString(TimeOptimalMethod method);
 struct TimeOptimalOptions {
   TimeOptimalMethod method = TimeOptimalMethod::kSocp;
   // SOCP at rho = 0 without a lambda_a bound: answer by reachability
-  // instead above kSocpMaxCells cells in all (the conic solver's residuals,
-  // relative to the program's scale, then add up to more than 1e-3 of the
-  // time: 19.088 s for a 19 s line at 5 000 cells) or when the SOCP does
-  // not solve. Off: the SOCP's own answer, whatever it is (benchmarks).
+  // instead above kSocpMaxCells cells in all or when the SOCP does not
+  // solve or exceeds the limits. Its residuals, at its tolerance relative
+  // to the program's scale, add up over the cells: a 36 m line whose
+  // minimum is 19 s takes 19.003 s at 200 cells, 19.021 s at 1 000, 19.088
+  // s at 5 000, and does not solve at 10 000 (reachability: 19.0021,
+  // 19.00006, 19.0000013, 19.0000006 s). Off: the SOCP's own answer,
+  // whatever it is (benchmarks).
   bool socp_fallback = true;
   enum class LimitKind {
     kPerAxis,  // |v_x|, |v_y|, |v_z| <= max_speed (as the thesis writes them)
@@ -87,7 +90,7 @@ struct TimeOptimalOptions {
 
 // Above this many cells in all, SOCP at rho = 0 without lambda_a answers
 // by reachability (TimeOptimalOptions::socp_fallback).
-inline constexpr int kSocpMaxCells = 1000;
+inline constexpr int kSocpMaxCells = 500;
 
 // One grid cell of the profile.
 struct TimeOptimalCell {

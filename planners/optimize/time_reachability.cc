@@ -60,6 +60,13 @@ constexpr double kPolishGain = 5e-4;
 // stages either side.
 constexpr int kWindowBefore = 8, kWindowAfter = 16;
 
+// The profile keeps this far (relative) inside the caller's limits. Where
+// minimum time puts it at a limit, the independent verifier's certified
+// maxima, upper bounds within its tolerance (1e-6, verify.h) of the true
+// ones, would read up to 1e-6 over it; at 2e-6 inside they read at most the
+// limit. It costs 1e-6 of the time.
+constexpr double kVerifierRoom = 2e-6;
+
 // Relative width of the bracket at which a controllable set's end is
 // taken: the time it changes is half that, relatively.
 constexpr double kBoundaryTolerance = 1e-11;
@@ -714,11 +721,14 @@ absl::StatusOr<TimeOptimalResult> SolveByReachability(const PiecewisePolynomial&
     const double amax = o.limits.max_acceleration_mps2 * (1 - tighten);
     const double speed_scale = 1 - tighten;
     Sweep sweep(stages, grid.norm, ds, amax);
+    // A boundary b that a velocity fixes is the caller's: only its own
+    // bound holds there (MakeGrid checked the velocity against the limit).
     for (int n = 0; n < N; ++n) {
-      stages[n].x_cap = std::min(speed_cap(n) * speed_scale, AccelerationCap(stages[n], grid.norm, amax));
+      const double speed = speed_cap(n) * (n == 0 && b_start >= 0 ? 1.0 : speed_scale);
+      stages[n].x_cap = std::min(speed, AccelerationCap(stages[n], grid.norm, amax));
     }
     std::vector<Interval> controllable(static_cast<std::size_t>(N) + 1);
-    const double cap_goal = speed_cap(N) * speed_scale;
+    const double cap_goal = speed_cap(N) * (b_goal >= 0 ? 1.0 : speed_scale);
     const auto fail = [&](solver::ConicStatus status, std::string why) {
       out.failed = status;
       out.why = std::move(why);
@@ -796,9 +806,10 @@ absl::StatusOr<TimeOptimalResult> SolveByReachability(const PiecewisePolynomial&
     return excess;
   };
 
-  // Rounding may leave the answer a few ulps over a limit; then the passes
-  // run again on limits tightened by the excess.
-  double tighten = 1e-12;
+  // The limits are tightened by kVerifierRoom, and rounding may leave the
+  // answer a few ulps over them; then the passes run again on limits
+  // tightened by the excess.
+  double tighten = kVerifierRoom;
   Greedy best;
   for (int pass = 1; pass <= 3; ++pass) {
     best = greedy(tighten);

@@ -18,7 +18,7 @@ aloft_add_test(gradient_trajectory_test optimize/gradient_trajectory_test.cc DEP
 aloft_add_test(bezier_corridor_test optimize/bezier_corridor_test.cc DEPS aloft::optimize)
 aloft_add_test(bspline_replan_test optimize/bspline_replan_test.cc DEPS aloft::optimize)
 aloft_add_test(space_time_test optimize/space_time_test.cc DEPS aloft::optimize)
-aloft_add_test(time_optimal_test optimize/time_optimal_test.cc DEPS aloft::optimize TIMEOUT 300)
+aloft_add_test(time_optimal_test optimize/time_optimal_test.cc DEPS aloft::optimize aloft::pipeline TIMEOUT 300)
 aloft_add_test(min_snap_planner_test pipeline/min_snap_planner_test.cc DEPS aloft::pipeline aloft::map)
 aloft_add_test(fmm_bezier_planner_test pipeline/fmm_bezier_planner_test.cc DEPS aloft::pipeline aloft::map)
 aloft_add_test(point_cloud_rrt_planner_test pipeline/point_cloud_rrt_planner_test.cc DEPS aloft::pipeline aloft::map)

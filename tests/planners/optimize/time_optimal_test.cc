@@ -3,8 +3,11 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_format.h"
+
 #include "planners/common/rng.h"
 #include "planners/optimize/min_snap.h"
+#include "planners/pipeline/min_snap_planner.h"
 #include "planners/trajectory/verify.h"
 
 namespace aloft {
@@ -234,6 +237,239 @@ TEST(TimeOptimalTest, BoundaryVelocitiesAreExactAndChecked) {
   EXPECT_EQ(OptimizeTime(ZigZag(), o).status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(OptimizeTime(PiecewisePolynomial(), Options(Kind::kNorm, 2, 1, 30)).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// --- Reachability (REACHABILITY) against the SOCP, the two methods being
+// independent solutions of the same program at rho = 0.
+
+// The bench's curves (tests/bench/time_optimal_bench.cc): 10-piece
+// rest-to-rest minimum-snap curves through seeded points 4-8 m apart.
+PiecewisePolynomial BenchCurve(std::uint64_t seed) {
+  Rng rng(seed);
+  MinSnapPlannerInput in;
+  Vec3 p(rng.Uniform(10, 40), rng.Uniform(10, 40), rng.Uniform(1, 4));
+  in.start.position_m = p;
+  for (int i = 0; i < 10; ++i) {
+    Vec3 next;
+    do {
+      const double heading = rng.Uniform(0, 2 * M_PI), dist = rng.Uniform(4, 8);
+      next = p + Vec3(dist * std::cos(heading), dist * std::sin(heading), rng.Uniform(-1, 1));
+    } while (next.x() < 1 || next.x() > 49 || next.y() < 1 || next.y() > 49 || next.z() < 0.5 || next.z() > 4.5);
+    (i < 9 ? in.waypoints_m.emplace_back(next) : in.goal.position_m) = next;
+    p = next;
+  }
+  MinSnapPlannerOptions o;
+  o.limits = {2, 2, 0};
+  return PlanMinSnap(in, o, StopCondition())->trajectory;
+}
+
+TimeOptimalOptions Reachability(TimeOptimalOptions o) {
+  o.method = TimeOptimalMethod::kReachability;
+  return o;
+}
+
+// The verifier's certified maxima of a re-timed trajectory, as the limit
+// kind measures them.
+std::pair<double, double> Maxima(const PiecewisePolynomial& t, Kind kind) {
+  const VerificationReport rep = Check(t);
+  return kind == Kind::kNorm ? std::pair{rep.max_speed_mps, rep.max_acceleration_mps2}
+                             : std::pair{rep.max_abs_velocity_mps.maxCoeff(), rep.max_abs_acceleration_mps2.maxCoeff()};
+}
+
+// Both methods on one curve and grid: within 1e-3 of each other (the
+// SOCP's margin makes it up to ~4e-4 longer), reachability within the
+// limits everywhere by the verifier and by its own check, at rest at both
+// ends exactly.
+void ExpectSameOptimum(const PiecewisePolynomial& curve, Kind kind, int k, const std::string& what) {
+  SCOPED_TRACE(what);
+  TimeOptimalOptions o = Options(kind, 2.0, 2.0, k);
+  o.socp_fallback = false;
+  const auto socp = OptimizeTime(curve, o);
+  const auto reach = OptimizeTime(curve, Reachability(o));
+  ASSERT_TRUE(socp.ok() && reach.ok());
+  ASSERT_TRUE(socp->solved) << socp->solver.BriefReport();
+  ASSERT_TRUE(reach->solved) << reach->solver.message;
+  EXPECT_EQ(reach->method, TimeOptimalMethod::kReachability);
+  EXPECT_LE(reach->total_time_s, socp->total_time_s * (1 + 1e-3));
+  EXPECT_GE(reach->total_time_s, socp->total_time_s * (1 - 1e-3));
+  EXPECT_LE(reach->limit_excess, 0.0);
+  const auto [speed, accel] = Maxima(reach->trajectory, kind);
+  EXPECT_LE(speed, 2.0 * (1 + 1e-9)) << speed / 2 - 1;
+  EXPECT_LE(accel, 2.0 * (1 + 1e-9)) << accel / 2 - 1;
+  EXPECT_NEAR(reach->trajectory.Duration(), reach->total_time_s, 1e-9 * reach->total_time_s);
+  EXPECT_LT(reach->trajectory.Evaluate(0, 1).norm(), 1e-9);
+  EXPECT_LT(reach->trajectory.Evaluate(reach->total_time_s, 1).norm(), 1e-9);
+  EXPECT_LT((reach->trajectory.Evaluate(reach->total_time_s) - curve.Evaluate(curve.Duration())).norm(), 1e-6);
+}
+
+TEST(ReachabilityTest, MatchesTheSocpOnTheBenchCurves) {
+  for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
+    for (const int k : {10, 30, 100}) {
+      for (int c = 0; c < 20; ++c) {
+        ExpectSameOptimum(BenchCurve(100 + static_cast<std::uint64_t>(c)), kind, k,
+                          absl::StrFormat("%s K %d curve %d", kind == Kind::kNorm ? "norm" : "axis", k, c));
+      }
+    }
+  }
+}
+
+TEST(ReachabilityTest, MatchesTheSocpOnRandomCurvesAndFineGrids) {
+  // Random waypoint curves (the bench's construction, other seeds), and
+  // K = 300 on a few of them.
+  for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
+    for (int c = 0; c < 6; ++c) {
+      const PiecewisePolynomial curve = BenchCurve(500 + static_cast<std::uint64_t>(c));
+      ExpectSameOptimum(curve, kind, c < 2 ? 300 : 17 + 11 * c, absl::StrFormat("random curve %d", c));
+    }
+    ExpectSameOptimum(ZigZag(), kind, 10, "zig-zag");
+  }
+}
+
+TEST(ReachabilityTest, StraightLinesReachTheBangBangTimeAndRefinementNeverLengthens) {
+  // 36 m, 2 m/s, 2 m/s^2, rest to rest: 36 / 2 + 2 / 2 = 19 s exactly.
+  // Nested grids (each contains the one before) never take longer; the
+  // finest is within 1e-6 of the optimum.
+  double previous = std::numeric_limits<double>::infinity();
+  for (const int k : {10, 50, 200, 1000, 5000, 10000}) {
+    const auto r = OptimizeTime(StraightLine(36), Reachability(Options(Kind::kNorm, 2, 2, k)));
+    ASSERT_TRUE(r.ok() && r->solved) << k;
+    EXPECT_GE(r->total_time_s, 19.0 - 1e-9) << k;
+    EXPECT_LE(r->total_time_s, previous * (1 + 1e-12)) << k;
+    EXPECT_LE(r->limit_excess, 0.0);
+    previous = r->total_time_s;
+  }
+  EXPECT_LT(previous - 19.0, 19.0 * 3e-6);  // 1e-6 of it the verifier's room
+  // A SOCP request on the same grids answers by reachability where the
+  // SOCP's residuals would lengthen it (more than kSocpMaxCells cells):
+  // its durations never grow either, and it never fails.
+  previous = std::numeric_limits<double>::infinity();
+  for (const int k : {200, 1000, 5000, 10000}) {
+    const auto r = OptimizeTime(StraightLine(36), Options(Kind::kNorm, 2, 2, k));
+    ASSERT_TRUE(r.ok() && r->solved) << k << ": " << r->solver.BriefReport();
+    EXPECT_EQ(r->method, k > kSocpMaxCells ? TimeOptimalMethod::kReachability : TimeOptimalMethod::kSocp);
+    EXPECT_EQ(r->fallback.empty(), k <= kSocpMaxCells) << r->fallback;
+    EXPECT_GE(r->total_time_s, 19.0 - 1e-9) << k;
+    EXPECT_LE(r->total_time_s, previous * (1 + 1e-3)) << k;
+    previous = r->total_time_s;
+  }
+  EXPECT_LT(previous - 19.0, 19.0 * 3e-6);  // 1e-6 of it the verifier's room
+}
+
+TEST(ReachabilityTest, FineGridsOfAMinimumSnapCurveStayWithinTheLimits) {
+  // The grids that ended VERIFICATION_FAILED by the SOCP (acceleration
+  // 2.0001 against 2): reachability, and SOCP requests answered by it.
+  MinSnapProblem p;
+  p.start.position_m = Vec3(0, 0, 1);
+  p.goal.position_m = Vec3(30, 0, 1);
+  p.waypoints_m = {Vec3(5, 3, 1.5), Vec3(10, -3, 2.0), Vec3(15, 3, 1.5), Vec3(20, -3, 2.0), Vec3(25, 3, 1.5)};
+  p.durations_s = std::vector<double>(6, 3.0);
+  const PiecewisePolynomial curve = SolveMinSnap(p).value().trajectory;
+  double previous = std::numeric_limits<double>::infinity();
+  for (const int k : {500, 1500, 3000}) {  // nested: 1500 in 3000
+    for (const TimeOptimalMethod method : {TimeOptimalMethod::kReachability, TimeOptimalMethod::kSocp}) {
+      TimeOptimalOptions o = Options(Kind::kNorm, 2, 2, k);
+      o.method = method;
+      const auto r = OptimizeTime(curve, o);
+      ASSERT_TRUE(r.ok() && r->solved) << k;
+      EXPECT_EQ(r->method, TimeOptimalMethod::kReachability);  // 6 K > kSocpMaxCells
+      EXPECT_LE(r->limit_excess, 0.0);
+      const auto [speed, accel] = Maxima(r->trajectory, Kind::kNorm);
+      EXPECT_LE(speed, 2.0 * (1 + 1e-9)) << k;
+      EXPECT_LE(accel, 2.0 * (1 + 1e-9)) << k;
+      if (k != 1500) {
+        EXPECT_LE(r->total_time_s, previous * (1 + 1e-6)) << k;
+      }
+      if (k == 1500) previous = r->total_time_s;
+    }
+  }
+}
+
+TEST(ReachabilityTest, BoundarySpeedsAreExactAndImpossibleOnesAreInfeasible) {
+  // 10 m at 2 m/s and 1 m/s^2 from 1 m/s to 0.5 m/s: 1 s up to 2 m/s
+  // (1.5 m), 1.5 s down to 0.5 m/s (1.875 m), the rest at 2 m/s: 5.8125 s.
+  for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
+    TimeOptimalOptions o = Reachability(Options(kind, 2, 1, 2000));
+    o.start_velocity_mps = Vec3(1, 0, 0);
+    o.goal_velocity_mps = Vec3(0.5, 0, 0);
+    const auto r = OptimizeTime(StraightLine(10), o);
+    ASSERT_TRUE(r.ok() && r->solved) << r->solver.message;
+    EXPECT_GE(r->total_time_s, 5.8125 - 1e-9);
+    EXPECT_LT(r->total_time_s - 5.8125, 1e-3);
+    EXPECT_NEAR(r->trajectory.Evaluate(0, 1).x(), 1.0, 1e-12);
+    EXPECT_NEAR(r->trajectory.Evaluate(r->total_time_s, 1).x(), 0.5, 1e-12);
+    // At the speed limit everywhere: 10 m at 2 m/s is 5 s (plus the 1e-6
+    // that keeps the verifier's bounds inside the limit).
+    o.start_velocity_mps = o.goal_velocity_mps = Vec3(2, 0, 0);
+    const auto cruise = OptimizeTime(StraightLine(10), o);
+    ASSERT_TRUE(cruise.ok() && cruise->solved) << cruise->solver.message;
+    EXPECT_GE(cruise->total_time_s, 5.0 - 1e-9);
+    EXPECT_LT(cruise->total_time_s - 5.0, 5.0 * 2e-6);
+    // From rest to 2 m/s within 1 m at 1 m/s^2 (it takes 2 m): infeasible,
+    // by both methods, not a wrong answer.
+    o.start_velocity_mps = Vec3::Zero();
+    for (const TimeOptimalMethod method : {TimeOptimalMethod::kReachability, TimeOptimalMethod::kSocp}) {
+      o.method = method;
+      const auto impossible = OptimizeTime(StraightLine(1), o);
+      ASSERT_TRUE(impossible.ok());
+      EXPECT_FALSE(impossible->solved);
+      EXPECT_EQ(impossible->method, TimeOptimalMethod::kReachability);  // 2000 cells: the SOCP's fallback
+      EXPECT_EQ(impossible->solver.status, solver::ConicStatus::kPrimalInfeasible) << impossible->solver.message;
+    }
+  }
+  // REACHABILITY is minimum time only.
+  TimeOptimalOptions smooth = Reachability(Options(Kind::kNorm, 2, 1, 30));
+  smooth.rho = 0.1;
+  EXPECT_EQ(OptimizeTime(StraightLine(10), smooth).status().code(), absl::StatusCode::kInvalidArgument);
+  smooth.rho = 0;
+  smooth.lambda_a_mps2 = 1.0;
+  EXPECT_EQ(OptimizeTime(StraightLine(10), smooth).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Rest-to-rest quintic from a to b over one second (zero velocity and
+// acceleration at both ends).
+PolynomialPiece RestToRest(const Vec3& a, const Vec3& b) {
+  PolynomialPiece p{1.0, CoeffMatrix::Zero(3, 6)};
+  p.coeffs.col(0) = a;
+  p.coeffs.col(3) = 10 * (b - a);
+  p.coeffs.col(4) = -15 * (b - a);
+  p.coeffs.col(5) = 6 * (b - a);
+  return p;
+}
+
+TEST(ReachabilityTest, DegeneratePaths) {
+  // A piece of zero length between two rest-to-rest pieces: it takes no
+  // time, and the others take what they take alone.
+  const Vec3 a(0, 0, 1), b(5, 0, 1), c(10, 0, 1);
+  PolynomialPiece still{1.0, CoeffMatrix::Zero(3, 6)};
+  still.coeffs.col(0) = b;
+  const auto alone = OptimizeTime(PiecewisePolynomial({RestToRest(a, b)}), Reachability(Options(Kind::kNorm, 2, 2, 40)));
+  const auto three = OptimizeTime(PiecewisePolynomial({RestToRest(a, b), still, RestToRest(b, c)}),
+                                  Reachability(Options(Kind::kNorm, 2, 2, 40)));
+  ASSERT_TRUE(alone.ok() && alone->solved) << alone->solver.message;
+  ASSERT_TRUE(three.ok() && three->solved) << three->solver.message;
+  EXPECT_NEAR(three->total_time_s, 2 * alone->total_time_s, 1e-6 * alone->total_time_s);
+  EXPECT_LE(three->limit_excess, 0.0);
+  const auto [speed, accel] = Maxima(three->trajectory, Kind::kNorm);
+  EXPECT_LE(speed, 2.0 * (1 + 1e-9));
+  EXPECT_LE(accel, 2.0 * (1 + 1e-9));
+
+  // A cusp: out 1 m and back along x within one piece, f' = 0 at its
+  // middle. Each leg from rest to rest at 1 m/s^2 (peak 1 m/s, under the
+  // 2 m/s limit) takes 2 s: 4 s at least, approached as the grid refines.
+  PolynomialPiece cusp{1.0, CoeffMatrix::Zero(3, 3)};
+  cusp.coeffs(0, 1) = 4;
+  cusp.coeffs(0, 2) = -4;
+  double previous = std::numeric_limits<double>::infinity();
+  for (const int k : {20, 100, 500, 2500}) {
+    const auto r = OptimizeTime(PiecewisePolynomial({cusp}), Reachability(Options(Kind::kNorm, 2, 1, k)));
+    ASSERT_TRUE(r.ok() && r->solved) << r->solver.message;
+    EXPECT_GE(r->total_time_s, 4.0 - 1e-9) << k;
+    EXPECT_LE(r->total_time_s, previous * (1 + 1e-9)) << k;
+    const auto [s, acc] = Maxima(r->trajectory, Kind::kNorm);
+    EXPECT_LE(acc, 1.0 * (1 + 1e-9)) << k;
+    previous = r->total_time_s;
+  }
+  EXPECT_LT(previous, 4.0 * 1.01);
 }
 
 }  // namespace
