@@ -308,6 +308,48 @@ TEST_F(ContractTest, OptimizeTimeRetimesAPlannedTrajectory) {
   ASSERT_TRUE(traj.ok());
   EXPECT_NEAR(traj->Duration(), resp.total_time_s(), 1e-9);
   EXPECT_LT((traj->Evaluate(traj->Duration()) - Vec3(18, 10, 1.5)).norm(), 1e-6);
+  // Minimum time without lambda_a: by reachability unless asked otherwise;
+  // the SOCP (the thesis program) gives the same optimum to its margin.
+  EXPECT_EQ(resp.method(), v1::REACHABILITY);
+  EXPECT_EQ(env.timings(0).stage(), "time_optimal_reachability");
+  EXPECT_EQ(env.solver(0).solver(), "aloft reachability");
+  req.set_method(v1::SOCP);
+  grpc::ClientContext socp_ctx;
+  Deadline(&socp_ctx, 30s);
+  v1::OptimizeTimeResponse socp;
+  ASSERT_TRUE(stub_->OptimizeTime(&socp_ctx, req, &socp).ok());
+  EXPECT_EQ(socp.envelope().outcome(), v1::SUCCESS) << socp.envelope().reason();
+  EXPECT_TRUE(socp.envelope().verification().passed());
+  EXPECT_EQ(socp.method(), v1::SOCP);
+  EXPECT_EQ(socp.envelope().solver(0).solver(), "aloft conic IPM");
+  EXPECT_NEAR(socp.total_time_s(), resp.total_time_s(), 1e-3 * resp.total_time_s());
+  EXPECT_LE(resp.total_time_s(), socp.total_time_s());
+  // Smoothness (rho > 0) is the SOCP's alone.
+  req.clear_method();
+  req.set_rho(0.01);
+  grpc::ClientContext rho_ctx;
+  Deadline(&rho_ctx, 30s);
+  ASSERT_TRUE(stub_->OptimizeTime(&rho_ctx, req, &socp).ok());
+  EXPECT_EQ(socp.method(), v1::SOCP);
+  EXPECT_EQ(socp.envelope().outcome(), v1::SUCCESS) << socp.envelope().reason();
+  req.set_method(v1::REACHABILITY);
+  grpc::ClientContext refused_ctx;
+  Deadline(&refused_ctx);
+  EXPECT_CODE(client::FromGrpc(stub_->OptimizeTime(&refused_ctx, req, &resp)), kInvalidArgument, "REACHABILITY");
+  req.clear_method();
+  req.set_rho(0);
+  // A SOCP request on a grid finer than the SOCP keeps its accuracy on:
+  // answered by reachability, and said so.
+  req.set_method(v1::SOCP);
+  req.set_grid_points(400);
+  grpc::ClientContext fine_ctx;
+  Deadline(&fine_ctx, 30s);
+  ASSERT_TRUE(stub_->OptimizeTime(&fine_ctx, req, &socp).ok());
+  EXPECT_EQ(socp.envelope().outcome(), v1::SUCCESS) << socp.envelope().reason();
+  EXPECT_EQ(socp.method(), v1::REACHABILITY);
+  EXPECT_THAT(socp.envelope().reason(), HasSubstr("in place of SOCP"));
+  req.clear_method();
+  req.set_grid_points(20);
 
   // Bad input: a start velocity the curve cannot have, a malformed trajectory.
   req.mutable_start()->mutable_velocity_mps()->set_y(1.0);

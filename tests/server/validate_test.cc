@@ -120,7 +120,21 @@ TEST(ValidateTest, OptimizeTime) {
                             {"cells", [](R& r) { r.set_grid_points(2001); }, bad, "exceeds the limit"},
                             {"fine cell_ds", [](R& r) { r.set_cell_ds(1e-4); }, bad, "exceeds the limit"},
                             // request_fuzz: 1 / cell_ds beyond an int.
-                            {"tiny cell_ds", [](R& r) { r.set_cell_ds(1e-300); }, bad, "exceeds the limit"}});
+                            {"tiny cell_ds", [](R& r) { r.set_cell_ds(1e-300); }, bad, "exceeds the limit"},
+                            {"method", [](R& r) { r.set_method(static_cast<v1::TimeOptimalMethod>(9)); }, bad,
+                             "method"},
+                            {"reachability with rho",
+                             [](R& r) {
+                               r.set_method(v1::REACHABILITY);
+                               r.set_rho(0.1);
+                             },
+                             bad, "REACHABILITY"},
+                            {"reachability with lambda",
+                             [](R& r) {
+                               r.set_method(v1::REACHABILITY);
+                               r.set_lambda_a_mps2(1.0);
+                             },
+                             bad, "REACHABILITY"}});
 }
 
 TEST(ValidateTest, CorridorReplanRepeatAndDistance) {
