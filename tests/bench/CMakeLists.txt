@@ -9,7 +9,7 @@ target_link_libraries(solver_bench PRIVATE aloft::solver aloft::trajectory aloft
 aloft_warnings(solver_bench)
 
 add_executable(time_optimal_bench time_optimal_bench.cc)
-target_link_libraries(time_optimal_bench PRIVATE aloft::pipeline aloft::optimize benchmark::benchmark_main)
+target_link_libraries(time_optimal_bench PRIVATE aloft::pipeline aloft::optimize aloft::server_core aloft::client benchmark::benchmark_main)
 aloft_warnings(time_optimal_bench)
 
 add_executable(map_bench map_bench.cc)
