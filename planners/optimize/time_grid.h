@@ -131,6 +131,20 @@ absl::StatusOr<Grid> MakeGrid(const PiecewisePolynomial& curve, const TimeOptima
 void ComposeProfile(const PiecewisePolynomial& curve, const Grid& grid, const StopCondition& stop,
                     const std::vector<Eigen::VectorXd>& b, TimeOptimalResult* result);
 
+// For the tests: the objective of the reachability method's barrier
+// polish (time plus mu times the log barrier of every limit) over grid
+// points [lo, hi] of a profile x (b at every grid point) of a curve's grid,
+// with its gradient and tridiagonal Hessian there; inside = false outside
+// the limits' interior.
+struct BarrierProbe {
+  bool inside = false;
+  double value = 0.0;
+  std::vector<double> gradient, diagonal, super_diagonal;  // over [lo, hi]
+};
+BarrierProbe ProbeReachabilityBarrier(const PiecewisePolynomial& curve, const Grid& grid,
+                                      const TimeOptimalOptions& options, const std::vector<double>& x, int lo, int hi,
+                                      double mu);
+
 // The two methods (OptimizeTime's dispatch), on a grid MakeGrid made of
 // the same curve and options.
 absl::StatusOr<TimeOptimalResult> SolveBySocp(const PiecewisePolynomial& curve, const Grid& grid,

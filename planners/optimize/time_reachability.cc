@@ -470,11 +470,7 @@ class Polish {
   // Improves x (strictly feasible) over grid points [lo, hi] in place.
   // Returns false, leaving x as it was, when no step could be taken.
   bool Run(std::vector<double>& x, int lo, int hi, int* newton_steps) {
-    const int N = static_cast<int>(stages_.size());
-    lo_ = lo;
-    hi_ = hi;
-    s0_ = std::max(0, lo - 1);
-    s1_ = std::min(N - 1, hi);
+    SetWindow(lo, hi);
     double barrier_parameter = 0;
     for (int n = s0_; n <= s1_; ++n) barrier_parameter += norm_ ? 8.0 : 24.0;
     for (int g = lo; g <= hi; ++g) barrier_parameter += fixed_[g] ? 0.0 : 2.0;
@@ -514,6 +510,15 @@ class Polish {
     return moved;
   }
 
+  // The free grid points [lo, hi] and the stages they touch.
+  void SetWindow(int lo, int hi) {
+    const int N = static_cast<int>(stages_.size());
+    lo_ = lo;
+    hi_ = hi;
+    s0_ = std::max(0, lo - 1);
+    s1_ = std::min(N - 1, hi);
+  }
+
  private:
   // An affine function of (p, q) = (x_n, x_n+1): v + gp p + gq q.
   struct Lin {
@@ -549,6 +554,7 @@ class Polish {
     }
   }
 
+ public:
   // Time plus mu times the barrier of the window's stages at x; false
   // outside the interior.
   bool Value(const std::vector<double>& x, double mu, double* out) const {
@@ -643,6 +649,7 @@ class Polish {
     return true;
   }
 
+ private:
   const std::vector<Stage>& stages_;
   const std::vector<double>& caps_;
   const std::vector<char>& fixed_;
@@ -650,6 +657,72 @@ class Polish {
   double ds_, amax_;
   int lo_ = 0, hi_ = 0, s0_ = 0, s1_ = 0;  // free grid points, stages they touch
 };
+
+// The stages of a curve's grid, and the speed bound of each grid point (in
+// the units of the cell that starts there; the last in the last piece's):
+// the largest |f'|^2 of the cells on either side (time_grid.h), both sides
+// of a joint (its b is the same speed in either piece's units). False when
+// `stop` fired first.
+bool BuildStages(const PiecewisePolynomial& curve, const Grid& grid, const StopCondition& stop,
+                 std::vector<Stage>* stages_out, std::vector<double>* speed2_out) {
+  const auto& pieces = curve.pieces();
+  const int m = static_cast<int>(pieces.size()), K = grid.cells_per_piece, N = m * K;
+  const double ds = grid.ds;
+  std::vector<Stage>& stages = *stages_out;
+  std::vector<double>& speed2_at = *speed2_out;
+  stages.assign(static_cast<std::size_t>(N), Stage());
+  speed2_at.assign(static_cast<std::size_t>(N) + 1, 0.0);
+  for (int i = 0; i < m; ++i) {
+    if (stop.ShouldStop()) return false;
+    CellBounder bounder(pieces[i]);
+    const double ratio_out = i + 1 < m ? std::pow(pieces[i + 1].duration_s / pieces[i].duration_s, 2) : 1.0;
+    for (int k = 0; k < K; ++k) {
+      const int n = i * K + k;
+      const CellBounds c = bounder.Of(k * ds, ds);
+      Stage& st = stages[n];
+      for (int end = 0; end < 2; ++end) st.r[end] = Triangle(c.a_ends.col(end), c.b_ends.col(end));
+      st.ga = c.a_ends;
+      st.gb = c.b_ends;
+      st.alpha = c.alpha_norm;
+      st.beta = c.beta_norm;
+      st.alpha_axis = c.alpha_axis;
+      st.beta_axis = c.beta_axis;
+      st.ratio = k + 1 == K ? ratio_out : 1.0;
+      const double cell_speed2 = grid.norm ? c.speed2_norm : c.speed2_axis.maxCoeff();
+      speed2_at[n] = std::max(speed2_at[n], cell_speed2);
+      // The cell's end, in the next grid point's units.
+      speed2_at[n + 1] = std::max(speed2_at[n + 1], cell_speed2 * st.ratio);
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+BarrierProbe ProbeReachabilityBarrier(const PiecewisePolynomial& curve, const Grid& grid, const TimeOptimalOptions& o,
+                                      const std::vector<double>& x, int lo, int hi, double mu) {
+  std::vector<Stage> stages;
+  std::vector<double> speed2_at;
+  BuildStages(curve, grid, StopCondition(), &stages, &speed2_at);
+  const double vmax2 = o.limits.max_speed_mps * o.limits.max_speed_mps;
+  std::vector<double> caps(speed2_at.size());
+  for (std::size_t g = 0; g < caps.size(); ++g) caps[g] = speed2_at[g] > 0 ? vmax2 / speed2_at[g] : kUnbounded;
+  std::vector<char> fixed(caps.size(), 0);
+  fixed.front() = grid.b_start >= 0;
+  fixed.back() = grid.b_goal >= 0;
+  Polish polish(stages, caps, fixed, grid.norm, grid.ds, o.limits.max_acceleration_mps2);
+  polish.SetWindow(lo, hi);
+  BarrierProbe out;
+  const int n = hi - lo + 1;
+  out.gradient.resize(n);
+  out.diagonal.resize(n);
+  out.super_diagonal.resize(n);
+  out.inside = polish.Value(x, mu, &out.value) &&
+               polish.Derivatives(x, mu, out.gradient, out.diagonal, out.super_diagonal);
+  return out;
+}
+
+namespace {
 
 }  // namespace
 
@@ -672,34 +745,9 @@ absl::StatusOr<TimeOptimalResult> SolveByReachability(const PiecewisePolynomial&
     return result;
   };
 
-  // The stages, and the speed bound of each grid point (in the units of the
-  // cell that starts there; the last in the last piece's): the largest
-  // |f'|^2 of the cells on either side (time_grid.h), both sides of a joint
-  // (its b is the same speed in either piece's units).
-  std::vector<Stage> stages(static_cast<std::size_t>(N));
-  std::vector<double> speed2_at(static_cast<std::size_t>(N) + 1, 0.0);  // |f'|^2 bound, stage units
-  for (int i = 0; i < m; ++i) {
-    if (stop.ShouldStop()) return stopped("while the cells were bounded");
-    CellBounder bounder(pieces[i]);
-    const double ratio_out = i + 1 < m ? std::pow(pieces[i + 1].duration_s / pieces[i].duration_s, 2) : 1.0;
-    for (int k = 0; k < K; ++k) {
-      const int n = i * K + k;
-      const CellBounds c = bounder.Of(k * ds, ds);
-      Stage& st = stages[n];
-      for (int end = 0; end < 2; ++end) st.r[end] = Triangle(c.a_ends.col(end), c.b_ends.col(end));
-      st.ga = c.a_ends;
-      st.gb = c.b_ends;
-      st.alpha = c.alpha_norm;
-      st.beta = c.beta_norm;
-      st.alpha_axis = c.alpha_axis;
-      st.beta_axis = c.beta_axis;
-      st.ratio = k + 1 == K ? ratio_out : 1.0;
-      const double cell_speed2 = grid.norm ? c.speed2_norm : c.speed2_axis.maxCoeff();
-      speed2_at[n] = std::max(speed2_at[n], cell_speed2);
-      // The cell's end, in the next grid point's units.
-      speed2_at[n + 1] = std::max(speed2_at[n + 1], cell_speed2 * st.ratio);
-    }
-  }
+  std::vector<Stage> stages;
+  std::vector<double> speed2_at;  // |f'|^2 bound, stage units
+  if (!BuildStages(curve, grid, stop, &stages, &speed2_at)) return stopped("while the cells were bounded");
   const auto speed_cap = [&](int g) { return speed2_at[g] > 0 ? vmax2 / speed2_at[g] : kUnbounded; };
 
   // b fixed by the boundary velocities (the caller's, within the limit:

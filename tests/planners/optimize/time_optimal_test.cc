@@ -7,6 +7,7 @@
 
 #include "planners/common/rng.h"
 #include "planners/optimize/min_snap.h"
+#include "planners/optimize/time_grid.h"
 #include "planners/pipeline/min_snap_planner.h"
 #include "planners/trajectory/verify.h"
 
@@ -470,6 +471,50 @@ TEST(ReachabilityTest, DegeneratePaths) {
     previous = r->total_time_s;
   }
   EXPECT_LT(previous, 4.0 * 1.01);
+}
+
+// The barrier polish's gradient and tridiagonal Hessian against central
+// differences of its objective, inside the limits (the reachability
+// profile scaled by 0.9: strictly feasible, since b = 0 is), both limit
+// kinds, over the whole grid and over a window.
+TEST(ReachabilityTest, BarrierDerivativesMatchFiniteDifferences) {
+  for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
+    SCOPED_TRACE(kind == Kind::kNorm ? "norm" : "axis");
+    const PiecewisePolynomial curve = ZigZag();
+    const TimeOptimalOptions o = Reachability(Options(kind, 2, 2, 10));
+    const auto r = OptimizeTime(curve, o);
+    ASSERT_TRUE(r.ok() && r->solved);
+    std::vector<double> x;
+    for (const TimeOptimalCell& c : r->profile) x.push_back(0.9 * c.sdot0 * c.sdot0);
+    const TimeOptimalCell& last = r->profile.back();
+    x.push_back(0.9 * std::pow(last.sdot0 + last.sddot * last.duration_s, 2));
+    const auto grid = time_grid::MakeGrid(curve, o);
+    ASSERT_TRUE(grid.ok());
+    const int N = static_cast<int>(x.size()) - 1;
+    for (const auto& [lo, hi] : {std::pair{0, N}, std::pair{12, 20}}) {
+      const double mu = 1e-3;
+      const time_grid::BarrierProbe at = time_grid::ProbeReachabilityBarrier(curve, *grid, o, x, lo, hi, mu);
+      ASSERT_TRUE(at.inside);
+      for (int g = lo; g <= hi; ++g) {
+        const double h = 1e-6 * x[g];
+        std::vector<double> up(x), down(x);
+        up[g] += h;
+        down[g] -= h;
+        const time_grid::BarrierProbe pu = time_grid::ProbeReachabilityBarrier(curve, *grid, o, up, lo, hi, mu);
+        const time_grid::BarrierProbe pd = time_grid::ProbeReachabilityBarrier(curve, *grid, o, down, lo, hi, mu);
+        ASSERT_TRUE(pu.inside && pd.inside) << g;
+        const int k = g - lo;
+        const double fd_grad = (pu.value - pd.value) / (2 * h);
+        EXPECT_NEAR(at.gradient[k], fd_grad, 1e-5 * (1 + std::abs(fd_grad))) << g;
+        const double fd_diag = (pu.gradient[k] - pd.gradient[k]) / (2 * h);
+        EXPECT_NEAR(at.diagonal[k], fd_diag, 1e-4 * (1 + std::abs(fd_diag))) << g;
+        if (k > 0) {
+          const double fd_off = (pu.gradient[k - 1] - pd.gradient[k - 1]) / (2 * h);
+          EXPECT_NEAR(at.super_diagonal[k - 1], fd_off, 1e-4 * (1 + std::abs(fd_off))) << g;
+        }
+      }
+    }
+  }
 }
 
 }  // namespace
