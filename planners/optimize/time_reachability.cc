@@ -390,13 +390,16 @@ class Sweep {
     return best;
   }
 
-  // The minimizer of f on [lo, hi] (golden section; f unimodal).
-  template <typename F>
-  double BestOf(double lo, double hi, F&& f) {
+  // The minimizer of f on [lo, hi] (golden section; f unimodal), with its
+  // value, or the first point found whose value is `enough`.
+  template <typename F, typename Enough>
+  std::pair<double, double> Minimize(double lo, double hi, F&& f, Enough&& enough) {
     const double g = 0.5 * (std::sqrt(5.0) - 1);
     double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
     double fa = f(a), fb = f(b);
-    while (hi - lo > kBoundaryTolerance * 10 * hi) {
+    for (int it = 0; it < 200 && hi - lo > kBoundaryTolerance * 10 * hi; ++it) {
+      if (enough(fa)) return {a, fa};
+      if (enough(fb)) return {b, fb};
       if (fa > fb) {
         lo = a;
         a = b;
@@ -411,34 +414,20 @@ class Sweep {
         fa = f(a);
       }
     }
-    return fa < fb ? a : b;
+    return fa < fb ? std::pair{a, fa} : std::pair{b, fb};
   }
 
-  // The maximum of the concave f on [lo, hi] (golden section): where a
-  // stage has no obvious feasible point.
+  template <typename F>
+  double BestOf(double lo, double hi, F&& f) {
+    return Minimize(lo, hi, f, [](double) { return false; }).first;
+  }
+
+  // The maximum of the concave f on [lo, hi], or a point where f >= 0:
+  // where a stage has no obvious feasible point.
   template <typename F>
   std::pair<double, double> Widest(F& f, double lo, double hi) {
-    const double g = 0.5 * (std::sqrt(5.0) - 1);
-    double a = hi - g * (hi - lo), b = lo + g * (hi - lo);
-    double fa = f(a), fb = f(b);
-    for (int it = 0; it < 80 && hi - lo > kBoundaryTolerance * hi; ++it) {
-      if (fa >= 0) return {a, fa};
-      if (fb >= 0) return {b, fb};
-      if (fa < fb) {
-        lo = a;
-        a = b;
-        fa = fb;
-        b = lo + g * (hi - lo);
-        fb = f(b);
-      } else {
-        hi = b;
-        b = a;
-        fb = fa;
-        a = hi - g * (hi - lo);
-        fa = f(a);
-      }
-    }
-    return fa > fb ? std::pair{a, fa} : std::pair{b, fb};
+    const auto [x, least] = Minimize(lo, hi, [&](double w) { return -f(w); }, [](double v) { return v <= 0; });
+    return {x, -least};
   }
 
   const std::vector<Stage>& stages_;

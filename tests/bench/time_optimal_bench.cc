@@ -1,9 +1,7 @@
 // Time-optimal re-timing (thesis ch. 6) on 10-segment minimum-snap curves,
 // by the SOCP and by reachability, side by side in one run.
 //   scripts/build.sh -DALOFT_BUILD_BENCHMARKS=ON && build/tests/bench/time_optimal_bench
-// Curves: 11 seeded random points in the forest-btraj volume (50 x 50 x 5 m,
-// consecutive points 4-8 m apart), minimum snap with the MIN_SNAP_WAYPOINTS
-// planner's feasible heuristic timing (2 m/s, 2 m/s^2).
+// Curves: tests/planners/optimize/time_optimal_curves.h.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -20,28 +18,12 @@
 #include "planners/trajectory/verify.h"
 #include "server/convert/convert.h"
 #include "server/server.h"
+#include "tests/planners/optimize/time_optimal_curves.h"
 
 namespace aloft {
 namespace {
 
-PiecewisePolynomial Curve(std::uint64_t seed) {
-  Rng rng(seed);
-  MinSnapPlannerInput in;
-  Vec3 p(rng.Uniform(10, 40), rng.Uniform(10, 40), rng.Uniform(1, 4));
-  in.start.position_m = p;
-  for (int i = 0; i < 10; ++i) {
-    Vec3 next;
-    do {
-      const double heading = rng.Uniform(0, 2 * M_PI), dist = rng.Uniform(4, 8);
-      next = p + Vec3(dist * std::cos(heading), dist * std::sin(heading), rng.Uniform(-1, 1));
-    } while (next.x() < 1 || next.x() > 49 || next.y() < 1 || next.y() > 49 || next.z() < 0.5 || next.z() > 4.5);
-    (i < 9 ? in.waypoints_m.emplace_back(next) : in.goal.position_m) = next;
-    p = next;
-  }
-  MinSnapPlannerOptions o;
-  o.limits = {2, 2, 0};
-  return PlanMinSnap(in, o, StopCondition())->trajectory;
-}
+PiecewisePolynomial Curve(std::uint64_t seed) { return testing_curves::TimeOptimalBenchCurve(seed); }
 
 TimeOptimalOptions Options(int k, TimeOptimalOptions::LimitKind kind,
                            TimeOptimalMethod method = TimeOptimalMethod::kSocp) {

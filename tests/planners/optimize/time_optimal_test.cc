@@ -9,6 +9,7 @@
 #include "planners/optimize/min_snap.h"
 #include "planners/optimize/time_grid.h"
 #include "planners/pipeline/min_snap_planner.h"
+#include "tests/planners/optimize/time_optimal_curves.h"
 #include "planners/trajectory/verify.h"
 
 namespace aloft {
@@ -243,27 +244,6 @@ TEST(TimeOptimalTest, BoundaryVelocitiesAreExactAndChecked) {
 // --- Reachability (REACHABILITY) against the SOCP, the two methods being
 // independent solutions of the same program at rho = 0.
 
-// The bench's curves (tests/bench/time_optimal_bench.cc): 10-piece
-// rest-to-rest minimum-snap curves through seeded points 4-8 m apart.
-PiecewisePolynomial BenchCurve(std::uint64_t seed) {
-  Rng rng(seed);
-  MinSnapPlannerInput in;
-  Vec3 p(rng.Uniform(10, 40), rng.Uniform(10, 40), rng.Uniform(1, 4));
-  in.start.position_m = p;
-  for (int i = 0; i < 10; ++i) {
-    Vec3 next;
-    do {
-      const double heading = rng.Uniform(0, 2 * M_PI), dist = rng.Uniform(4, 8);
-      next = p + Vec3(dist * std::cos(heading), dist * std::sin(heading), rng.Uniform(-1, 1));
-    } while (next.x() < 1 || next.x() > 49 || next.y() < 1 || next.y() > 49 || next.z() < 0.5 || next.z() > 4.5);
-    (i < 9 ? in.waypoints_m.emplace_back(next) : in.goal.position_m) = next;
-    p = next;
-  }
-  MinSnapPlannerOptions o;
-  o.limits = {2, 2, 0};
-  return PlanMinSnap(in, o, StopCondition())->trajectory;
-}
-
 TimeOptimalOptions Reachability(TimeOptimalOptions o) {
   o.method = TimeOptimalMethod::kReachability;
   return o;
@@ -307,7 +287,7 @@ TEST(ReachabilityTest, MatchesTheSocpOnTheBenchCurves) {
   for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
     for (const int k : {10, 30, 100}) {
       for (int c = 0; c < 20; ++c) {
-        ExpectSameOptimum(BenchCurve(100 + static_cast<std::uint64_t>(c)), kind, k,
+        ExpectSameOptimum(testing_curves::TimeOptimalBenchCurve(100 + static_cast<std::uint64_t>(c)), kind, k,
                           absl::StrFormat("%s K %d curve %d", kind == Kind::kNorm ? "norm" : "axis", k, c));
       }
     }
@@ -319,7 +299,7 @@ TEST(ReachabilityTest, MatchesTheSocpOnRandomCurvesAndFineGrids) {
   // K = 300 on a few of them.
   for (const Kind kind : {Kind::kNorm, Kind::kPerAxis}) {
     for (int c = 0; c < 6; ++c) {
-      const PiecewisePolynomial curve = BenchCurve(500 + static_cast<std::uint64_t>(c));
+      const PiecewisePolynomial curve = testing_curves::TimeOptimalBenchCurve(500 + static_cast<std::uint64_t>(c));
       ExpectSameOptimum(curve, kind, c < 2 ? 300 : 17 + 11 * c, absl::StrFormat("random curve %d", c));
     }
     ExpectSameOptimum(ZigZag(), kind, 10, "zig-zag");
