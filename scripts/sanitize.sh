@@ -29,9 +29,13 @@ case "$kind" in
   thread)
     dir=${ALOFT_BUILD_DIR:-build-tsan}
     flags="-fsanitize=thread -fno-omit-frame-pointer"
-    # Reports from inside Debian's uninstrumented libraries are suppressed
-    # (tests/tsan.supp names each and why); aloft's own never are.
-    export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp}
+    # Debian's gRPC, Abseil, OpenSSL and PCL are not instrumented: TSan sees
+    # their memory accesses through its interceptors (memcpy, epoll) but not
+    # their synchronization (their own atomics). ignore_noninstrumented_modules
+    # drops interceptor accesses made from such modules; what remains is
+    # suppressed by module in tests/tsan.supp, which names each and why.
+    # aloft's own code is never suppressed.
+    export TSAN_OPTIONS=${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:ignore_noninstrumented_modules=1:suppressions=$PWD/tests/tsan.supp}
     ;;
   *) echo "sanitize.sh: unknown kind '$kind' (address or thread)" >&2; exit 2 ;;
 esac

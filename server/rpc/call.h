@@ -15,6 +15,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "server/rpc/tsan.h"
 #include "server/service.h"
 #include "server/validate.h"
 
@@ -97,10 +98,12 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
     }
     answered_ = status;
     detail_ = std::move(detail);
+    HandOff(this);
     Finish(ToGrpc(status));
   }
 
   void OnDone() override {
+    TakeOver(this);
     service_.EndCall(ctx_, log_, answered_, detail_);
     delete this;
   }

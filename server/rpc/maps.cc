@@ -19,8 +19,10 @@
 namespace aloft::server {
 
 using rpc::Guarded;
+using rpc::HandOff;
 using rpc::MaxQueued;
 using rpc::SerializeMessage;
+using rpc::TakeOver;
 using rpc::UnaryOnSession;
 
 namespace {
@@ -47,10 +49,12 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       Done(admitted);
       return;
     }
+    HandOff(this);
     StartRead(&raw_chunk_);
   }
 
   void OnReadDone(bool ok) override {
+    TakeOver(this);
     if (!ok) {
       EndOfStream();
       return;
@@ -59,10 +63,12 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       Done(s);
       return;
     }
+    HandOff(this);
     StartRead(&raw_chunk_);
   }
 
   void OnSendInitialMetadataDone(bool ok) override {
+    TakeOver(this);
     if (!ok) {
       Done(absl::CancelledError(
           "the upload stream broke (cancelled or disconnected) before the client half-closed it; the map is unchanged"));
@@ -72,6 +78,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   }
 
   void OnDone() override {
+    TakeOver(this);
     if (awaiting_delivery_) {
       // The strand task waits for this, then commits or not, logs and
       // deletes the reactor; the context is gone once OnDone returns.
@@ -136,6 +143,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
           header_.expected_points(), counts_.received)));
       return;
     }
+    HandOff(this);
     StartSendInitialMetadata();  // OnSendInitialMetadataDone tells a half-close from a break
   }
 
@@ -228,6 +236,7 @@ class UploadReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   void Done(const absl::Status& status, std::string detail = "") {
     answered_ = status;
     detail_ = std::move(detail);
+    HandOff(this);
     Finish(ToGrpc(status));
   }
 

@@ -22,6 +22,7 @@ namespace aloft::server {
 using rpc::BindMission;
 using rpc::ClearanceFunction;
 using rpc::Guarded;
+using rpc::HandOff;
 using rpc::JobKind;
 using rpc::MaxQueued;
 using rpc::NeedEsdf;
@@ -29,6 +30,7 @@ using rpc::RepeatOptionsFor;
 using rpc::SerializeMessage;
 using rpc::SessionDistance;
 using rpc::StartMission;
+using rpc::TakeOver;
 
 namespace {
 
@@ -45,10 +47,12 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
       Done(admitted);
       return;
     }
+    HandOff(this);
     StartRead(&raw_req_);
   }
 
   void OnReadDone(bool ok) override {
+    TakeOver(this);
     if (!ok) {  // the client closed its side, or the stream broke (OnDone logs which)
       Done(absl::OkStatus());
       return;
@@ -80,6 +84,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
             Done(s);
             return;
           }
+          HandOff(this);
           StartWrite(&raw_resp_);
         },
         Session::Clock::time_point::max(), JobKind("Navigate", req_));
@@ -87,6 +92,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
   }
 
   void OnWriteDone(bool ok) override {
+    TakeOver(this);
     if (!ok) {
       Done(absl::CancelledError("the stream broke while answering"));
       return;
@@ -94,10 +100,12 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
     ++steps_;
     req_.Clear();
     resp_.Clear();
+    HandOff(this);
     StartRead(&raw_req_);
   }
 
   void OnDone() override {
+    TakeOver(this);
     service_->EndCall(ctx_, call_, answered_, absl::StrFormat("steps=%d", steps_));
     delete this;
   }
@@ -214,6 +222,7 @@ class NavigateReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, g
 
   void Done(const absl::Status& status) {
     answered_ = status;
+    HandOff(this);
     Finish(ToGrpc(status));
   }
 
@@ -249,10 +258,12 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
       Done(admitted);
       return;
     }
+    HandOff(this);
     StartRead(&raw_chunk_);
   }
 
   void OnReadDone(bool ok) override {
+    TakeOver(this);
     if (!ok) {  // the half-close, or a broken stream (whose answer goes nowhere)
       if (!session_) {
         Done(absl::InvalidArgumentError("empty Teach stream: no chunk named a session"));
@@ -304,6 +315,7 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
   }
 
   void OnDone() override {
+    TakeOver(this);
     service_->EndCall(ctx_, call_, answered_, absl::StrFormat("chunks=%d poses=%d", chunks_, taught_));
     delete this;
   }
@@ -337,6 +349,7 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
             Done(done);
             return;
           }
+          HandOff(this);
           StartRead(&raw_chunk_);
         },
         Session::Clock::time_point::max(), "Teach");
@@ -345,6 +358,7 @@ class TeachReactor final : public grpc::ServerReadReactor<grpc::ByteBuffer> {
 
   void Done(const absl::Status& status) {
     answered_ = status;
+    HandOff(this);
     Finish(ToGrpc(status));
   }
 

@@ -351,6 +351,27 @@ TEST_F(ContractTest, OptimizeTimeRetimesAPlannedTrajectory) {
   req.clear_method();
   req.set_grid_points(20);
 
+  // Boundary speeds no profile within the limits joins: 1 m from rest to
+  // 2 m/s at 1 m/s^2 (it takes 2 m). An outcome, not an error or a wrong
+  // answer.
+  v1::OptimizeTimeRequest impossible;
+  impossible.set_session_id(id);
+  v1::PolynomialPiece* line = impossible.mutable_trajectory()->add_pieces();
+  line->set_duration_s(1.0);
+  for (const double c : {2.0, 1.0}) line->add_x(c);
+  for (const double c : {10.0, 0.0}) line->add_y(c);
+  for (const double c : {1.5, 0.0}) line->add_z(c);
+  Set(impossible.mutable_goal()->mutable_velocity_mps(), 2, 0, 0);
+  impossible.mutable_limits()->set_max_speed_mps(2);
+  impossible.mutable_limits()->set_max_acceleration_mps2(1);
+  grpc::ClientContext impossible_ctx;
+  Deadline(&impossible_ctx);
+  v1::OptimizeTimeResponse refused;
+  ASSERT_TRUE(stub_->OptimizeTime(&impossible_ctx, impossible, &refused).ok());
+  EXPECT_EQ(refused.envelope().outcome(), v1::INFEASIBLE) << refused.envelope().reason();
+  EXPECT_THAT(refused.envelope().reason(), HasSubstr("the goal's"));
+  EXPECT_EQ(refused.trajectory().pieces_size(), 0);
+
   // Bad input: a start velocity the curve cannot have, a malformed trajectory.
   req.mutable_start()->mutable_velocity_mps()->set_y(1.0);
   grpc::ClientContext ctx2;
