@@ -22,14 +22,20 @@
 // K_n+1} (w >= 0 exactly on K_n) by Illinois regula falsi from a feasible
 // point, each evaluation a closed form (roots of one quadratic per cone).
 // Forward pass: from b_start, each stage takes the largest a that keeps the
-// next b in its controllable set. That greedy profile is the largest b at
-// every grid point among all feasible ones (reachability analysis: each
-// K_n is exactly what can still reach the goal), so its time, the sum of
-// 2 ds / (sqrt(b_k) + sqrt(b_k+1)), is the program's minimum.
+// next b in its controllable set. Where a higher b at a grid point never
+// leaves the next stage less room (the highest next b grows with b), that
+// greedy profile is the largest b at every grid point among all feasible
+// ones, so its time, the sum of 2 ds / (sqrt(b_k) + sqrt(b_k+1)), is the
+// program's minimum. On coarse grids that fails near rest ends (the tangent
+// vanishes and the curvature term f'' b dominates) and at sharp turns:
+// there the pass chooses by a one-stage lookahead (Sweep::Choose), flags
+// the grid point, and a barrier method finishes windows around the flagged
+// points (Polish) when the lookahead's gains say the greedy choice was far
+// from optimal.
 //
 // No solver residuals: the limits hold to rounding, checked on the answer
-// (limit_excess); an answer over them by rounding is computed once more
-// with the limits tightened by the excess.
+// (limit_excess), 2e-6 inside them (kVerifierRoom); an answer over them by
+// rounding is computed once more with the limits tightened by the excess.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
