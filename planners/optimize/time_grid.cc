@@ -77,12 +77,22 @@ CellBounder::CellBounder(const PolynomialPiece& p)
   }
   f1_.resize(3 * static_cast<std::size_t>(n1_));
   f2_.resize(3 * static_cast<std::size_t>(n2_));
+  d1_rows_ = CoefficientRows(d1_);
+  d2_rows_ = CoefficientRows(d2_);
   ga_.resize(3 * static_cast<std::size_t>(na_));
   sec_.resize(std::max(na2_, nb2_) + 1);
   bern_a_.resize(3 * static_cast<std::size_t>(na2_) + 1);
   bern_b_.resize(3 * static_cast<std::size_t>(nb2_) + 1);
   bern1_.resize(3 * static_cast<std::size_t>(n1_));
   speed2_.resize(3 * static_cast<std::size_t>(2 * n1_ - 1));
+}
+
+std::vector<double> CoefficientRows(const CoeffMatrix& coeffs) {
+  std::vector<double> rows(static_cast<std::size_t>(coeffs.size()));
+  for (int axis = 0; axis < 3; ++axis) {
+    for (Eigen::Index i = 0; i < coeffs.cols(); ++i) rows[axis * coeffs.cols() + i] = coeffs(axis, i);
+  }
+  return rows;
 }
 
 std::vector<double> CellBounder::ToBernstein(int n) {
@@ -108,8 +118,8 @@ CellBounds CellBounder::Of(double s0, double ds) {
     // f'(s) = T p'(T s), f''(s) = T^2 p''(T s), s = s0 + ds sigma: monomials in sigma.
     double* f1 = &f1_[axis * n1];
     double* f2 = &f2_[axis * n2];
-    ComposeInto(d1_.row(axis), T_ * s0, T_ * ds, 0.0, Eigen::Map<Eigen::VectorXd>(f1, n1));
-    ComposeInto(d2_.row(axis), T_ * s0, T_ * ds, 0.0, Eigen::Map<Eigen::VectorXd>(f2, n2));
+    ComposeRaw(&d1_rows_[axis * n1], n1 - 1, T_ * s0, T_ * ds, 0.0, f1);
+    ComposeRaw(&d2_rows_[axis * n2], n2 - 1, T_ * s0, T_ * ds, 0.0, f2);
     double sum1 = 0.0, sum2 = 0.0;
     for (int i = 0; i < n1; ++i) sum1 += (f1[i] *= T_);
     for (int i = 0; i < n2; ++i) sum2 += (f2[i] *= T_ * T_);
@@ -221,6 +231,9 @@ void ComposeProfile(const PiecewisePolynomial& curve, const Grid& grid, const St
     }
     const PolynomialPiece& p = pieces[i];
     const double T = p.duration_s;
+    const int d = p.degree();
+    const std::vector<double> rows = CoefficientRows(p.coeffs);
+    std::vector<double> composed(2 * static_cast<std::size_t>(d) + 1);
     for (int k = 0; k < K; ++k) {
       const double sd0 = std::sqrt(std::max(0.0, b[i][k]));
       const double sd1 = std::sqrt(std::max(0.0, b[i][k + 1]));
@@ -236,9 +249,12 @@ void ComposeProfile(const PiecewisePolynomial& curve, const Grid& grid, const St
       // p(T (s0 + sd0 t + sdd t^2 / 2)).
       PolynomialPiece q;
       q.duration_s = dt;
-      q.coeffs = CoeffMatrix(3, 2 * p.degree() + 1);
+      q.coeffs = CoeffMatrix::Zero(3, 2 * d + 1);
+      const double gamma = 0.5 * T * sdd;
+      const int written = gamma != 0 ? 2 * d + 1 : d + 1;  // what ComposeRaw writes
       for (int axis = 0; axis < 3; ++axis) {
-        ComposeInto(p.coeffs.row(axis), T * cell.s0, T * sd0, 0.5 * T * sdd, q.coeffs.row(axis));
+        ComposeRaw(&rows[axis * (d + 1)], d, T * cell.s0, T * sd0, gamma, composed.data());
+        for (int j = 0; j < written; ++j) q.coeffs(axis, j) = composed[j];
       }
       out.push_back(std::move(q));
     }

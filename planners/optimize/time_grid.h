@@ -71,6 +71,7 @@ class CellBounder {
 
   double T_;
   CoeffMatrix d1_, d2_;  // p', p'' (monomials in t)
+  std::vector<double> d1_rows_, d2_rows_;  // the same, per axis contiguous (CoefficientRows)
   int n1_ = 0, n2_ = 0, na_ = 0;  // coefficients of f', f'', g_a (in sigma)
   int na2_ = 0, nb2_ = 0;         // of g_a'', g_b'' (0: identically zero)
   std::vector<double> to_b1_, to_ba_, to_bb_;
@@ -92,6 +93,10 @@ PlaneTriangle Triangle(const Vec3& ga, const Vec3& gb);
 // place: r <- r u + p_j, where multiplying by u = alpha + beta t + gamma t^2
 // runs from the highest coefficient down so that each r_k is read before
 // it is overwritten.
+// A coefficient matrix's rows (axes), one after the other: what ComposeRaw
+// reads.
+std::vector<double> CoefficientRows(const CoeffMatrix& coeffs);
+
 // On contiguous arrays: p of n + 1 coefficients, r of 2 n + 1 (gamma != 0)
 // or n + 1, written entirely.
 void ComposeRaw(const double* p, int n, double alpha, double beta, double gamma, double* r);

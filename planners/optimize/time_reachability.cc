@@ -87,6 +87,13 @@ struct Stage {
   double ratio = 1.0;         // b at the cell's end, in its units = ratio * b of the next grid point
 };
 
+// A stage's time from b = x at its start to b = y at the next grid point
+// (in that point's units): twice the cell over the sum of its end speeds,
+// exact for a constant sddot.
+double StageTime(const Stage& st, double ds, double x, double y) {
+  return 2 * ds / (std::sqrt(std::max(0.0, x)) + std::sqrt(std::max(0.0, y * st.ratio)));
+}
+
 // The a of (a, x) in a stage's set, for one x: [lo, hi]. Empty when
 // lo > hi, by a width that shrinks continuously to zero at the set's edge
 // (so that the root finder can interpolate), or, where no width measures
@@ -233,46 +240,10 @@ class Sweep {
     if (f_top >= 0) {
       inside = top;
       f_inside = f_top;
-    } else {
-      // The next set's top first: on a fine grid the sets change little
-      // from stage to stage, and a bracket of 1e-4 around the end leaves
-      // the regula falsi a few steps. Then further out, 16 times each step.
-      const double guess = std::clamp(next.hi, 0.0, top);
-      const double f_guess = f(guess);
-      double step = 1e-4 * guess;
-      if (f_guess >= 0) {
-        inside = guess;
-        f_inside = f_guess;
-        for (double x = guess + step; x < top && step > 0; step *= 16, x = inside + step) {
-          const double fx = f(x);
-          if (fx < 0) {
-            out = x;
-            f_out = fx;
-            break;
-          }
-          inside = x;
-          f_inside = fx;
-        }
-      } else {
-        out = guess;
-        f_out = f_guess;
-        for (double x = guess - step; x > 0 && step > 0; step *= 16, x = out - step) {
-          const double fx = f(x);
-          if (fx >= 0) {
-            inside = x;
-            f_inside = fx;
-            break;
-          }
-          out = x;
-          f_out = fx;
-        }
-      }
     }
     if (inside < 0) {
       // A feasible x: at rest (a = 0 is feasible at x = 0), or coasting
       // into the next set's lowest speed; else the widest point.
-      out = top;
-      f_out = f_top;
       for (const double x : {0.0, std::min(next.lo, top)}) {
         const double fx = f(x);
         if (fx >= 0) {
@@ -308,9 +279,7 @@ class Sweep {
   }
 
   // Stage n's time from b = x to the next grid point's y.
-  double Time(int n, double x, double y) const {
-    return 2 * ds_ / (std::sqrt(std::max(0.0, x)) + std::sqrt(std::max(0.0, y * stages_[n].ratio)));
-  }
+  double Time(int n, double x, double y) const { return StageTime(stages_[n], ds_, x, y); }
 
   // The forward pass's choice of the next b after x at stage n (sets: the
   // controllable sets): the highest reachable, which is optimal wherever a
@@ -562,7 +531,7 @@ class Polish {
     }
     for (int n = s0_; n <= s1_ && inside; ++n) {
       const Stage& st = stages_[n];
-      v += 2 * ds_ / (std::sqrt(x[n]) + std::sqrt(x[n + 1] * st.ratio));
+      v += StageTime(st, ds_, x[n], x[n + 1]);
       Rows(
           st, x[n], x[n + 1],
           [&](const Lin& t, const Lin& u1, const Lin& u2) {
@@ -869,7 +838,7 @@ absl::StatusOr<TimeOptimalResult> SolveByReachability(const PiecewisePolynomial&
   std::vector<double>& x = best.x;
   const auto time_of = [&](const std::vector<double>& v) {
     double t = 0;
-    for (int n = 0; n < N; ++n) t += 2 * ds / (std::sqrt(v[n]) + std::sqrt(v[n + 1] * stages[n].ratio));
+    for (int n = 0; n < N; ++n) t += StageTime(stages[n], ds, v[n], v[n + 1]);
     return t;
   };
   if (best.flagged_gain_s > kPolishGain * time_of(x)) {
