@@ -196,7 +196,11 @@ void ToProto(const TimeOptimalResult& r, v1::OptimizeTimeResponse* resp) {
     cell->set_duration_s(c.duration_s);
   }
   resp->set_total_time_s(r.total_time_s);
-  resp->set_method(r.method == TimeOptimalMethod::kReachability ? v1::REACHABILITY : v1::SOCP);
+  resp->set_method(ToProto(r.method));
+}
+
+v1::TimeOptimalMethod ToProto(TimeOptimalMethod method) {
+  return method == TimeOptimalMethod::kReachability ? v1::REACHABILITY : v1::SOCP;
 }
 
 v1::HorizonDecision ToProto(HorizonDecision d) {

@@ -57,6 +57,7 @@ void ToProto(const Polytope& polytope, v1::Polytope* out);
 void ToProto(const TaughtCorridor& taught, v1::PlanResponseEnvelope* envelope, v1::Corridor* corridor);
 void ToProto(const RepeatReplan& replan, v1::RepeatReplanReport* out);
 void ToProto(const TimeOptimalResult& result, v1::OptimizeTimeResponse* resp);
+v1::TimeOptimalMethod ToProto(TimeOptimalMethod method);
 v1::HorizonDecision ToProto(HorizonDecision d);
 // A repeat flight's decisions in the receding horizon's words.
 v1::HorizonDecision ToProto(RepeatDecision d);

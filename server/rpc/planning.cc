@@ -399,8 +399,8 @@ absl::Status OptimizeTimeTask(const v1::OptimizeTimeRequest& req, const Session&
                            r.solver.iterations, r.solver.primal_objective, r.solver.solve_seconds});
   const std::string method =
       r.fallback.empty() ? ToString(r.method) : absl::StrFormat("REACHABILITY in place of SOCP: %s", r.fallback);
-  resp->set_method(reach ? v1::REACHABILITY : v1::SOCP);
   if (!r.solved) {
+    resp->set_method(convert::ToProto(r.method));
     result.outcome = r.solver.status == solver::ConicStatus::kStopped ? Outcome::kBestEffortTimeout
                                                                       : Outcome::kInfeasible;
     result.reason = reach ? absl::StrFormat("time-optimal re-timing (%s) found no profile: %s", method,

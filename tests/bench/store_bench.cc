@@ -19,14 +19,15 @@
 #include "server/store/records.h"
 #include "server/store/restore.h"
 #include "server/store/session_store.h"
+#include "tests/server/aloftd_process.h"
 
 namespace aloft {
 namespace {
 
+// Under $ALOFT_BENCH_DIR when set (a disk of its own), else /tmp.
 std::string BenchDir() {
   const char* dir = std::getenv("ALOFT_BENCH_DIR");
-  std::string pattern = std::string(dir ? dir : "/tmp") + "/aloft-store-bench-XXXXXX";
-  return mkdtemp(pattern.data());
+  return testing_process::MakeTempDir("store-bench", dir ? dir : "/tmp");
 }
 
 // A forest's surface points: what a vehicle's prior map upload looks like.
@@ -76,7 +77,7 @@ void BM_DurableAppend(benchmark::State& state) {
     if (!seq.ok()) return state.SkipWithError(std::string(seq.status().message()).c_str());
   }
   state.counters["payload_bytes"] = static_cast<double>(payload.size());
-  std::system(("rm -rf " + dir).c_str());
+  testing_process::RemoveTempDir(dir);
 }
 BENCHMARK(BM_DurableAppend)->Arg(0)->Arg(10'000)->Arg(100'000)->Unit(benchmark::kMillisecond);
 
@@ -105,7 +106,7 @@ void BM_UploadRpc(benchmark::State& state) {
   }
   state.counters["points"] = static_cast<double>(points.size());
   (*server)->Shutdown(std::chrono::seconds(0));
-  std::system(("rm -rf " + dir).c_str());
+  testing_process::RemoveTempDir(dir);
 }
 BENCHMARK(BM_UploadRpc)
     ->Args({100'000, 0})
@@ -135,7 +136,7 @@ void BM_Restore(benchmark::State& state) {
     if (!report.ok() || report->sessions != 1) return state.SkipWithError("restore failed");
   }
   state.counters["points"] = static_cast<double>(points.size());
-  std::system(("rm -rf " + dir).c_str());
+  testing_process::RemoveTempDir(dir);
 }
 BENCHMARK(BM_Restore)->Arg(100'000)->Arg(1'000'000)->Unit(benchmark::kMillisecond);
 

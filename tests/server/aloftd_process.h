@@ -20,10 +20,10 @@
 
 namespace aloft::testing_process {
 
-// A fresh folder /tmp/aloft-<what>-XXXXXX (mkdtemp fills in the X's) for
-// a test's files; "" when none could be made.
-inline std::string MakeTempDir(const std::string& what) {
-  std::string pattern = "/tmp/aloft-" + what + "-XXXXXX";
+// A fresh folder <parent>/aloft-<what>-XXXXXX (mkdtemp fills in the X's)
+// for a test's files; "" when none could be made.
+inline std::string MakeTempDir(const std::string& what, const std::string& parent = "/tmp") {
+  std::string pattern = parent + "/aloft-" + what + "-XXXXXX";
   return mkdtemp(pattern.data()) != nullptr ? pattern : "";
 }
 // Removes it with everything in it.
