@@ -60,9 +60,9 @@ struct TimeOptimalOptions {
   // solve or exceeds the limits. Its residuals, at its tolerance relative
   // to the program's scale, add up over the cells: a 36 m line whose
   // minimum is 19 s takes 19.003 s at 200 cells, 19.021 s at 1 000, 19.088
-  // s at 5 000, and does not solve at 10 000 (reachability: 19.0021,
-  // 19.00006, 19.0000013, 19.0000006 s). Off: the SOCP's own answer,
-  // whatever it is (benchmarks).
+  // s at 5 000, and does not solve at 10 000 (reachability: 19.00213,
+  // 19.000076, 19.000020, 19.000020 s; time_optimal_bench BM_FineGrid).
+  // Off: the SOCP's own answer, whatever it is (benchmarks).
   bool socp_fallback = true;
   enum class LimitKind {
     kPerAxis,  // |v_x|, |v_y|, |v_z| <= max_speed (as the thesis writes them)

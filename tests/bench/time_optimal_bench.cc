@@ -107,6 +107,28 @@ void BM_MethodsSideBySide(benchmark::State& state) {
 }
 BENCHMARK(BM_MethodsSideBySide)->ArgsProduct({{10, 30, 100, 300}, {0, 1}})->Iterations(1)->Unit(benchmark::kSecond);
 
+// Fine grids: a 36 m line, rest to rest at 2 m/s and 2 m/s^2 (19 s
+// exactly), at arg 0 cells, by each method (arg 1: 0 reachability, 1 the
+// SOCP without its fallback). The duration's excess over 19 s, and whether
+// it solved.
+void BM_FineGrid(benchmark::State& state) {
+  PolynomialPiece p{1.0, CoeffMatrix::Zero(3, 2)};
+  p.coeffs(0, 1) = 36;
+  const PiecewisePolynomial line({p});
+  TimeOptimalOptions o = Options(static_cast<int>(state.range(0)), TimeOptimalOptions::LimitKind::kNorm,
+                                 state.range(1) ? TimeOptimalMethod::kSocp : TimeOptimalMethod::kReachability);
+  TimeOptimalResult r;
+  for (auto _ : state) r = OptimizeTime(line, o).value();
+  state.counters["solved"] = r.solved ? 1 : 0;
+  state.counters["duration_s"] = r.total_time_s;
+  state.counters["excess_over_19_s"] = r.solved ? r.total_time_s - 19.0 : -1;
+  state.counters["objective"] = r.solver.primal_objective;
+}
+BENCHMARK(BM_FineGrid)
+    ->ArgsProduct({{200, 1000, 5000, 10000}, {0, 1}})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
+
 // Through the API: OptimizeTime on an in-process aloftd over loopback, the
 // 20 curves at K = 30, 5 calls each; p50 and p90 of the call (the verifier
 // and the conversions included), per method (arg 0: 0 reachability, 1 SOCP)
