@@ -19,6 +19,32 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
 endif()
 
+# The convex cluster kernel for the GPU (planners/corridor/cluster_cuda.cu):
+# optional, built where nvcc is found; nothing else needs it, and without a
+# CUDA device at run time ClusterBackend::kCuda answers UNAVAILABLE.
+set(ALOFT_CUDA AUTO CACHE STRING "CUDA corridor kernel: AUTO (where nvcc is found), ON (required) or OFF")
+set_property(CACHE ALOFT_CUDA PROPERTY STRINGS AUTO ON OFF)
+set(ALOFT_HAVE_CUDA OFF)
+if(NOT ALOFT_CUDA STREQUAL "OFF")
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    # Turing to Hopper as machine code, Hopper also as PTX for later GPUs.
+    if(NOT DEFINED CMAKE_CUDA_ARCHITECTURES)
+      set(CMAKE_CUDA_ARCHITECTURES 75-real 80-real 90)
+    endif()
+    enable_language(CUDA)
+    find_package(CUDAToolkit REQUIRED)
+    set(ALOFT_HAVE_CUDA ON)
+    if(CCACHE_PROGRAM)
+      set(CMAKE_CUDA_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+    endif()
+  elseif(ALOFT_CUDA STREQUAL "ON")
+    message(FATAL_ERROR "ALOFT_CUDA=ON, but no CUDA compiler was found (set CMAKE_CUDA_COMPILER or put nvcc on PATH)")
+  endif()
+endif()
+message(STATUS "aloft: CUDA corridor kernel: ${ALOFT_HAVE_CUDA}")
+
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(absl REQUIRED)
 find_package(Protobuf REQUIRED)

@@ -14,14 +14,21 @@ extern "C" {
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
+#include "planners/corridor/cluster_gpu.h"
 #include "planners/search/fast_marching.h"
 
 namespace aloft {
 
 namespace {
 
-// Cluster membership of a region voxel.
-enum : std::uint8_t { kOut = 0, kOuter = 1, kInner = 2 };
+using cluster::kInner;
+using cluster::kOut;
+using cluster::kOuter;
+
+// Index3 is three packed ints, so a vector of them is the xyz triples the
+// shared ray code and the GPU take.
+static_assert(sizeof(Index3) == 3 * sizeof(int), "Index3 must be three packed ints");
+const int* Triples(const std::vector<Index3>& v) { return v.empty() ? nullptr : v.front().data(); }
 
 // The voxels the cluster may use: a box of the window around the seed,
 // with its traversability, membership and count of face neighbours in the
@@ -56,6 +63,11 @@ class ClusterGrid {
   }
   bool Free(const Index3& g) const { return Inside(g) && free_[Slot(g)] != 0; }
   std::uint8_t Label(const Index3& g) const { return Inside(g) ? label_[Slot(g)] : std::uint8_t{kOut}; }
+  // The region as the shared ray code reads it; valid while this lives
+  // (Add changes the labels it points to, never their place).
+  cluster::RegionView View() const {
+    return {{lo_.x(), lo_.y(), lo_.z()}, {size_.x(), size_.y(), size_.z()}, free_.data(), label_.data()};
+  }
   // Marks g for round `round`; false when it already was.
   bool MarkSeen(const Index3& g, int round) {
     int& s = seen_[Slot(g)];
@@ -188,6 +200,10 @@ absl::StatusOr<Polytope> HullOfVoxels(const EsdfMap& esdf, const ClusterGrid& re
 
 }  // namespace
 
+absl::Status ConvexClusterBackendAvailable(ClusterBackend backend) {
+  return backend == ClusterBackend::kCuda ? cluster::CudaAvailable() : absl::OkStatus();
+}
+
 absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Vec3& seed_m,
                                                    const ConvexClusterOptions& o) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("seed_m", seed_m));
@@ -235,21 +251,13 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
     join(seed);
   }
   stats.initial_voxels = static_cast<int>(cluster.size());
+  const cluster::RegionView view = region.View();
+  cluster::RayCount count;
   // Whether the segment from a to b crosses free voxels only; with
   // `early`, a ray that reaches an inner voxel passes (Theorem 1). Reads
   // the region only, so threads may call it between rounds' writes.
-  const auto ray_free = [&region](const Index3& a, const Index3& b, bool early, ConvexClusterStats* s) {
-    ++s->rays;
-    bool blocked = false;
-    TraverseVoxels(a, b, [&](const Index3& g) {
-      ++s->ray_voxels;
-      if (!region.Free(g)) {
-        blocked = true;
-        return false;
-      }
-      return !(early && region.Label(g) == kInner);
-    });
-    return !blocked;
+  const auto ray_free = [&view](const Index3& a, const Index3& b, bool early, cluster::RayCount* c) {
+    return cluster::RayFree(view, a.data(), b.data(), early, c);
   };
   // CHECK_CONVEXITY (Alg. 6): a ray from the candidate to each voxel of
   // the cluster (or each outer one) crosses free voxels only. The voxel
@@ -259,43 +267,35 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   // once more: skipping it costs a comparison per target, which on the
   // racing benchmark took the 0.2 m corridor from 48.6 to 50.4 ms.
   Index3 last_blocker = seed;
-  const auto convex = [&](const Index3& candidate, ConvexClusterStats* s, Index3* blocker) {
-    ++s->candidates;
+  const auto convex = [&](const Index3& candidate, cluster::RayCount* c, Index3* blocker) {
     if (blocker != nullptr && region.Label(*blocker) != kOut && !(o.outer_selection && region.Label(*blocker) == kInner) &&
-        !ray_free(candidate, *blocker, o.early_termination, s)) {
+        !ray_free(candidate, *blocker, o.early_termination, c)) {
       return false;
     }
     for (const Index3& q : o.outer_selection ? outer : cluster) {
       if (o.outer_selection && region.Label(q) == kInner) continue;
-      if (!ray_free(candidate, q, o.early_termination, s)) {
+      if (!ray_free(candidate, q, o.early_termination, c)) {
         if (blocker != nullptr) *blocker = q;
         return false;
       }
     }
     return true;
   };
-  // Alg. 7-9 on threads: every candidate of a round against the cluster as
-  // the round found it and against the candidates before it, in parallel;
-  // then, in order, a candidate joins when it passed the cluster and no
-  // candidate that joined before it blocks it. Without the techniques that
-  // is exactly the serial round: the serial check of candidate i sees the
-  // round's cluster plus the candidates before i that joined. (With them,
-  // the serial round also skips voxels that turn inner during the round.)
-  // A ray to another candidate runs to its end: that one is not in the
-  // cluster yet, so Theorem 1 does not apply.
-  const auto parallel_round = [&](const std::vector<Index3>& candidates) {
+  // Alg. 8 (PARA_CHECK_CONVEXITY) on CPU threads: every candidate of a
+  // round against the cluster as the round found it and, where that
+  // passes, against the candidates before it. The GPU's kernel
+  // (cluster_cuda.cu) computes the same verdicts.
+  const auto check_on_threads = [&](const std::vector<Index3>& candidates, cluster::RoundVerdicts* v) {
     const std::size_t m = candidates.size();
-    std::vector<std::uint8_t> passed(m, 0);
-    std::vector<std::vector<std::size_t>> blockers(m);
-    std::vector<ConvexClusterStats> counts(static_cast<std::size_t>(o.threads));
+    std::vector<cluster::RayCount> counts(static_cast<std::size_t>(o.threads));
     std::atomic<std::size_t> next{0};
     const auto work = [&](std::size_t t) {
-      ConvexClusterStats* s = &counts[t];
+      cluster::RayCount* c = &counts[t];
       for (std::size_t i = next++; i < m; i = next++) {
-        if (!convex(candidates[i], s, nullptr)) continue;
-        passed[i] = 1;
+        if (!convex(candidates[i], c, nullptr)) continue;
+        v->passed[i] = 1;
         for (std::size_t j = 0; j < i; ++j) {
-          if (!ray_free(candidates[i], candidates[j], false, s)) blockers[i].push_back(j);
+          if (!ray_free(candidates[i], candidates[j], false, c)) v->SetConflict(i, j);  // row i: this thread's alone
         }
       }
     };
@@ -303,20 +303,45 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
     for (std::size_t t = 1; t < counts.size(); ++t) pool.emplace_back(work, t);
     work(0);
     for (std::thread& th : pool) th.join();
-    for (const ConvexClusterStats& c : counts) {
-      stats.rays += c.rays;
-      stats.ray_voxels += c.ray_voxels;
-      stats.candidates += c.candidates;
+    for (const cluster::RayCount& c : counts) {
+      v->count.rays += c.rays;
+      v->count.ray_voxels += c.ray_voxels;
     }
-    std::vector<std::uint8_t> joined(m, 0);
+  };
+  std::unique_ptr<cluster::GpuRounds> gpu;
+  if (o.backend == ClusterBackend::kCuda) {
+    ALOFT_ASSIGN_OR_RETURN(gpu, cluster::GpuRounds::Open(view));
+  }
+  const bool parallel = gpu != nullptr || o.threads > 1;
+  // The parallel rounds of Alg. 7-9: the verdicts of Alg. 8, then Alg. 9
+  // (CHECK_RESULTS) in order: a candidate joins when it passed the cluster
+  // and no candidate that joined before it blocks it. Without the
+  // techniques that is exactly the serial round: the serial check of
+  // candidate i sees the round's cluster plus the candidates before i that
+  // joined. (With them, the serial round also skips voxels that turn inner
+  // during the round.) A ray to another candidate runs to its end: that
+  // one is not in the cluster yet, so Theorem 1 does not apply.
+  cluster::RoundVerdicts verdicts;
+  const auto parallel_round = [&](const std::vector<Index3>& candidates) -> absl::Status {
+    const std::size_t m = candidates.size();
+    verdicts.Reset(m);
+    if (gpu != nullptr) {
+      const std::vector<Index3>& targets = o.outer_selection ? outer : cluster;  // outer: no inner voxel left
+      ALOFT_RETURN_IF_ERROR(gpu->Check(view.label, Triples(candidates), m, Triples(targets), targets.size(),
+                                       o.early_termination, &verdicts));
+    } else {
+      check_on_threads(candidates, &verdicts);
+    }
+    count.rays += verdicts.count.rays;
+    count.ray_voxels += verdicts.count.ray_voxels;
+    stats.candidates += static_cast<std::int64_t>(m);
+    std::vector<std::uint32_t> joined(verdicts.words_per_row, 0);  // a bit per candidate, as the rows
     for (std::size_t i = 0; i < m && static_cast<int>(cluster.size()) < o.max_voxels; ++i) {
-      if (!passed[i]) continue;
-      bool blocked = false;
-      for (const std::size_t j : blockers[i]) blocked = blocked || joined[j] != 0;
-      if (blocked) continue;
-      joined[i] = 1;
+      if (!verdicts.passed[i] || verdicts.BlockedBy(i, joined)) continue;
+      joined[i / 32] |= std::uint32_t{1} << (i % 32);
       join(candidates[i]);
     }
+    return absl::OkStatus();
   };
   for (int round = 0; !active.empty() && static_cast<int>(cluster.size()) < o.max_voxels; ++round) {
     ++stats.rounds;
@@ -336,15 +361,18 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
       }
     }
     active.clear();
-    if (o.threads > 1) {
-      parallel_round(candidates);
+    if (parallel) {
+      ALOFT_RETURN_IF_ERROR(parallel_round(candidates));
       continue;
     }
     for (const Index3& c : candidates) {
       if (static_cast<int>(cluster.size()) >= o.max_voxels) break;
-      if (convex(c, &stats, &last_blocker)) join(c);
+      ++stats.candidates;
+      if (convex(c, &count, &last_blocker)) join(c);
     }
   }
+  stats.rays = count.rays;
+  stats.ray_voxels = count.ray_voxels;
   ALOFT_ASSIGN_OR_RETURN(out.polytope, HullOfVoxels(esdf, region, cluster, o.hull_half_width_voxels));
   return out;
 }

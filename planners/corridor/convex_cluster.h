@@ -22,8 +22,10 @@
 // On the discrete grid the two theorems hold up to the voxels a ray cuts
 // near an inner or outer voxel's corner; the tests measure how far.
 //
-// The parallel version (§7.3.3, Alg. 7-9) runs on CPU threads behind the
-// same call (ConvexClusterOptions::threads).
+// The parallel version (§7.3.3, Alg. 7-9) runs behind the same call, on
+// CPU threads (ConvexClusterOptions::threads) or on a CUDA GPU
+// (ConvexClusterOptions::backend, where aloft was built with nvcc:
+// cluster_gpu.h); both give the same clusters.
 //
 // Traversable is the corridor builders' rule (search/fast_marching.h): an
 // ESDF value of at least robot radius plus margin, a guarantee for the
@@ -38,9 +40,16 @@
 #include "absl/status/statusor.h"
 #include "planners/common/regions.h"
 #include "planners/common/types.h"
+#include "planners/corridor/cluster_rays.h"
 #include "planners/map/esdf.h"
 
 namespace aloft {
+
+// Where the parallel rounds of Alg. 7-9 run.
+enum class ClusterBackend {
+  kCpu,   // Alg. 5 serially (threads = 1), or the rounds on `threads` CPU threads
+  kCuda,  // the rounds' convexity checks (Alg. 8) on the CUDA GPU; `threads` unused
+};
 
 struct ConvexClusterOptions {
   double robot_radius_m = 0.0;
@@ -65,6 +74,9 @@ struct ConvexClusterOptions {
   // round's candidates checked at once, the conflicts among them resolved
   // in order afterwards); 1: the serial Alg. 5.
   int threads = 1;
+  // kCuda where aloft was built without CUDA, or no CUDA device answers,
+  // is UNAVAILABLE (cluster::CudaAvailable() says which beforehand).
+  ClusterBackend backend = ClusterBackend::kCpu;
 };
 
 struct ConvexClusterStats {
@@ -81,50 +93,24 @@ struct ConvexCluster {
   ConvexClusterStats stats;
 };
 
+// OK where `backend` can run here; kCuda: UNAVAILABLE, saying why, where
+// aloft was built without CUDA or no CUDA device answers.
+absl::Status ConvexClusterBackendAvailable(ClusterBackend backend);
+
 // INVALID_ARGUMENT for a non-finite seed or options out of range;
 // FAILED_PRECONDITION when the seed's voxel is outside the window or not
-// traversable.
+// traversable; UNAVAILABLE for kCuda without a GPU; INTERNAL for a CUDA
+// error.
 absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Vec3& seed_m,
                                                    const ConvexClusterOptions& options);
 
 // The voxels whose interior the segment between the centres of voxels a and
-// b crosses, in order from a to b (both included): an exact traversal with
-// integer arithmetic. Where the segment passes exactly through an edge or a
-// corner shared with voxels it does not enter, it steps across at once:
-// the point on the edge also belongs to the voxels before and after it. The
-// visitor returns false to stop; returns whether the traversal ran to b.
+// b crosses, in order from a to b (both included): cluster::Traverse
+// (cluster_rays.h, exact and in integers) on Eigen indices. The visitor
+// returns false to stop; returns whether the traversal ran to b.
 template <typename Visit>
 bool TraverseVoxels(const Index3& a, const Index3& b, Visit&& visit) {
-  Index3 g = a;
-  if (!visit(g)) return false;
-  const Index3 d = b - a;
-  int step[3], length[3], crossed[3] = {0, 0, 0};
-  for (int i = 0; i < 3; ++i) {
-    step[i] = d[i] > 0 ? 1 : (d[i] < 0 ? -1 : 0);
-    length[i] = d[i] > 0 ? d[i] : -d[i];
-  }
-  // Along t in [0, 1] the segment crosses axis i's k-th voxel face at
-  // t = (2k + 1) / (2 |d_i|); the next crossing is the smallest, compared
-  // by cross-multiplication.
-  while (g != b) {
-    int first = -1;
-    for (int i = 0; i < 3; ++i) {
-      if (crossed[i] == length[i]) continue;
-      if (first < 0 || std::int64_t{2 * crossed[i] + 1} * length[first] <
-                           std::int64_t{2 * crossed[first] + 1} * length[i]) {
-        first = i;
-      }
-    }
-    const std::int64_t num = 2 * crossed[first] + 1, den = length[first];
-    for (int i = 0; i < 3; ++i) {
-      if (crossed[i] < length[i] && std::int64_t{2 * crossed[i] + 1} * den == num * length[i]) {
-        g[i] += step[i];
-        ++crossed[i];
-      }
-    }
-    if (!visit(g)) return false;
-  }
-  return true;
+  return cluster::Traverse(a.data(), b.data(), [&](const int g[3]) { return visit(Index3(g[0], g[1], g[2])); });
 }
 
 }  // namespace aloft

@@ -6,9 +6,11 @@
 #include <tuple>
 #include <vector>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
+#include "planners/corridor/cluster_gpu.h"
 #include "planners/search/fast_marching.h"
 #include "tests/planners/forest_scene.h"
 
@@ -181,6 +183,93 @@ TEST(ConvexClusterTest, TheParallelVersionEqualsTheSerialOne) {
     auto c = InflateConvexCluster(scene.esdf, Vec3(1.5, 4.0, 1.5), fast);
     ASSERT_TRUE(c.ok()) << c.status();
     ExpectConvexAndFree(scene.esdf, *c, fast);
+  }
+}
+
+// Alg. 9's bookkeeping: a conflict bit per earlier candidate, rows of
+// 32-bit words; a candidate is blocked by a joined one it conflicts with,
+// across word boundaries, and by no other.
+TEST(ConvexClusterTest, RoundVerdictsKeepConflictsPerEarlierCandidate) {
+  cluster::RoundVerdicts v;
+  v.Reset(70);
+  ASSERT_EQ(v.words_per_row, 3u);
+  v.SetConflict(69, 33);
+  v.SetConflict(69, 0);
+  v.SetConflict(40, 31);
+  std::vector<std::uint32_t> joined(3, 0);
+  const auto join = [&](std::size_t j) { joined[j / 32] |= std::uint32_t{1} << (j % 32); };
+  join(32);
+  join(1);
+  EXPECT_FALSE(v.BlockedBy(69, joined));
+  EXPECT_FALSE(v.BlockedBy(40, joined));
+  join(33);
+  EXPECT_TRUE(v.BlockedBy(69, joined));
+  EXPECT_FALSE(v.BlockedBy(40, joined)) << "row 69's bits are not row 40's";
+  join(31);
+  EXPECT_TRUE(v.BlockedBy(40, joined));
+  v.Reset(5);
+  EXPECT_EQ(v.words_per_row, 1u);
+  EXPECT_FALSE(v.BlockedBy(4, std::vector<std::uint32_t>(1, ~std::uint32_t{0}))) << "Reset clears the rows";
+}
+
+// The CUDA backend (Alg. 8 as a kernel, cluster_cuda.cu) gives the CPU
+// rounds' clusters: exactly those of the threads, which resolve the same
+// verdicts by the same Alg. 9, with and without the techniques, and the
+// serial Alg. 5's without them. Where no CUDA device answers (or aloft was
+// built without CUDA) kCuda is refused as UNAVAILABLE with the reason, and
+// the comparison is skipped: scripts/gpu_check.sh runs it on a GPU.
+TEST(ConvexClusterTest, TheGpuVersionEqualsTheCpuOnes) {
+  const absl::Status available = ConvexClusterBackendAvailable(ClusterBackend::kCuda);
+  EXPECT_TRUE(ConvexClusterBackendAvailable(ClusterBackend::kCpu).ok());
+  if (!available.ok()) {
+    const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 25, 0.8, 1);
+    ConvexClusterOptions o;
+    o.robot_radius_m = 0.2;
+    o.backend = ClusterBackend::kCuda;
+    const auto refused = InflateConvexCluster(scene.esdf, Vec3(1.5, 4.0, 1.5), o);
+    EXPECT_EQ(refused.status().code(), absl::StatusCode::kUnavailable);
+    EXPECT_EQ(available.code(), absl::StatusCode::kUnavailable);
+    EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("CUDA"));
+    GTEST_SKIP() << available;
+  }
+  // Both resolutions, so that rounds run from a few candidates to over a
+  // thousand (many conflict words per row, more targets than threads in a
+  // block); the plain algorithm at 0.2 m only, where its CPU reference
+  // takes seconds rather than minutes.
+  for (const double resolution_m : {0.2, 0.1}) {
+    for (const std::uint64_t seed : {1, 2, 3}) {
+      const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 60, 0.6, seed, resolution_m);
+      for (int variant = resolution_m < 0.15 ? 1 : 0; variant < 3; ++variant) {
+        ConvexClusterOptions cpu = variant == 2 ? ConvexClusterOptions{} : Plain();
+        cpu.robot_radius_m = 0.2;
+        cpu.max_half_extent_m = resolution_m < 0.15 ? 1.0 : 1.4;
+        cpu.cube_initialization = variant >= 1;
+        cpu.threads = 3;
+        ConvexClusterOptions gpu = cpu;
+        gpu.backend = ClusterBackend::kCuda;
+        ConvexClusterOptions serial = cpu;
+        serial.threads = 1;
+        const Vec3 seed_m(1.5, 4.0, 1.5);
+        const auto a = InflateConvexCluster(scene.esdf, seed_m, cpu);
+        const auto b = InflateConvexCluster(scene.esdf, seed_m, gpu);
+        ASSERT_TRUE(a.ok() && b.ok()) << a.status() << " " << b.status();
+        const std::string where = "resolution " + std::to_string(resolution_m) + " seed " + std::to_string(seed) +
+                                  " variant " + std::to_string(variant);
+        EXPECT_EQ(a->voxels, b->voxels) << where;
+        EXPECT_EQ(a->stats.rounds, b->stats.rounds) << where;
+        EXPECT_EQ(a->stats.candidates, b->stats.candidates) << where;
+        EXPECT_EQ(a->polytope.normals.rows(), b->polytope.normals.rows()) << where;
+        if (variant < 2) {
+          const auto c = InflateConvexCluster(scene.esdf, seed_m, serial);
+          ASSERT_TRUE(c.ok()) << c.status();
+          EXPECT_EQ(c->voxels, b->voxels) << where;
+        }
+        ExpectConvexAndFree(scene.esdf, *b, gpu);
+        std::printf("%s: %zu voxels, %d rounds, %lld rays on the GPU, %lld on the CPU threads\n", where.c_str(),
+                    b->voxels.size(), b->stats.rounds, static_cast<long long>(b->stats.rays),
+                    static_cast<long long>(a->stats.rays));
+      }
+    }
   }
 }
 

@@ -1,0 +1,116 @@
+// The per-ray work of convex cluster inflation (thesis Alg. 6 and 8) on
+// plain arrays: the exact voxel traversal, the region a cluster may use and
+// the ray test of CHECK_CONVEXITY. Written once for both backends: the CPU
+// rounds in convex_cluster.cc and the CUDA kernel in cluster_cuda.cu
+// compile this same code, so what the CPU tests establish about a ray's
+// verdict holds for the GPU's. No Eigen, no allocation, no exceptions.
+#pragma once
+
+#include <cstdint>
+
+#if defined(__CUDACC__)
+#define ALOFT_HOST_DEVICE __host__ __device__
+#else
+#define ALOFT_HOST_DEVICE
+#endif
+
+namespace aloft::cluster {
+
+// Cluster membership of a region voxel.
+enum : std::uint8_t { kOut = 0, kOuter = 1, kInner = 2 };
+
+// A box of global voxel indices [lo, lo + size) with, per voxel (x fastest),
+// whether it is traversable and its cluster membership.
+struct RegionView {
+  int lo[3];
+  int size[3];
+  const std::uint8_t* free;
+  const std::uint8_t* label;
+
+  ALOFT_HOST_DEVICE bool Inside(const int g[3]) const {
+    for (int i = 0; i < 3; ++i) {
+      if (g[i] < lo[i] || g[i] >= lo[i] + size[i]) return false;
+    }
+    return true;
+  }
+  ALOFT_HOST_DEVICE std::int64_t Slot(const int g[3]) const {
+    return (std::int64_t{g[2] - lo[2]} * size[1] + (g[1] - lo[1])) * size[0] + (g[0] - lo[0]);
+  }
+  ALOFT_HOST_DEVICE bool Free(const int g[3]) const { return Inside(g) && free[Slot(g)] != 0; }
+  ALOFT_HOST_DEVICE std::uint8_t Label(const int g[3]) const { return Inside(g) ? label[Slot(g)] : std::uint8_t{kOut}; }
+};
+
+// The voxels whose interior the segment between the centres of voxels a and
+// b crosses, in order from a to b (both included): an exact traversal with
+// integer arithmetic. Where the segment passes exactly through an edge or a
+// corner shared with voxels it does not enter, it steps across at once:
+// the point on the edge also belongs to the voxels before and after it.
+// visit(const int g[3]) returns false to stop; returns whether the
+// traversal ran to b.
+template <typename Visit>
+ALOFT_HOST_DEVICE bool Traverse(const int a[3], const int b[3], Visit&& visit) {
+  int g[3] = {a[0], a[1], a[2]};
+  if (!visit(g)) return false;
+  int step[3], length[3], crossed[3] = {0, 0, 0};
+  int remaining = 0;
+  for (int i = 0; i < 3; ++i) {
+    const int d = b[i] - a[i];
+    step[i] = d > 0 ? 1 : (d < 0 ? -1 : 0);
+    length[i] = d > 0 ? d : -d;
+    remaining += length[i];
+  }
+  // Along t in [0, 1] the segment crosses axis i's k-th voxel face at
+  // t = (2k + 1) / (2 |d_i|); the next crossing is the smallest, compared
+  // by cross-multiplication. Each pass crosses at least one face.
+  while (remaining > 0) {
+    int first = -1;
+    for (int i = 0; i < 3; ++i) {
+      if (crossed[i] == length[i]) continue;
+      if (first < 0 || std::int64_t{2 * crossed[i] + 1} * length[first] <
+                           std::int64_t{2 * crossed[first] + 1} * length[i]) {
+        first = i;
+      }
+    }
+    const std::int64_t num = 2 * crossed[first] + 1, den = length[first];
+    for (int i = 0; i < 3; ++i) {
+      if (crossed[i] < length[i] && std::int64_t{2 * crossed[i] + 1} * den == num * length[i]) {
+        g[i] += step[i];
+        ++crossed[i];
+        --remaining;
+      }
+    }
+    if (!visit(g)) return false;
+  }
+  return true;
+}
+
+struct RayCount {
+  std::int64_t rays = 0;        // segments traversed
+  std::int64_t ray_voxels = 0;  // voxels those traversals visited
+};
+
+// Whether the segment from a to b crosses free voxels only (CAST_RAY and
+// PASS_OBS of Alg. 6 and 8). With `early`, a ray that reaches an inner
+// voxel passes there (Theorem 1): every segment beyond it towards b lies in
+// the cluster's convex hull. Reads the region only.
+ALOFT_HOST_DEVICE inline bool RayFree(const RegionView& region, const int a[3], const int b[3], bool early,
+                                      RayCount* count) {
+  ++count->rays;
+  bool blocked = false;
+  Traverse(a, b, [&](const int g[3]) {
+    ++count->ray_voxels;
+    if (!region.Inside(g)) {
+      blocked = true;
+      return false;
+    }
+    const std::int64_t slot = region.Slot(g);
+    if (region.free[slot] == 0) {
+      blocked = true;
+      return false;
+    }
+    return !(early && region.label[slot] == kInner);
+  });
+  return !blocked;
+}
+
+}  // namespace aloft::cluster
