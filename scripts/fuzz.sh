@@ -18,7 +18,7 @@ command -v clang++ >/dev/null || { echo "fuzz.sh: clang++ is not installed (Debi
 dir=${ALOFT_FUZZ_DIR:-build-fuzz}
 flags="-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
 export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
-CC=clang CXX=clang++ cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DALOFT_BUILD_FUZZERS=ON \
+CC=clang CXX=clang++ cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DALOFT_BUILD_FUZZERS=ON -DALOFT_CUDA=OFF \
   -DALOFT_WERROR=OFF -DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_CXX_FLAGS="$flags" \
   -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
 ninja -C "$dir" "${targets[@]}"

@@ -47,7 +47,7 @@ export GTEST_FILTER=${GTEST_FILTER:--CallContractTest.APlannerStoppedByTheDeadli
 export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
 # Warnings stay errors in the plain build; instrumentation makes gcc's flow
 # analysis see uninitialized reads that are not there (std::optional).
-cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DALOFT_WERROR=OFF \
+cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DALOFT_WERROR=OFF -DALOFT_CUDA=OFF \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="$flags" -DCMAKE_SHARED_LINKER_FLAGS="$flags" >/dev/null
 ninja -C "$dir" aloftd aloft "${tests[@]}"
 cd "$dir"

@@ -13,7 +13,9 @@
 // range(0): voxel size in cm;
 // range(1): 0 plain Alg. 5-6, 1 + cube initialization, 2 + initialization,
 // outer-voxel selection and early termination (the default), 3 the same in
-// the parallel rounds of Alg. 7-9 on 2 threads.
+// the parallel rounds of Alg. 7-9 on 2 threads, 4 the same with Alg. 8 on
+// the CUDA GPU (skipped, saying why, where none answers; the first
+// cluster, which pays for the CUDA context, is inflated before the clock).
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -94,8 +96,19 @@ void BM_TaughtCorridor(benchmark::State& state) {
   o.cube_initialization = method >= 1;
   o.outer_selection = o.early_termination = method >= 2;
   o.threads = method == 3 ? 2 : 1;
+  o.backend = method == 4 ? ClusterBackend::kCuda : ClusterBackend::kCpu;
+  if (const absl::Status available = ConvexClusterBackendAvailable(o.backend); !available.ok()) {
+    state.SkipWithError(available.ToString().c_str());
+    for (auto _ : state) {
+    }
+    return;
+  }
   std::vector<Scene> scenes;
   for (int m = 0; m < kMaps; ++m) scenes.push_back(MakeScene(static_cast<std::uint64_t>(700 + m), resolution_m));
+  if (!scenes.front().taught.empty()) {
+    TaughtCorridor warm_up(o);
+    (void)warm_up.Add(scenes.front().esdf, scenes.front().taught.front());
+  }
   std::vector<double> corridor_ms, polytope_ms, polytopes, captured_m3, cubes_m3, path_m;
   int failed = 0;
   for (auto _ : state) {
@@ -401,6 +414,10 @@ BENCHMARK(BM_TaughtCorridor)
     ->Args({15, 3})
     ->Args({10, 2})
     ->Args({10, 3})
+    ->Args({25, 4})
+    ->Args({20, 4})
+    ->Args({15, 4})
+    ->Args({10, 4})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <set>
 #include <tuple>
 #include <vector>
@@ -217,11 +218,13 @@ TEST(ConvexClusterTest, RoundVerdictsKeepConflictsPerEarlierCandidate) {
 // verdicts by the same Alg. 9, with and without the techniques, and the
 // serial Alg. 5's without them. Where no CUDA device answers (or aloft was
 // built without CUDA) kCuda is refused as UNAVAILABLE with the reason, and
-// the comparison is skipped: scripts/gpu_check.sh runs it on a GPU.
+// the comparison is skipped, unless ALOFT_REQUIRE_CUDA is set (as
+// scripts/gpu_check.sh sets it on a GPU machine).
 TEST(ConvexClusterTest, TheGpuVersionEqualsTheCpuOnes) {
   const absl::Status available = ConvexClusterBackendAvailable(ClusterBackend::kCuda);
   EXPECT_TRUE(ConvexClusterBackendAvailable(ClusterBackend::kCpu).ok());
   if (!available.ok()) {
+    if (std::getenv("ALOFT_REQUIRE_CUDA") != nullptr) FAIL() << "ALOFT_REQUIRE_CUDA is set: " << available;
     const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 25, 0.8, 1);
     ConvexClusterOptions o;
     o.robot_radius_m = 0.2;
