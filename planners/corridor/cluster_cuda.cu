@@ -22,15 +22,14 @@ namespace aloft::cluster::cuda {
 
 namespace {
 
-constexpr int kThreadsPerBlock = 128;
-
 std::string Failed(const char* call, cudaError_t error) {
   return std::string(call) + ": " + cudaGetErrorName(error) + " (" + cudaGetErrorString(error) + ")";
 }
 
-#define ALOFT_CUDA_TRY(call)                                        \
-  do {                                                              \
-    const cudaError_t aloft_cuda_error = (call);                    \
+// Returns what failed from the enclosing function when a CUDA call fails.
+#define ALOFT_CUDA_TRY(call)                                                     \
+  do {                                                                           \
+    const cudaError_t aloft_cuda_error = (call);                                 \
     if (aloft_cuda_error != cudaSuccess) return Failed(#call, aloft_cuda_error); \
   } while (false)
 
@@ -73,20 +72,16 @@ __global__ void CheckConvexity(RegionView region, const int* candidates, int m, 
     block_rays = block_voxels = 0;
   }
   __syncthreads();
-  const int* a = candidates + 3 * i;
+  const int thread = static_cast<int>(threadIdx.x), threads = static_cast<int>(blockDim.x);
   RayCount count;
   volatile int* stop = &blocked;  // read afresh: another thread may have set it
-  for (int t = static_cast<int>(threadIdx.x); t < n && *stop == 0; t += blockDim.x) {
-    if (!RayFree(region, a, targets + 3 * t, early, &count)) *stop = 1;
-  }
+  CastToTargets(region, candidates + 3 * i, targets, n, early, thread, threads, stop, &count);
   __syncthreads();
   const bool ok = blocked == 0;  // the same for every thread of the block
   if (ok) {
     std::uint32_t* row = conflicts + static_cast<std::size_t>(i) * words_per_row;
-    for (int j = static_cast<int>(threadIdx.x); j < i; j += blockDim.x) {
-      // A ray to a candidate runs to its end: Theorem 1 needs a cluster voxel.
-      if (!RayFree(region, a, candidates + 3 * j, false, &count)) atomicOr(row + j / 32, 1u << (j % 32));
-    }
+    CastToEarlier(region, candidates, i, thread, threads, [row](int j) { atomicOr(row + j / 32, 1u << (j % 32)); },
+                  &count);
   }
   atomicAdd(&block_rays, static_cast<unsigned long long>(count.rays));
   atomicAdd(&block_voxels, static_cast<unsigned long long>(count.ray_voxels));
@@ -129,16 +124,15 @@ std::string Open(const RegionView& region, Device** out) {
     return why;
   };
   d->cells = static_cast<std::size_t>(region.size[0]) * region.size[1] * region.size[2];
-  std::string why;
-  if (!(why = d->free.Reserve(d->cells)).empty() || !(why = d->labels.Reserve(d->cells)).empty() ||
-      !(why = d->counts.Reserve(2)).empty()) {
-    return fail(why);
+  for (const std::string& why : {d->free.Reserve(d->cells), d->labels.Reserve(d->cells), d->counts.Reserve(2)}) {
+    if (!why.empty()) return fail(why);
   }
   if (const cudaError_t e = cudaStreamCreateWithFlags(&d->stream, cudaStreamNonBlocking); e != cudaSuccess) {
     d->stream = nullptr;
     return fail(Failed("cudaStreamCreateWithFlags", e));
   }
-  if (const cudaError_t e = cudaMemcpy(d->free.data(), region.free, d->cells, cudaMemcpyHostToDevice); e != cudaSuccess) {
+  if (const cudaError_t e = cudaMemcpy(d->free.data(), region.free, d->cells, cudaMemcpyHostToDevice);
+      e != cudaSuccess) {
     return fail(Failed("cudaMemcpy(free)", e));
   }
   d->region = region;
@@ -156,10 +150,9 @@ std::string Check(Device* d, const std::uint8_t* labels, const int* candidates, 
   if (m > static_cast<std::size_t>(INT_MAX) || n > static_cast<std::size_t>(INT_MAX)) {
     return "a round of more than INT_MAX candidates or targets";
   }
-  std::string why;
-  if (!(why = d->candidates.Reserve(3 * m)).empty() || !(why = d->targets.Reserve(3 * std::max<std::size_t>(n, 1))).empty() ||
-      !(why = d->passed.Reserve(m)).empty() || !(why = d->conflicts.Reserve(m * words_per_row)).empty()) {
-    return why;
+  for (const std::string& why : {d->candidates.Reserve(3 * m), d->targets.Reserve(3 * std::max<std::size_t>(n, 1)),
+                                 d->passed.Reserve(m), d->conflicts.Reserve(m * words_per_row)}) {
+    if (!why.empty()) return why;
   }
   cudaStream_t s = d->stream;
   ALOFT_CUDA_TRY(cudaMemcpyAsync(d->labels.data(), labels, d->cells, cudaMemcpyHostToDevice, s));

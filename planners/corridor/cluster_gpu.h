@@ -39,7 +39,12 @@ struct RoundVerdicts {
     conflicts.assign(candidates * words_per_row, 0);
     count = RayCount{};
   }
-  void SetConflict(std::size_t i, std::size_t j) { conflicts[i * words_per_row + j / 32] |= std::uint32_t{1} << (j % 32); }
+  void SetConflict(std::size_t i, std::size_t j) {
+    conflicts[i * words_per_row + j / 32] |= std::uint32_t{1} << (j % 32);
+  }
+  bool Conflict(std::size_t i, std::size_t j) const {
+    return ((conflicts[i * words_per_row + j / 32] >> (j % 32)) & 1u) != 0;
+  }
   // Whether a candidate set in `joined` (a bit per candidate, as a row)
   // blocks candidate i.
   bool BlockedBy(std::size_t i, const std::vector<std::uint32_t>& joined) const {

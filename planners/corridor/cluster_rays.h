@@ -113,4 +113,36 @@ ALOFT_HOST_DEVICE inline bool RayFree(const RegionView& region, const int a[3], 
   return !blocked;
 }
 
+// Threads in a block of the CUDA kernel: the block that checks one candidate.
+constexpr int kThreadsPerBlock = 128;
+
+// Alg. 8 for one candidate a, as thread `thread` of `threads` casts its
+// share: the CUDA kernel runs it on a block's threads, the tests on an
+// emulated block. The two phases are separated by the block's barrier.
+//
+// Phase 1: the rays to targets thread, thread + threads, ...; the first
+// blocked one sets *stop, and no thread starts a ray once it is set (the
+// verdict is False whatever the others say). Stop is a pointer to a flag
+// the other threads write (volatile on the GPU, so that it is re-read).
+template <typename Flag>
+ALOFT_HOST_DEVICE void CastToTargets(const RegionView& region, const int* a, const int* targets, int n, bool early,
+                                     int thread, int threads, Flag* stop, RayCount* count) {
+  for (int t = thread; t < n && *stop == 0; t += threads) {
+    if (!RayFree(region, a, targets + 3 * t, early, count)) *stop = 1;
+  }
+}
+
+// Phase 2, for a candidate i that passed phase 1: the rays to earlier
+// candidates j = thread, thread + threads, ... < i, each blocked one
+// reported as conflict(j). A ray to a candidate runs to its end: Theorem 1
+// needs a cluster voxel at the far end, and a candidate is not one yet.
+template <typename Conflict>
+ALOFT_HOST_DEVICE void CastToEarlier(const RegionView& region, const int* candidates, int i, int thread, int threads,
+                                     Conflict&& conflict, RayCount* count) {
+  const int* a = candidates + 3 * i;
+  for (int j = thread; j < i; j += threads) {
+    if (!RayFree(region, a, candidates + 3 * j, false, count)) conflict(j);
+  }
+}
+
 }  // namespace aloft::cluster

@@ -268,7 +268,8 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   // racing benchmark took the 0.2 m corridor from 48.6 to 50.4 ms.
   Index3 last_blocker = seed;
   const auto convex = [&](const Index3& candidate, cluster::RayCount* c, Index3* blocker) {
-    if (blocker != nullptr && region.Label(*blocker) != kOut && !(o.outer_selection && region.Label(*blocker) == kInner) &&
+    if (blocker != nullptr && region.Label(*blocker) != kOut &&
+        !(o.outer_selection && region.Label(*blocker) == kInner) &&
         !ray_free(candidate, *blocker, o.early_termination, c)) {
       return false;
     }

@@ -213,6 +213,75 @@ TEST(ConvexClusterTest, RoundVerdictsKeepConflictsPerEarlierCandidate) {
   EXPECT_FALSE(v.BlockedBy(4, std::vector<std::uint32_t>(1, ~std::uint32_t{0}))) << "Reset clears the rows";
 }
 
+// The kernel's shares of Alg. 8 (CastToTargets, CastToEarlier) on an
+// emulated block of kThreadsPerBlock threads, one after another with the
+// barrier between the two phases, give each candidate the verdicts of the
+// plain loops: passed exactly when every ray to the targets is free, and a
+// conflict bit exactly for each blocked ray to an earlier candidate. On
+// random regions dense enough that some rays are blocked and some not,
+// with more targets and candidates than threads, with and without early
+// termination at (randomly labelled) inner voxels.
+TEST(ConvexClusterTest, TheKernelsSharesOfAlg8GiveThePlainVerdicts) {
+  Rng rng(7);
+  const int size[3] = {24, 20, 16};
+  const std::size_t cells = static_cast<std::size_t>(size[0]) * size[1] * size[2];
+  int passed_total = 0, conflicts_total = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    std::vector<std::uint8_t> free(cells), label(cells);
+    const double blocked_fraction = 0.002 * (1 + trial);
+    for (std::size_t s = 0; s < cells; ++s) {
+      free[s] = rng.Uniform(0.0, 1.0) < blocked_fraction ? 0 : 1;
+      label[s] = free[s] != 0 && rng.Uniform(0.0, 1.0) < 0.3 ? cluster::kInner : cluster::kOut;
+    }
+    const cluster::RegionView view{{-5, 3, 0}, {size[0], size[1], size[2]}, free.data(), label.data()};
+    const auto random_free = [&](std::vector<int>* out, int count) {
+      while (static_cast<int>(out->size()) < 3 * count) {
+        const int g[3] = {view.lo[0] + static_cast<int>(rng.UniformInt(0, size[0] - 1)),
+                          view.lo[1] + static_cast<int>(rng.UniformInt(0, size[1] - 1)),
+                          view.lo[2] + static_cast<int>(rng.UniformInt(0, size[2] - 1))};
+        if (view.Free(g)) out->insert(out->end(), g, g + 3);
+      }
+    };
+    std::vector<int> candidates, targets;
+    const int m = 150, n = 300;
+    random_free(&candidates, m);
+    random_free(&targets, n);
+    const bool early = trial % 2 == 1;
+    cluster::RoundVerdicts v;
+    v.Reset(m);
+    for (int i = 0; i < m; ++i) {
+      cluster::RayCount count;
+      int stop = 0;
+      for (int thread = 0; thread < cluster::kThreadsPerBlock; ++thread) {
+        cluster::CastToTargets(view, &candidates[3 * i], targets.data(), n, early, thread, cluster::kThreadsPerBlock,
+                               &stop, &count);
+      }
+      bool plain_passed = true;
+      for (int t = 0; t < n && plain_passed; ++t) {
+        plain_passed = cluster::RayFree(view, &candidates[3 * i], &targets[3 * t], early, &count);
+      }
+      ASSERT_EQ(stop == 0, plain_passed) << "trial " << trial << " candidate " << i;
+      if (!plain_passed) continue;
+      ++passed_total;
+      for (int thread = 0; thread < cluster::kThreadsPerBlock; ++thread) {
+        const auto conflict = [&](int j) { v.SetConflict(static_cast<std::size_t>(i), static_cast<std::size_t>(j)); };
+        cluster::CastToEarlier(view, candidates.data(), i, thread, cluster::kThreadsPerBlock, conflict, &count);
+      }
+      for (int j = 0; j < m; ++j) {
+        const bool plain = j < i && !cluster::RayFree(view, &candidates[3 * i], &candidates[3 * j], false, &count);
+        ASSERT_EQ(v.Conflict(static_cast<std::size_t>(i), static_cast<std::size_t>(j)), plain)
+            << "trial " << trial << " candidates " << i << ", " << j;
+        conflicts_total += plain ? 1 : 0;
+      }
+    }
+  }
+  // Both verdicts occur: the comparison is not vacuous.
+  EXPECT_GT(passed_total, 100);
+  EXPECT_LT(passed_total, 12 * 150 - 100);
+  EXPECT_GT(conflicts_total, 100);
+  std::printf("%d candidates passed, %d conflicts among them\n", passed_total, conflicts_total);
+}
+
 // The CUDA backend (Alg. 8 as a kernel, cluster_cuda.cu) gives the CPU
 // rounds' clusters: exactly those of the threads, which resolve the same
 // verdicts by the same Alg. 9, with and without the techniques, and the
