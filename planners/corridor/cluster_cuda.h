@@ -1,7 +1,6 @@
-// The CUDA side of cluster_gpu.h in terms nvcc compiles without Abseil:
-// each call returns an empty string on success, otherwise what failed, in
-// CUDA's words. Only cluster_gpu.cc calls these, where aloft was built
-// with CUDA (ALOFT_HAVE_CUDA).
+// The CUDA side of cluster_cuda_device.h in terms nvcc compiles without
+// Abseil: each call returns an empty string on success, otherwise what
+// failed, in CUDA's words. Only cluster_cuda_device.cc calls these.
 #pragma once
 
 #include <cstddef>

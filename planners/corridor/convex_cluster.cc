@@ -14,7 +14,6 @@ extern "C" {
 
 #include "absl/strings/str_format.h"
 #include "planners/common/status.h"
-#include "planners/corridor/cluster_gpu.h"
 #include "planners/search/fast_marching.h"
 
 namespace aloft {
@@ -200,10 +199,6 @@ absl::StatusOr<Polytope> HullOfVoxels(const EsdfMap& esdf, const ClusterGrid& re
 
 }  // namespace
 
-absl::Status ConvexClusterBackendAvailable(ClusterBackend backend) {
-  return backend == ClusterBackend::kCuda ? cluster::CudaAvailable() : absl::OkStatus();
-}
-
 absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Vec3& seed_m,
                                                    const ConvexClusterOptions& o) {
   ALOFT_RETURN_IF_ERROR(CheckFinite("seed_m", seed_m));
@@ -309,11 +304,11 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
       v->count.ray_voxels += c.ray_voxels;
     }
   };
-  std::unique_ptr<cluster::GpuRounds> gpu;
-  if (o.backend == ClusterBackend::kCuda) {
-    ALOFT_ASSIGN_OR_RETURN(gpu, cluster::GpuRounds::Open(view));
+  std::unique_ptr<cluster::RoundChecker> device;
+  if (o.device != nullptr) {
+    ALOFT_ASSIGN_OR_RETURN(device, o.device->Open(view));
   }
-  const bool parallel = gpu != nullptr || o.threads > 1;
+  const bool parallel = device != nullptr || o.threads > 1;
   // The parallel rounds of Alg. 7-9: the verdicts of Alg. 8, then Alg. 9
   // (CHECK_RESULTS) in order: a candidate joins when it passed the cluster
   // and no candidate that joined before it blocks it. Without the
@@ -326,10 +321,10 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   const auto parallel_round = [&](const std::vector<Index3>& candidates) -> absl::Status {
     const std::size_t m = candidates.size();
     verdicts.Reset(m);
-    if (gpu != nullptr) {
+    if (device != nullptr) {
       const std::vector<Index3>& targets = o.outer_selection ? outer : cluster;  // outer: no inner voxel left
-      ALOFT_RETURN_IF_ERROR(gpu->Check(view.label, Triples(candidates), m, Triples(targets), targets.size(),
-                                       o.early_termination, &verdicts));
+      ALOFT_RETURN_IF_ERROR(device->Check(view.label, Triples(candidates), m, Triples(targets), targets.size(),
+                                          o.early_termination, &verdicts));
     } else {
       check_on_threads(candidates, &verdicts);
     }

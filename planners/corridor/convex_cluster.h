@@ -23,9 +23,9 @@
 // near an inner or outer voxel's corner; the tests measure how far.
 //
 // The parallel version (§7.3.3, Alg. 7-9) runs behind the same call, on
-// CPU threads (ConvexClusterOptions::threads) or on a CUDA GPU
-// (ConvexClusterOptions::backend, where aloft was built with nvcc:
-// cluster_gpu.h); both give the same clusters.
+// CPU threads (ConvexClusterOptions::threads) or on a device
+// (ConvexClusterOptions::device: the CUDA GPU of cluster_cuda_device.h);
+// both give the same clusters.
 //
 // Traversable is the corridor builders' rule (search/fast_marching.h): an
 // ESDF value of at least robot radius plus margin, a guarantee for the
@@ -35,21 +35,17 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "absl/status/statusor.h"
 #include "planners/common/regions.h"
 #include "planners/common/types.h"
 #include "planners/corridor/cluster_rays.h"
+#include "planners/corridor/cluster_rounds.h"
 #include "planners/map/esdf.h"
 
 namespace aloft {
-
-// Where the parallel rounds of Alg. 7-9 run.
-enum class ClusterBackend {
-  kCpu,   // Alg. 5 serially (threads = 1), or the rounds on `threads` CPU threads
-  kCuda,  // the rounds' convexity checks (Alg. 8) on the CUDA GPU; `threads` unused
-};
 
 struct ConvexClusterOptions {
   double robot_radius_m = 0.0;
@@ -74,9 +70,9 @@ struct ConvexClusterOptions {
   // round's candidates checked at once, the conflicts among them resolved
   // in order afterwards); 1: the serial Alg. 5.
   int threads = 1;
-  // kCuda where aloft was built without CUDA, or no CUDA device answers,
-  // is UNAVAILABLE (cluster::CudaAvailable() says which beforehand).
-  ClusterBackend backend = ClusterBackend::kCpu;
+  // When set, the parallel rounds with their convexity checks (Alg. 8) on
+  // this device (cluster_rounds.h), `threads` unused.
+  std::shared_ptr<const cluster::RoundDevice> device;
 };
 
 struct ConvexClusterStats {
@@ -93,14 +89,9 @@ struct ConvexCluster {
   ConvexClusterStats stats;
 };
 
-// OK where `backend` can run here; kCuda: UNAVAILABLE, saying why, where
-// aloft was built without CUDA or no CUDA device answers.
-absl::Status ConvexClusterBackendAvailable(ClusterBackend backend);
-
 // INVALID_ARGUMENT for a non-finite seed or options out of range;
 // FAILED_PRECONDITION when the seed's voxel is outside the window or not
-// traversable; UNAVAILABLE for kCuda without a GPU; INTERNAL for a CUDA
-// error.
+// traversable; INTERNAL for the device's errors.
 absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Vec3& seed_m,
                                                    const ConvexClusterOptions& options);
 

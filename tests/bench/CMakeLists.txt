@@ -39,6 +39,9 @@ aloft_warnings(limits_bench)
 
 add_executable(convex_cluster_bench convex_cluster_bench.cc)
 target_link_libraries(convex_cluster_bench PRIVATE aloft::sim aloft::pipeline benchmark::benchmark_main)
+if(ALOFT_HAVE_CUDA)
+  target_link_libraries(convex_cluster_bench PRIVATE aloft::corridor_cuda)
+endif()
 aloft_warnings(convex_cluster_bench)
 
 add_executable(store_bench store_bench.cc)

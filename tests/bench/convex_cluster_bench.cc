@@ -36,6 +36,7 @@
 #include "planners/search/fast_marching.h"
 #include "planners/search/line_of_sight.h"
 #include "tests/bench/percentile.h"
+#include "tests/planners/cuda_device.h"
 
 namespace aloft {
 namespace {
@@ -96,12 +97,15 @@ void BM_TaughtCorridor(benchmark::State& state) {
   o.cube_initialization = method >= 1;
   o.outer_selection = o.early_termination = method >= 2;
   o.threads = method == 3 ? 2 : 1;
-  o.backend = method == 4 ? ClusterBackend::kCuda : ClusterBackend::kCpu;
-  if (const absl::Status available = ConvexClusterBackendAvailable(o.backend); !available.ok()) {
-    state.SkipWithError(available.ToString().c_str());
-    for (auto _ : state) {
+  if (method == 4) {
+    const auto device = testing::CudaDeviceOrWhyNot();
+    if (!device.ok()) {
+      state.SkipWithError(device.status().ToString().c_str());
+      for (auto _ : state) {
+      }
+      return;
     }
-    return;
+    o.device = *device;
   }
   std::vector<Scene> scenes;
   for (int m = 0; m < kMaps; ++m) scenes.push_back(MakeScene(static_cast<std::uint64_t>(700 + m), resolution_m));

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <memory>
 #include <set>
+#include <string>
 #include <tuple>
 #include <vector>
 
@@ -11,8 +13,9 @@
 #include <gtest/gtest.h>
 
 #include "planners/common/rng.h"
-#include "planners/corridor/cluster_gpu.h"
+#include "planners/corridor/cluster_rounds.h"
 #include "planners/search/fast_marching.h"
+#include "tests/planners/cuda_device.h"
 #include "tests/planners/forest_scene.h"
 
 namespace aloft {
@@ -213,18 +216,67 @@ TEST(ConvexClusterTest, RoundVerdictsKeepConflictsPerEarlierCandidate) {
   EXPECT_FALSE(v.BlockedBy(4, std::vector<std::uint32_t>(1, ~std::uint32_t{0}))) << "Reset clears the rows";
 }
 
-// The kernel's shares of Alg. 8 (CastToTargets, CastToEarlier) on an
-// emulated block of kThreadsPerBlock threads, one after another with the
-// barrier between the two phases, give each candidate the verdicts of the
-// plain loops: passed exactly when every ray to the targets is free, and a
-// conflict bit exactly for each blocked ray to an earlier candidate. On
-// random regions dense enough that some rays are blocked and some not,
-// with more targets and candidates than threads, with and without early
-// termination at (randomly labelled) inner voxels.
+// Alg. 8 as the CUDA kernel computes it, block after block on the CPU:
+// kThreadsPerBlock threads per candidate, one after another, the block's
+// barrier between the two phases (CastToTargets, CastToEarlier). A
+// RoundDevice, so that InflateConvexCluster's device path (its targets,
+// labels and triples, Alg. 9 on a device's verdicts) runs without a GPU.
+class EmulatedBlocks final : public cluster::RoundDevice {
+ public:
+  // fail_after_rounds >= 0: the rounds after that many fail, as a device
+  // error would.
+  explicit EmulatedBlocks(int fail_after_rounds = -1) : fail_after_rounds_(fail_after_rounds) {}
+  std::string name() const override { return "emulated CUDA blocks"; }
+  absl::StatusOr<std::unique_ptr<cluster::RoundChecker>> Open(const cluster::RegionView& region) const override {
+    return std::make_unique<Checker>(region, fail_after_rounds_);
+  }
+
+ private:
+  class Checker final : public cluster::RoundChecker {
+   public:
+    Checker(const cluster::RegionView& region, int fail_after_rounds)
+        : region_(region), fail_after_rounds_(fail_after_rounds) {}
+    absl::Status Check(const std::uint8_t* labels, const int* candidates, std::size_t m, const int* targets,
+                       std::size_t n, bool early, cluster::RoundVerdicts* out) override {
+      if (fail_after_rounds_ >= 0 && rounds_++ >= fail_after_rounds_) return absl::InternalError("emulated device error");
+      out->Reset(m);
+      cluster::RegionView view = region_;
+      view.label = labels;
+      const int threads = cluster::kThreadsPerBlock;
+      for (std::size_t block = 0; block < m; ++block) {
+        const int i = static_cast<int>(block);
+        int stop = 0;
+        for (int t = 0; t < threads; ++t) {
+          cluster::CastToTargets(view, candidates + 3 * i, targets, static_cast<int>(n), early, t, threads, &stop,
+                                 &out->count);
+        }
+        if (stop != 0) continue;
+        out->passed[block] = 1;
+        const auto conflict = [&](int j) { out->SetConflict(block, static_cast<std::size_t>(j)); };
+        for (int t = 0; t < threads; ++t) cluster::CastToEarlier(view, candidates, i, t, threads, conflict, &out->count);
+      }
+      return absl::OkStatus();
+    }
+
+   private:
+    cluster::RegionView region_;  // the inflation's own traversability, valid while it runs
+    int fail_after_rounds_;
+    int rounds_ = 0;
+  };
+  int fail_after_rounds_;
+};
+
+// The emulated kernel's verdicts are the plain loops': passed exactly when
+// every ray to the targets is free, and a conflict bit exactly for each
+// blocked ray to an earlier candidate. On random regions dense enough that
+// some rays are blocked and some not, with more targets and candidates than
+// a block has threads, with and without early termination at (randomly
+// labelled) inner voxels.
 TEST(ConvexClusterTest, TheKernelsSharesOfAlg8GiveThePlainVerdicts) {
   Rng rng(7);
   const int size[3] = {24, 20, 16};
   const std::size_t cells = static_cast<std::size_t>(size[0]) * size[1] * size[2];
+  const EmulatedBlocks device;
   int passed_total = 0, conflicts_total = 0;
   for (int trial = 0; trial < 12; ++trial) {
     std::vector<std::uint8_t> free(cells), label(cells);
@@ -247,26 +299,19 @@ TEST(ConvexClusterTest, TheKernelsSharesOfAlg8GiveThePlainVerdicts) {
     random_free(&candidates, m);
     random_free(&targets, n);
     const bool early = trial % 2 == 1;
+    auto checker = device.Open(view);
+    ASSERT_TRUE(checker.ok()) << checker.status();
     cluster::RoundVerdicts v;
-    v.Reset(m);
+    ASSERT_TRUE((*checker)->Check(label.data(), candidates.data(), m, targets.data(), n, early, &v).ok());
+    cluster::RayCount count;
     for (int i = 0; i < m; ++i) {
-      cluster::RayCount count;
-      int stop = 0;
-      for (int thread = 0; thread < cluster::kThreadsPerBlock; ++thread) {
-        cluster::CastToTargets(view, &candidates[3 * i], targets.data(), n, early, thread, cluster::kThreadsPerBlock,
-                               &stop, &count);
-      }
       bool plain_passed = true;
       for (int t = 0; t < n && plain_passed; ++t) {
         plain_passed = cluster::RayFree(view, &candidates[3 * i], &targets[3 * t], early, &count);
       }
-      ASSERT_EQ(stop == 0, plain_passed) << "trial " << trial << " candidate " << i;
+      ASSERT_EQ(v.passed[static_cast<std::size_t>(i)] != 0, plain_passed) << "trial " << trial << " candidate " << i;
       if (!plain_passed) continue;
       ++passed_total;
-      for (int thread = 0; thread < cluster::kThreadsPerBlock; ++thread) {
-        const auto conflict = [&](int j) { v.SetConflict(static_cast<std::size_t>(i), static_cast<std::size_t>(j)); };
-        cluster::CastToEarlier(view, candidates.data(), i, thread, cluster::kThreadsPerBlock, conflict, &count);
-      }
       for (int j = 0; j < m; ++j) {
         const bool plain = j < i && !cluster::RayFree(view, &candidates[3 * i], &candidates[3 * j], false, &count);
         ASSERT_EQ(v.Conflict(static_cast<std::size_t>(i), static_cast<std::size_t>(j)), plain)
@@ -282,33 +327,16 @@ TEST(ConvexClusterTest, TheKernelsSharesOfAlg8GiveThePlainVerdicts) {
   std::printf("%d candidates passed, %d conflicts among them\n", passed_total, conflicts_total);
 }
 
-// The CUDA backend (Alg. 8 as a kernel, cluster_cuda.cu) gives the CPU
-// rounds' clusters: exactly those of the threads, which resolve the same
-// verdicts by the same Alg. 9, with and without the techniques, and the
-// serial Alg. 5's without them. Where no CUDA device answers (or aloft was
-// built without CUDA) kCuda is refused as UNAVAILABLE with the reason, and
-// the comparison is skipped, unless ALOFT_REQUIRE_CUDA is set (as
-// scripts/gpu_check.sh sets it on a GPU machine).
-TEST(ConvexClusterTest, TheGpuVersionEqualsTheCpuOnes) {
-  const absl::Status available = ConvexClusterBackendAvailable(ClusterBackend::kCuda);
-  EXPECT_TRUE(ConvexClusterBackendAvailable(ClusterBackend::kCpu).ok());
-  if (!available.ok()) {
-    if (std::getenv("ALOFT_REQUIRE_CUDA") != nullptr) FAIL() << "ALOFT_REQUIRE_CUDA is set: " << available;
-    const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 25, 0.8, 1);
-    ConvexClusterOptions o;
-    o.robot_radius_m = 0.2;
-    o.backend = ClusterBackend::kCuda;
-    const auto refused = InflateConvexCluster(scene.esdf, Vec3(1.5, 4.0, 1.5), o);
-    EXPECT_EQ(refused.status().code(), absl::StatusCode::kUnavailable);
-    EXPECT_EQ(available.code(), absl::StatusCode::kUnavailable);
-    EXPECT_THAT(std::string(refused.status().message()), ::testing::HasSubstr("CUDA"));
-    GTEST_SKIP() << available;
-  }
-  // Both resolutions, so that rounds run from a few candidates to over a
-  // thousand (many conflict words per row, more targets than threads in a
-  // block); the plain algorithm at 0.2 m only, where its CPU reference
-  // takes seconds rather than minutes.
-  for (const double resolution_m : {0.2, 0.1}) {
+// Inflation on `device` gives the CPU rounds' clusters on random forests:
+// exactly those of the threads, which resolve the same verdicts by the same
+// Alg. 9, with and without the techniques, and the serial Alg. 5's without
+// them; convex and free. The plain algorithm at 0.2 m only, where its CPU
+// reference takes seconds rather than minutes; at 0.1 m rounds run to over
+// a thousand candidates (many conflict words per row, more targets than a
+// block has threads).
+void ExpectTheCpuClusters(const std::shared_ptr<const cluster::RoundDevice>& device,
+                          const std::vector<double>& resolutions_m) {
+  for (const double resolution_m : resolutions_m) {
     for (const std::uint64_t seed : {1, 2, 3}) {
       const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 60, 0.6, seed, resolution_m);
       for (int variant = resolution_m < 0.15 ? 1 : 0; variant < 3; ++variant) {
@@ -317,16 +345,16 @@ TEST(ConvexClusterTest, TheGpuVersionEqualsTheCpuOnes) {
         cpu.max_half_extent_m = resolution_m < 0.15 ? 1.0 : 1.4;
         cpu.cube_initialization = variant >= 1;
         cpu.threads = 3;
-        ConvexClusterOptions gpu = cpu;
-        gpu.backend = ClusterBackend::kCuda;
+        ConvexClusterOptions on_device = cpu;
+        on_device.device = device;
         ConvexClusterOptions serial = cpu;
         serial.threads = 1;
         const Vec3 seed_m(1.5, 4.0, 1.5);
         const auto a = InflateConvexCluster(scene.esdf, seed_m, cpu);
-        const auto b = InflateConvexCluster(scene.esdf, seed_m, gpu);
+        const auto b = InflateConvexCluster(scene.esdf, seed_m, on_device);
         ASSERT_TRUE(a.ok() && b.ok()) << a.status() << " " << b.status();
-        const std::string where = "resolution " + std::to_string(resolution_m) + " seed " + std::to_string(seed) +
-                                  " variant " + std::to_string(variant);
+        const std::string where = device->name() + ", resolution " + std::to_string(resolution_m) + " seed " +
+                                  std::to_string(seed) + " variant " + std::to_string(variant);
         EXPECT_EQ(a->voxels, b->voxels) << where;
         EXPECT_EQ(a->stats.rounds, b->stats.rounds) << where;
         EXPECT_EQ(a->stats.candidates, b->stats.candidates) << where;
@@ -336,13 +364,42 @@ TEST(ConvexClusterTest, TheGpuVersionEqualsTheCpuOnes) {
           ASSERT_TRUE(c.ok()) << c.status();
           EXPECT_EQ(c->voxels, b->voxels) << where;
         }
-        ExpectConvexAndFree(scene.esdf, *b, gpu);
-        std::printf("%s: %zu voxels, %d rounds, %lld rays on the GPU, %lld on the CPU threads\n", where.c_str(),
+        ExpectConvexAndFree(scene.esdf, *b, on_device);
+        std::printf("%s: %zu voxels, %d rounds, %lld rays on the device, %lld on the CPU threads\n", where.c_str(),
                     b->voxels.size(), b->stats.rounds, static_cast<long long>(b->stats.rays),
                     static_cast<long long>(a->stats.rays));
       }
     }
   }
+}
+
+// InflateConvexCluster's device path on the emulated kernel; and a device
+// error ends the inflation with the device's status.
+TEST(ConvexClusterTest, TheDevicePathGivesTheCpuClusters) {
+  ExpectTheCpuClusters(std::make_shared<const EmulatedBlocks>(), {0.2});
+  const testing::ForestScene scene = testing::MakeForestScene(Vec3(8, 8, 3), 60, 0.6, 1);
+  ConvexClusterOptions o = Plain();
+  o.robot_radius_m = 0.2;
+  o.device = std::make_shared<const EmulatedBlocks>(/*fail_after_rounds=*/2);
+  const auto failed = InflateConvexCluster(scene.esdf, Vec3(1.5, 4.0, 1.5), o);
+  EXPECT_EQ(failed.status().code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(std::string(failed.status().message()), ::testing::HasSubstr("emulated device error"));
+}
+
+// The same on the CUDA GPU (cluster_cuda.cu), at both resolutions. Where no
+// CUDA device answers, or aloft was built without CUDA, the device is
+// refused as UNAVAILABLE with the reason and the comparison is skipped,
+// unless ALOFT_REQUIRE_CUDA is set (as scripts/gpu_check.sh sets it on a
+// GPU machine).
+TEST(ConvexClusterTest, TheGpuVersionEqualsTheCpuOnes) {
+  const auto device = testing::CudaDeviceOrWhyNot();
+  if (!device.ok()) {
+    if (std::getenv("ALOFT_REQUIRE_CUDA") != nullptr) FAIL() << "ALOFT_REQUIRE_CUDA is set: " << device.status();
+    EXPECT_EQ(device.status().code(), absl::StatusCode::kUnavailable);
+    EXPECT_THAT(std::string(device.status().message()), ::testing::HasSubstr("CUDA"));
+    GTEST_SKIP() << device.status();
+  }
+  ExpectTheCpuClusters(*device, {0.2, 0.1});
 }
 
 TEST(ConvexClusterTest, BadSeedsAndOptionsAreRefused) {

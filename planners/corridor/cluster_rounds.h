@@ -1,15 +1,15 @@
-// The parallel rounds' convexity checks (thesis §7.3.3, Alg. 8) on a CUDA
-// GPU, for InflateConvexCluster (convex_cluster.cc) with
-// ClusterBackend::kCuda, and the round verdicts both parallel backends
-// hand to Alg. 9. The kernel is compiled where nvcc was found at configure
-// time (CMake option ALOFT_CUDA); elsewhere, or without a CUDA device,
-// CudaAvailable() and GpuRounds::Open() are UNAVAILABLE and say why.
-// Internal to planners/corridor; no CUDA header here.
+// The parallel rounds of convex cluster inflation (thesis §7.3.3, Alg.
+// 7-9) on a device other than the CPU: the interface InflateConvexCluster
+// (convex_cluster.cc) calls for Alg. 8's verdicts, and the verdicts that
+// it resolves by Alg. 9 whichever computed them. The CUDA device
+// (cluster_cuda_device.h, library aloft::corridor_cuda) implements it; the
+// CPU threads fill the same verdicts.
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -17,10 +17,6 @@
 #include "planners/corridor/cluster_rays.h"
 
 namespace aloft::cluster {
-
-namespace cuda {
-struct Device;  // cluster_cuda.h
-}  // namespace cuda
 
 // One round's verdicts (Alg. 8's r), as Alg. 9 (CHECK_RESULTS) takes them.
 struct RoundVerdicts {
@@ -56,32 +52,27 @@ struct RoundVerdicts {
   }
 };
 
-// OK where the CUDA backend can run: aloft was built with it and a CUDA
-// device answers; otherwise UNAVAILABLE with the reason (built without
-// CUDA, no driver, no device).
-absl::Status CudaAvailable();
-
-// One inflation's state on the GPU: the region's traversability, uploaded
-// once, and buffers for the rounds, on a stream of its own (sessions on
-// other threads have theirs). Not thread-safe itself.
-class GpuRounds {
+// One inflation's state on a device: the region's traversability, given
+// once, and the rounds' buffers. Used by one thread at a time.
+class RoundChecker {
  public:
-  // UNAVAILABLE as CudaAvailable(); INTERNAL for a CUDA error.
-  static absl::StatusOr<std::unique_ptr<GpuRounds>> Open(const RegionView& region);
-  ~GpuRounds();
-  GpuRounds(const GpuRounds&) = delete;
-  GpuRounds& operator=(const GpuRounds&) = delete;
-
+  virtual ~RoundChecker() = default;
   // Alg. 8 for m candidates against n targets (xyz triples of global voxel
   // indices), with the region's labels as they are now (for early
   // termination, one byte per region voxel as RegionView::label); fills
-  // *out as Reset(m) and the checks would. INTERNAL for a CUDA error.
-  absl::Status Check(const std::uint8_t* labels, const int* candidates, std::size_t m, const int* targets,
-                     std::size_t n, bool early, RoundVerdicts* out);
+  // *out as Reset(m) and the checks would. INTERNAL for a device error.
+  virtual absl::Status Check(const std::uint8_t* labels, const int* candidates, std::size_t m, const int* targets,
+                             std::size_t n, bool early, RoundVerdicts* out) = 0;
+};
 
- private:
-  explicit GpuRounds(cuda::Device* device) : device_(device) {}
-  cuda::Device* device_;
+// A device that checks rounds; shared by the sessions of a server, each
+// inflation opening a checker of its own. Thread-safe.
+class RoundDevice {
+ public:
+  virtual ~RoundDevice() = default;
+  virtual std::string name() const = 0;
+  // INTERNAL for a device error (out of memory, say).
+  virtual absl::StatusOr<std::unique_ptr<RoundChecker>> Open(const RegionView& region) const = 0;
 };
 
 }  // namespace aloft::cluster
