@@ -6,8 +6,9 @@
 #   (ALOFT_REQUIRE_CUDA=1: a missing device fails instead of skipping);
 # - Table 7.1's GPU row: convex_cluster_bench BM_TaughtCorridor method 4
 #   (Alg. 8 on the GPU) beside method 2 (CPU++, serial) on the same machine;
-# - where compute-sanitizer is there, the GPU test again under its memcheck
-#   and racecheck tools (out-of-bounds accesses, races on shared memory).
+# - where compute-sanitizer is there, the 0.25 m GPU row again under its
+#   memcheck and racecheck tools (out-of-bounds accesses, races on shared
+#   memory): the smallest run that takes the kernel through whole corridors.
 #
 #   scripts/gpu_check.sh bundle   # here: builds with CUDA and benchmarks,
 #                                 # packs both programs and every library
@@ -45,8 +46,8 @@ case "${1:-}" in
       --benchmark_out="$out/convex_cluster_gpu.json" 2>&1 | tee "$out/convex_cluster_bench.log"
     if command -v compute-sanitizer >/dev/null; then
       for tool in memcheck racecheck; do
-        ALOFT_REQUIRE_CUDA=1 timeout 240 compute-sanitizer --tool "$tool" --error-exitcode 1 \
-          "$dir/aloft-gpu/convex_cluster_test" --gtest_filter='*Gpu*' 2>&1 | tail -40 | tee "$out/$tool.log"
+        timeout 240 compute-sanitizer --tool "$tool" --error-exitcode 1 "$dir/aloft-gpu/convex_cluster_bench" \
+          --benchmark_filter='BM_TaughtCorridor/voxel_cm:25/method:4/' 2>&1 | tail -40 | tee "$out/$tool.log"
       done
     fi
     ;;
