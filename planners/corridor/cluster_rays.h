@@ -40,48 +40,58 @@ struct RegionView {
   ALOFT_HOST_DEVICE std::uint8_t Label(const int g[3]) const { return Inside(g) ? label[Slot(g)] : std::uint8_t{kOut}; }
 };
 
+// The exact voxel traversal (integer arithmetic, |b - a| under 2^20 voxels
+// on every axis) of the segment between the centres of voxels a and b: for
+// each step from a towards b, advance(i) for each axis i whose face the
+// segment crosses there, then step() once; step() returns false to stop.
+// Where the segment passes exactly through an edge or a corner shared with
+// voxels it does not enter, it crosses those axes in the same step: the
+// point on the edge also belongs to the voxels before and after it.
+// Returns whether the walk reached b.
+template <typename Advance, typename Step>
+ALOFT_HOST_DEVICE bool Walk(const int a[3], const int b[3], Advance&& advance, Step&& step) {
+  int left[3];
+  std::int64_t length[3];
+  int remaining = 0;
+  for (int i = 0; i < 3; ++i) {
+    left[i] = b[i] > a[i] ? b[i] - a[i] : a[i] - b[i];
+    length[i] = left[i] > 0 ? left[i] : 1;
+    remaining += left[i];
+  }
+  // Along t in [0, 1] the segment crosses axis i's k-th voxel face at
+  // t = (2k + 1) / (2 |d_i|). Scaled by 2 |d_x| |d_y| |d_z| (zero lengths
+  // taken as 1) every crossing is an integer, (2k + 1) times the other
+  // two lengths' product, and the next one is the smallest (under 2^61).
+  constexpr std::int64_t kNever = 0x7fffffffffffffff;
+  std::int64_t next[3], increment[3];
+  for (int i = 0; i < 3; ++i) {
+    const std::int64_t others = length[(i + 1) % 3] * length[(i + 2) % 3];
+    next[i] = left[i] > 0 ? others : kNever;
+    increment[i] = 2 * others;
+  }
+  while (remaining > 0) {
+    const std::int64_t t = next[0] < next[1] ? (next[0] < next[2] ? next[0] : next[2])
+                                             : (next[1] < next[2] ? next[1] : next[2]);
+    for (int i = 0; i < 3; ++i) {
+      if (next[i] != t) continue;
+      advance(i);
+      --remaining;
+      next[i] = --left[i] > 0 ? next[i] + increment[i] : kNever;
+    }
+    if (!step()) return false;
+  }
+  return true;
+}
+
 // The voxels whose interior the segment between the centres of voxels a and
-// b crosses, in order from a to b (both included): an exact traversal with
-// integer arithmetic. Where the segment passes exactly through an edge or a
-// corner shared with voxels it does not enter, it steps across at once:
-// the point on the edge also belongs to the voxels before and after it.
+// b crosses, in order from a to b (both included), by Walk.
 // visit(const int g[3]) returns false to stop; returns whether the
 // traversal ran to b.
 template <typename Visit>
 ALOFT_HOST_DEVICE bool Traverse(const int a[3], const int b[3], Visit&& visit) {
   int g[3] = {a[0], a[1], a[2]};
   if (!visit(g)) return false;
-  int step[3], length[3], crossed[3] = {0, 0, 0};
-  int remaining = 0;
-  for (int i = 0; i < 3; ++i) {
-    const int d = b[i] - a[i];
-    step[i] = d > 0 ? 1 : (d < 0 ? -1 : 0);
-    length[i] = d > 0 ? d : -d;
-    remaining += length[i];
-  }
-  // Along t in [0, 1] the segment crosses axis i's k-th voxel face at
-  // t = (2k + 1) / (2 |d_i|); the next crossing is the smallest, compared
-  // by cross-multiplication. Each pass crosses at least one face.
-  while (remaining > 0) {
-    int first = -1;
-    for (int i = 0; i < 3; ++i) {
-      if (crossed[i] == length[i]) continue;
-      if (first < 0 || std::int64_t{2 * crossed[i] + 1} * length[first] <
-                           std::int64_t{2 * crossed[first] + 1} * length[i]) {
-        first = i;
-      }
-    }
-    const std::int64_t num = 2 * crossed[first] + 1, den = length[first];
-    for (int i = 0; i < 3; ++i) {
-      if (crossed[i] < length[i] && std::int64_t{2 * crossed[i] + 1} * den == num * length[i]) {
-        g[i] += step[i];
-        ++crossed[i];
-        --remaining;
-      }
-    }
-    if (!visit(g)) return false;
-  }
-  return true;
+  return Walk(a, b, [&](int i) { g[i] += b[i] > a[i] ? 1 : -1; }, [&] { return visit(g); });
 }
 
 struct RayCount {
@@ -96,13 +106,12 @@ struct RayCount {
 ALOFT_HOST_DEVICE inline bool RayFree(const RegionView& region, const int a[3], const int b[3], bool early,
                                       RayCount* count) {
   ++count->rays;
+  // The region is a box: a segment between two of its voxels' centres
+  // crosses its voxels only.
+  if (!region.Inside(a) || !region.Inside(b)) return false;
   bool blocked = false;
   Traverse(a, b, [&](const int g[3]) {
     ++count->ray_voxels;
-    if (!region.Inside(g)) {
-      blocked = true;
-      return false;
-    }
     const std::int64_t slot = region.Slot(g);
     if (region.free[slot] == 0) {
       blocked = true;

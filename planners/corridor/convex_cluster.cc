@@ -209,6 +209,11 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
         "convex cluster: need max_half_extent_m > 0, max_voxels >= 1, a finite robot_radius_m >= 0 and margin_m, "
         "threads in [1, 64], hull_half_width_voxels in (0, 0.5]");
   }
+  // The traversal's integers hold for segments under 2^20 voxels an axis.
+  if (o.max_half_extent_m / esdf.resolution_m() > double{1 << 18}) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "convex cluster: max_half_extent_m %g is over 2^18 voxels of %g m", o.max_half_extent_m, esdf.resolution_m()));
+  }
   const Index3 seed = esdf.IndexOf(seed_m);
   const int half_extent = std::max(1, static_cast<int>(std::lround(o.max_half_extent_m / esdf.resolution_m())));
   if (!esdf.InWindow(seed)) {

@@ -97,7 +97,8 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
 
 // The voxels whose interior the segment between the centres of voxels a and
 // b crosses, in order from a to b (both included): cluster::Traverse
-// (cluster_rays.h, exact and in integers) on Eigen indices. The visitor
+// (cluster_rays.h, exact and in integers, for segments under 2^20 voxels
+// an axis) on Eigen indices. The visitor
 // returns false to stop; returns whether the traversal ran to b.
 template <typename Visit>
 bool TraverseVoxels(const Index3& a, const Index3& b, Visit&& visit) {

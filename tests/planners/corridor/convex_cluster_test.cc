@@ -73,6 +73,53 @@ TEST(ConvexClusterTest, TraversalVisitsExactlyTheVoxelsTheSegmentCrosses) {
   EXPECT_EQ(seen, 3);
 }
 
+// Long segments, up to the traversal's range (2^20 voxels an axis, where
+// its scaled crossing times near 2^61): the voxels come in the order of the
+// exact crossing times (2k + 1) / (2 |d_i|), merged by cross-multiplication
+// (the way the traversal compared them before it scaled them to one
+// denominator), ties (edges, corners) crossed together.
+TEST(ConvexClusterTest, LongTraversalsCrossFacesInTheExactOrder) {
+  Rng rng(11);
+  const int range = (1 << 20) - 1;
+  const std::vector<Index3> extents = {
+      Index3(range, range - 3, range - 1), Index3(range, range, range), Index3(range, 0, 3),
+      Index3(static_cast<int>(rng.UniformInt(1, range)), -static_cast<int>(rng.UniformInt(1, range)),
+             static_cast<int>(rng.UniformInt(1, range))),
+      Index3(-static_cast<int>(rng.UniformInt(1, range)), static_cast<int>(rng.UniformInt(1, 1000)),
+             static_cast<int>(rng.UniformInt(1, range)))};
+  for (const Index3& d : extents) {
+    const Index3 a(-7, 5, 3), b = a + d;
+    struct Crossing {
+      int axis;
+      std::int64_t k;  // the k-th face on this axis
+    };
+    std::vector<Crossing> crossings;
+    for (int i = 0; i < 3; ++i) {
+      for (std::int64_t k = 0; k < std::abs(d[i]); ++k) crossings.push_back({i, k});
+    }
+    // (2k + 1) / (2 L_i) < (2m + 1) / (2 L_j), exactly.
+    const auto earlier = [&](const Crossing& p, const Crossing& q) {
+      return (2 * p.k + 1) * std::abs(d[q.axis]) < (2 * q.k + 1) * std::abs(d[p.axis]);  // under 2^41
+    };
+    std::sort(crossings.begin(), crossings.end(), earlier);
+    std::vector<Index3> expected = {a};
+    Index3 g = a;
+    for (std::size_t c = 0; c < crossings.size(); ++c) {
+      g[crossings[c].axis] += d[crossings[c].axis] > 0 ? 1 : -1;
+      const bool tie_next = c + 1 < crossings.size() && !earlier(crossings[c], crossings[c + 1]);
+      if (!tie_next) expected.push_back(g);
+    }
+    std::size_t n = 0;
+    bool same = true;
+    ASSERT_TRUE(TraverseVoxels(a, b, [&](const Index3& v) {
+      same = same && n < expected.size() && v == expected[n];
+      ++n;
+      return same;
+    })) << "d = " << d.transpose() << ": differs at voxel " << n - 1;
+    EXPECT_EQ(n, expected.size()) << "d = " << d.transpose();
+  }
+}
+
 // A 6 x 6 x 3 m room at 0.2 m with pillars and a beam: the seed's cluster
 // under every combination of the three techniques.
 EsdfMap Room() {
@@ -411,6 +458,8 @@ TEST(ConvexClusterTest, BadSeedsAndOptionsAreRefused) {
   EXPECT_EQ(InflateConvexCluster(esdf, Vec3(1.9, 1.5, 1.5), o).status().code(), absl::StatusCode::kFailedPrecondition)
       << "inside pillar a";
   o.max_half_extent_m = 0.0;
+  EXPECT_EQ(InflateConvexCluster(esdf, Vec3(3, 3, 1.5), o).status().code(), absl::StatusCode::kInvalidArgument);
+  o.max_half_extent_m = 1e6;  // 5e6 voxels: over the traversal's range
   EXPECT_EQ(InflateConvexCluster(esdf, Vec3(3, 3, 1.5), o).status().code(), absl::StatusCode::kInvalidArgument);
   o.max_half_extent_m = 3.0;
   o.threads = 0;
