@@ -265,7 +265,8 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   // candidates tend to be blocked by the same obstacle, and the verdict
   // does not depend on the order. When it passes, the loop traverses it
   // once more: skipping it costs a comparison per target, which on the
-  // racing benchmark took the 0.2 m corridor from 48.6 to 50.4 ms.
+  // racing benchmark took the 0.2 m corridor from 48.6 to 50.4 ms (with
+  // the traversal of then, before its one-denominator rewrite).
   Index3 last_blocker = seed;
   const auto convex = [&](const Index3& candidate, cluster::RayCount* c, Index3* blocker) {
     if (blocker != nullptr && region.Label(*blocker) != kOut &&
