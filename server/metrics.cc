@@ -153,6 +153,10 @@ Metrics::~Metrics() = default;
 
 absl::Status Metrics::Serve(const std::string& address) {
   try {
+    // civetweb's threads, which serve the scrape, get a fixed stack of about
+    // 100 KiB (Debian's build), less the static TLS of every library linked
+    // into aloftd: large TLS does not belong in aloftd (the static CUDA
+    // runtime's overflowed it at the first scrape; docs/benchmarks.md).
     impl_->exposer = std::make_unique<prometheus::Exposer>(address, 1);
   } catch (const std::exception& e) {
     return absl::UnavailableError(absl::StrFormat("cannot serve metrics on '%s': %s", address, e.what()));
