@@ -38,18 +38,28 @@ case "${1:-}" in
     out=${OUT:-.gpu/out}
     mkdir -p "$out"
     dir=$(mktemp -d)
+    trap 'rm -rf "$dir"' EXIT
     tar -C "$dir" -xJf .gpu/bundle.tar.xz
     export LD_LIBRARY_PATH="$dir/aloft-gpu/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
     nvidia-smi -L || true
-    ALOFT_REQUIRE_CUDA=1 "$dir/aloft-gpu/convex_cluster_test" 2>&1 | tee "$out/convex_cluster_test.log"
-    "$dir/aloft-gpu/convex_cluster_bench" --benchmark_filter='BM_TaughtCorridor/.*/method:[24]/' \
-      --benchmark_out="$out/convex_cluster_gpu.json" 2>&1 | tee "$out/convex_cluster_bench.log"
+    # Every step runs whatever the one before it said (a device's time is
+    # scarce); the exit status is the first failure's.
+    status=0
+    step() { "$@" || { rc=$?; echo "gpu_check: failed ($rc): $*" >&2; [ "$status" -ne 0 ] || status=$rc; }; }
+    step bash -c 'set -o pipefail; ALOFT_REQUIRE_CUDA=1 "$0" 2>&1 | tee "$1"' "$dir/aloft-gpu/convex_cluster_test" \
+      "$out/convex_cluster_test.log"
+    step bash -c 'set -o pipefail; "$0" --benchmark_filter="BM_TaughtCorridor/.*/method:[24]/" --benchmark_out="$1/convex_cluster_gpu.json" \
+      2>&1 | tee "$1/convex_cluster_bench.log"' "$dir/aloft-gpu/convex_cluster_bench" "$out"
+    # A GPU row that skipped (no device after all) is a failure here.
+    step bash -c '! grep -q "\"error_occurred\": true" "$0"' "$out/convex_cluster_gpu.json"
     if command -v compute-sanitizer >/dev/null; then
       for tool in memcheck racecheck; do
-        timeout 240 compute-sanitizer --tool "$tool" --error-exitcode 1 "$dir/aloft-gpu/convex_cluster_bench" \
-          --benchmark_filter='BM_TaughtCorridor/voxel_cm:25/method:4/' 2>&1 | tail -40 | tee "$out/$tool.log"
+        step bash -c 'set -o pipefail; timeout 240 compute-sanitizer --tool "$2" --error-exitcode 1 "$0" \
+          --benchmark_filter="BM_TaughtCorridor/voxel_cm:25/method:4/" 2>&1 | tail -40 | tee "$1/$2.log"' \
+          "$dir/aloft-gpu/convex_cluster_bench" "$out" "$tool"
       done
     fi
+    exit "$status"
     ;;
   *)
     echo "usage: scripts/gpu_check.sh bundle|run" >&2
