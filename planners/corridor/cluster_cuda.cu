@@ -1,10 +1,11 @@
-// Alg. 8 (PARA_CHECK_CONVEXITY, thesis §7.3.3) as a CUDA kernel: one
-// thread block per candidate of the round. The block's threads first cast
-// the candidate's rays to the cluster's targets, striding over them, and
-// stop casting new ones once any ray is blocked (the verdict is then
-// False whatever the rest say). A candidate that passed casts its rays to
-// every earlier candidate, and a blocked one sets bit j of its row: the
-// Pending list of Alg. 8. The rays are cluster::RayFree, the code the CPU
+// Alg. 8 (PARA_CHECK_CONVEXITY, thesis §7.3.3) as two CUDA kernels, one
+// thread block per candidate of the round. In the first, the block's
+// threads cast the candidate's rays to the cluster's targets, striding
+// over them, and stop casting new ones once any ray is blocked (the
+// verdict is then False whatever the rest say). In the second, a
+// candidate that passed casts its rays to every earlier candidate that
+// passed, and a blocked one sets bit j of its row: the Pending list of
+// Alg. 8. The rays are cluster::RayFree, the code the CPU
 // rounds run (cluster_rays.h), so both backends give the same verdicts;
 // Alg. 9 resolves them on the host (convex_cluster.cc).
 //
@@ -60,37 +61,51 @@ class Buffer {
   std::size_t capacity_ = 0;
 };
 
-__global__ void CheckConvexity(RegionView region, const int* candidates, int m, const int* targets, int n, bool early,
-                               std::uint8_t* passed, std::uint32_t* conflicts, std::size_t words_per_row,
-                               unsigned long long* counts) {
+// Adds each thread's ray counts to the round's: through the block's, then
+// one global atomic per block and counter. Every thread of the block calls
+// it.
+__device__ void AddToRound(const RayCount& count, unsigned long long* round) {
+  __shared__ unsigned long long block[2];
+  if (threadIdx.x == 0) block[0] = block[1] = 0;
+  __syncthreads();
+  atomicAdd(&block[0], static_cast<unsigned long long>(count.rays));
+  atomicAdd(&block[1], static_cast<unsigned long long>(count.ray_voxels));
+  __syncthreads();
+  if (threadIdx.x == 0) {
+    atomicAdd(round, block[0]);
+    atomicAdd(round + 1, block[1]);
+  }
+}
+
+// Phase 1, block i: candidate i's rays to the targets.
+__global__ void CastToCluster(RegionView region, const int* candidates, int m, const int* targets, int n, bool early,
+                              std::uint8_t* passed, unsigned long long* counts) {
   __shared__ int blocked;
-  __shared__ unsigned long long block_rays, block_voxels;
   const int i = static_cast<int>(blockIdx.x);
   if (i >= m) return;  // uniform per block
-  if (threadIdx.x == 0) {
-    blocked = 0;
-    block_rays = block_voxels = 0;
-  }
+  if (threadIdx.x == 0) blocked = 0;
   __syncthreads();
-  const int thread = static_cast<int>(threadIdx.x), threads = static_cast<int>(blockDim.x);
   RayCount count;
   volatile int* stop = &blocked;  // read afresh: another thread may have set it
-  CastToTargets(region, candidates + 3 * i, targets, n, early, thread, threads, stop, &count);
+  CastToTargets(region, candidates + 3 * i, targets, n, early, static_cast<int>(threadIdx.x),
+                static_cast<int>(blockDim.x), stop, &count);
   __syncthreads();
-  const bool ok = blocked == 0;  // the same for every thread of the block
-  if (ok) {
-    std::uint32_t* row = conflicts + static_cast<std::size_t>(i) * words_per_row;
-    CastToEarlier(region, candidates, i, thread, threads, [row](int j) { atomicOr(row + j / 32, 1u << (j % 32)); },
-                  &count);
-  }
-  atomicAdd(&block_rays, static_cast<unsigned long long>(count.rays));
-  atomicAdd(&block_voxels, static_cast<unsigned long long>(count.ray_voxels));
-  __syncthreads();
-  if (threadIdx.x == 0) {
-    passed[i] = ok ? 1 : 0;
-    atomicAdd(counts, block_rays);
-    atomicAdd(counts + 1, block_voxels);
-  }
+  if (threadIdx.x == 0) passed[i] = blocked == 0 ? 1 : 0;
+  AddToRound(count, counts);
+}
+
+// Phase 2, block i, once phase 1 has ended for every candidate: a passed
+// candidate's rays to the earlier ones that passed, a bit of its row per
+// blocked one.
+__global__ void CastAmongPassed(RegionView region, const int* candidates, int m, const std::uint8_t* passed,
+                                std::uint32_t* conflicts, std::size_t words_per_row, unsigned long long* counts) {
+  const int i = static_cast<int>(blockIdx.x);
+  if (i >= m || passed[i] == 0) return;  // uniform per block
+  RayCount count;
+  std::uint32_t* row = conflicts + static_cast<std::size_t>(i) * words_per_row;
+  CastToEarlier(region, candidates, passed, i, static_cast<int>(threadIdx.x), static_cast<int>(blockDim.x),
+                [row](int j) { atomicOr(row + j / 32, 1u << (j % 32)); }, &count);
+  AddToRound(count, counts);
 }
 
 }  // namespace
@@ -162,9 +177,15 @@ std::string Check(Device* d, const std::uint8_t* labels, const int* candidates, 
   }
   ALOFT_CUDA_TRY(cudaMemsetAsync(d->conflicts.data(), 0, m * words_per_row * sizeof(std::uint32_t), s));
   ALOFT_CUDA_TRY(cudaMemsetAsync(d->counts.data(), 0, 2 * sizeof(unsigned long long), s));
-  CheckConvexity<<<static_cast<unsigned>(m), kThreadsPerBlock, 0, s>>>(
-      d->region, d->candidates.data(), static_cast<int>(m), d->targets.data(), static_cast<int>(n), early,
-      d->passed.data(), d->conflicts.data(), words_per_row, d->counts.data());
+  // The stream orders the kernels: phase 2 sees every verdict of phase 1.
+  const unsigned blocks = static_cast<unsigned>(m);
+  CastToCluster<<<blocks, kThreadsPerBlock, 0, s>>>(d->region, d->candidates.data(), static_cast<int>(m),
+                                                      d->targets.data(), static_cast<int>(n), early, d->passed.data(),
+                                                      d->counts.data());
+  ALOFT_CUDA_TRY(cudaGetLastError());
+  CastAmongPassed<<<blocks, kThreadsPerBlock, 0, s>>>(d->region, d->candidates.data(), static_cast<int>(m),
+                                                        d->passed.data(), d->conflicts.data(), words_per_row,
+                                                        d->counts.data());
   ALOFT_CUDA_TRY(cudaGetLastError());
   unsigned long long counts[2] = {0, 0};
   ALOFT_CUDA_TRY(cudaMemcpyAsync(passed, d->passed.data(), m, cudaMemcpyDeviceToHost, s));

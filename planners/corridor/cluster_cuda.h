@@ -20,7 +20,8 @@ std::string Probe();
 // Uploads the region's traversability (its labels come with each Check).
 std::string Open(const RegionView& region, Device** out);
 // Alg. 8: passed (m bytes) and conflicts (m rows of words_per_row words,
-// zero where a candidate failed) as RoundVerdicts holds them.
+// zero where a candidate failed) as RoundVerdicts holds them: two kernels,
+// the second once the first has given every candidate its verdict.
 std::string Check(Device* device, const std::uint8_t* labels, const int* candidates, std::size_t m, const int* targets,
                   std::size_t n, bool early, std::uint8_t* passed, std::uint32_t* conflicts, std::size_t words_per_row,
                   RayCount* count);

@@ -125,9 +125,10 @@ ALOFT_HOST_DEVICE inline bool RayFree(const RegionView& region, const int a[3], 
 // Threads in a block of the CUDA kernel: the block that checks one candidate.
 constexpr int kThreadsPerBlock = 128;
 
-// Alg. 8 for one candidate a, as thread `thread` of `threads` casts its
-// share: the CUDA kernel runs it on a block's threads, the tests on an
-// emulated block. The two phases are separated by the block's barrier.
+// Alg. 8 for one candidate, as thread `thread` of `threads` casts its
+// share: the CUDA kernels run it on a block's threads, the tests on an
+// emulated block. Phase 2 starts when phase 1 has ended for every
+// candidate of the round (on the GPU, a second kernel).
 //
 // Phase 1: the rays to targets thread, thread + threads, ...; the first
 // blocked one sets *stop, and no thread starts a ray once it is set (the
@@ -141,16 +142,19 @@ ALOFT_HOST_DEVICE void CastToTargets(const RegionView& region, const int* a, con
   }
 }
 
-// Phase 2, for a candidate i that passed phase 1: the rays to earlier
-// candidates j = thread, thread + threads, ... < i, each blocked one
-// reported as conflict(j). A ray to a candidate runs to its end: Theorem 1
-// needs a cluster voxel at the far end, and a candidate is not one yet.
+// Phase 2, for a candidate i that passed phase 1 (passed[i], a byte per
+// candidate): the rays to the earlier candidates j = thread, thread +
+// threads, ... < i that passed too, each blocked one reported as
+// conflict(j). One that failed cannot join, so it keeps nothing out (Alg.
+// 9 looks only at those that joined) and needs no ray. A ray to a
+// candidate runs to its end: Theorem 1 needs a cluster voxel at the far
+// end, and a candidate is not one yet.
 template <typename Conflict>
-ALOFT_HOST_DEVICE void CastToEarlier(const RegionView& region, const int* candidates, int i, int thread, int threads,
-                                     Conflict&& conflict, RayCount* count) {
+ALOFT_HOST_DEVICE void CastToEarlier(const RegionView& region, const int* candidates, const std::uint8_t* passed,
+                                     int i, int thread, int threads, Conflict&& conflict, RayCount* count) {
   const int* a = candidates + 3 * i;
   for (int j = thread; j < i; j += threads) {
-    if (!RayFree(region, a, candidates + 3 * j, false, count)) conflict(j);
+    if (passed[j] != 0 && !RayFree(region, a, candidates + 3 * j, false, count)) conflict(j);
   }
 }
 

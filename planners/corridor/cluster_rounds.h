@@ -23,8 +23,9 @@ struct RoundVerdicts {
   // Candidate i: its rays to the cluster cross free voxels only.
   std::vector<std::uint8_t> passed;
   // Row i (words_per_row words), kept for passed candidates: bit j set
-  // when the ray from candidate i to earlier candidate j is blocked
-  // (Alg. 8's Pending list).
+  // when the ray from candidate i to earlier candidate j, which passed
+  // too, is blocked (Alg. 8's Pending list; one that failed cannot join,
+  // so Alg. 9 never asks about it).
   std::vector<std::uint32_t> conflicts;
   std::size_t words_per_row = 0;
   RayCount count;

@@ -287,24 +287,29 @@ absl::StatusOr<ConvexCluster> InflateConvexCluster(const EsdfMap& esdf, const Ve
   // round against the cluster as the round found it and, where that
   // passes, against the candidates before it. The GPU's kernel
   // (cluster_cuda.cu) computes the same verdicts.
+  // In two passes, as CastToEarlier (cluster_rays.h) explains: the second
+  // casts only between candidates that both passed.
   const auto check_on_threads = [&](const std::vector<Index3>& candidates, cluster::RoundVerdicts* v) {
     const std::size_t m = candidates.size();
     std::vector<cluster::RayCount> counts(static_cast<std::size_t>(o.threads));
-    std::atomic<std::size_t> next{0};
-    const auto work = [&](std::size_t t) {
-      cluster::RayCount* c = &counts[t];
-      for (std::size_t i = next++; i < m; i = next++) {
-        if (!convex(candidates[i], c, nullptr)) continue;
-        v->passed[i] = 1;
-        for (std::size_t j = 0; j < i; ++j) {
-          if (!ray_free(candidates[i], candidates[j], false, c)) v->SetConflict(i, j);  // row i: this thread's alone
-        }
-      }
+    const auto on_threads = [&](const auto& check) {  // check(i, count) for every i, shared out
+      std::atomic<std::size_t> next{0};
+      const auto work = [&](std::size_t t) {
+        for (std::size_t i = next++; i < m; i = next++) check(i, &counts[t]);
+      };
+      std::vector<std::thread> pool;
+      for (std::size_t t = 1; t < counts.size(); ++t) pool.emplace_back(work, t);
+      work(0);
+      for (std::thread& th : pool) th.join();
     };
-    std::vector<std::thread> pool;
-    for (std::size_t t = 1; t < counts.size(); ++t) pool.emplace_back(work, t);
-    work(0);
-    for (std::thread& th : pool) th.join();
+    on_threads([&](std::size_t i, cluster::RayCount* c) { v->passed[i] = convex(candidates[i], c, nullptr) ? 1 : 0; });
+    on_threads([&](std::size_t i, cluster::RayCount* c) {
+      if (!v->passed[i]) return;
+      for (std::size_t j = 0; j < i; ++j) {
+        // Row i is this thread's alone.
+        if (v->passed[j] && !ray_free(candidates[i], candidates[j], false, c)) v->SetConflict(i, j);
+      }
+    });
     for (const cluster::RayCount& c : counts) {
       v->count.rays += c.rays;
       v->count.ray_voxels += c.ray_voxels;

@@ -263,9 +263,9 @@ TEST(ConvexClusterTest, RoundVerdictsKeepConflictsPerEarlierCandidate) {
   EXPECT_FALSE(v.BlockedBy(4, std::vector<std::uint32_t>(1, ~std::uint32_t{0}))) << "Reset clears the rows";
 }
 
-// Alg. 8 as the CUDA kernel computes it, block after block on the CPU:
-// kThreadsPerBlock threads per candidate, one after another, the block's
-// barrier between the two phases (CastToTargets, CastToEarlier). A
+// Alg. 8 as the CUDA kernels compute it, block after block on the CPU:
+// kThreadsPerBlock threads per candidate, one after another, phase 1
+// (CastToTargets) for every candidate before phase 2 (CastToEarlier). A
 // RoundDevice, so that InflateConvexCluster's device path (its targets,
 // labels and triples, Alg. 9 on a device's verdicts) runs without a GPU.
 class EmulatedBlocks final : public cluster::RoundDevice {
@@ -291,16 +291,20 @@ class EmulatedBlocks final : public cluster::RoundDevice {
       view.label = labels;
       const int threads = cluster::kThreadsPerBlock;
       for (std::size_t block = 0; block < m; ++block) {
-        const int i = static_cast<int>(block);
         int stop = 0;
         for (int t = 0; t < threads; ++t) {
-          cluster::CastToTargets(view, candidates + 3 * i, targets, static_cast<int>(n), early, t, threads, &stop,
+          cluster::CastToTargets(view, candidates + 3 * block, targets, static_cast<int>(n), early, t, threads, &stop,
                                  &out->count);
         }
-        if (stop != 0) continue;
-        out->passed[block] = 1;
+        out->passed[block] = stop == 0 ? 1 : 0;
+      }
+      for (std::size_t block = 0; block < m; ++block) {
+        if (!out->passed[block]) continue;
         const auto conflict = [&](int j) { out->SetConflict(block, static_cast<std::size_t>(j)); };
-        for (int t = 0; t < threads; ++t) cluster::CastToEarlier(view, candidates, i, t, threads, conflict, &out->count);
+        for (int t = 0; t < threads; ++t) {
+          cluster::CastToEarlier(view, candidates, out->passed.data(), static_cast<int>(block), t, threads, conflict,
+                                 &out->count);
+        }
       }
       return absl::OkStatus();
     }
@@ -313,9 +317,9 @@ class EmulatedBlocks final : public cluster::RoundDevice {
   int fail_after_rounds_;
 };
 
-// The emulated kernel's verdicts are the plain loops': passed exactly when
+// The emulated kernels' verdicts are the plain loops': passed exactly when
 // every ray to the targets is free, and a conflict bit exactly for each
-// blocked ray to an earlier candidate. On random regions dense enough that
+// blocked ray to an earlier candidate that passed too. On random regions dense enough that
 // some rays are blocked and some not, with more targets and candidates than
 // a block has threads, with and without early termination at (randomly
 // labelled) inner voxels.
@@ -360,7 +364,8 @@ TEST(ConvexClusterTest, TheKernelsSharesOfAlg8GiveThePlainVerdicts) {
       if (!plain_passed) continue;
       ++passed_total;
       for (int j = 0; j < m; ++j) {
-        const bool plain = j < i && !cluster::RayFree(view, &candidates[3 * i], &candidates[3 * j], false, &count);
+        const bool plain = j < i && v.passed[static_cast<std::size_t>(j)] != 0 &&
+                           !cluster::RayFree(view, &candidates[3 * i], &candidates[3 * j], false, &count);
         ASSERT_EQ(v.Conflict(static_cast<std::size_t>(i), static_cast<std::size_t>(j)), plain)
             << "trial " << trial << " candidates " << i << ", " << j;
         conflicts_total += plain ? 1 : 0;
