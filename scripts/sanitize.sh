@@ -12,9 +12,10 @@ cd "$(dirname "$0")/.."
 kind=${1:?usage: scripts/sanitize.sh address|thread [ctest options]}
 shift
 # The server, the clients it is driven by, and the tests that exercise its
-# reactors, strands, stores and authentication.
+# reactors, strands, stores and authentication; and the convex clusters'
+# parallel rounds on CPU threads.
 tests=(session_test validate_test config_test contract_test call_contract_test security_test durability_test
-       redis_store_test map_growth_test aloftd_process_test)
+       redis_store_test map_growth_test aloftd_process_test convex_cluster_test)
 case "$kind" in
   address)
     dir=${ALOFT_BUILD_DIR:-build-asan}
