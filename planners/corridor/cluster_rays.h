@@ -40,16 +40,17 @@ struct RegionView {
   ALOFT_HOST_DEVICE std::uint8_t Label(const int g[3]) const { return Inside(g) ? label[Slot(g)] : std::uint8_t{kOut}; }
 };
 
-// The exact voxel traversal (integer arithmetic, |b - a| under 2^20 voxels
-// on every axis) of the segment between the centres of voxels a and b: for
-// each step from a towards b, advance(i) for each axis i whose face the
-// segment crosses there, then step() once; step() returns false to stop.
-// Where the segment passes exactly through an edge or a corner shared with
-// voxels it does not enter, it crosses those axes in the same step: the
-// point on the edge also belongs to the voxels before and after it.
-// Returns whether the walk reached b.
-template <typename Advance, typename Step>
-ALOFT_HOST_DEVICE bool Walk(const int a[3], const int b[3], Advance&& advance, Step&& step) {
+// The voxels whose interior the segment between the centres of voxels a and
+// b crosses, in order from a to b (both included): an exact traversal with
+// integer arithmetic, for |b - a| under 2^20 voxels on every axis. Where
+// the segment passes exactly through an edge or a corner shared with
+// voxels it does not enter, it steps across at once: the point on the edge
+// also belongs to the voxels before and after it. visit(const int g[3])
+// returns false to stop; returns whether the traversal ran to b.
+template <typename Visit>
+ALOFT_HOST_DEVICE bool Traverse(const int a[3], const int b[3], Visit&& visit) {
+  int g[3] = {a[0], a[1], a[2]};
+  if (!visit(g)) return false;
   int left[3];
   std::int64_t length[3];
   int remaining = 0;
@@ -74,24 +75,13 @@ ALOFT_HOST_DEVICE bool Walk(const int a[3], const int b[3], Advance&& advance, S
                                              : (next[1] < next[2] ? next[1] : next[2]);
     for (int i = 0; i < 3; ++i) {
       if (next[i] != t) continue;
-      advance(i);
+      g[i] += b[i] > a[i] ? 1 : -1;
       --remaining;
       next[i] = --left[i] > 0 ? next[i] + increment[i] : kNever;
     }
-    if (!step()) return false;
+    if (!visit(g)) return false;
   }
   return true;
-}
-
-// The voxels whose interior the segment between the centres of voxels a and
-// b crosses, in order from a to b (both included), by Walk.
-// visit(const int g[3]) returns false to stop; returns whether the
-// traversal ran to b.
-template <typename Visit>
-ALOFT_HOST_DEVICE bool Traverse(const int a[3], const int b[3], Visit&& visit) {
-  int g[3] = {a[0], a[1], a[2]};
-  if (!visit(g)) return false;
-  return Walk(a, b, [&](int i) { g[i] += b[i] > a[i] ? 1 : -1; }, [&] { return visit(g); });
 }
 
 struct RayCount {

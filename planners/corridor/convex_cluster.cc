@@ -44,6 +44,7 @@ class ClusterGrid {
     label_.assign(n, kOut);
     face_neighbours_.assign(n, 0);
     seen_.assign(n, -1);
+    view_ = {{lo_.x(), lo_.y(), lo_.z()}, {size_.x(), size_.y(), size_.z()}, free_.data(), label_.data()};
     const std::int32_t min_squared = esdf.SquaredThreshold(o.robot_radius_m + EffectiveMargin(esdf, o.margin_m));
     Index3 g;
     for (g.z() = lo_.z(); g.z() <= hi_.z(); ++g.z()) {
@@ -55,18 +56,17 @@ class ClusterGrid {
     }
   }
 
-  bool Inside(const Index3& g) const { return (g.array() >= lo_.array()).all() && (g.array() <= hi_.array()).all(); }
-  std::size_t Slot(const Index3& g) const {
-    const Index3 l = g - lo_;
-    return (static_cast<std::size_t>(l.z()) * size_.y() + l.y()) * size_.x() + l.x();
-  }
-  bool Free(const Index3& g) const { return Inside(g) && free_[Slot(g)] != 0; }
-  std::uint8_t Label(const Index3& g) const { return Inside(g) ? label_[Slot(g)] : std::uint8_t{kOut}; }
-  // The region as the shared ray code reads it; valid while this lives
-  // (Add changes the labels it points to, never their place).
-  cluster::RegionView View() const {
-    return {{lo_.x(), lo_.y(), lo_.z()}, {size_.x(), size_.y(), size_.z()}, free_.data(), label_.data()};
-  }
+  // It points into its own arrays.
+  ClusterGrid(const ClusterGrid&) = delete;
+  ClusterGrid& operator=(const ClusterGrid&) = delete;
+
+  bool Inside(const Index3& g) const { return view_.Inside(g.data()); }
+  std::size_t Slot(const Index3& g) const { return static_cast<std::size_t>(view_.Slot(g.data())); }
+  bool Free(const Index3& g) const { return view_.Free(g.data()); }
+  std::uint8_t Label(const Index3& g) const { return view_.Label(g.data()); }
+  // The region as the shared ray code reads it (Add changes the labels it
+  // points to, never their place).
+  const cluster::RegionView& View() const { return view_; }
   // Marks g for round `round`; false when it already was.
   bool MarkSeen(const Index3& g, int round) {
     int& s = seen_[Slot(g)];
@@ -98,6 +98,7 @@ class ClusterGrid {
     if (++face_neighbours_[s] == 6) label_[s] = kInner;
   }
   Index3 lo_, hi_, size_;
+  cluster::RegionView view_;
   std::vector<std::uint8_t> free_, label_, face_neighbours_;
   std::vector<int> seen_;
 };
